@@ -1,0 +1,31 @@
+# robotmpc: the commands a user (and CI) runs.
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+
+.PHONY: install codegen test bench reproduce clean
+
+install: $(STAMP)
+
+# Reinstall when the project metadata changes.
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[test]'
+	touch $(STAMP)
+
+codegen: install
+	$(PY) codegen/generate.py --out generated
+
+test: install codegen
+	$(PY) -m pytest
+
+bench: install codegen
+	$(PY) benchmarks/latency.py
+
+reproduce: install codegen
+	$(VENV)/bin/robotmpc reproduce --out results
+
+clean:
+	rm -rf generated/*.c generated/*.h generated/*.so generated/manifest.json results build *.egg-info

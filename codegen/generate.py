@@ -1,0 +1,33 @@
+"""`make codegen`: describe, generate and build every compiled library.
+
+Usage: python codegen/generate.py [--out DIR] [--cc gcc]
+
+Writes C sources, headers and manifest.json into DIR (default generated/) and
+compiles one shared object per library. Re-runnable: each run regenerates
+from the current description and replaces the manifest entries.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from robotmpc import codegen
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=codegen.default_directory(), help="generated-code directory")
+    ap.add_argument("--cc", default="gcc", help="C compiler")
+    args = ap.parse_args(argv)
+    for label, build in codegen.BUILDERS.items():
+        t0 = time.perf_counter()
+        entry = build(directory=args.out, cc=args.cc)
+        print(f"{label}: {entry['library']} ({len(entry['functions'])} functions) in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,33 @@
+"""Shared fixtures: the compiled paper arm and its in-process CasADi twin."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from robotmpc import Arm, ArmParams
+from robotmpc.symbolic import build_functions
+
+
+@pytest.fixture(scope="session")
+def params() -> ArmParams:
+    return ArmParams()
+
+
+@pytest.fixture(scope="session")
+def arm(params) -> Arm:
+    return Arm(params)
+
+
+@pytest.fixture(scope="session")
+def sym(params):
+    """The CasADi functions the generated C was emitted from, evaluated in-process."""
+    return build_functions(params, prefix="sym")
+
+
+def random_states(rng: np.random.Generator, n: int) -> np.ndarray:
+    """States spread over the working range: any angle, rates up to 3 rad/s."""
+    x = np.empty((n, 4))
+    x[:, [0, 2]] = rng.uniform(-np.pi, np.pi, size=(n, 2))
+    x[:, [1, 3]] = rng.uniform(-3.0, 3.0, size=(n, 2))
+    return x
