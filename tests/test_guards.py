@@ -134,7 +134,7 @@ def test_manifest_records_what_was_built(arm):
     assert entry["parameters"] == arm.params.to_dict()
     assert entry["functions"]["linearize"]["outputs"] == [["A", [4, 4]], ["B", [4, 2]]]
     assert entry["functions"]["inverse_dynamics"]["inputs"] == [["q", [2]], ["dq", [2]], ["ddq", [2]]]
-    assert "-fPIC" in entry["flags"] and "-O3" in entry["flags"]
+    assert "-fPIC" in entry["flags"] and "-O2" in entry["flags"] and "-shared" in entry["flags"]
 
 
 def test_params_type_checked():

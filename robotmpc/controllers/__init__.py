@@ -1,0 +1,11 @@
+"""Predictive controllers of the paper: LQ, LM and LMT."""
+
+from .config import ControllerConfig, InfeasibilityPolicy, OSQPSettings
+from .interpolation import CONTROLLERS, LM, LMT, LQ, Controller
+from .linalg import CycleLinearAlgebra
+from .result import PHASES, ControlResult, ControlStatus, PhaseTimes
+
+__all__ = [
+    "CONTROLLERS", "LM", "LMT", "LQ", "Controller", "ControllerConfig", "ControlResult", "ControlStatus",
+    "CycleLinearAlgebra", "InfeasibilityPolicy", "OSQPSettings", "PHASES", "PhaseTimes",
+]

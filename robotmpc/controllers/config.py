@@ -1,0 +1,200 @@
+"""Controller configuration: frozen, validated, JSON-ready.
+
+The defaults are the paper's: Q and R of eq. 20, input limits of eq. 19.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import numbers
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..linalg_symbolic import MAX_HORIZON
+
+NX = 4
+NU = 2
+
+
+class InfeasibilityPolicy(str, enum.Enum):
+    """What a controller does when no (alpha, beta) meets the horizon constraints.
+
+    SATURATE
+        The paper's behaviour: apply the least-bad pure candidate (the simplex
+        vertex with the smallest worst-case predicted violation, ties to the
+        cheaper) and let the actuator clip. Used for the reproduction.
+    SOFT
+        Exact-penalty relaxation: one slack ``s >= 0`` shared by every
+        constraint row, ``lo - s <= row <= hi + s``, cost ``+ penalty * s``;
+        still one small QP (three variables), always feasible, and equal to
+        the hard solution whenever that exists and the penalty is large
+        enough.
+    """
+
+    SATURATE = "saturate"
+    SOFT = "soft"
+
+
+def _matrix(name: str, value, shape) -> np.ndarray:
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a numeric array of shape {shape}: {exc}") from None
+    if arr.shape != shape:
+        raise ValueError(f"{name} must have shape {shape}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite")
+    arr.setflags(write=False)
+    return arr
+
+
+def _positive(name: str, value, integer: bool = False):
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ValueError(f"{name} must be a number, got {value!r}")
+    if integer and int(value) != value:
+        raise ValueError(f"{name} must be an integer, got {value!r}")
+    if not math.isfinite(value) or value <= 0:
+        raise ValueError(f"{name} must be positive and finite, got {value!r}")
+    return int(value) if integer else float(value)
+
+
+@dataclass(frozen=True)
+class OSQPSettings:
+    """OSQP settings for the (alpha, beta) QP. ``polish`` refines the active set
+    so constraints hold to ~1e-9, which the post-solve checks rely on."""
+
+    eps_abs: float = 1e-9
+    eps_rel: float = 1e-9
+    max_iter: int = 4000
+    polish: bool = True
+    # Tolerances of robotmpc's own checks on the returned solution.
+    simplex_tol: float = 1e-6       # how far outside the simplex before it is a failure
+    constraint_tol: float = 1e-6    # N m (rad, rad/s for state rows) of accepted violation
+
+    def __post_init__(self):
+        for name in ("eps_abs", "eps_rel", "simplex_tol", "constraint_tol"):
+            object.__setattr__(self, name, _positive(f"osqp.{name}", getattr(self, name)))
+        object.__setattr__(self, "max_iter", _positive("osqp.max_iter", self.max_iter, integer=True))
+        if not isinstance(self.polish, bool):
+            raise ValueError(f"osqp.polish must be a bool, got {self.polish!r}")
+
+
+def _default_q():
+    return np.diag([1500.0, 20.0, 500.0, 5.0])
+
+
+def _default_r():
+    return np.diag([0.1, 0.1])
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Weights, limits and solver settings shared by LQ, LM and LMT.
+
+    Parameters
+    ----------
+    Q : array_like (4, 4)
+        State weight, symmetric positive semidefinite (eq. 20:
+        diag(1500, 20, 500, 5)).
+    R : array_like (2, 2)
+        Input weight, symmetric positive definite (eq. 20: 0.1 I).
+    u_max : array_like (2,)
+        Torque limits |u_i| <= u_max_i on the total torque [N m] (eq. 19:
+        90, 15).
+    horizon : int
+        Number N of predicted steps on which the constraints are imposed,
+        1 <= N <= 100 (the generated prediction's length).
+    ml_factor : float
+        The mean-level problem uses R * ml_factor ("much more strong weights
+        in R than in Q"). Default 1000.
+    x_min, x_max : array_like (4,) or None
+        Optional state bounds (eq. 8) on the total state, off by default;
+        entries may be +-inf.
+    policy : InfeasibilityPolicy
+        What to do when the horizon constraints admit no (alpha, beta).
+    soft_penalty : float
+        Cost per unit of slack for the SOFT policy.
+    riccati_tol : float
+        Largest accepted relative residual of the generated Riccati and Stein
+        solutions before the cycle falls back to scipy.
+    osqp : OSQPSettings
+    """
+
+    Q: np.ndarray = field(default_factory=_default_q)
+    R: np.ndarray = field(default_factory=_default_r)
+    u_max: np.ndarray = field(default_factory=lambda: np.array([90.0, 15.0]))
+    horizon: int = 50
+    ml_factor: float = 1000.0
+    x_min: np.ndarray | None = None
+    x_max: np.ndarray | None = None
+    policy: InfeasibilityPolicy = InfeasibilityPolicy.SATURATE
+    soft_penalty: float = 1e5
+    riccati_tol: float = 1e-8
+    osqp: OSQPSettings = field(default_factory=OSQPSettings)
+
+    def __post_init__(self):
+        set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen)
+        Q = _matrix("Q", self.Q, (NX, NX))
+        if not np.allclose(Q, Q.T, rtol=0, atol=1e-12 * max(1.0, np.abs(Q).max())):
+            raise ValueError("Q must be symmetric")
+        if np.linalg.eigvalsh(Q).min() < -1e-12 * max(1.0, np.abs(Q).max()):
+            raise ValueError("Q must be positive semidefinite")
+        R = _matrix("R", self.R, (NU, NU))
+        if not np.allclose(R, R.T, rtol=0, atol=1e-12 * max(1.0, np.abs(R).max())):
+            raise ValueError("R must be symmetric")
+        if np.linalg.eigvalsh(R).min() <= 0:
+            raise ValueError("R must be positive definite")
+        u_max = _matrix("u_max", self.u_max, (NU,))
+        if np.any(u_max <= 0):
+            raise ValueError(f"u_max must be positive, got {u_max.tolist()}")
+        set_("Q", Q)
+        set_("R", R)
+        set_("u_max", u_max)
+        if isinstance(self.horizon, bool) or not isinstance(self.horizon, numbers.Integral):
+            raise ValueError(f"horizon must be an integer, got {self.horizon!r}")
+        if not 1 <= self.horizon <= MAX_HORIZON:
+            raise ValueError(f"horizon must be in [1, {MAX_HORIZON}], got {self.horizon}")
+        set_("horizon", int(self.horizon))
+        set_("ml_factor", _positive("ml_factor", self.ml_factor))
+        set_("soft_penalty", _positive("soft_penalty", self.soft_penalty))
+        set_("riccati_tol", _positive("riccati_tol", self.riccati_tol))
+        if (self.x_min is None) != (self.x_max is None):
+            raise ValueError("x_min and x_max must be given together (use +-inf for unbounded entries)")
+        if self.x_min is not None:
+            lo = np.array(self.x_min, dtype=float)
+            hi = np.array(self.x_max, dtype=float)
+            for name, arr in (("x_min", lo), ("x_max", hi)):
+                if arr.shape != (NX,) or np.any(np.isnan(arr)):
+                    raise ValueError(f"{name} must be shape (4,) without NaN, got {arr!r}")
+            if np.any(lo >= hi):
+                raise ValueError("x_min must be below x_max in every entry")
+            lo.setflags(write=False)
+            hi.setflags(write=False)
+            set_("x_min", lo)
+            set_("x_max", hi)
+        try:
+            set_("policy", InfeasibilityPolicy(self.policy))
+        except ValueError:
+            raise ValueError(f"policy must be one of {[p.value for p in InfeasibilityPolicy]}, got {self.policy!r}") from None
+        if not isinstance(self.osqp, OSQPSettings):
+            raise ValueError("osqp must be an OSQPSettings")
+
+    @property
+    def has_state_bounds(self) -> bool:
+        return self.x_min is not None
+
+    def to_dict(self) -> dict:
+        """JSON-ready description (for run files)."""
+        return {
+            "Q": self.Q.tolist(),
+            "R": self.R.tolist(),
+            "u_max": self.u_max.tolist(),
+            "horizon": self.horizon,
+            "ml_factor": self.ml_factor,
+            "x_min": None if self.x_min is None else self.x_min.tolist(),
+            "x_max": None if self.x_max is None else self.x_max.tolist(),
+            "policy": self.policy.value,
+            "soft_penalty": self.soft_penalty,
+        }

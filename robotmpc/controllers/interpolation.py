@@ -1,0 +1,335 @@
+"""LQ, LM and LMT (paper section 5) on one per-cycle pipeline.
+
+All three work on deviations from the nominal trajectory, ``dx = x - x_N``,
+``du = u - U_N``. Each cycle (phases timed in `PhaseTimes`):
+
+model        (A, B) of the discrete arm at (x_k, u_{k-1}) (or given)
+gains        K_LQ and K_ML from two discrete Riccati equations (R and
+             R * ml_factor), by generated doubling iterations
+cost_matrix  P (8x8) of the two-mode prediction, ``J = [w; z]' P [w; z]``
+constraints  predicted du_i (and x_i) over the horizon for the candidate
+             splits, as rows linear in the interpolation parameters
+qp           the (alpha, beta) QP by OSQP, checked, with named recovery
+
+Interpolation (reading notes; one convention everywhere):
+
+* LM (eq. 10-13): ``w = (1 - alpha) dx``, ``z = alpha dx``; alpha is the ML
+  weight.
+* LMT (eq. 15): weights (1 - alpha - beta) on LQ, alpha on the tail, beta on
+  ML. The tail continues the previous plan, ``t = Phi_LQ,k-1 w_{k-1}`` (the
+  previous cycle's Phi: what that plan predicted for now), so
+  ``w = (1 - alpha - beta) dx + alpha t`` and ``z = dx - w``.
+
+The LQ plan (alpha = beta = 0) is the unconstrained optimum of J, so whenever
+it meets every horizon constraint it is returned as is, without a QP.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..arm import Arm
+from .config import ControllerConfig, InfeasibilityPolicy
+from .linalg import CycleLinearAlgebra
+from .qp import SimplexQP, Status
+from .result import ControlResult, ControlStatus, PhaseTimes
+
+NX, NU = 4, 2
+_clock = time.perf_counter_ns
+
+
+def _vector(name: str, value, shape) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != shape:
+        raise ValueError(f"{name} must have shape {shape}, got {arr.shape}")
+    if not np.isfinite(arr).all():
+        raise ValueError(f"{name} contains NaN or inf")
+    return arr
+
+
+class Controller:
+    """Common pipeline of the three controllers (use `LQ`, `LM` or `LMT`).
+
+    Parameters
+    ----------
+    config : ControllerConfig, optional
+        Paper defaults if omitted.
+    arm : Arm, optional
+        Used to linearise when `compute` is given ``x`` and ``u_prev``
+        rather than ``model``.
+    linalg : CycleLinearAlgebra, optional
+        Share one between controllers; loaded from ``directory`` otherwise.
+    directory : path, optional
+        Generated-code directory.
+    """
+
+    name = "base"
+    n_params = 0  # interpolation parameters
+
+    def __init__(self, config: ControllerConfig | None = None, arm: Arm | None = None,
+                 linalg: CycleLinearAlgebra | None = None, directory: str | Path | None = None):
+        self.config = config if config is not None else ControllerConfig()
+        if not isinstance(self.config, ControllerConfig):
+            raise TypeError("config must be a ControllerConfig")
+        self.arm = arm
+        self.linalg = linalg if linalg is not None else CycleLinearAlgebra(directory, tol=self.config.riccati_tol)
+        c = self.config
+        self._R_ml = c.R * c.ml_factor
+        N = c.horizon
+        self._rows = 2 * N + (4 * N if c.has_state_bounds else 0)
+        if self.n_params:
+            self._qp = SimplexQP(self.n_params, self._rows, c.osqp)
+            self._soft = (SimplexQP(self.n_params, self._rows, c.osqp, soft_penalty=c.soft_penalty)
+                          if c.policy is InfeasibilityPolicy.SOFT else None)
+        # Workspace reused every cycle.
+        self._V = np.zeros((2 * NX, 3))
+        self._lo = np.empty(self._rows)
+        self._hi = np.empty(self._rows)
+        self._c = np.empty(self._rows)
+        self._G = np.empty((self._rows, max(self.n_params, 1)))
+        # The pure candidates: LQ, ML (LM); LQ, tail, ML (LMT).
+        self._vertices = {0: np.zeros((1, 0)), 1: np.array([[0.0], [1.0]]),
+                          2: np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])}[self.n_params]
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the previous plan (tail) before a new run."""
+        self._tail = None
+
+    # ------------------------------------------------------------------ inputs
+    def _model(self, x, u_prev, model):
+        if model is not None:
+            A, B = model
+            return _vector("A", A, (NX, NX)), _vector("B", B, (NX, NU))
+        if self.arm is None:
+            raise ValueError("give model=(A, B), or construct the controller with an arm and give x and u_prev")
+        if x is None or u_prev is None:
+            raise ValueError("x and u_prev are needed to linearise (or give model=(A, B))")
+        return self.arm.linearize(x, u_prev)
+
+    def _bounds(self, u_nominal, x_nominal) -> None:
+        """lo/hi of the horizon rows on du_i (and dx_i), before the offset."""
+        c = self.config
+        N = c.horizon
+        U = _vector("u_nominal", u_nominal, (N, NU))
+        lo, hi = self._lo, self._hi
+        np.subtract(-c.u_max, U, out=lo[: 2 * N].reshape(N, NU))
+        np.subtract(c.u_max, U, out=hi[: 2 * N].reshape(N, NU))
+        if c.has_state_bounds:
+            if x_nominal is None:
+                raise ValueError("x_nominal (horizon, 4) is needed when state bounds are configured")
+            X = _vector("x_nominal", x_nominal, (N, NX))
+            np.subtract(c.x_min, X, out=lo[2 * N:].reshape(N, NX))
+            np.subtract(c.x_max, X, out=hi[2 * N:].reshape(N, NX))
+
+    # ----------------------------------------------------------------- runtime
+    def compute(self, dx, u_nominal=None, *, x=None, u_prev=None, model=None, x_nominal=None) -> ControlResult:
+        """One control cycle.
+
+        Parameters
+        ----------
+        dx : array_like (4,)
+            State deviation ``x_k - x_N,k`` [rad, rad/s].
+        u_nominal : array_like (N, 2)
+            Nominal torques ``U_N,k .. U_N,k+N-1`` [N m] (N = config.horizon);
+            the horizon constraints are ``|U_N,k+i + du_i| <= u_max``. Not
+            used by LQ (may be None).
+        x, u_prev : array_like (4,), (2,), optional
+            Current state and last applied torque: the model is linearised
+            there (needs ``arm``).
+        model : (ndarray (4, 4), ndarray (4, 2)), optional
+            The discrete model to use instead (no linearisation).
+        x_nominal : array_like (N, 4), optional
+            Nominal states of the horizon (needed with state bounds).
+
+        Returns
+        -------
+        ControlResult
+
+        Raises
+        ------
+        ValueError
+            On wrong shapes or NaN/inf in any input.
+        """
+        t0 = _clock()
+        dx = _vector("dx", dx, (NX,))
+        A, B = self._model(x, u_prev, model)
+        t1 = _clock()
+        la, c = self.linalg, self.config
+        K_lq, P_lq = la.riccati(A, B, c.Q, c.R)
+        K_ml = la.riccati(A, B, c.Q, self._R_ml)[0] if self.n_params else None
+        t2 = _clock()
+        return self._finish(dx, A, B, K_lq, K_ml, P_lq, u_nominal, x_nominal, (t0, t1, t2))
+
+    def _finish(self, dx, A, B, K_lq, K_ml, P_lq, u_nominal, x_nominal, ts) -> ControlResult:
+        raise NotImplementedError
+
+
+class LQ(Controller):
+    """Unconstrained LQ: ``du = -K_LQ dx`` (eq. 9). Ignores the limits (the
+    actuator clips); its status is always optimal-unconstrained."""
+
+    name = "lq"
+    n_params = 0
+
+    def _finish(self, dx, A, B, K_lq, K_ml, P_lq, u_nominal, x_nominal, ts):
+        du = -K_lq @ dx
+        t3 = _clock()
+        t0, t1, t2 = ts
+        return ControlResult(du, 0.0, 0.0, ControlStatus.OPTIMAL_UNCONSTRAINED, float(dx @ P_lq @ dx),
+                             float("nan"), "not-run", 0, PhaseTimes(t1 - t0, t3 - t1, 0, 0, 0))
+
+
+class _Interpolating(Controller):
+    """LM and LMT: the (alpha, beta) QP over the horizon constraints."""
+
+    def _columns(self, dx) -> None:
+        """Fill V = [s0, S] with [w; z] = s0 + S th."""
+        raise NotImplementedError
+
+    def _after(self, A, B, K_lq, w0) -> None:
+        """Hook run with the chosen split (LMT stores its tail)."""
+
+    def _finish(self, dx, A, B, K_lq, K_ml, P_lq, u_nominal, x_nominal, ts):
+        t0, t1, t2 = ts
+        cfg, la, n = self.config, self.linalg, self.n_params
+        P = la.cost_matrix(A, B, K_lq, K_ml, P_lq, cfg.Q, cfg.R)
+        t3 = _clock()
+
+        self._bounds(u_nominal, x_nominal)
+        self._columns(dx)
+        V = self._V
+        DU, DX = la.prediction(A, B, K_lq, K_ml, V, cfg.horizon)
+        rows_u = DU.shape[0]
+        off, G = self._c, self._G
+        off[:rows_u] = DU[:, 0]
+        G[:rows_u] = DU[:, 1:1 + n]
+        if cfg.has_state_bounds:
+            off[rows_u:] = DX[:, 0]
+            G[rows_u:] = DX[:, 1:1 + n]
+        lo = self._lo - off
+        hi = self._hi - off
+        t4 = _clock()
+
+        s0 = V[:, 0]
+        S = V[:, 1:1 + n]
+        PS = P @ S
+        H = 2.0 * (S.T @ PS)
+        f = 2.0 * (PS.T @ s0)
+        J0 = float(s0 @ P @ s0)
+        violation = lambda th: float(max(0.0, np.max(lo - G @ th), np.max(G @ th - hi)))  # noqa: E731
+        cost = lambda th: J0 + float(f @ th) + 0.5 * float(th @ H @ th)  # noqa: E731
+
+        zero = np.zeros(n)
+        solver_status, iters = "not-run", 0
+        if np.max(lo) <= 0.0 and np.min(hi) >= 0.0:
+            # The LQ plan is feasible, hence optimal: exactly the LQ command.
+            theta, status = zero, ControlStatus.OPTIMAL_UNCONSTRAINED
+            du = -K_lq @ dx
+        else:
+            self._qp_data = (H, f, G, lo, hi)
+            sol = self._qp.solve(H, f, G, lo, hi)
+            solver_status, iters = sol.status.name, sol.iterations
+            theta, status = self._accept(sol, violation, cost)
+            du = None
+        t5 = _clock()
+        if du is None:
+            du = DU[0:2, 0] + DU[0:2, 1:1 + n] @ theta
+        w0 = V[:NX, 0] + V[:NX, 1:1 + n] @ theta
+        self._after(A, B, K_lq, w0)
+        alpha, beta = self._letters(theta)
+        return ControlResult(np.array(du), alpha, beta, status, cost(theta), violation(theta), solver_status,
+                             iters, PhaseTimes(t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4))
+
+    def _letters(self, theta) -> tuple[float, float]:
+        raise NotImplementedError
+
+    # ------------------------------------------------------------ QP checking
+    def _project(self, theta):
+        """Nearest simplex point if theta is within tolerance of it, else None."""
+        tol = self.config.osqp.simplex_tol
+        if theta is None or np.any(theta < -tol) or theta.sum() > 1.0 + tol or np.any(theta > 1.0 + tol):
+            return None
+        p = np.clip(theta, 0.0, 1.0)
+        s = p.sum()
+        return p / s if s > 1.0 else p
+
+    def _accept(self, sol, violation, cost):
+        tol = self.config.osqp.constraint_tol
+        theta = self._project(sol.theta)
+        if sol.status is Status.OSQP_SOLVED and theta is not None and violation(theta) <= tol:
+            return theta, ControlStatus.OPTIMAL_CONSTRAINED
+        # Anything else: gather the feasible candidates we can certify.
+        candidates = [v for v in self._vertices]
+        if theta is not None:
+            candidates.append(theta)
+        feasible = [th for th in candidates if violation(th) <= tol]
+        claimed_infeasible = sol.status in (Status.OSQP_PRIMAL_INFEASIBLE, Status.OSQP_PRIMAL_INFEASIBLE_INACCURATE)
+        if feasible:
+            # Feasible after all (whatever OSQP said): the cheapest certified point.
+            return min(feasible, key=cost), ControlStatus.SOLVER_FAILED_RECOVERED
+        chosen = self._infeasible(violation, cost)
+        status = ControlStatus.INFEASIBLE_RECOVERED if claimed_infeasible else ControlStatus.SOLVER_FAILED_RECOVERED
+        return chosen, status
+
+    def _infeasible(self, violation, cost):
+        """The configured policy's choice when no candidate is feasible."""
+        if self._soft is not None:
+            sol = self._soft.solve(*self._qp_data)
+            theta = self._project(sol.theta)
+            if sol.status is Status.OSQP_SOLVED and theta is not None:
+                return theta
+        # SATURATE (and the soft policy's own fallback): least-bad pure candidate.
+        return min(self._vertices, key=lambda th: (round(violation(th), 9), cost(th)))
+
+
+class LM(_Interpolating):
+    """LQ interpolated with the mean-level solution (eq. 10-13):
+    ``w = (1 - alpha) dx``, ``z = alpha dx``, 0 <= alpha <= 1."""
+
+    name = "lm"
+    n_params = 1
+
+    def _columns(self, dx):
+        V = self._V
+        V[:NX, 0] = dx
+        V[NX:, 0] = 0.0
+        V[:NX, 1] = -dx
+        V[NX:, 1] = dx
+        V[:, 2] = 0.0
+
+    def _letters(self, theta):
+        return float(theta[0]), 0.0
+
+
+class LMT(_Interpolating):
+    """LQ, the previous plan's tail and mean level (eq. 15-18):
+    ``w = (1 - alpha - beta) dx + alpha t``, ``z = dx - w``, with
+    ``t = Phi_LQ,k-1 w_{k-1}``; alpha, beta >= 0, alpha + beta <= 1.
+    On the first cycle (or after `reset`) there is no plan and the tail
+    equals the LQ candidate, ``t = dx``."""
+
+    name = "lmt"
+    n_params = 2
+
+    def _columns(self, dx):
+        t = dx if self._tail is None else self._tail
+        V = self._V
+        V[:NX, 0] = dx
+        V[NX:, 0] = 0.0
+        V[:NX, 1] = t - dx        # alpha: towards the tail
+        V[NX:, 1] = dx - t
+        V[:NX, 2] = -dx           # beta: towards mean level
+        V[NX:, 2] = dx
+
+    def _after(self, A, B, K_lq, w0):
+        self._tail = (A - B @ K_lq) @ w0
+
+    def _letters(self, theta):
+        return float(theta[0]), float(theta[1])
+
+
+CONTROLLERS = {"lq": LQ, "lm": LM, "lmt": LMT}

@@ -1,0 +1,137 @@
+"""The controllers' per-cycle linear algebra, through the generated C.
+
+`CycleLinearAlgebra` loads the ``linalg`` library built by ``make codegen``
+(see `robotmpc.linalg_symbolic`) and exposes its three functions over
+preallocated buffers. Each answer is checked: a relative residual above the
+configured tolerance (an unconverged doubling, e.g. a mode with a time
+constant of minutes) or a non-finite value makes the cycle fall back to scipy
+for that solve, and the fallback is counted, never hidden.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import scipy.linalg as sla
+
+from ..codegen import linalg_parameters, linalg_prefix, load_library
+from ..native import NativeFunction
+
+
+class CycleLinearAlgebra:
+    """Riccati gains, two-mode cost matrix and horizon prediction.
+
+    Parameters
+    ----------
+    directory : path, optional
+        Generated-code directory (default as `robotmpc.Arm`).
+    tol : float
+        Largest accepted relative residual of a generated solution.
+
+    Attributes
+    ----------
+    fallbacks : int
+        Number of solves that fell back to scipy.
+    """
+
+    def __init__(self, directory: str | Path | None = None, tol: float = 1e-8):
+        prefix = linalg_prefix()
+        params = linalg_parameters()
+        lib, entry = load_library(prefix, "linalg", params, Path(directory) if directory is not None else None)
+        self._lib = lib  # keep the shared object alive
+        self.max_horizon = params["max_horizon"]
+        specs = entry["functions"]
+        self._riccati = NativeFunction(lib, specs["riccati"], "riccati")
+        self._cost = NativeFunction(lib, specs["cost_matrix"], "cost_matrix")
+        self._pred = NativeFunction(lib, specs["prediction"], "prediction")
+        self.tol = tol
+        self.fallbacks = 0
+
+    def riccati(self, A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray):
+        """Stabilising DARE solution and gain for ``x+ = A x + B u``.
+
+        Returns
+        -------
+        K : ndarray (2, 4)
+            ``u = -K x``.
+        P : ndarray (4, 4)
+            Cost-to-go ``x' P x``.
+
+        Both are fresh arrays (the caller keeps them across the cycle).
+        """
+        e = self._riccati
+        ins = e.ins
+        ins[0][...] = A
+        ins[1][...] = B
+        ins[2][...] = Q
+        ins[3][...] = R
+        try:
+            e.call()
+            ok = e.outs[2][0] <= self.tol
+        except FloatingPointError:
+            ok = False
+        if ok:
+            return e.outs[0].copy(), e.outs[1].copy()
+        self.fallbacks += 1
+        return riccati_scipy(A, B, Q, R)
+
+    def cost_matrix(self, A, B, K_lq, K_ml, P_lq, Q, R) -> np.ndarray:
+        """8x8 ``P`` with ``J = [w; z]' P [w; z]`` for the two-mode prediction
+        ``w+ = Phi_LQ w``, ``z+ = Phi_ML z``, ``du = -K_LQ w - K_ML z``, stage
+        cost ``x'Qx + du'R du`` with ``x = w + z``."""
+        e = self._cost
+        for i, v in enumerate((A, B, K_lq, K_ml, P_lq, Q, R)):
+            e.ins[i][...] = v
+        try:
+            e.call()
+            ok = e.outs[1].max() <= self.tol
+        except FloatingPointError:
+            ok = False
+        if ok:
+            return e.outs[0].copy()
+        self.fallbacks += 1
+        return cost_matrix_scipy(A, B, K_lq, K_ml, Q, R)
+
+    def prediction(self, A, B, K_lq, K_ml, V: np.ndarray, horizon: int):
+        """Predicted inputs and states of the splits in the columns of V.
+
+        Parameters
+        ----------
+        V : ndarray (8, 3)
+            Columns ``[w; z]``.
+        horizon : int
+            Steps N <= `max_horizon` to return.
+
+        Returns
+        -------
+        DU : ndarray (2N, 3)
+            Rows ``2i, 2i+1``: ``du_i`` of each column.
+        DX : ndarray (4N, 3)
+            Rows ``4i..4i+3``: ``x_i`` (deviation) of each column.
+
+        Views of internal buffers, valid until the next call.
+        """
+        e = self._pred
+        for i, v in enumerate((A, B, K_lq, K_ml, V)):
+            e.ins[i][...] = v
+        e.call()
+        return e.outs[0][: 2 * horizon], e.outs[1][: 4 * horizon]
+
+
+def riccati_scipy(A, B, Q, R):
+    """scipy's DARE solution and gain (the oracle, and the slow fallback)."""
+    P = sla.solve_discrete_are(A, B, Q, R)
+    K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
+    return K, P
+
+
+def cost_matrix_scipy(A, B, K_lq, K_ml, Q, R):
+    """The two-mode cost matrix by scipy's discrete Lyapunov solver on the
+    8-state block system (the oracle, and the slow fallback)."""
+    Phi = np.block([[A - B @ K_lq, np.zeros((4, 4))], [np.zeros((4, 4)), A - B @ K_ml]])
+    Cx = np.hstack([np.eye(4), np.eye(4)])
+    Cu = np.hstack([-K_lq, -K_ml])
+    stage = Cx.T @ Q @ Cx + Cu.T @ R @ Cu
+    P = sla.solve_discrete_lyapunov(Phi.T, stage)
+    return 0.5 * (P + P.T)

@@ -1,0 +1,145 @@
+"""The interpolation QP in (alpha, beta), solved by OSQP.
+
+    minimise    0.5 th' H th + f' th
+    subject to  lo <= G th <= hi          (horizon constraint rows)
+                th in the simplex         (th >= 0, sum(th) <= 1)
+
+with ``th = alpha`` (LM, one variable) or ``th = (alpha, beta)`` (LMT). The
+solver is set up once with a fixed, dense sparsity pattern; each cycle
+`solve` updates the data in place and OSQP warm-starts from the previous
+solution. The soft variant adds one slack ``s >= 0`` shared by every row,
+``lo - s <= G th <= hi + s``, with cost ``penalty * s``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+from .config import OSQPSettings
+
+Status = osqp.SolverStatus
+_INF = np.inf
+
+
+@dataclass(frozen=True)
+class QPSolution:
+    """Raw OSQP answer: the point (None if unusable), OSQP's status and
+    iteration count."""
+
+    theta: np.ndarray | None
+    slack: float
+    status: Status
+    iterations: int
+
+
+def _csc_dense(rows: int, cols: int) -> sp.csc_matrix:
+    """A rows x cols CSC matrix whose every entry is structurally present
+    (ones for now), so any later values can be written through ``Ax``."""
+    indptr = np.arange(0, rows * cols + 1, rows)
+    indices = np.tile(np.arange(rows), cols)
+    return sp.csc_matrix((np.ones(rows * cols), indices, indptr), shape=(rows, cols))
+
+
+class SimplexQP:
+    """OSQP instance for one controller's (alpha, beta) problem.
+
+    Parameters
+    ----------
+    n : int
+        1 (LM) or 2 (LMT) interpolation parameters.
+    rows : int
+        Number of horizon constraint rows (fixed for the controller's life).
+    settings : OSQPSettings
+    soft_penalty : float or None
+        If given, build the soft (slack) variant with this penalty.
+    """
+
+    def __init__(self, n: int, rows: int, settings: OSQPSettings, soft_penalty: float | None = None):
+        if n not in (1, 2):
+            raise ValueError("n must be 1 or 2")
+        self.n = n
+        self.rows = rows
+        self.soft = soft_penalty is not None
+        nv = n + (1 if self.soft else 0)
+        self.nv = nv
+        # Upper triangle of the th-block of P, column by column.
+        tri = [(i, j) for j in range(n) for i in range(j + 1)]
+        P = sp.csc_matrix(
+            (np.ones(len(tri)), [i for i, _ in tri], np.r_[np.cumsum([0] + [j + 1 for j in range(n)]), [len(tri)] * (nv - n)]),
+            shape=(nv, nv),
+        )
+        self._tri = tri
+        # Constraint rows: horizon rows (twice with a slack: one per side),
+        # then the simplex rows, then s >= 0.
+        n_hor = 2 * rows if self.soft else rows
+        simplex = np.eye(n) if n == 1 else np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])
+        self._n_hor = n_hor
+        self.m = n_hor + simplex.shape[0] + (1 if self.soft else 0)
+        A = _csc_dense(self.m, nv)
+        self._A_data = A.data.reshape(nv, self.m)  # column-major view: [col, row]
+        self._A_data[:n, n_hor:n_hor + simplex.shape[0]] = simplex.T
+        if self.soft:
+            self._A_data[:n, -1] = 0.0
+            self._A_data[n, :rows] = -1.0          # G th - s <= hi
+            self._A_data[n, rows:n_hor] = 1.0      # G th + s >= lo
+            self._A_data[n, n_hor:-1] = 0.0
+            self._A_data[n, -1] = 1.0              # s >= 0
+        self._l = np.full(self.m, -_INF)
+        self._u = np.full(self.m, _INF)
+        if n == 1:
+            self._l[n_hor], self._u[n_hor] = 0.0, 1.0
+        else:
+            self._l[n_hor:n_hor + 3] = [0.0, 0.0, -_INF]
+            self._u[n_hor:n_hor + 3] = [_INF, _INF, 1.0]
+        if self.soft:
+            self._l[-1] = 0.0
+        self._q = np.zeros(nv)
+        if self.soft:
+            self._q[n] = soft_penalty
+        self._Px = np.zeros(len(tri))
+        self.solver = osqp.OSQP()
+        self.solver.setup(
+            P, self._q, A, self._l, self._u,
+            verbose=False, eps_abs=settings.eps_abs, eps_rel=settings.eps_rel,
+            max_iter=settings.max_iter, polish=settings.polish, warm_starting=True,
+        )
+
+    def solve(self, H: np.ndarray, f: np.ndarray, G: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> QPSolution:
+        """Update the data and solve (warm-started).
+
+        Parameters
+        ----------
+        H : (n, n), f : (n,)
+            Objective ``0.5 th' H th + f' th``.
+        G : (rows, n), lo, hi : (rows,)
+            Horizon rows ``lo <= G th <= hi``.
+        """
+        n, r = self.n, self.rows
+        for k, (i, j) in enumerate(self._tri):
+            self._Px[k] = H[i, j]
+        self._q[:n] = f
+        data = self._A_data
+        if self.soft:
+            data[:n, :r] = G.T
+            data[:n, r:2 * r] = G.T
+            self._u[:r] = hi
+            self._l[r:2 * r] = lo
+        else:
+            data[:n, :r] = G.T
+            self._l[:r] = lo
+            self._u[:r] = hi
+        self.solver.update(q=self._q, l=self._l, u=self._u, Px=self._Px, Ax=data.ravel())
+        res = self.solver.solve(raise_error=False)
+        status = Status(res.info.status_val)
+        x = res.x
+        theta = None
+        slack = 0.0
+        if x is not None and np.all(np.isfinite(x[:self.nv])):
+            theta = np.array(x[:n], dtype=float)
+            if self.soft:
+                slack = float(x[n])
+        return QPSolution(theta, slack, status, int(res.info.iter))

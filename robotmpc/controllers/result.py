@@ -1,0 +1,77 @@
+"""What every controller returns each cycle."""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+import numpy as np
+
+PHASES = ("model", "gains", "cost_matrix", "constraints", "qp")
+
+
+class ControlStatus(str, enum.Enum):
+    """How the cycle's command was obtained."""
+
+    OPTIMAL_UNCONSTRAINED = "optimal-unconstrained"
+    """The LQ prediction meets every horizon constraint (or the controller
+    is plain LQ): alpha = beta = 0, du = -K_LQ dx."""
+    OPTIMAL_CONSTRAINED = "optimal-constrained"
+    """OSQP solved the (alpha, beta) QP and the solution passed the checks."""
+    INFEASIBLE_RECOVERED = "infeasible-recovered"
+    """No (alpha, beta) meets the horizon constraints; the configured
+    infeasibility policy chose the command."""
+    SOLVER_FAILED_RECOVERED = "solver-failed-recovered"
+    """OSQP did not return a usable answer (max iterations, inaccurate,
+    non-finite, or a solution failing the checks) although the problem is
+    feasible; the best feasible candidate was used."""
+
+
+@dataclass(frozen=True)
+class PhaseTimes:
+    """Wall time of each phase of the cycle [ns] (perf_counter_ns)."""
+
+    model: int = 0
+    gains: int = 0
+    cost_matrix: int = 0
+    constraints: int = 0
+    qp: int = 0
+
+    @property
+    def total(self) -> int:
+        return self.model + self.gains + self.cost_matrix + self.constraints + self.qp
+
+
+@dataclass(frozen=True)
+class ControlResult:
+    """One controller cycle.
+
+    Attributes
+    ----------
+    du : ndarray (2,)
+        Feedback torque deviation [N m]; the command is ``U_N + du``.
+    alpha, beta : float
+        Interpolation weights. LM: alpha weighs ML (eq. 10), beta = 0.
+        LMT: alpha weighs the tail, beta weighs ML (eq. 15). LQ: both 0.
+    status : ControlStatus
+    cost : float
+        Predicted cost ``J`` of the chosen plan (eq. 6 on deviations).
+    max_violation : float
+        Largest predicted violation of a horizon constraint by the chosen
+        plan [N m, or state units]; 0 when it is feasible. LQ: not computed
+        (nan).
+    solver_status : str
+        OSQP's status name, or "not-run".
+    qp_iterations : int
+    times : PhaseTimes
+    """
+
+    du: np.ndarray
+    alpha: float
+    beta: float
+    status: ControlStatus
+    cost: float
+    max_violation: float
+    solver_status: str
+    qp_iterations: int
+    times: PhaseTimes

@@ -1,0 +1,145 @@
+"""Symbolic per-cycle linear algebra of the interpolation controllers.
+
+The controllers need, every cycle and for a freshly relinearised (A, B):
+two discrete Riccati solutions (LQ and ML), the cost matrix of the two-mode
+prediction (Stein equations) and the predicted inputs over the horizon.
+scipy does each Riccati solve in ~0.5 ms; written here as fixed-length
+doubling iterations in CasADi SX and emitted as straight-line C, the whole set
+runs in microseconds. scipy stays the test oracle.
+
+Algorithms (fixed iteration counts, so the C has no branches):
+
+* DARE ``X = A'XA - A'XB (R + B'XB)^-1 B'XA + Q`` by the structure-preserving
+  doubling algorithm (SDA; Chu, Fan, Lin and Wang 2004):
+  ``A+ = A W^-1 A``, ``G+ = G + A W^-1 G A'``, ``H+ = H + A' H W^-1 A`` with
+  ``W = I + G H``, from ``A0 = A``, ``G0 = B R^-1 B'``, ``H0 = Q``; H -> X
+  quadratically (error ~ rho(A - BK)^(2^(k+1))).
+* Stein ``X = F1' X F2 + C`` by doubling: ``X+ = X + M1' X M2``,
+  ``M1+ = M1^2``, ``M2+ = M2^2``; after k steps X sums 2^k terms of the series.
+
+Both report a relative residual so the caller can refuse an unconverged
+answer rather than use it.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+
+NX = 4
+NU = 2
+# Doubling steps: 2^20 series terms, converged to machine precision for
+# closed-loop spectral radii up to ~1 - 3e-5 (time constants up to ~5 min at
+# T = 10 ms; the arm's ML mode has rho ~ 0.98). The returned residuals catch
+# anything slower.
+DOUBLING_STEPS = 20
+# Longest prediction horizon the generated prediction function covers.
+MAX_HORIZON = 100
+
+
+def _sym(M):
+    return 0.5 * (M + M.T)
+
+
+def dare_sda(A, B, Q, R, steps: int = DOUBLING_STEPS):
+    """Stabilising DARE solution X and gain K = (R + B'XB)^-1 B'XA."""
+    Ak = A
+    Gk = _sym(ca.mtimes([B, ca.solve(R, B.T)]))
+    Hk = Q
+    eye = ca.SX.eye(NX)
+    for _ in range(steps):
+        W = eye + ca.mtimes(Gk, Hk)
+        WiA = ca.solve(W, Ak)
+        WiG = ca.solve(W, Gk)
+        A_next = ca.mtimes(Ak, WiA)
+        Gk = _sym(Gk + ca.mtimes([Ak, WiG, Ak.T]))
+        Hk = _sym(Hk + ca.mtimes([Ak.T, Hk, WiA]))
+        Ak = A_next
+    X = Hk
+    BtX = ca.mtimes(B.T, X)
+    K = ca.solve(R + ca.mtimes(BtX, B), ca.mtimes(BtX, A))
+    Ac = A - ca.mtimes(B, K)
+    residual_m = ca.mtimes([Ac.T, X, Ac]) + Q + ca.mtimes([K.T, R, K]) - X
+    residual = ca.norm_fro(residual_m) / (ca.norm_fro(X) + 1e-300)
+    return X, K, residual
+
+
+def stein_doubling(F1, F2, C, steps: int = DOUBLING_STEPS):
+    """X = sum_k F1'^k C F2^k, the solution of X = F1' X F2 + C."""
+    X, M1, M2 = C, F1, F2
+    for _ in range(steps):
+        X = X + ca.mtimes([M1.T, X, M2])
+        M1 = ca.mtimes(M1, M1)
+        M2 = ca.mtimes(M2, M2)
+    residual = ca.norm_fro(ca.mtimes([F1.T, X, F2]) + C - X) / (ca.norm_fro(X) + 1e-300)
+    return X, residual
+
+
+def build_functions(prefix: str = "linalg", max_horizon: int = MAX_HORIZON) -> dict[str, ca.Function]:
+    """The controller pipeline's generated functions, named ``<prefix>_<name>``.
+
+    * ``riccati(A, B, Q, R) -> (K, P, res)``: the stabilising DARE solution P,
+      its gain K and the relative residual (called twice per cycle: LQ, and ML
+      with R times the ML factor; separate calls keep the C small enough to
+      compile in parallel).
+    * ``cost_matrix(A, B, K_LQ, K_ML, P_LQ, Q, R) -> (P, res)``: the 8x8 cost
+      matrix of the two-mode prediction, ``J = [w; z]' P [w; z]``, with
+      ``P11 = P_LQ`` and the Stein solutions for the other blocks.
+    * ``prediction(A, B, K_LQ, K_ML, V) -> (DU, DX)``: for the three 8-vectors
+      in the columns of V (``[w; z]`` splits), the predicted inputs
+      ``du_i = -K_LQ Phi_LQ^i w - K_ML Phi_ML^i z`` (2 rows per step) and
+      states ``x_i = Phi_LQ^i w + Phi_ML^i z`` (4 rows per step),
+      ``i = 0..max_horizon-1``.
+
+    Matrix inputs and outputs are all C-order buffers: the CasADi functions
+    take and return transposes (see `robotmpc.symbolic`).
+    """
+    # Matrix inputs arrive as C-order numpy buffers, which CasADi reads
+    # column-major, i.e. transposed: declare the transposes as the symbols.
+    syms = {}
+
+    def c_order(name, rows, cols):
+        s = ca.SX.sym(name, cols, rows)
+        syms[name] = s
+        return s.T
+
+    A = c_order("A", NX, NX)
+    B = c_order("B", NX, NU)
+    Q = c_order("Q", NX, NX)
+    R = c_order("R", NU, NU)
+    K_lq = c_order("K_LQ", NU, NX)
+    K_ml = c_order("K_ML", NU, NX)
+    P_lq = c_order("P_LQ", NX, NX)
+    V = c_order("V", 2 * NX, 3)
+
+    X1, K1, r1 = dare_sda(A, B, Q, R)
+
+    Phi_lq = A - ca.mtimes(B, K_lq)
+    Phi_ml = A - ca.mtimes(B, K_ml)
+    C12 = Q + ca.mtimes([K_lq.T, R, K_ml])
+    C22 = Q + ca.mtimes([K_ml.T, R, K_ml])
+    P12, s12 = stein_doubling(Phi_lq, Phi_ml, C12)
+    P22, s22 = stein_doubling(Phi_ml, Phi_ml, C22)
+    P22 = _sym(P22)
+    P = ca.vertcat(ca.horzcat(P_lq, P12), ca.horzcat(P12.T, P22))
+
+    W = V[:NX, :]
+    Z = V[NX:, :]
+    du_rows, dx_rows = [], []
+    for _ in range(max_horizon):
+        du_rows.append(-ca.mtimes(K_lq, W) - ca.mtimes(K_ml, Z))
+        dx_rows.append(W + Z)
+        W = ca.mtimes(Phi_lq, W)
+        Z = ca.mtimes(Phi_ml, Z)
+    DU = ca.vertcat(*du_rows)
+    DX = ca.vertcat(*dx_rows)
+
+    def fn(name, names_in, outs, names_out):
+        ins = [syms[n] for n in names_in]
+        return ca.Function(f"{prefix}_{name}", ins, [ca.densify(o) for o in outs], names_in, names_out)
+
+    return {
+        "riccati": fn("riccati", ["A", "B", "Q", "R"], [K1.T, X1.T, r1], ["K", "P", "residual"]),
+        "cost_matrix": fn("cost_matrix", ["A", "B", "K_LQ", "K_ML", "P_LQ", "Q", "R"], [P.T, ca.vertcat(s12, s22)],
+                          ["P", "residual"]),
+        "prediction": fn("prediction", ["A", "B", "K_LQ", "K_ML", "V"], [DU.T, DX.T], ["DU", "DX"]),
+    }
