@@ -219,6 +219,10 @@ class _Interpolating(Controller):
         PS = P @ S
         H = 2.0 * (S.T @ PS)
         f = 2.0 * (PS.T @ s0)
+        # A direction can be void (no tail yet: t = dx), leaving a flat
+        # valley. A relative 1e-10 ridge picks its minimum-norm point (alpha
+        # = 0 there) and changes nothing measurable elsewhere.
+        H[np.diag_indices(n)] += 1e-10 * max(np.trace(H), 1e-300)
         J0 = float(s0 @ P @ s0)
         violation = lambda th: float(max(0.0, np.max(lo - G @ th), np.max(G @ th - hi)))  # noqa: E731
         cost = lambda th: J0 + float(f @ th) + 0.5 * float(th @ H @ th)  # noqa: E731

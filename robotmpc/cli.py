@@ -1,0 +1,72 @@
+"""Command line: ``robotmpc simulate | reproduce | bench``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def _simulate(args) -> int:
+    from .figures import plot_run
+    from .runs import run_record, run_scenario, write_json
+    from .scenarios import load_scenario
+
+    sc = load_scenario(args.scenario)
+    if args.controller:
+        sc = sc.with_controller(args.controller)
+    res = run_scenario(sc)
+    rec = run_record(sc, res)
+    write_json(args.out, rec)
+    if args.plot:
+        plot_run(rec, args.plot)
+    s = res.summary
+    print(f"{sc.name} ({sc.controller}): {'stable' if s.stable else 'UNSTABLE'}, J = {s.J:.1f}, "
+          f"max tracking error {s.max_tracking_error:.4f} rad, saturated {s.saturated_steps} steps, "
+          f"infeasible {s.infeasible_steps} steps -> {args.out}")
+    return 0
+
+
+def _reproduce(args) -> int:
+    from .reproduce import reproduce
+
+    res = reproduce(args.out, with_sweep=not args.no_sweep)
+    for c in res["claims"]:
+        print(f"{'HOLDS ' if c['holds'] else 'FAILS '} {c['id']}: {c['evidence']}")
+    print(f"wrote {Path(args.out) / 'results.md'}")
+    return 0
+
+
+def _bench(args) -> int:
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from .bench import main as bench_main
+
+    return bench_main(args.rest)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="robotmpc", description="Fast constrained predictive control for robot arms")
+    sub = ap.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("simulate", help="run one scenario file")
+    p.add_argument("scenario", type=Path)
+    p.add_argument("--controller", choices=["lq", "lm", "lmt", "mpc"])
+    p.add_argument("--out", type=Path, required=True, help="run record (JSON, schema robotmpc.run/1)")
+    p.add_argument("--plot", type=Path, help="figure (PNG)")
+    p.set_defaults(func=_simulate)
+    p = sub.add_parser("reproduce", help="run every paper scenario, the claims and the sweep")
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--no-sweep", action="store_true", help="skip the disturbance sweep")
+    p.set_defaults(func=_reproduce)
+    p = sub.add_parser("bench", help="real-time latency benchmark (see benchmarks/latency.py)")
+    p.add_argument("rest", nargs=argparse.REMAINDER)
+    p.set_defaults(func=_bench)
+    args = ap.parse_args(argv)
+    try:
+        return args.func(args)
+    except (ValueError, RuntimeError) as exc:
+        print(f"robotmpc {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,112 @@
+"""Figures in the paper's arrangement (matplotlib, no display needed)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def _shade(ax, disturbance: dict) -> None:
+    if disturbance.get("channel", "none") != "none":
+        ax.axvspan(disturbance["t_on"], disturbance["t_off"], color="tab:red", alpha=0.12, lw=0,
+                   label="disturbance")
+
+
+def plot_run(record: dict, path: str | Path) -> Path:
+    """Link angles against the nominal (left), torques against the limits
+    (right), alpha and beta below; the disturbance window shaded.
+
+    Parameters
+    ----------
+    record : dict
+        A ``robotmpc.run/1`` record (see `robotmpc.runs.run_record`).
+    path : path
+        PNG to write.
+    """
+    tr, cfg, summ = record["trace"], record["config"], record["summary"]
+    t = np.asarray(tr["t"])
+    x, xn = np.asarray(tr["x"]), np.asarray(tr["x_nominal"])
+    u = np.asarray(tr["u"])
+    umax = cfg["u_max"]
+    dist = cfg["disturbance"]
+    fig = plt.figure(figsize=(11, 8))
+    gs = fig.add_gridspec(3, 2, height_ratios=[1, 1, 0.7])
+    for j, (col, name) in enumerate(((0, "q1"), (2, "q2"))):
+        ax = fig.add_subplot(gs[j, 0])
+        ax.plot(t, xn[:, col], "k:", lw=1.2, label="nominal")
+        ax.plot(t, x[:, col], "tab:blue", lw=1.2, label="arm")
+        _shade(ax, dist)
+        ax.set_ylabel(f"{name} [rad]")
+        ax.set_title(f"link {j + 1} angle")
+        ax.grid(alpha=0.3)
+        if j == 0:
+            ax.legend(loc="best", fontsize=8)
+        ax = fig.add_subplot(gs[j, 1])
+        ax.plot(t, u[:, j], "tab:green", lw=1.0, label="applied torque")
+        ax.plot(t, np.asarray(tr["u_nominal"])[:, j], "k:", lw=1.0, label="nominal U_N")
+        for s in (-1, 1):
+            ax.axhline(s * umax[j], color="tab:red", ls="--", lw=0.8)
+        _shade(ax, dist)
+        ax.set_ylabel(f"u{j + 1} [N m]")
+        ax.set_title(f"link {j + 1} torque (limits +-{umax[j]:g} N m)")
+        ax.grid(alpha=0.3)
+        if j == 0:
+            ax.legend(loc="best", fontsize=8)
+    ax = fig.add_subplot(gs[2, :])
+    ax.plot(t, tr["alpha"], "tab:purple", lw=1.2, label="alpha")
+    ax.plot(t, tr["beta"], "tab:orange", lw=1.2, label="beta")
+    _shade(ax, dist)
+    ax.set_ylim(-0.05, 1.05)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("[-]")
+    ctrl = cfg["controller"]
+    ax.set_title({"lm": "LM: alpha = weight of the ML solution (eq. 10)",
+                  "lmt": "LMT: alpha = weight of the tail, beta = weight of ML (eq. 15)"}.get(
+                      ctrl, f"{ctrl.upper()}: no interpolation (alpha = beta = 0)"))
+    ax.legend(loc="upper right", fontsize=8)
+    ax.grid(alpha=0.3)
+    verdict = "stable" if summ["stable"] else "UNSTABLE"
+    fig.suptitle(f"{record['scenario']} ({ctrl.upper()}, fig. {record.get('figure', '-')}): {verdict}, "
+                 f"J = {summ['J']:.0f}, saturated {summ['saturated_steps']} steps, "
+                 f"disturbance {dist['t_on']:g}-{dist['t_off']:g} s")
+    for a in fig.axes[:4]:
+        a.set_xlabel("time [s]")
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_sweep(sweep: dict, path: str | Path) -> Path:
+    """Largest tracking error against disturbance amplitude, per window and
+    controller, with the bisection limits marked."""
+    windows = sweep["windows"]
+    fig, axes = plt.subplots(1, len(windows), figsize=(6 * len(windows), 4.2), squeeze=False)
+    colors = {"lq": "tab:red", "lm": "tab:blue", "lmt": "tab:green", "mpc": "tab:gray"}
+    for ax, (wname, w) in zip(axes[0], windows.items()):
+        for ctrl, data in w["grid"].items():
+            a = np.asarray(data["amplitude"])
+            e = np.asarray(data["max_tracking_error"])
+            st = np.asarray(data["stable"], dtype=bool)
+            ax.plot(a, e, "-", color=colors.get(ctrl), lw=1, label=f"{ctrl.upper()} (limit {w['limits'][ctrl]:.3f})")
+            ax.plot(a[~st], e[~st], "x", color=colors.get(ctrl), ms=5)
+            ax.axvline(w["limits"][ctrl], color=colors.get(ctrl), ls=":", lw=1)
+        ax.axvline(sweep["scenario_amplitude"], color="k", ls="--", lw=0.8, label="scenario amplitude")
+        ax.set_yscale("log")
+        ax.set_xlabel(f"amplitude a [rad/s per period], d = [0, a, 0, a]")
+        ax.set_ylabel("max tracking error [rad]")
+        ax.set_title(f"{wname} window {w['t_on']:g}-{w['t_off']:g} s (x = unstable)")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

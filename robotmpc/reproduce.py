@@ -1,0 +1,246 @@
+"""`robotmpc reproduce`: every paper scenario, the claims table, the sweep.
+
+Writes into DIR: ``results.json`` (schema ``robotmpc.reproduce/1``),
+``results.md``, ``runs/<scenario>.json`` (``robotmpc.run/1``), one PNG per
+run, and the disturbance sweep (``sweep.json``, ``sweep.md``, ``sweep.png``).
+"""
+
+from __future__ import annotations
+
+import platform
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .arm import Arm
+from .controllers import CycleLinearAlgebra
+from .disturbance import Disturbance
+from .figures import plot_run, plot_sweep
+from .progress import Progress
+from .runs import run_record, run_scenario, write_json
+from .scenarios import Scenario, paper_scenarios
+
+REPRODUCE_SCHEMA = "robotmpc.reproduce/1"
+PAPER_J = {"lm-late": 36442.0, "lmt-late": 35757.0}
+
+
+def _claim(cid: str, text: str, holds: bool, evidence: str) -> dict:
+    return {"id": cid, "text": text, "holds": bool(holds), "evidence": evidence}
+
+
+def _describe(name: str, s: dict, stability: dict) -> str:
+    if s["stable"]:
+        verdict = "stable"
+    elif s["diverged_at"]:
+        verdict = f"diverged (error past {stability['abort_bound']:g} rad) at {s['diverged_at']:.2f} s"
+    elif s["max_tracking_error"] > stability["diverge_bound"]:
+        verdict = f"unstable: error exceeded the {stability['diverge_bound']:g} rad bound"
+    else:
+        verdict = f"unstable: not settled below {stability['settle_bound']:g} rad"
+    return (f"{name}: {verdict}, max tracking error {s['max_tracking_error']:.3f} rad, "
+            f"final {s['final_tracking_error']:.2g} rad, saturated {s['saturated_steps']} steps, "
+            f"infeasible {s['infeasible_steps']} steps, J = {s['J']:.0f}")
+
+
+def evaluate_claims(records: dict[str, dict]) -> list[dict]:
+    """The paper's claims against the runs (keyed by scenario name)."""
+    S = {k: r["summary"] for k, r in records.items()}
+
+    def desc(name: str) -> str:
+        return _describe(name, S[name], records[name]["config"]["stability"])
+
+    claims = []
+    lq = S["lq-late"]
+    claims.append(_claim(
+        "lq-unstable-late", "LQ goes unstable under the late disturbance, through saturation (fig. 3)",
+        (not lq["stable"]) and lq["saturated_steps"] > 0, desc("lq-late")))
+    claims.append(_claim("lm-stable-late", "LM stays stable under the late disturbance (fig. 4)",
+                         S["lm-late"]["stable"], desc("lm-late")))
+    claims.append(_claim("lmt-stable-late", "LMT stays stable under the late disturbance",
+                         S["lmt-late"]["stable"], desc("lmt-late")))
+    j_lm, j_lmt = S["lm-late"]["J"], S["lmt-late"]["J"]
+    change = 100.0 * (j_lmt - j_lm) / j_lm
+    both = S["lm-late"]["stable"] and S["lmt-late"]["stable"]
+    claims.append(_claim(
+        "lmt-cheaper-than-lm-late", "LMT's measured cost is below LM's under the late disturbance (paper: -1.9%)",
+        both and j_lmt < j_lm,
+        f"J_LM = {j_lm:.0f}, J_LMT = {j_lmt:.0f}: {change:+.2f}% (paper: 36442 -> 35757, -1.88%)"
+        + ("" if both else "; not both stable, so the comparison is void")))
+    tr = records["lm-late"]["trace"]
+    dist = records["lm-late"]["config"]["disturbance"]
+    t = np.asarray(tr["t"])
+    a = np.asarray(tr["alpha"])
+    before = a[t < dist["t_on"] - 1e-9]
+    during = a[(t >= dist["t_on"] - 1e-9)]
+    settle = dist["t_off"] + records["lm-late"]["config"]["stability"]["settle_time"]
+    tail = a[t >= settle - 1e-9]
+    nonzero = np.nonzero(a > 0)[0]
+    last = float(t[nonzero[-1]]) if nonzero.size else float("nan")
+    holds = bool(before.size and np.all(before == 0) and during.size and during.max() > 0 and tail.size
+                 and np.all(tail == 0))
+    claims.append(_claim(
+        "alpha-returns-to-zero", "LM's alpha is 0 before the late disturbance, rises during it and returns to 0 (fig. 6)",
+        holds, f"alpha = 0 before {dist['t_on']} s: {bool(np.all(before == 0))}; max alpha {during.max() if during.size else 0:.3f}; "
+               f"last nonzero alpha at {last:.2f} s; alpha = 0 from {settle:.2f} s to the end: {bool(tail.size and np.all(tail == 0))}"))
+    claims.append(_claim("lm-fails-early", "LM becomes infeasible, saturates and goes unstable under the early disturbance (fig. 5)",
+                         not S["lm-early"]["stable"], desc("lm-early")))
+    claims.append(_claim("lmt-stable-early", "LMT stays stable under the early disturbance (figs. 7, 8)",
+                         S["lmt-early"]["stable"], desc("lmt-early")))
+    return claims
+
+
+def _stable_at(scenario: Scenario, controller: str, amp: float, arm, linalg) -> dict:
+    base = scenario.disturbance
+    shape = np.array(base.amplitude) / max(abs(a) for a in base.amplitude)
+    d = Disturbance(base.channel, base.t_on, base.t_off, tuple(amp * shape))
+    res = run_scenario(scenario.with_disturbance(d), arm, linalg, controller)
+    return {"stable": res.summary.stable, "max_tracking_error": res.summary.max_tracking_error}
+
+
+def sweep(scenarios: dict[str, Scenario], arm, linalg, controllers=("lq", "lm", "lmt"), grid=None,
+          bisection_steps: int = 10, progress: bool = True) -> dict:
+    """Largest disturbance amplitude each controller rejects, per window.
+
+    For each window (the late and early scenarios), the amplitude ``a`` of
+    ``d = a * shape`` (shape = the scenario's amplitude over its largest
+    entry) is bisected between a stable and an unstable value for
+    ``bisection_steps`` steps; a grid of amplitudes is also run, to show
+    the whole curve (and any non-monotonicity the bisection would hide).
+    """
+    grid = np.round(np.arange(0.0, 0.601, 0.02), 4) if grid is None else np.asarray(grid, float)
+    total = len(scenarios) * len(controllers) * (len(grid) + bisection_steps + 2)
+    out = {"windows": {}, "bisection_steps": bisection_steps}
+    with Progress(total, "sweep", stream=None if progress else _Null()) as bar:
+        for wname, sc in scenarios.items():
+            out["scenario_amplitude"] = max(abs(a) for a in sc.disturbance.amplitude)
+            w = {"t_on": sc.disturbance.t_on, "t_off": sc.disturbance.t_off, "grid": {}, "limits": {}, "brackets": {}}
+            for ctrl in controllers:
+                rows = {"amplitude": [], "stable": [], "max_tracking_error": []}
+                for a in grid:
+                    r = _stable_at(sc, ctrl, float(a), arm, linalg)
+                    rows["amplitude"].append(float(a))
+                    rows["stable"].append(r["stable"])
+                    rows["max_tracking_error"].append(r["max_tracking_error"])
+                    bar.advance(note=f"{wname} {ctrl} a={a:.2f}")
+                w["grid"][ctrl] = rows
+                lo, hi = 0.0, None
+                bar.advance(note=f"{wname} {ctrl} bracket")
+                # Bracket: the first unstable grid amplitude (else double).
+                st = rows["stable"]
+                if not all(st):
+                    hi = rows["amplitude"][st.index(False)]
+                    lo = rows["amplitude"][st.index(False) - 1] if st.index(False) > 0 else 0.0
+                else:
+                    hi = float(grid[-1]) * 2
+                    while _stable_at(sc, ctrl, hi, arm, linalg)["stable"] and hi < 64:
+                        lo, hi = hi, hi * 2
+                bar.advance()
+                for _ in range(bisection_steps):
+                    mid = 0.5 * (lo + hi)
+                    if _stable_at(sc, ctrl, mid, arm, linalg)["stable"]:
+                        lo = mid
+                    else:
+                        hi = mid
+                    bar.advance(note=f"{wname} {ctrl} [{lo:.3f}, {hi:.3f}]")
+                w["limits"][ctrl] = lo
+                w["brackets"][ctrl] = [lo, hi]
+            out["windows"][wname] = w
+    return out
+
+
+class _Null:
+    def write(self, *_):
+        pass
+
+    def flush(self):
+        pass
+
+    def isatty(self):
+        return False
+
+
+def sweep_markdown(sw: dict) -> str:
+    ctrls = list(next(iter(sw["windows"].values()))["limits"])
+    lines = ["| window | " + " | ".join(f"{c.upper()} rejects up to a =" for c in ctrls) + " |",
+             "|---|" + "---|" * len(ctrls)]
+    for wname, w in sw["windows"].items():
+        cells = []
+        for c in ctrls:
+            lo, hi = w["brackets"][c]
+            mono = _monotone(w["grid"][c]["stable"])
+            cells.append(f"{lo:.3f} (unstable at {hi:.3f}){'' if mono else ', non-monotone on the grid'}")
+        lines.append(f"| {wname} {w['t_on']:g}-{w['t_off']:g} s | " + " | ".join(cells) + " |")
+    lines.append("")
+    lines.append(f"a in rad/s per period on both joints' velocities (d = [0, a, 0, a]); scenario amplitude "
+                 f"{sw['scenario_amplitude']:g}; {sw['bisection_steps']} bisection steps from the grid's first unstable point.")
+    return "\n".join(lines)
+
+
+def _monotone(stable: list) -> bool:
+    return all(not (not a and b) for a, b in zip(stable, stable[1:]))
+
+
+def results_markdown(results: dict) -> str:
+    lines = ["# robotmpc: reproduction of the paper", "",
+             f"Generated by `robotmpc reproduce` (robotmpc {results['robotmpc_version']}, "
+             f"{results['machine']['python']}, {results['machine']['platform']}).", "",
+             "## Runs", "",
+             "| scenario | controller | paper fig. | stable | J | max tracking error [rad] | saturated steps | infeasible steps | max abs u [N m] |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for r in results["runs"]:
+        s = r["summary"]
+        lines.append(f"| {r['scenario']} | {r['controller'].upper()} | {r['figure']} | {'yes' if s['stable'] else '**no**'} | "
+                     f"{s['J']:.0f} | {s['max_tracking_error']:.3f} | {s['saturated_steps']} | {s['infeasible_steps']} | "
+                     f"{s['max_abs_u'][0]:.1f}, {s['max_abs_u'][1]:.1f} |")
+    lines += ["", "## Claims", "", "| id | claim | holds | evidence |", "|---|---|---|---|"]
+    for c in results["claims"]:
+        lines.append(f"| `{c['id']}` | {c['text']} | {'yes' if c['holds'] else '**no**'} | {c['evidence']} |")
+    if "sweep" in results:
+        lines += ["", "## Disturbance sweep", "", sweep_markdown(results["sweep"]), "", "![sweep](sweep.png)"]
+    lines += ["", "## Figures", ""]
+    for r in results["runs"]:
+        lines.append(f"![{r['scenario']}]({r['figure_file']})")
+    return "\n".join(lines) + "\n"
+
+
+def machine_info() -> dict:
+    import casadi
+    import osqp
+
+    return {"platform": platform.platform(), "python": f"Python {platform.python_version()}",
+            "casadi": casadi.__version__, "osqp": osqp.__version__, "numpy": np.__version__}
+
+
+def reproduce(out: str | Path, with_sweep: bool = True, progress: bool = True) -> dict:
+    """Run every paper scenario and write the results into ``out``."""
+    out = Path(out)
+    (out / "runs").mkdir(parents=True, exist_ok=True)
+    scenarios = paper_scenarios()
+    arm = Arm(scenarios[0].arm)
+    linalg = CycleLinearAlgebra(tol=scenarios[0].controller_config.riccati_tol)
+    records, runs = {}, []
+    with Progress(len(scenarios), "scenarios", stream=None if progress else _Null()) as bar:
+        for sc in scenarios:
+            res = run_scenario(sc, arm, linalg)
+            rec = run_record(sc, res)
+            records[sc.name] = rec
+            run_file = write_json(out / "runs" / f"{sc.name}.json", rec)
+            fig = plot_run(rec, out / f"{sc.name}.png")
+            runs.append({"scenario": sc.name, "controller": sc.controller, "figure": sc.figure,
+                         "run_file": str(run_file.relative_to(out)), "figure_file": fig.name,
+                         "summary": rec["summary"]})
+            bar.advance(note=sc.name)
+    results = {"schema": REPRODUCE_SCHEMA, "robotmpc_version": __version__, "machine": machine_info(),
+               "runs": runs, "claims": evaluate_claims(records)}
+    if with_sweep:
+        windows = {"late": next(s for s in scenarios if s.name == "lm-late"),
+                   "early": next(s for s in scenarios if s.name == "lm-early")}
+        sw = sweep(windows, arm, linalg, progress=progress)
+        write_json(out / "sweep.json", sw)
+        (out / "sweep.md").write_text(sweep_markdown(sw) + "\n")
+        plot_sweep(sw, out / "sweep.png")
+        results["sweep"] = sw
+    write_json(out / "results.json", results)
+    (out / "results.md").write_text(results_markdown(results))
+    return results

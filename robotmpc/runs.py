@@ -1,0 +1,92 @@
+"""Run a scenario and write its record (schema ``robotmpc.run/1``)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .arm import Arm
+from .controllers import CONTROLLERS, CycleLinearAlgebra
+from .scenarios import Scenario
+from .simulation import RunResult, simulate
+
+RUN_SCHEMA = "robotmpc.run/1"
+
+
+def make_controller(name: str, scenario: Scenario, arm: Arm, linalg: CycleLinearAlgebra | None = None):
+    """The controller ``name`` configured as the scenario says."""
+    if name == "mpc":
+        from .controllers.mpc import MPC  # the full-MPC peer (benchmark issue)
+
+        return MPC(scenario.controller_config, arm=arm)
+    try:
+        cls = CONTROLLERS[name]
+    except KeyError:
+        raise ValueError(f"unknown controller {name!r}; known: {sorted(CONTROLLERS) + ['mpc']}") from None
+    return cls(scenario.controller_config, arm=arm, linalg=linalg)
+
+
+def run_scenario(scenario: Scenario, arm: Arm | None = None, linalg: CycleLinearAlgebra | None = None,
+                 controller: str | None = None) -> RunResult:
+    """Simulate ``scenario`` (optionally with another controller)."""
+    arm = arm if arm is not None else Arm(scenario.arm)
+    if arm.params != scenario.arm:
+        raise ValueError("the arm's parameters differ from the scenario's [arm]")
+    ctrl = make_controller(controller or scenario.controller, scenario, arm, linalg)
+    return simulate(arm, ctrl, scenario.trajectory, scenario.disturbance, scenario.duration, scenario.stability)
+
+
+def run_record(scenario: Scenario, result: RunResult, controller: str | None = None) -> dict:
+    """The JSON-ready record of one run (keys are the schema; keep them)."""
+    cfg = scenario.controller_config
+    tr = result.trace
+    return {
+        "schema": RUN_SCHEMA,
+        "scenario": scenario.name,
+        "figure": scenario.figure,
+        "config": {
+            "controller": controller or scenario.controller,
+            "dt": scenario.arm.dt,
+            "horizon": cfg.horizon,
+            "Q": cfg.Q.tolist(),
+            "R": cfg.R.tolist(),
+            "u_max": cfg.u_max.tolist(),
+            "ml_factor": cfg.ml_factor,
+            "policy": cfg.policy.value,
+            "arm": scenario.arm.to_dict(),
+            "trajectory": scenario.trajectory.to_dict(),
+            "disturbance": scenario.disturbance.to_dict(),
+            "stability": scenario.stability.to_dict(),
+            "duration": scenario.duration,
+        },
+        "summary": result.summary.to_dict(),
+        "trace": {
+            "t": tr.t.tolist(),
+            "x": tr.x.tolist(),
+            "x_nominal": tr.x_nominal.tolist(),
+            "u": tr.u.tolist(),
+            "u_nominal": tr.u_nominal.tolist(),
+            "u_command": tr.u_command.tolist(),
+            "alpha": tr.alpha.tolist(),
+            "beta": tr.beta.tolist(),
+            "status": list(tr.status),
+            "cycle_us": (tr.cycle_ns / 1e3).round(3).tolist(),
+        },
+    }
+
+
+def write_json(path: str | Path, data: dict) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(data, indent=1, allow_nan=False, default=_json_default) + "\n")
+    return path
+
+
+def _json_default(o):
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"not JSON-serialisable: {type(o).__name__}")

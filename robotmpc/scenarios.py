@@ -1,0 +1,163 @@
+"""Scenario files (TOML): one closed-loop experiment each.
+
+A scenario names the controller, the run length, the planned trajectory,
+the disturbance and, optionally, controller settings, the stability
+criterion and arm parameters. The files of the paper's figures ship in
+``robotmpc/scenario_files/``. Loading validates every section and key: an unknown
+key, a wrong type or a value outside its unit range fails with a message
+naming the file, the section and the key.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .controllers import ControllerConfig
+from .disturbance import Disturbance
+from .params import ArmParams
+from .simulation import StabilityCriterion
+from .trajectory import QuinticTrajectory
+
+PAPER_SCENARIO_DIR = Path(__file__).resolve().parent / "scenario_files"
+CONTROLLER_NAMES = ("lq", "lm", "lmt", "mpc")
+MAX_DURATION = 120.0  # s
+
+
+class ScenarioError(ValueError):
+    """A scenario file that cannot be used, with the reason."""
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    controller: str
+    duration: float
+    trajectory: QuinticTrajectory
+    disturbance: Disturbance
+    controller_config: ControllerConfig = field(default_factory=ControllerConfig)
+    stability: StabilityCriterion = field(default_factory=StabilityCriterion)
+    arm: ArmParams = field(default_factory=ArmParams)
+    figure: str = "-"
+    description: str = ""
+    source: str = ""
+
+    def with_controller(self, controller: str) -> "Scenario":
+        if controller not in CONTROLLER_NAMES:
+            raise ScenarioError(f"controller must be one of {CONTROLLER_NAMES}, got {controller!r}")
+        return _replace(self, controller=controller)
+
+    def with_disturbance(self, disturbance: Disturbance) -> "Scenario":
+        return _replace(self, disturbance=disturbance)
+
+
+def _replace(s: Scenario, **changes) -> Scenario:
+    import dataclasses
+
+    return dataclasses.replace(s, **changes)
+
+
+_SCHEMA = {
+    "scenario": {"name": str, "figure": str, "description": str, "controller": str, "duration": float},
+    "trajectory": {"kind": str, "q_start": list, "q_end": list, "t_start": float, "duration": float},
+    "disturbance": {"channel": str, "t_on": float, "t_off": float, "amplitude": list},
+    "controller": {"horizon": int, "ml_factor": float, "policy": str, "Q": list, "R": list, "u_max": list,
+                   "soft_penalty": float, "x_min": list, "x_max": list},
+    "stability": {"settle_time": float, "settle_bound": float, "diverge_bound": float},
+    "arm": {"m1": float, "m2": float, "l1": float, "l2": float, "lc1": float, "lc2": float,
+            "I1": float, "I2": float, "g": float, "dt": float, "substeps": int, "plant_substeps": int},
+}
+_REQUIRED = {"scenario": ("name", "controller", "duration"), "trajectory": ("q_start", "q_end", "duration"),
+             "disturbance": ("channel",)}
+
+
+def _check_types(data: dict, where: str) -> None:
+    unknown = sorted(set(data) - set(_SCHEMA))
+    if unknown:
+        raise ScenarioError(f"{where}: unknown section(s) {unknown} (known: {sorted(_SCHEMA)})")
+    for section, keys in _SCHEMA.items():
+        table = data.get(section, {})
+        if not isinstance(table, dict):
+            raise ScenarioError(f"{where}: [{section}] must be a table")
+        for key in sorted(set(table) - set(keys)):
+            raise ScenarioError(f"{where}: unknown key {key!r} in [{section}] (known: {sorted(keys)})")
+        for key in _REQUIRED.get(section, ()):
+            if key not in table:
+                raise ScenarioError(f"{where}: [{section}] needs {key!r}")
+        for key, value in table.items():
+            want = keys[key]
+            ok = (isinstance(value, (int, float)) and not isinstance(value, bool)) if want is float else \
+                (isinstance(value, int) and not isinstance(value, bool)) if want is int else isinstance(value, want)
+            if not ok:
+                raise ScenarioError(f"{where}: [{section}] {key} must be {want.__name__}, got {value!r}")
+            if want is float and not math.isfinite(value):
+                raise ScenarioError(f"{where}: [{section}] {key} must be finite, got {value!r}")
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario file.
+
+    Raises
+    ------
+    ScenarioError
+        With the file, section and key at fault.
+    """
+    path = Path(path)
+    where = str(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ScenarioError(f"{where}: no such scenario file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{where}: not valid TOML: {exc}") from None
+    return scenario_from_dict(data, where)
+
+
+def scenario_from_dict(data: dict, where: str = "<scenario>") -> Scenario:
+    _check_types(data, where)
+    sc, tr, di = data["scenario"], data["trajectory"], data["disturbance"]
+    if sc["controller"] not in CONTROLLER_NAMES:
+        raise ScenarioError(f"{where}: [scenario] controller must be one of {CONTROLLER_NAMES}, got {sc['controller']!r}")
+    duration = float(sc["duration"])
+    if not 0 < duration <= MAX_DURATION:
+        raise ScenarioError(f"{where}: [scenario] duration must be in (0, {MAX_DURATION}] s, got {duration}")
+    if tr.get("kind", "quintic") != "quintic":
+        raise ScenarioError(f"{where}: [trajectory] kind must be 'quintic', got {tr['kind']!r}")
+    for key in ("q_start", "q_end"):
+        q = tr[key]
+        if len(q) != 2 or not all(isinstance(a, (int, float)) and not isinstance(a, bool) for a in q):
+            raise ScenarioError(f"{where}: [trajectory] {key} must be two angles [rad], got {q!r}")
+        if any(abs(a) > 2 * math.pi for a in q):
+            raise ScenarioError(f"{where}: [trajectory] {key} = {q} is outside [-2 pi, 2 pi]: angles are in rad, not degrees")
+    try:
+        trajectory = QuinticTrajectory(tuple(tr["q_start"]), tuple(tr["q_end"]), float(tr.get("t_start", 0.0)),
+                                       float(tr["duration"]))
+        disturbance = Disturbance(di["channel"], float(di.get("t_on", 0.0)), float(di.get("t_off", 0.0)),
+                                  tuple(di.get("amplitude", ())))
+    except (ValueError, TypeError) as exc:
+        raise ScenarioError(f"{where}: {exc}") from None
+    if disturbance.channel != "none" and disturbance.t_off > duration:
+        raise ScenarioError(f"{where}: [disturbance] window ends at {disturbance.t_off} s, after the run ({duration} s)")
+    try:
+        config = ControllerConfig(**data.get("controller", {}))
+    except (ValueError, TypeError) as exc:
+        raise ScenarioError(f"{where}: [controller] {exc}") from None
+    try:
+        stability = StabilityCriterion(**data.get("stability", {}))
+    except (ValueError, TypeError) as exc:
+        raise ScenarioError(f"{where}: [stability] {exc}") from None
+    try:
+        arm = ArmParams(**data.get("arm", {}))
+    except (ValueError, TypeError) as exc:
+        raise ScenarioError(f"{where}: [arm] {exc}") from None
+    return Scenario(name=sc["name"], controller=sc["controller"], duration=duration, trajectory=trajectory,
+                    disturbance=disturbance, controller_config=config, stability=stability, arm=arm,
+                    figure=sc.get("figure", "-"), description=sc.get("description", ""), source=where)
+
+
+def paper_scenarios() -> list[Scenario]:
+    """The shipped scenario files of the paper's figures, in a fixed order."""
+    order = ["lq-late", "lm-late", "lmt-late", "lq-early", "lm-early", "lmt-early"]
+    return [load_scenario(PAPER_SCENARIO_DIR / f"{name}.toml") for name in order]
