@@ -22,14 +22,17 @@ produces numbers without meaning).
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .arm import Arm
-from .controllers import Controller
+from .controllers import PHASES, Controller, ControlStatus
 from .disturbance import Disturbance
 from .trajectory import Nominal, QuinticTrajectory, nominal
+
+_clock = time.perf_counter_ns
 
 
 @dataclass(frozen=True)
@@ -69,7 +72,7 @@ class Trace:
     alpha: np.ndarray
     beta: np.ndarray
     status: list
-    cycle_ns: np.ndarray
+    cycle_ns: np.ndarray  # wall time of each controller call, as the loop saw it
     phase_ns: dict = field(default_factory=dict)
 
 
@@ -109,6 +112,105 @@ def measured_cost(x, x_nominal, u, u_nominal, Q, R) -> float:
     return float(np.einsum("ki,ij,kj->", dx, Q, dx) + np.einsum("ki,ij,kj->", du, R, du))
 
 
+class ClosedLoop:
+    """The loop of one run, advanced one control period at a time.
+
+    `simulate` runs it to the end; the benchmark steps several in lockstep
+    so that machine noise hits every controller alike.
+
+    Parameters are those of `simulate`.
+    """
+
+    def __init__(self, arm: Arm, controller: Controller, trajectory: QuinticTrajectory, disturbance: Disturbance,
+                 duration: float, stability: StabilityCriterion | None = None):
+        self.stability = stability or StabilityCriterion()
+        self.arm, self.controller, self.disturbance = arm, controller, disturbance
+        dt = arm.dt
+        K = int(round(duration / dt))
+        if K < 1:
+            raise ValueError(f"duration must cover at least one period, got {duration}")
+        self.K = K
+        self.N = controller.config.horizon
+        self.nom: Nominal = nominal(arm, trajectory, K + self.N + 1)
+        self._window = set(disturbance.window_steps(dt))
+        self._d = disturbance.vector()
+        self._u_max = controller.config.u_max
+        controller.reset()
+        self.xs = np.empty((K, 4))
+        self.us = np.empty((K, 2))
+        self.ucmd = np.empty((K, 2))
+        self.alpha = np.zeros(K)
+        self.beta = np.zeros(K)
+        self.status: list[str] = []
+        self.cycle_ns = np.zeros(K, dtype=np.int64)
+        self.phase_ns = {p: np.zeros(K, dtype=np.int64) for p in PHASES}
+        self.x = self.nom.x[0].copy()
+        self.u_prev = self.nom.u[0].copy()
+        self.k = 0
+        self.saturated = 0
+        self.infeasible = 0
+        self.diverged_at: float | None = None
+
+    @property
+    def done(self) -> bool:
+        return self.k >= self.K or self.diverged_at is not None
+
+    def step(self) -> None:
+        """One control period (see the module docstring)."""
+        k, x, nom, ch = self.k, self.x, self.nom, self.disturbance.channel
+        in_window = k in self._window
+        self.xs[k] = x
+        x_meas = x + self._d if (ch == "measurement" and in_window) else x
+        t0 = _clock()
+        res = self.controller.compute(x_meas - nom.x[k], nom.u[k:k + self.N], x=x_meas, u_prev=self.u_prev)
+        self.cycle_ns[k] = _clock() - t0
+        u_c = nom.u[k] + res.du
+        u = np.clip(u_c, -self._u_max, self._u_max)
+        if np.any(u != u_c):
+            self.saturated += 1
+        if res.status is ControlStatus.INFEASIBLE_RECOVERED:
+            self.infeasible += 1
+        self.ucmd[k] = u_c
+        self.us[k] = u
+        self.alpha[k], self.beta[k] = res.alpha, res.beta
+        self.status.append(res.status.value)
+        t = res.times
+        for p in PHASES:
+            self.phase_ns[p][k] = getattr(t, p)
+        u_plant = u + self._d if (ch == "torque" and in_window) else u
+        x = self.arm.plant_step(x, u_plant)
+        if ch == "state" and in_window:
+            x = x + self._d
+        self.x, self.u_prev = x, u
+        self.k = k + 1
+        err = max(abs(x[0] - nom.x[k + 1, 0]), abs(x[2] - nom.x[k + 1, 2]))
+        if err > self.stability.abort_bound or not np.all(np.isfinite(x)):
+            self.diverged_at = float((k + 1) * self.arm.dt)
+
+    def result(self) -> RunResult:
+        """Trace and summary of the steps run so far."""
+        n = self.k
+        sl = slice(0, n)
+        nom = self.nom
+        trace = Trace(nom.t[sl], self.xs[sl], nom.x[sl], self.us[sl], nom.u[sl], self.ucmd[sl], self.alpha[sl],
+                      self.beta[sl], list(self.status), self.cycle_ns[sl], {p: v[sl] for p, v in self.phase_ns.items()})
+        err = tracking_error(trace.x, trace.x_nominal)
+        cfg = self.controller.config
+        J = measured_cost(trace.x, trace.x_nominal, trace.u, trace.u_nominal, cfg.Q, cfg.R)
+        d = self.disturbance
+        t_settle = (d.t_off if d.channel != "none" else 0.0) + self.stability.settle_time
+        after = trace.t >= t_settle - 1e-9
+        stable = (self.diverged_at is None and n == self.K and float(err.max()) <= self.stability.diverge_bound
+                  and bool(np.any(after)) and float(err[after].max()) <= self.stability.settle_bound)
+        summary = Summary(
+            J=J, stable=bool(stable), max_abs_u=np.abs(trace.u).max(axis=0).tolist(),
+            saturated_steps=self.saturated, infeasible_steps=self.infeasible,
+            max_tracking_error=float(err.max()), final_tracking_error=float(err[-1]),
+            diverged_at=self.diverged_at, steps=n,
+        )
+        return RunResult(trace, summary)
+
+
 def simulate(arm: Arm, controller: Controller, trajectory: QuinticTrajectory, disturbance: Disturbance,
              duration: float, stability: StabilityCriterion | None = None) -> RunResult:
     """Run the closed loop for ``duration`` seconds from the plan's start.
@@ -122,80 +224,13 @@ def simulate(arm: Arm, controller: Controller, trajectory: QuinticTrajectory, di
     trajectory, disturbance : see their modules.
     duration : float
         [s]; K = round(duration / T) steps.
+    stability : StabilityCriterion, optional
 
     Returns
     -------
     RunResult
     """
-    stability = stability or StabilityCriterion()
-    dt = arm.dt
-    K = int(round(duration / dt))
-    if K < 1:
-        raise ValueError(f"duration must cover at least one period, got {duration}")
-    N = controller.config.horizon
-    nom: Nominal = nominal(arm, trajectory, K + N)
-    u_max = controller.config.u_max
-    window = disturbance.window_steps(dt)
-    d = disturbance.vector()
-    channel = disturbance.channel
-    controller.reset()
-
-    xs = np.empty((K, 4))
-    us = np.empty((K, 2))
-    ucmd = np.empty((K, 2))
-    alpha = np.zeros(K)
-    beta = np.zeros(K)
-    status: list[str] = []
-    cycle_ns = np.zeros(K, dtype=np.int64)
-    phases = {p: np.zeros(K, dtype=np.int64) for p in ("model", "gains", "cost_matrix", "constraints", "qp")}
-
-    x = nom.x[0].copy()
-    u_prev = nom.u[0].copy()
-    saturated = infeasible = 0
-    diverged_at = None
-    steps = K
-    for k in range(K):
-        xs[k] = x
-        x_meas = x + d if (channel == "measurement" and k in window) else x
-        res = controller.compute(x_meas - nom.x[k], nom.u[k:k + N], x=x_meas, u_prev=u_prev)
-        u_c = nom.u[k] + res.du
-        u = np.clip(u_c, -u_max, u_max)
-        if np.any(u != u_c):
-            saturated += 1
-        if res.status.value in ("infeasible-recovered",):
-            infeasible += 1
-        ucmd[k] = u_c
-        us[k] = u
-        alpha[k], beta[k] = res.alpha, res.beta
-        status.append(res.status.value)
-        t = res.times
-        cycle_ns[k] = t.total
-        for p in phases:
-            phases[p][k] = getattr(t, p)
-        u_plant = u + d if (channel == "torque" and k in window) else u
-        x = arm.plant_step(x, u_plant)
-        if channel == "state" and k in window:
-            x = x + d
-        u_prev = u
-        err = max(abs(x[0] - nom.x[k + 1, 0]), abs(x[2] - nom.x[k + 1, 2]))
-        if err > stability.abort_bound or not np.all(np.isfinite(x)):
-            diverged_at = float((k + 1) * dt)
-            steps = k + 1
-            break
-
-    sl = slice(0, steps)
-    trace = Trace(nom.t[sl], xs[sl], nom.x[sl], us[sl], nom.u[sl], ucmd[sl], alpha[sl], beta[sl], status,
-                  cycle_ns[sl], {p: v[sl] for p, v in phases.items()})
-    err = tracking_error(trace.x, trace.x_nominal)
-    cfg = controller.config
-    J = measured_cost(trace.x, trace.x_nominal, trace.u, trace.u_nominal, cfg.Q, cfg.R)
-    t_settle = (disturbance.t_off if channel != "none" else 0.0) + stability.settle_time
-    after = trace.t >= t_settle - 1e-9
-    stable = (diverged_at is None and float(err.max()) <= stability.diverge_bound
-              and bool(np.any(after)) and float(err[after].max()) <= stability.settle_bound)
-    summary = Summary(
-        J=J, stable=bool(stable), max_abs_u=np.abs(trace.u).max(axis=0).tolist(), saturated_steps=saturated,
-        infeasible_steps=infeasible, max_tracking_error=float(err.max()), final_tracking_error=float(err[-1]),
-        diverged_at=diverged_at, steps=steps,
-    )
-    return RunResult(trace, summary)
+    loop = ClosedLoop(arm, controller, trajectory, disturbance, duration, stability)
+    while not loop.done:
+        loop.step()
+    return loop.result()

@@ -105,7 +105,7 @@ class SimplexQP:
         self.solver.setup(
             P, self._q, A, self._l, self._u,
             verbose=False, eps_abs=settings.eps_abs, eps_rel=settings.eps_rel,
-            max_iter=settings.max_iter, polish=settings.polish, warm_starting=True,
+            max_iter=settings.max_iter, polishing=settings.polish, warm_starting=True,
         )
 
     def solve(self, H: np.ndarray, f: np.ndarray, G: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> QPSolution:

@@ -1,0 +1,87 @@
+"""The command line and the reproduce outputs (schemas others will read)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from robotmpc.cli import main
+from robotmpc.controllers import CycleLinearAlgebra
+from robotmpc.reproduce import REPRODUCE_SCHEMA, reproduce, sweep
+from robotmpc.scenarios import PAPER_SCENARIO_DIR, paper_scenarios
+
+CLAIM_IDS = ["lq-unstable-late", "lm-stable-late", "lmt-stable-late", "lmt-cheaper-than-lm-late",
+             "alpha-returns-to-zero", "lm-fails-early", "lmt-stable-early"]
+
+
+def test_simulate_writes_run_and_plot(tmp_path, capsys):
+    out, png = tmp_path / "run.json", tmp_path / "run.png"
+    rc = main(["simulate", str(PAPER_SCENARIO_DIR / "lm-early.toml"), "--controller", "lmt", "--out", str(out),
+               "--plot", str(png)])
+    assert rc == 0
+    rec = json.loads(out.read_text())
+    assert rec["schema"] == "robotmpc.run/1" and rec["config"]["controller"] == "lmt"
+    assert len(rec["trace"]["t"]) == 600
+    assert png.stat().st_size > 10_000 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "lm-early (lmt)" in capsys.readouterr().out
+
+
+def test_simulate_reports_a_bad_file_without_a_traceback(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[scenario]\nname = 'x'\n")
+    assert main(["simulate", str(bad), "--out", str(tmp_path / "r.json")]) == 2
+    assert "error" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def reproduced(tmp_path_factory):
+    out = tmp_path_factory.mktemp("results")
+    return out, reproduce(out, with_sweep=False, progress=False)
+
+
+def test_reproduce_writes_results_runs_and_figures(reproduced):
+    out, res = reproduced
+    data = json.loads((out / "results.json").read_text())
+    assert data["schema"] == REPRODUCE_SCHEMA
+    assert [c["id"] for c in data["claims"]] == CLAIM_IDS
+    for c in data["claims"]:
+        assert isinstance(c["holds"], bool) and c["evidence"] and c["text"]
+    assert {r["scenario"] for r in data["runs"]} == {s.name for s in paper_scenarios()}
+    for r in data["runs"]:
+        assert json.loads((out / r["run_file"]).read_text())["schema"] == "robotmpc.run/1"
+        assert (out / r["figure_file"]).exists()
+        for key in ("scenario", "controller", "figure", "summary"):
+            assert key in r
+    md = (out / "results.md").read_text()
+    assert all(cid in md for cid in CLAIM_IDS)
+
+
+def test_claims_agree_with_the_runs(reproduced):
+    _, res = reproduced
+    S = {r["scenario"]: r["summary"] for r in res["runs"]}
+    C = {c["id"]: c["holds"] for c in res["claims"]}
+    assert C["lm-stable-late"] == S["lm-late"]["stable"]
+    assert C["lmt-stable-early"] == S["lmt-early"]["stable"]
+    assert C["lm-fails-early"] == (not S["lm-early"]["stable"])
+    assert C["lq-unstable-late"] == ((not S["lq-late"]["stable"]) and S["lq-late"]["saturated_steps"] > 0)
+    assert C["lmt-cheaper-than-lm-late"] == (S["lm-late"]["stable"] and S["lmt-late"]["stable"]
+                                             and S["lmt-late"]["J"] < S["lm-late"]["J"])
+
+
+def test_sweep_brackets_the_limit(arm):
+    """A tiny sweep (LQ, late window): stable at the reported limit, unstable
+    at the other end of the bracket, and the bracket is tight."""
+    sc = next(s for s in paper_scenarios() if s.name == "lq-late")
+    la = CycleLinearAlgebra()
+    sw = sweep({"late": sc}, arm, la, controllers=("lq",), grid=[0.0, 0.2, 0.4], bisection_steps=4, progress=False)
+    lo, hi = sw["windows"]["late"]["brackets"]["lq"]
+    assert 0.2 <= lo < hi <= 0.4 and hi - lo == pytest.approx(0.2 / 16)
+    assert sw["windows"]["late"]["grid"]["lq"]["stable"] == [True, True, False]
+    # Independently: stable at the limit, unstable at the bracket's top.
+    from robotmpc.disturbance import Disturbance
+    from robotmpc.runs import run_scenario
+
+    for amp, expected in ((lo, True), (hi, False)):
+        d = Disturbance("state", 3.2, 3.4, (0.0, amp, 0.0, amp))
+        assert run_scenario(sc.with_disturbance(d), arm, la).summary.stable is expected
