@@ -37,13 +37,6 @@ def _reproduce(args) -> int:
     return 0
 
 
-def _bench(args) -> int:
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-    from .bench import main as bench_main
-
-    return bench_main(args.rest)
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="robotmpc", description="Fast constrained predictive control for robot arms")
     sub = ap.add_subparsers(dest="command", required=True)
@@ -57,9 +50,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--no-sweep", action="store_true", help="skip the disturbance sweep")
     p.set_defaults(func=_reproduce)
-    p = sub.add_parser("bench", help="real-time latency benchmark (see benchmarks/latency.py)")
-    p.add_argument("rest", nargs=argparse.REMAINDER)
-    p.set_defaults(func=_bench)
+    sub.add_parser("bench", help="real-time latency benchmark (robotmpc bench --help)", add_help=False)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["bench"]:
+        # The benchmark owns its options (shared with benchmarks/latency.py).
+        from .bench import main as bench_main
+
+        return bench_main(argv[1:])
     args = ap.parse_args(argv)
     try:
         return args.func(args)

@@ -359,7 +359,7 @@ def linalg_parameters() -> dict:
     """What the controller pipeline's generated code is specialised on."""
     from . import linalg_symbolic as ls
 
-    return {"doubling_steps": ls.DOUBLING_STEPS, "max_horizon": ls.MAX_HORIZON}
+    return {"doubling_steps": ls.DOUBLING_STEPS, "prediction_block": ls.PREDICTION_BLOCK}
 
 
 def linalg_prefix() -> str:

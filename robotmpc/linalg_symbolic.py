@@ -13,12 +13,15 @@ Algorithms (fixed iteration counts, so the C has no branches):
   doubling algorithm (SDA; Chu, Fan, Lin and Wang 2004):
   ``A+ = A W^-1 A``, ``G+ = G + A W^-1 G A'``, ``H+ = H + A' H W^-1 A`` with
   ``W = I + G H``, from ``A0 = A``, ``G0 = B R^-1 B'``, ``H0 = Q``; H -> X
-  quadratically (error ~ rho(A - BK)^(2^(k+1))).
+  quadratically (error ~ rho(A - BK)^(2^(k+1))); then one Newton (Hewer)
+  refinement step, which restores the digits SDA loses on ill-conditioned
+  (cheap-control) problems.
 * Stein ``X = F1' X F2 + C`` by doubling: ``X+ = X + M1' X M2``,
   ``M1+ = M1^2``, ``M2+ = M2^2``; after k steps X sums 2^k terms of the series.
 
-Both report a relative residual so the caller can refuse an unconverged
-answer rather than use it.
+Both report a relative residual and a convergence indicator (the norm of
+the last doubled matrix, which vanishes like rho^(2^k)) so the caller can
+refuse an unconverged or inaccurate answer rather than use it.
 """
 
 from __future__ import annotations
@@ -28,12 +31,14 @@ import casadi as ca
 NX = 4
 NU = 2
 # Doubling steps: 2^20 series terms, converged to machine precision for
-# closed-loop spectral radii up to ~1 - 3e-5 (time constants up to ~5 min at
-# T = 10 ms; the arm's ML mode has rho ~ 0.98). The returned residuals catch
-# anything slower.
+# closed-loop spectral radii up to ~1 - 4e-5 (time constants up to ~4 min at
+# T = 10 ms; on the arm the LQ mode has rho ~ 0.94 and the ML mode (R x 1000)
+# ~ 0.98). The returned residuals catch anything slower, and the caller falls
+# back to scipy for it (counted).
 DOUBLING_STEPS = 20
-# Longest prediction horizon the generated prediction function covers.
-MAX_HORIZON = 100
+# The horizon prediction is generated in blocks of this many steps and
+# chained by the caller, so any horizon costs exactly its own length.
+PREDICTION_BLOCK = 25
 
 
 def _sym(M):
@@ -56,11 +61,22 @@ def dare_sda(A, B, Q, R, steps: int = DOUBLING_STEPS):
         Ak = A_next
     X = Hk
     BtX = ca.mtimes(B.T, X)
+    K0 = ca.solve(R + ca.mtimes(BtX, B), ca.mtimes(BtX, A))
+    # One Newton (Hewer) step: the cost of the SDA gain by a Stein solve on
+    # its (stable) closed loop, then the improved gain. SDA loses digits when
+    # I + G H is ill-conditioned (cheap control: large B or small R); the
+    # Newton step squares the error back to roundoff level.
+    Ac0 = A - ca.mtimes(B, K0)
+    X, _ = stein_doubling(Ac0, Ac0, Q + ca.mtimes([K0.T, R, K0]), steps)
+    X = _sym(X)
+    BtX = ca.mtimes(B.T, X)
     K = ca.solve(R + ca.mtimes(BtX, B), ca.mtimes(BtX, A))
     Ac = A - ca.mtimes(B, K)
     residual_m = ca.mtimes([Ac.T, X, Ac]) + Q + ca.mtimes([K.T, R, K]) - X
     residual = ca.norm_fro(residual_m) / (ca.norm_fro(X) + 1e-300)
-    return X, K, residual
+    # ||A_k|| -> 0 (like rho^(2^k)) is the convergence indicator: a slow mode
+    # leaves it large even when roundoff keeps the residual small.
+    return X, K, ca.vertcat(residual, ca.norm_fro(Ak))
 
 
 def stein_doubling(F1, F2, C, steps: int = DOUBLING_STEPS):
@@ -71,24 +87,29 @@ def stein_doubling(F1, F2, C, steps: int = DOUBLING_STEPS):
         M1 = ca.mtimes(M1, M1)
         M2 = ca.mtimes(M2, M2)
     residual = ca.norm_fro(ca.mtimes([F1.T, X, F2]) + C - X) / (ca.norm_fro(X) + 1e-300)
-    return X, residual
+    return X, ca.vertcat(residual, ca.norm_fro(M1) * ca.norm_fro(M2))
 
 
-def build_functions(prefix: str = "linalg", max_horizon: int = MAX_HORIZON) -> dict[str, ca.Function]:
+def build_functions(prefix: str = "linalg", block: int = PREDICTION_BLOCK) -> dict[str, ca.Function]:
     """The controller pipeline's generated functions, named ``<prefix>_<name>``.
 
     * ``riccati(A, B, Q, R) -> (K, P, res)``: the stabilising DARE solution P,
-      its gain K and the relative residual (called twice per cycle: LQ, and ML
+      its gain K and ``res = [relative residual, convergence indicator]``
+      (called twice per cycle: LQ, and ML
       with R times the ML factor; separate calls keep the C small enough to
       compile in parallel).
     * ``cost_matrix(A, B, K_LQ, K_ML, P_LQ, Q, R) -> (P, res)``: the 8x8 cost
       matrix of the two-mode prediction, ``J = [w; z]' P [w; z]``, with
-      ``P11 = P_LQ`` and the Stein solutions for the other blocks.
-    * ``prediction(A, B, K_LQ, K_ML, V) -> (DU, DX)``: for the three 8-vectors
-      in the columns of V (``[w; z]`` splits), the predicted inputs
+      ``P11 = P_LQ`` and the Stein solutions for the other blocks; ``res``
+      (2, 2): per Stein solve (columns P12, P22), residual and indicator.
+    * ``prediction(A, B, K_LQ, K_ML, V) -> (DU, DX, V_next)``: for the three
+      8-vectors in the columns of V (``[w; z]`` splits), the predicted inputs
       ``du_i = -K_LQ Phi_LQ^i w - K_ML Phi_ML^i z`` (2 rows per step) and
       states ``x_i = Phi_LQ^i w + Phi_ML^i z`` (4 rows per step),
-      ``i = 0..max_horizon-1``.
+      ``i = 0..block-1``, and the splits after the block (to chain blocks).
+    * ``lq_prediction(A, B, K_LQ, w) -> (DU, DX, w_next)``: the same for the
+      LQ plan alone (``z = 0``), one column: all a cycle needs when that plan
+      turns out feasible.
 
     Matrix inputs and outputs are all C-order buffers: the CasADi functions
     take and return transposes (see `robotmpc.symbolic`).
@@ -125,13 +146,23 @@ def build_functions(prefix: str = "linalg", max_horizon: int = MAX_HORIZON) -> d
     W = V[:NX, :]
     Z = V[NX:, :]
     du_rows, dx_rows = [], []
-    for _ in range(max_horizon):
+    for _ in range(block):
         du_rows.append(-ca.mtimes(K_lq, W) - ca.mtimes(K_ml, Z))
         dx_rows.append(W + Z)
         W = ca.mtimes(Phi_lq, W)
         Z = ca.mtimes(Phi_ml, Z)
     DU = ca.vertcat(*du_rows)
     DX = ca.vertcat(*dx_rows)
+    V_next = ca.vertcat(W, Z)
+
+    w_in = ca.SX.sym("w", NX)
+    syms["w"] = w_in
+    w = w_in
+    lq_du, lq_dx = [], []
+    for _ in range(block):
+        lq_du.append(-ca.mtimes(K_lq, w))
+        lq_dx.append(w)
+        w = ca.mtimes(Phi_lq, w)
 
     def fn(name, names_in, outs, names_out):
         ins = [syms[n] for n in names_in]
@@ -139,7 +170,10 @@ def build_functions(prefix: str = "linalg", max_horizon: int = MAX_HORIZON) -> d
 
     return {
         "riccati": fn("riccati", ["A", "B", "Q", "R"], [K1.T, X1.T, r1], ["K", "P", "residual"]),
-        "cost_matrix": fn("cost_matrix", ["A", "B", "K_LQ", "K_ML", "P_LQ", "Q", "R"], [P.T, ca.vertcat(s12, s22)],
+        "cost_matrix": fn("cost_matrix", ["A", "B", "K_LQ", "K_ML", "P_LQ", "Q", "R"], [P.T, ca.horzcat(s12, s22)],
                           ["P", "residual"]),
-        "prediction": fn("prediction", ["A", "B", "K_LQ", "K_ML", "V"], [DU.T, DX.T], ["DU", "DX"]),
+        "prediction": fn("prediction", ["A", "B", "K_LQ", "K_ML", "V"], [DU.T, DX.T, V_next.T],
+                         ["DU", "DX", "V_next"]),
+        "lq_prediction": fn("lq_prediction", ["A", "B", "K_LQ", "w"], [ca.vertcat(*lq_du), ca.vertcat(*lq_dx), w],
+                            ["DU", "DX", "w_next"]),
     }

@@ -33,6 +33,7 @@ from .disturbance import Disturbance
 from .trajectory import Nominal, QuinticTrajectory, nominal
 
 _clock = time.perf_counter_ns
+SATURATION_TOL = 1e-9  # N m
 
 
 @dataclass(frozen=True)
@@ -166,7 +167,9 @@ class ClosedLoop:
         self.cycle_ns[k] = _clock() - t0
         u_c = nom.u[k] + res.du
         u = np.clip(u_c, -self._u_max, self._u_max)
-        if np.any(u != u_c):
+        # Counted when the actuator really had to clip (not for a last-ulp
+        # overshoot of a command computed to sit exactly on the limit).
+        if np.any(np.abs(u_c) > self._u_max + SATURATION_TOL):
             self.saturated += 1
         if res.status is ControlStatus.INFEASIBLE_RECOVERED:
             self.infeasible += 1

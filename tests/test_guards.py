@@ -101,7 +101,7 @@ def test_tampered_library_is_refused(other_dir, tmp_path):
 def test_edited_source_is_refused(other_dir, tmp_path):
     d = _copy(other_dir, tmp_path / "g")
     p = ArmParams(m2=3.0, l2=0.5)
-    src = d / f"{codegen.arm_prefix(p)}.c"
+    src = d / f"{codegen.arm_prefix(p)}_step.c"
     src.write_text(src.read_text() + "\n/* edit */\n")
     with pytest.raises(GeneratedCodeError, match="edited"):
         Arm(p, directory=d)

@@ -133,7 +133,7 @@ def test_summary_counts_match_the_trace(runs, scenarios):
     for name, r in runs.items():
         tr, s = r.trace, r.summary
         u_max = scenarios[name].controller_config.u_max
-        assert s.saturated_steps == int(np.sum(np.any(np.abs(tr.u_command) > u_max, axis=1)))
+        assert s.saturated_steps == int(np.sum(np.any(np.abs(tr.u_command) > u_max + 1e-9, axis=1)))
         assert s.infeasible_steps == tr.status.count("infeasible-recovered")
         assert s.max_tracking_error == pytest.approx(float(tracking_error(tr.x, tr.x_nominal).max()))
         np.testing.assert_allclose(s.max_abs_u, np.abs(tr.u).max(axis=0))

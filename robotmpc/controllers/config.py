@@ -12,10 +12,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..linalg_symbolic import MAX_HORIZON
-
 NX = 4
 NU = 2
+# A sanity bound: 10 s of prediction at T = 10 ms. Nothing is generated per
+# horizon, so this is not a build limit.
+MAX_HORIZON = 1000
 
 
 class InfeasibilityPolicy(str, enum.Enum):
@@ -62,12 +63,13 @@ def _positive(name: str, value, integer: bool = False):
 
 @dataclass(frozen=True)
 class OSQPSettings:
-    """OSQP settings for the (alpha, beta) QP. ``polish`` refines the active set
-    so constraints hold to ~1e-9, which the post-solve checks rely on."""
+    """OSQP settings for the (alpha, beta) QP. ADMM alone reaches ~eps; the
+    ``polish`` step then solves the identified active set exactly, so the
+    constraints hold to ~1e-9, which the post-solve checks rely on."""
 
-    eps_abs: float = 1e-9
-    eps_rel: float = 1e-9
-    max_iter: int = 4000
+    eps_abs: float = 1e-7
+    eps_rel: float = 1e-7
+    max_iter: int = 20000
     polish: bool = True
     # Tolerances of robotmpc's own checks on the returned solution.
     simplex_tol: float = 1e-6       # how far outside the simplex before it is a failure
@@ -105,7 +107,7 @@ class ControllerConfig:
         90, 15).
     horizon : int
         Number N of predicted steps on which the constraints are imposed,
-        1 <= N <= 100 (the generated prediction's length).
+        1 <= N <= 1000.
     ml_factor : float
         The mean-level problem uses R * ml_factor ("much more strong weights
         in R than in Q"). Default 1000.
@@ -118,7 +120,10 @@ class ControllerConfig:
         Cost per unit of slack for the SOFT policy.
     riccati_tol : float
         Largest accepted relative residual of the generated Riccati and Stein
-        solutions before the cycle falls back to scipy.
+        solutions before the cycle falls back to scipy (their convergence
+        indicator is checked too). On the arm's models converged doubling
+        leaves ~1e-15; cheap-control problems (large B / R) lose digits to the
+        conditioning of I + G H and leave up to ~1e-9.
     osqp : OSQPSettings
     """
 

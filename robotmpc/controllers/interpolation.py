@@ -11,6 +11,9 @@ constraints  predicted du_i (and x_i) over the horizon for the candidate
              splits, as rows linear in the interpolation parameters
 qp           the (alpha, beta) QP by OSQP, checked, with named recovery
 
+The LQ plan is checked first: when it meets every horizon constraint it is
+the optimum (see below), and the cycle ends there without K_ML, P or a QP.
+
 Interpolation (reading notes; one convention everywhere):
 
 * LM (eq. 10-13): ``w = (1 - alpha) dx``, ``z = alpha dx``; alpha is the ML
@@ -160,11 +163,10 @@ class Controller:
         t1 = _clock()
         la, c = self.linalg, self.config
         K_lq, P_lq = la.riccati(A, B, c.Q, c.R)
-        K_ml = la.riccati(A, B, c.Q, self._R_ml)[0] if self.n_params else None
         t2 = _clock()
-        return self._finish(dx, A, B, K_lq, K_ml, P_lq, u_nominal, x_nominal, (t0, t1, t2))
+        return self._finish(dx, A, B, K_lq, P_lq, u_nominal, x_nominal, (t0, t1, t2))
 
-    def _finish(self, dx, A, B, K_lq, K_ml, P_lq, u_nominal, x_nominal, ts) -> ControlResult:
+    def _finish(self, dx, A, B, K_lq, P_lq, u_nominal, x_nominal, ts) -> ControlResult:
         raise NotImplementedError
 
 
@@ -175,7 +177,7 @@ class LQ(Controller):
     name = "lq"
     n_params = 0
 
-    def _finish(self, dx, A, B, K_lq, K_ml, P_lq, u_nominal, x_nominal, ts):
+    def _finish(self, dx, A, B, K_lq, P_lq, u_nominal, x_nominal, ts):
         du = -K_lq @ dx
         t3 = _clock()
         t0, t1, t2 = ts
@@ -193,16 +195,33 @@ class _Interpolating(Controller):
     def _after(self, A, B, K_lq, w0) -> None:
         """Hook run with the chosen split (LMT stores its tail)."""
 
-    def _finish(self, dx, A, B, K_lq, K_ml, P_lq, u_nominal, x_nominal, ts):
+    def _finish(self, dx, A, B, K_lq, P_lq, u_nominal, x_nominal, ts):
         t0, t1, t2 = ts
         cfg, la, n = self.config, self.linalg, self.n_params
+        N = cfg.horizon
+        self._bounds(u_nominal, x_nominal)
+        lo_raw, hi_raw = self._lo, self._hi
+        # The LQ plan (alpha = beta = 0) first: it is the unconstrained
+        # optimum, so if it meets every horizon constraint it is the answer
+        # and neither the ML gain nor P is needed this cycle.
+        du_lq, dx_lq = la.lq_prediction(A, B, K_lq, dx, N)
+        feasible = bool(np.all(du_lq >= lo_raw[:2 * N]) and np.all(du_lq <= hi_raw[:2 * N]))
+        if feasible and cfg.has_state_bounds:
+            feasible = bool(np.all(dx_lq >= lo_raw[2 * N:]) and np.all(dx_lq <= hi_raw[2 * N:]))
+        if feasible:
+            t3 = _clock()
+            self._after(A, B, K_lq, dx)
+            return ControlResult(-K_lq @ dx, 0.0, 0.0, ControlStatus.OPTIMAL_UNCONSTRAINED, float(dx @ P_lq @ dx),
+                                 0.0, "not-run", 0, PhaseTimes(t1 - t0, t2 - t1, 0, t3 - t2, 0))
+
+        K_ml = la.riccati(A, B, cfg.Q, self._R_ml)[0]
+        t2b = _clock()
         P = la.cost_matrix(A, B, K_lq, K_ml, P_lq, cfg.Q, cfg.R)
         t3 = _clock()
 
-        self._bounds(u_nominal, x_nominal)
         self._columns(dx)
         V = self._V
-        DU, DX = la.prediction(A, B, K_lq, K_ml, V, cfg.horizon)
+        DU, DX = la.prediction(A, B, K_lq, K_ml, V, N)
         rows_u = DU.shape[0]
         off, G = self._c, self._G
         off[:rows_u] = DU[:, 0]
@@ -210,8 +229,8 @@ class _Interpolating(Controller):
         if cfg.has_state_bounds:
             off[rows_u:] = DX[:, 0]
             G[rows_u:] = DX[:, 1:1 + n]
-        lo = self._lo - off
-        hi = self._hi - off
+        lo = lo_raw - off
+        hi = hi_raw - off
         t4 = _clock()
 
         s0 = V[:, 0]
@@ -224,29 +243,24 @@ class _Interpolating(Controller):
         # = 0 there) and changes nothing measurable elsewhere.
         H[np.diag_indices(n)] += 1e-10 * max(np.trace(H), 1e-300)
         J0 = float(s0 @ P @ s0)
-        violation = lambda th: float(max(0.0, np.max(lo - G @ th), np.max(G @ th - hi)))  # noqa: E731
-        cost = lambda th: J0 + float(f @ th) + 0.5 * float(th @ H @ th)  # noqa: E731
 
-        zero = np.zeros(n)
-        solver_status, iters = "not-run", 0
-        if np.max(lo) <= 0.0 and np.min(hi) >= 0.0:
-            # The LQ plan is feasible, hence optimal: exactly the LQ command.
-            theta, status = zero, ControlStatus.OPTIMAL_UNCONSTRAINED
-            du = -K_lq @ dx
-        else:
-            self._qp_data = (H, f, G, lo, hi)
-            sol = self._qp.solve(H, f, G, lo, hi)
-            solver_status, iters = sol.status.name, sol.iterations
-            theta, status = self._accept(sol, violation, cost)
-            du = None
+        def violation(th):
+            r = G @ th
+            return float(max(0.0, np.max(lo - r), np.max(r - hi)))
+
+        def cost(th):
+            return J0 + float(f @ th) + 0.5 * float(th @ H @ th)
+
+        self._qp_data = (H, f, G, lo, hi)
+        sol = self._qp.solve(H, f, G, lo, hi)
+        theta, status = self._accept(sol, violation, cost)
         t5 = _clock()
-        if du is None:
-            du = DU[0:2, 0] + DU[0:2, 1:1 + n] @ theta
+        du = DU[0:2, 0] + DU[0:2, 1:1 + n] @ theta
         w0 = V[:NX, 0] + V[:NX, 1:1 + n] @ theta
         self._after(A, B, K_lq, w0)
         alpha, beta = self._letters(theta)
-        return ControlResult(np.array(du), alpha, beta, status, cost(theta), violation(theta), solver_status,
-                             iters, PhaseTimes(t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4))
+        return ControlResult(du, alpha, beta, status, cost(theta), violation(theta), sol.status.name,
+                             sol.iterations, PhaseTimes(t1 - t0, t2 - t1 + t2b - t2, t3 - t2b, t4 - t3, t5 - t4))
 
     def _letters(self, theta) -> tuple[float, float]:
         raise NotImplementedError

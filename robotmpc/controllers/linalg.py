@@ -27,7 +27,8 @@ class CycleLinearAlgebra:
     directory : path, optional
         Generated-code directory (default as `robotmpc.Arm`).
     tol : float
-        Largest accepted relative residual of a generated solution.
+        Largest accepted relative residual of a generated solution (its
+        convergence indicator must also be below `CONVERGED`).
 
     Attributes
     ----------
@@ -35,16 +36,22 @@ class CycleLinearAlgebra:
         Number of solves that fell back to scipy.
     """
 
+    # Largest accepted convergence indicator (norm of the last doubled matrix).
+    CONVERGED = 1e-12
+
     def __init__(self, directory: str | Path | None = None, tol: float = 1e-8):
         prefix = linalg_prefix()
         params = linalg_parameters()
         lib, entry = load_library(prefix, "linalg", params, Path(directory) if directory is not None else None)
         self._lib = lib  # keep the shared object alive
-        self.max_horizon = params["max_horizon"]
+        self.block = params["prediction_block"]
         specs = entry["functions"]
         self._riccati = NativeFunction(lib, specs["riccati"], "riccati")
         self._cost = NativeFunction(lib, specs["cost_matrix"], "cost_matrix")
         self._pred = NativeFunction(lib, specs["prediction"], "prediction")
+        self._lq_pred = NativeFunction(lib, specs["lq_prediction"], "lq_prediction")
+        self._DU = self._DX = None
+        self._lq_DU = self._lq_DX = None
         self.tol = tol
         self.fallbacks = 0
 
@@ -68,7 +75,8 @@ class CycleLinearAlgebra:
         ins[3][...] = R
         try:
             e.call()
-            ok = e.outs[2][0] <= self.tol
+            res = e.outs[2]
+            ok = res[0] <= self.tol and res[1] <= self.CONVERGED
         except FloatingPointError:
             ok = False
         if ok:
@@ -85,7 +93,8 @@ class CycleLinearAlgebra:
             e.ins[i][...] = v
         try:
             e.call()
-            ok = e.outs[1].max() <= self.tol
+            res = e.outs[1]  # rows: residual, indicator; columns: P12, P22
+            ok = res[0].max() <= self.tol and res[1].max() <= self.CONVERGED
         except FloatingPointError:
             ok = False
         if ok:
@@ -101,7 +110,7 @@ class CycleLinearAlgebra:
         V : ndarray (8, 3)
             Columns ``[w; z]``.
         horizon : int
-            Steps N <= `max_horizon` to return.
+            Steps N to predict (any N >= 1: blocks are chained).
 
         Returns
         -------
@@ -112,11 +121,39 @@ class CycleLinearAlgebra:
 
         Views of internal buffers, valid until the next call.
         """
-        e = self._pred
+        e, L = self._pred, self.block
+        n_blocks = -(-horizon // L)
+        if self._DU is None or self._DU.shape[0] < 2 * L * n_blocks:
+            self._DU = np.empty((2 * L * n_blocks, 3))
+            self._DX = np.empty((4 * L * n_blocks, 3))
         for i, v in enumerate((A, B, K_lq, K_ml, V)):
             e.ins[i][...] = v
-        e.call()
-        return e.outs[0][: 2 * horizon], e.outs[1][: 4 * horizon]
+        for b in range(n_blocks):
+            e.call()
+            self._DU[2 * L * b:2 * L * (b + 1)] = e.outs[0]
+            self._DX[4 * L * b:4 * L * (b + 1)] = e.outs[1]
+            e.ins[4][...] = e.outs[2]
+        return self._DU[: 2 * horizon], self._DX[: 4 * horizon]
+
+    def lq_prediction(self, A, B, K_lq, w, horizon: int):
+        """Predicted inputs ``-K_LQ Phi_LQ^i w`` (2N,) and states
+        ``Phi_LQ^i w`` (4N,) of the LQ plan; views valid until the next call."""
+        e, L = self._lq_pred, self.block
+        n_blocks = -(-horizon // L)
+        if self._lq_DU is None or self._lq_DU.shape[0] < 2 * L * n_blocks:
+            self._lq_DU = np.empty(2 * L * n_blocks)
+            self._lq_DX = np.empty(4 * L * n_blocks)
+        ins = e.ins
+        ins[0][...] = A
+        ins[1][...] = B
+        ins[2][...] = K_lq
+        ins[3][...] = w
+        for b in range(n_blocks):
+            e.call()
+            self._lq_DU[2 * L * b:2 * L * (b + 1)] = e.outs[0]
+            self._lq_DX[4 * L * b:4 * L * (b + 1)] = e.outs[1]
+            ins[3][...] = e.outs[2]
+        return self._lq_DU[: 2 * horizon], self._lq_DX[: 4 * horizon]
 
 
 def riccati_scipy(A, B, Q, R):

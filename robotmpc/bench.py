@@ -1,0 +1,221 @@
+"""Real-time latency benchmark of the controllers in the paper's closed loop.
+
+``robotmpc bench`` / ``make bench`` / ``python benchmarks/latency.py``.
+
+Every paper scenario is run for every controller, the runs interleaved
+(each scenario flown by every controller in turn, in rotating order) so that
+the slow load drifts of a shared machine hit all of them alike; passes repeat
+until each controller has ``--cycles`` timed cycles. (Interleaving single
+cycles instead would make every controller run with caches cold from the
+others' work, which no deployed loop sees.) Each cycle is timed
+around the controller call with perf_counter_ns; the phases come from the
+controller's own timestamps. A warm-up pass is run first and not recorded,
+and the garbage collector is paused while timing (as a real-time loop
+would), which the output states.
+
+Controllers: ``lq``, ``lm``, ``lmt`` (the generated pipeline), ``mpc`` (full
+constrained linear MPC by OSQP, the optimality reference) and ``naive``
+(LMT the plain way: scipy Riccati/Lyapunov, CasADi Function calls).
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import json
+import math
+import os
+import platform
+import sys
+import time
+
+import numpy as np
+
+from . import __version__
+from .arm import Arm
+from .controllers import PHASES, CycleLinearAlgebra
+from .controllers.interpolation import LMT
+from .controllers.naive import CasadiModel, NaiveLinearAlgebra
+from .runs import make_controller
+from .scenarios import paper_scenarios
+from .simulation import ClosedLoop
+
+BENCH_SCHEMA = "robotmpc.bench/1"
+ALL = ("lq", "lm", "lmt", "mpc", "naive")
+
+
+def _cpu_model() -> str:
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def machine() -> dict:
+    import casadi
+    import osqp
+    import scipy
+
+    return {"cpu": _cpu_model(), "cores": os.cpu_count(), "platform": platform.platform(),
+            "python": platform.python_version(),
+            "packages": {"robotmpc": __version__, "numpy": np.__version__, "scipy": scipy.__version__,
+                         "osqp": osqp.__version__, "casadi": casadi.__version__}}
+
+
+def _controller(name, scenario, arm, linalg, casadi_model):
+    if name == "naive":
+        return LMT(scenario.controller_config, arm=casadi_model, linalg=NaiveLinearAlgebra())
+    return make_controller(name, scenario, arm, linalg)
+
+
+def _stats(us: np.ndarray) -> dict:
+    return {"min": float(us.min()), "p50": float(np.percentile(us, 50)), "p99": float(np.percentile(us, 99)),
+            "p999": float(np.percentile(us, 99.9)), "max": float(us.max())}
+
+
+def run(controllers=ALL, cycles: int = 10000, progress: bool = True) -> dict:
+    """Run the benchmark and return the ``robotmpc.bench/1`` record."""
+    scenarios = paper_scenarios()
+    arm = Arm(scenarios[0].arm)
+    linalg = CycleLinearAlgebra()
+    casadi_model = CasadiModel(arm)
+    per_pass = sum(int(round(s.duration / arm.dt)) for s in scenarios)
+    passes = max(1, math.ceil(cycles / per_pass))
+
+    def one_pass(record: bool, limit: int | None = None):
+        out = {c: {"total": [], **{p: [] for p in PHASES}} for c in controllers}
+        J = {c: {} for c in controllers}
+        stable = {c: {} for c in controllers}
+        for sc in scenarios:
+            # Interleave by run: each controller flies this scenario in turn
+            # (rotating the order), so slow drifts of the machine's load hit
+            # all alike while each loop keeps its own caches warm, as a
+            # deployed controller would.
+            loops = {}
+            order = list(controllers)
+            shift = scenarios.index(sc) % len(order)
+            for c in order[shift:] + order[:shift]:
+                lp = ClosedLoop(arm, _controller(c, sc, arm, linalg, casadi_model), sc.trajectory,
+                                sc.disturbance, sc.duration, sc.stability)
+                while not lp.done and (limit is None or lp.k < limit):
+                    lp.step()
+                loops[c] = lp
+            for c, lp in loops.items():
+                n = lp.k
+                out[c]["total"].append(lp.cycle_ns[:n])
+                for p in PHASES:
+                    out[c][p].append(lp.phase_ns[p][:n])
+                if record:
+                    res = lp.result()
+                    J[c][sc.name] = res.summary.J
+                    stable[c][sc.name] = res.summary.stable
+        return out, J, stable
+
+    one_pass(False, limit=20)  # warm-up: caches, OSQP workspaces, branch predictors
+    samples = {c: {"total": [], **{p: [] for p in PHASES}} for c in controllers}
+    J = stable = None
+    gc.collect()
+    gc_was = gc.isenabled()
+    gc.disable()
+    t0 = time.perf_counter()
+    try:
+        # A brief run (fewer cycles than one pass, as in CI) runs the start of
+        # every scenario; its J then covers only those steps ("partial").
+        limit = None if cycles >= per_pass else max(1, math.ceil(cycles / len(scenarios)))
+        for i in range(passes):
+            got, j, st = one_pass(i == 0, limit=limit)
+            if i == 0:
+                J, stable = j, st
+            for c in controllers:
+                for key in samples[c]:
+                    samples[c][key].extend(got[c][key])
+            if progress:
+                print(f"  pass {i + 1}/{passes} done ({time.perf_counter() - t0:.1f} s)", file=sys.stderr)
+    finally:
+        if gc_was:
+            gc.enable()
+    result = {"schema": BENCH_SCHEMA, "machine": machine(), "cycles": {}, "controllers": {},
+              "partial_runs": limit is not None,
+              "notes": ["shared machine: absolute times are noisy; compare the ratios, measured side by side "
+                        "in one run with the controllers interleaved", "garbage collector paused while timing",
+                        "total = wall time of the controller call; phases from the controller's own timestamps"]}
+    for c in controllers:
+        tot = np.concatenate(samples[c]["total"]) / 1e3
+        result["cycles"][c] = int(tot.size)
+        phases = {p: np.concatenate(samples[c][p]) / 1e3 for p in PHASES}
+        result["controllers"][c] = {
+            "total_us": _stats(tot),
+            "phases_us": {p: {"p50": float(np.percentile(v, 50)), "p99": float(np.percentile(v, 99))}
+                          for p, v in phases.items()},
+            "misses_10ms": int(np.sum(tot > 10_000)),
+            "misses_1ms": int(np.sum(tot > 1_000)),
+            "J": float(sum(J[c].values())),
+            "J_by_scenario": J[c],
+            "stable_by_scenario": stable[c],
+        }
+    C = result["controllers"]
+    ratios = {}
+    if "lmt" in C:
+        for peer in ("mpc", "naive"):
+            if peer in C:
+                ratios[f"lmt_speedup_over_{peer}_p50"] = C[peer]["total_us"]["p50"] / C["lmt"]["total_us"]["p50"]
+                ratios[f"lmt_speedup_over_{peer}_p99"] = C[peer]["total_us"]["p99"] / C["lmt"]["total_us"]["p99"]
+        if "mpc" in C:
+            ratios["J_lmt_over_J_mpc"] = C["lmt"]["J"] / C["mpc"]["J"]
+            both = [s for s, ok in C["lmt"]["stable_by_scenario"].items() if ok and C["mpc"]["stable_by_scenario"].get(s)]
+            ratios["J_lmt_over_J_mpc_by_scenario"] = {s: C["lmt"]["J_by_scenario"][s] / C["mpc"]["J_by_scenario"][s]
+                                                      for s in both}
+    result["ratios"] = ratios
+    return result
+
+
+def table(result: dict) -> str:
+    lines = [f"robotmpc bench: {result['machine']['cpu']}, {result['machine']['cores']} cores, "
+             f"Python {result['machine']['python']}"]
+    lines += [f"  ({n})" for n in result["notes"]]
+    head = f"{'controller':<10} {'cycles':>7} {'min':>8} {'p50':>8} {'p99':>8} {'p99.9':>8} {'max':>9} " \
+           f"{'>10ms':>6} {'>1ms':>6} {'J':>10}   [us]"
+    lines += ["", head, "-" * len(head)]
+    for c, d in result["controllers"].items():
+        t = d["total_us"]
+        lines.append(f"{c:<10} {result['cycles'][c]:>7} {t['min']:>8.1f} {t['p50']:>8.1f} {t['p99']:>8.1f} "
+                     f"{t['p999']:>8.1f} {t['max']:>9.1f} {d['misses_10ms']:>6} {d['misses_1ms']:>6} {d['J']:>10.0f}")
+    lines += ["", "phases p50 / p99 [us]:", f"{'controller':<10} " + " ".join(f"{p:>17}" for p in PHASES)]
+    for c, d in result["controllers"].items():
+        lines.append(f"{c:<10} " + " ".join(f"{d['phases_us'][p]['p50']:>8.1f}/{d['phases_us'][p]['p99']:<8.1f}"
+                                            for p in PHASES))
+    if result["ratios"]:
+        lines.append("")
+        for k, v in result["ratios"].items():
+            if isinstance(v, dict):
+                lines.append(f"{k}: " + ", ".join(f"{s} {r:.3f}" for s, r in v.items()))
+            else:
+                lines.append(f"{k}: {v:.2f}")
+    lines.append("budget: the paper's T = 10 ms; a 1 kHz loop leaves 1 ms")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="robotmpc bench", description="per-cycle latency of LQ, LM, LMT and peers")
+    ap.add_argument("--cycles", type=int, default=10000, help="timed cycles per controller (default 10000)")
+    ap.add_argument("--controllers", default=",".join(ALL), help=f"comma-separated subset of {','.join(ALL)}")
+    ap.add_argument("--json", dest="json_out", help="write the robotmpc.bench/1 record here")
+    args = ap.parse_args(argv)
+    ctrls = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
+    bad = [c for c in ctrls if c not in ALL]
+    if bad or not ctrls:
+        ap.error(f"unknown controllers {bad}; choose from {ALL}")
+    if args.cycles < 1:
+        ap.error("--cycles must be positive")
+    result = run(ctrls, args.cycles)
+    if args.json_out:
+        with open(args.json_out, "w") as fh:
+            json.dump(result, fh, indent=1)
+            fh.write("\n")
+        print(f"wrote {args.json_out}", file=sys.stderr)
+    print(table(result))
+    return 0
