@@ -251,16 +251,34 @@ class _Interpolating(Controller):
         def cost(th):
             return J0 + float(f @ th) + 0.5 * float(th @ H @ th)
 
-        self._qp_data = (H, f, G, lo, hi)
-        sol = self._qp.solve(H, f, G, lo, hi)
-        theta, status = self._accept(sol, violation, cost)
+        # A row is linear in theta, so over the simplex it ranges between its
+        # values at the vertices (the pure candidates). That settles two
+        # things exactly and cheaply: a row whose range misses [lo, hi] makes
+        # the problem infeasible (no QP needed), and a row whose range lies
+        # inside [lo, hi] can never bind (its bounds go to +-inf for OSQP,
+        # which then converges on the few rows that matter).
+        at_vertices = G @ self._vertices.T
+        vmin, vmax = at_vertices.min(axis=1), at_vertices.max(axis=1)
+        if np.any(vmax < lo) or np.any(vmin > hi):
+            self._qp_data = (H, f, G, lo, hi)
+            sol = None
+            theta, status = self._infeasible(violation, cost), ControlStatus.INFEASIBLE_RECOVERED
+        else:
+            idle = (vmin >= lo) & (vmax <= hi)
+            lo_q = np.where(idle, -np.inf, lo)
+            hi_q = np.where(idle, np.inf, hi)
+            self._qp_data = (H, f, G, lo, hi)
+            sol = self._qp.solve(H, f, G, lo_q, hi_q)
+            theta, status = self._accept(sol, violation, cost)
         t5 = _clock()
         du = DU[0:2, 0] + DU[0:2, 1:1 + n] @ theta
         w0 = V[:NX, 0] + V[:NX, 1:1 + n] @ theta
         self._after(A, B, K_lq, w0)
         alpha, beta = self._letters(theta)
-        return ControlResult(du, alpha, beta, status, cost(theta), violation(theta), sol.status.name,
-                             sol.iterations, PhaseTimes(t1 - t0, t2 - t1 + t2b - t2, t3 - t2b, t4 - t3, t5 - t4))
+        return ControlResult(du, alpha, beta, status, cost(theta), violation(theta),
+                             "not-run (a row is infeasible on the whole simplex)" if sol is None else sol.status.name,
+                             0 if sol is None else sol.iterations,
+                             PhaseTimes(t1 - t0, t2 - t1 + t2b - t2, t3 - t2b, t4 - t3, t5 - t4))
 
     def _letters(self, theta) -> tuple[float, float]:
         raise NotImplementedError
@@ -280,6 +298,13 @@ class _Interpolating(Controller):
         theta = self._project(sol.theta)
         if sol.status is Status.OSQP_SOLVED and theta is not None and violation(theta) <= tol:
             return theta, ControlStatus.OPTIMAL_CONSTRAINED
+        if sol.status in (Status.OSQP_SOLVED, Status.OSQP_SOLVED_INACCURATE):
+            # Polishing failed and plain ADMM accuracy misses the checks: one
+            # tighter, warm-started OSQP solve usually settles it.
+            sol = self._qp.refine()
+            theta = self._project(sol.theta)
+            if sol.status is Status.OSQP_SOLVED and theta is not None and violation(theta) <= tol:
+                return theta, ControlStatus.OPTIMAL_CONSTRAINED
         # Anything else: gather the feasible candidates we can certify.
         candidates = [v for v in self._vertices]
         if theta is not None:

@@ -101,6 +101,7 @@ class SimplexQP:
         if self.soft:
             self._q[n] = soft_penalty
         self._Px = np.zeros(len(tri))
+        self._eps = (settings.eps_abs, settings.eps_rel)
         self.solver = osqp.OSQP()
         self.solver.setup(
             P, self._q, A, self._l, self._u,
@@ -133,6 +134,20 @@ class SimplexQP:
             self._l[:r] = lo
             self._u[:r] = hi
         self.solver.update(q=self._q, l=self._l, u=self._u, Px=self._Px, Ax=data.ravel())
+        return self._run()
+
+    def refine(self, eps: float = 1e-10) -> QPSolution:
+        """Solve the current data again to ``eps``, warm-started from the last
+        iterate (for the rare answer whose polish failed and which misses the
+        checks at the normal tolerance)."""
+        self.solver.update_settings(eps_abs=eps, eps_rel=eps)
+        try:
+            return self._run()
+        finally:
+            self.solver.update_settings(eps_abs=self._eps[0], eps_rel=self._eps[1])
+
+    def _run(self) -> QPSolution:
+        n = self.n
         res = self.solver.solve(raise_error=False)
         status = Status(res.info.status_val)
         x = res.x

@@ -23,8 +23,10 @@ class ControlStatus(str, enum.Enum):
     infeasibility policy chose the command."""
     SOLVER_FAILED_RECOVERED = "solver-failed-recovered"
     """OSQP did not return a usable answer (max iterations, inaccurate,
-    non-finite, or a solution failing the checks) although the problem is
-    feasible; the best feasible candidate was used."""
+    non-finite, or a solution failing the checks, also after one tighter
+    re-solve) and did not prove infeasibility: the cheapest candidate
+    certified feasible was used (OSQP's point, or a pure candidate), or, if
+    none could be certified, the infeasibility policy's choice."""
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,507 @@
+"""The (alpha, beta) interpolation QP of LM and LMT against an exact oracle.
+
+Every instance is produced by driving the real controllers (arm
+linearisations, binding torque limits, a tail from a previous cycle). The QP
+is then rebuilt here independently, from scipy's DARE gains, Kronecker Stein
+solves of the cost matrix and explicit predictions, and solved by the exact
+active-set enumerator of ``tests/oracles/qp_exact.py``. Feasibility margins
+come from an LP (scipy's HiGHS), also independent of OSQP.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+from scipy.optimize import linprog
+
+from robotmpc import Arm
+from robotmpc.controllers import LM, LMT, ControllerConfig, ControlStatus, CycleLinearAlgebra, OSQPSettings
+
+try:
+    from tests.oracles.qp_exact import solve_qp_exact
+except ImportError:  # tests/ itself on sys.path
+    from oracles.qp_exact import solve_qp_exact
+
+OPT = (ControlStatus.OPTIMAL_UNCONSTRAINED, ControlStatus.OPTIMAL_CONSTRAINED)
+N = 50
+
+
+# ----------------------------------------------------------------- oracles
+def dare_gain(A, B, Q, R):
+    P = sla.solve_discrete_are(A, B, Q, R)
+    P = 0.5 * (P + P.T)
+    return np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A), P
+
+
+def stein_kron(F1, F2, C):
+    n = F1.shape[0]
+    M = np.eye(n * n) - np.kron(F2.T, F1.T)
+    return np.linalg.solve(M, C.reshape(-1, order="F")).reshape(n, n, order="F")
+
+
+@dataclass
+class Model:
+    """Oracle quantities of one (A, B) under one config."""
+
+    A: np.ndarray
+    B: np.ndarray
+    cfg: ControllerConfig
+    K1: np.ndarray = field(init=False)
+    K2: np.ndarray = field(init=False)
+    Phi1: np.ndarray = field(init=False)
+    Phi2: np.ndarray = field(init=False)
+    P: np.ndarray = field(init=False)
+
+    def __post_init__(self):
+        Q, R = np.array(self.cfg.Q), np.array(self.cfg.R)
+        self.K1, P1 = dare_gain(self.A, self.B, Q, R)
+        self.K2, _ = dare_gain(self.A, self.B, Q, R * self.cfg.ml_factor)
+        self.Phi1 = F1 = self.A - self.B @ self.K1
+        self.Phi2 = F2 = self.A - self.B @ self.K2
+        P12 = stein_kron(F1, F2, Q + self.K1.T @ R @ self.K2)
+        P22 = stein_kron(F2, F2, Q + self.K2.T @ R @ self.K2)
+        P = np.block([[P1, P12], [P12.T, P22]])
+        self.P = 0.5 * (P + P.T)
+
+    def predict(self, v, n):
+        """du_i (n, 2[, m]) and x_i (n, 4[, m]) of the split(s) v = [w; z] (8,) or (8, m)."""
+        w, z = v[:4].copy(), v[4:].copy()
+        du, x = np.empty((n, 2) + v.shape[1:]), np.empty((n, 4) + v.shape[1:])
+        for i in range(n):
+            du[i] = -self.K1 @ w - self.K2 @ z
+            x[i] = w + z
+            w = self.Phi1 @ w
+            z = self.Phi2 @ z
+        return du, x
+
+
+@dataclass
+class OracleQP:
+    s0: np.ndarray          # [w; z] = s0 + S theta
+    S: np.ndarray
+    H: np.ndarray           # J(theta) = J0 + f'theta + 0.5 theta'H theta
+    f: np.ndarray
+    J0: float
+    rows: np.ndarray        # horizon rows: lo <= off + rows theta <= hi
+    off: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    P: np.ndarray
+
+    @property
+    def n(self):
+        return self.S.shape[1]
+
+    def inequalities(self):
+        """G theta <= h: finite horizon rows (both sides) and the simplex."""
+        fu, fl = np.isfinite(self.hi), np.isfinite(self.lo)
+        n = self.n
+        G = np.vstack([self.rows[fu], -self.rows[fl], -np.eye(n), np.ones((1, n))])
+        h = np.r_[self.hi[fu] - self.off[fu], self.off[fl] - self.lo[fl], np.zeros(n), 1.0]
+        return G, h
+
+    def solve(self):
+        G, h = self.inequalities()
+        return solve_qp_exact(self.H, self.f, G, h)
+
+    def cost(self, theta):
+        v = self.s0 + self.S @ theta
+        return float(v @ self.P @ v)
+
+    def violation(self, theta):
+        g = self.off + self.rows @ theta
+        return float(max(0.0, np.max(self.lo - g), np.max(g - self.hi)))
+
+    def min_violation(self):
+        """Smallest achievable worst violation over the simplex (an LP); < 0
+        means strictly feasible with that margin."""
+        fu, fl = np.isfinite(self.hi), np.isfinite(self.lo)
+        n = self.n
+        A_ub = np.vstack([np.c_[self.rows[fu], -np.ones(fu.sum())],
+                          np.c_[-self.rows[fl], -np.ones(fl.sum())],
+                          np.c_[np.ones((1, n)), 0.0]])
+        b_ub = np.r_[self.hi[fu] - self.off[fu], self.off[fl] - self.lo[fl], 1.0]
+        res = linprog(np.r_[np.zeros(n), 1.0], A_ub=A_ub, b_ub=b_ub,
+                      bounds=[(0, None)] * n + [(None, None)], method="highs")
+        assert res.status == 0
+        return float(res.fun)
+
+    def vertices(self):
+        return [np.zeros(self.n)] + [np.eye(self.n)[i] for i in range(self.n)]
+
+
+def build_qp(model: Model, kind, dx, U, tail=None, X_nom=None) -> OracleQP:
+    cfg = model.cfg
+    n_h = cfg.horizon
+    s0 = np.r_[dx, np.zeros(4)]
+    if kind == "lm":
+        S = np.r_[-dx, dx][:, None]
+    else:
+        t = dx if tail is None else tail
+        S = np.column_stack([np.r_[t - dx, dx - t], np.r_[-dx, dx]])
+    du, xs = model.predict(np.column_stack([s0, S]), n_h)   # (n_h, 2, 1+n), (n_h, 4, 1+n)
+    du = du.reshape(2 * n_h, -1)
+    xs = xs.reshape(4 * n_h, -1)
+    off = [du[:, 0]]
+    rows = [du[:, 1:]]
+    lo = [(-cfg.u_max - U).ravel()]
+    hi = [(cfg.u_max - U).ravel()]
+    if cfg.has_state_bounds:
+        off.append(xs[:, 0])
+        rows.append(xs[:, 1:])
+        lo.append((cfg.x_min - X_nom).ravel())
+        hi.append((cfg.x_max - X_nom).ravel())
+    P = model.P
+    return OracleQP(s0, S, 2 * S.T @ P @ S, 2 * S.T @ P @ s0, float(s0 @ P @ s0),
+                    np.vstack(rows), np.concatenate(off), np.concatenate(lo), np.concatenate(hi), P)
+
+
+def theta_of(kind, r):
+    return np.array([r.alpha]) if kind == "lm" else np.array([r.alpha, r.beta])
+
+
+def next_tail(model: Model, kind, q: OracleQP, r):
+    """The oracle's tail for the next cycle: Phi_LQ (this model) times the chosen w."""
+    if kind != "lmt":
+        return None
+    w = (q.s0 + q.S @ theta_of(kind, r))[:4]
+    return model.Phi1 @ w
+
+
+# --------------------------------------------------------------- instances
+@pytest.fixture(scope="module")
+def la():
+    return CycleLinearAlgebra()
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return Arm()
+
+
+def random_dx(rng, ang=(0.05, 0.5), rate=1.0):
+    s = rng.choice([-1.0, 1.0], size=2)
+    return np.array([s[0] * rng.uniform(*ang), rng.uniform(-rate, rate), s[1] * rng.uniform(*ang), rng.uniform(-rate, rate)])
+
+
+def random_U(rng, cfg, n=N, frac=0.8):
+    c = rng.uniform(-frac, frac, 2) * cfg.u_max
+    return np.clip(c + rng.uniform(-0.05, 0.05, (n, 2)) * cfg.u_max, -0.99 * cfg.u_max, 0.99 * cfg.u_max)
+
+
+def random_arm_point(rng):
+    x = np.array([rng.uniform(-np.pi, np.pi), rng.uniform(-2, 2), rng.uniform(-np.pi, np.pi), rng.uniform(-2, 2)])
+    u = np.array([rng.uniform(-90, 90), rng.uniform(-15, 15)])
+    return x, u
+
+
+def random_instance(rng, arm, cfg):
+    """Two consecutive cycles: models at a random arm point and a nearby one."""
+    x, u = random_arm_point(rng)
+    x2 = x + np.array([0.01, 0.05, 0.01, 0.05]) * rng.normal(size=4)
+    m1 = arm.linearize(x, u)
+    m2 = arm.linearize(x2, u)
+    return m1, m2, random_dx(rng), random_dx(rng), random_U(rng, cfg), random_U(rng, cfg)
+
+
+@dataclass
+class Record:
+    kind: str
+    cycle: int
+    instance: int
+    dx: np.ndarray
+    U: np.ndarray
+    model: Model
+    qp: OracleQP
+    result: object
+
+
+N_INSTANCES = 200
+
+
+@pytest.fixture(scope="module")
+def records(la, arm):
+    """200 seeded instances x 2 cycles, through LM and LMT (same inputs)."""
+    cfg = ControllerConfig(horizon=N)
+    ctl = {"lm": LM(cfg, linalg=la), "lmt": LMT(cfg, linalg=la)}
+    rng = np.random.default_rng(20240601)
+    out = []
+    for k in range(N_INSTANCES):
+        (A1, B1), (A2, B2), dx1, dx2, U1, U2 = random_instance(rng, arm, cfg)
+        M1, M2 = Model(A1, B1, cfg), Model(A2, B2, cfg)
+        for kind, c in ctl.items():
+            c.reset()
+            r1 = c.compute(dx1, U1, model=(A1, B1))
+            q1 = build_qp(M1, kind, dx1, U1)
+            r2 = c.compute(dx2, U2, model=(A2, B2))
+            q2 = build_qp(M2, kind, dx2, U2, tail=next_tail(M1, kind, q1, r1))
+            out.append(Record(kind, 1, k, dx1, U1, M1, q1, r1))
+            out.append(Record(kind, 2, k, dx2, U2, M2, q2, r2))
+    return out
+
+
+def compare_to_oracle(rec: Record, problems: list, counts: dict):
+    """Shared checks of one controller answer against the exact QP."""
+    q, r, kind = rec.qp, rec.result, rec.kind
+    tag = f"{kind} instance {rec.instance} cycle {rec.cycle}"
+    theta = theta_of(kind, r)
+    o = q.solve()
+    margin = q.min_violation() if not o.feasible or r.status not in OPT else None
+    if o.feasible and (margin is None or margin < 1e-7):
+        counts["feasible"] += 1
+        if r.status not in OPT:
+            problems.append(f"{tag}: feasible QP (LP margin {margin:.3g}) but status {r.status.value} "
+                            f"({r.solver_status}); cost {r.cost:.8g} vs optimum {q.J0 + o.objective:.8g}")
+            return
+        counts[r.status.value] += 1
+        J_star = q.J0 + o.objective
+        if abs(r.cost - J_star) > 1e-6 * abs(J_star):
+            problems.append(f"{tag}: cost {r.cost!r} vs exact optimum {J_star!r}")
+        # The reported cost is the cost of the chosen split.
+        if abs(r.cost - q.cost(theta)) > 1e-8 * abs(q.cost(theta)):
+            problems.append(f"{tag}: reported cost {r.cost!r} != [w;z]'P[w;z] = {q.cost(theta)!r}")
+        if np.linalg.cond(q.H) < 1e8:
+            counts["theta_compared"] += 1
+            if np.abs(theta - o.x).max() > 1e-4:
+                problems.append(f"{tag}: theta {theta} vs exact {o.x}")
+        if kind == "lm" and r.beta != 0.0:
+            problems.append(f"{tag}: LM beta = {r.beta}")
+    elif not o.feasible and q.min_violation() > 1e-6:
+        counts["infeasible"] += 1
+        if r.status is not ControlStatus.INFEASIBLE_RECOVERED:
+            problems.append(f"{tag}: infeasible QP (least worst violation {q.min_violation():.4g}) "
+                            f"but status {r.status.value} ({r.solver_status})")
+    else:
+        counts["borderline"] += 1
+
+
+@pytest.mark.parametrize("kind", ["lm", "lmt"])
+def test_qp_solution_equals_exact_oracle(records, kind):
+    problems, counts = [], {"feasible": 0, "infeasible": 0, "borderline": 0, "theta_compared": 0,
+                            ControlStatus.OPTIMAL_CONSTRAINED.value: 0,
+                            ControlStatus.OPTIMAL_UNCONSTRAINED.value: 0}
+    recs = [r for r in records if r.kind == kind]
+    assert len(recs) == 2 * N_INSTANCES
+    for rec in recs:
+        compare_to_oracle(rec, problems, counts)
+    # Not vacuous: many QPs actually had binding constraints, and many were compared in theta.
+    assert counts[ControlStatus.OPTIMAL_CONSTRAINED.value] >= 150, counts
+    assert counts["theta_compared"] >= 100, counts
+    assert counts["infeasible"] >= 10, counts
+    assert not problems, f"{len(problems)} mismatches ({counts}):\n" + "\n".join(problems[:20])
+
+
+@pytest.mark.parametrize("kind", ["lm", "lmt"])
+def test_optimal_plans_satisfy_every_horizon_constraint(records, kind):
+    """Recompute the chosen plan's inputs with the oracle gains: within limits."""
+    checked = 0
+    for rec in records:
+        if rec.kind != kind or rec.result.status not in OPT:
+            continue
+        q, r = rec.qp, rec.result
+        v = q.s0 + q.S @ theta_of(kind, r)
+        du, _ = rec.model.predict(v, N)
+        total = rec.U + du
+        excess = np.max(np.abs(total) - rec.model.cfg.u_max)
+        assert excess <= 1e-6, f"instance {rec.instance} cycle {rec.cycle}: torque limit exceeded by {excess}"
+        # The command is the plan's first input, and max_violation agrees.
+        np.testing.assert_allclose(r.du, du[0], rtol=0, atol=1e-6)
+        assert r.max_violation <= 1e-6
+        checked += 1
+    assert checked >= 250
+
+
+def test_lmt_cost_not_above_lm_cost(records):
+    """Same state (and LMT's tail): LMT's feasible set contains LM's."""
+    by_key = {(r.kind, r.instance, r.cycle): r for r in records}
+    compared = strict = 0
+    for (kind, k, cyc), lm in by_key.items():
+        if kind != "lm" or lm.result.status not in OPT:
+            continue
+        lmt = by_key[("lmt", k, cyc)]
+        assert lmt.result.cost <= lm.result.cost * (1 + 1e-9), (
+            f"instance {k} cycle {cyc}: LMT cost {lmt.result.cost!r} ({lmt.result.status.value}, "
+            f"{lmt.result.solver_status}) > LM cost {lm.result.cost!r} ({lm.result.status.value})")
+        compared += 1
+        strict += lmt.result.cost < lm.result.cost * (1 - 1e-6)
+    assert compared >= 250
+    assert strict >= 10  # the tail really helps somewhere
+
+
+# ------------------------------------------------- known hard instances
+# Found with a seeded search; round numbers so they can be quoted. Both cycles
+# on the same arm linearisation, constant nominal torques.
+SLOW_FEASIBLE = dict(x=[-0.13, 1.57, 0.26, -1.02], u=[71.4, -10.6], dx1=[-0.38, -0.83, 0.32, 0.92],
+                     dx2=[-0.43, -0.86, 0.48, -0.44], U=[-10.3, 8.9])
+CLEARLY_INFEASIBLE = dict(x=[1.19, 1.6, 0.6, -0.95], u=[65.1, -12.6], dx1=[0.46, -0.74, -0.1, -0.83],
+                          dx2=[0.35, -0.58, 0.26, 0.3], U=[54.7, 1.4])
+
+
+def _two_cycles(arm, la, case, cfg=None):
+    cfg = cfg or ControllerConfig(horizon=N)
+    A, B = arm.linearize(np.array(case["x"]), np.array(case["u"]))
+    U = np.tile(case["U"], (N, 1))
+    M = Model(A, B, cfg)
+    c = LMT(cfg, linalg=la)
+    dx1, dx2 = np.array(case["dx1"]), np.array(case["dx2"])
+    r1 = c.compute(dx1, U, model=(A, B))
+    q1 = build_qp(M, "lmt", dx1, U)
+    r2 = c.compute(dx2, U, model=(A, B))
+    q2 = build_qp(M, "lmt", dx2, U, tail=next_tail(M, "lmt", q1, r1))
+    return r1, r2, q2
+
+
+def test_lmt_feasible_qp_is_solved_to_optimality_known_instance(arm, la):
+    r1, r2, q = _two_cycles(arm, la, SLOW_FEASIBLE)
+    assert r1.status in OPT
+    o = q.solve()
+    assert o.feasible and q.min_violation() < -1e-3
+    J_star = q.J0 + o.objective
+    assert r2.status in OPT, (f"status {r2.status.value} ({r2.solver_status}, {r2.qp_iterations} iterations): "
+                              f"cost {r2.cost:.6g} vs optimum {J_star:.6g} at theta {o.x}")
+    assert abs(r2.cost - J_star) <= 1e-6 * J_star
+
+
+def test_lmt_clearly_infeasible_qp_is_reported_infeasible_known_instance(arm, la):
+    _, r2, q = _two_cycles(arm, la, CLEARLY_INFEASIBLE)
+    assert not q.solve().feasible and q.min_violation() > 1.0
+    assert r2.status is ControlStatus.INFEASIBLE_RECOVERED, (r2.status.value, r2.solver_status)
+
+
+# ------------------------------------------------------ failure injection
+def _policy_runs(arm, la, cfg_variant, n_inst, seed):
+    """Second cycles of the saturate (default) controller and of a variant on
+    the same inputs; each with the oracle QP of its own tail."""
+    base = ControllerConfig(horizon=N)
+    out = []
+    ctl = {kind: (C(base, linalg=la), C(cfg_variant, linalg=la)) for kind, C in (("lm", LM), ("lmt", LMT))}
+    rng = np.random.default_rng(seed)
+    for k in range(n_inst):
+        (A1, B1), (A2, B2), dx1, dx2, U1, U2 = random_instance(rng, arm, base)
+        M1, M2 = Model(A1, B1, base), Model(A2, B2, base)
+        q1 = {kind: build_qp(M1, kind, dx1, U1) for kind in ctl}
+        for kind, pair in ctl.items():
+            second = []
+            for c in pair:
+                c.reset()
+                r1 = c.compute(dx1, U1, model=(A1, B1))
+                r2 = c.compute(dx2, U2, model=(A2, B2))
+                second.append((build_qp(M2, kind, dx2, U2, tail=next_tail(M1, kind, q1[kind], r1)), r2))
+            out.append((kind, k, M2, second[0], second[1]))
+    return out
+
+
+def test_osqp_failure_is_recovered_never_reported_optimal(arm, la):
+    """max_iter=1: OSQP cannot converge; the answer must be a certified recovery."""
+    variant = ControllerConfig(horizon=N, osqp=OSQPSettings(max_iter=1))
+    recovered = 0
+    for kind, k, M, _, (q, r) in _policy_runs(arm, la, variant, 60, 77):
+        if r.status is ControlStatus.OPTIMAL_UNCONSTRAINED:
+            continue  # no QP was run
+        theta = theta_of(kind, r)
+        assert np.all(np.isfinite(r.du))
+        assert np.all(theta >= -1e-12) and theta.sum() <= 1 + 1e-12
+        if r.status is ControlStatus.OPTIMAL_CONSTRAINED:
+            o = q.solve()
+            assert o.feasible and abs(r.cost - (q.J0 + o.objective)) <= 1e-6 * abs(q.J0 + o.objective)
+            continue
+        assert r.status in (ControlStatus.SOLVER_FAILED_RECOVERED, ControlStatus.INFEASIBLE_RECOVERED), r.status
+        recovered += 1
+        least_bad = min(q.violation(v) for v in q.vertices())
+        assert q.violation(theta) <= least_bad + 1e-6, (kind, k, q.violation(theta), least_bad)
+        assert r.max_violation == pytest.approx(q.violation(theta), rel=1e-6, abs=1e-6)
+        assert r.cost == pytest.approx(q.cost(theta), rel=1e-8)
+        # The command is the first input of the chosen plan.
+        du, _ = M.predict(q.s0 + q.S @ theta, 1)
+        np.testing.assert_allclose(r.du, du[0], rtol=0, atol=1e-6)
+    assert recovered >= 30
+
+
+def test_soft_policy_on_infeasible_instances(arm, la):
+    variant = ControllerConfig(horizon=N, policy="soft")
+    infeasible = same = 0
+    for kind, k, M, (q0, sat), (q, soft) in _policy_runs(arm, la, variant, 80, 78):
+        if soft.status in OPT:
+            # The hard QP is solved first: with a feasible QP the policy plays no part.
+            o = q.solve()
+            assert o.feasible and soft.cost == pytest.approx(q.J0 + o.objective, rel=1e-6)
+            same += 1
+            continue
+        if not (q.solve().feasible is False and q.min_violation() > 1e-6):
+            continue
+        infeasible += 1
+        assert soft.status is ControlStatus.INFEASIBLE_RECOVERED, (kind, k, soft.status, soft.solver_status)
+        assert np.all(np.isfinite(soft.du))
+        theta = theta_of(kind, soft)
+        assert np.all(theta >= -1e-9) and theta.sum() <= 1 + 1e-9
+        assert soft.max_violation == pytest.approx(q.violation(theta), rel=1e-6, abs=1e-6)
+        # No worse than the saturate policy's choice on the same QP.
+        sat_choice = min(q.vertices(), key=lambda v: (round(q.violation(v), 9), q.cost(v)))
+        assert soft.max_violation <= q.violation(sat_choice) + 1e-6, (kind, k, soft.max_violation)
+        if q0 is not None and sat.status is ControlStatus.INFEASIBLE_RECOVERED and np.allclose(q0.S, q.S):
+            assert soft.max_violation <= sat.max_violation + 1e-6
+    assert infeasible >= 10
+    assert same >= 50
+
+
+# ------------------------------------------------------------ state bounds
+def test_state_bounds_hold_when_binding(arm, la):
+    cfg = ControllerConfig(horizon=30, x_min=[-np.inf, -2.0, -np.inf, -2.0], x_max=[np.inf, 2.0, np.inf, 2.0])
+    n_h = cfg.horizon
+    ctl = {"lm": LM(cfg, linalg=la), "lmt": LMT(cfg, linalg=la)}
+    rng = np.random.default_rng(91)
+    binding = compared = 0
+    problems = []
+    for k in range(120):
+        x, u = random_arm_point(rng)
+        A, B = arm.linearize(x, u)
+        M = Model(A, B, cfg)
+        dx = random_dx(rng, ang=(0.1, 0.6), rate=0.5)
+        U = random_U(rng, cfg, n_h, frac=0.3)
+        X_nom = np.zeros((n_h, 4))
+        X_nom[:, [1, 3]] = rng.uniform(-1.0, 1.0, 2)
+        for kind, c in ctl.items():
+            c.reset()
+            r = c.compute(dx, U, model=(A, B), x_nominal=X_nom)
+            q = build_qp(M, kind, dx, U, X_nom=X_nom)
+            state_rows = slice(2 * n_h, None)
+            lq_x = q.off[state_rows]
+            if not (np.any(lq_x < q.lo[state_rows]) or np.any(lq_x > q.hi[state_rows])):
+                continue
+            if r.status not in OPT:
+                continue
+            binding += 1
+            theta = theta_of(kind, r)
+            du, xs = M.predict(q.s0 + q.S @ theta, n_h)
+            total_x = X_nom + xs
+            ex = max(np.max(cfg.x_min - total_x), np.max(total_x - cfg.x_max))
+            eu = np.max(np.abs(U + du) - cfg.u_max)
+            if ex > 1e-6 or eu > 1e-6:
+                problems.append(f"{kind} {k}: state excess {ex}, torque excess {eu}")
+            o = q.solve()
+            if o.feasible:
+                compared += 1
+                if abs(r.cost - (q.J0 + o.objective)) > 1e-6 * (q.J0 + o.objective):
+                    problems.append(f"{kind} {k}: cost {r.cost} vs oracle {q.J0 + o.objective}")
+    assert binding >= 20, binding
+    assert not problems, "\n".join(problems[:20])
+
+
+def test_state_bounds_need_x_nominal(la):
+    cfg = ControllerConfig(horizon=10, x_min=[-1, -2, -1, -2], x_max=[1, 2, 1, 2])
+    A = np.eye(4) + 0.01 * np.diag(np.ones(3), 1)
+    B = np.vstack([np.zeros((1, 2)), [[0.01, 0.0]], np.zeros((1, 2)), [[0.0, 0.01]]])
+    U = np.zeros((10, 2))
+    for C in (LM, LMT):
+        c = C(cfg, linalg=la)
+        with pytest.raises(ValueError, match="x_nominal"):
+            c.compute(np.full(4, 0.1), U, model=(A, B))
+        with pytest.raises(ValueError, match="x_nominal"):
+            c.compute(np.full(4, 0.1), U, model=(A, B), x_nominal=np.zeros((9, 4)))
+        with pytest.raises(ValueError, match="x_nominal"):
+            c.compute(np.full(4, 0.1), U, model=(A, B), x_nominal=np.full((10, 4), np.nan))
+        r = c.compute(np.full(4, 0.1), U, model=(A, B), x_nominal=np.zeros((10, 4)))
+        assert np.all(np.isfinite(r.du))
