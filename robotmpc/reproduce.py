@@ -169,7 +169,7 @@ def sweep_markdown(sw: dict) -> str:
         for c in ctrls:
             lo, hi = w["brackets"][c]
             mono = _monotone(w["grid"][c]["stable"])
-            cells.append(f"{lo:.3f} (unstable at {hi:.3f}){'' if mono else ', non-monotone on the grid'}")
+            cells.append(f"{lo:.4f} (unstable at {hi:.4f}){'' if mono else ', non-monotone on the grid'}")
         lines.append(f"| {wname} {w['t_on']:g}-{w['t_off']:g} s | " + " | ".join(cells) + " |")
     lines.append("")
     lines.append(f"a in rad/s per period on both joints' velocities (d = [0, a, 0, a]); scenario amplitude "
