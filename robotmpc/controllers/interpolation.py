@@ -41,6 +41,7 @@ from .qp import SimplexQP, Status
 from .result import ControlResult, ControlStatus, PhaseTimes
 
 NX, NU = 4, 2
+QP_ROW_SLOTS = 12  # rows of the compact OSQP instance
 _clock = time.perf_counter_ns
 
 
@@ -84,7 +85,15 @@ class Controller:
         N = c.horizon
         self._rows = 2 * N + (4 * N if c.has_state_bounds else 0)
         if self.n_params:
+            # Two OSQP instances, both set up once: a compact one with a few
+            # row slots, used whenever the rows that can bind (see _finish)
+            # fit in them -- on the paper scenarios at most 7 of 100 can --
+            # and the full one for the rest. Same problem, far less work per
+            # ADMM iteration and factorisation.
+            self._slots = min(QP_ROW_SLOTS, self._rows)
+            self._qp_small = SimplexQP(self.n_params, self._slots, c.osqp)
             self._qp = SimplexQP(self.n_params, self._rows, c.osqp)
+            self._active_qp = self._qp
             self._soft = (SimplexQP(self.n_params, self._rows, c.osqp, soft_penalty=c.soft_penalty)
                           if c.policy is InfeasibilityPolicy.SOFT else None)
         # Workspace reused every cycle.
@@ -264,11 +273,20 @@ class _Interpolating(Controller):
             sol = None
             theta, status = self._infeasible(violation, cost), ControlStatus.INFEASIBLE_RECOVERED
         else:
-            idle = (vmin >= lo) & (vmax <= hi)
-            lo_q = np.where(idle, -np.inf, lo)
-            hi_q = np.where(idle, np.inf, hi)
+            live = ~((vmin >= lo) & (vmax <= hi))
             self._qp_data = (H, f, G, lo, hi)
-            sol = self._qp.solve(H, f, G, lo_q, hi_q)
+            n_live = int(live.sum())
+            if n_live <= self._slots:
+                k = self._slots
+                G_q = np.zeros((k, n))
+                lo_q = np.full(k, -np.inf)
+                hi_q = np.full(k, np.inf)
+                G_q[:n_live], lo_q[:n_live], hi_q[:n_live] = G[live], lo[live], hi[live]
+                self._active_qp = self._qp_small
+            else:
+                G_q, lo_q, hi_q = G, np.where(live, lo, -np.inf), np.where(live, hi, np.inf)
+                self._active_qp = self._qp
+            sol = self._active_qp.solve(H, f, G_q, lo_q, hi_q)
             theta, status = self._accept(sol, violation, cost)
         t5 = _clock()
         du = DU[0:2, 0] + DU[0:2, 1:1 + n] @ theta
@@ -301,7 +319,7 @@ class _Interpolating(Controller):
         if sol.status in (Status.OSQP_SOLVED, Status.OSQP_SOLVED_INACCURATE):
             # Polishing failed and plain ADMM accuracy misses the checks: one
             # tighter, warm-started OSQP solve usually settles it.
-            sol = self._qp.refine()
+            sol = self._active_qp.refine()
             theta = self._project(sol.theta)
             if sol.status is Status.OSQP_SOLVED and theta is not None and violation(theta) <= tol:
                 return theta, ControlStatus.OPTIMAL_CONSTRAINED
