@@ -100,7 +100,7 @@ def plot_sweep(sweep: dict, path: str | Path) -> Path:
             ax.axvline(w["limits"][ctrl], color=colors.get(ctrl), ls=":", lw=1)
         ax.axvline(sweep["scenario_amplitude"], color="k", ls="--", lw=0.8, label="scenario amplitude")
         ax.set_yscale("log")
-        ax.set_xlabel(f"amplitude a [rad/s per period], d = [0, a, 0, a]")
+        ax.set_xlabel("amplitude a [rad/s per period], d = [0, a, 0, a]")
         ax.set_ylabel("max tracking error [rad]")
         ax.set_title(f"{wname} window {w['t_on']:g}-{w['t_off']:g} s (x = unstable)")
         ax.grid(alpha=0.3, which="both")

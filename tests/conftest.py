@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from robotmpc import Arm, ArmParams
+from robotmpc.controllers import CycleLinearAlgebra
 from robotmpc.symbolic import build_functions
 
 
@@ -20,6 +21,13 @@ def arm(params) -> Arm:
 
 
 @pytest.fixture(scope="session")
+def la() -> CycleLinearAlgebra:
+    """The generated controller linear algebra (shared; it keeps no state
+    between calls except its fallback counter)."""
+    return CycleLinearAlgebra()
+
+
+@pytest.fixture(scope="session")
 def sym(params):
     """The CasADi functions the generated C was emitted from, evaluated in-process."""
     return build_functions(params, prefix="sym")
@@ -31,3 +39,11 @@ def random_states(rng: np.random.Generator, n: int) -> np.ndarray:
     x[:, [0, 2]] = rng.uniform(-np.pi, np.pi, size=(n, 2))
     x[:, [1, 3]] = rng.uniform(-3.0, 3.0, size=(n, 2))
     return x
+
+
+def random_arm_point(rng: np.random.Generator):
+    """A state (any angles, rates up to 2 rad/s) and a torque inside the
+    paper's limits, for linearisations over the working range."""
+    x = np.array([rng.uniform(-np.pi, np.pi), rng.uniform(-2, 2), rng.uniform(-np.pi, np.pi), rng.uniform(-2, 2)])
+    u = np.array([rng.uniform(-90, 90), rng.uniform(-15, 15)])
+    return x, u

@@ -7,37 +7,14 @@ import dataclasses
 
 import numpy as np
 import pytest
-import scipy.linalg as sla
 
-from robotmpc import Arm
-from robotmpc.controllers import (LM, LMT, LQ, ControllerConfig, ControlStatus, CycleLinearAlgebra,
-                                  InfeasibilityPolicy, OSQPSettings, PhaseTimes)
+from conftest import random_arm_point
+from oracles.lq import dare_gain
+from robotmpc.controllers import (LM, LMT, LQ, ControllerConfig, ControlStatus, InfeasibilityPolicy, OSQPSettings, PhaseTimes)
 from robotmpc.controllers.config import MAX_HORIZON
 
 N = 50
 OPT = (ControlStatus.OPTIMAL_UNCONSTRAINED, ControlStatus.OPTIMAL_CONSTRAINED)
-
-
-def dare_gain(A, B, Q, R):
-    P = sla.solve_discrete_are(A, B, Q, R)
-    P = 0.5 * (P + P.T)
-    return np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A), P
-
-
-@pytest.fixture(scope="module")
-def la():
-    return CycleLinearAlgebra()
-
-
-@pytest.fixture(scope="module")
-def arm():
-    return Arm()
-
-
-def random_arm_point(rng):
-    x = np.array([rng.uniform(-np.pi, np.pi), rng.uniform(-2, 2), rng.uniform(-np.pi, np.pi), rng.uniform(-2, 2)])
-    u = np.array([rng.uniform(-90, 90), rng.uniform(-15, 15)])
-    return x, u
 
 
 def random_dx(rng, ang=(0.05, 0.5), rate=1.0):

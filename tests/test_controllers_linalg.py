@@ -13,9 +13,9 @@ import math
 
 import numpy as np
 import pytest
-import scipy.linalg as sla
 
-from robotmpc import Arm
+from conftest import random_arm_point
+from oracles.lq import dare_gain, stein_kron
 from robotmpc.controllers import ControllerConfig, CycleLinearAlgebra
 
 CFG = ControllerConfig()
@@ -25,21 +25,6 @@ ML = CFG.ml_factor
 
 
 # ----------------------------------------------------------------- oracles
-def dare_gain(A, B, Q, R):
-    """Stabilising DARE solution by scipy and its gain (u = -K x)."""
-    P = sla.solve_discrete_are(A, B, Q, R)
-    P = 0.5 * (P + P.T)
-    K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
-    return K, P
-
-
-def stein_kron(F1, F2, C):
-    """X = F1' X F2 + C by one Kronecker linear solve (column-major vec)."""
-    n = F1.shape[0]
-    M = np.eye(n * n) - np.kron(F2.T, F1.T)
-    return np.linalg.solve(M, C.reshape(-1, order="F")).reshape(n, n, order="F")
-
-
 def rel(a, b):
     return float(np.linalg.norm(np.asarray(a) - np.asarray(b)) / np.linalg.norm(b))
 
@@ -49,25 +34,9 @@ def spectral_radius(M):
 
 
 # ------------------------------------------------------------------ inputs
-@pytest.fixture(scope="module")
-def la():
-    return CycleLinearAlgebra()
-
-
-@pytest.fixture(scope="module")
-def arm():
-    return Arm()
-
-
-def arm_state_input(rng):
-    x = np.array([rng.uniform(-np.pi, np.pi), rng.uniform(-2, 2), rng.uniform(-np.pi, np.pi), rng.uniform(-2, 2)])
-    u = np.array([rng.uniform(-90, 90), rng.uniform(-15, 15)])
-    return x, u
-
-
 def arm_models(arm, seed, n):
     rng = np.random.default_rng(seed)
-    return [arm.linearize(*arm_state_input(rng)) for _ in range(n)]
+    return [arm.linearize(*random_arm_point(rng)) for _ in range(n)]
 
 
 def random_systems(seed, n):

@@ -14,11 +14,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pytest
-import scipy.linalg as sla
 from scipy.optimize import linprog
 
-from robotmpc import Arm
-from robotmpc.controllers import LM, LMT, ControllerConfig, ControlStatus, CycleLinearAlgebra, OSQPSettings
+from conftest import random_arm_point
+from oracles.lq import dare_gain, stein_kron
+from robotmpc.controllers import LM, LMT, ControllerConfig, ControlStatus, OSQPSettings
 
 try:
     from tests.oracles.qp_exact import solve_qp_exact
@@ -30,18 +30,6 @@ N = 50
 
 
 # ----------------------------------------------------------------- oracles
-def dare_gain(A, B, Q, R):
-    P = sla.solve_discrete_are(A, B, Q, R)
-    P = 0.5 * (P + P.T)
-    return np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A), P
-
-
-def stein_kron(F1, F2, C):
-    n = F1.shape[0]
-    M = np.eye(n * n) - np.kron(F2.T, F1.T)
-    return np.linalg.solve(M, C.reshape(-1, order="F")).reshape(n, n, order="F")
-
-
 @dataclass
 class Model:
     """Oracle quantities of one (A, B) under one config."""
@@ -172,16 +160,6 @@ def next_tail(model: Model, kind, q: OracleQP, r):
 
 
 # --------------------------------------------------------------- instances
-@pytest.fixture(scope="module")
-def la():
-    return CycleLinearAlgebra()
-
-
-@pytest.fixture(scope="module")
-def arm():
-    return Arm()
-
-
 def random_dx(rng, ang=(0.05, 0.5), rate=1.0):
     s = rng.choice([-1.0, 1.0], size=2)
     return np.array([s[0] * rng.uniform(*ang), rng.uniform(-rate, rate), s[1] * rng.uniform(*ang), rng.uniform(-rate, rate)])
@@ -190,12 +168,6 @@ def random_dx(rng, ang=(0.05, 0.5), rate=1.0):
 def random_U(rng, cfg, n=N, frac=0.8):
     c = rng.uniform(-frac, frac, 2) * cfg.u_max
     return np.clip(c + rng.uniform(-0.05, 0.05, (n, 2)) * cfg.u_max, -0.99 * cfg.u_max, 0.99 * cfg.u_max)
-
-
-def random_arm_point(rng):
-    x = np.array([rng.uniform(-np.pi, np.pi), rng.uniform(-2, 2), rng.uniform(-np.pi, np.pi), rng.uniform(-2, 2)])
-    u = np.array([rng.uniform(-90, 90), rng.uniform(-15, 15)])
-    return x, u
 
 
 def random_instance(rng, arm, cfg):

@@ -123,7 +123,7 @@ def test_step_accuracy_against_adaptive_integrator(arm):
     worst = 0.0
     for x in random_states(rng, 30):
         u = rng.uniform([-90, -15], [90, 15])
-        ref = solve_ivp(lambda t, s: arm.forward_dynamics(s, u), (0.0, arm.dt), x,
+        ref = solve_ivp(lambda t, s, u=u: arm.forward_dynamics(s, u), (0.0, arm.dt), x,
                         method="DOP853", rtol=1e-13, atol=1e-13).y[:, -1]
         worst = max(worst, np.max(np.abs(arm.step(x, u) - ref)))
         np.testing.assert_allclose(arm.plant_step(x, u), ref, atol=1e-9)

@@ -11,7 +11,7 @@ import json
 import numpy as np
 import pytest
 
-from robotmpc.bench import BENCH_SCHEMA, main as bench_main, run as bench_run
+from robotmpc.bench import BENCH_SCHEMA, main as bench_main
 from robotmpc.controllers import LMT, ControllerConfig, CycleLinearAlgebra
 from robotmpc.controllers.mpc import MPC
 from robotmpc.controllers.naive import CasadiModel, NaiveLinearAlgebra

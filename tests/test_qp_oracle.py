@@ -218,4 +218,3 @@ def test_bad_input_raises(H, f, G, h, tol):
         solve_qp_exact(H, f, G, h, tol=tol)
 
 
-222
