@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from pathlib import Path
 
 
 def _simulate(args) -> int:
+    from .arm import Arm
     from .figures import plot_run
     from .runs import run_record, run_scenario, write_json
     from .scenarios import load_scenario
@@ -15,7 +17,10 @@ def _simulate(args) -> int:
     sc = load_scenario(args.scenario)
     if args.controller:
         sc = sc.with_controller(args.controller)
-    res = run_scenario(sc)
+    arm = Arm(sc.arm)
+    t0 = time.perf_counter()
+    res = run_scenario(sc, arm)
+    elapsed = time.perf_counter() - t0
     rec = run_record(sc, res)
     write_json(args.out, rec)
     if args.plot:
@@ -23,7 +28,7 @@ def _simulate(args) -> int:
     s = res.summary
     print(f"{sc.name} ({sc.controller}): {'stable' if s.stable else 'UNSTABLE'}, J = {s.J:.1f}, "
           f"max tracking error {s.max_tracking_error:.4f} rad, saturated {s.saturated_steps} steps, "
-          f"infeasible {s.infeasible_steps} steps -> {args.out}")
+          f"infeasible {s.infeasible_steps} steps; {s.steps} periods simulated in {elapsed:.2f} s -> {args.out}")
     return 0
 
 
