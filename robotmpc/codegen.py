@@ -125,7 +125,13 @@ def _numel(shape) -> int:
     return n
 
 
-def _flat_wrapper_c(prefix: str, headers: list[str], functions: dict[str, ca.Function], dhash: str) -> str:
+def _spec_hash(specs: dict) -> str:
+    """SHA-256 of the manifest's function specs (symbols and shapes)."""
+    return _sha256_bytes(json.dumps(specs, sort_keys=True).encode())
+
+
+def _flat_wrapper_c(prefix: str, headers: list[str], functions: dict[str, ca.Function], dhash: str,
+                    spec_hash: str) -> str:
     """C source of the flat API: one plain-pointer entry point per function.
 
     Each ``<symbol>_flat(in..., out...)`` checks every input is finite
@@ -145,6 +151,9 @@ def _flat_wrapper_c(prefix: str, headers: list[str], functions: dict[str, ca.Fun
         "}",
         "",
         f'const char* {prefix}_description_hash(void) {{ return "{dhash}"; }}',
+        "/* The shapes the manifest gives Python for this library's buffers: an",
+        "   edited manifest must not make the C write past them. */",
+        f'const char* {prefix}_spec_hash(void) {{ return "{spec_hash}"; }}',
         "",
     ]
     for f in functions.values():
@@ -245,8 +254,9 @@ def generate_library(
         gen.generate(str(directory) + os.sep)
         sources.append(directory / cname)
         headers.append(f"{prefix}_{name}.h")
+    specs = {name: FunctionSpec.from_casadi(name, f).to_dict() for name, f in functions.items()}
     api = directory / f"{prefix}_api.c"
-    api.write_text(_flat_wrapper_c(prefix, headers, functions, dhash))
+    api.write_text(_flat_wrapper_c(prefix, headers, functions, dhash, _spec_hash(specs)))
     sources.append(api)
     library = directory / f"lib{prefix}.so"
     compile_library(sources, library, cc=cc)
@@ -260,10 +270,7 @@ def generate_library(
         "sources": {p.name: _sha256_file(p) for p in sources + [directory / h for h in headers]},
         "library": library.name,
         "library_sha256": _sha256_file(library),
-        "functions": {
-            name: FunctionSpec.from_casadi(name, f).to_dict()
-            for name, f in functions.items()
-        },
+        "functions": specs,
     }
     if extra:
         entry.update(extra)
@@ -352,6 +359,11 @@ def load_library(prefix: str, kind: str, parameters: dict, directory: Path | Non
     getter.restype = ctypes.c_char_p
     if getter().decode() != expected:
         raise GeneratedCodeError(f"{library} embeds another description hash: {hint}")
+    spec_getter = getattr(lib, f"{prefix}_spec_hash")
+    spec_getter.restype = ctypes.c_char_p
+    if spec_getter().decode() != _spec_hash(entry["functions"]):
+        raise GeneratedCodeError(f"the function shapes in {directory / 'manifest.json'} were edited since {library} "
+                                 f"was built: {hint}")
     return lib, entry
 
 

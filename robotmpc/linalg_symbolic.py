@@ -101,7 +101,8 @@ def build_functions(prefix: str = "linalg", block: int = PREDICTION_BLOCK) -> di
     * ``cost_matrix(A, B, K_LQ, K_ML, P_LQ, Q, R) -> (P, res)``: the 8x8 cost
       matrix of the two-mode prediction, ``J = [w; z]' P [w; z]``, with
       ``P11 = P_LQ`` and the Stein solutions for the other blocks; ``res``
-      (2, 2): per Stein solve (columns P12, P22), residual and indicator.
+      (2, 2) as numpy sees it: one row per Stein solve (P12, P22), columns
+      residual and convergence indicator.
     * ``prediction(A, B, K_LQ, K_ML, V) -> (DU, DX, V_next)``: for the three
       8-vectors in the columns of V (``[w; z]`` splits), the predicted inputs
       ``du_i = -K_LQ Phi_LQ^i w - K_ML Phi_ML^i z`` (2 rows per step) and

@@ -12,6 +12,8 @@ import ctypes
 
 import numpy as np
 
+_F64 = np.dtype(np.float64)
+
 _ERRORS = {
     1: (ValueError, "input contains NaN or inf"),
     2: (FloatingPointError, "result is not finite (state far outside the model's range?)"),
@@ -41,7 +43,9 @@ class NativeFunction:
         # Fast path for the common case (an ndarray of the right shape); the
         # explicit shape check keeps numpy broadcasting from accepting a
         # scalar or a (1,) array in place of a vector.
-        if type(value) is not np.ndarray or value.shape != buf.shape:
+        if type(value) is not np.ndarray or value.dtype is not _F64 or value.shape != buf.shape:
+            if np.iscomplexobj(value):
+                raise ValueError(f"{self.name}: {self.in_names[index]} must be real, got a complex array")
             value = np.asarray(value, dtype=float)
             if value.shape != buf.shape:
                 raise ValueError(
@@ -59,9 +63,6 @@ class NativeFunction:
         if rc:
             exc, msg = _ERRORS.get(rc, (RuntimeError, f"unknown error code {rc}"))
             raise exc(f"{self.name}: {msg}")
-
-
-_F64 = np.dtype(np.float64)
 
 
 def deliver(buf: np.ndarray, out: np.ndarray | None) -> np.ndarray:

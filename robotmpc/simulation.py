@@ -163,7 +163,8 @@ class ClosedLoop:
         self.xs[k] = x
         x_meas = x + self._d if (ch == "measurement" and in_window) else x
         t0 = _clock()
-        res = self.controller.compute(x_meas - nom.x[k], nom.u[k:k + self.N], x=x_meas, u_prev=self.u_prev)
+        res = self.controller.compute(x_meas - nom.x[k], nom.u[k:k + self.N], x=x_meas, u_prev=self.u_prev,
+                                      x_nominal=nom.x[k + 1:k + 1 + self.N])
         self.cycle_ns[k] = _clock() - t0
         u_c = nom.u[k] + res.du
         u = np.clip(u_c, -self._u_max, self._u_max)

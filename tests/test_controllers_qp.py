@@ -130,9 +130,10 @@ def build_qp(model: Model, kind, dx, U, tail=None, X_nom=None) -> OracleQP:
     else:
         t = dx if tail is None else tail
         S = np.column_stack([np.r_[t - dx, dx - t], np.r_[-dx, dx]])
-    du, xs = model.predict(np.column_stack([s0, S]), n_h)   # (n_h, 2, 1+n), (n_h, 4, 1+n)
-    du = du.reshape(2 * n_h, -1)
-    xs = xs.reshape(4 * n_h, -1)
+    # Inputs du_0..du_{N-1}; states x_1..x_N (x_0 = dx cannot be changed by theta).
+    du, xs = model.predict(np.column_stack([s0, S]), n_h + 1)   # (n_h+1, 2, 1+n), (n_h+1, 4, 1+n)
+    du = du[:n_h].reshape(2 * n_h, -1)
+    xs = xs[1:].reshape(4 * n_h, -1)
     off = [du[:, 0]]
     rows = [du[:, 1:]]
     lo = [(-cfg.u_max - U).ravel()]
@@ -447,8 +448,8 @@ def test_state_bounds_hold_when_binding(arm, la):
                 continue
             binding += 1
             theta = theta_of(kind, r)
-            du, xs = M.predict(q.s0 + q.S @ theta, n_h)
-            total_x = X_nom + xs
+            du, xs = M.predict(q.s0 + q.S @ theta, n_h + 1)
+            du, total_x = du[:n_h], X_nom + xs[1:]
             ex = max(np.max(cfg.x_min - total_x), np.max(total_x - cfg.x_max))
             eu = np.max(np.abs(U + du) - cfg.u_max)
             if ex > 1e-6 or eu > 1e-6:

@@ -127,6 +127,23 @@ def test_manifest_with_other_description_hash_is_refused(other_dir, tmp_path):
         Arm(p, directory=d)
 
 
+def test_manifest_with_edited_shapes_is_refused(other_dir, tmp_path):
+    """Buffers are allocated from the manifest's shapes: an edit there must not
+    let the C write past them."""
+    d = _copy(other_dir, tmp_path / "g")
+    p = ArmParams(m2=3.0, l2=0.5)
+    m = json.loads((d / "manifest.json").read_text())
+    m["libraries"][codegen.arm_prefix(p)]["functions"]["step"]["outputs"] = [["x_next", [2]]]
+    (d / "manifest.json").write_text(json.dumps(m))
+    with pytest.raises(GeneratedCodeError, match="shapes"):
+        Arm(p, directory=d)
+
+
+def test_complex_input_is_refused(arm):
+    with pytest.raises(ValueError, match="real"):
+        arm.step(X.astype(complex), U)
+
+
 def test_manifest_records_what_was_built(arm):
     entry = arm.manifest_entry
     for key in ("description_hash", "parameters", "casadi_version", "compiler", "flags", "functions", "library_sha256"):

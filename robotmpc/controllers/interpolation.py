@@ -46,6 +46,8 @@ _clock = time.perf_counter_ns
 
 
 def _vector(name: str, value, shape) -> np.ndarray:
+    if np.iscomplexobj(value):
+        raise ValueError(f"{name} must be real, got a complex array")
     arr = np.asarray(value, dtype=float)
     if arr.shape != shape:
         raise ValueError(f"{name} must have shape {shape}, got {arr.shape}")
@@ -133,6 +135,9 @@ class Controller:
         if c.has_state_bounds:
             if x_nominal is None:
                 raise ValueError("x_nominal (horizon, 4) is needed when state bounds are configured")
+            # Rows i = 1..N: x_0 is the measured state, which no (alpha,
+            # beta) can change, so a bound it already violates must not make
+            # every plan infeasible.
             X = _vector("x_nominal", x_nominal, (N, NX))
             np.subtract(c.x_min, X, out=lo[2 * N:].reshape(N, NX))
             np.subtract(c.x_max, X, out=hi[2 * N:].reshape(N, NX))
@@ -155,7 +160,8 @@ class Controller:
         model : (ndarray (4, 4), ndarray (4, 2)), optional
             The discrete model to use instead (no linearisation).
         x_nominal : array_like (N, 4), optional
-            Nominal states of the horizon (needed with state bounds).
+            Nominal states ``x_N,k+1 .. x_N,k+N`` (needed with state bounds,
+            which apply to the predicted states x_1 .. x_N).
 
         Returns
         -------
@@ -213,31 +219,34 @@ class _Interpolating(Controller):
         # The LQ plan (alpha = beta = 0) first: it is the unconstrained
         # optimum, so if it meets every horizon constraint it is the answer
         # and neither the ML gain nor P is needed this cycle.
-        du_lq, dx_lq = la.lq_prediction(A, B, K_lq, dx, N)
-        feasible = bool(np.all(du_lq >= lo_raw[:2 * N]) and np.all(du_lq <= hi_raw[:2 * N]))
-        if feasible and cfg.has_state_bounds:
-            feasible = bool(np.all(dx_lq >= lo_raw[2 * N:]) and np.all(dx_lq <= hi_raw[2 * N:]))
+        sb = cfg.has_state_bounds
+        n_pred = N + 1 if sb else N  # state rows need x_1 .. x_N
+        du_lq, dx_lq = la.lq_prediction(A, B, K_lq, dx, n_pred)
+        feasible = bool(np.all(du_lq[:2 * N] >= lo_raw[:2 * N]) and np.all(du_lq[:2 * N] <= hi_raw[:2 * N]))
+        if feasible and sb:
+            feasible = bool(np.all(dx_lq[NX:] >= lo_raw[2 * N:]) and np.all(dx_lq[NX:] <= hi_raw[2 * N:]))
         if feasible:
             t3 = _clock()
             self._after(A, B, K_lq, dx)
             return ControlResult(-K_lq @ dx, 0.0, 0.0, ControlStatus.OPTIMAL_UNCONSTRAINED, float(dx @ P_lq @ dx),
                                  0.0, "not-run", 0, PhaseTimes(t1 - t0, t2 - t1, 0, t3 - t2, 0))
+        t_check = _clock()
 
         K_ml = la.riccati(A, B, cfg.Q, self._R_ml)[0]
-        t2b = _clock()
+        t_ml = _clock()
         P = la.cost_matrix(A, B, K_lq, K_ml, P_lq, cfg.Q, cfg.R)
         t3 = _clock()
 
         self._columns(dx)
         V = self._V
-        DU, DX = la.prediction(A, B, K_lq, K_ml, V, N)
-        rows_u = DU.shape[0]
+        DU, DX = la.prediction(A, B, K_lq, K_ml, V, n_pred)
+        rows_u = 2 * N
         off, G = self._c, self._G
-        off[:rows_u] = DU[:, 0]
-        G[:rows_u] = DU[:, 1:1 + n]
-        if cfg.has_state_bounds:
-            off[rows_u:] = DX[:, 0]
-            G[rows_u:] = DX[:, 1:1 + n]
+        off[:rows_u] = DU[:rows_u, 0]
+        G[:rows_u] = DU[:rows_u, 1:1 + n]
+        if sb:
+            off[rows_u:] = DX[NX:, 0]
+            G[rows_u:] = DX[NX:, 1:1 + n]
         lo = lo_raw - off
         hi = hi_raw - off
         t4 = _clock()
@@ -296,7 +305,8 @@ class _Interpolating(Controller):
         return ControlResult(du, alpha, beta, status, cost(theta), violation(theta),
                              "not-run (a row is infeasible on the whole simplex)" if sol is None else sol.status.name,
                              0 if sol is None else sol.iterations,
-                             PhaseTimes(t1 - t0, t2 - t1 + t2b - t2, t3 - t2b, t4 - t3, t5 - t4))
+                             PhaseTimes(model=t1 - t0, gains=(t2 - t1) + (t_ml - t_check), cost_matrix=t3 - t_ml,
+                                        constraints=(t_check - t2) + (t4 - t3), qp=t5 - t4))
 
     def _letters(self, theta) -> tuple[float, float]:
         raise NotImplementedError

@@ -93,8 +93,8 @@ class CycleLinearAlgebra:
             e.ins[i][...] = v
         try:
             e.call()
-            res = e.outs[1]  # rows: residual, indicator; columns: P12, P22
-            ok = res[0].max() <= self.tol and res[1].max() <= self.CONVERGED
+            res = e.outs[1]  # rows: P12, P22; columns: residual, indicator
+            ok = res[:, 0].max() <= self.tol and res[:, 1].max() <= self.CONVERGED
         except FloatingPointError:
             ok = False
         if ok:
