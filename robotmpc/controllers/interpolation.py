@@ -96,8 +96,10 @@ class Controller:
             self._qp_small = SimplexQP(self.n_params, self._slots, c.osqp)
             self._qp = SimplexQP(self.n_params, self._rows, c.osqp)
             self._active_qp = self._qp
-            self._soft = (SimplexQP(self.n_params, self._rows, c.osqp, soft_penalty=c.soft_penalty)
-                          if c.policy is InfeasibilityPolicy.SOFT else None)
+            soft = c.policy is InfeasibilityPolicy.SOFT
+            self._soft = SimplexQP(self.n_params, self._rows, c.osqp, soft_penalty=c.soft_penalty) if soft else None
+            self._soft_small = (SimplexQP(self.n_params, self._slots, c.osqp, soft_penalty=c.soft_penalty)
+                                if soft else None)
         # Workspace reused every cycle.
         self._V = np.zeros((2 * NX, 3))
         self._lo = np.empty(self._rows)
@@ -277,24 +279,15 @@ class _Interpolating(Controller):
         # which then converges on the few rows that matter).
         at_vertices = G @ self._vertices.T
         vmin, vmax = at_vertices.min(axis=1), at_vertices.max(axis=1)
+        live = ~((vmin >= lo) & (vmax <= hi))
+        self._qp_data = (H, f) + self._live_rows(G, lo, hi, live)
+        self._soft_note = ""
         if np.any(vmax < lo) or np.any(vmin > hi):
-            self._qp_data = (H, f, G, lo, hi)
             sol = None
             theta, status = self._infeasible(violation, cost), ControlStatus.INFEASIBLE_RECOVERED
         else:
-            live = ~((vmin >= lo) & (vmax <= hi))
-            self._qp_data = (H, f, G, lo, hi)
-            n_live = int(live.sum())
-            if n_live <= self._slots:
-                k = self._slots
-                G_q = np.zeros((k, n))
-                lo_q = np.full(k, -np.inf)
-                hi_q = np.full(k, np.inf)
-                G_q[:n_live], lo_q[:n_live], hi_q[:n_live] = G[live], lo[live], hi[live]
-                self._active_qp = self._qp_small
-            else:
-                G_q, lo_q, hi_q = G, np.where(live, lo, -np.inf), np.where(live, hi, np.inf)
-                self._active_qp = self._qp
+            compact, G_q, lo_q, hi_q = self._qp_data[2:]
+            self._active_qp = self._qp_small if compact else self._qp
             sol = self._active_qp.solve(H, f, G_q, lo_q, hi_q)
             theta, status = self._accept(sol, violation, cost)
         t5 = _clock()
@@ -302,8 +295,8 @@ class _Interpolating(Controller):
         w0 = V[:NX, 0] + V[:NX, 1:1 + n] @ theta
         self._after(A, B, K_lq, w0)
         alpha, beta = self._letters(theta)
-        return ControlResult(du, alpha, beta, status, cost(theta), violation(theta),
-                             "not-run (a row is infeasible on the whole simplex)" if sol is None else sol.status.name,
+        solver_status = "not-run (a row is infeasible on the whole simplex)" if sol is None else sol.status.name
+        return ControlResult(du, alpha, beta, status, cost(theta), violation(theta), solver_status + self._soft_note,
                              0 if sol is None else sol.iterations,
                              PhaseTimes(model=t1 - t0, gains=(t2 - t1) + (t_ml - t_check), cost_matrix=t3 - t_ml,
                                         constraints=(t_check - t2) + (t4 - t3), qp=t5 - t4))
@@ -346,15 +339,40 @@ class _Interpolating(Controller):
         status = ControlStatus.INFEASIBLE_RECOVERED if claimed_infeasible else ControlStatus.SOLVER_FAILED_RECOVERED
         return chosen, status
 
+    def _live_rows(self, G, lo, hi, live):
+        """The rows OSQP must see: the live ones, packed into the compact
+        instance's slots when they fit (then ``compact`` is True), else all
+        rows with the idle ones freed."""
+        n_live = int(live.sum())
+        if n_live <= self._slots:
+            k = self._slots
+            G_q = np.zeros((k, self.n_params))
+            lo_q = np.full(k, -np.inf)
+            hi_q = np.full(k, np.inf)
+            G_q[:n_live], lo_q[:n_live], hi_q[:n_live] = G[live], lo[live], hi[live]
+            return True, G_q, lo_q, hi_q
+        return False, G, np.where(live, lo, -np.inf), np.where(live, hi, np.inf)
+
     def _infeasible(self, violation, cost):
-        """The configured policy's choice when no candidate is feasible."""
-        if self._soft is not None:
-            sol = self._soft.solve(*self._qp_data)
-            theta = self._project(sol.theta)
-            if sol.status is Status.OSQP_SOLVED and theta is not None:
-                return theta
-        # SATURATE (and the soft policy's own fallback): least-bad pure candidate.
-        return min(self._vertices, key=lambda th: (round(violation(th), 9), cost(th)))
+        """The configured policy's choice when no candidate is feasible.
+
+        SATURATE: the least-bad pure candidate (smallest worst predicted
+        violation, ties to the cheaper). SOFT: the slack QP's point, kept
+        whenever it is finite, in the simplex and violates less than that
+        candidate (also when OSQP stopped early); otherwise the candidate.
+        Either way `solver_status` says what the soft solve returned.
+        """
+        vertex = min(self._vertices, key=lambda th: (round(violation(th), 9), cost(th)))
+        if self._soft is None:
+            return vertex
+        H, f, compact, G_q, lo_q, hi_q = self._qp_data
+        sol = (self._soft_small if compact else self._soft).solve(H, f, G_q, lo_q, hi_q)
+        theta = self._project(sol.theta)
+        if theta is not None and violation(theta) < violation(vertex):
+            self._soft_note = f"; soft: {sol.status.name}"
+            return theta
+        self._soft_note = f"; soft: {sol.status.name}, pure candidate kept"
+        return vertex
 
 
 class LM(_Interpolating):

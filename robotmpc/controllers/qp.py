@@ -55,10 +55,19 @@ class SimplexQP:
         Number of horizon constraint rows (fixed for the controller's life).
     settings : OSQPSettings
     soft_penalty : float or None
-        If given, build the soft (slack) variant with this penalty.
+        If given, build the soft (slack) variant: cost ``soft_penalty * s +
+        soft_quadratic * s^2``.
+    soft_quadratic : float
+        The small quadratic term on the slack. The linear term alone makes
+        the penalty exact (s = 0 whenever the hard problem is feasible and
+        the penalty exceeds its multipliers) but leaves an LP-like problem on
+        which ADMM crawls; the quadratic term, 1% of the linear one per N m,
+        keeps that exactness (its slope at s = 0 is zero) and the problem
+        strongly convex in s.
     """
 
-    def __init__(self, n: int, rows: int, settings: OSQPSettings, soft_penalty: float | None = None):
+    def __init__(self, n: int, rows: int, settings: OSQPSettings, soft_penalty: float | None = None,
+                 soft_quadratic: float | None = None):
         if n not in (1, 2):
             raise ValueError("n must be 1 or 2")
         self.n = n
@@ -66,12 +75,12 @@ class SimplexQP:
         self.soft = soft_penalty is not None
         nv = n + (1 if self.soft else 0)
         self.nv = nv
-        # Upper triangle of the th-block of P, column by column.
+        # Upper triangle of P, column by column: the th-block, then (soft)
+        # the slack's diagonal entry.
         tri = [(i, j) for j in range(n) for i in range(j + 1)]
-        P = sp.csc_matrix(
-            (np.ones(len(tri)), [i for i, _ in tri], np.r_[np.cumsum([0] + [j + 1 for j in range(n)]), [len(tri)] * (nv - n)]),
-            shape=(nv, nv),
-        )
+        entries = tri + ([(n, n)] if self.soft else [])
+        indptr = np.searchsorted([j for _, j in entries], np.arange(nv + 1), side="left")
+        P = sp.csc_matrix((np.ones(len(entries)), [i for i, _ in entries], indptr), shape=(nv, nv))
         self._tri = tri
         # Constraint rows: horizon rows (twice with a slack: one per side),
         # then the simplex rows, then s >= 0.
@@ -100,7 +109,10 @@ class SimplexQP:
         self._q = np.zeros(nv)
         if self.soft:
             self._q[n] = soft_penalty
-        self._Px = np.zeros(len(tri))
+        self._Px = np.zeros(len(entries))
+        if self.soft:
+            mu = 0.01 * soft_penalty if soft_quadratic is None else soft_quadratic
+            self._Px[-1] = 2.0 * mu  # OSQP's objective is 0.5 z'Pz
         self._eps = (settings.eps_abs, settings.eps_rel)
         self.solver = osqp.OSQP()
         self.solver.setup(
