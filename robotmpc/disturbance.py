@@ -53,6 +53,8 @@ class Disturbance:
     def __post_init__(self):
         if self.channel not in CHANNELS:
             raise ValueError(f"disturbance.channel must be one of {sorted(CHANNELS)}, got {self.channel!r}")
+        if any(isinstance(a, bool) or not isinstance(a, (int, float)) for a in self.amplitude):
+            raise ValueError(f"disturbance.amplitude must be numbers, got {list(self.amplitude)!r}")
         amp = tuple(float(a) for a in self.amplitude)
         if len(amp) != CHANNELS[self.channel]:
             raise ValueError(

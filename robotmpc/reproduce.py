@@ -71,8 +71,11 @@ def evaluate_claims(records: dict[str, dict]) -> list[dict]:
     dist = records["lm-late"]["config"]["disturbance"]
     t = np.asarray(tr["t"])
     a = np.asarray(tr["alpha"])
+    dt = records["lm-late"]["config"]["dt"]
     before = a[t < dist["t_on"] - 1e-9]
-    during = a[(t >= dist["t_on"] - 1e-9)]
+    # "rises during it": inside the window, or at the first period after it
+    # (the state kick of the last window period is seen one period later).
+    during = a[(t >= dist["t_on"] - 1e-9) & (t < dist["t_off"] + dt + 1e-9)]
     settle = dist["t_off"] + records["lm-late"]["config"]["stability"]["settle_time"]
     tail = a[t >= settle - 1e-9]
     nonzero = np.nonzero(a > 0)[0]
@@ -81,10 +84,12 @@ def evaluate_claims(records: dict[str, dict]) -> list[dict]:
                  and np.all(tail == 0))
     claims.append(_claim(
         "alpha-returns-to-zero", "LM's alpha is 0 before the late disturbance, rises during it and returns to 0 (fig. 6)",
-        holds, f"alpha = 0 before {dist['t_on']} s: {bool(np.all(before == 0))}; max alpha {during.max() if during.size else 0:.3f}; "
+        holds, f"alpha = 0 before {dist['t_on']} s: {bool(np.all(before == 0))}; max alpha in the window "
+               f"{during.max() if during.size else 0:.3f}; "
                f"last nonzero alpha at {last:.2f} s; alpha = 0 from {settle:.2f} s to the end: {bool(tail.size and np.all(tail == 0))}"))
+    e = S["lm-early"]
     claims.append(_claim("lm-fails-early", "LM becomes infeasible, saturates and goes unstable under the early disturbance (fig. 5)",
-                         not S["lm-early"]["stable"], desc("lm-early")))
+                         (not e["stable"]) and e["infeasible_steps"] > 0 and e["saturated_steps"] > 0, desc("lm-early")))
     claims.append(_claim("lmt-stable-early", "LMT stays stable under the early disturbance (figs. 7, 8)",
                          S["lmt-early"]["stable"], desc("lmt-early")))
     return claims

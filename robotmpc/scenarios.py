@@ -65,7 +65,7 @@ _SCHEMA = {
     "disturbance": {"channel": str, "t_on": float, "t_off": float, "amplitude": list},
     "controller": {"horizon": int, "ml_factor": float, "policy": str, "Q": list, "R": list, "u_max": list,
                    "soft_penalty": float, "x_min": list, "x_max": list},
-    "stability": {"settle_time": float, "settle_bound": float, "diverge_bound": float},
+    "stability": {"settle_time": float, "settle_bound": float, "diverge_bound": float, "abort_bound": float},
     "arm": {"m1": float, "m2": float, "l1": float, "l2": float, "lc1": float, "lc2": float,
             "I1": float, "I2": float, "g": float, "dt": float, "substeps": int, "plant_substeps": int},
 }
@@ -148,6 +148,10 @@ def scenario_from_dict(data: dict, where: str = "<scenario>") -> Scenario:
         stability = StabilityCriterion(**data.get("stability", {}))
     except (ValueError, TypeError) as exc:
         raise ScenarioError(f"{where}: [stability] {exc}") from None
+    settle_from = (disturbance.t_off if disturbance.channel != "none" else 0.0) + stability.settle_time
+    if settle_from >= duration:
+        raise ScenarioError(f"{where}: the stability check starts at {settle_from:g} s (t_off + settle_time), "
+                            f"not before the run ends ({duration:g} s): lengthen [scenario] duration")
     try:
         arm = ArmParams(**data.get("arm", {}))
     except (ValueError, TypeError) as exc:

@@ -188,6 +188,9 @@ BASE = (PAPER_SCENARIO_DIR / "lm-late.toml").read_text()
     (('policy = "saturate"', 'policy = "pray"'), "policy must be one of"),
     (("settle_bound = 0.02", "settle_bound = 2.0"), "stability bounds"),
     (("[stability]", "[stabilty]"), "unknown section"),
+    (("settle_time = 1.0", "settle_time = 2.7"), "stability check starts at 6.1 s"),
+    (("amplitude = [0.0, 0.32, 0.0, 0.32]", "amplitude = [false, true, false, true]"), "must be numbers"),
+    (("ml_factor = 1000.0", "ml_factor = 0.5"), "ml_factor must be >= 1"),
 ])
 def test_bad_scenario_files_fail_clearly(tmp_path, edit, message):
     old, new = edit
@@ -203,3 +206,21 @@ def test_missing_and_malformed_files(tmp_path):
         load_scenario(_write(tmp_path, "[scenario\nname = 1"))
     with pytest.raises(ScenarioError, match="needs 'controller'"):
         load_scenario(_write(tmp_path, BASE.replace('controller = "lm"\n', "", 1)))
+
+
+def test_state_bounds_run_in_the_closed_loop(arm, linalg, scenarios):
+    """The loop passes x_nominal; bounds that never bind change nothing, and
+    binding ones are honoured by the plan (the run completes, statuses say so)."""
+    import dataclasses
+
+    sc = scenarios["lmt-late"]
+    loose = dataclasses.replace(sc.controller_config, x_min=[-np.inf, -50.0, -np.inf, -50.0],
+                                x_max=[np.inf, 50.0, np.inf, 50.0])
+    plain = run_scenario(sc, arm, linalg)
+    bounded = run_scenario(dataclasses.replace(sc, controller_config=loose), arm, linalg)
+    np.testing.assert_array_equal(bounded.trace.x, plain.trace.x)
+    tight = dataclasses.replace(sc.controller_config, x_min=[-np.inf, -1.5, -np.inf, -1.5],
+                                x_max=[np.inf, 1.5, np.inf, 1.5])
+    res = run_scenario(dataclasses.replace(sc, controller_config=tight), arm, linalg)
+    assert res.summary.steps == 600
+    assert res.trace.status != plain.trace.status  # the bounds did bind somewhere

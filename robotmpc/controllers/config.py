@@ -165,6 +165,8 @@ class ControllerConfig:
             raise ValueError(f"horizon must be in [1, {MAX_HORIZON}], got {self.horizon}")
         set_("horizon", int(self.horizon))
         set_("ml_factor", _positive("ml_factor", self.ml_factor))
+        if self.ml_factor < 1.0:
+            raise ValueError(f"ml_factor must be >= 1 (ML weighs R more than LQ does), got {self.ml_factor}")
         set_("soft_penalty", _positive("soft_penalty", self.soft_penalty))
         set_("riccati_tol", _positive("riccati_tol", self.riccati_tol))
         if (self.x_min is None) != (self.x_max is None):
