@@ -6,7 +6,9 @@ For each exposed function: median and p99 of N timed calls (perf_counter_ns,
 after a warm-up) through `robotmpc.Arm` (ctypes into the generated C with
 preallocated buffers) and through the in-process casadi.Function on the same
 inputs, and the ratio of the medians. Calls are interleaved (one of each in
-turn) so that machine noise hits both alike: compare the ratios.
+turn) so that machine noise hits both alike: compare the ratios. A second
+table times the compiled calls alone, back to back, as a control loop makes
+them (no CasADi call in between to evict them from the caches).
 """
 
 from __future__ import annotations
@@ -62,6 +64,14 @@ def main(argv=None) -> int:
         p50 = np.median(s, axis=1)
         p99 = np.percentile(s, 99, axis=1)
         print(f"{name:<18} {p50[0]:>12.2f} {p99[0]:>8.2f} {p50[1]:>11.2f} {p99[1]:>8.2f} {p50[1] / p50[0]:>8.1f}x")
+    # Interleaving evicts each side's code and data from the caches for the
+    # other; a control loop calls the compiled functions back to back, so
+    # time them that way too.
+    print("\ncompiled calls alone (back to back, as a control loop makes them):")
+    print(f"{'function':<18} {'p50':>8} {'p99':>8}  [us]")
+    for name, (fast, _) in cases.items():
+        s = _time_interleaved([fast], args.calls)[0]
+        print(f"{name:<18} {np.median(s):>8.2f} {np.percentile(s, 99):>8.2f}")
     return 0
 
 
