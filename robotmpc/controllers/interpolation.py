@@ -67,7 +67,8 @@ class Controller:
         Used to linearise when `compute` is given ``x`` and ``u_prev``
         rather than ``model``.
     linalg : CycleLinearAlgebra, optional
-        Share one between controllers; loaded from ``directory`` otherwise.
+        Share one between controllers (its own ``tol`` then applies, not
+        ``config.riccati_tol``); loaded from ``directory`` otherwise.
     directory : path, optional
         Generated-code directory.
     """
