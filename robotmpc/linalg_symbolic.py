@@ -30,15 +30,17 @@ import casadi as ca
 
 NX = 4
 NU = 2
-# Doubling steps: 2^20 series terms, converged to machine precision for
-# closed-loop spectral radii up to ~1 - 4e-5 (time constants up to ~4 min at
-# T = 10 ms; on the arm the LQ mode has rho ~ 0.94 and the ML mode (R x 1000)
-# ~ 0.98). The returned residuals catch anything slower, and the caller falls
-# back to scipy for it (counted).
-DOUBLING_STEPS = 20
+# Doubling steps: 2^16 series terms, converged to machine precision for
+# closed-loop spectral radii up to ~0.9995 (time constants up to ~20 s at
+# T = 10 ms). On 50 random arm linearisations over the working range the
+# convergence indicator fell below 1e-12 after at most 10 steps for LQ and 14
+# for ML (R x 1000). Slower modes leave the indicator large and the caller
+# falls back to scipy (counted).
+DOUBLING_STEPS = 16
 # The horizon prediction is generated in blocks of this many steps and
-# chained by the caller, so any horizon costs exactly its own length.
-PREDICTION_BLOCK = 25
+# chained by the caller, so any horizon runs; the default horizon (50) is one
+# block, hence one foreign call per cycle.
+PREDICTION_BLOCK = 50
 
 
 def _sym(M):

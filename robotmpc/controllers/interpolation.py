@@ -225,9 +225,11 @@ class _Interpolating(Controller):
         sb = cfg.has_state_bounds
         n_pred = N + 1 if sb else N  # state rows need x_1 .. x_N
         du_lq, dx_lq = la.lq_prediction(A, B, K_lq, dx, n_pred)
-        feasible = bool(np.all(du_lq[:2 * N] >= lo_raw[:2 * N]) and np.all(du_lq[:2 * N] <= hi_raw[:2 * N]))
+        # (ndarray methods rather than np.all/np.max: the wrappers cost ~1 us
+        # each, and this path runs every cycle)
+        feasible = bool((du_lq[:2 * N] >= lo_raw[:2 * N]).all() and (du_lq[:2 * N] <= hi_raw[:2 * N]).all())
         if feasible and sb:
-            feasible = bool(np.all(dx_lq[NX:] >= lo_raw[2 * N:]) and np.all(dx_lq[NX:] <= hi_raw[2 * N:]))
+            feasible = bool((dx_lq[NX:] >= lo_raw[2 * N:]).all() and (dx_lq[NX:] <= hi_raw[2 * N:]).all())
         if feasible:
             t3 = _clock()
             self._after(A, B, K_lq, dx)
@@ -267,7 +269,7 @@ class _Interpolating(Controller):
 
         def violation(th):
             r = G @ th
-            return float(max(0.0, np.max(lo - r), np.max(r - hi)))
+            return float(max(0.0, (lo - r).max(), (r - hi).max()))
 
         def cost(th):
             return J0 + float(f @ th) + 0.5 * float(th @ H @ th)
@@ -283,7 +285,7 @@ class _Interpolating(Controller):
         live = ~((vmin >= lo) & (vmax <= hi))
         self._qp_data = (H, f) + self._live_rows(G, lo, hi, live)
         self._soft_note = ""
-        if np.any(vmax < lo) or np.any(vmin > hi):
+        if (vmax < lo).any() or (vmin > hi).any():
             sol = None
             theta, status = self._infeasible(violation, cost), ControlStatus.INFEASIBLE_RECOVERED
         else:
@@ -291,13 +293,14 @@ class _Interpolating(Controller):
             self._active_qp = self._qp_small if compact else self._qp
             sol = self._active_qp.solve(H, f, G_q, lo_q, hi_q)
             theta, status = self._accept(sol, violation, cost)
-        t5 = _clock()
         du = DU[0:2, 0] + DU[0:2, 1:1 + n] @ theta
         w0 = V[:NX, 0] + V[:NX, 1:1 + n] @ theta
         self._after(A, B, K_lq, w0)
         alpha, beta = self._letters(theta)
+        J, viol = cost(theta), violation(theta)
+        t5 = _clock()  # the result's bookkeeping counts as QP time, so the phases sum to the cycle
         solver_status = "not-run (a row is infeasible on the whole simplex)" if sol is None else sol.status.name
-        return ControlResult(du, alpha, beta, status, cost(theta), violation(theta), solver_status + self._soft_note,
+        return ControlResult(du, alpha, beta, status, J, viol, solver_status + self._soft_note,
                              0 if sol is None else sol.iterations,
                              PhaseTimes(model=t1 - t0, gains=(t2 - t1) + (t_ml - t_check), cost_matrix=t3 - t_ml,
                                         constraints=(t_check - t2) + (t4 - t3), qp=t5 - t4))
