@@ -10,8 +10,9 @@ cycles instead would make every controller run with caches cold from the
 others' work, which no deployed loop sees.) Each cycle is timed
 around the controller call with perf_counter_ns; the phases come from the
 controller's own timestamps. A warm-up pass is run first and not recorded,
-and the garbage collector is paused while timing (as a real-time loop
-would), which the output states.
+every controller runs `warm_up()` (all code paths once) before its run, and
+the garbage collector is paused while timing (as a real-time loop would),
+which the output states.
 
 Controllers: ``lq``, ``lm``, ``lmt`` (the generated pipeline), ``mpc`` (full
 constrained linear MPC by OSQP, the optimality reference) and ``naive``
@@ -68,8 +69,11 @@ def machine() -> dict:
 
 def _controller(name, scenario, arm, linalg, casadi_model):
     if name == "naive":
-        return LMT(scenario.controller_config, arm=casadi_model, linalg=NaiveLinearAlgebra())
-    return make_controller(name, scenario, arm, linalg)
+        ctrl = LMT(scenario.controller_config, arm=casadi_model, linalg=NaiveLinearAlgebra())
+    else:
+        ctrl = make_controller(name, scenario, arm, linalg)
+    ctrl.warm_up()  # as a real-time loop would before going live
+    return ctrl
 
 
 def _stats(us: np.ndarray) -> dict:
@@ -141,7 +145,7 @@ def run(controllers=ALL, cycles: int = 10000, progress: bool = True) -> dict:
     result = {"schema": BENCH_SCHEMA, "machine": machine(), "cycles": {}, "controllers": {},
               "partial_runs": limit is not None,
               "notes": ["shared machine: absolute times are noisy; compare the ratios, measured side by side "
-                        "in one run with the controllers interleaved", "garbage collector paused while timing",
+                        "in one run with the controllers interleaved", "garbage collector paused while timing; each controller warmed up (Controller.warm_up) before its run",
                         "total = wall time of the controller call; phases from the controller's own timestamps"]}
     for c in controllers:
         tot = np.concatenate(samples[c]["total"]) / 1e3

@@ -314,3 +314,18 @@ def test_valid_config_is_frozen_and_paper_default():
     assert ControllerConfig(horizon=MAX_HORIZON).horizon == MAX_HORIZON
     assert ControllerConfig(policy="soft").policy is InfeasibilityPolicy.SOFT
     assert ControllerConfig(Q=np.zeros((4, 4))).Q.sum() == 0  # PSD, not PD, is allowed
+
+
+def test_warm_up_leaves_no_trace(arm, la):
+    """warm_up runs every path once and resets: the next run is identical to a fresh controller's."""
+    cfg = ControllerConfig()
+    A, B = arm.linearize([0.3, 0.0, -0.4, 0.0], [35.0, 9.0])
+    U = np.tile([35.0, 9.0], (cfg.horizon, 1))
+    for cls in (LM, LMT):
+        fresh, warmed = cls(cfg, linalg=la), cls(cfg, linalg=la)
+        warmed.warm_up()
+        for dx in ([0.3, 2.0, 0.3, 2.0], [0.25, 1.5, 0.2, 1.8], [0.01, 0.0, 0.01, 0.0]):
+            a = fresh.compute(dx, U, model=(A, B))
+            b = warmed.compute(dx, U, model=(A, B))
+            assert a.status == b.status and (a.alpha, a.beta) == pytest.approx((b.alpha, b.beta), abs=1e-9)
+            np.testing.assert_allclose(a.du, b.du, atol=1e-9)

@@ -116,6 +116,25 @@ class Controller:
         """Forget the previous plan (tail) before a new run."""
         self._tail = None
 
+    def warm_up(self) -> None:
+        """Run every code path once on a synthetic, constrained problem, then
+        `reset`.
+
+        The first cycle that needs the ML gain, P and the QP otherwise pays
+        for page faults and cold caches in the generated code and OSQP's
+        first solve (0.5-1 ms measured, against ~0.2 ms warm): call this
+        before the loop goes live, as a real-time application would.
+        """
+        c = self.config
+        # A stand-in model: two gravity-unstable double integrators over 10 ms.
+        A = np.eye(NX) + np.array([[0, 0.01, 0, 0], [0.4, 0, 0, 0], [0, 0, 0, 0.01], [0, 0, 0.4, 0]])
+        B = np.array([[0.0, 0.0], [0.01, -0.02], [0.0, 0.0], [-0.02, 0.07]])
+        U = np.zeros((c.horizon, NU))
+        X = np.zeros((c.horizon, NX))
+        for scale in (0.01, 10.0, 10.0, 1e3):  # unconstrained, constrained (x2: tail), infeasible
+            self.compute(np.full(NX, scale), U, model=(A, B), x_nominal=X if c.has_state_bounds else None)
+        self.reset()
+
     # ------------------------------------------------------------------ inputs
     def _model(self, x, u_prev, model):
         if model is not None:
