@@ -94,15 +94,17 @@ def plot_sweep(sweep: dict, path: str | Path) -> Path:
         for ctrl, data in w["grid"].items():
             a = np.asarray(data["amplitude"])
             e = np.asarray(data["max_tracking_error"])
-            st = np.asarray(data["stable"], dtype=bool)
+            verdict = np.asarray(data["verdict"])
             ax.plot(a, e, "-", color=colors.get(ctrl), lw=1, label=f"{ctrl.upper()} (limit {w['limits'][ctrl]:.3f})")
-            ax.plot(a[~st], e[~st], "x", color=colors.get(ctrl), ms=5)
+            for kind, marker in (("not-settled", "."), ("excursion", "o"), ("diverged", "x")):
+                sel = verdict == kind
+                ax.plot(a[sel], e[sel], marker, color=colors.get(ctrl), ms=5, mfc="none")
             ax.axvline(w["limits"][ctrl], color=colors.get(ctrl), ls=":", lw=1)
         ax.axvline(sweep["scenario_amplitude"], color="k", ls="--", lw=0.8, label="scenario amplitude")
         ax.set_yscale("log")
         ax.set_xlabel("amplitude a [rad/s per period], d = [0, a, 0, a]")
         ax.set_ylabel("max tracking error [rad]")
-        ax.set_title(f"{wname} window {w['t_on']:g}-{w['t_off']:g} s (x = unstable)")
+        ax.set_title(f"{wname} window {w['t_on']:g}-{w['t_off']:g} s\n(. not settled in time, o excursion past the bound, x diverged)")
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=8)
     fig.tight_layout()

@@ -30,14 +30,13 @@ def _claim(cid: str, text: str, holds: bool, evidence: str) -> dict:
 
 
 def _describe(name: str, s: dict, stability: dict) -> str:
-    if s["stable"]:
-        verdict = "stable"
-    elif s["diverged_at"]:
-        verdict = f"diverged (error past {stability['abort_bound']:g} rad) at {s['diverged_at']:.2f} s"
-    elif s["max_tracking_error"] > stability["diverge_bound"]:
-        verdict = f"unstable: error exceeded the {stability['diverge_bound']:g} rad bound"
-    else:
-        verdict = f"unstable: not settled below {stability['settle_bound']:g} rad"
+    verdict = {
+        "stable": "stable",
+        "not-settled": f"unstable: not settled below {stability['settle_bound']:g} rad within "
+                       f"{stability['settle_time']:g} s",
+        "excursion": f"unstable: error exceeded the {stability['diverge_bound']:g} rad bound",
+        "diverged": f"diverged (error past {stability['abort_bound']:g} rad at {s['diverged_at'] or 0:.2f} s)",
+    }[s["verdict"]]
     return (f"{name}: {verdict}, max tracking error {s['max_tracking_error']:.3f} rad, "
             f"final {s['final_tracking_error']:.2g} rad, saturated {s['saturated_steps']} steps, "
             f"infeasible {s['infeasible_steps']} steps, J = {s['J']:.0f}")
@@ -100,7 +99,8 @@ def _stable_at(scenario: Scenario, controller: str, amp: float, arm, linalg) -> 
     shape = np.array(base.amplitude) / max(abs(a) for a in base.amplitude)
     d = Disturbance(base.channel, base.t_on, base.t_off, tuple(amp * shape))
     res = run_scenario(scenario.with_disturbance(d), arm, linalg, controller)
-    return {"stable": res.summary.stable, "max_tracking_error": res.summary.max_tracking_error}
+    return {"stable": res.summary.stable, "max_tracking_error": res.summary.max_tracking_error,
+            "verdict": res.summary.verdict}
 
 
 def sweep(scenarios: dict[str, Scenario], arm, linalg, controllers=("lq", "lm", "lmt"), grid=None,
@@ -121,12 +121,13 @@ def sweep(scenarios: dict[str, Scenario], arm, linalg, controllers=("lq", "lm", 
             out["scenario_amplitude"] = max(abs(a) for a in sc.disturbance.amplitude)
             w = {"t_on": sc.disturbance.t_on, "t_off": sc.disturbance.t_off, "grid": {}, "limits": {}, "brackets": {}}
             for ctrl in controllers:
-                rows = {"amplitude": [], "stable": [], "max_tracking_error": []}
+                rows = {"amplitude": [], "stable": [], "max_tracking_error": [], "verdict": []}
                 for a in grid:
                     r = _stable_at(sc, ctrl, float(a), arm, linalg)
                     rows["amplitude"].append(float(a))
                     rows["stable"].append(r["stable"])
                     rows["max_tracking_error"].append(r["max_tracking_error"])
+                    rows["verdict"].append(r["verdict"])
                     bar.advance(note=f"{wname} {ctrl} a={a:.2f}")
                 w["grid"][ctrl] = rows
                 lo, hi = 0.0, None
@@ -165,6 +166,14 @@ class _Null:
         return False
 
 
+def _first(rows: dict, verdicts: tuple[str, ...]) -> str:
+    """The first grid amplitude whose verdict is one of ``verdicts``."""
+    for a, v in zip(rows["amplitude"], rows["verdict"]):
+        if v in verdicts:
+            return f"{a:.2f}"
+    return f"none up to {rows['amplitude'][-1]:.2f}"
+
+
 def sweep_markdown(sw: dict) -> str:
     ctrls = list(next(iter(sw["windows"].values()))["limits"])
     lines = ["| window | " + " | ".join(f"{c.upper()} rejects up to a =" for c in ctrls) + " |",
@@ -176,6 +185,16 @@ def sweep_markdown(sw: dict) -> str:
             mono = _monotone(w["grid"][c]["stable"])
             cells.append(f"{lo:.4f} (unstable at {hi:.4f}){'' if mono else ', non-monotone on the grid'}")
         lines.append(f"| {wname} {w['t_on']:g}-{w['t_off']:g} s | " + " | ".join(cells) + " |")
+    lines.append("")
+    lines.append("How the unstable runs fail, on the grid (first amplitude of each kind):")
+    lines.append("")
+    lines.append("| window | controller | first not settled in time | first excursion past the bound | first divergence (run stopped) |")
+    lines.append("|---|---|---|---|---|")
+    for wname, w in sw["windows"].items():
+        for c in ctrls:
+            g = w["grid"][c]
+            lines.append(f"| {wname} | {c.upper()} | {_first(g, ('not-settled',))} | {_first(g, ('excursion',))} | "
+                         f"{_first(g, ('diverged',))} |")
     lines.append("")
     lines.append(f"a in rad/s per period on both joints' velocities (d = [0, a, 0, a]); scenario amplitude "
                  f"{sw['scenario_amplitude']:g}; {sw['bisection_steps']} bisection steps from the grid's first unstable point.")

@@ -16,7 +16,9 @@ Stability (`StabilityCriterion`): the run is stable if the tracking error
 ``diverge_bound`` and, from ``settle_time`` after the disturbance ends to the
 end of the run, stays below ``settle_bound``. A run whose error passes
 ``abort_bound`` is stopped early (it has diverged; integrating further only
-produces numbers without meaning).
+produces numbers without meaning). Each run also gets a verdict saying how
+it ended (`VERDICTS`): stable, not-settled (slow recovery), excursion (past
+diverge_bound) or diverged (past abort_bound).
 """
 
 from __future__ import annotations
@@ -57,7 +59,7 @@ class StabilityCriterion:
     def to_dict(self) -> dict:
         return {"settle_time": self.settle_time, "settle_bound": self.settle_bound,
                 "diverge_bound": self.diverge_bound, "abort_bound": self.abort_bound,
-                "error": "max(|q1 - q1_N|, |q2 - q2_N|) [rad]"}
+                "error": "max(|q1 - q1_N|, |q2 - q2_N|) [rad]", "verdicts": VERDICTS}
 
 
 @dataclass
@@ -88,9 +90,19 @@ class Summary:
     final_tracking_error: float
     diverged_at: float | None
     steps: int
+    verdict: str  # see VERDICTS
 
     def to_dict(self) -> dict:
         return dict(self.__dict__)
+
+
+# How a run ends, from best to worst (`StabilityCriterion`):
+VERDICTS = {
+    "stable": "never past diverge_bound, and below settle_bound from settle_time after the disturbance",
+    "not-settled": "never past diverge_bound, but still above settle_bound after settle_time (slow recovery)",
+    "excursion": "passed diverge_bound but never abort_bound (the run went to its end)",
+    "diverged": "passed abort_bound: the run was stopped",
+}
 
 
 @dataclass
@@ -204,13 +216,20 @@ class ClosedLoop:
         d = self.disturbance
         t_settle = (d.t_off if d.channel != "none" else 0.0) + self.stability.settle_time
         after = trace.t >= t_settle - 1e-9
-        stable = (self.diverged_at is None and n == self.K and float(err.max()) <= self.stability.diverge_bound
-                  and bool(np.any(after)) and float(err[after].max()) <= self.stability.settle_bound)
+        if self.diverged_at is not None:
+            verdict = "diverged"
+        elif float(err.max()) > self.stability.diverge_bound:
+            verdict = "excursion"
+        elif n < self.K or not np.any(after) or float(err[after].max()) > self.stability.settle_bound:
+            verdict = "not-settled"
+        else:
+            verdict = "stable"
+        stable = verdict == "stable"
         summary = Summary(
             J=J, stable=bool(stable), max_abs_u=np.abs(trace.u).max(axis=0).tolist(),
             saturated_steps=self.saturated, infeasible_steps=self.infeasible,
             max_tracking_error=float(err.max()), final_tracking_error=float(err[-1]),
-            diverged_at=self.diverged_at, steps=n,
+            diverged_at=self.diverged_at, steps=n, verdict=verdict,
         )
         return RunResult(trace, summary)
 

@@ -137,6 +137,14 @@ def test_summary_counts_match_the_trace(runs, scenarios):
         assert s.infeasible_steps == tr.status.count("infeasible-recovered")
         assert s.max_tracking_error == pytest.approx(float(tracking_error(tr.x, tr.x_nominal).max()))
         np.testing.assert_allclose(s.max_abs_u, np.abs(tr.u).max(axis=0))
+        # The verdict follows the criterion's definitions.
+        crit = scenarios[name].stability
+        assert s.stable == (s.verdict == "stable")
+        assert (s.verdict == "diverged") == (s.diverged_at is not None)
+        if s.verdict == "excursion":
+            assert crit.diverge_bound < s.max_tracking_error <= crit.abort_bound
+        if s.verdict in ("stable", "not-settled"):
+            assert s.max_tracking_error <= crit.diverge_bound
 
 
 def test_lm_alpha_is_zero_while_the_lq_plan_is_feasible(runs):
