@@ -94,6 +94,9 @@ class Controller:
             # and the full one for the rest. Same problem, far less work per
             # ADMM iteration and factorisation.
             self._slots = min(QP_ROW_SLOTS, self._rows)
+            self._G_slots = np.zeros((self._slots, self.n_params))
+            self._lo_slots = np.full(self._slots, -np.inf)
+            self._hi_slots = np.full(self._slots, np.inf)
             self._qp_small = SimplexQP(self.n_params, self._slots, c.osqp)
             self._qp = SimplexQP(self.n_params, self._rows, c.osqp)
             self._active_qp = self._qp
@@ -283,7 +286,9 @@ class _Interpolating(Controller):
         # A direction can be void (no tail yet: t = dx), leaving a flat
         # valley. A relative 1e-10 ridge picks its minimum-norm point (alpha
         # = 0 there) and changes nothing measurable elsewhere.
-        H[np.diag_indices(n)] += 1e-10 * max(np.trace(H), 1e-300)
+        ridge = 1e-10 * max(float(H.trace()), 1e-300)
+        for i in range(n):
+            H[i, i] += ridge
         J0 = float(s0 @ P @ s0)
 
         def violation(th):
@@ -329,13 +334,23 @@ class _Interpolating(Controller):
 
     # ------------------------------------------------------------ QP checking
     def _project(self, theta):
-        """Nearest simplex point if theta is within tolerance of it, else None."""
-        tol = self.config.osqp.simplex_tol
-        if theta is None or np.any(theta < -tol) or theta.sum() > 1.0 + tol or np.any(theta > 1.0 + tol):
+        """Nearest simplex point if theta is within tolerance of it, else None.
+
+        (On Python floats: for one or two numbers numpy's per-call overhead
+        is most of the cost, and this runs on every QP cycle.)
+        """
+        if theta is None:
             return None
-        p = np.clip(theta, 0.0, 1.0)
-        s = p.sum()
-        return p / s if s > 1.0 else p
+        tol = self.config.osqp.simplex_tol
+        t = theta.tolist()
+        total = sum(t)
+        if min(t) < -tol or max(t) > 1.0 + tol or total > 1.0 + tol:
+            return None
+        p = [min(max(v, 0.0), 1.0) for v in t]
+        total = sum(p)
+        if total > 1.0:
+            p = [v / total for v in p]
+        return np.array(p)
 
     def _accept(self, sol, violation, cost):
         tol = self.config.osqp.constraint_tol
@@ -366,13 +381,15 @@ class _Interpolating(Controller):
         """The rows OSQP must see: the live ones, packed into the compact
         instance's slots when they fit (then ``compact`` is True), else all
         rows with the idle ones freed."""
-        n_live = int(live.sum())
+        idx = np.flatnonzero(live)
+        n_live = idx.size
         if n_live <= self._slots:
-            k = self._slots
-            G_q = np.zeros((k, self.n_params))
-            lo_q = np.full(k, -np.inf)
-            hi_q = np.full(k, np.inf)
-            G_q[:n_live], lo_q[:n_live], hi_q[:n_live] = G[live], lo[live], hi[live]
+            # Reused buffers (the soft solve reads them after the hard one).
+            G_q, lo_q, hi_q = self._G_slots, self._lo_slots, self._hi_slots
+            G_q[n_live:] = 0.0
+            lo_q[n_live:] = -np.inf
+            hi_q[n_live:] = np.inf
+            G_q[:n_live], lo_q[:n_live], hi_q[:n_live] = G[idx], lo[idx], hi[idx]
             return True, G_q, lo_q, hi_q
         return False, G, np.where(live, lo, -np.inf), np.where(live, hi, np.inf)
 

@@ -13,6 +13,7 @@ solution. The soft variant adds one slack ``s >= 0`` shared by every row,
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -165,8 +166,9 @@ class SimplexQP:
         x = res.x
         theta = None
         slack = 0.0
-        if x is not None and np.all(np.isfinite(x[:self.nv])):
-            theta = np.array(x[:n], dtype=float)
+        values = None if x is None else x[:self.nv].tolist()
+        if values is not None and all(math.isfinite(v) for v in values):
+            theta = np.array(values[:n])
             if self.soft:
-                slack = float(x[n])
+                slack = values[n]
         return QPSolution(theta, slack, status, int(res.info.iter))
