@@ -38,8 +38,10 @@ NU = 2
 # falls back to scipy (counted).
 DOUBLING_STEPS = 16
 # The horizon prediction is generated in blocks of this many steps and
-# chained by the caller, so any horizon runs; the default horizon (50) is one
-# block, hence one foreign call per cycle.
+# chained by the caller, so any horizon runs. The default horizon (50) is one
+# block, hence one foreign call per prediction; with state bounds the states
+# x_1..x_N need N + 1 steps, i.e. two blocks (and shorter horizons still pay
+# for a whole block: ~2 us).
 PREDICTION_BLOCK = 50
 
 

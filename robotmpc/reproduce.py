@@ -36,6 +36,7 @@ def _describe(name: str, s: dict, stability: dict) -> str:
                        f"{stability['settle_time']:g} s",
         "excursion": f"unstable: error exceeded the {stability['diverge_bound']:g} rad bound",
         "diverged": f"diverged (error past {stability['abort_bound']:g} rad at {s['diverged_at'] or 0:.2f} s)",
+        "incomplete": "incomplete run",
     }[s["verdict"]]
     return (f"{name}: {verdict}, max tracking error {s['max_tracking_error']:.3f} rad, "
             f"final {s['final_tracking_error']:.2g} rad, saturated {s['saturated_steps']} steps, "

@@ -102,6 +102,7 @@ VERDICTS = {
     "not-settled": "never past diverge_bound, but still above settle_bound after settle_time (slow recovery)",
     "excursion": "passed diverge_bound but never abort_bound (the run went to its end)",
     "diverged": "passed abort_bound: the run was stopped",
+    "incomplete": "the loop has not reached its last period yet (a result taken mid-run)",
 }
 
 
@@ -218,9 +219,11 @@ class ClosedLoop:
         after = trace.t >= t_settle - 1e-9
         if self.diverged_at is not None:
             verdict = "diverged"
+        elif n < self.K:
+            verdict = "incomplete"
         elif float(err.max()) > self.stability.diverge_bound:
             verdict = "excursion"
-        elif n < self.K or not np.any(after) or float(err[after].max()) > self.stability.settle_bound:
+        elif not np.any(after) or float(err[after].max()) > self.stability.settle_bound:
             verdict = "not-settled"
         else:
             verdict = "stable"

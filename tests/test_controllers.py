@@ -316,16 +316,28 @@ def test_valid_config_is_frozen_and_paper_default():
     assert ControllerConfig(Q=np.zeros((4, 4))).Q.sum() == 0  # PSD, not PD, is allowed
 
 
-def test_warm_up_leaves_no_trace(arm, la):
-    """warm_up runs every path once and resets: the next run is identical to a fresh controller's."""
-    cfg = ControllerConfig()
+def test_warm_up_reaches_the_qp_and_leaves_no_trace(arm, la):
+    """warm_up really solves constrained QPs, then resets: the next cycles
+    are identical to a fresh controller's (soft policy and state bounds
+    included), because reset also cold-starts every OSQP instance."""
+    from robotmpc.controllers.mpc import MPC
+
     A, B = arm.linearize([0.3, 0.0, -0.4, 0.0], [35.0, 9.0])
-    U = np.tile([35.0, 9.0], (cfg.horizon, 1))
-    for cls in (LM, LMT):
-        fresh, warmed = cls(cfg, linalg=la), cls(cfg, linalg=la)
-        warmed.warm_up()
-        for dx in ([0.3, 2.0, 0.3, 2.0], [0.25, 1.5, 0.2, 1.8], [0.01, 0.0, 0.01, 0.0]):
-            a = fresh.compute(dx, U, model=(A, B))
-            b = warmed.compute(dx, U, model=(A, B))
-            assert a.status == b.status and (a.alpha, a.beta) == pytest.approx((b.alpha, b.beta), abs=1e-9)
-            np.testing.assert_allclose(a.du, b.du, atol=1e-9)
+    configs = [ControllerConfig(), ControllerConfig(policy="soft"),
+               ControllerConfig(x_min=[-np.inf, -3.0, -np.inf, -3.0], x_max=[np.inf, 3.0, np.inf, 3.0])]
+    for cfg in configs:
+        U = np.tile([35.0, 9.0], (cfg.horizon, 1))
+        X = np.zeros((cfg.horizon, 4)) if cfg.has_state_bounds else None
+        classes = (LM, LMT) + ((MPC,) if not cfg.has_state_bounds else ())
+        for cls in classes:
+            fresh, warmed = cls(cfg, linalg=la), cls(cfg, linalg=la)
+            seen = warmed.warm_up()
+            if cls is not MPC:
+                assert ControlStatus.OPTIMAL_CONSTRAINED in seen, seen
+                assert ControlStatus.INFEASIBLE_RECOVERED in seen, seen
+            for dx in ([0.3, 2.0, 0.3, 2.0], [0.25, 1.5, 0.2, 1.8], [0.01, 0.0, 0.01, 0.0], [2.0, 9.0, 2.0, 9.0]):
+                a = fresh.compute(dx, U, model=(A, B), x_nominal=X)
+                b = warmed.compute(dx, U, model=(A, B), x_nominal=X)
+                assert a.status == b.status and a.solver_status == b.solver_status
+                assert a.qp_iterations == b.qp_iterations
+                np.testing.assert_allclose(a.du, b.du, rtol=1e-12, atol=1e-12)

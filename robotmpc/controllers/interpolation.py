@@ -116,27 +116,52 @@ class Controller:
         self.reset()
 
     def reset(self) -> None:
-        """Forget the previous plan (tail) before a new run."""
+        """Forget the previous plan (tail) and every QP warm start before a
+        new run, so that a run does not depend on what came before it."""
         self._tail = None
+        for qp in self._qp_instances():
+            qp.cold_start()
 
-    def warm_up(self) -> None:
-        """Run every code path once on a synthetic, constrained problem, then
-        `reset`.
+    def _qp_instances(self):
+        names = ("_qp_small", "_qp", "_soft_small", "_soft")
+        return [q for q in (getattr(self, n, None) for n in names) if q is not None]
+
+    def warm_up(self, attempts: int = 40) -> list[ControlStatus]:
+        """Run the code paths once on a synthetic problem, then `reset`.
 
         The first cycle that needs the ML gain, P and the QP otherwise pays
         for page faults and cold caches in the generated code and OSQP's
         first solve (0.5-1 ms measured, against ~0.2 ms warm): call this
         before the loop goes live, as a real-time application would.
+
+        The deviation is scaled up geometrically from tiny (the LQ plan
+        feasible) until a cycle needs the QP and a second one carries a tail,
+        then once more to an infeasible size.
+
+        Returns
+        -------
+        list of ControlStatus
+            The statuses of the warm-up cycles (for inspection).
         """
         c = self.config
         # A stand-in model: two gravity-unstable double integrators over 10 ms.
         A = np.eye(NX) + np.array([[0, 0.01, 0, 0], [0.4, 0, 0, 0], [0, 0, 0, 0.01], [0, 0, 0.4, 0]])
         B = np.array([[0.0, 0.0], [0.01, -0.02], [0.0, 0.0], [-0.02, 0.07]])
         U = np.zeros((c.horizon, NU))
-        X = np.zeros((c.horizon, NX))
-        for scale in (0.01, 10.0, 10.0, 1e3):  # unconstrained, constrained (x2: tail), infeasible
-            self.compute(np.full(NX, scale), U, model=(A, B), x_nominal=X if c.has_state_bounds else None)
+        X = np.zeros((c.horizon, NX)) if c.has_state_bounds else None
+        seen = []
+        constrained = 0
+        for scale in np.geomspace(1e-3, 1e3, attempts):
+            r = self.compute(np.full(NX, scale), U, model=(A, B), x_nominal=X)
+            seen.append(r.status)
+            if r.status is ControlStatus.OPTIMAL_CONSTRAINED:
+                constrained += 1
+                self.compute(np.full(NX, scale), U, model=(A, B), x_nominal=X)  # again, with a tail
+            if constrained >= 2:
+                break
+        seen.append(self.compute(np.full(NX, 1e3), U, model=(A, B), x_nominal=X).status)
         self.reset()
+        return seen
 
     # ------------------------------------------------------------------ inputs
     def _model(self, x, u_prev, model):

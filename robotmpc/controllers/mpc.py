@@ -22,7 +22,7 @@ import scipy.sparse as sp
 
 from .config import ControllerConfig
 from .interpolation import NX, NU, Controller, _vector
-from .qp import Status
+from .qp import RHO0, Status
 from .result import ControlResult, ControlStatus, PhaseTimes
 
 _clock = time.perf_counter_ns
@@ -74,6 +74,7 @@ class MPC(Controller):
             for j in range(NU):
                 rows.append(n_eq + NU * k + j), cols.append(nxv + NU * k + j), tags.append(("I", 0, 0))
         m = n_eq + NU * N
+        self._nv, self._m = nv, m
         order = np.arange(len(rows))
         A = sp.csc_matrix((order + 1.0, (rows, cols)), shape=(m, nv))
         perm = (A.data - 1).astype(int)          # CSC position -> tag index
@@ -92,7 +93,15 @@ class MPC(Controller):
         self._solver = osqp.OSQP()
         s = c.osqp
         self._solver.setup(P, np.zeros(nv), A, self._l, self._u, verbose=False, eps_abs=1e-6, eps_rel=1e-6,
-                           max_iter=s.max_iter, polishing=False, warm_starting=True)
+                           max_iter=s.max_iter, polishing=False, warm_starting=True, rho=RHO0)
+
+    def reset(self) -> None:
+        """Forget OSQP's warm start before a new run."""
+        super().reset()
+        solver = getattr(self, "_solver", None)
+        if solver is not None:
+            solver.warm_start(x=np.zeros(self._nv), y=np.zeros(self._m))
+            solver.update_settings(rho=RHO0)
 
     @staticmethod
     def _locate(P: sp.csc_matrix, entries):

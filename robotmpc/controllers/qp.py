@@ -24,6 +24,7 @@ from .config import OSQPSettings
 
 Status = osqp.SolverStatus
 _INF = np.inf
+RHO0 = 0.1  # OSQP's initial ADMM step size (its default), set explicitly at setup
 
 
 @dataclass(frozen=True)
@@ -115,11 +116,13 @@ class SimplexQP:
             mu = 0.01 * soft_penalty if soft_quadratic is None else soft_quadratic
             self._Px[-1] = 2.0 * mu  # OSQP's objective is 0.5 z'Pz
         self._eps = (settings.eps_abs, settings.eps_rel)
+        self._zero_x = np.zeros(nv)
+        self._zero_y = np.zeros(self.m)
         self.solver = osqp.OSQP()
         self.solver.setup(
             P, self._q, A, self._l, self._u,
             verbose=False, eps_abs=settings.eps_abs, eps_rel=settings.eps_rel,
-            max_iter=settings.max_iter, polishing=settings.polish, warm_starting=True,
+            max_iter=settings.max_iter, polishing=settings.polish, warm_starting=True, rho=RHO0,
         )
 
     def solve(self, H: np.ndarray, f: np.ndarray, G: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> QPSolution:
@@ -148,6 +151,12 @@ class SimplexQP:
             self._u[:r] = hi
         self.solver.update(q=self._q, l=self._l, u=self._u, Px=self._Px, Ax=data.ravel())
         return self._run()
+
+    def cold_start(self) -> None:
+        """Forget the last solution and the adapted step size: the next solve
+        starts as the first one after setup did."""
+        self.solver.warm_start(x=self._zero_x, y=self._zero_y)
+        self.solver.update_settings(rho=RHO0)
 
     def refine(self, eps: float = 1e-10) -> QPSolution:
         """Solve the current data again to ``eps``, warm-started from the last
