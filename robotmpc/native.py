@@ -24,16 +24,15 @@ _ERRORS = {
 class NativeFunction:
     """One flat C entry point with its preallocated input/output buffers."""
 
-    __slots__ = ("name", "fn", "ins", "outs", "in_names", "out_shapes", "addresses")
+    __slots__ = ("name", "fn", "ins", "outs", "in_names", "addresses")
 
     def __init__(self, lib, spec: dict, name: str):
         self.name = name
         self.fn = getattr(lib, spec["flat_symbol"])
         shapes_in = [tuple(s) for _, s in spec["inputs"]]
-        self.out_shapes = [tuple(s) for _, s in spec["outputs"]]
         self.in_names = [n for n, _ in spec["inputs"]]
         self.ins = [np.zeros(s) for s in shapes_in]
-        self.outs = [np.zeros(s) for s in self.out_shapes]
+        self.outs = [np.zeros(tuple(s)) for _, s in spec["outputs"]]
         self.fn.argtypes = [ctypes.c_void_p] * (len(self.ins) + len(self.outs))
         self.fn.restype = ctypes.c_int
         self.addresses = [a.ctypes.data for a in self.ins + self.outs]
@@ -52,11 +51,6 @@ class NativeFunction:
                     f"{self.name}: {self.in_names[index]} must have shape {buf.shape}, got {value.shape}"
                 )
         buf[...] = value
-
-    def load_unchecked(self, index: int, value: np.ndarray) -> None:
-        """Copy an array already known to have the right shape (internal
-        callers that built it themselves)."""
-        self.ins[index][...] = value
 
     def call(self) -> None:
         rc = self.fn(*self.addresses)

@@ -15,7 +15,6 @@ import numpy as np
 from . import __version__
 from .arm import Arm
 from .controllers import CycleLinearAlgebra
-from .disturbance import Disturbance
 from .figures import plot_run, plot_sweep
 from .progress import Progress
 from .runs import run_record, run_scenario, write_json
@@ -97,8 +96,7 @@ def evaluate_claims(records: dict[str, dict]) -> list[dict]:
 
 def _stable_at(scenario: Scenario, controller: str, amp: float, arm, linalg) -> dict:
     base = scenario.disturbance
-    shape = np.array(base.amplitude) / max(abs(a) for a in base.amplitude)
-    d = Disturbance(base.channel, base.t_on, base.t_off, tuple(amp * shape))
+    d = base.scaled(amp / max(abs(a) for a in base.amplitude))
     res = run_scenario(scenario.with_disturbance(d), arm, linalg, controller)
     return {"stable": res.summary.stable, "max_tracking_error": res.summary.max_tracking_error,
             "verdict": res.summary.verdict}

@@ -50,8 +50,7 @@ class CycleLinearAlgebra:
         self._cost = NativeFunction(lib, specs["cost_matrix"], "cost_matrix")
         self._pred = NativeFunction(lib, specs["prediction"], "prediction")
         self._lq_pred = NativeFunction(lib, specs["lq_prediction"], "lq_prediction")
-        self._DU = self._DX = None
-        self._lq_DU = self._lq_DX = None
+        self._buffers: dict[str, tuple[np.ndarray, np.ndarray]] = {}  # per chained function
         self.tol = tol
         self.fallbacks = 0
 
@@ -121,39 +120,32 @@ class CycleLinearAlgebra:
 
         Views of internal buffers, valid until the next call.
         """
-        e, L = self._pred, self.block
-        n_blocks = -(-horizon // L)
-        if self._DU is None or self._DU.shape[0] < 2 * L * n_blocks:
-            self._DU = np.empty((2 * L * n_blocks, 3))
-            self._DX = np.empty((4 * L * n_blocks, 3))
-        for i, v in enumerate((A, B, K_lq, K_ml, V)):
-            e.ins[i][...] = v
-        for b in range(n_blocks):
-            e.call()
-            self._DU[2 * L * b:2 * L * (b + 1)] = e.outs[0]
-            self._DX[4 * L * b:4 * L * (b + 1)] = e.outs[1]
-            e.ins[4][...] = e.outs[2]
-        return self._DU[: 2 * horizon], self._DX[: 4 * horizon]
+        return self._chain(self._pred, (A, B, K_lq, K_ml, V), horizon)
 
     def lq_prediction(self, A, B, K_lq, w, horizon: int):
         """Predicted inputs ``-K_LQ Phi_LQ^i w`` (2N,) and states
         ``Phi_LQ^i w`` (4N,) of the LQ plan; views valid until the next call."""
-        e, L = self._lq_pred, self.block
+        return self._chain(self._lq_pred, (A, B, K_lq, w), horizon)
+
+    def _chain(self, e: NativeFunction, inputs, horizon: int):
+        """Run a block prediction ``ceil(horizon / block)`` times, feeding its
+        end state (third output) back as its last input, and return the first
+        ``horizon`` steps of the stacked inputs (2 rows a step) and states (4)."""
+        L = self.block
         n_blocks = -(-horizon // L)
-        if self._lq_DU is None or self._lq_DU.shape[0] < 2 * L * n_blocks:
-            self._lq_DU = np.empty(2 * L * n_blocks)
-            self._lq_DX = np.empty(4 * L * n_blocks)
-        ins = e.ins
-        ins[0][...] = A
-        ins[1][...] = B
-        ins[2][...] = K_lq
-        ins[3][...] = w
+        DU, DX = self._buffers.get(e.name, (None, None))
+        if DU is None or DU.shape[0] < 2 * L * n_blocks:
+            DU = np.empty((2 * L * n_blocks,) + e.outs[0].shape[1:])
+            DX = np.empty((4 * L * n_blocks,) + e.outs[1].shape[1:])
+            self._buffers[e.name] = (DU, DX)
+        for i, v in enumerate(inputs):
+            e.ins[i][...] = v
         for b in range(n_blocks):
             e.call()
-            self._lq_DU[2 * L * b:2 * L * (b + 1)] = e.outs[0]
-            self._lq_DX[4 * L * b:4 * L * (b + 1)] = e.outs[1]
-            ins[3][...] = e.outs[2]
-        return self._lq_DU[: 2 * horizon], self._lq_DX[: 4 * horizon]
+            DU[2 * L * b:2 * L * (b + 1)] = e.outs[0]
+            DX[4 * L * b:4 * L * (b + 1)] = e.outs[1]
+            e.ins[-1][...] = e.outs[2]
+        return DU[: 2 * horizon], DX[: 4 * horizon]
 
 
 def riccati_scipy(A, B, Q, R):

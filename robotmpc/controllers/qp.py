@@ -88,7 +88,6 @@ class SimplexQP:
         # then the simplex rows, then s >= 0.
         n_hor = 2 * rows if self.soft else rows
         simplex = np.eye(n) if n == 1 else np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])
-        self._n_hor = n_hor
         self.m = n_hor + simplex.shape[0] + (1 if self.soft else 0)
         A = _csc_dense(self.m, nv)
         self._A_data = A.data.reshape(nv, self.m)  # column-major view: [col, row]
