@@ -1,7 +1,8 @@
 """Predictive controllers of the paper: LQ, LM and LMT."""
 
 from .config import ControllerConfig, InfeasibilityPolicy, OSQPSettings
-from .interpolation import CONTROLLERS, LM, LMT, LQ, Controller
+from .base import Controller
+from .interpolation import CONTROLLERS, LM, LMT, LQ
 from .linalg import CycleLinearAlgebra
 from .result import PHASES, ControlResult, ControlStatus, PhaseTimes
 

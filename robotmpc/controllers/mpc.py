@@ -21,7 +21,7 @@ import osqp
 import scipy.sparse as sp
 
 from .config import ControllerConfig
-from .interpolation import NX, NU, Controller, _vector
+from .base import NX, NU, Controller, _vector
 from .qp import RHO0, Status
 from .result import ControlResult, ControlStatus, PhaseTimes
 

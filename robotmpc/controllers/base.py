@@ -1,0 +1,216 @@
+"""The per-cycle pipeline every controller shares: inputs, model, gains.
+
+`Controller` checks a cycle's inputs, linearises the arm at (x_k, u_{k-1})
+(or takes a given model), solves the LQ Riccati equation and hands the rest
+to its subclass's ``_finish`` (`robotmpc.controllers.interpolation`: LQ, LM,
+LMT; `robotmpc.controllers.mpc`: the full-MPC peer). It also owns the state
+a controller keeps between cycles (the tail, the QP warm starts) and its
+`reset` and `warm_up`.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..arm import Arm
+from .config import ControllerConfig, InfeasibilityPolicy
+from .linalg import CycleLinearAlgebra
+from .qp import SimplexQP
+from .result import ControlResult, ControlStatus
+
+NX, NU = 4, 2
+QP_ROW_SLOTS = 12  # rows of the compact OSQP instance
+_clock = time.perf_counter_ns
+
+
+def _vector(name: str, value, shape) -> np.ndarray:
+    if np.iscomplexobj(value):
+        raise ValueError(f"{name} must be real, got a complex array")
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != shape:
+        raise ValueError(f"{name} must have shape {shape}, got {arr.shape}")
+    if not np.isfinite(arr).all():
+        raise ValueError(f"{name} contains NaN or inf")
+    return arr
+
+
+class Controller:
+    """Common pipeline of the three controllers (use `LQ`, `LM` or `LMT`).
+
+    Parameters
+    ----------
+    config : ControllerConfig, optional
+        Paper defaults if omitted.
+    arm : Arm, optional
+        Used to linearise when `compute` is given ``x`` and ``u_prev``
+        rather than ``model``.
+    linalg : CycleLinearAlgebra, optional
+        Share one between controllers (its own ``tol`` then applies, not
+        ``config.riccati_tol``); loaded from ``directory`` otherwise.
+    directory : path, optional
+        Generated-code directory.
+    """
+
+    name = "base"
+    n_params = 0  # interpolation parameters
+
+    def __init__(self, config: ControllerConfig | None = None, arm: Arm | None = None,
+                 linalg: CycleLinearAlgebra | None = None, directory: str | Path | None = None):
+        self.config = config if config is not None else ControllerConfig()
+        if not isinstance(self.config, ControllerConfig):
+            raise TypeError("config must be a ControllerConfig")
+        self.arm = arm
+        self.linalg = linalg if linalg is not None else CycleLinearAlgebra(directory, tol=self.config.riccati_tol)
+        c = self.config
+        self._R_ml = c.R * c.ml_factor
+        N = c.horizon
+        self._rows = 2 * N + (4 * N if c.has_state_bounds else 0)
+        if self.n_params:
+            # Two OSQP instances, both set up once: a compact one with a few
+            # row slots, used whenever the rows that can bind (see _finish)
+            # fit in them -- on the paper scenarios at most 7 of 100 can --
+            # and the full one for the rest. Same problem, far less work per
+            # ADMM iteration and factorisation.
+            self._slots = min(QP_ROW_SLOTS, self._rows)
+            self._G_slots = np.zeros((self._slots, self.n_params))
+            self._lo_slots = np.full(self._slots, -np.inf)
+            self._hi_slots = np.full(self._slots, np.inf)
+            self._qp_small = SimplexQP(self.n_params, self._slots, c.osqp)
+            self._qp = SimplexQP(self.n_params, self._rows, c.osqp)
+            self._active_qp = self._qp
+            soft = c.policy is InfeasibilityPolicy.SOFT
+            self._soft = SimplexQP(self.n_params, self._rows, c.osqp, soft_penalty=c.soft_penalty) if soft else None
+            self._soft_small = (SimplexQP(self.n_params, self._slots, c.osqp, soft_penalty=c.soft_penalty)
+                                if soft else None)
+        # Workspace reused every cycle.
+        self._V = np.zeros((2 * NX, 3))
+        self._lo = np.empty(self._rows)
+        self._hi = np.empty(self._rows)
+        self._c = np.empty(self._rows)
+        self._G = np.empty((self._rows, max(self.n_params, 1)))
+        # The pure candidates: LQ, ML (LM); LQ, tail, ML (LMT).
+        self._vertices = {0: np.zeros((1, 0)), 1: np.array([[0.0], [1.0]]),
+                          2: np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])}[self.n_params]
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the previous plan (tail) and every QP warm start before a
+        new run, so that a run does not depend on what came before it."""
+        self._tail = None
+        for qp in self._qp_instances():
+            qp.cold_start()
+
+    def _qp_instances(self):
+        names = ("_qp_small", "_qp", "_soft_small", "_soft")
+        return [q for q in (getattr(self, n, None) for n in names) if q is not None]
+
+    def warm_up(self, attempts: int = 40) -> list[ControlStatus]:
+        """Run the code paths once on a synthetic problem, then `reset`.
+
+        The first cycle that needs the ML gain, P and the QP otherwise pays
+        for page faults and cold caches in the generated code and OSQP's
+        first solve (0.5-1 ms measured, against ~0.2 ms warm): call this
+        before the loop goes live, as a real-time application would.
+
+        The deviation is scaled up geometrically from tiny (the LQ plan
+        feasible) until a cycle needs the QP and a second one carries a tail,
+        then once more to an infeasible size.
+
+        Returns
+        -------
+        list of ControlStatus
+            The statuses of the warm-up cycles (for inspection).
+        """
+        c = self.config
+        # A stand-in model: two gravity-unstable double integrators over 10 ms.
+        A = np.eye(NX) + np.array([[0, 0.01, 0, 0], [0.4, 0, 0, 0], [0, 0, 0, 0.01], [0, 0, 0.4, 0]])
+        B = np.array([[0.0, 0.0], [0.01, -0.02], [0.0, 0.0], [-0.02, 0.07]])
+        U = np.zeros((c.horizon, NU))
+        X = np.zeros((c.horizon, NX)) if c.has_state_bounds else None
+        seen = []
+        constrained = 0
+        for scale in np.geomspace(1e-3, 1e3, attempts):
+            r = self.compute(np.full(NX, scale), U, model=(A, B), x_nominal=X)
+            seen.append(r.status)
+            if r.status is ControlStatus.OPTIMAL_CONSTRAINED:
+                constrained += 1
+                self.compute(np.full(NX, scale), U, model=(A, B), x_nominal=X)  # again, with a tail
+            if constrained >= 2:
+                break
+        seen.append(self.compute(np.full(NX, 1e3), U, model=(A, B), x_nominal=X).status)
+        self.reset()
+        return seen
+
+    # ------------------------------------------------------------------ inputs
+    def _model(self, x, u_prev, model):
+        if model is not None:
+            A, B = model
+            return _vector("A", A, (NX, NX)), _vector("B", B, (NX, NU))
+        if self.arm is None:
+            raise ValueError("give model=(A, B), or construct the controller with an arm and give x and u_prev")
+        if x is None or u_prev is None:
+            raise ValueError("x and u_prev are needed to linearise (or give model=(A, B))")
+        return self.arm.linearize(x, u_prev)
+
+    def _bounds(self, u_nominal, x_nominal) -> None:
+        """lo/hi of the horizon rows on du_i (and dx_i), before the offset."""
+        c = self.config
+        N = c.horizon
+        U = _vector("u_nominal", u_nominal, (N, NU))
+        lo, hi = self._lo, self._hi
+        np.subtract(-c.u_max, U, out=lo[: 2 * N].reshape(N, NU))
+        np.subtract(c.u_max, U, out=hi[: 2 * N].reshape(N, NU))
+        if c.has_state_bounds:
+            if x_nominal is None:
+                raise ValueError("x_nominal (horizon, 4) is needed when state bounds are configured")
+            # Rows i = 1..N: x_0 is the measured state, which no (alpha,
+            # beta) can change, so a bound it already violates must not make
+            # every plan infeasible.
+            X = _vector("x_nominal", x_nominal, (N, NX))
+            np.subtract(c.x_min, X, out=lo[2 * N:].reshape(N, NX))
+            np.subtract(c.x_max, X, out=hi[2 * N:].reshape(N, NX))
+
+    # ----------------------------------------------------------------- runtime
+    def compute(self, dx, u_nominal=None, *, x=None, u_prev=None, model=None, x_nominal=None) -> ControlResult:
+        """One control cycle.
+
+        Parameters
+        ----------
+        dx : array_like (4,)
+            State deviation ``x_k - x_N,k`` [rad, rad/s].
+        u_nominal : array_like (N, 2)
+            Nominal torques ``U_N,k .. U_N,k+N-1`` [N m] (N = config.horizon);
+            the horizon constraints are ``|U_N,k+i + du_i| <= u_max``. Not
+            used by LQ (may be None).
+        x, u_prev : array_like (4,), (2,), optional
+            Current state and last applied torque: the model is linearised
+            there (needs ``arm``).
+        model : (ndarray (4, 4), ndarray (4, 2)), optional
+            The discrete model to use instead (no linearisation).
+        x_nominal : array_like (N, 4), optional
+            Nominal states ``x_N,k+1 .. x_N,k+N`` (needed with state bounds,
+            which apply to the predicted states x_1 .. x_N).
+
+        Returns
+        -------
+        ControlResult
+
+        Raises
+        ------
+        ValueError
+            On wrong shapes or NaN/inf in any input.
+        """
+        t0 = _clock()
+        dx = _vector("dx", dx, (NX,))
+        A, B = self._model(x, u_prev, model)
+        t1 = _clock()
+        la, c = self.linalg, self.config
+        K_lq, P_lq = la.riccati(A, B, c.Q, c.R)
+        t2 = _clock()
+        return self._finish(dx, A, B, K_lq, P_lq, u_nominal, x_nominal, (t0, t1, t2))
+
+    def _finish(self, dx, A, B, K_lq, P_lq, u_nominal, x_nominal, ts) -> ControlResult:
+        raise NotImplementedError
