@@ -79,6 +79,11 @@ class Disturbance:
         # The 1e-9 guards against 3.2 / 0.01 = 319.99999999999994.
         return range(math.ceil(self.t_on / dt - 1e-9), math.ceil(self.t_off / dt - 1e-9))
 
+    @property
+    def end(self) -> float:
+        """When the disturbance is over [s]: ``t_off``, or 0 for ``none``."""
+        return self.t_off if self.channel != "none" else 0.0
+
     def scaled(self, factor: float) -> "Disturbance":
         """The same disturbance with the amplitude multiplied by ``factor``."""
         return Disturbance(self.channel, self.t_on, self.t_off, tuple(factor * a for a in self.amplitude))

@@ -24,8 +24,16 @@ REPRODUCE_SCHEMA = "robotmpc.reproduce/1"
 PAPER_J = {"lm-late": 36442.0, "lmt-late": 35757.0}
 
 
-def _claim(cid: str, text: str, holds: bool, evidence: str) -> dict:
-    return {"id": cid, "text": text, "holds": bool(holds), "evidence": evidence}
+def _claim(cid: str, text: str, holds: bool, evidence: str, numbers: dict) -> dict:
+    """One claim: ``holds``, a sentence of ``evidence`` and the evidence's
+    ``numbers`` (plain JSON values), so that a reader -- and the pinned
+    results -- can check what the verdict rests on."""
+    return {"id": cid, "text": text, "holds": bool(holds), "evidence": evidence, "numbers": numbers}
+
+
+def _run_numbers(s: dict) -> dict:
+    return {"verdict": s["verdict"], "max_tracking_error": s["max_tracking_error"],
+            "saturated_steps": s["saturated_steps"], "infeasible_steps": s["infeasible_steps"]}
 
 
 def _describe(name: str, s: dict, stability: dict) -> str:
@@ -42,8 +50,31 @@ def _describe(name: str, s: dict, stability: dict) -> str:
             f"infeasible {s['infeasible_steps']} steps, J = {s['J']:.0f}")
 
 
+def _alpha_evidence(record: dict) -> dict:
+    """Where LM's alpha is non-zero relative to the disturbance (fig. 6)."""
+    cfg, tr = record["config"], record["trace"]
+    dist, dt = cfg["disturbance"], cfg["dt"]
+    t, a = np.asarray(tr["t"]), np.asarray(tr["alpha"])
+    before = a[t < dist["t_on"] - 1e-9]
+    # "rises during it": inside the window, or at the first period after it
+    # (the state kick of the last window period is seen one period later).
+    during = a[(t >= dist["t_on"] - 1e-9) & (t < dist["t_off"] + dt - 1e-9)]
+    settle = dist["t_off"] + cfg["stability"]["settle_time"]
+    tail = a[t >= settle - 1e-9]
+    nonzero = np.nonzero(a > 0)[0]
+    return {"zero_before": bool(before.size and np.all(before == 0)),
+            "max_in_window": float(during.max()) if during.size else 0.0,
+            "last_nonzero_t": float(t[nonzero[-1]]) if nonzero.size else None,
+            "zero_from": float(settle), "zero_after": bool(tail.size and np.all(tail == 0))}
+
+
 def evaluate_claims(records: dict[str, dict]) -> list[dict]:
-    """The paper's claims against the runs (keyed by scenario name)."""
+    """The paper's claims against the runs (keyed by scenario name).
+
+    Each claim says what it needs of the runs' verdicts (`VERDICTS`): a
+    claim of stability needs the verdict ``stable``; "unstable" is any other
+    verdict.
+    """
     S = {k: r["summary"] for k, r in records.items()}
 
     def desc(name: str) -> str:
@@ -53,44 +84,34 @@ def evaluate_claims(records: dict[str, dict]) -> list[dict]:
     lq = S["lq-late"]
     claims.append(_claim(
         "lq-unstable-late", "LQ goes unstable under the late disturbance, through saturation (fig. 3)",
-        (not lq["stable"]) and lq["saturated_steps"] > 0, desc("lq-late")))
-    claims.append(_claim("lm-stable-late", "LM stays stable under the late disturbance (fig. 4)",
-                         S["lm-late"]["stable"], desc("lm-late")))
-    claims.append(_claim("lmt-stable-late", "LMT stays stable under the late disturbance",
-                         S["lmt-late"]["stable"], desc("lmt-late")))
+        lq["verdict"] != "stable" and lq["saturated_steps"] > 0, desc("lq-late"), _run_numbers(lq)))
+    for cid, text, name in (("lm-stable-late", "LM stays stable under the late disturbance (fig. 4)", "lm-late"),
+                            ("lmt-stable-late", "LMT stays stable under the late disturbance", "lmt-late")):
+        claims.append(_claim(cid, text, S[name]["verdict"] == "stable", desc(name), _run_numbers(S[name])))
     j_lm, j_lmt = S["lm-late"]["J"], S["lmt-late"]["J"]
     change = 100.0 * (j_lmt - j_lm) / j_lm
-    both = S["lm-late"]["stable"] and S["lmt-late"]["stable"]
+    both = S["lm-late"]["verdict"] == "stable" and S["lmt-late"]["verdict"] == "stable"
     claims.append(_claim(
         "lmt-cheaper-than-lm-late", "LMT's measured cost is below LM's under the late disturbance (paper: -1.9%)",
         both and j_lmt < j_lm,
         f"J_LM = {j_lm:.0f}, J_LMT = {j_lmt:.0f}: {change:+.2f}% (paper: 36442 -> 35757, -1.88%)"
-        + ("" if both else "; not both stable, so the comparison is void")))
-    tr = records["lm-late"]["trace"]
-    dist = records["lm-late"]["config"]["disturbance"]
-    t = np.asarray(tr["t"])
-    a = np.asarray(tr["alpha"])
-    dt = records["lm-late"]["config"]["dt"]
-    before = a[t < dist["t_on"] - 1e-9]
-    # "rises during it": inside the window, or at the first period after it
-    # (the state kick of the last window period is seen one period later).
-    during = a[(t >= dist["t_on"] - 1e-9) & (t < dist["t_off"] + dt + 1e-9)]
-    settle = dist["t_off"] + records["lm-late"]["config"]["stability"]["settle_time"]
-    tail = a[t >= settle - 1e-9]
-    nonzero = np.nonzero(a > 0)[0]
-    last = float(t[nonzero[-1]]) if nonzero.size else float("nan")
-    holds = bool(before.size and np.all(before == 0) and during.size and during.max() > 0 and tail.size
-                 and np.all(tail == 0))
+        + ("" if both else "; not both stable, so the comparison is void"),
+        {"J_lm": j_lm, "J_lmt": j_lmt, "change_percent": change, "both_stable": both}))
+    ev = _alpha_evidence(records["lm-late"])
+    t_on = records["lm-late"]["config"]["disturbance"]["t_on"]
+    last = float("nan") if ev["last_nonzero_t"] is None else ev["last_nonzero_t"]
     claims.append(_claim(
         "alpha-returns-to-zero", "LM's alpha is 0 before the late disturbance, rises during it and returns to 0 (fig. 6)",
-        holds, f"alpha = 0 before {dist['t_on']} s: {bool(np.all(before == 0))}; max alpha in the window "
-               f"{during.max() if during.size else 0:.3f}; "
-               f"last nonzero alpha at {last:.2f} s; alpha = 0 from {settle:.2f} s to the end: {bool(tail.size and np.all(tail == 0))}"))
+        ev["zero_before"] and ev["max_in_window"] > 0 and ev["zero_after"],
+        f"alpha = 0 before {t_on} s: {ev['zero_before']}; max alpha in the window {ev['max_in_window']:.3f}; "
+        f"last nonzero alpha at {last:.2f} s; alpha = 0 from {ev['zero_from']:.2f} s to the end: {ev['zero_after']}",
+        ev))
     e = S["lm-early"]
     claims.append(_claim("lm-fails-early", "LM becomes infeasible, saturates and goes unstable under the early disturbance (fig. 5)",
-                         (not e["stable"]) and e["infeasible_steps"] > 0 and e["saturated_steps"] > 0, desc("lm-early")))
+                         e["verdict"] != "stable" and e["infeasible_steps"] > 0 and e["saturated_steps"] > 0,
+                         desc("lm-early"), _run_numbers(e)))
     claims.append(_claim("lmt-stable-early", "LMT stays stable under the early disturbance (figs. 7, 8)",
-                         S["lmt-early"]["stable"], desc("lmt-early")))
+                         S["lmt-early"]["verdict"] == "stable", desc("lmt-early"), _run_numbers(S["lmt-early"])))
     return claims
 
 

@@ -148,7 +148,7 @@ def scenario_from_dict(data: dict, where: str = "<scenario>") -> Scenario:
         stability = StabilityCriterion(**data.get("stability", {}))
     except (ValueError, TypeError) as exc:
         raise ScenarioError(f"{where}: [stability] {exc}") from None
-    settle_from = (disturbance.t_off if disturbance.channel != "none" else 0.0) + stability.settle_time
+    settle_from = stability.settle_from(disturbance.end)
     if settle_from >= duration:
         raise ScenarioError(f"{where}: the stability check starts at {settle_from:g} s (t_off + settle_time), "
                             f"not before the run ends ({duration:g} s): lengthen [scenario] duration")

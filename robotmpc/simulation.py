@@ -56,6 +56,46 @@ class StabilityCriterion:
         if not self.settle_bound < self.diverge_bound <= self.abort_bound:
             raise ValueError("stability bounds must satisfy settle_bound < diverge_bound <= abort_bound")
 
+    def settle_from(self, disturbance_end: float) -> float:
+        """Start of the settle check [s]: ``settle_time`` after the
+        disturbance ends (after t = 0 without one)."""
+        return disturbance_end + self.settle_time
+
+    def verdict(self, t, error, disturbance_end: float, *, stopped: bool = False, complete: bool = True) -> str:
+        """How a run ended (one of `VERDICTS`), from its tracking error.
+
+        Parameters
+        ----------
+        t : array_like (K,)
+            Times of the error samples [s].
+        error : array_like (K,)
+            Tracking error max(|q1 - q1_N|, |q2 - q2_N|) at those times [rad].
+        disturbance_end : float
+            When the disturbance ended [s] (0 without one).
+        stopped : bool
+            The loop stopped the run because the error passed ``abort_bound``.
+        complete : bool
+            The run reached its last period.
+
+        Notes
+        -----
+        Bounds are inclusive on the good side: an error equal to
+        ``diverge_bound`` is no excursion, one equal to ``settle_bound`` is
+        settled; the settle check includes the sample at exactly
+        ``settle_from``.
+        """
+        if stopped:
+            return "diverged"
+        if not complete:
+            return "incomplete"
+        t, error = np.asarray(t, dtype=float), np.asarray(error, dtype=float)
+        if float(error.max()) > self.diverge_bound:
+            return "excursion"
+        after = t >= self.settle_from(disturbance_end) - 1e-9
+        if not after.any() or float(error[after].max()) > self.settle_bound:
+            return "not-settled"
+        return "stable"
+
     def to_dict(self) -> dict:
         return {"settle_time": self.settle_time, "settle_bound": self.settle_bound,
                 "diverge_bound": self.diverge_bound, "abort_bound": self.abort_bound,
@@ -214,19 +254,8 @@ class ClosedLoop:
         err = tracking_error(trace.x, trace.x_nominal)
         cfg = self.controller.config
         J = measured_cost(trace.x, trace.x_nominal, trace.u, trace.u_nominal, cfg.Q, cfg.R)
-        d = self.disturbance
-        t_settle = (d.t_off if d.channel != "none" else 0.0) + self.stability.settle_time
-        after = trace.t >= t_settle - 1e-9
-        if self.diverged_at is not None:
-            verdict = "diverged"
-        elif n < self.K:
-            verdict = "incomplete"
-        elif float(err.max()) > self.stability.diverge_bound:
-            verdict = "excursion"
-        elif not np.any(after) or float(err[after].max()) > self.stability.settle_bound:
-            verdict = "not-settled"
-        else:
-            verdict = "stable"
+        verdict = self.stability.verdict(trace.t, err, self.disturbance.end, stopped=self.diverged_at is not None,
+                                         complete=n >= self.K)
         stable = verdict == "stable"
         summary = Summary(
             J=J, stable=bool(stable), max_abs_u=np.abs(trace.u).max(axis=0).tolist(),

@@ -47,3 +47,13 @@ def random_arm_point(rng: np.random.Generator):
     x = np.array([rng.uniform(-np.pi, np.pi), rng.uniform(-2, 2), rng.uniform(-np.pi, np.pi), rng.uniform(-2, 2)])
     u = np.array([rng.uniform(-90, 90), rng.uniform(-15, 15)])
     return x, u
+
+
+@pytest.fixture(scope="session")
+def reproduced(tmp_path_factory):
+    """`robotmpc reproduce` with the sweep, run once for the session:
+    (output directory, results dict). About 20 s."""
+    from robotmpc.reproduce import reproduce
+
+    out = tmp_path_factory.mktemp("results")
+    return out, reproduce(out, with_sweep=True, progress=False)

@@ -34,12 +34,6 @@ def test_simulate_reports_a_bad_file_without_a_traceback(tmp_path, capsys):
     assert "error" in capsys.readouterr().err
 
 
-@pytest.fixture(scope="module")
-def reproduced(tmp_path_factory):
-    out = tmp_path_factory.mktemp("results")
-    return out, reproduce(out, with_sweep=False, progress=False)
-
-
 def test_reproduce_writes_results_runs_and_figures(reproduced):
     out, res = reproduced
     data = json.loads((out / "results.json").read_text())
@@ -57,27 +51,20 @@ def test_reproduce_writes_results_runs_and_figures(reproduced):
     assert all(cid in md for cid in CLAIM_IDS)
 
 
-def test_claims_agree_with_the_runs(reproduced):
-    _, res = reproduced
-    S = {r["scenario"]: r["summary"] for r in res["runs"]}
-    C = {c["id"]: c["holds"] for c in res["claims"]}
-    assert C["lm-stable-late"] == S["lm-late"]["stable"]
-    assert C["lmt-stable-early"] == S["lmt-early"]["stable"]
-    assert C["lm-fails-early"] == (not S["lm-early"]["stable"])
-    assert C["lq-unstable-late"] == ((not S["lq-late"]["stable"]) and S["lq-late"]["saturated_steps"] > 0)
-    assert C["lmt-cheaper-than-lm-late"] == (S["lm-late"]["stable"] and S["lmt-late"]["stable"]
-                                             and S["lmt-late"]["J"] < S["lm-late"]["J"])
-
-
 def test_sweep_brackets_the_limit(arm):
-    """A tiny sweep (LQ, late window): stable at the reported limit, unstable
-    at the other end of the bracket, and the bracket is tight."""
+    """A tiny sweep (LQ, late window, grid 0 / 0.2 / 0.4, four bisection steps).
+
+    With LQ's pinned late-window limit 0.2844 (stable below, unstable above),
+    bisecting [0.2, 0.4] by hand gives 0.3 unstable, 0.25 stable, 0.275
+    stable, 0.2875 unstable: the bracket is exactly [0.275, 0.2875]."""
     sc = next(s for s in paper_scenarios() if s.name == "lq-late")
     la = CycleLinearAlgebra()
     sw = sweep({"late": sc}, arm, la, controllers=("lq",), grid=[0.0, 0.2, 0.4], bisection_steps=4, progress=False)
-    lo, hi = sw["windows"]["late"]["brackets"]["lq"]
-    assert 0.2 <= lo < hi <= 0.4 and hi - lo == pytest.approx(0.2 / 16)
+    assert sw["windows"]["late"]["brackets"]["lq"] == pytest.approx([0.275, 0.2875], abs=1e-12)
+    assert sw["windows"]["late"]["limits"]["lq"] == pytest.approx(0.275, abs=1e-12)
     assert sw["windows"]["late"]["grid"]["lq"]["stable"] == [True, True, False]
+    assert sw["windows"]["late"]["grid"]["lq"]["verdict"] == ["stable", "stable", "diverged"]
+    lo, hi = 0.275, 0.2875
     # Independently: stable at the limit, unstable at the bracket's top.
     from robotmpc.disturbance import Disturbance
     from robotmpc.runs import run_scenario

@@ -1,0 +1,1 @@
+"""The published results, pinned: `paper.toml`, its extraction and its regeneration."""
