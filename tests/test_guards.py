@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import shutil
 
@@ -10,6 +11,8 @@ import pytest
 
 from robotmpc import Arm, ArmParams, GeneratedCodeError
 from robotmpc import codegen
+from robotmpc.controllers import CycleLinearAlgebra
+from robotmpc.controllers.linalg import riccati_scipy
 
 X = np.array([0.3, 0.1, 0.2, -0.1])
 U = np.array([1.0, 2.0])
@@ -54,16 +57,19 @@ def test_lists_accepted(arm):
     np.testing.assert_array_equal(arm.step(list(X), list(U)), arm.step(X, U))
 
 
+OTHER = ArmParams(m2=3.0, l2=0.5)
+
+
 @pytest.fixture(scope="module")
 def other_dir(tmp_path_factory):
     """A second parameter set built into its own directory (a real compile)."""
     d = tmp_path_factory.mktemp("gen")
-    codegen.build_arm(ArmParams(m2=3.0, l2=0.5), directory=d)
+    codegen.build_arm(OTHER, directory=d)
     return d
 
 
 def test_other_parameters_coexist_in_one_process(arm, other_dir):
-    other = Arm(ArmParams(m2=3.0, l2=0.5), directory=other_dir)
+    other = Arm(OTHER, directory=other_dir)
     assert other.prefix != arm.prefix
     zero = np.zeros(2)
     tau_paper = arm.inverse_dynamics(zero, zero, zero)
@@ -74,14 +80,13 @@ def test_other_parameters_coexist_in_one_process(arm, other_dir):
     np.testing.assert_array_equal(arm.inverse_dynamics(zero, zero, zero), tau_paper)
 
 
-def test_parameters_without_build_are_refused(other_dir):
-    with pytest.raises(GeneratedCodeError, match="make codegen"):
-        Arm(ArmParams(m1=5.5), directory=other_dir)
+# One test per check of `codegen.load_library`, in the order the checks run.
+# Each tampers with exactly one thing, and its `match` is that check's own
+# message, so an earlier check firing instead (or none) fails the test.
 
 
-def test_missing_directory_is_refused(tmp_path):
-    with pytest.raises(GeneratedCodeError, match="make codegen"):
-        Arm(directory=tmp_path / "nothing")
+def _sha256(path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def _copy(src, dst):
@@ -89,54 +94,211 @@ def _copy(src, dst):
     return dst
 
 
-def test_tampered_library_is_refused(other_dir, tmp_path):
-    d = _copy(other_dir, tmp_path / "g")
-    p = ArmParams(m2=3.0, l2=0.5)
-    lib = d / f"lib{codegen.arm_prefix(p)}.so"
-    lib.write_bytes(lib.read_bytes() + b"\0")
-    with pytest.raises(GeneratedCodeError, match="does not match the manifest"):
-        Arm(p, directory=d)
+def _manifest(d) -> dict:
+    return json.loads((d / "manifest.json").read_text())
 
 
-def test_edited_source_is_refused(other_dir, tmp_path):
-    d = _copy(other_dir, tmp_path / "g")
-    p = ArmParams(m2=3.0, l2=0.5)
-    src = d / f"{codegen.arm_prefix(p)}_step.c"
-    src.write_text(src.read_text() + "\n/* edit */\n")
-    with pytest.raises(GeneratedCodeError, match="edited"):
-        Arm(p, directory=d)
-
-
-def test_manifest_from_other_casadi_is_refused(other_dir, tmp_path):
-    d = _copy(other_dir, tmp_path / "g")
-    p = ArmParams(m2=3.0, l2=0.5)
-    m = json.loads((d / "manifest.json").read_text())
-    m["libraries"][codegen.arm_prefix(p)]["casadi_version"] = "0.0.1"
+def _write_manifest(d, m: dict) -> None:
     (d / "manifest.json").write_text(json.dumps(m))
-    with pytest.raises(GeneratedCodeError, match="CasADi"):
-        Arm(p, directory=d)
+
+
+def _other_copy(other_dir, tmp_path):
+    """A copy of the other arm's build, its prefix and its manifest entry."""
+    d = _copy(other_dir, tmp_path / "g")
+    prefix = codegen.arm_prefix(OTHER)
+    return d, prefix, _manifest(d)["libraries"][prefix]
+
+
+def test_untampered_copy_loads(other_dir, tmp_path):
+    """The control of the tests below: copying alone trips no check."""
+    d, prefix, _ = _other_copy(other_dir, tmp_path)
+    assert Arm(OTHER, directory=d).prefix == prefix
+
+
+def test_missing_directory_is_refused(tmp_path):
+    with pytest.raises(GeneratedCodeError, match=r"manifest\.json missing"):
+        Arm(directory=tmp_path / "nothing")
+
+
+def test_manifest_of_other_schema_is_refused(other_dir, tmp_path):
+    d, _, _ = _other_copy(other_dir, tmp_path)
+    m = _manifest(d)
+    m["schema"] = "robotmpc.generated/0"
+    _write_manifest(d, m)
+    with pytest.raises(GeneratedCodeError, match=r"has schema 'robotmpc\.generated/0', expected"):
+        Arm(OTHER, directory=d)
+
+
+def test_parameters_without_build_are_refused(other_dir):
+    p = ArmParams(m1=5.5)
+    with pytest.raises(GeneratedCodeError,
+                       match=rf"no generated arm library {codegen.arm_prefix(p)} for these parameters"):
+        Arm(p, directory=other_dir)
 
 
 def test_manifest_with_other_description_hash_is_refused(other_dir, tmp_path):
-    d = _copy(other_dir, tmp_path / "g")
-    p = ArmParams(m2=3.0, l2=0.5)
-    m = json.loads((d / "manifest.json").read_text())
-    m["libraries"][codegen.arm_prefix(p)]["description_hash"] = "0" * 64
-    (d / "manifest.json").write_text(json.dumps(m))
-    with pytest.raises(GeneratedCodeError, match="make codegen"):
-        Arm(p, directory=d)
+    d, prefix, _ = _other_copy(other_dir, tmp_path)
+    m = _manifest(d)
+    m["libraries"][prefix]["description_hash"] = "0" * 64
+    _write_manifest(d, m)
+    with pytest.raises(GeneratedCodeError, match="was generated from another description or parameters"):
+        Arm(OTHER, directory=d)
+
+
+def test_manifest_with_edited_parameters_is_refused(other_dir, tmp_path):
+    """Same description hash, other parameters recorded: only the parameter
+    comparison can tell (the library itself embeds the right hash)."""
+    d, prefix, entry = _other_copy(other_dir, tmp_path)
+    m = _manifest(d)
+    m["libraries"][prefix]["parameters"]["m2"] = 99.0
+    _write_manifest(d, m)
+    assert m["libraries"][prefix]["description_hash"] == entry["description_hash"]
+    with pytest.raises(GeneratedCodeError, match="was generated from another description or parameters"):
+        Arm(OTHER, directory=d)
+
+
+def test_manifest_from_other_casadi_is_refused(other_dir, tmp_path):
+    d, prefix, _ = _other_copy(other_dir, tmp_path)
+    m = _manifest(d)
+    m["libraries"][prefix]["casadi_version"] = "0.0.1"
+    _write_manifest(d, m)
+    with pytest.raises(GeneratedCodeError, match=r"was generated with CasADi 0\.0\.1, this is"):
+        Arm(OTHER, directory=d)
+
+
+def test_missing_source_is_refused(other_dir, tmp_path):
+    d, prefix, _ = _other_copy(other_dir, tmp_path)
+    (d / f"{prefix}_step.c").unlink()
+    with pytest.raises(GeneratedCodeError, match=rf"generated source \S*{prefix}_step\.c is missing or edited"):
+        Arm(OTHER, directory=d)
+
+
+def test_edited_source_is_refused(other_dir, tmp_path):
+    d, prefix, _ = _other_copy(other_dir, tmp_path)
+    src = d / f"{prefix}_step.c"
+    src.write_text(src.read_text() + "\n/* edit */\n")
+    with pytest.raises(GeneratedCodeError, match=rf"generated source \S*{prefix}_step\.c is missing or edited"):
+        Arm(OTHER, directory=d)
+
+
+def test_missing_library_is_refused(other_dir, tmp_path):
+    d, prefix, _ = _other_copy(other_dir, tmp_path)
+    (d / f"lib{prefix}.so").unlink()
+    with pytest.raises(GeneratedCodeError, match=rf"shared object \S*lib{prefix}\.so is missing"):
+        Arm(OTHER, directory=d)
+
+
+def test_tampered_library_is_refused(other_dir, tmp_path):
+    d, prefix, _ = _other_copy(other_dir, tmp_path)
+    lib = d / f"lib{prefix}.so"
+    lib.write_bytes(lib.read_bytes() + b"\0")
+    with pytest.raises(GeneratedCodeError, match=r"does not match the manifest \(rebuilt by hand\?\)"):
+        Arm(OTHER, directory=d)
+
+
+def test_library_embedding_other_description_hash_is_refused(other_dir, tmp_path):
+    """A library rebuilt from edited C, with the manifest's source and library
+    hashes brought up to date: only the hash compiled into it can tell."""
+    d, prefix, entry = _other_copy(other_dir, tmp_path)
+    real = entry["description_hash"]
+    assert real == codegen.description_hash("arm", OTHER.to_dict())
+    fake = hashlib.sha256(b"another description").hexdigest()
+    api = d / f"{prefix}_api.c"
+    line = f'{prefix}_description_hash(void) {{ return "{real}"; }}'
+    text = api.read_text()
+    assert text.count(line) == 1
+    api.write_text(text.replace(line, line.replace(real, fake)))
+    library = d / entry["library"]
+    codegen.compile_library([d / name for name in entry["sources"] if name.endswith(".c")], library)
+    m = _manifest(d)
+    edited = m["libraries"][prefix]
+    edited["sources"][api.name] = _sha256(api)
+    edited["library_sha256"] = _sha256(library)
+    _write_manifest(d, m)
+    # Every earlier check now passes, and the later one (spec hash) would too.
+    assert edited["description_hash"] == real and edited["parameters"] == OTHER.to_dict()
+    assert all(_sha256(d / name) == digest for name, digest in edited["sources"].items())
+    assert _sha256(library) == edited["library_sha256"]
+    data = library.read_bytes()
+    assert fake.encode() in data and real.encode() not in data
+    assert codegen._spec_hash(edited["functions"]).encode() in data
+    with pytest.raises(GeneratedCodeError, match=rf"lib{prefix}\.so embeds another description hash"):
+        Arm(OTHER, directory=d)
 
 
 def test_manifest_with_edited_shapes_is_refused(other_dir, tmp_path):
     """Buffers are allocated from the manifest's shapes: an edit there must not
     let the C write past them."""
-    d = _copy(other_dir, tmp_path / "g")
-    p = ArmParams(m2=3.0, l2=0.5)
-    m = json.loads((d / "manifest.json").read_text())
-    m["libraries"][codegen.arm_prefix(p)]["functions"]["step"]["outputs"] = [["x_next", [2]]]
-    (d / "manifest.json").write_text(json.dumps(m))
-    with pytest.raises(GeneratedCodeError, match="shapes"):
-        Arm(p, directory=d)
+    d, prefix, _ = _other_copy(other_dir, tmp_path)
+    m = _manifest(d)
+    m["libraries"][prefix]["functions"]["step"]["outputs"] = [["x_next", [2]]]
+    _write_manifest(d, m)
+    with pytest.raises(GeneratedCodeError, match=r"the function shapes in \S*manifest\.json were edited since"):
+        Arm(OTHER, directory=d)
+
+
+# The controllers' linear algebra goes through the same loader.
+
+
+@pytest.fixture(scope="module")
+def linalg_dir(tmp_path_factory):
+    """The built linalg library (sources, shared object, its manifest entry
+    alone) copied into its own directory: no compile."""
+    src = codegen.default_directory()
+    prefix = codegen.linalg_prefix()
+    manifest = codegen.read_manifest(src)
+    assert prefix in manifest["libraries"], "linalg library not built: run `make codegen`"
+    entry = manifest["libraries"][prefix]
+    d = tmp_path_factory.mktemp("linalg")
+    for name in [*entry["sources"], entry["library"]]:
+        shutil.copy2(src / name, d / name)
+    _write_manifest(d, {"schema": manifest["schema"], "libraries": {prefix: entry}})
+    return d
+
+
+def test_linalg_copy_loads(linalg_dir):
+    la = CycleLinearAlgebra(linalg_dir)
+    A, B = np.diag([0.9, 0.8, 0.7, 0.6]), np.vstack([np.eye(2), np.eye(2)])
+    K, P = la.riccati(A, B, np.eye(4), np.eye(2))
+    K_ref, P_ref = riccati_scipy(A, B, np.eye(4), np.eye(2))
+    np.testing.assert_allclose(P, P_ref, rtol=1e-8)
+    assert la.fallbacks == 0
+
+
+def _tamper_linalg_library(d, prefix, entry):
+    lib = d / entry["library"]
+    lib.write_bytes(lib.read_bytes() + b"\0")
+
+
+def _tamper_linalg_source(d, prefix, entry):
+    src = d / f"{prefix}_riccati.c"
+    src.write_text(src.read_text() + "\n/* edit */\n")
+
+
+def _tamper_linalg_parameters(d, prefix, entry):
+    m = _manifest(d)
+    m["libraries"][prefix]["parameters"]["doubling_steps"] += 1
+    _write_manifest(d, m)
+
+
+def _tamper_linalg_shapes(d, prefix, entry):
+    m = _manifest(d)
+    m["libraries"][prefix]["functions"]["riccati"]["outputs"][0][1] = [1, 4]
+    _write_manifest(d, m)
+
+
+@pytest.mark.parametrize("tamper, message", [
+    (_tamper_linalg_library, r"does not match the manifest \(rebuilt by hand\?\)"),
+    (_tamper_linalg_source, r"generated source \S*_riccati\.c is missing or edited"),
+    (_tamper_linalg_parameters, "was generated from another description or parameters"),
+    (_tamper_linalg_shapes, r"the function shapes in \S*manifest\.json were edited since"),
+], ids=["library", "source", "parameters", "shapes"])
+def test_tampered_linalg_is_refused(linalg_dir, tmp_path, tamper, message):
+    d = _copy(linalg_dir, tmp_path / "linalg")
+    prefix = codegen.linalg_prefix()
+    tamper(d, prefix, _manifest(d)["libraries"][prefix])
+    with pytest.raises(GeneratedCodeError, match=message):
+        CycleLinearAlgebra(d)
 
 
 def test_complex_input_is_refused(arm):
