@@ -1,7 +1,7 @@
 """robotmpc: fast constrained predictive control for robot arms on generated C."""
 
 from .arm import Arm
-from .codegen import GeneratedCodeError
+from .manifest import GeneratedCodeError
 from .params import ArmParams
 
 __all__ = ["Arm", "ArmParams", "GeneratedCodeError"]

@@ -16,7 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .codegen import EXPOSED_ARM_FUNCTIONS, arm_prefix, load_library
+from .codegen import EXPOSED_ARM_FUNCTIONS, arm_prefix
+from .manifest import load_library
 from .native import NativeFunction, deliver
 from .params import ArmParams
 
@@ -33,7 +34,7 @@ class Arm:
 
     Raises
     ------
-    robotmpc.codegen.GeneratedCodeError
+    robotmpc.manifest.GeneratedCodeError
         If no up-to-date shared object for ``params`` exists there. The
         message says to run ``make codegen`` (or ``codegen.build_arm``).
 

@@ -1,10 +1,10 @@
-"""Generate, build and guard the compiled C (acados-style separate stages).
+"""Describe, generate and build the compiled C (acados-style separate stages).
 
 describe  -> `robotmpc.symbolic.build_functions` (CasADi SX functions)
 generate  -> `generate_model`: CasADi emits C, we add a thin flat-pointer API
 build     -> `compile_library`: gcc into one shared object per model
-load      -> `robotmpc.arm.Arm` / `load_library` here, which refuse anything
-             that does not match the manifest
+load      -> `robotmpc.arm.Arm` / `robotmpc.manifest.load_library`, which
+             refuse anything that does not match the manifest
 
 Every model gets a symbol prefix derived from a hash of its description (the
 source of the modules that define it) and its parameters, so arms with
@@ -18,9 +18,6 @@ and every function's symbol with its input and output shapes.
 
 from __future__ import annotations
 
-import ctypes
-import hashlib
-import json
 import os
 import shutil
 import subprocess
@@ -31,50 +28,19 @@ from pathlib import Path
 
 import casadi as ca
 
+from .manifest import (
+    GeneratedCodeError,
+    default_directory,
+    description_hash,
+    prune_stale,
+    read_manifest,
+    sha256_file,
+    spec_hash,
+    write_manifest,
+)
 from .params import ArmParams
 
-MANIFEST_SCHEMA = "robotmpc.generated/1"
-# Bump when the layout of the generated API changes.
-FORMAT_VERSION = "1"
 CFLAGS = ("-O2", "-fPIC", "-std=c99", "-Wall", "-Wextra", "-Wno-unused-parameter")
-REPO_ROOT = Path(__file__).resolve().parents[1]
-# Modules whose text defines what the generated code computes.
-_DESCRIPTION_MODULES = ("symbolic.py", "params.py", "codegen.py")
-
-
-class GeneratedCodeError(RuntimeError):
-    """The compiled code is missing, stale, or does not match what was asked."""
-
-
-def default_directory() -> Path:
-    """Where generated code lives: $ROBOTMPC_GENERATED_DIR or <repo>/generated."""
-    env = os.environ.get("ROBOTMPC_GENERATED_DIR")
-    return Path(env) if env else REPO_ROOT / "generated"
-
-
-def _sha256_bytes(data: bytes) -> str:
-    return hashlib.sha256(data).hexdigest()
-
-
-def _sha256_file(path: Path) -> str:
-    return _sha256_bytes(path.read_bytes())
-
-
-def description_hash(kind: str, parameters: dict) -> str:
-    """Hash of the symbolic description (module sources), the format version,
-    the CasADi version and the parameters."""
-    h = hashlib.sha256()
-    here = Path(__file__).resolve().parent
-    for name in _DESCRIPTION_MODULES + _EXTRA_MODULES.get(kind, ()):
-        h.update(name.encode())
-        h.update((here / name).read_bytes())
-    h.update(f"format={FORMAT_VERSION};casadi={ca.__version__};kind={kind}".encode())
-    h.update(json.dumps(parameters, sort_keys=True).encode())
-    return h.hexdigest()
-
-
-# Extra description modules per kind of generated library.
-_EXTRA_MODULES: dict[str, tuple[str, ...]] = {"linalg": ("linalg_symbolic.py",)}
 
 
 def arm_prefix(params: ArmParams) -> str:
@@ -123,11 +89,6 @@ def _numel(shape) -> int:
     for s in shape:
         n *= s
     return n
-
-
-def _spec_hash(specs: dict) -> str:
-    """SHA-256 of the manifest's function specs (symbols and shapes)."""
-    return _sha256_bytes(json.dumps(specs, sort_keys=True).encode())
 
 
 def _flat_wrapper_c(prefix: str, headers: list[str], functions: dict[str, ca.Function], dhash: str,
@@ -209,25 +170,6 @@ def compile_library(sources: list[Path], library: Path, cc: str = "gcc", flags=C
         os.replace(tmp, library)
 
 
-def read_manifest(directory: Path) -> dict:
-    path = Path(directory) / "manifest.json"
-    if not path.exists():
-        return {"schema": MANIFEST_SCHEMA, "libraries": {}}
-    data = json.loads(path.read_text())
-    if data.get("schema") != MANIFEST_SCHEMA:
-        raise GeneratedCodeError(f"{path} has schema {data.get('schema')!r}, expected {MANIFEST_SCHEMA!r}; run `make codegen`")
-    return data
-
-
-def _write_manifest(directory: Path, manifest: dict) -> None:
-    path = Path(directory) / "manifest.json"
-    fd, tmp = tempfile.mkstemp(dir=directory, prefix=".manifest.")
-    with os.fdopen(fd, "w") as fh:
-        json.dump(manifest, fh, indent=2, sort_keys=True)
-        fh.write("\n")
-    os.replace(tmp, path)
-
-
 def generate_library(
     prefix: str,
     kind: str,
@@ -256,7 +198,7 @@ def generate_library(
         headers.append(f"{prefix}_{name}.h")
     specs = {name: FunctionSpec.from_casadi(name, f).to_dict() for name, f in functions.items()}
     api = directory / f"{prefix}_api.c"
-    api.write_text(_flat_wrapper_c(prefix, headers, functions, dhash, _spec_hash(specs)))
+    api.write_text(_flat_wrapper_c(prefix, headers, functions, dhash, spec_hash(specs)))
     sources.append(api)
     library = directory / f"lib{prefix}.so"
     compile_library(sources, library, cc=cc)
@@ -267,33 +209,18 @@ def generate_library(
         "casadi_version": ca.__version__,
         "compiler": compiler_version(cc),
         "flags": list(CFLAGS) + ["-shared"],
-        "sources": {p.name: _sha256_file(p) for p in sources + [directory / h for h in headers]},
+        "sources": {p.name: sha256_file(p) for p in sources + [directory / h for h in headers]},
         "library": library.name,
-        "library_sha256": _sha256_file(library),
+        "library_sha256": sha256_file(library),
         "functions": specs,
     }
     if extra:
         entry.update(extra)
     manifest = read_manifest(directory)
-    _prune_stale(directory, manifest)
+    prune_stale(directory, manifest)
     manifest["libraries"][prefix] = entry
-    _write_manifest(directory, manifest)
+    write_manifest(directory, manifest)
     return entry
-
-
-def _prune_stale(directory: Path, manifest: dict) -> None:
-    """Drop entries (and their files) built from an older description: they
-    can never load again, and leaving them would only mislead."""
-    for prefix, entry in list(manifest["libraries"].items()):
-        try:
-            current = description_hash(entry["kind"], entry["parameters"])
-        except (KeyError, TypeError):
-            current = None
-        if current != entry.get("description_hash"):
-            for name in list(entry.get("sources", {})) + [entry.get("library", "")]:
-                if name:
-                    (directory / name).unlink(missing_ok=True)
-            del manifest["libraries"][prefix]
 
 
 def build_arm(params: ArmParams | None = None, directory: Path | None = None, cc: str = "gcc") -> dict:
@@ -314,57 +241,6 @@ def build_arm(params: ArmParams | None = None, directory: Path | None = None, cc
 # The functions compiled into an arm library (energy and the energy-based
 # Lagrangian are oracles for tests and stay symbolic).
 EXPOSED_ARM_FUNCTIONS = ("forward_dynamics", "step", "plant_step", "linearize", "inverse_dynamics", "lagrange")
-
-
-def load_library(prefix: str, kind: str, parameters: dict, directory: Path | None = None):
-    """Load a generated library after checking it against the manifest.
-
-    Raises
-    ------
-    GeneratedCodeError
-        If the manifest, the entry, a source or the library is missing, or
-        any recorded hash or version differs from what is asked for now.
-    """
-    directory = Path(directory) if directory is not None else default_directory()
-    hint = "run `make codegen`" + ("" if kind != "arm" or parameters == ArmParams().to_dict()
-                                   else " or robotmpc.codegen.build_arm(params, directory)")
-    if not (directory / "manifest.json").exists():
-        raise GeneratedCodeError(f"no generated code in {directory} (manifest.json missing): {hint}")
-    manifest = read_manifest(directory)
-    entry = manifest["libraries"].get(prefix)
-    expected = description_hash(kind, parameters)
-    if entry is None:
-        known = sorted(manifest["libraries"])
-        raise GeneratedCodeError(
-            f"no generated {kind} library {prefix} for these parameters in {directory} "
-            f"(manifest has {known}); the description or parameters changed since the last build: {hint}"
-        )
-    if entry["description_hash"] != expected or entry["parameters"] != parameters:
-        raise GeneratedCodeError(f"{prefix} in {directory} was generated from another description or parameters: {hint}")
-    if entry["casadi_version"] != ca.__version__:
-        raise GeneratedCodeError(
-            f"{prefix} was generated with CasADi {entry['casadi_version']}, this is {ca.__version__}: {hint}"
-        )
-    for name, digest in entry["sources"].items():
-        path = directory / name
-        if not path.exists() or _sha256_file(path) != digest:
-            raise GeneratedCodeError(f"generated source {path} is missing or edited since the build: {hint}")
-    library = directory / entry["library"]
-    if not library.exists():
-        raise GeneratedCodeError(f"shared object {library} is missing (it is built, never committed): {hint}")
-    if _sha256_file(library) != entry["library_sha256"]:
-        raise GeneratedCodeError(f"shared object {library} does not match the manifest (rebuilt by hand?): {hint}")
-    lib = ctypes.CDLL(str(library))
-    getter = getattr(lib, f"{prefix}_description_hash")
-    getter.restype = ctypes.c_char_p
-    if getter().decode() != expected:
-        raise GeneratedCodeError(f"{library} embeds another description hash: {hint}")
-    spec_getter = getattr(lib, f"{prefix}_spec_hash")
-    spec_getter.restype = ctypes.c_char_p
-    if spec_getter().decode() != _spec_hash(entry["functions"]):
-        raise GeneratedCodeError(f"the function shapes in {directory / 'manifest.json'} were edited since {library} "
-                                 f"was built: {hint}")
-    return lib, entry
 
 
 def linalg_parameters() -> dict:

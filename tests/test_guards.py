@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from robotmpc import Arm, ArmParams, GeneratedCodeError
-from robotmpc import codegen
+from robotmpc import codegen, manifest
 from robotmpc.controllers import CycleLinearAlgebra
 from robotmpc.controllers.linalg import riccati_scipy
 
@@ -80,7 +80,7 @@ def test_other_parameters_coexist_in_one_process(arm, other_dir):
     np.testing.assert_array_equal(arm.inverse_dynamics(zero, zero, zero), tau_paper)
 
 
-# One test per check of `codegen.load_library`, in the order the checks run.
+# One test per check of `manifest.load_library`, in the order the checks run.
 # Each tampers with exactly one thing, and its `match` is that check's own
 # message, so an earlier check firing instead (or none) fails the test.
 
@@ -201,7 +201,7 @@ def test_library_embedding_other_description_hash_is_refused(other_dir, tmp_path
     hashes brought up to date: only the hash compiled into it can tell."""
     d, prefix, entry = _other_copy(other_dir, tmp_path)
     real = entry["description_hash"]
-    assert real == codegen.description_hash("arm", OTHER.to_dict())
+    assert real == manifest.description_hash("arm", OTHER.to_dict())
     fake = hashlib.sha256(b"another description").hexdigest()
     api = d / f"{prefix}_api.c"
     line = f'{prefix}_description_hash(void) {{ return "{real}"; }}'
@@ -221,7 +221,7 @@ def test_library_embedding_other_description_hash_is_refused(other_dir, tmp_path
     assert _sha256(library) == edited["library_sha256"]
     data = library.read_bytes()
     assert fake.encode() in data and real.encode() not in data
-    assert codegen._spec_hash(edited["functions"]).encode() in data
+    assert manifest.spec_hash(edited["functions"]).encode() in data
     with pytest.raises(GeneratedCodeError, match=rf"lib{prefix}\.so embeds another description hash"):
         Arm(OTHER, directory=d)
 
@@ -244,15 +244,15 @@ def test_manifest_with_edited_shapes_is_refused(other_dir, tmp_path):
 def linalg_dir(tmp_path_factory):
     """The built linalg library (sources, shared object, its manifest entry
     alone) copied into its own directory: no compile."""
-    src = codegen.default_directory()
+    src = manifest.default_directory()
     prefix = codegen.linalg_prefix()
-    manifest = codegen.read_manifest(src)
-    assert prefix in manifest["libraries"], "linalg library not built: run `make codegen`"
-    entry = manifest["libraries"][prefix]
+    built = manifest.read_manifest(src)
+    assert prefix in built["libraries"], "linalg library not built: run `make codegen`"
+    entry = built["libraries"][prefix]
     d = tmp_path_factory.mktemp("linalg")
     for name in [*entry["sources"], entry["library"]]:
         shutil.copy2(src / name, d / name)
-    _write_manifest(d, {"schema": manifest["schema"], "libraries": {prefix: entry}})
+    _write_manifest(d, {"schema": built["schema"], "libraries": {prefix: entry}})
     return d
 
 

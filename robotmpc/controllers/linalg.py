@@ -15,7 +15,8 @@ from pathlib import Path
 import numpy as np
 import scipy.linalg as sla
 
-from ..codegen import linalg_parameters, linalg_prefix, load_library
+from ..codegen import linalg_parameters, linalg_prefix
+from ..manifest import load_library
 from ..native import NativeFunction
 
 
