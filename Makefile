@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: install codegen test bench reproduce clean
+.PHONY: install codegen test bench reproduce mutate clean
 
 install: $(STAMP)
 
@@ -26,6 +26,10 @@ bench: install codegen
 
 reproduce: install codegen
 	$(VENV)/bin/robotmpc reproduce --out results
+
+# Curated mutation testing (tests/mutants/): takes minutes, not part of `make test`.
+mutate: install codegen
+	$(PY) tests/mutants/run.py --out results/mutation.json
 
 clean:
 	rm -rf generated/*.c generated/*.h generated/*.so generated/manifest.json results build *.egg-info
