@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: install codegen test bench reproduce mutate clean
+.PHONY: install codegen test bench reproduce pin mutate clean
 
 install: $(STAMP)
 
@@ -26,6 +26,10 @@ bench: install codegen
 
 reproduce: install codegen
 	$(VENV)/bin/robotmpc reproduce --out results
+
+# Regenerate the pinned published results (tests/pinned/paper.toml) and print the diff.
+pin: install codegen
+	$(PY) tests/pinned/regenerate.py
 
 # Curated mutation testing (tests/mutants/): takes minutes, not part of `make test`.
 mutate: install codegen

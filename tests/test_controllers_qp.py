@@ -478,3 +478,21 @@ def test_state_bounds_need_x_nominal(la):
             c.compute(np.full(4, 0.1), U, model=(A, B), x_nominal=np.full((10, 4), np.nan))
         r = c.compute(np.full(4, 0.1), U, model=(A, B), x_nominal=np.zeros((10, 4)))
         assert np.all(np.isfinite(r.du))
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf])
+def test_a_non_finite_osqp_point_is_reported_unusable(bad):
+    """OSQP 1.1.3 returns finite (if huge) points even when it gives up, so
+    this path is reached only through a stand-in for OSQP's answer: a point
+    with NaN/inf must come back as theta None, never as a plan."""
+    from types import SimpleNamespace
+
+    from robotmpc.controllers.qp import SimplexQP, Status
+
+    qp = SimplexQP(2, 3, OSQPSettings())
+    answer = SimpleNamespace(x=np.array([0.2, bad]), info=SimpleNamespace(status_val=Status.OSQP_SOLVED.value, iter=7))
+    qp.solver = SimpleNamespace(solve=lambda raise_error: answer)
+    sol = qp._run()
+    assert sol.theta is None and sol.status is Status.OSQP_SOLVED and sol.iterations == 7
+    answer.x = np.array([0.2, 0.3])
+    np.testing.assert_array_equal(qp._run().theta, [0.2, 0.3])
