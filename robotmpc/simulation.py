@@ -2,14 +2,16 @@
 
 Each period T (controller step k):
 
-1. measure ``x_meas = x_k`` (+ a measurement disturbance);
+1. measure ``x_meas = x_k`` (the plant's sensors: + noise if it has any;
+   + a measurement disturbance);
 2. the controller linearises at ``(x_meas, u_{k-1})`` and returns ``du``
    against the nominal ``x_N,k`` and the next N nominal torques;
 3. ``u_k = clip(U_N,k + du, -u_max, u_max)`` (the actuator; counted when it
    clips);
-4. the plant, the nonlinear arm integrated by RK4 with ``plant_substeps``
-   (16) substeps over T, is stepped with ``u_k`` (+ a torque disturbance),
-   then a state disturbance is added.
+4. the plant (`robotmpc.plants`; by default the nonlinear arm integrated
+   by RK4 with ``plant_substeps`` (16) substeps over T) is stepped with
+   ``u_k`` (delayed if the plant has an actuation delay; + a torque
+   disturbance), then a state disturbance is added.
 
 Stability (`StabilityCriterion`): the run is stable if the tracking error
 (largest joint-angle deviation from the plan) never exceeds
@@ -32,6 +34,7 @@ import numpy as np
 from .arm import Arm
 from .controllers import PHASES, Controller, ControlStatus
 from .disturbance import Disturbance
+from .plants import ModelPlant, Plant, PlantSpec
 from .trajectory import Nominal, QuinticTrajectory, nominal
 
 _clock = time.perf_counter_ns
@@ -176,9 +179,12 @@ class ClosedLoop:
     """
 
     def __init__(self, arm: Arm, controller: Controller, trajectory: QuinticTrajectory, disturbance: Disturbance,
-                 duration: float, stability: StabilityCriterion | None = None):
+                 duration: float, stability: StabilityCriterion | None = None, plant: Plant | None = None):
         self.stability = stability or StabilityCriterion()
         self.arm, self.controller, self.disturbance = arm, controller, disturbance
+        self.plant = plant if plant is not None else ModelPlant(PlantSpec(), arm.params, arm=arm)
+        if abs(self.plant.dt - arm.dt) > 1e-15:
+            raise ValueError(f"the plant's period ({self.plant.dt} s) differs from the controller's ({arm.dt} s)")
         dt = arm.dt
         K = int(round(duration / dt))
         if K < 1:
@@ -200,6 +206,7 @@ class ClosedLoop:
         self.phase_ns = {p: np.zeros(K, dtype=np.int64) for p in PHASES}
         self.x = self.nom.x[0].copy()
         self.u_prev = self.nom.u[0].copy()
+        self.plant.reset(u_initial=self.u_prev)
         self.k = 0
         self.saturated = 0
         self.infeasible = 0
@@ -214,7 +221,9 @@ class ClosedLoop:
         k, x, nom, ch = self.k, self.x, self.nom, self.disturbance.channel
         in_window = k in self._window
         self.xs[k] = x
-        x_meas = x + self._d if (ch == "measurement" and in_window) else x
+        x_meas = self.plant.measure(x)
+        if ch == "measurement" and in_window:
+            x_meas = x_meas + self._d
         t0 = _clock()
         res = self.controller.compute(x_meas - nom.x[k], nom.u[k:k + self.N], x=x_meas, u_prev=self.u_prev,
                                       x_nominal=nom.x[k + 1:k + 1 + self.N])
@@ -234,8 +243,7 @@ class ClosedLoop:
         t = res.times
         for p in PHASES:
             self.phase_ns[p][k] = getattr(t, p)
-        u_plant = u + self._d if (ch == "torque" and in_window) else u
-        x = self.arm.plant_step(x, u_plant)
+        x = self.plant.step(x, u, external=self._d if (ch == "torque" and in_window) else None)
         if ch == "state" and in_window:
             x = x + self._d
         self.x, self.u_prev = x, u
@@ -267,25 +275,29 @@ class ClosedLoop:
 
 
 def simulate(arm: Arm, controller: Controller, trajectory: QuinticTrajectory, disturbance: Disturbance,
-             duration: float, stability: StabilityCriterion | None = None) -> RunResult:
+             duration: float, stability: StabilityCriterion | None = None, plant: Plant | None = None) -> RunResult:
     """Run the closed loop for ``duration`` seconds from the plan's start.
 
     Parameters
     ----------
     arm : Arm
-        Model and plant (``plant_step``); also the controller's linearisation.
+        The controller's model: the nominal torques come from its inverse
+        dynamics (and the controller linearises it).
     controller : Controller
         Reset before the run.
     trajectory, disturbance : see their modules.
     duration : float
         [s]; K = round(duration / T) steps.
     stability : StabilityCriterion, optional
+    plant : Plant, optional
+        What is controlled (`robotmpc.plants`); by default the arm's own
+        equations (`ModelPlant` of ``arm``), as in the paper.
 
     Returns
     -------
     RunResult
     """
-    loop = ClosedLoop(arm, controller, trajectory, disturbance, duration, stability)
+    loop = ClosedLoop(arm, controller, trajectory, disturbance, duration, stability, plant)
     while not loop.done:
         loop.step()
     return loop.result()
