@@ -9,6 +9,7 @@ import numpy as np
 
 from .arm import Arm
 from .controllers import CONTROLLERS, CycleLinearAlgebra
+from .plants import Plant, make_plant
 from .scenarios import Scenario
 from .simulation import RunResult, simulate
 
@@ -29,13 +30,33 @@ def make_controller(name: str, scenario: Scenario, arm: Arm, linalg: CycleLinear
 
 
 def run_scenario(scenario: Scenario, arm: Arm | None = None, linalg: CycleLinearAlgebra | None = None,
-                 controller: str | None = None) -> RunResult:
-    """Simulate ``scenario`` (optionally with another controller)."""
+                 controller: str | None = None, plant: Plant | None = None) -> RunResult:
+    """Simulate ``scenario`` (optionally with another controller).
+
+    Parameters
+    ----------
+    scenario : Scenario
+    arm : Arm, optional
+        The compiled ``[arm]`` model (loaded if omitted).
+    linalg : CycleLinearAlgebra, optional
+        Shared between runs to save loading it again.
+    controller : str, optional
+        Instead of the scenario's controller.
+    plant : Plant, optional
+        A plant already built for ``scenario.plant`` (reuse it across runs:
+        building a MuJoCo model or loading a mismatched arm costs time); by
+        default `make_plant` builds it.
+    """
     arm = arm if arm is not None else Arm(scenario.arm)
     if arm.params != scenario.arm:
         raise ValueError("the arm's parameters differ from the scenario's [arm]")
+    if plant is None:
+        plant = make_plant(scenario.plant, scenario.arm, arm=arm)
+    elif plant.spec != scenario.plant:
+        raise ValueError("the plant was built for another [plant] section than the scenario's")
     ctrl = make_controller(controller or scenario.controller, scenario, arm, linalg)
-    return simulate(arm, ctrl, scenario.trajectory, scenario.disturbance, scenario.duration, scenario.stability)
+    return simulate(arm, ctrl, scenario.trajectory, scenario.disturbance, scenario.duration, scenario.stability,
+                    plant)
 
 
 def run_record(scenario: Scenario, result: RunResult, controller: str | None = None) -> dict:
@@ -56,6 +77,7 @@ def run_record(scenario: Scenario, result: RunResult, controller: str | None = N
             "ml_factor": cfg.ml_factor,
             "policy": cfg.policy.value,
             "arm": scenario.arm.to_dict(),
+            "plant": result.plant if result.plant is not None else {"spec": scenario.plant.to_dict()},
             "trajectory": scenario.trajectory.to_dict(),
             "disturbance": scenario.disturbance.to_dict(),
             "stability": scenario.stability.to_dict(),
@@ -73,6 +95,7 @@ def run_record(scenario: Scenario, result: RunResult, controller: str | None = N
             "beta": tr.beta.tolist(),
             "status": list(tr.status),
             "cycle_us": (tr.cycle_ns / 1e3).round(3).tolist(),
+            **({} if tr.torque_offset is None else {"torque_offset": tr.torque_offset.tolist()}),
         },
     }
 

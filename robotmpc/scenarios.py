@@ -2,7 +2,9 @@
 
 A scenario names the controller, the run length, the planned trajectory,
 the disturbance and, optionally, controller settings, the stability
-criterion and arm parameters. The files of the paper's figures ship in
+criterion, the arm parameters (the controller's model, from which the nominal
+torques come too) and the plant (``[plant]``: how the simulated arm differs
+from that model; absent keys mean the model itself, see `PlantSpec`). The files of the paper's figures ship in
 ``robotmpc/scenario_files/``. Loading validates every section and key: an unknown
 key, a wrong type or a value outside its unit range fails with a message
 naming the file, the section and the key.
@@ -18,6 +20,7 @@ from pathlib import Path
 from .controllers import ControllerConfig
 from .disturbance import Disturbance
 from .params import ArmParams
+from .plants import PlantSpec
 from .simulation import StabilityCriterion
 from .trajectory import QuinticTrajectory
 
@@ -40,6 +43,7 @@ class Scenario:
     controller_config: ControllerConfig = field(default_factory=ControllerConfig)
     stability: StabilityCriterion = field(default_factory=StabilityCriterion)
     arm: ArmParams = field(default_factory=ArmParams)
+    plant: PlantSpec = field(default_factory=PlantSpec)
     figure: str = "-"
     description: str = ""
     source: str = ""
@@ -51,6 +55,9 @@ class Scenario:
 
     def with_disturbance(self, disturbance: Disturbance) -> "Scenario":
         return _replace(self, disturbance=disturbance)
+
+    def with_plant(self, plant: PlantSpec) -> "Scenario":
+        return _replace(self, plant=plant)
 
 
 def _replace(s: Scenario, **changes) -> Scenario:
@@ -64,10 +71,13 @@ _SCHEMA = {
     "trajectory": {"kind": str, "q_start": list, "q_end": list, "t_start": float, "duration": float},
     "disturbance": {"channel": str, "t_on": float, "t_off": float, "amplitude": list},
     "controller": {"horizon": int, "ml_factor": float, "policy": str, "Q": list, "R": list, "u_max": list,
-                   "soft_penalty": float, "x_min": list, "x_max": list},
+                   "soft_penalty": float, "x_min": list, "x_max": list, "offset_free": bool,
+                   "observer_gain": float},
     "stability": {"settle_time": float, "settle_bound": float, "diverge_bound": float, "abort_bound": float},
     "arm": {"m1": float, "m2": float, "l1": float, "l2": float, "lc1": float, "lc2": float,
             "I1": float, "I2": float, "g": float, "dt": float, "substeps": int, "plant_substeps": int},
+    "plant": {"engine": str, "payload_kg": float, "payload_offset": float, "viscous": list, "coulomb": list,
+              "m1_scale": float, "m2_scale": float, "noise_std": list, "noise_seed": int, "delay_periods": int},
 }
 _REQUIRED = {"scenario": ("name", "controller", "duration"), "trajectory": ("q_start", "q_end", "duration"),
              "disturbance": ("channel",)}
@@ -156,8 +166,12 @@ def scenario_from_dict(data: dict, where: str = "<scenario>") -> Scenario:
         arm = ArmParams(**data.get("arm", {}))
     except (ValueError, TypeError) as exc:
         raise ScenarioError(f"{where}: [arm] {exc}") from None
+    try:
+        plant = PlantSpec(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.get("plant", {}).items()})
+    except (ValueError, TypeError) as exc:
+        raise ScenarioError(f"{where}: [plant] {exc}") from None
     return Scenario(name=sc["name"], controller=sc["controller"], duration=duration, trajectory=trajectory,
-                    disturbance=disturbance, controller_config=config, stability=stability, arm=arm,
+                    disturbance=disturbance, controller_config=config, stability=stability, arm=arm, plant=plant,
                     figure=sc.get("figure", "-"), description=sc.get("description", ""), source=where)
 
 

@@ -120,6 +120,7 @@ class Trace:
     status: list
     cycle_ns: np.ndarray  # wall time of each controller call, as the loop saw it
     phase_ns: dict = field(default_factory=dict)
+    torque_offset: np.ndarray | None = None  # (K, 2) the offset-free estimate fed forward [N m], if any
 
 
 @dataclass
@@ -153,6 +154,7 @@ VERDICTS = {
 class RunResult:
     trace: Trace
     summary: Summary
+    plant: dict | None = None  # what stepped the run (`Plant.to_dict`)
 
 
 def tracking_error(x: np.ndarray, x_nominal: np.ndarray) -> np.ndarray:
@@ -202,6 +204,7 @@ class ClosedLoop:
         self.alpha = np.zeros(K)
         self.beta = np.zeros(K)
         self.status: list[str] = []
+        self.offset: np.ndarray | None = None  # allocated at the first offset-free result
         self.cycle_ns = np.zeros(K, dtype=np.int64)
         self.phase_ns = {p: np.zeros(K, dtype=np.int64) for p in PHASES}
         self.x = self.nom.x[0].copy()
@@ -240,6 +243,10 @@ class ClosedLoop:
         self.us[k] = u
         self.alpha[k], self.beta[k] = res.alpha, res.beta
         self.status.append(res.status.value)
+        if getattr(res, "torque_offset", None) is not None:
+            if self.offset is None:
+                self.offset = np.zeros((self.K, 2))
+            self.offset[k] = res.torque_offset
         t = res.times
         for p in PHASES:
             self.phase_ns[p][k] = getattr(t, p)
@@ -258,7 +265,8 @@ class ClosedLoop:
         sl = slice(0, n)
         nom = self.nom
         trace = Trace(nom.t[sl], self.xs[sl], nom.x[sl], self.us[sl], nom.u[sl], self.ucmd[sl], self.alpha[sl],
-                      self.beta[sl], list(self.status), self.cycle_ns[sl], {p: v[sl] for p, v in self.phase_ns.items()})
+                      self.beta[sl], list(self.status), self.cycle_ns[sl], {p: v[sl] for p, v in self.phase_ns.items()},
+                      None if self.offset is None else self.offset[sl])
         err = tracking_error(trace.x, trace.x_nominal)
         cfg = self.controller.config
         J = measured_cost(trace.x, trace.x_nominal, trace.u, trace.u_nominal, cfg.Q, cfg.R)
@@ -271,7 +279,7 @@ class ClosedLoop:
             max_tracking_error=float(err.max()), final_tracking_error=float(err[-1]),
             diverged_at=self.diverged_at, steps=n, verdict=verdict,
         )
-        return RunResult(trace, summary)
+        return RunResult(trace, summary, self.plant.to_dict())
 
 
 def simulate(arm: Arm, controller: Controller, trajectory: QuinticTrajectory, disturbance: Disturbance,

@@ -12,6 +12,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..arm import Arm
+from ..manifest import GeneratedCodeError
+from ..params import ArmParams
 from .base import Plant, PlantSpec, lumped_payload, plant_params
 
 
@@ -31,12 +33,23 @@ class ModelPlant(Plant):
     """
 
     def __init__(self, spec: PlantSpec, params, arm: Arm | None = None, directory=None):
-        self.params = lumped_payload(plant_params(spec, params), spec.payload_kg, spec.payload_offset)
+        self.params = self.params_for(spec, params)
         if arm is not None and arm.params == self.params:
             self.arm = arm
         else:
-            self.arm = Arm(self.params, directory=directory)
+            try:
+                self.arm = Arm(self.params, directory=directory)
+            except GeneratedCodeError as exc:
+                raise GeneratedCodeError(
+                    f"the model plant with this [plant] section is another rigid body ({self.params}); it needs "
+                    f"its own compiled arm: robotmpc.codegen.build_arm(robotmpc.plants.ModelPlant.params_for(spec, "
+                    f"params), directory) -- or set engine = \"mujoco\", which needs no build. ({exc})") from None
         super().__init__(spec, self.arm.dt)
+
+    @staticmethod
+    def params_for(spec: PlantSpec, params) -> "ArmParams":
+        """The rigid-body parameters of the plant ``spec`` makes of ``params``."""
+        return lumped_payload(plant_params(spec, params), spec.payload_kg, spec.payload_offset)
 
     def _advance(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         return self.arm.plant_step(x, u)
