@@ -1,4 +1,4 @@
-"""`robotmpc reproduce`: every paper scenario, the claims table, the sweep.
+"""`robotmpc reproduce`: every paper scenario, the claims table, the sweep (`robotmpc.sweep`).
 
 Writes into DIR: ``results.json`` (schema ``robotmpc.reproduce/1``),
 ``results.md``, ``runs/<scenario>.json`` (``robotmpc.run/1``), one PNG per
@@ -18,7 +18,8 @@ from .controllers import CycleLinearAlgebra
 from .figures import plot_run, plot_sweep
 from .progress import Progress
 from .runs import run_record, run_scenario, write_json
-from .scenarios import Scenario, paper_scenarios
+from .scenarios import paper_scenarios
+from .sweep import NULL_STREAM, sweep, sweep_markdown
 
 REPRODUCE_SCHEMA = "robotmpc.reproduce/1"
 PAPER_J = {"lm-late": 36442.0, "lmt-late": 35757.0}
@@ -115,116 +116,6 @@ def evaluate_claims(records: dict[str, dict]) -> list[dict]:
     return claims
 
 
-def _stable_at(scenario: Scenario, controller: str, amp: float, arm, linalg) -> dict:
-    base = scenario.disturbance
-    d = base.scaled(amp / max(abs(a) for a in base.amplitude))
-    res = run_scenario(scenario.with_disturbance(d), arm, linalg, controller)
-    return {"stable": res.summary.stable, "max_tracking_error": res.summary.max_tracking_error,
-            "verdict": res.summary.verdict}
-
-
-def sweep(scenarios: dict[str, Scenario], arm, linalg, controllers=("lq", "lm", "lmt"), grid=None,
-          bisection_steps: int = 10, progress: bool = True) -> dict:
-    """Largest disturbance amplitude each controller rejects, per window.
-
-    For each window (the late and early scenarios), the amplitude ``a`` of
-    ``d = a * shape`` (shape = the scenario's amplitude over its largest
-    entry) is bisected between a stable and an unstable value for
-    ``bisection_steps`` steps; a grid of amplitudes is also run, to show
-    the whole curve (and any non-monotonicity the bisection would hide).
-    """
-    grid = np.round(np.arange(0.0, 0.601, 0.02), 4) if grid is None else np.asarray(grid, float)
-    total = len(scenarios) * len(controllers) * (len(grid) + bisection_steps + 2)
-    out = {"windows": {}, "bisection_steps": bisection_steps}
-    with Progress(total, "sweep", stream=None if progress else _Null()) as bar:
-        for wname, sc in scenarios.items():
-            out["scenario_amplitude"] = max(abs(a) for a in sc.disturbance.amplitude)
-            w = {"t_on": sc.disturbance.t_on, "t_off": sc.disturbance.t_off, "grid": {}, "limits": {}, "brackets": {}}
-            for ctrl in controllers:
-                rows = {"amplitude": [], "stable": [], "max_tracking_error": [], "verdict": []}
-                for a in grid:
-                    r = _stable_at(sc, ctrl, float(a), arm, linalg)
-                    rows["amplitude"].append(float(a))
-                    rows["stable"].append(r["stable"])
-                    rows["max_tracking_error"].append(r["max_tracking_error"])
-                    rows["verdict"].append(r["verdict"])
-                    bar.advance(note=f"{wname} {ctrl} a={a:.2f}")
-                w["grid"][ctrl] = rows
-                lo, hi = 0.0, None
-                bar.advance(note=f"{wname} {ctrl} bracket")
-                # Bracket: the first unstable grid amplitude (else double).
-                st = rows["stable"]
-                if not all(st):
-                    hi = rows["amplitude"][st.index(False)]
-                    lo = rows["amplitude"][st.index(False) - 1] if st.index(False) > 0 else 0.0
-                else:
-                    hi = float(grid[-1]) * 2
-                    while _stable_at(sc, ctrl, hi, arm, linalg)["stable"] and hi < 64:
-                        lo, hi = hi, hi * 2
-                bar.advance()
-                for _ in range(bisection_steps):
-                    mid = 0.5 * (lo + hi)
-                    if _stable_at(sc, ctrl, mid, arm, linalg)["stable"]:
-                        lo = mid
-                    else:
-                        hi = mid
-                    bar.advance(note=f"{wname} {ctrl} [{lo:.3f}, {hi:.3f}]")
-                w["limits"][ctrl] = lo
-                w["brackets"][ctrl] = [lo, hi]
-            out["windows"][wname] = w
-    return out
-
-
-class _Null:
-    def write(self, *_):
-        pass
-
-    def flush(self):
-        pass
-
-    def isatty(self):
-        return False
-
-
-def _first(rows: dict, verdicts: tuple[str, ...]) -> str:
-    """The first grid amplitude whose verdict is one of ``verdicts``."""
-    for a, v in zip(rows["amplitude"], rows["verdict"]):
-        if v in verdicts:
-            return f"{a:.2f}"
-    return f"none up to {rows['amplitude'][-1]:.2f}"
-
-
-def sweep_markdown(sw: dict) -> str:
-    ctrls = list(next(iter(sw["windows"].values()))["limits"])
-    lines = ["| window | " + " | ".join(f"{c.upper()} rejects up to a =" for c in ctrls) + " |",
-             "|---|" + "---|" * len(ctrls)]
-    for wname, w in sw["windows"].items():
-        cells = []
-        for c in ctrls:
-            lo, hi = w["brackets"][c]
-            mono = _monotone(w["grid"][c]["stable"])
-            cells.append(f"{lo:.4f} (unstable at {hi:.4f}){'' if mono else ', non-monotone on the grid'}")
-        lines.append(f"| {wname} {w['t_on']:g}-{w['t_off']:g} s | " + " | ".join(cells) + " |")
-    lines.append("")
-    lines.append("How the unstable runs fail, on the grid (first amplitude of each kind):")
-    lines.append("")
-    lines.append("| window | controller | first not settled in time | first excursion past the bound | first divergence (run stopped) |")
-    lines.append("|---|---|---|---|---|")
-    for wname, w in sw["windows"].items():
-        for c in ctrls:
-            g = w["grid"][c]
-            lines.append(f"| {wname} | {c.upper()} | {_first(g, ('not-settled',))} | {_first(g, ('excursion',))} | "
-                         f"{_first(g, ('diverged',))} |")
-    lines.append("")
-    lines.append(f"a in rad/s per period on both joints' velocities (d = [0, a, 0, a]); scenario amplitude "
-                 f"{sw['scenario_amplitude']:g}; {sw['bisection_steps']} bisection steps from the grid's first unstable point.")
-    return "\n".join(lines)
-
-
-def _monotone(stable: list) -> bool:
-    return all(not (not a and b) for a, b in zip(stable, stable[1:]))
-
-
 def results_markdown(results: dict) -> str:
     lines = ["# robotmpc: reproduction of the paper", "",
              f"Generated by `robotmpc reproduce` (robotmpc {results['robotmpc_version']}, "
@@ -264,7 +155,7 @@ def reproduce(out: str | Path, with_sweep: bool = True, progress: bool = True) -
     arm = Arm(scenarios[0].arm)
     linalg = CycleLinearAlgebra(tol=scenarios[0].controller_config.riccati_tol)
     records, runs = {}, []
-    with Progress(len(scenarios), "scenarios", stream=None if progress else _Null()) as bar:
+    with Progress(len(scenarios), "scenarios", stream=None if progress else NULL_STREAM) as bar:
         for sc in scenarios:
             res = run_scenario(sc, arm, linalg)
             rec = run_record(sc, res)

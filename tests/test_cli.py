@@ -8,7 +8,8 @@ import pytest
 
 from robotmpc.cli import main
 from robotmpc.controllers import CycleLinearAlgebra
-from robotmpc.reproduce import REPRODUCE_SCHEMA, sweep
+from robotmpc.reproduce import REPRODUCE_SCHEMA
+from robotmpc.sweep import sweep
 from robotmpc.scenarios import PAPER_SCENARIO_DIR, paper_scenarios
 
 CLAIM_IDS = ["lq-unstable-late", "lm-stable-late", "lmt-stable-late", "lmt-cheaper-than-lm-late",
