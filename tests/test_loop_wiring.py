@@ -182,8 +182,13 @@ def test_the_disturbance_enters_exactly_in_its_periods(arm, channel, t_on, t_off
         np.testing.assert_array_equal(x_plant, true_x)
         np.testing.assert_array_equal(ctrl.calls[k]["x"], seen)
         np.testing.assert_array_equal(res.trace.x[k], true_x)
-        u = res.trace.u[k] + (d if channel == "torque" and k in inside else 0.0)
-        np.testing.assert_array_equal(u_plant, u)
+        # The actuator clips U_N,k + du_k (du = 0 here); a torque disturbance
+        # comes after the clip, on the joints only.
+        U = plan(arm, k)[1]
+        applied = np.array([_clip(U[i], U_MAX[i]) for i in range(2)])
+        np.testing.assert_allclose(res.trace.u_command[k], U, rtol=1e-14, atol=1e-12)
+        np.testing.assert_allclose(res.trace.u[k], applied, rtol=1e-14, atol=1e-12)
+        np.testing.assert_array_equal(u_plant, res.trace.u[k] + (d if channel == "torque" and k in inside else 0.0))
 
 
 def test_a_real_controller_linearises_at_the_state_and_the_last_applied_torque(arm):
