@@ -17,16 +17,25 @@ RUN_SCHEMA = "robotmpc.run/1"
 
 
 def make_controller(name: str, scenario: Scenario, arm: Arm, linalg: CycleLinearAlgebra | None = None):
-    """The controller ``name`` configured as the scenario says."""
+    """The controller ``name`` configured as the scenario says: wrapped in
+    `robotmpc.controllers.OffsetFree` when ``controller_config.offset_free``
+    is set, the plain controller otherwise."""
+    cfg = scenario.controller_config
     if name == "mpc":
         from .controllers.mpc import MPC  # the full-MPC peer (benchmark issue)
 
-        return MPC(scenario.controller_config, arm=arm)
-    try:
-        cls = CONTROLLERS[name]
-    except KeyError:
-        raise ValueError(f"unknown controller {name!r}; known: {sorted(CONTROLLERS) + ['mpc']}") from None
-    return cls(scenario.controller_config, arm=arm, linalg=linalg)
+        ctrl = MPC(cfg, arm=arm)
+    else:
+        try:
+            cls = CONTROLLERS[name]
+        except KeyError:
+            raise ValueError(f"unknown controller {name!r}; known: {sorted(CONTROLLERS) + ['mpc']}") from None
+        ctrl = cls(cfg, arm=arm, linalg=linalg)
+    if cfg.offset_free:
+        from .controllers.offset_free import OffsetFree
+
+        return OffsetFree(ctrl, arm=arm)
+    return ctrl
 
 
 def run_scenario(scenario: Scenario, arm: Arm | None = None, linalg: CycleLinearAlgebra | None = None,

@@ -4,9 +4,10 @@ from .config import ControllerConfig, InfeasibilityPolicy, OSQPSettings
 from .base import Controller
 from .interpolation import CONTROLLERS, LM, LMT, LQ
 from .linalg import CycleLinearAlgebra
+from .offset_free import OffsetFree
 from .result import PHASES, ControlResult, ControlStatus, PhaseTimes
 
 __all__ = [
     "CONTROLLERS", "LM", "LMT", "LQ", "Controller", "ControllerConfig", "ControlResult", "ControlStatus",
-    "CycleLinearAlgebra", "InfeasibilityPolicy", "OSQPSettings", "PHASES", "PhaseTimes",
+    "CycleLinearAlgebra", "InfeasibilityPolicy", "OSQPSettings", "OffsetFree", "PHASES", "PhaseTimes",
 ]

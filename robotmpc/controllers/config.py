@@ -17,6 +17,9 @@ NU = 2
 # A sanity bound: 10 s of prediction at T = 10 ms. Nothing is generated per
 # horizon, so this is not a build limit.
 MAX_HORIZON = 1000
+# The offset-free observer's default gain (see `robotmpc.controllers.offset_free`):
+# the estimation error's pole is 1 - gain per period.
+DEFAULT_OBSERVER_GAIN = 0.07
 
 
 class InfeasibilityPolicy(str, enum.Enum):
@@ -127,6 +130,16 @@ class ControllerConfig:
         leaves ~1e-15; cheap-control problems (large B / R) lose digits to the
         conditioning of I + G H and leave up to ~1e-9.
     osqp : OSQPSettings
+    offset_free : bool
+        Add integral action: wrap the controller in
+        `robotmpc.controllers.offset_free.OffsetFree`, which estimates a
+        constant torque offset and feeds it forward (`make_controller` does
+        the wrapping). Off by default: the paper's controllers as published.
+    observer_gain : float
+        Gain of the offset estimate's update, in (0, 1]: its error decays as
+        (1 - gain)^k, a time constant of about T / gain (default 0.07: 0.14 s
+        at T = 10 ms; why 0.07: `robotmpc.controllers.offset_free`). Used
+        only with ``offset_free``.
     """
 
     Q: np.ndarray = field(default_factory=_default_q)
@@ -140,6 +153,8 @@ class ControllerConfig:
     soft_penalty: float = 1e5
     riccati_tol: float = 1e-8
     osqp: OSQPSettings = field(default_factory=OSQPSettings)
+    offset_free: bool = False
+    observer_gain: float = DEFAULT_OBSERVER_GAIN
 
     def __post_init__(self):
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen)
@@ -189,6 +204,14 @@ class ControllerConfig:
             raise ValueError(f"policy must be one of {[p.value for p in InfeasibilityPolicy]}, got {self.policy!r}") from None
         if not isinstance(self.osqp, OSQPSettings):
             raise ValueError("osqp must be an OSQPSettings")
+        if not isinstance(self.offset_free, (bool, np.bool_)):
+            raise ValueError(f"offset_free must be a bool, got {self.offset_free!r}")
+        set_("offset_free", bool(self.offset_free))
+        g = self.observer_gain
+        if isinstance(g, bool) or not isinstance(g, numbers.Real) or not math.isfinite(g) or not 0.0 < g <= 1.0:
+            raise ValueError(f"observer_gain must be a number in (0, 1] (the estimate's error decays as "
+                             f"(1 - gain)^k per period), got {g!r}")
+        set_("observer_gain", float(g))
 
     @property
     def has_state_bounds(self) -> bool:
@@ -206,4 +229,6 @@ class ControllerConfig:
             "x_max": None if self.x_max is None else self.x_max.tolist(),
             "policy": self.policy.value,
             "soft_penalty": self.soft_penalty,
+            "offset_free": self.offset_free,
+            "observer_gain": self.observer_gain,
         }

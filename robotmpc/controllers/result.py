@@ -66,6 +66,11 @@ class ControlResult:
         OSQP's status name, or "not-run".
     qp_iterations : int
     times : PhaseTimes
+    torque_offset : ndarray (2,) or None
+        Offset-free tracking only (`robotmpc.controllers.offset_free`): the
+        estimated torque offset ``d`` [N m] this cycle fed forward, i.e. the
+        model's belief that the joints feel ``u + d`` when ``u`` is applied;
+        ``du`` then already contains ``-d``. None without offset-free.
     """
 
     du: np.ndarray
@@ -77,3 +82,4 @@ class ControlResult:
     solver_status: str
     qp_iterations: int
     times: PhaseTimes
+    torque_offset: np.ndarray | None = None
