@@ -35,7 +35,7 @@ def _simulate(args) -> int:
 def _reproduce(args) -> int:
     from .reproduce import reproduce
 
-    res = reproduce(args.out, with_sweep=not args.no_sweep)
+    res = reproduce(args.out, with_sweep=not args.no_sweep, with_robustness=not args.no_robustness)
     for c in res["claims"]:
         print(f"{'HOLDS ' if c['holds'] else 'FAILS '} {c['id']}: {c['evidence']}")
     print(f"wrote {Path(args.out) / 'results.md'}")
@@ -54,6 +54,8 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("reproduce", help="run every paper scenario, the claims and the sweep")
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--no-sweep", action="store_true", help="skip the disturbance sweep")
+    p.add_argument("--no-robustness", action="store_true",
+                   help="skip the robustness study on mismatched plants (it needs MuJoCo)")
     p.set_defaults(func=_reproduce)
     sub.add_parser("bench", help="real-time latency benchmark (robotmpc bench --help)", add_help=False)
     argv = sys.argv[1:] if argv is None else list(argv)

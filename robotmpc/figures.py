@@ -112,3 +112,44 @@ def plot_sweep(sweep: dict, path: str | Path) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+_VERDICT_MARK = {"stable": "S", "not-settled": "N", "excursion": "E", "diverged": "D", "incomplete": "?"}
+
+
+def plot_robustness(study: dict, path: str | Path) -> Path:
+    """The robustness study as one map per disturbance: rows are plant
+    cases, columns controller x offset-free; colour is the max tracking
+    error (log scale), the letter the verdict (S stable, N not settled,
+    E excursion, D diverged)."""
+    rows = study["rows"]
+    cases = list(study["cases"])
+    dists = list(study["disturbances"])
+    ctrls = list(dict.fromkeys(r["controller"] for r in rows))
+    cols = [(c, on) for c in ctrls for on in (False, True)]
+    index = {(r["case"], r["disturbance"], r["controller"], r["offset_free"]): r for r in rows}
+    fig, axes = plt.subplots(1, len(dists), figsize=(4.2 * len(dists) + 1.5, 0.45 * len(cases) + 2.2), squeeze=False)
+    norm = matplotlib.colors.LogNorm(vmin=1e-4, vmax=3.0)
+    im = None
+    for ax, d in zip(axes[0], dists):
+        grid = np.full((len(cases), len(cols)), np.nan)
+        for i, case in enumerate(cases):
+            for j, (c, on) in enumerate(cols):
+                r = index.get((case, d, c, on))
+                if r is None:
+                    continue
+                grid[i, j] = min(max(r["max_tracking_error"], 1e-4), 3.0)
+                ax.text(j, i, _VERDICT_MARK.get(r["verdict"], "?"), ha="center", va="center", fontsize=7,
+                        color="white" if grid[i, j] > 0.05 else "black")
+        im = ax.imshow(grid, norm=norm, cmap="viridis", aspect="auto")
+        ax.set_xticks(range(len(cols)), [f"{c.upper()}{' +OF' if on else ''}" for c, on in cols], rotation=60,
+                      fontsize=7)
+        ax.set_yticks(range(len(cases)), cases, fontsize=7)
+        ax.set_title(f"disturbance: {d}", fontsize=9)
+    fig.colorbar(im, ax=axes[0].tolist(), label="max tracking error [rad]")
+    fig.suptitle("Controllers on mismatched plants (OF = offset-free tracking; S stable, N not settled, "
+                 "E excursion, D diverged)", fontsize=9)
+    path = Path(path)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return path

@@ -15,7 +15,7 @@ import numpy as np
 from . import __version__
 from .arm import Arm
 from .controllers import CycleLinearAlgebra
-from .figures import plot_run, plot_sweep
+from .figures import plot_robustness, plot_run, plot_sweep
 from .progress import Progress
 from .runs import run_record, run_scenario, write_json
 from .scenarios import paper_scenarios
@@ -133,6 +133,9 @@ def results_markdown(results: dict) -> str:
         lines.append(f"| `{c['id']}` | {c['text']} | {'yes' if c['holds'] else '**no**'} | {c['evidence']} |")
     if "sweep" in results:
         lines += ["", "## Disturbance sweep", "", sweep_markdown(results["sweep"]), "", "![sweep](sweep.png)"]
+    if "robustness" in results:
+        lines += ["", "## Robustness: mismatched plants", "", results["robustness"]["markdown"],
+                  "![robustness](robustness.png)"]
     lines += ["", "## Figures", ""]
     for r in results["runs"]:
         lines.append(f"![{r['scenario']}]({r['figure_file']})")
@@ -147,8 +150,21 @@ def machine_info() -> dict:
             "casadi": casadi.__version__, "osqp": osqp.__version__, "numpy": np.__version__}
 
 
-def reproduce(out: str | Path, with_sweep: bool = True, progress: bool = True) -> dict:
-    """Run every paper scenario and write the results into ``out``."""
+def reproduce(out: str | Path, with_sweep: bool = True, progress: bool = True, with_robustness: bool = True) -> dict:
+    """Run every paper scenario and write the results into ``out``.
+
+    Parameters
+    ----------
+    out : path
+        Output directory (created).
+    with_sweep : bool
+        Also sweep the disturbance amplitude (``sweep.*``).
+    progress : bool
+        Show progress bars.
+    with_robustness : bool
+        Also run the robustness study on mismatched plants (``robustness.*``,
+        `robotmpc.robustness`; needs MuJoCo: ``pip install robotmpc[mujoco]``).
+    """
     out = Path(out)
     (out / "runs").mkdir(parents=True, exist_ok=True)
     scenarios = paper_scenarios()
@@ -176,6 +192,25 @@ def reproduce(out: str | Path, with_sweep: bool = True, progress: bool = True) -
         (out / "sweep.md").write_text(sweep_markdown(sw) + "\n")
         plot_sweep(sw, out / "sweep.png")
         results["sweep"] = sw
+    if with_robustness:
+        results["robustness"] = _robustness(out, scenarios, arm, linalg, progress)
     write_json(out / "results.json", results)
     (out / "results.md").write_text(results_markdown(results))
     return results
+
+
+def _robustness(out: Path, scenarios, arm, linalg, progress: bool) -> dict:
+    """The robustness study, its payload limits and payload rejection;
+    writes ``robustness.json``, ``robustness.md`` and ``robustness.png``."""
+    from . import robustness as rb
+
+    windows = {"late": next(s for s in scenarios if s.name == "lmt-late"),
+               "early": next(s for s in scenarios if s.name == "lmt-early")}
+    result = {"schema": rb.SCHEMA,
+              "study": rb.study(windows, arm, linalg, progress=progress),
+              "payload_limits": rb.largest_tracked_payload(windows["late"], arm, linalg),
+              "payload_rejection": rb.payload_rejection(windows["late"], arm, linalg, progress=progress)}
+    write_json(out / "robustness.json", result)
+    (out / "robustness.md").write_text(rb.robustness_markdown(result) + "\n")
+    plot_robustness(result["study"], out / "robustness.png")
+    return {"file": "robustness.json", "markdown": rb.robustness_markdown(result)}

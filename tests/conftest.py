@@ -51,9 +51,9 @@ def random_arm_point(rng: np.random.Generator):
 
 @pytest.fixture(scope="session")
 def reproduced(tmp_path_factory):
-    """`robotmpc reproduce` with the sweep, run once for the session:
-    (output directory, results dict). About 20 s."""
+    """`robotmpc reproduce` with the sweep (the robustness study has its own
+    tests), run once for the session: (output directory, results dict). About 20 s."""
     from robotmpc.reproduce import reproduce
 
     out = tmp_path_factory.mktemp("results")
-    return out, reproduce(out, with_sweep=True, progress=False)
+    return out, reproduce(out, with_sweep=True, progress=False, with_robustness=False)

@@ -304,18 +304,19 @@ def test_missing_mujoco_says_how_to_install(monkeypatch):
 
 # --- the closed loop ---------------------------------------------------------------------------
 
-def test_closed_loop_reproduces_the_model_plant(arm):
-    """lmt-late with the nominal MuJoCo plant: the pinned model-plant result."""
-    from robotmpc.runs import make_controller
+@pytest.mark.parametrize("name", ["lq-late", "lm-late", "lmt-late", "lq-early", "lm-early", "lmt-early"])
+def test_closed_loop_reproduces_the_model_plant(arm, name):
+    """Every paper scenario, its [plant] engine set to MuJoCo through the
+    scenario itself: the pinned model-plant result (J to 1e-6 relative)."""
+    from robotmpc.runs import run_scenario
     from robotmpc.scenarios import paper_scenarios
-    from robotmpc.simulation import simulate
 
-    sc = next(s for s in paper_scenarios() if s.name == "lmt-late")
-    pinned = tomllib.loads(PINNED.read_text())["scenarios"]["lmt-late"]
-    result = simulate(arm, make_controller(sc.controller, sc, arm), sc.trajectory, sc.disturbance, sc.duration,
-                      sc.stability, plant=MujocoPlant(PlantSpec(engine="mujoco"), arm.params))
+    sc = next(s for s in paper_scenarios() if s.name == name).with_plant(PlantSpec(engine="mujoco"))
+    pinned = tomllib.loads(PINNED.read_text())["scenarios"][name]
+    result = run_scenario(sc, arm)
+    assert result.plant["engine"] == "mujoco"
     s = result.summary
-    assert s.J == pytest.approx(pinned["J"], rel=1e-6)  # seen: 6e-15 relative
+    assert s.J == pytest.approx(pinned["J"], rel=1e-6)  # seen: 6e-15 relative on lmt-late
     assert (s.verdict, s.saturated_steps, s.infeasible_steps) == \
         (pinned["verdict"], pinned["saturated_steps"], pinned["infeasible_steps"])
     assert s.max_tracking_error == pytest.approx(pinned["max_tracking_error"], abs=1e-6)

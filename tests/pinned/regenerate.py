@@ -48,7 +48,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--file", type=Path, default=PINNED_FILE)
     args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory() as out:
-        view = pinned_view(reproduce(out, with_sweep=True, progress=False))
+        view = pinned_view(reproduce(out, with_sweep=True, progress=False, with_robustness=False))
     new = render(view)
     old = args.file.read_text() if args.file.exists() else ""
     if args.file.exists():
