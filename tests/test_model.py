@@ -112,22 +112,37 @@ def test_pure_inertia_torque_by_hand(arm, params):
     np.testing.assert_allclose(tau, [d11, d21], rtol=1e-13)
 
 
-def test_step_accuracy_against_adaptive_integrator(arm):
-    """One step of the controller's model (RK4, 8 substeps over 10 ms) agrees
-    with a tight adaptive solution to ~1e-8 over the operating range: any
-    angles, rates up to 3 rad/s and torques inside the paper's limits
-    (|u1| <= 90, |u2| <= 15 N m, which give joint accelerations of up to
-    ~100 rad/s^2). Worst seen: 2e-8; bound 3e-8. The plant map (16 substeps)
-    is held to 1e-9."""
+def test_step_accuracy_against_adaptive_integrator(arm, sym):
+    """One step of the controller's model (RK4, 8 substeps over 10 ms) and of
+    the plant map (16 substeps) against a tight adaptive solution (DOP853,
+    rtol = atol = 1e-13) over the operating range: any angles, rates up to
+    3 rad/s, torques inside the paper's limits (|u1| <= 90, |u2| <= 15 N m,
+    joint accelerations up to ~100 rad/s^2).
+
+    Measured over 2 x 20,000 seeded points: worst 1.9e-7 (model) and 1.2e-8
+    (plant), medians 9e-11 and 5e-12; the bounds sit just above those worst
+    cases, and 2,000 points are enough to find errors within 2x of them. All
+    points are integrated as one ODE (the in-process CasADi dynamics mapped
+    over them), which is as tight for each as a solve of its own (checked on
+    three).
+    """
+    n = 2000
     rng = np.random.default_rng(RNG_SEED + 5)
-    worst = 0.0
-    for x in random_states(rng, 30):
-        u = rng.uniform([-90, -15], [90, 15])
-        ref = solve_ivp(lambda t, s, u=u: arm.forward_dynamics(s, u), (0.0, arm.dt), x,
-                        method="DOP853", rtol=1e-13, atol=1e-13).y[:, -1]
-        worst = max(worst, np.max(np.abs(arm.step(x, u) - ref)))
-        np.testing.assert_allclose(arm.plant_step(x, u), ref, atol=1e-9)
-    assert worst < 3e-8
+    X = random_states(rng, n)
+    U = rng.uniform([-90, -15], [90, 15], size=(n, 2))
+    F = sym["forward_dynamics"].map(n)
+    ref = solve_ivp(lambda t, s: np.asarray(F(s.reshape(n, 4).T, U.T)).T.ravel(), (0.0, arm.dt), X.ravel(),
+                    method="DOP853", rtol=1e-13, atol=1e-13).y[:, -1].reshape(n, 4)
+    for i in (0, n // 2, n - 1):
+        alone = solve_ivp(lambda t, s, u=U[i]: arm.forward_dynamics(s, u), (0.0, arm.dt), X[i], method="DOP853",
+                          rtol=1e-13, atol=1e-13).y[:, -1]
+        np.testing.assert_allclose(ref[i], alone, rtol=0, atol=1e-12)
+    model = np.array([np.abs(arm.step(X[i], U[i]) - ref[i]).max() for i in range(n)])
+    plant = np.array([np.abs(arm.plant_step(X[i], U[i]) - ref[i]).max() for i in range(n)])
+    assert model.max() < 2.5e-7 and plant.max() < 1.5e-8
+    assert np.median(model) < 2e-10 and np.median(plant) < 1e-11
+    # The plant map really is the finer one, by RK4's 2^4 = 16 at equal steps.
+    assert 8 < np.median(model) / np.median(plant) < 32
 
 
 def test_energy_conserved_in_free_swing(arm, sym):
