@@ -144,7 +144,7 @@ def plot_robustness(study: dict, path: str | Path) -> Path:
         im = ax.imshow(grid, norm=norm, cmap="viridis", aspect="auto")
         ax.set_xticks(range(len(cols)), [f"{c.upper()}{' +OF' if on else ''}" for c, on in cols], rotation=60,
                       fontsize=7)
-        ax.set_yticks(range(len(cases)), cases, fontsize=7)
+        ax.set_yticks(range(len(cases)), cases if ax is axes[0][0] else [], fontsize=7)
         ax.set_title(f"disturbance: {d}", fontsize=9)
     fig.colorbar(im, ax=axes[0].tolist(), label="max tracking error [rad]")
     fig.suptitle("Controllers on mismatched plants (OF = offset-free tracking; S stable, N not settled, "
