@@ -57,3 +57,15 @@ def reproduced(tmp_path_factory):
 
     out = tmp_path_factory.mktemp("results")
     return out, reproduce(out, with_sweep=True, progress=False, with_robustness=False)
+
+
+@pytest.fixture(scope="session")
+def payload_arm_dir(params, tmp_path_factory):
+    """A directory holding the compiled arm with a 1 kg payload lumped into
+    link 2 (one real build, ~4 s, shared by the tests that need it)."""
+    from robotmpc.codegen import build_arm
+    from robotmpc.plants import lumped_payload
+
+    directory = tmp_path_factory.mktemp("payload_arm")
+    build_arm(lumped_payload(params, 1.0), directory=directory)
+    return directory

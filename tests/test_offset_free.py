@@ -23,7 +23,6 @@ import dataclasses
 import numpy as np
 import pytest
 
-from robotmpc.codegen import build_arm
 from robotmpc.controllers import CONTROLLERS, LM, LMT, LQ, ControllerConfig, OffsetFree
 from robotmpc.controllers.mpc import MPC
 from robotmpc.disturbance import Disturbance
@@ -78,12 +77,9 @@ class TwinPlant(Plant):
 
 
 @pytest.fixture(scope="module")
-def payload_plant(params, tmp_path_factory):
-    """A 1 kg payload at the tip of link 2 by the ``model`` engine: its own compiled arm (~4 s)."""
-    spec = PlantSpec(payload_kg=1.0)
-    directory = tmp_path_factory.mktemp("payload_arm")
-    build_arm(lumped_payload(params, 1.0), directory=directory)
-    return ModelPlant(spec, params, directory=directory)
+def payload_plant(params, payload_arm_dir):
+    """A 1 kg payload at the tip of link 2 by the ``model`` engine: its own compiled arm (conftest)."""
+    return ModelPlant(PlantSpec(payload_kg=1.0), params, directory=payload_arm_dir)
 
 
 def controller(name, arm, la, *, offset_free, config=None, **changes):

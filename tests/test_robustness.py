@@ -68,11 +68,11 @@ def test_largest_tracked_payload_brackets_by_bisection(arm, la, scenarios):
     assert out["limits"]["lq"]["on"][0] >= 0.25  # offset-free tracks more
 
 
-def test_payload_rejection_against_the_ideal(arm, la, scenarios, tmp_path_factory):
+def test_payload_rejection_against_the_ideal(arm, la, scenarios, payload_arm_dir):
     """1 kg payload, late window, a = 0.15: stable when the payload is known
     exactly (the ideal), not with the estimator (a finding, README)."""
     out = rb.payload_rejection(scenarios["lmt-late"], arm, la, controllers=("lmt",), grid=[0.0, 0.15],
-                               bisection_steps=0, progress=False, directory=tmp_path_factory.mktemp("ideal"))
+                               bisection_steps=0, progress=False, directory=payload_arm_dir)
     grid = {m: dict(zip(v["grid"]["lmt"]["amplitude"], v["grid"]["lmt"]["verdict"])) for m, v in out["modes"].items()}
     assert grid["ideal"][0.15] == "stable"
     assert grid["with"][0.0] == "stable" and grid["with"][0.15] != "stable"
