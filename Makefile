@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: install codegen test bench reproduce pin mutate clean
+.PHONY: install codegen test bench bench-c reproduce pin mutate clean
 
 install: $(STAMP)
 
@@ -23,6 +23,11 @@ test: install codegen
 
 bench: install codegen
 	$(PY) benchmarks/latency.py
+
+# The pure-C floor of the control cycle: record the paper's LQ cycles, compile
+# benchmarks/cycle_bench.c against the generated header and .so, replay them in C.
+bench-c: install codegen
+	$(PY) benchmarks/cycle_floor.py --out-dir build
 
 reproduce: install codegen
 	$(VENV)/bin/robotmpc reproduce --out results

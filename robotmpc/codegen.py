@@ -178,8 +178,14 @@ def generate_library(
     directory: Path | None = None,
     cc: str = "gcc",
     extra: dict | None = None,
+    extra_sources: dict[str, str] | None = None,
 ) -> dict:
     """Emit C for ``functions``, compile it, and record it in the manifest.
+
+    ``extra_sources`` maps file names to the text of further sources written
+    beside the generated ones (``.c`` files are compiled into the same shared
+    object, headers only recorded): the controller cycle's C and its public
+    header (`robotmpc.cycle_codegen`). Every file is hashed in the manifest.
 
     Returns the manifest entry of this library.
     """
@@ -200,6 +206,9 @@ def generate_library(
     api = directory / f"{prefix}_api.c"
     api.write_text(_flat_wrapper_c(prefix, headers, functions, dhash, spec_hash(specs)))
     sources.append(api)
+    for name, text in (extra_sources or {}).items():
+        (directory / name).write_text(text)
+        (sources if name.endswith(".c") else headers).append(directory / name if name.endswith(".c") else name)
     library = directory / f"lib{prefix}.so"
     compile_library(sources, library, cc=cc)
     entry = {
@@ -264,4 +273,12 @@ def build_linalg(directory: Path | None = None, cc: str = "gcc") -> dict:
 
 
 # What `make codegen` builds, by label.
-BUILDERS = {"arm (paper parameters)": build_arm, "controller linear algebra": build_linalg}
+def build_cycle(params: ArmParams | None = None, directory: Path | None = None, cc: str = "gcc") -> dict:
+    """The whole control cycle as one C library (`robotmpc.cycle_codegen`)."""
+    from .cycle_codegen import build_cycle as build
+
+    return build(params, directory, cc)
+
+
+BUILDERS = {"arm (paper parameters)": build_arm, "controller linear algebra": build_linalg,
+            "control cycle in C (paper parameters)": build_cycle}

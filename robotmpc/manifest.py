@@ -66,7 +66,8 @@ def description_hash(kind: str, parameters: dict) -> str:
 
 
 # Extra description modules per kind of generated library.
-_EXTRA_MODULES: dict[str, tuple[str, ...]] = {"linalg": ("linalg_symbolic.py",)}
+_EXTRA_MODULES: dict[str, tuple[str, ...]] = {"linalg": ("linalg_symbolic.py",),
+                                              "cycle": ("linalg_symbolic.py", "cycle_codegen.py")}
 
 
 def spec_hash(specs: dict) -> str:

@@ -23,6 +23,7 @@ from .result import ControlResult, ControlStatus
 
 NX, NU = 4, 2
 QP_ROW_SLOTS = 12  # rows of the compact OSQP instance
+BACKENDS = ("python", "c")
 _clock = time.perf_counter_ns
 
 
@@ -52,17 +53,34 @@ class Controller:
         ``config.riccati_tol``); loaded from ``directory`` otherwise.
     directory : path, optional
         Generated-code directory.
+    backend : {"python", "c"}
+        ``"python"`` (the default): this pipeline, the readable reference.
+        ``"c"``: each cycle given ``x`` and ``u_prev`` is one call into the
+        generated C cycle (`robotmpc.controllers.cycle_c`; needs ``arm``).
+        So far only LQ has a C cycle; LM and LMT refuse ``"c"``.
     """
 
     name = "base"
     n_params = 0  # interpolation parameters
 
     def __init__(self, config: ControllerConfig | None = None, arm: Arm | None = None,
-                 linalg: CycleLinearAlgebra | None = None, directory: str | Path | None = None):
+                 linalg: CycleLinearAlgebra | None = None, directory: str | Path | None = None,
+                 backend: str = "python"):
         self.config = config if config is not None else ControllerConfig()
         if not isinstance(self.config, ControllerConfig):
             raise TypeError("config must be a ControllerConfig")
         self.arm = arm
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+        self.backend = backend
+        self._cycle = None
+        self.c_fallbacks = 0  # C cycles handed to the Python pipeline (Riccati not converged in C)
+        if backend == "c":
+            if arm is None:
+                raise ValueError("backend 'c' needs the arm (its cycle library is built for the arm's parameters)")
+            from .cycle_c import CCycle  # the C backend, loaded only when asked for
+
+            self._cycle = CCycle(arm.params, self.name, self.config, directory)
         self.linalg = linalg if linalg is not None else CycleLinearAlgebra(directory, tol=self.config.riccati_tol)
         c = self.config
         self._R_ml = c.R * c.ml_factor
@@ -102,6 +120,8 @@ class Controller:
         self._tail = None
         for qp in self._qp_instances():
             qp.cold_start()
+        if getattr(self, "_cycle", None) is not None:
+            self._cycle.reset()
 
     def _qp_instances(self):
         names = ("_qp_small", "_qp", "_soft_small", "_soft")
@@ -203,6 +223,16 @@ class Controller:
         ValueError
             On wrong shapes or NaN/inf in any input.
         """
+        if self._cycle is not None and model is None:
+            from .cycle_c import ERR_RICCATI, CycleError
+
+            try:
+                return self._cycle.cycle(dx, x, u_prev, u_nominal, x_nominal)
+            except CycleError as exc:
+                if exc.error != ERR_RICCATI:
+                    raise FloatingPointError(str(exc)) from None
+                # The Python pipeline has scipy to fall back on; a C loop has not.
+                self.c_fallbacks += 1
         t0 = _clock()
         dx = _vector("dx", dx, (NX,))
         A, B = self._model(x, u_prev, model)

@@ -39,7 +39,7 @@ class MPC(Controller):
     n_params = 0
 
     def __init__(self, config: ControllerConfig | None = None, arm=None, linalg=None, directory=None):
-        super().__init__(config, arm, linalg, directory)
+        super().__init__(config, arm, linalg, directory)  # the Python backend: the peer has no C cycle
         c = self.config
         if c.has_state_bounds:
             raise ValueError("MPC peer: state bounds are not supported (input limits only)")
