@@ -9,25 +9,11 @@ fail on every mutated copy).
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 from pathlib import Path
 
 import pytest
 
-RUN_PY = Path(__file__).resolve().parent / "mutants" / "run.py"
-
-
-def _load_runner():
-    # tests/mutants is not a package and run.py is a script: load it from its path.
-    spec = importlib.util.spec_from_file_location("robotmpc_mutants_run", RUN_PY)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up here
-    spec.loader.exec_module(module)
-    return module
-
-
-run = _load_runner()
+from mutants import run
 
 GOOD_FILE = "pkg/mod.py"
 GOOD_TEXT = "def f(x):\n    if x > 0:\n        return 1\n    return 0  # zero\n    return 0  # zero\n"

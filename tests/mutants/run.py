@@ -80,7 +80,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import re
 import shlex
 import shutil
 import signal
@@ -89,59 +88,23 @@ import sys
 import tempfile
 import threading
 import time
-import tomllib
 import xml.etree.ElementTree as ET
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests/, for the `mutants` package
+
+from mutants.listing import MUTANTS_FILE, REPO_ROOT, STALE_HINT, Mutant, RunnerError, check_mutants  # noqa: E402
+
 SCHEMA = "robotmpc.mutation/1"
-REPO_ROOT = Path(__file__).resolve().parents[2]
-MUTANTS_FILE = Path(__file__).resolve().with_name("mutants.toml")
 # The list's own test would fail on every mutated copy (see Notes).
 LIST_TEST = "tests/test_mutants_list.py"
-REQUIRED_KEYS = ("name", "file", "find", "replace", "why")
-OPTIONAL_KEYS = ("count",)
-NAME_PATTERN = re.compile(r"[a-z0-9]+(?:-[a-z0-9]+)*")
 COPY_IGNORE = shutil.ignore_patterns(".git", ".venv", "results", "__pycache__", ".pytest_cache", "*.egg-info")
 ISOLATION_CHECK = ("import robotmpc, robotmpc.manifest as c; print(robotmpc.__file__); print(c.REPO_ROOT); "
                    "print(c.default_directory())")
-STALE_HINT = "stale mutant: code moved? update tests/mutants/mutants.toml"
 
 EXIT_ALL_KILLED, EXIT_SURVIVORS, EXIT_BAD_LIST, EXIT_BASELINE_FAILED, EXIT_RUNNER_ERROR = 0, 1, 2, 3, 4
-
-
-class RunnerError(RuntimeError):
-    """The runner cannot run a suite faithfully (isolation or patching failed)."""
-
-
-@dataclass(frozen=True)
-class Mutant:
-    """One curated mutant: replace ``find`` (occurring ``count`` times) by
-    ``replace`` in ``file``."""
-
-    name: str
-    file: str
-    find: str
-    replace: str
-    why: str
-    count: int = 1
-
-    def apply(self, root: Path) -> None:
-        """Patch the copy of the repository at ``root``.
-
-        Raises
-        ------
-        RunnerError
-            If ``find`` does not occur exactly ``count`` times there.
-        """
-        path = root / self.file
-        text = path.read_text(encoding="utf-8")
-        found = text.count(self.find)
-        if found != self.count:
-            raise RunnerError(f"mutant {self.name}: `find` occurs {found} times in the copy of {self.file}, "
-                              f"expected {self.count}")
-        path.write_text(text.replace(self.find, self.replace), encoding="utf-8")
 
 
 @dataclass(frozen=True)
@@ -157,91 +120,6 @@ class SuiteRun:
     @property
     def passed(self) -> bool:
         return not self.timeout and self.returncode == 0
-
-
-# ----------------------------------------------------------------- validation
-
-def _check_entry(index: int, entry, root: Path) -> tuple[Mutant | None, list[str]]:
-    """One entry of the list: the mutant, or None and what is wrong with it."""
-    label = f"mutant #{index + 1}"
-    if not isinstance(entry, dict):
-        return None, [f"{label}: not a table"]
-    if isinstance(entry.get("name"), str):
-        label = f"{label} ({entry['name']!r})"
-    problems = []
-    missing = [k for k in REQUIRED_KEYS if k not in entry]
-    if missing:
-        problems.append(f"{label}: missing key(s) {', '.join(missing)}")
-    unknown = sorted(set(entry) - set(REQUIRED_KEYS) - set(OPTIONAL_KEYS))
-    if unknown:
-        problems.append(f"{label}: unknown key(s) {', '.join(unknown)}")
-    for key in REQUIRED_KEYS:
-        if key in entry and not isinstance(entry[key], str):
-            problems.append(f"{label}: `{key}` must be a string")
-        elif key in entry and key != "replace" and not entry[key].strip():
-            problems.append(f"{label}: `{key}` is empty")
-    count = entry.get("count", 1)
-    if isinstance(count, bool) or not isinstance(count, int) or count < 1:
-        problems.append(f"{label}: `count` must be an integer >= 1, not {count!r}")
-    if problems:
-        return None, problems
-    mutant = Mutant(entry["name"], entry["file"], entry["find"], entry["replace"], entry["why"], count)
-    if not NAME_PATTERN.fullmatch(mutant.name):
-        problems.append(f"{label}: name is not kebab-case (a-z, 0-9, single dashes)")
-    if mutant.replace == mutant.find:
-        problems.append(f"{label}: `replace` equals `find`, the mutant changes nothing")
-    relative = Path(mutant.file)
-    if relative.is_absolute() or ".." in relative.parts:
-        problems.append(f"{label}: file {mutant.file!r} must be relative to the repository root, inside it")
-    elif not (root / relative).is_file():
-        problems.append(f"{label}: file {mutant.file} does not exist")
-    else:
-        found = (root / relative).read_text(encoding="utf-8").count(mutant.find)
-        if found != mutant.count:
-            problems.append(f"{label}: `find` occurs {found} times in {mutant.file}, expected {mutant.count}")
-    return (None if problems else mutant), problems
-
-
-def check_mutants(path: Path = MUTANTS_FILE, root: Path = REPO_ROOT) -> tuple[list[Mutant], list[str]]:
-    """Read and validate a mutant list against the code under ``root``.
-
-    Parameters
-    ----------
-    path : Path
-        The TOML list (``[[mutant]]`` tables).
-    root : Path
-        The repository the ``file`` keys are relative to.
-
-    Returns
-    -------
-    mutants : list of Mutant
-        The valid entries, in file order.
-    problems : list of str
-        One line per problem (empty if the whole list is valid): a missing,
-        unknown or mistyped key, a duplicate or non-kebab-case name, a missing
-        file, a ``find`` not occurring exactly ``count`` times, ``replace``
-        equal to ``find``.
-    """
-    try:
-        data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        return [], [f"{path}: cannot read the mutant list: {exc}"]
-    problems = [f"{path}: unknown top-level key {key!r}" for key in sorted(set(data) - {"mutant"})]
-    entries = data.get("mutant", [])
-    if not isinstance(entries, list) or not entries:
-        return [], problems + [f"{path}: no [[mutant]] entries"]
-    mutants, seen = [], set()
-    for index, entry in enumerate(entries):
-        name = entry.get("name") if isinstance(entry, dict) else None
-        if isinstance(name, str):
-            if name in seen:
-                problems.append(f"mutant #{index + 1}: duplicate name {name!r}")
-            seen.add(name)
-        mutant, entry_problems = _check_entry(index, entry, Path(root))
-        problems.extend(entry_problems)
-        if mutant is not None:
-            mutants.append(mutant)
-    return mutants, problems
 
 
 # ------------------------------------------------------------------ running

@@ -1,0 +1,1 @@
+"""Curated mutation testing (`make mutate`): the list, its validation and the runner."""
