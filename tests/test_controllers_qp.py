@@ -393,6 +393,28 @@ def test_osqp_failure_is_recovered_never_reported_optimal(arm, la):
     assert recovered >= 30
 
 
+def test_a_loosely_solved_answer_is_rechecked_before_it_is_called_optimal(arm, la):
+    """eps = 0.1 without polishing: OSQP says "solved" on points that violate
+    the horizon rows by far more than constraint_tol. Every answer reported
+    optimal must still meet the rows (by the oracle's own violation; at this
+    eps it is only near the optimum, so optimality is not asserted); the rest
+    must be certified recoveries."""
+    variant = ControllerConfig(horizon=N, osqp=OSQPSettings(eps_abs=0.1, eps_rel=0.1, polish=False))
+    tol = variant.osqp.constraint_tol
+    optimal = 0
+    for kind, k, M, _, (q, r) in _policy_runs(arm, la, variant, 60, 91):
+        if r.status is ControlStatus.OPTIMAL_UNCONSTRAINED:
+            continue
+        theta = theta_of(kind, r)
+        if r.status is ControlStatus.OPTIMAL_CONSTRAINED:
+            optimal += 1
+            assert q.violation(theta) <= tol, (kind, k, q.violation(theta))
+            assert r.cost == pytest.approx(q.cost(theta), rel=1e-8)
+        else:
+            assert r.status in (ControlStatus.SOLVER_FAILED_RECOVERED, ControlStatus.INFEASIBLE_RECOVERED)
+    assert optimal >= 10
+
+
 def test_soft_policy_on_infeasible_instances(arm, la):
     variant = ControllerConfig(horizon=N, policy="soft")
     infeasible = same = 0
