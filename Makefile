@@ -41,4 +41,4 @@ mutate: install codegen
 	$(PY) tests/mutants/run.py --out results/mutation.json
 
 clean:
-	rm -rf generated/*.c generated/*.h generated/*.so generated/manifest.json results build *.egg-info
+	rm -rf generated/*.c generated/*.h generated/*.so generated/qp_*_osqp generated/manifest.json results build *.egg-info

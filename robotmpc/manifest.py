@@ -67,7 +67,8 @@ def description_hash(kind: str, parameters: dict) -> str:
 
 # Extra description modules per kind of generated library.
 _EXTRA_MODULES: dict[str, tuple[str, ...]] = {"linalg": ("linalg_symbolic.py",),
-                                              "cycle": ("linalg_symbolic.py", "cycle_codegen.py")}
+                                              "cycle": ("linalg_symbolic.py", "cycle_codegen.py"),
+                                              "qp": ("qp_codegen.py", "qp_wrapper_c.py", "controllers/qp.py")}
 
 
 def spec_hash(specs: dict) -> str:

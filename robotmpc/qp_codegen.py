@@ -1,0 +1,503 @@
+"""Embedded OSQP C for the interpolation QPs (describe, generate, build).
+
+The LM/LMT controllers solve their (alpha, beta) QP with OSQP through its
+Python interface (`robotmpc.controllers.qp.SimplexQP`). This module turns the
+very same problems into OSQP's own embedded C, so that a control cycle can
+run without Python:
+
+describe  -> `qp_instances`: the `SimplexQP` instances a controller config
+             builds (`robotmpc.controllers.base.Controller.__init__`), and
+             `qp_parameters`: what the generated code is specialised on
+generate  -> each instance is a real `SimplexQP` whose ``solver.codegen``
+             writes the OSQP workspace (``parameters="matrices"``: the dense
+             sparsity pattern is fixed, every value of P, A, q, l, u can
+             change per solve); one copy of OSQP's solver sources serves all
+             of a library's workspaces, each named by its own prefix. A thin
+             C wrapper adds flat entry points (below).
+build     -> `robotmpc.codegen.compile_library`: one ``libqp_<hash>.so`` per
+             controller layout, recorded in the manifest like the arm
+load      -> `robotmpc.controllers.qp_embedded`, through
+             `robotmpc.manifest.load_library`
+
+What the wrapper adds to OSQP's embedded API
+--------------------------------------------
+* **Packing.** ``<p>solve(H, f, G, lo, hi, ...)`` takes the QP as
+  `SimplexQP.solve` does and writes it into OSQP's P, A, q, l, u itself. The
+  map from (H, f, G, lo, hi) to those arrays is not re-implemented: it is
+  traced from `SimplexQP.solve` at generation time (every input entry gets
+  a distinct tag value, a stand-in solver records what `solve` hands OSQP),
+  checked with a second set of tags, and emitted as index tables; the fixed
+  entries (simplex rows, slack column, bounds) are emitted as they were.
+* **Polishing.** OSQP's embedded mode compiles polishing out (``polish.c``
+  allocates), yet the controllers rely on it (`OSQPSettings.polish`). The
+  wrapper redoes OSQP 1.x ``polish()`` step by step on static buffers: the
+  same active-set guess from the ADMM iterates, the same reduced KKT matrix
+  ``[P + sigma I, Ared'; Ared, -sigma I]`` assembled and permuted as OSQP
+  assembles and permutes it, factored and solved by OSQP's own QDLDL (which
+  the embedded sources include), the same ``polish_refine_iter`` refinement
+  steps, projection, residuals and acceptance test, and on success the same
+  write-back into the iterates (so the next warm start matches too). The
+  one thing polish() computes that embedded OSQP cannot is the fill-reducing
+  AMD ordering of that matrix; since A is structurally dense it depends only
+  on the number k of active rows, so it is tabulated for k = 1 .. m at
+  generation time, read from the workspaces OSQP itself writes for problems
+  of that pattern (`amd_order`). Result: the embedded solver reproduces the
+  Python one bit for bit (statuses, iteration counts, points), warm starts
+  included (tests/test_qp_embedded.py).
+* ``<p>cold_start()`` = `SimplexQP.cold_start` (zero warm start, rho reset
+  to ``RHO0`` via ``osqp_update_rho``, which embedded mode 2 has);
+  ``<p>set_eps`` = ``osqp_update_settings`` with new tolerances (what
+  `SimplexQP.refine` needs); ``<p>update_solve`` = update any of the raw
+  arrays (NULL keeps) and solve (and polish), which with all NULL is the
+  re-solve of `refine`.
+* ``<lib>_description_hash()`` / ``<lib>_spec_hash()`` for the loader's
+  guard, and ``<p>dims()`` so the Python side can check the compiled
+  dimensions against the manifest's.
+
+Each workspace is a C global (that is how OSQP's embedded code works): one
+solve at a time per instance, and one owner per instance per process
+(`robotmpc.controllers.qp_embedded` enforces it). OSQP's solver sources go
+into ``<lib>_osqp/`` next to the library's other sources (a directory, one
+copy per library, so pruning one library never removes another's).
+
+Every symbol but the wrapper's entry points is hidden (``-fvisibility=hidden``),
+so several libraries (each with its own copy of OSQP) and the osqp Python
+extension never bind to one another's OSQP functions.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.resources
+import re
+import shutil
+import tempfile
+from dataclasses import asdict, dataclass
+from functools import lru_cache
+from pathlib import Path
+from types import SimpleNamespace
+
+import casadi as ca
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+from .codegen import CFLAGS, compile_library, compiler_version
+from .controllers.base import QP_ROW_SLOTS
+from .controllers.config import ControllerConfig, InfeasibilityPolicy, OSQPSettings
+from .controllers.qp import RHO0, SimplexQP
+from .qp_wrapper_c import DSTAT, ISTAT, _TARGETS, _wrapper_c, instance_prefix
+from .manifest import (
+    default_directory,
+    description_hash,
+    prune_stale,
+    read_manifest,
+    sha256_file,
+    spec_hash,
+    write_manifest,
+)
+
+KIND = "qp"
+# Bump when the generated wrapper's API or the emitted layout changes.
+QP_FORMAT = "1"
+# -O3 for the ADMM loops (measured ~15% faster than -O2; the results are
+# unchanged: ISO C99 mode does not contract floating-point operations).
+# OSQP's solver sources are third-party code: -Wextra finds harmless things
+# in them (zero-initialised fields, empty if bodies); silence just those.
+QP_CFLAGS = CFLAGS + ("-O3", "-fvisibility=hidden", "-Wno-missing-field-initializers", "-Wno-empty-body",
+                      "-Wno-parentheses", "-Wno-unused-function")
+# Codegen options (part of the description).
+EMBEDDED = {"parameters": "matrices", "use_float": False, "printing_enable": False,
+            "profiling_enable": False, "interrupt_enable": False}
+# Integer / float status words each solve returns (see `_wrapper_c`).
+_HERE = Path(__file__).resolve().parent
+# Modules whose text defines the generated code beyond manifest._DESCRIPTION_MODULES.
+DESCRIPTION_SOURCES = ("qp_codegen.py", "qp_wrapper_c.py", "controllers/qp.py")
+
+
+# --------------------------------------------------------------- describe
+@dataclass(frozen=True)
+class QPInstance:
+    """One `SimplexQP` of a controller: its role and constructor arguments."""
+
+    role: str
+    n: int
+    rows: int
+    soft_penalty: float | None = None
+    soft_quadratic: float | None = None
+
+    @property
+    def soft(self) -> bool:
+        return self.soft_penalty is not None
+
+    def simplex_qp(self, settings: OSQPSettings) -> SimplexQP:
+        return SimplexQP(self.n, self.rows, settings, soft_penalty=self.soft_penalty,
+                         soft_quadratic=self.soft_quadratic)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def qp_instances(config: ControllerConfig | None, n_params: int) -> tuple[QPInstance, ...]:
+    """The QP instances `Controller.__init__` builds for ``config`` and
+    ``n_params`` interpolation parameters (1: LM, 2: LMT), in its order:
+    the compact one (``QP_ROW_SLOTS`` rows at most), the full one, and with
+    the SOFT policy the two slack variants."""
+    c = config if config is not None else ControllerConfig()
+    if n_params not in (1, 2):
+        raise ValueError("n_params must be 1 (LM) or 2 (LMT)")
+    N = c.horizon
+    rows = 2 * N + (4 * N if c.has_state_bounds else 0)
+    slots = min(QP_ROW_SLOTS, rows)
+    out = [QPInstance("compact", n_params, slots), QPInstance("full", n_params, rows)]
+    if c.policy is InfeasibilityPolicy.SOFT:
+        out += [QPInstance("soft_full", n_params, rows, soft_penalty=c.soft_penalty),
+                QPInstance("soft_compact", n_params, slots, soft_penalty=c.soft_penalty)]
+    return tuple(out)
+
+
+def _settings_dict(s: OSQPSettings) -> dict:
+    """The OSQPSettings fields OSQP sees (the acceptance tolerances are
+    robotmpc's own checks and need no rebuild)."""
+    return {"eps_abs": s.eps_abs, "eps_rel": s.eps_rel, "max_iter": s.max_iter, "polish": s.polish}
+
+
+@lru_cache(maxsize=None)
+def osqp_codegen_digest() -> str:
+    """SHA-256 over the installed osqp package's embedded C sources (what
+    every generated library copies)."""
+    root = Path(str(importlib.resources.files("osqp.codegen").joinpath("codegen_src")))
+    h = hashlib.sha256()
+    for p in sorted(root.rglob("*")):
+        if p.is_file() and p.suffix in (".c", ".h"):
+            h.update(p.relative_to(root).as_posix().encode())
+            h.update(p.read_bytes())
+    return h.hexdigest()
+
+
+def description_sources_sha256() -> dict:
+    """SHA-256 of the modules that define the QP and its C (until
+    manifest._EXTRA_MODULES lists them for kind "qp", this is how their
+    edits invalidate a build)."""
+    return {name: sha256_file(_HERE / name) for name in DESCRIPTION_SOURCES}
+
+
+def qp_parameters(config: ControllerConfig | None, n_params: int) -> dict:
+    """What a QP library is specialised on (JSON-ready; the manifest's
+    ``parameters``)."""
+    c = config if config is not None else ControllerConfig()
+    return {
+        "format": QP_FORMAT,
+        "osqp_version": osqp.__version__,
+        "osqp_codegen_sha256": osqp_codegen_digest(),
+        "sources_sha256": description_sources_sha256(),
+        "embedded": dict(EMBEDDED),
+        "rho0": RHO0,
+        "settings": _settings_dict(c.osqp),
+        "n_params": n_params,
+        "instances": [inst.to_dict() for inst in qp_instances(c, n_params)],
+    }
+
+
+def qp_prefix(config: ControllerConfig | None, n_params: int) -> str:
+    """C symbol prefix of the QP library for ``config``: ``qp_<12 hex>``."""
+    return "qp_" + description_hash(KIND, qp_parameters(config, n_params))[:12]
+
+
+# ---------------------------------------------------------- trace packing
+_SOURCES = ("H", "f", "G", "lo", "hi")
+
+
+class _Recorder:
+    """Stands in for `SimplexQP.solver`: records what `SimplexQP.solve` hands OSQP."""
+
+    def __init__(self):
+        self.data = None
+
+    def update(self, **kwargs):
+        self.data = {k: np.array(v, dtype=float).ravel() for k, v in kwargs.items()}
+
+    def solve(self, raise_error=False):
+        info = SimpleNamespace(status_val=int(osqp.SolverStatus.OSQP_SOLVED), iter=0)
+        return SimpleNamespace(x=None, y=None, info=info)
+
+
+def _tagged_inputs(n: int, rows: int, base: float):
+    sizes = {"H": n * n, "f": n, "G": rows * n, "lo": rows, "hi": rows}
+    tags, arrays, k = {}, {}, 0
+    for name in _SOURCES:
+        vals = base + 0.25 + np.arange(k, k + sizes[name], dtype=float)
+        for i, v in enumerate(vals):
+            tags[float(v)] = (name, i)
+        arrays[name] = vals
+        k += sizes[name]
+    arrays["H"] = arrays["H"].reshape(n, n)
+    arrays["G"] = arrays["G"].reshape(rows, n)
+    return arrays, tags
+
+
+def trace_packing(inst: QPInstance, settings: OSQPSettings) -> dict:
+    """How `SimplexQP.solve` fills OSQP's arrays for ``inst``.
+
+    Returns, per target array (Px, Ax, q, l, u), ``template`` (its values
+    with the input-fed entries zeroed) and ``copies``: a list of (target
+    index, source name, flat source index). H and G are read C-order
+    (``H[i, j]`` is ``i * n + j``). Raises RuntimeError if the packing is not
+    plain copies into fixed positions (then this generator cannot mirror it).
+    """
+    traces = []
+    for base in (1.0e6, -3.0e7):
+        qp = inst.simplex_qp(settings)
+        rec = _Recorder()
+        qp.solver = rec
+        arrays, tags = _tagged_inputs(inst.n, inst.rows, base)
+        qp.solve(arrays["H"], arrays["f"], arrays["G"], arrays["lo"], arrays["hi"])
+        if rec.data is None or set(rec.data) != set(_TARGETS):
+            raise RuntimeError(f"SimplexQP.solve no longer updates exactly {_TARGETS}; update robotmpc.qp_codegen")
+        out = {}
+        for t in _TARGETS:
+            vals = rec.data[t]
+            template = vals.copy()
+            copies = []
+            for i, v in enumerate(vals.tolist()):
+                if v in tags:
+                    copies.append((i, *tags[v]))
+                    template[i] = 0.0
+            out[t] = {"template": template, "copies": copies}
+        traces.append(out)
+    # A value computed from the inputs (rather than copied) differs between
+    # the two tag sets, and so does a template value that happened to equal
+    # a tag.
+    a, b = traces
+    for t in _TARGETS:
+        if a[t]["copies"] != b[t]["copies"] or not np.array_equal(a[t]["template"], b[t]["template"]):
+            raise RuntimeError(f"SimplexQP.solve does not fill OSQP's {t} by plain copies into fixed "
+                               "positions: robotmpc.qp_codegen cannot mirror it")
+    return a
+
+
+# ------------------------------------------------------- AMD orderings
+_INT_ARRAY = r"OSQPInt {name}\[(\d+)\] = \{{([^}}]*)\}}"
+
+
+def _parse_int_array(text: str, name: str) -> list[int]:
+    match = re.search(_INT_ARRAY.format(name=re.escape(name)), text)
+    if match is None:
+        raise RuntimeError(f"OSQP's generated workspace has no array {name}; update robotmpc.qp_codegen")
+    values = [int(v) for v in match.group(2).replace("\n", " ").split(",") if v.strip()]
+    if len(values) != int(match.group(1)):
+        raise RuntimeError(f"could not parse {name} from OSQP's generated workspace")
+    return values
+
+
+def _workspace_patterns(text: str, prefix: str) -> dict:
+    names = ("P_csc_p", "P_csc_i", "A_csc_p", "A_csc_i")
+    return {name: _parse_int_array(text, f"{prefix}data_{name}") for name in names}
+
+
+@lru_cache(maxsize=None)
+def amd_order(P_indptr: tuple, P_indices: tuple, k: int) -> tuple[int, ...]:
+    """OSQP's own AMD ordering of the KKT matrix ``[P + sigma I, A'; A,
+    -D]`` for a P of this upper-triangular pattern and a structurally dense
+    A of ``k`` rows: the matrix polish() factors when ``k`` constraints are
+    active (the pattern of the reduced A does not depend on which ones).
+    Read from the workspace OSQP writes for such a problem (the ordering is
+    not otherwise exposed)."""
+    nv = len(P_indptr) - 1
+    cols = np.repeat(np.arange(nv), np.diff(P_indptr))
+    values = np.where(np.asarray(P_indices) == cols, nv + 1.0, 0.5)  # diagonally dominant: positive definite
+    P = sp.csc_matrix((values, list(P_indices), list(P_indptr)), shape=(nv, nv))
+    A = sp.csc_matrix(np.ones((k, nv)))
+    solver = osqp.OSQP()
+    solver.setup(P, np.zeros(nv), A, -np.ones(k), np.ones(k), verbose=False)
+    with tempfile.TemporaryDirectory(prefix="robotmpc-amd-") as tmp:
+        solver.codegen(tmp, extension_name=None, include_codegen_src=False, force_rewrite=True, prefix="amd_",
+                       compile=False, **EMBEDDED)
+        text = (Path(tmp) / "amd_workspace.c").read_text()
+    order = _parse_int_array(text, "amd_linsys_P")
+    if sorted(order) != list(range(nv + k)):
+        raise RuntimeError(f"OSQP's KKT ordering for k = {k} is not a permutation of {nv + k}")
+    pattern = _workspace_patterns(text, "amd_")
+    if pattern["P_csc_p"] != list(P_indptr) or pattern["P_csc_i"] != list(P_indices):
+        raise RuntimeError("OSQP changed the pattern of P; update robotmpc.qp_codegen")
+    return tuple(order)
+
+
+def _polish_orders(workspace_text: str, prefix: str, nv: int, m: int) -> dict:
+    """The AMD orderings polish() would use, for k = 1 .. m active rows."""
+    pat = _workspace_patterns(workspace_text, prefix)
+    if pat["A_csc_p"] != list(range(0, m * nv + 1, m)) or pat["A_csc_i"] != list(range(m)) * nv:
+        raise RuntimeError("A is not structurally dense in OSQP's workspace: the polish orderings would depend "
+                           "on which rows are active; update robotmpc.qp_codegen")
+    key = (tuple(pat["P_csc_p"]), tuple(pat["P_csc_i"]))
+    return {"key": key, "orders": [amd_order(*key, k) for k in range(1, m + 1)]}
+
+
+_STAMP = re.compile(r"This file was autogenerated by OSQP on .*")
+
+
+def _normalise(path: Path) -> None:
+    """Drop OSQP's generation timestamp so identical problems give identical
+    sources (and builds)."""
+    text = path.read_text()
+    path.write_text(_STAMP.sub(f"This file was autogenerated by OSQP {osqp.__version__} (robotmpc.qp_codegen)", text))
+
+
+def _function_spec(lib_prefix: str, inst: QPInstance, d: dict) -> dict:
+    p = instance_prefix(lib_prefix, inst.role)
+    return {
+        "prefix": p,
+        "symbols": {name: p + name for name in
+                    ("solve", "update_solve", "cold_start", "warm_start", "update_rho", "set_eps", "get_eps", "dims")},
+        "instance": inst.to_dict(),
+        "dims": d,
+        "inputs": [["H", [inst.n, inst.n]], ["f", [inst.n]], ["G", [inst.rows, inst.n]],
+                   ["lo", [inst.rows]], ["hi", [inst.rows]]],
+        "raw_inputs": [["Px", [d["nnz_P"]]], ["Ax", [d["nnz_A"]]], ["q", [d["nv"]]], ["l", [d["m"]]],
+                       ["u", [d["m"]]]],
+        "outputs": [["x", [d["nv"]]], ["y", [d["m"]]], ["istat", [len(ISTAT)]], ["dstat", [len(DSTAT)]]],
+        "istat": list(ISTAT),
+        "dstat": list(DSTAT),
+    }
+
+
+def _prune_stale_qp(directory: Path, manifest: dict) -> None:
+    """Drop qp entries built from another description (what
+    `robotmpc.manifest.prune_stale` checks), from other module sources or
+    from another osqp: they can never load again. Unlike prune_stale this
+    also removes their copy of the OSQP sources (a directory)."""
+    current = (description_sources_sha256(), osqp.__version__, osqp_codegen_digest(), QP_FORMAT)
+    for prefix, entry in list(manifest["libraries"].items()):
+        if entry.get("kind") != KIND:
+            continue
+        p = entry.get("parameters", {})
+        try:
+            fresh = description_hash(KIND, p) == entry.get("description_hash")
+        except (KeyError, TypeError):
+            fresh = False
+        if fresh and (p.get("sources_sha256"), p.get("osqp_version"), p.get("osqp_codegen_sha256"),
+                      p.get("format")) == current:
+            continue
+        _remove_files(directory, entry)
+        del manifest["libraries"][prefix]
+
+
+def _remove_empty_osqp_dirs(directory: Path, manifest: dict) -> None:
+    """`robotmpc.manifest.prune_stale` removes a stale entry's files but not
+    the (then empty) directory tree of its OSQP sources."""
+    used = {e.get("osqp_dir") for e in manifest["libraries"].values()}
+    for d in directory.glob("qp_*_osqp"):
+        if d.is_dir() and d.name not in used and not any(p.is_file() for p in d.rglob("*")):
+            shutil.rmtree(d, ignore_errors=True)
+
+
+def _remove_files(directory: Path, entry: dict) -> None:
+    for name in list(entry.get("sources", {})) + [entry.get("library", "")]:
+        if name:
+            (directory / name).unlink(missing_ok=True)
+    osqp_dir = entry.get("osqp_dir")
+    if osqp_dir and (directory / osqp_dir).is_dir():
+        shutil.rmtree(directory / osqp_dir, ignore_errors=True)
+
+
+def build_qp(config: ControllerConfig | None = None, directory: Path | None = None, cc: str = "gcc",
+             n_params: int = 2) -> dict:
+    """Generate and build the embedded-OSQP library of the QPs a controller
+    with ``config`` and ``n_params`` interpolation parameters uses (1: LM,
+    2: LMT), into ``directory`` (default: the generated-code directory).
+
+    Returns the manifest entry. `robotmpc.controllers.qp_embedded` loads it.
+    """
+    c = config if config is not None else ControllerConfig()
+    directory = Path(directory) if directory is not None else default_directory()
+    directory.mkdir(parents=True, exist_ok=True)
+    params = qp_parameters(c, n_params)
+    dhash = description_hash(KIND, params)
+    lib_prefix = "qp_" + dhash[:12]
+    instances = qp_instances(c, n_params)
+    osqp_dir = f"{lib_prefix}_osqp"
+    traces, dims, amd = {}, {}, {}
+    sources: list[Path] = []
+    headers: list[Path] = []
+    with tempfile.TemporaryDirectory(dir=directory, prefix=".qpgen.") as tmp:
+        tmp = Path(tmp)
+        configure = None
+        for k, inst in enumerate(instances):
+            qp = inst.simplex_qp(c.osqp)   # set up, never solved: its state is the workspace's
+            p = instance_prefix(lib_prefix, inst.role)
+            out = tmp / inst.role
+            qp.solver.codegen(str(out), extension_name=None, include_codegen_src=(k == 0), force_rewrite=True,
+                              prefix=p, compile=False, **EMBEDDED)
+            text = (out / "osqp_configure.h").read_text()
+            if configure is not None and _STAMP.sub("", text) != _STAMP.sub("", configure):
+                raise RuntimeError("OSQP wrote different osqp_configure.h for two instances of one library")
+            configure = text
+            for suffix in ("workspace.c", "workspace.h"):
+                dst = directory / f"{p}{suffix}"
+                shutil.copyfile(out / f"{p}{suffix}", dst)
+                _normalise(dst)
+                (sources if suffix.endswith(".c") else headers).append(dst)
+            traces[inst.role] = trace_packing(inst, c.osqp)
+            nnz_P = len(traces[inst.role]["Px"]["template"])
+            nnz_A = len(traces[inst.role]["Ax"]["template"])
+            dims[inst.role] = {"nv": qp.nv, "m": qp.m, "nnz_P": nnz_P, "nnz_A": nnz_A}
+            amd[inst.role] = _polish_orders((out / f"{p}workspace.c").read_text(), p, qp.nv, qp.m)
+            if (qp.solver.n, qp.solver.m) != (qp.nv, qp.m):
+                raise RuntimeError(f"OSQP sees ({qp.solver.n}, {qp.solver.m}), SimplexQP says ({qp.nv}, {qp.m})")
+        # One copy of OSQP's solver sources for all the workspaces.
+        first = tmp / instances[0].role
+        if (directory / osqp_dir).exists():
+            shutil.rmtree(directory / osqp_dir)
+        for rel in ["osqp_configure.h", *sorted(str(q.relative_to(first)) for q in (first / "inc").rglob("*.h")),
+                    *sorted(str(q.relative_to(first)) for q in (first / "src").glob("*.c"))]:
+            dst = directory / osqp_dir / rel
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(first / rel, dst)
+            if rel == "osqp_configure.h":
+                _normalise(dst)
+            (sources if rel.endswith(".c") else headers).append(dst)
+    specs = {inst.role: _function_spec(lib_prefix, inst, dims[inst.role]) for inst in instances}
+    api = directory / f"{lib_prefix}_api.c"
+    api.write_text(_wrapper_c(lib_prefix, instances, traces, dims, amd, dhash, spec_hash(specs), c.osqp.polish))
+    sources.append(api)
+    library = directory / f"lib{lib_prefix}.so"
+    includes = [f"-I{osqp_dir}/inc/public", f"-I{osqp_dir}/inc/private", f"-I{osqp_dir}"]
+    flags = QP_CFLAGS + tuple(f"-I{directory.resolve() / i[2:]}" for i in includes)
+    compile_library(sources, library, cc=cc, flags=flags)
+    entry = {
+        "kind": KIND,
+        "description_hash": dhash,
+        "parameters": params,
+        "casadi_version": ca.__version__,
+        "osqp_version": osqp.__version__,
+        "compiler": compiler_version(cc),
+        "flags": list(QP_CFLAGS) + includes + ["-shared"],
+        "osqp_dir": osqp_dir,
+        "sources": {p.relative_to(directory).as_posix(): sha256_file(p) for p in sources + headers},
+        "library": library.name,
+        "library_sha256": sha256_file(library),
+        "functions": specs,
+    }
+    manifest = read_manifest(directory)
+    _prune_stale_qp(directory, manifest)
+    prune_stale(directory, manifest)
+    _remove_empty_osqp_dirs(directory, manifest)
+    manifest["libraries"][lib_prefix] = entry
+    write_manifest(directory, manifest)
+    return entry
+
+
+def _builder(n_params: int, policy: InfeasibilityPolicy):
+    def build(directory: Path | None = None, cc: str = "gcc") -> dict:
+        return build_qp(ControllerConfig(policy=policy), directory, cc, n_params=n_params)
+    return build
+
+
+# What `make codegen` builds, by label: the default config's LM and LMT
+# layouts, and those of the SOFT policy (which add the slack instances).
+BUILDERS = {
+    "QP (embedded OSQP), LM": _builder(1, InfeasibilityPolicy.SATURATE),
+    "QP (embedded OSQP), LMT": _builder(2, InfeasibilityPolicy.SATURATE),
+    "QP (embedded OSQP), LM, soft policy": _builder(1, InfeasibilityPolicy.SOFT),
+    "QP (embedded OSQP), LMT, soft policy": _builder(2, InfeasibilityPolicy.SOFT),
+}
