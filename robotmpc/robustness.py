@@ -32,6 +32,7 @@ from .plants import PlantSpec, lumped_payload, make_plant
 from .progress import Progress
 from .runs import run_scenario
 from .scenarios import Scenario
+from .simulation import tracking_error
 from .sweep import NULL_STREAM, sweep
 
 SCHEMA = "robotmpc.robustness/1"
@@ -76,7 +77,7 @@ def _row(result, dt: float) -> dict:
     s = result.summary
     t, x, xn = result.trace.t, result.trace.x, result.trace.x_nominal
     last = t >= t[-1] - STEADY_WINDOW + 0.5 * dt if s.steps else np.zeros(0, bool)
-    err = np.maximum(np.abs(x[:, 0] - xn[:, 0]), np.abs(x[:, 2] - xn[:, 2]))
+    err = tracking_error(x, xn)
     return {"J": s.J, "verdict": s.verdict, "max_tracking_error": s.max_tracking_error,
             "final_tracking_error": s.final_tracking_error,
             "steady_error": float(err[last].max()) if last.any() else float("nan"),
