@@ -14,7 +14,7 @@ import sys
 import time
 from pathlib import Path
 
-from robotmpc import codegen, qp_codegen
+from robotmpc import codegen, cycle_codegen, qp_codegen
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -22,8 +22,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=codegen.default_directory(), help="generated-code directory")
     ap.add_argument("--cc", default="gcc", help="C compiler")
     args = ap.parse_args(argv)
-    # The CasADi libraries, then the embedded-OSQP QP libraries (robotmpc.qp_codegen).
-    for label, build in {**codegen.BUILDERS, **qp_codegen.BUILDERS}.items():
+    # The CasADi libraries, the embedded-OSQP QP libraries (robotmpc.qp_codegen)
+    # and the control cycles in C (robotmpc.cycle_codegen).
+    for label, build in {**codegen.BUILDERS, **qp_codegen.BUILDERS, **cycle_codegen.BUILDERS}.items():
         t0 = time.perf_counter()
         entry = build(directory=args.out, cc=args.cc)
         print(f"{label}: {entry['library']} ({len(entry['functions'])} functions) in {time.perf_counter() - t0:.1f} s")

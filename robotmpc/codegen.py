@@ -156,17 +156,19 @@ def _run_compiler(cmd: list[str]) -> None:
         print(proc.stderr.strip())
 
 
-def compile_library(sources: list[Path], library: Path, cc: str = "gcc", flags=CFLAGS) -> None:
+def compile_library(sources: list, library: Path, cc: str = "gcc", flags=CFLAGS, link_flags=()) -> None:
     """Compile C sources (in parallel, one object each) and link them into
-    one shared object, atomically replacing any previous one."""
+    one shared object, atomically replacing any previous one. A source may
+    be ``(path, flags)`` to compile it with its own flags."""
     if shutil.which(cc) is None:
         raise GeneratedCodeError(f"C compiler {cc!r} not found on PATH; it is needed to build generated code")
+    units = [s if isinstance(s, tuple) else (s, flags) for s in sources]
     with tempfile.TemporaryDirectory(dir=library.parent) as tmpdir:
-        objects = [Path(tmpdir) / (s.stem + ".o") for s in sources]
+        objects = [Path(tmpdir) / f"{i}_{Path(s).stem}.o" for i, (s, _) in enumerate(units)]
         with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
-            list(pool.map(_run_compiler, [[cc, *flags, "-c", str(s), "-o", str(o)] for s, o in zip(sources, objects)]))
+            list(pool.map(_run_compiler, [[cc, *f, "-c", str(s), "-o", str(o)] for (s, f), o in zip(units, objects)]))
         tmp = Path(tmpdir) / library.name
-        _run_compiler([cc, "-shared", *map(str, objects), "-o", str(tmp), "-lm"])
+        _run_compiler([cc, "-shared", *map(str, objects), "-o", str(tmp), "-lm", *link_flags])
         os.replace(tmp, library)
 
 
@@ -179,13 +181,21 @@ def generate_library(
     cc: str = "gcc",
     extra: dict | None = None,
     extra_sources: dict[str, str] | None = None,
+    compiled_sources: list | None = None,
+    link_flags: tuple = (),
+    on_manifest=None,
 ) -> dict:
     """Emit C for ``functions``, compile it, and record it in the manifest.
 
     ``extra_sources`` maps file names to the text of further sources written
     beside the generated ones (``.c`` files are compiled into the same shared
     object, headers only recorded): the controller cycle's C and its public
-    header (`robotmpc.cycle_codegen`). Every file is hashed in the manifest.
+    header (`robotmpc.cycle_codegen`). ``compiled_sources`` are already
+    written ``(path, flags)`` pairs (or header paths) compiled into the same
+    object with their own flags: the embedded OSQP of a cycle library.
+    ``on_manifest(directory, manifest)`` runs before the entry is written
+    (to prune what `robotmpc.manifest.prune_stale` does not know about).
+    Every file is hashed in the manifest.
 
     Returns the manifest entry of this library.
     """
@@ -210,7 +220,14 @@ def generate_library(
         (directory / name).write_text(text)
         (sources if name.endswith(".c") else headers).append(directory / name if name.endswith(".c") else name)
     library = directory / f"lib{prefix}.so"
-    compile_library(sources, library, cc=cc)
+    units = list(sources)
+    for item in compiled_sources or ():
+        if isinstance(item, tuple):
+            units.append(item)
+            sources.append(item[0])
+        else:
+            headers.append(Path(item).relative_to(directory).as_posix())
+    compile_library(units, library, cc=cc, link_flags=link_flags)
     entry = {
         "kind": kind,
         "description_hash": dhash,
@@ -218,7 +235,8 @@ def generate_library(
         "casadi_version": ca.__version__,
         "compiler": compiler_version(cc),
         "flags": list(CFLAGS) + ["-shared"],
-        "sources": {p.name: sha256_file(p) for p in sources + [directory / h for h in headers]},
+        "sources": {Path(p).relative_to(directory).as_posix(): sha256_file(p)
+                    for p in sources + [directory / h for h in headers]},
         "library": library.name,
         "library_sha256": sha256_file(library),
         "functions": specs,
@@ -227,6 +245,8 @@ def generate_library(
         entry.update(extra)
     manifest = read_manifest(directory)
     prune_stale(directory, manifest)
+    if on_manifest is not None:
+        on_manifest(directory, manifest)
     manifest["libraries"][prefix] = entry
     write_manifest(directory, manifest)
     return entry
@@ -272,13 +292,6 @@ def build_linalg(directory: Path | None = None, cc: str = "gcc") -> dict:
     return generate_library(prefix, "linalg", linalg_parameters(), build_functions(prefix), directory, cc)
 
 
-# What `make codegen` builds, by label.
-def build_cycle(params: ArmParams | None = None, directory: Path | None = None, cc: str = "gcc") -> dict:
-    """The whole control cycle as one C library (`robotmpc.cycle_codegen`)."""
-    from .cycle_codegen import build_cycle as build
-
-    return build(params, directory, cc)
-
-
-BUILDERS = {"arm (paper parameters)": build_arm, "controller linear algebra": build_linalg,
-            "control cycle in C (paper parameters)": build_cycle}
+# What `make codegen` builds, by label (with robotmpc.cycle_codegen.BUILDERS
+# and robotmpc.qp_codegen.BUILDERS: codegen/generate.py).
+BUILDERS = {"arm (paper parameters)": build_arm, "controller linear algebra": build_linalg}

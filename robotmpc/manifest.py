@@ -67,7 +67,9 @@ def description_hash(kind: str, parameters: dict) -> str:
 
 # Extra description modules per kind of generated library.
 _EXTRA_MODULES: dict[str, tuple[str, ...]] = {"linalg": ("linalg_symbolic.py",),
-                                              "cycle": ("linalg_symbolic.py", "cycle_codegen.py"),
+                                              "cycle": ("linalg_symbolic.py", "cycle_codegen.py", "cycle_header.py",
+                                                        "csrc/cycle.c", "qp_codegen.py", "qp_wrapper_c.py",
+                                                        "controllers/qp.py"),
                                               "qp": ("qp_codegen.py", "qp_wrapper_c.py", "controllers/qp.py")}
 
 

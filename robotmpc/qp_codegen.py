@@ -361,7 +361,7 @@ def _function_spec(lib_prefix: str, inst: QPInstance, d: dict) -> dict:
     }
 
 
-def _prune_stale_qp(directory: Path, manifest: dict) -> None:
+def prune_stale_qp(directory: Path, manifest: dict) -> None:
     """Drop qp entries built from another description (what
     `robotmpc.manifest.prune_stale` checks), from other module sources or
     from another osqp: they can never load again. Unlike prune_stale this
@@ -382,11 +382,11 @@ def _prune_stale_qp(directory: Path, manifest: dict) -> None:
         del manifest["libraries"][prefix]
 
 
-def _remove_empty_osqp_dirs(directory: Path, manifest: dict) -> None:
+def remove_empty_osqp_dirs(directory: Path, manifest: dict) -> None:
     """`robotmpc.manifest.prune_stale` removes a stale entry's files but not
     the (then empty) directory tree of its OSQP sources."""
     used = {e.get("osqp_dir") for e in manifest["libraries"].values()}
-    for d in directory.glob("qp_*_osqp"):
+    for d in [*directory.glob("qp_*_osqp"), *directory.glob("cycle_*_osqp")]:
         if d.is_dir() and d.name not in used and not any(p.is_file() for p in d.rglob("*")):
             shutil.rmtree(d, ignore_errors=True)
 
@@ -400,21 +400,66 @@ def _remove_files(directory: Path, entry: dict) -> None:
         shutil.rmtree(directory / osqp_dir, ignore_errors=True)
 
 
-def build_qp(config: ControllerConfig | None = None, directory: Path | None = None, cc: str = "gcc",
-             n_params: int = 2) -> dict:
-    """Generate and build the embedded-OSQP library of the QPs a controller
-    with ``config`` and ``n_params`` interpolation parameters uses (1: LM,
-    2: LMT), into ``directory`` (default: the generated-code directory).
+@dataclass
+class GeneratedQP:
+    """The written (not yet compiled) embedded-OSQP sources of a set of instances."""
 
-    Returns the manifest entry. `robotmpc.controllers.qp_embedded` loads it.
-    """
-    c = config if config is not None else ControllerConfig()
-    directory = Path(directory) if directory is not None else default_directory()
-    directory.mkdir(parents=True, exist_ok=True)
-    params = qp_parameters(c, n_params)
-    dhash = description_hash(KIND, params)
-    lib_prefix = "qp_" + dhash[:12]
-    instances = qp_instances(c, n_params)
+    sources: list          # .c files (OSQP's, the workspaces, the wrapper), compiled with `flags`
+    headers: list          # recorded in the manifest, not compiled
+    specs: dict            # per role: the manifest's function spec
+    osqp_dir: str          # the directory (relative to the library's) holding OSQP's solver sources
+    includes: list         # the include flags, relative to the library's directory
+    flags: tuple           # QP_CFLAGS plus the include flags, absolute
+
+
+# Appended to each OSQP workspace file: the instance's whole mutable state
+# (every object OSQP's codegen defines there) saved to and loaded from a
+# caller's buffer, so several contexts can share one workspace in turn
+# (robotmpc/csrc/cycle.c). Pointers inside the structs always point at the
+# same globals, so a byte copy is exact.
+_STATE_C = """
+/* ---- robotmpc: save / load this instance's state (robotmpc.qp_codegen) ---- */
+#include <string.h>
+static const struct {{ void* at; size_t bytes; }} {p}state_objects[{count}] = {{
+{entries}
+}};
+size_t {p}state_bytes(void) {{
+  size_t total = 0;
+  for (int i = 0; i < {count}; ++i) total += {p}state_objects[i].bytes;
+  return total;
+}}
+void {p}state_save(unsigned char* out) {{
+  for (int i = 0; i < {count}; ++i) {{
+    memcpy(out, {p}state_objects[i].at, {p}state_objects[i].bytes);
+    out += {p}state_objects[i].bytes;
+  }}
+}}
+void {p}state_load(const unsigned char* in) {{
+  for (int i = 0; i < {count}; ++i) {{
+    memcpy({p}state_objects[i].at, in, {p}state_objects[i].bytes);
+    in += {p}state_objects[i].bytes;
+  }}
+}}
+"""
+_GLOBAL = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*\s+([A-Za-z_][A-Za-z0-9_]*)\s*(\[\d+\])?\s*[=;]", re.M)
+
+
+def _append_state_functions(path: Path, prefix: str) -> None:
+    text = path.read_text()
+    names = [m.group(1) for m in _GLOBAL.finditer(text) if m.group(1).startswith(prefix)]
+    if f"{prefix}solver" not in names or len(names) != len(set(names)):
+        raise RuntimeError(f"could not list the objects of OSQP's workspace {path.name}; update robotmpc.qp_codegen")
+    entries = ",\n".join(f"  {{(void*)&{n}, sizeof {n}}}" for n in names)
+    path.write_text(text + _STATE_C.format(p=prefix, count=len(names), entries=entries))
+
+
+def generate_qp(instances, settings: OSQPSettings, lib_prefix: str, directory: Path, dhash: str,
+                library_symbols: bool = True) -> GeneratedQP:
+    """Write the embedded-OSQP C of ``instances`` into ``directory``: one
+    workspace per instance (named ``<lib_prefix>_<role>_``), one copy of
+    OSQP's solver sources, and the wrapper (`robotmpc.qp_wrapper_c`).
+    ``library_symbols`` adds the library's description and spec hash getters
+    (off when the QP is compiled into a library that has its own)."""
     osqp_dir = f"{lib_prefix}_osqp"
     traces, dims, amd = {}, {}, {}
     sources: list[Path] = []
@@ -423,7 +468,7 @@ def build_qp(config: ControllerConfig | None = None, directory: Path | None = No
         tmp = Path(tmp)
         configure = None
         for k, inst in enumerate(instances):
-            qp = inst.simplex_qp(c.osqp)   # set up, never solved: its state is the workspace's
+            qp = inst.simplex_qp(settings)   # set up, never solved: its state is the workspace's
             p = instance_prefix(lib_prefix, inst.role)
             out = tmp / inst.role
             qp.solver.codegen(str(out), extension_name=None, include_codegen_src=(k == 0), force_rewrite=True,
@@ -436,8 +481,10 @@ def build_qp(config: ControllerConfig | None = None, directory: Path | None = No
                 dst = directory / f"{p}{suffix}"
                 shutil.copyfile(out / f"{p}{suffix}", dst)
                 _normalise(dst)
+                if suffix.endswith(".c"):
+                    _append_state_functions(dst, p)
                 (sources if suffix.endswith(".c") else headers).append(dst)
-            traces[inst.role] = trace_packing(inst, c.osqp)
+            traces[inst.role] = trace_packing(inst, settings)
             nnz_P = len(traces[inst.role]["Px"]["template"])
             nnz_A = len(traces[inst.role]["Ax"]["template"])
             dims[inst.role] = {"nv": qp.nv, "m": qp.m, "nnz_P": nnz_P, "nnz_A": nnz_A}
@@ -457,13 +504,32 @@ def build_qp(config: ControllerConfig | None = None, directory: Path | None = No
                 _normalise(dst)
             (sources if rel.endswith(".c") else headers).append(dst)
     specs = {inst.role: _function_spec(lib_prefix, inst, dims[inst.role]) for inst in instances}
-    api = directory / f"{lib_prefix}_api.c"
-    api.write_text(_wrapper_c(lib_prefix, instances, traces, dims, amd, dhash, spec_hash(specs), c.osqp.polish))
+    api = directory / f"{lib_prefix}_qp_api.c"
+    api.write_text(_wrapper_c(lib_prefix, instances, traces, dims, amd, dhash, spec_hash(specs), settings.polish,
+                              library_symbols=library_symbols))
     sources.append(api)
-    library = directory / f"lib{lib_prefix}.so"
     includes = [f"-I{osqp_dir}/inc/public", f"-I{osqp_dir}/inc/private", f"-I{osqp_dir}"]
     flags = QP_CFLAGS + tuple(f"-I{directory.resolve() / i[2:]}" for i in includes)
-    compile_library(sources, library, cc=cc, flags=flags)
+    return GeneratedQP(sources, headers, specs, osqp_dir, includes, flags)
+
+
+def build_qp(config: ControllerConfig | None = None, directory: Path | None = None, cc: str = "gcc",
+             n_params: int = 2) -> dict:
+    """Generate and build the embedded-OSQP library of the QPs a controller
+    with ``config`` and ``n_params`` interpolation parameters uses (1: LM,
+    2: LMT), into ``directory`` (default: the generated-code directory).
+
+    Returns the manifest entry. `robotmpc.controllers.qp_embedded` loads it.
+    """
+    c = config if config is not None else ControllerConfig()
+    directory = Path(directory) if directory is not None else default_directory()
+    directory.mkdir(parents=True, exist_ok=True)
+    params = qp_parameters(c, n_params)
+    dhash = description_hash(KIND, params)
+    lib_prefix = "qp_" + dhash[:12]
+    gen = generate_qp(qp_instances(c, n_params), c.osqp, lib_prefix, directory, dhash)
+    library = directory / f"lib{lib_prefix}.so"
+    compile_library(gen.sources, library, cc=cc, flags=gen.flags)
     entry = {
         "kind": KIND,
         "description_hash": dhash,
@@ -471,17 +537,17 @@ def build_qp(config: ControllerConfig | None = None, directory: Path | None = No
         "casadi_version": ca.__version__,
         "osqp_version": osqp.__version__,
         "compiler": compiler_version(cc),
-        "flags": list(QP_CFLAGS) + includes + ["-shared"],
-        "osqp_dir": osqp_dir,
-        "sources": {p.relative_to(directory).as_posix(): sha256_file(p) for p in sources + headers},
+        "flags": list(QP_CFLAGS) + gen.includes + ["-shared"],
+        "osqp_dir": gen.osqp_dir,
+        "sources": {p.relative_to(directory).as_posix(): sha256_file(p) for p in gen.sources + gen.headers},
         "library": library.name,
         "library_sha256": sha256_file(library),
-        "functions": specs,
+        "functions": gen.specs,
     }
     manifest = read_manifest(directory)
-    _prune_stale_qp(directory, manifest)
+    prune_stale_qp(directory, manifest)
     prune_stale(directory, manifest)
-    _remove_empty_osqp_dirs(directory, manifest)
+    remove_empty_osqp_dirs(directory, manifest)
     manifest["libraries"][lib_prefix] = entry
     write_manifest(directory, manifest)
     return entry

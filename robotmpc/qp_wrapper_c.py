@@ -374,7 +374,8 @@ def _packing_c(p: str, trace: dict) -> tuple[str, str]:
     return "\n".join(arrays), "\n".join(loops)
 
 
-def _wrapper_c(lib_prefix: str, instances, traces, dims, amd: dict, dhash: str, shash: str, polish: bool) -> str:
+def _wrapper_c(lib_prefix: str, instances, traces, dims, amd: dict, dhash: str, shash: str, polish: bool,
+               library_symbols: bool = True) -> str:
     max_n = max(d["nv"] for d in dims.values())
     max_m = max(d["m"] for d in dims.values())
     max_pnz = max(d["nnz_P"] for d in dims.values())
@@ -398,11 +399,11 @@ def _wrapper_c(lib_prefix: str, instances, traces, dims, amd: dict, dhash: str, 
         f"#define RMPC_MAX_M {max_m}",
         f"#define RMPC_MAX_PNZ {max_pnz}",
         "",
-        f'RMPC_API const char* {lib_prefix}_description_hash(void) {{ return "{dhash}"; }}',
-        "/* The shapes the manifest gives Python for this library's buffers: an",
-        "   edited manifest must not make the C write past them. */",
-        f'RMPC_API const char* {lib_prefix}_spec_hash(void) {{ return "{shash}"; }}',
-        "",
+        *([f'RMPC_API const char* {lib_prefix}_description_hash(void) {{ return "{dhash}"; }}',
+           "/* The shapes the manifest gives Python for this library's buffers: an",
+           "   edited manifest must not make the C write past them. */",
+           f'RMPC_API const char* {lib_prefix}_spec_hash(void) {{ return "{shash}"; }}', ""]
+          if library_symbols else []),
         "static int rmpc_all_finite(const double* v, int n) {",
         "  for (int i = 0; i < n; ++i) if (!isfinite(v[i])) return 0;",
         "  return 1;",

@@ -1,4 +1,4 @@
-"""The C control cycle (issue 10, step 1: LQ) against the Python pipeline, its
+"""The C control cycle of LQ against the Python pipeline, its
 C API's input checks, independence of contexts, the guard, and a pure-C
 replay compiled here against the header, bit for bit."""
 
@@ -101,14 +101,11 @@ def test_the_c_side_refuses_bad_settings(arm, change, message):
         CCycle(arm.params, "lq", cfg)
 
 
-def test_lm_and_lmt_have_no_c_cycle_yet(arm):
-    for cls in (LM, LMT):
-        with pytest.raises(ValueError, match="no C cycle yet"):
-            cls(arm=arm, backend="c")
+def test_backend_arguments_are_checked(arm):
     with pytest.raises(ValueError, match="backend must be one of"):
         LQ(arm=arm, backend="fortran")
     with pytest.raises(ValueError, match="needs the arm"):
-        LQ(backend="c")
+        LMT(backend="c")
 
 
 def test_two_contexts_are_independent(arm, la):

@@ -55,9 +55,15 @@ class Controller:
         Generated-code directory.
     backend : {"python", "c"}
         ``"python"`` (the default): this pipeline, the readable reference.
-        ``"c"``: each cycle given ``x`` and ``u_prev`` is one call into the
-        generated C cycle (`robotmpc.controllers.cycle_c`; needs ``arm``).
-        So far only LQ has a C cycle; LM and LMT refuse ``"c"``.
+        ``"c"``: each cycle is one call into the generated C cycle
+        (`robotmpc.controllers.cycle_c`): linearised at ``x``, ``u_prev``, or
+        on a given ``model``. Needs ``arm`` (its library is built for the
+        arm's parameters and the config's layout: horizon, state bounds,
+        policy, OSQP settings; ``make codegen`` builds the paper's, and
+        `robotmpc.cycle_codegen.build_cycle` any other). A cycle whose
+        Riccati or Stein solve the C cannot converge is handed to this
+        pipeline, which has scipy to fall back on (counted in
+        ``c_fallbacks``; the plan carries over both ways).
     """
 
     name = "base"
@@ -80,6 +86,8 @@ class Controller:
                 raise ValueError("backend 'c' needs the arm (its cycle library is built for the arm's parameters)")
             from .cycle_c import CCycle  # the C backend, loaded only when asked for
 
+            if self.name not in ("lq", "lm", "lmt"):
+                raise ValueError(f"backend 'c': {self.name} has no C cycle")
             self._cycle = CCycle(arm.params, self.name, self.config, directory)
         self.linalg = linalg if linalg is not None else CycleLinearAlgebra(directory, tol=self.config.riccati_tol)
         c = self.config
@@ -194,6 +202,23 @@ class Controller:
             np.subtract(c.x_max, X, out=hi[2 * N:].reshape(N, NX))
 
     # ----------------------------------------------------------------- runtime
+    def _compute_c(self, dx, u_nominal, x, u_prev, model, x_nominal) -> ControlResult | None:
+        """The cycle in C, or None when the Python pipeline must take it over."""
+        from .cycle_c import FALLBACK_ERRORS, CycleError
+
+        try:
+            if model is None:
+                if x is None or u_prev is None:
+                    raise ValueError("x and u_prev are needed to linearise (or give model=(A, B))")
+                return self._cycle.cycle(dx, x, u_prev, u_nominal, x_nominal)
+            A, B = model
+            return self._cycle.cycle_model(dx, A, B, u_nominal, x_nominal)
+        except CycleError as exc:
+            if exc.error not in FALLBACK_ERRORS:
+                raise FloatingPointError(str(exc)) from None
+        self.c_fallbacks += 1
+        return None
+
     def compute(self, dx, u_nominal=None, *, x=None, u_prev=None, model=None, x_nominal=None) -> ControlResult:
         """One control cycle.
 
@@ -223,16 +248,19 @@ class Controller:
         ValueError
             On wrong shapes or NaN/inf in any input.
         """
-        if self._cycle is not None and model is None:
-            from .cycle_c import ERR_RICCATI, CycleError
-
+        if self._cycle is not None:
+            res = self._compute_c(dx, u_nominal, x, u_prev, model, x_nominal)
+            if res is not None:
+                return res
+            # This cycle in Python, continuing the C context's plan.
+            self._tail = self._cycle.tail
             try:
-                return self._cycle.cycle(dx, x, u_prev, u_nominal, x_nominal)
-            except CycleError as exc:
-                if exc.error != ERR_RICCATI:
-                    raise FloatingPointError(str(exc)) from None
-                # The Python pipeline has scipy to fall back on; a C loop has not.
-                self.c_fallbacks += 1
+                return self._compute_python(dx, u_nominal, x, u_prev, model, x_nominal)
+            finally:
+                self._cycle.tail = self._tail
+        return self._compute_python(dx, u_nominal, x, u_prev, model, x_nominal)
+
+    def _compute_python(self, dx, u_nominal, x, u_prev, model, x_nominal) -> ControlResult:
         t0 = _clock()
         dx = _vector("dx", dx, (NX,))
         A, B = self._model(x, u_prev, model)

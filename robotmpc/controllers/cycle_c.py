@@ -1,41 +1,50 @@
 """The C backend: one control cycle = one call into the generated cycle library.
 
 `CCycle` loads ``libcycle_<hash>.so`` (`robotmpc.cycle_codegen`, built by
-``make codegen``) through the manifest's guard, creates one C context
-(allocated once, by C) and calls ``<prefix>_cycle`` over preallocated
-buffers: the per-cycle cost from Python is one foreign call plus copying
-the inputs. The Python pipeline (`robotmpc.controllers.base`) stays the
-readable reference; `LQ(..., backend="c")` selects this one.
-
-So far the C cycle runs LQ (issue 10, step 1); LM and LMT follow.
+``make codegen`` for the paper's layout, or by
+`robotmpc.cycle_codegen.build_cycle` for any other) through the manifest's
+guard, creates one C context (allocated once, by C) and calls
+``<prefix>_cycle`` over preallocated buffers: the per-cycle cost from Python
+is one foreign call plus copying the inputs. The Python pipeline
+(`robotmpc.controllers.base`, `.interpolation`) stays the readable reference;
+``LQ/LM/LMT(..., backend="c")`` selects this one.
 """
 
 from __future__ import annotations
 
 import ctypes
-import math
 from pathlib import Path
 
 import numpy as np
+import osqp
 
+from ..cycle_header import result_fields, settings_fields
 from ..manifest import load_library
 from ..params import ArmParams
 from .result import ControlResult, ControlStatus, PhaseTimes
 
 # rmpc_code, rmpc_arg, rmpc_error, rmpc_status (the C header's enums)
 OK, BAD_INPUT, RECOVERED, INTERNAL_ERROR = 0, 1, 2, 3
-ARGUMENTS = {1: "context", 2: "settings", 3: "dx", 4: "x", 5: "u_prev", 6: "u_nominal", 7: "x_nominal"}
+ARGUMENTS = {1: "context", 2: "settings", 3: "dx", 4: "x", 5: "u_prev", 6: "u_nominal", 7: "x_nominal", 8: "A",
+             9: "B", 10: "tail"}
 ERRORS = {1: "the linearisation is not finite (state far outside the model's range?)",
           2: "the Riccati solver did not converge", 3: "the computed command is not finite",
+          4: "the cost matrix's Stein solver did not converge", 5: "the horizon prediction is not finite",
           10: "Q must be finite and symmetric", 11: "R must be finite, symmetric and positive definite",
-          12: "u_max must be finite and positive", 13: "this controller has no C cycle yet",
-          14: "riccati_tol must be finite and positive", 20: "out of memory"}
+          12: "u_max must be finite and positive", 13: "unknown controller",
+          14: "riccati_tol, simplex_tol and constraint_tol must be finite and positive",
+          15: "ml_factor must be finite and >= 1", 16: "x_min, x_max must be free of NaN with x_min < x_max",
+          20: "out of memory"}
 STATUSES = [ControlStatus.OPTIMAL_UNCONSTRAINED, ControlStatus.OPTIMAL_CONSTRAINED,
             ControlStatus.INFEASIBLE_RECOVERED, ControlStatus.SOLVER_FAILED_RECOVERED]
 CONTROLLER_IDS = {"lq": 0, "lm": 1, "lmt": 2}
-
-
-ERR_MODEL, ERR_RICCATI, ERR_COMMAND = 1, 2, 3
+SOLVER_NOT_RUN, SOLVER_ERROR = -1, -2
+# The errors on which the Python pipeline, which has scipy to fall back on,
+# takes the cycle over (a C loop has no such fallback: it gets the code).
+ERR_MODEL, ERR_RICCATI, ERR_COMMAND, ERR_STEIN, ERR_PREDICTION = 1, 2, 3, 4, 5
+FALLBACK_ERRORS = (ERR_RICCATI, ERR_STEIN)
+_CTYPES = {"int32_t": ctypes.c_int32, "int64_t": ctypes.c_int64, "double": ctypes.c_double}
+_ARRAYS = ("Q", "R", "u_max", "x_min", "x_max", "du", "ns")
 
 
 class CycleError(RuntimeError):
@@ -47,33 +56,40 @@ class CycleError(RuntimeError):
         self.error = error
 
 
+def _ctypes_fields(fields):
+    return [(name, _CTYPES[ctype] * count if name in _ARRAYS else _CTYPES[ctype])
+            for name, ctype, count, _ in fields]
+
+
 def _structs(nx: int, nu: int):
     class Settings(ctypes.Structure):
-        _fields_ = [("controller", ctypes.c_int32), ("Q", ctypes.c_double * (nx * nx)),
-                    ("R", ctypes.c_double * (nu * nu)), ("u_max", ctypes.c_double * nu),
-                    ("riccati_tol", ctypes.c_double)]
+        _fields_ = _ctypes_fields(settings_fields(nx, nu))
 
     class Result(ctypes.Structure):
-        _fields_ = [("du", ctypes.c_double * nu), ("alpha", ctypes.c_double), ("beta", ctypes.c_double),
-                    ("status", ctypes.c_int32), ("error", ctypes.c_int32), ("bad_argument", ctypes.c_int32),
-                    ("solver_status", ctypes.c_int32), ("qp_iterations", ctypes.c_int32),
-                    ("reserved", ctypes.c_int32), ("cost", ctypes.c_double), ("max_violation", ctypes.c_double),
-                    ("ns", ctypes.c_int64 * 5)]
+        _fields_ = _ctypes_fields(result_fields(nx, nu))
 
     return Settings, Result
 
 
+def _status_name(value: int) -> str:
+    if value == SOLVER_ERROR:
+        return "error (OSQP rejected the data; its instance was reset)"
+    return osqp.SolverStatus(value).name
+
+
 class CCycle:
-    """One C context of the generated cycle for an arm and a controller.
+    """One C context of the generated cycle for an arm, a layout and a controller.
 
     Parameters
     ----------
     params : ArmParams
         The controller's arm (its cycle library must be built).
-    controller : {"lq"}
+    controller : {"lq", "lm", "lmt"}
         The controller the context runs.
     config : ControllerConfig
-        Q, R, u_max and riccati_tol are copied into the context.
+        Its layout (horizon, state bounds, policy, OSQP settings) selects the
+        library; Q, R, u_max, ml_factor, the state bounds and the tolerances
+        are copied into the context.
     directory : path, optional
         Generated-code directory.
 
@@ -88,34 +104,39 @@ class CCycle:
     def __init__(self, params: ArmParams, controller: str, config, directory: str | Path | None = None):
         from ..cycle_codegen import cycle_parameters, cycle_prefix
 
-        prefix = cycle_prefix(params)
-        lib, entry = load_library(prefix, "cycle", cycle_parameters(params),
-                                  Path(directory) if directory is not None else None)
-        self._lib = lib
-        nx, nu = entry["sizes"]["nx"], entry["sizes"]["nu"]
-        self.nx, self.nu, self.horizon = nx, nu, config.horizon
-        Settings, Result = _structs(nx, nu)
-        self._create = getattr(lib, f"{prefix}_create")
-        self._create.argtypes = [ctypes.POINTER(Settings), ctypes.POINTER(ctypes.c_void_p),
-                                 ctypes.POINTER(ctypes.c_int32)]
-        self._create.restype = ctypes.c_int
-        self._destroy = getattr(lib, f"{prefix}_destroy")
-        self._destroy.argtypes = [ctypes.c_void_p]
-        self._destroy.restype = None
-        self._reset = getattr(lib, f"{prefix}_reset")
-        self._reset.argtypes = [ctypes.c_void_p]
-        self._reset.restype = None
-        self._cycle = getattr(lib, f"{prefix}_cycle")
-        self._cycle.argtypes = [ctypes.c_void_p] * 7
-        self._cycle.restype = ctypes.c_int
         if controller not in CONTROLLER_IDS:
             raise ValueError(f"controller must be one of {sorted(CONTROLLER_IDS)}, got {controller!r}")
+        prefix = cycle_prefix(params, config, controller)
+        lib, entry = load_library(prefix, "cycle", cycle_parameters(params, config, controller),
+                                  Path(directory) if directory is not None else None)
+        self._lib = lib
+        self.prefix = prefix
+        self.library = Path(lib._name)
+        nx, nu = entry["sizes"]["nx"], entry["sizes"]["nu"]
+        self.nx, self.nu, self.horizon = nx, nu, config.horizon
+        self.controller = controller
+        Settings, Result = _structs(nx, nu)
+        v = ctypes.c_void_p
+        fns = {"create": ([ctypes.POINTER(Settings), ctypes.POINTER(v), ctypes.POINTER(ctypes.c_int32)], ctypes.c_int),
+               "destroy": ([v], None), "reset": ([v], None), "cycle": ([v] * 7, ctypes.c_int),
+               "cycle_model": ([v] * 7, ctypes.c_int), "tail": ([v, v], ctypes.c_int),
+               "set_tail": ([v, v], ctypes.c_int)}
+        for name, (argtypes, restype) in fns.items():
+            f = getattr(lib, f"{prefix}_{name}")
+            f.argtypes, f.restype = argtypes, restype
+            setattr(self, f"_{name}", f)
         s = Settings()
         s.controller = CONTROLLER_IDS[controller]
         s.Q[:] = np.ascontiguousarray(config.Q, dtype=float).ravel().tolist()
         s.R[:] = np.ascontiguousarray(config.R, dtype=float).ravel().tolist()
         s.u_max[:] = np.asarray(config.u_max, dtype=float).tolist()
+        if config.has_state_bounds:
+            s.x_min[:] = np.asarray(config.x_min, dtype=float).tolist()
+            s.x_max[:] = np.asarray(config.x_max, dtype=float).tolist()
+        s.ml_factor = float(config.ml_factor)
         s.riccati_tol = float(config.riccati_tol)
+        s.simplex_tol = float(config.osqp.simplex_tol)
+        s.constraint_tol = float(config.osqp.constraint_tol)
         ctx, err = ctypes.c_void_p(), ctypes.c_int32(0)
         code = self._create(ctypes.byref(s), ctypes.byref(ctx), ctypes.byref(err))
         if code != OK:
@@ -123,11 +144,18 @@ class CCycle:
         self._ctx = ctx
         # Preallocated buffers and their addresses: one copy in, one call.
         self._dx, self._x, self._u_prev = np.zeros(nx), np.zeros(nx), np.zeros(nu)
+        self._A, self._B = np.zeros((nx, nx)), np.zeros((nx, nu))
         self._U = np.zeros((config.horizon, nu))
         self._X = np.zeros((config.horizon, nx))
+        self._tail_buf = np.zeros(nx)
         self._result = Result()
+        r = ctypes.addressof(self._result)
         self._args = [ctx.value, self._dx.ctypes.data, self._x.ctypes.data, self._u_prev.ctypes.data,
-                      self._U.ctypes.data, self._X.ctypes.data, ctypes.addressof(self._result)]
+                      self._U.ctypes.data, self._X.ctypes.data, r]
+        self._model_args = [ctx.value, self._dx.ctypes.data, self._A.ctypes.data, self._B.ctypes.data,
+                            self._U.ctypes.data, self._X.ctypes.data, r]
+        self._uses_window = controller != "lq"
+        self._uses_states = controller != "lq" and config.has_state_bounds
 
     def __del__(self):
         ctx = getattr(self, "_ctx", None)
@@ -136,33 +164,81 @@ class CCycle:
             self._ctx = None
 
     def reset(self) -> None:
+        """Forget the plan and the QP solver state: as freshly created."""
         self._reset(self._ctx)
 
+    @property
+    def tail(self) -> np.ndarray | None:
+        """LMT's tail (4,), or None when there is none."""
+        if self._tail(self._ctx, self._tail_buf.ctypes.data):
+            return self._tail_buf.copy()
+        return None
+
+    @tail.setter
+    def tail(self, value) -> None:
+        if value is None:
+            self._set_tail(self._ctx, None)
+            return
+        buf = self._tail_buf
+        buf[...] = np.asarray(value, dtype=float).reshape(self.nx)
+        if self._set_tail(self._ctx, buf.ctypes.data) != OK:
+            raise ValueError("tail contains NaN or inf")
+
+    def _load(self, name, buf, value) -> None:
+        if np.iscomplexobj(value):
+            raise ValueError(f"{name} must be real, got a complex array")
+        v = np.asarray(value, dtype=float)
+        if v.shape != buf.shape:
+            raise ValueError(f"{name} must have shape {buf.shape}, got {v.shape}")
+        buf[...] = v
+
+    def _window(self, u_nominal, x_nominal) -> None:
+        if self._uses_window:
+            if u_nominal is None:
+                raise ValueError(f"u_nominal ({self.horizon}, {self.nu}) is needed by {self.controller.upper()}")
+            self._load("u_nominal", self._U, u_nominal)
+        if self._uses_states:
+            if x_nominal is None:
+                raise ValueError(f"x_nominal ({self.horizon}, {self.nx}) is needed when state bounds are configured")
+            self._load("x_nominal", self._X, x_nominal)
+
     def cycle(self, dx, x, u_prev, u_nominal=None, x_nominal=None) -> ControlResult:
-        """One C cycle (shapes as `Controller.compute`); NaN/inf are refused
-        by the C with the argument named (ValueError)."""
-        for name, buf, value in (("dx", self._dx, dx), ("x", self._x, x), ("u_prev", self._u_prev, u_prev)):
-            if np.iscomplexobj(value):
-                raise ValueError(f"{name} must be real, got a complex array")
-            v = np.asarray(value, dtype=float)
-            if v.shape != buf.shape:
-                raise ValueError(f"{name} must have shape {buf.shape}, got {v.shape}")
-            buf[...] = v
-        args = self._args
-        if u_nominal is not None:
-            self._U[...] = u_nominal
-        if x_nominal is not None:
-            self._X[...] = x_nominal
-        code = self._cycle(*args)
+        """One C cycle linearised at (x, u_prev) (shapes as `Controller.compute`);
+        NaN/inf are refused by the C with the argument named (ValueError)."""
+        self._load("dx", self._dx, dx)
+        self._load("x", self._x, x)
+        self._load("u_prev", self._u_prev, u_prev)
+        self._window(u_nominal, x_nominal)
+        return self._answer(self._cycle(*self._args))
+
+    def cycle_model(self, dx, A, B, u_nominal=None, x_nominal=None) -> ControlResult:
+        """One C cycle on the given discrete model (A (4, 4), B (4, 2))."""
+        self._load("dx", self._dx, dx)
+        self._load("A", self._A, A)
+        self._load("B", self._B, B)
+        self._window(u_nominal, x_nominal)
+        return self._answer(self._cycle_model(*self._model_args))
+
+    def _answer(self, code: int) -> ControlResult:
         r = self._result
         if code == BAD_INPUT:
             name = ARGUMENTS.get(r.bad_argument, r.bad_argument)
-            raise ValueError(f"{name} contains NaN or inf" if name in ("dx", "x", "u_prev", "u_nominal", "x_nominal")
-                             else f"bad {name}")
+            raise ValueError(f"{name} contains NaN or inf")
         if code == INTERNAL_ERROR:
             raise CycleError(r.error, f"C cycle: {ERRORS.get(r.error, r.error)}")
+        if r.solver_status == SOLVER_NOT_RUN:
+            solver = ("not-run" if r.status == 0 or self.controller == "lq"
+                      else "not-run (a row is infeasible on the whole simplex)")
+        else:
+            solver = _status_name(r.solver_status)
+        if r.soft_status != SOLVER_NOT_RUN:
+            solver += f"; soft: {_status_name(r.soft_status)}" + (", pure candidate kept" if r.soft_kept_candidate
+                                                                   else "")
         ns = r.ns
-        return ControlResult(np.array(r.du[:]), r.alpha, r.beta, STATUSES[r.status], r.cost,
-                             r.max_violation if not math.isnan(r.max_violation) else float("nan"),
-                             "not-run" if r.solver_status < 0 else str(r.solver_status), r.qp_iterations,
-                             PhaseTimes(ns[0], ns[1], ns[2], ns[3], ns[4]))
+        return ControlResult(np.array(r.du[:]), r.alpha, r.beta, STATUSES[r.status], r.cost, r.max_violation,
+                             solver, r.qp_iterations, PhaseTimes(ns[0], ns[1], ns[2], ns[3], ns[4]))
+
+    @property
+    def last(self):
+        """The raw C result of the last cycle (live_rows, qp_instance, ...)."""
+        return self._result

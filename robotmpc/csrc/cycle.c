@@ -1,0 +1,729 @@
+/* cycle.c -- one control cycle of LQ, LM or LMT in C (robotmpc).
+ *
+ * robotmpc.cycle_codegen copies this file into each cycle library as
+ * <prefix>_cycle.c, pointing the include below at the library's generated
+ * <prefix>_layout.h: the sizes (NX, NU, horizon N), the layout (state bounds,
+ * policy), the names of the generated CasADi functions and the table of the
+ * embedded OSQP instances. The public API is <prefix>_cycle.h.
+ *
+ * The readable reference is the Python pipeline, step for step:
+ * robotmpc/controllers/base.py (Controller.compute) and
+ * robotmpc/controllers/interpolation.py (_Interpolating._finish, _accept,
+ * _infeasible, LM and LMT). The two are tested to agree
+ * (tests/test_cycle_c_equivalence.py).
+ */
+#define _POSIX_C_SOURCE 200112L
+#include <math.h>
+#include <pthread.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "RMPC_LAYOUT_H"
+
+#define NX RMPC_NX
+#define NU RMPC_NU
+#define N RMPC_N
+#define ROWS RMPC_ROWS
+#define NV2 (2 * NX) /* the split [w; z] */
+/* Steps predicted: x_1 .. x_N need N + 1 with state bounds. */
+#define NPRED (RMPC_SB ? N + 1 : N)
+#define NBLOCKS ((NPRED + RMPC_BLOCK - 1) / RMPC_BLOCK)
+#define PRED (NBLOCKS * RMPC_BLOCK)
+#define RIDGE 1e-10
+#define REFINE_EPS 1e-10
+
+RMPC_CONTEXT {
+    rmpc_settings s;
+    double R_ml[NU * NU];
+    int has_tail;
+    double tail[NX];
+    /* work arrays, reused every cycle */
+    double A[NX * NX], B[NX * NU];
+    double K[NU * NX], P[NX * NX], res[2];
+    double K_ml[NU * NX], P_ml[NX * NX], res_ml[2];
+    double Pc[NV2 * NV2], res_c[4];
+    double V[NV2 * 3], Vw[NV2 * 3], Vn[NV2 * 3];
+    double DU[2 * PRED * 3], DX[NX * PRED * 3];
+    double du_lq[NU * PRED], dx_lq[NX * PRED], w[NX], wn[NX];
+    double lo_raw[ROWS], hi_raw[ROWS], lo[ROWS], hi[ROWS], G[ROWS * 2];
+    double Gq[ROWS * 2], loq[ROWS], hiq[ROWS];
+    double H[4], f[2], J0;
+    double qx[RMPC_MAX_NV], qy[RMPC_MAX_M], qd[4];
+    int qi[4];
+    int n; /* interpolation parameters: 0 (LQ), 1 (LM), 2 (LMT) */
+    unsigned char* state[RMPC_N_QP]; /* this context's copy of each QP instance's solver state */
+};
+
+/* ------------------------------------------------------------------ helpers */
+static int64_t now_ns(void) {
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    return (int64_t)t.tv_sec * 1000000000LL + t.tv_nsec;
+}
+
+static int all_finite(const double* v, int n) {
+    if (!v) return 0;
+    for (int i = 0; i < n; ++i)
+        if (!isfinite(v[i])) return 0;
+    return 1;
+}
+
+static int symmetric(const double* M, int n) {
+    for (int i = 0; i < n; ++i)
+        for (int j = 0; j < i; ++j)
+            if (fabs(M[i * n + j] - M[j * n + i]) > 1e-12 * (fabs(M[i * n + j]) + fabs(M[j * n + i]) + 1e-300))
+                return 0;
+    return 1;
+}
+
+/* Positive definite by Cholesky (n small). */
+static int positive_definite(const double* M, int n) {
+    double L[NU * NU > NX * NX ? NU * NU : NX * NX];
+    for (int i = 0; i < n; ++i)
+        for (int j = 0; j <= i; ++j) {
+            double s = M[i * n + j];
+            for (int k = 0; k < j; ++k) s -= L[i * n + k] * L[j * n + k];
+            if (i == j) {
+                if (!(s > 0.0)) return 0;
+                L[i * n + i] = sqrt(s);
+            } else {
+                L[i * n + j] = s / L[j * n + j];
+            }
+        }
+    return 1;
+}
+
+static int positive(double v) { return isfinite(v) && v > 0.0; }
+
+/* ------------------------------------------------ the QP instances' state
+ * OSQP's embedded workspace of an instance is a set of C globals. Each
+ * context keeps its own copy of it; the instance's globals hold the copy of
+ * the context that used it last (owner), and a context whose turn follows
+ * another's saves that one's and loads its own. The pristine state (as OSQP's
+ * codegen wrote it: set up, never solved) is captured at the first create,
+ * before any solve, and is what create and reset give a context. */
+static pthread_mutex_t qp_lock = PTHREAD_MUTEX_INITIALIZER;
+static RMPC_CONTEXT* qp_owner[RMPC_N_QP];
+static unsigned char* qp_pristine[RMPC_N_QP];
+
+static void qp_acquire(RMPC_CONTEXT* c, int q) {
+    if (qp_owner[q] == c) return;
+    if (qp_owner[q]) rmpc_qp[q].save(qp_owner[q]->state[q]);
+    rmpc_qp[q].load(c->state[q]);
+    qp_owner[q] = c;
+}
+
+/* After an error OSQP reported: the instance back to its initial state. */
+static void qp_restore_pristine(RMPC_CONTEXT* c, int q) {
+    memcpy(c->state[q], qp_pristine[q], rmpc_qp[q].state_bytes());
+    rmpc_qp[q].load(c->state[q]);
+    qp_owner[q] = c;
+}
+
+/* ---------------------------------------------------------- create & co. */
+int RMPC_FN(create)(const rmpc_settings* settings, RMPC_CONTEXT** out, int32_t* error) {
+    int32_t err = RMPC_ERR_NONE;
+    if (!out) return RMPC_BAD_INPUT;
+    *out = NULL;
+    if (!settings || settings->controller < RMPC_LQ || settings->controller > RMPC_LMT)
+        err = RMPC_ERR_SETTINGS_CONTROLLER;
+    else if (!all_finite(settings->Q, NX * NX) || !symmetric(settings->Q, NX))
+        err = RMPC_ERR_SETTINGS_Q;
+    else if (!all_finite(settings->R, NU * NU) || !symmetric(settings->R, NU) || !positive_definite(settings->R, NU))
+        err = RMPC_ERR_SETTINGS_R;
+    else if (!all_finite(settings->u_max, NU))
+        err = RMPC_ERR_SETTINGS_U_MAX;
+    else if (!positive(settings->riccati_tol) || !positive(settings->simplex_tol) || !positive(settings->constraint_tol))
+        err = RMPC_ERR_SETTINGS_TOL;
+    else if (!(isfinite(settings->ml_factor) && settings->ml_factor >= 1.0))
+        err = RMPC_ERR_SETTINGS_ML_FACTOR;
+    if (err == RMPC_ERR_NONE)
+        for (int i = 0; i < NU; ++i)
+            if (!(settings->u_max[i] > 0.0)) err = RMPC_ERR_SETTINGS_U_MAX;
+    if (err == RMPC_ERR_NONE && RMPC_SB && settings->controller != RMPC_LQ)
+        for (int i = 0; i < NX; ++i)
+            if (isnan(settings->x_min[i]) || isnan(settings->x_max[i]) || !(settings->x_min[i] < settings->x_max[i]))
+                err = RMPC_ERR_SETTINGS_X_BOUNDS;
+    if (err != RMPC_ERR_NONE) {
+        if (error) *error = err;
+        return RMPC_BAD_INPUT;
+    }
+    size_t bytes[RMPC_N_QP], total = 0;
+    for (int q = 0; q < RMPC_N_QP; ++q) total += (bytes[q] = rmpc_qp[q].state_bytes());
+    RMPC_CONTEXT* c = (RMPC_CONTEXT*)calloc(1, sizeof *c + total);
+    if (!c) {
+        if (error) *error = RMPC_ERR_OUT_OF_MEMORY;
+        return RMPC_INTERNAL_ERROR;
+    }
+    pthread_mutex_lock(&qp_lock);
+    int oom = 0;
+    for (int q = 0; q < RMPC_N_QP && !oom; ++q)
+        if (!qp_pristine[q]) { /* the first create: nothing has solved yet */
+            qp_pristine[q] = (unsigned char*)malloc(bytes[q]);
+            if (qp_pristine[q]) rmpc_qp[q].save(qp_pristine[q]);
+            else oom = 1;
+        }
+    if (!oom) {
+        unsigned char* at = (unsigned char*)(c + 1);
+        for (int q = 0; q < RMPC_N_QP; ++q) {
+            c->state[q] = at;
+            memcpy(at, qp_pristine[q], bytes[q]);
+            at += bytes[q];
+        }
+    }
+    pthread_mutex_unlock(&qp_lock);
+    if (oom) {
+        free(c);
+        if (error) *error = RMPC_ERR_OUT_OF_MEMORY;
+        return RMPC_INTERNAL_ERROR;
+    }
+    c->s = *settings;
+    for (int i = 0; i < NU * NU; ++i) c->R_ml[i] = settings->R[i] * settings->ml_factor;
+    c->n = settings->controller == RMPC_LQ ? 0 : (settings->controller == RMPC_LM ? 1 : 2);
+    *out = c;
+    if (error) *error = RMPC_ERR_NONE;
+    return RMPC_OK;
+}
+
+void RMPC_FN(destroy)(RMPC_CONTEXT* c) {
+    if (!c) return;
+    pthread_mutex_lock(&qp_lock);
+    for (int q = 0; q < RMPC_N_QP; ++q)
+        if (qp_owner[q] == c) qp_owner[q] = NULL;
+    pthread_mutex_unlock(&qp_lock);
+    free(c);
+}
+
+void RMPC_FN(reset)(RMPC_CONTEXT* c) {
+    if (!c) return;
+    c->has_tail = 0;
+    pthread_mutex_lock(&qp_lock);
+    for (int q = 0; q < RMPC_N_QP; ++q) {
+        memcpy(c->state[q], qp_pristine[q], rmpc_qp[q].state_bytes());
+        if (qp_owner[q] == c) qp_owner[q] = NULL; /* its next use loads the pristine copy */
+    }
+    pthread_mutex_unlock(&qp_lock);
+}
+
+int RMPC_FN(tail)(const RMPC_CONTEXT* c, double* tail) {
+    if (!c || !c->has_tail) return 0;
+    if (tail) memcpy(tail, c->tail, sizeof c->tail);
+    return 1;
+}
+
+int RMPC_FN(set_tail)(RMPC_CONTEXT* c, const double* tail) {
+    if (!c) return RMPC_BAD_INPUT;
+    if (!tail) {
+        c->has_tail = 0;
+        return RMPC_OK;
+    }
+    if (!all_finite(tail, NX)) return RMPC_BAD_INPUT;
+    memcpy(c->tail, tail, sizeof c->tail);
+    c->has_tail = 1;
+    return RMPC_OK;
+}
+
+/* ------------------------------------------------------------ the cycle */
+static int bad(int32_t arg, rmpc_result* r) {
+    r->bad_argument = arg;
+    return RMPC_BAD_INPUT;
+}
+
+static void begin(rmpc_result* r) {
+    memset(r, 0, sizeof *r);
+    r->solver_status = RMPC_SOLVER_NOT_RUN;
+    r->soft_status = RMPC_SOLVER_NOT_RUN;
+    r->max_violation = NAN;
+}
+
+static int check_window(const RMPC_CONTEXT* c, const double* U, const double* X, rmpc_result* r) {
+    if (c->n == 0) return RMPC_OK; /* LQ ignores the horizon */
+    if (!all_finite(U, N * NU)) return bad(RMPC_ARG_U_NOMINAL, r);
+    if (RMPC_SB && !all_finite(X, N * NX)) return bad(RMPC_ARG_X_NOMINAL, r);
+    return RMPC_OK;
+}
+
+/* y = M v, M (rows x cols) row-major */
+static void matvec(const double* M, const double* v, int rows, int cols, double* y) {
+    for (int i = 0; i < rows; ++i) {
+        double s = 0.0;
+        for (int j = 0; j < cols; ++j) s += M[i * cols + j] * v[j];
+        y[i] = s;
+    }
+}
+
+static double quad(const double* M, const double* v, int n) {
+    double s = 0.0;
+    for (int i = 0; i < n; ++i) {
+        double t = 0.0;
+        for (int j = 0; j < n; ++j) t += M[i * n + j] * v[j];
+        s += v[i] * t;
+    }
+    return s;
+}
+
+/* tail = (A - B K) w */
+static void continue_plan(RMPC_CONTEXT* c, const double* w) {
+    double Phi[NX * NX];
+    for (int i = 0; i < NX; ++i)
+        for (int j = 0; j < NX; ++j) {
+            double s = 0.0;
+            for (int k = 0; k < NU; ++k) s += c->B[i * NU + k] * c->K[k * NX + j];
+            Phi[i * NX + j] = c->A[i * NX + j] - s;
+        }
+    matvec(Phi, w, NX, NX, c->tail);
+    c->has_tail = 1;
+}
+
+/* Largest predicted violation of the horizon rows at theta. */
+static double violation(const RMPC_CONTEXT* c, const double* th) {
+    double v = 0.0;
+    const int n = c->n;
+    for (int r = 0; r < ROWS; ++r) {
+        double g = 0.0;
+        for (int i = 0; i < n; ++i) g += c->G[r * n + i] * th[i];
+        if (c->lo[r] - g > v) v = c->lo[r] - g;
+        if (g - c->hi[r] > v) v = g - c->hi[r];
+    }
+    return v;
+}
+
+static double cost(const RMPC_CONTEXT* c, const double* th) {
+    const int n = c->n;
+    double lin = 0.0, q = 0.0;
+    for (int i = 0; i < n; ++i) lin += c->f[i] * th[i];
+    for (int i = 0; i < n; ++i) {
+        double t = 0.0;
+        for (int j = 0; j < n; ++j) t += c->H[i * n + j] * th[j];
+        q += th[i] * t;
+    }
+    return c->J0 + lin + 0.5 * q;
+}
+
+/* The nearest simplex point if t is within tol of the simplex (else 0). */
+static int project(const double* t, int n, double tol, double* p) {
+    double lo = t[0], hi = t[0], total = 0.0;
+    for (int i = 0; i < n; ++i) {
+        if (t[i] < lo) lo = t[i];
+        if (t[i] > hi) hi = t[i];
+        total += t[i];
+    }
+    if (lo < -tol || hi > 1.0 + tol || total > 1.0 + tol) return 0;
+    total = 0.0;
+    for (int i = 0; i < n; ++i) {
+        p[i] = t[i] < 0.0 ? 0.0 : (t[i] > 1.0 ? 1.0 : t[i]);
+        total += p[i];
+    }
+    if (total > 1.0)
+        for (int i = 0; i < n; ++i) p[i] /= total;
+    return 1;
+}
+
+/* The pure candidates: LQ, ML (LM); LQ, tail, ML (LMT). */
+static void vertex(int n, int k, double* th) {
+    th[0] = th[1] = 0.0;
+    if (k > 0) th[k - 1] = 1.0;
+    (void)n;
+}
+
+/* Solve instance q on the packed rows; 1 if x is a finite point. */
+static int qp_solve(RMPC_CONTEXT* c, int q, int* status) {
+    qp_acquire(c, q);
+    int rc = rmpc_qp[q].solve(c->H, c->f, c->Gq, c->loq, c->hiq, c->qx, c->qy, c->qi, c->qd);
+    if (rc) {
+        qp_restore_pristine(c, q);
+        *status = RMPC_SOLVER_ERROR;
+        return 0;
+    }
+    *status = c->qi[0];
+    return all_finite(c->qx, rmpc_qp[q].nv);
+}
+
+/* The policy's choice when no candidate is feasible (Python: _infeasible). */
+static void infeasible(RMPC_CONTEXT* c, int compact, double* th, rmpc_result* r) {
+    const int n = c->n;
+    double best[2] = {0.0, 0.0}, v, best_v = 0.0, best_c = 0.0, cand[2];
+    for (int k = 0; k <= n; ++k) {
+        vertex(n, k, cand);
+        /* as Python's key (round(violation, 9), cost) */
+        v = round(violation(c, cand) * 1e9) / 1e9;
+        double J = cost(c, cand);
+        if (k == 0 || v < best_v || (v == best_v && J < best_c)) {
+            best_v = v;
+            best_c = J;
+            best[0] = cand[0];
+            best[1] = cand[1];
+        }
+    }
+    th[0] = best[0];
+    th[1] = best[1];
+    if (!RMPC_SOFT) return;
+    int q = rmpc_qp_index[n][compact ? 2 : 3];
+    int status;
+    int finite = qp_solve(c, q, &status);
+    r->soft_status = status;
+    double p[2] = {0.0, 0.0};
+    if (finite && status != RMPC_SOLVER_ERROR && project(c->qx, n, c->s.simplex_tol, p)
+        && violation(c, p) < violation(c, best)) {
+        th[0] = p[0];
+        th[1] = p[1];
+        r->soft_kept_candidate = 0;
+    } else {
+        r->soft_kept_candidate = 1;
+    }
+}
+
+/* Check OSQP's answer, re-solve tighter once, or recover (Python: _accept). */
+static int accept(RMPC_CONTEXT* c, int q, int compact, int finite, int status, double* th, rmpc_result* r) {
+    const int n = c->n;
+    const double tol = c->s.constraint_tol;
+    double p[2] = {0.0, 0.0};
+    int have = finite && project(c->qx, n, c->s.simplex_tol, p);
+    if (status == RMPC_OSQP_SOLVED && have && violation(c, p) <= tol) {
+        th[0] = p[0];
+        th[1] = p[1];
+        return RMPC_STATUS_OPTIMAL_CONSTRAINED;
+    }
+    if (status == RMPC_OSQP_SOLVED || status == RMPC_OSQP_SOLVED_INACCURATE) {
+        /* Polishing failed and plain ADMM accuracy misses the checks: one
+           tighter, warm-started solve of the same data. */
+        rmpc_qp[q].set_eps(REFINE_EPS, REFINE_EPS);
+        int rc = rmpc_qp[q].update_solve(NULL, NULL, NULL, NULL, NULL, c->qx, c->qy, c->qi, c->qd);
+        rmpc_qp[q].set_eps(RMPC_EPS_ABS, RMPC_EPS_REL);
+        if (rc) {
+            qp_restore_pristine(c, q);
+            status = RMPC_SOLVER_ERROR;
+            have = 0;
+        } else {
+            status = c->qi[0];
+            have = all_finite(c->qx, rmpc_qp[q].nv) && project(c->qx, n, c->s.simplex_tol, p);
+        }
+        if (status == RMPC_OSQP_SOLVED && have && violation(c, p) <= tol) {
+            th[0] = p[0];
+            th[1] = p[1];
+            return RMPC_STATUS_OPTIMAL_CONSTRAINED;
+        }
+    }
+    /* The feasible candidates we can certify: the pure ones, and OSQP's point. */
+    int found = 0;
+    double best_c = 0.0, cand[2];
+    for (int k = 0; k <= n + (have ? 1 : 0); ++k) {
+        if (k <= n) vertex(n, k, cand);
+        else {
+            cand[0] = p[0];
+            cand[1] = p[1];
+        }
+        if (violation(c, cand) <= tol) {
+            double J = cost(c, cand);
+            if (!found || J < best_c) {
+                found = 1;
+                best_c = J;
+                th[0] = cand[0];
+                th[1] = cand[1];
+            }
+        }
+    }
+    if (found) return RMPC_STATUS_SOLVER_FAILED_RECOVERED;
+    int claimed = status == RMPC_OSQP_PRIMAL_INFEASIBLE || status == RMPC_OSQP_PRIMAL_INFEASIBLE_INACCURATE;
+    infeasible(c, compact, th, r);
+    return claimed ? RMPC_STATUS_INFEASIBLE_RECOVERED : RMPC_STATUS_SOLVER_FAILED_RECOVERED;
+}
+
+/* The interpolation columns V = [s0, S]: [w; z] = s0 + S theta. */
+static void columns(RMPC_CONTEXT* c, const double* dx) {
+    double* V = c->V;
+    const double* t = (c->n == 2 && c->has_tail) ? c->tail : dx;
+    for (int k = 0; k < NX; ++k) {
+        V[k * 3 + 0] = dx[k];
+        V[(NX + k) * 3 + 0] = 0.0;
+        if (c->n == 1) {
+            V[k * 3 + 1] = -dx[k];
+            V[(NX + k) * 3 + 1] = dx[k];
+            V[k * 3 + 2] = 0.0;
+            V[(NX + k) * 3 + 2] = 0.0;
+        } else {
+            V[k * 3 + 1] = t[k] - dx[k]; /* alpha: towards the tail */
+            V[(NX + k) * 3 + 1] = dx[k] - t[k];
+            V[k * 3 + 2] = -dx[k]; /* beta: towards mean level */
+            V[(NX + k) * 3 + 2] = dx[k];
+        }
+    }
+}
+
+static int finish(RMPC_CONTEXT* c, const double* dx, const double* U, const double* X, rmpc_result* r, int64_t t0,
+                  int64_t t1) {
+    const int n = c->n;
+    /* gains: K_LQ, P_LQ */
+    if (rmpc_riccati(c->A, c->B, c->s.Q, c->s.R, c->K, c->P, c->res) || !(c->res[0] <= c->s.riccati_tol)
+        || !(c->res[1] <= RMPC_CONVERGED)) {
+        r->error = RMPC_ERR_RICCATI_NOT_CONVERGED;
+        r->ns[RMPC_PHASE_MODEL] = t1 - t0;
+        return RMPC_INTERNAL_ERROR;
+    }
+    int64_t t2 = now_ns();
+    if (n == 0) { /* LQ: du = -K_LQ dx */
+        matvec(c->K, dx, NU, NX, r->du);
+        for (int i = 0; i < NU; ++i) r->du[i] = -r->du[i];
+        r->cost = quad(c->P, dx, NX);
+        if (!all_finite(r->du, NU) || !isfinite(r->cost)) {
+            memset(r->du, 0, sizeof r->du);
+            r->error = RMPC_ERR_COMMAND_NOT_FINITE;
+            return RMPC_INTERNAL_ERROR;
+        }
+        r->status = RMPC_STATUS_OPTIMAL_UNCONSTRAINED;
+        r->ns[RMPC_PHASE_MODEL] = t1 - t0;
+        r->ns[RMPC_PHASE_GAINS] = now_ns() - t1;
+        return RMPC_OK;
+    }
+    /* constraints: the rows' bounds before the offset */
+    for (int i = 0; i < N; ++i)
+        for (int j = 0; j < NU; ++j) {
+            c->lo_raw[i * NU + j] = -c->s.u_max[j] - U[i * NU + j];
+            c->hi_raw[i * NU + j] = c->s.u_max[j] - U[i * NU + j];
+        }
+#if RMPC_SB
+    for (int i = 0; i < N; ++i)
+        for (int j = 0; j < NX; ++j) {
+            c->lo_raw[2 * N + i * NX + j] = c->s.x_min[j] - X[i * NX + j];
+            c->hi_raw[2 * N + i * NX + j] = c->s.x_max[j] - X[i * NX + j];
+        }
+#else
+    (void)X;
+#endif
+    /* The LQ plan first: the unconstrained optimum, the answer when it meets every row. */
+    memcpy(c->w, dx, sizeof c->w);
+    for (int b = 0; b < NBLOCKS; ++b) {
+        if (rmpc_lq_prediction(c->A, c->B, c->K, c->w, c->du_lq + b * NU * RMPC_BLOCK, c->dx_lq + b * NX * RMPC_BLOCK,
+                               c->wn)) {
+            r->error = RMPC_ERR_PREDICTION_NOT_FINITE;
+            return RMPC_INTERNAL_ERROR;
+        }
+        memcpy(c->w, c->wn, sizeof c->w);
+    }
+    int feasible = 1;
+    for (int k = 0; k < 2 * N && feasible; ++k)
+        if (!(c->du_lq[k] >= c->lo_raw[k] && c->du_lq[k] <= c->hi_raw[k])) feasible = 0;
+#if RMPC_SB
+    for (int k = 0; k < 4 * N && feasible; ++k)
+        if (!(c->dx_lq[NX + k] >= c->lo_raw[2 * N + k] && c->dx_lq[NX + k] <= c->hi_raw[2 * N + k])) feasible = 0;
+#endif
+    if (feasible) {
+        int64_t t3 = now_ns();
+        matvec(c->K, dx, NU, NX, r->du);
+        for (int i = 0; i < NU; ++i) r->du[i] = -r->du[i];
+        r->cost = quad(c->P, dx, NX);
+        if (!all_finite(r->du, NU) || !isfinite(r->cost)) {
+            memset(r->du, 0, sizeof r->du);
+            r->error = RMPC_ERR_COMMAND_NOT_FINITE;
+            return RMPC_INTERNAL_ERROR;
+        }
+        if (n == 2) continue_plan(c, dx);
+        r->status = RMPC_STATUS_OPTIMAL_UNCONSTRAINED;
+        r->max_violation = 0.0;
+        r->ns[RMPC_PHASE_MODEL] = t1 - t0;
+        r->ns[RMPC_PHASE_GAINS] = t2 - t1;
+        r->ns[RMPC_PHASE_CONSTRAINTS] = t3 - t2;
+        return RMPC_OK;
+    }
+    int64_t t_check = now_ns();
+    /* gains: K_ML */
+    if (rmpc_riccati(c->A, c->B, c->s.Q, c->R_ml, c->K_ml, c->P_ml, c->res_ml) || !(c->res_ml[0] <= c->s.riccati_tol)
+        || !(c->res_ml[1] <= RMPC_CONVERGED)) {
+        r->error = RMPC_ERR_RICCATI_NOT_CONVERGED;
+        return RMPC_INTERNAL_ERROR;
+    }
+    int64_t t_ml = now_ns();
+    /* cost_matrix: P (8x8) */
+    if (rmpc_cost_matrix(c->A, c->B, c->K, c->K_ml, c->P, c->s.Q, c->s.R, c->Pc, c->res_c)
+        || !(c->res_c[0] <= c->s.riccati_tol && c->res_c[2] <= c->s.riccati_tol)
+        || !(c->res_c[1] <= RMPC_CONVERGED && c->res_c[3] <= RMPC_CONVERGED)) {
+        r->error = RMPC_ERR_STEIN_NOT_CONVERGED;
+        return RMPC_INTERNAL_ERROR;
+    }
+    int64_t t3 = now_ns();
+    /* constraints: the rows, linear in theta */
+    columns(c, dx);
+    memcpy(c->Vw, c->V, sizeof c->V);
+    for (int b = 0; b < NBLOCKS; ++b) {
+        if (rmpc_prediction(c->A, c->B, c->K, c->K_ml, c->Vw, c->DU + b * 2 * RMPC_BLOCK * 3,
+                            c->DX + b * NX * RMPC_BLOCK * 3, c->Vn)) {
+            r->error = RMPC_ERR_PREDICTION_NOT_FINITE;
+            return RMPC_INTERNAL_ERROR;
+        }
+        memcpy(c->Vw, c->Vn, sizeof c->Vw);
+    }
+    for (int k = 0; k < 2 * N; ++k) {
+        const double off = c->DU[k * 3];
+        for (int i = 0; i < n; ++i) c->G[k * n + i] = c->DU[k * 3 + 1 + i];
+        c->lo[k] = c->lo_raw[k] - off;
+        c->hi[k] = c->hi_raw[k] - off;
+    }
+#if RMPC_SB
+    for (int k = 0; k < 4 * N; ++k) {
+        const int row = 2 * N + k;
+        const double off = c->DX[(NX + k) * 3];
+        for (int i = 0; i < n; ++i) c->G[row * n + i] = c->DX[(NX + k) * 3 + 1 + i];
+        c->lo[row] = c->lo_raw[row] - off;
+        c->hi[row] = c->hi_raw[row] - off;
+    }
+#endif
+    int64_t t4 = now_ns();
+    /* qp: J(theta) = J0 + f' theta + 0.5 theta' H theta */
+    {
+        double PS[NV2 * 2], trace = 0.0;
+        const double* V = c->V;
+        for (int k = 0; k < NV2; ++k)
+            for (int i = 0; i < n; ++i) {
+                double s = 0.0;
+                for (int l = 0; l < NV2; ++l) s += c->Pc[k * NV2 + l] * V[l * 3 + 1 + i];
+                PS[k * n + i] = s;
+            }
+        for (int i = 0; i < n; ++i) {
+            for (int j = 0; j < n; ++j) {
+                double s = 0.0;
+                for (int k = 0; k < NV2; ++k) s += V[k * 3 + 1 + i] * PS[k * n + j];
+                c->H[i * n + j] = 2.0 * s;
+            }
+            double s = 0.0;
+            for (int k = 0; k < NV2; ++k) s += PS[k * n + i] * V[k * 3];
+            c->f[i] = 2.0 * s;
+            trace += c->H[i * n + i];
+        }
+        /* A direction can be void (no tail yet: t = dx): a relative ridge
+           picks the minimum-norm point of the flat valley. */
+        const double ridge = RIDGE * (trace > 1e-300 ? trace : 1e-300);
+        for (int i = 0; i < n; ++i) c->H[i * n + i] += ridge;
+        double s0[NV2];
+        for (int k = 0; k < NV2; ++k) s0[k] = V[k * 3];
+        c->J0 = quad(c->Pc, s0, NV2);
+    }
+    /* A row ranges between its values at the vertices over the simplex: one
+       missing [lo, hi] everywhere makes the QP infeasible; one inside it
+       everywhere can never bind (freed for OSQP). */
+    int n_live = 0, hopeless = 0;
+    for (int k = 0; k < ROWS; ++k) {
+        double vmin = 0.0, vmax = 0.0;
+        for (int i = 0; i < n; ++i) {
+            const double g = c->G[k * n + i];
+            if (g < vmin) vmin = g;
+            if (g > vmax) vmax = g;
+        }
+        const int live = !(vmin >= c->lo[k] && vmax <= c->hi[k]);
+        if (vmax < c->lo[k] || vmin > c->hi[k]) hopeless = 1;
+        if (live) {
+            if (n_live < RMPC_SLOTS) {
+                for (int i = 0; i < n; ++i) c->Gq[n_live * n + i] = c->G[k * n + i];
+                c->loq[n_live] = c->lo[k];
+                c->hiq[n_live] = c->hi[k];
+            }
+            ++n_live;
+        }
+    }
+    const int compact = n_live <= RMPC_SLOTS;
+    if (compact) {
+        for (int k = n_live; k < RMPC_SLOTS; ++k) {
+            for (int i = 0; i < n; ++i) c->Gq[k * n + i] = 0.0;
+            c->loq[k] = -INFINITY;
+            c->hiq[k] = INFINITY;
+        }
+    } else {
+        for (int k = 0; k < ROWS; ++k) {
+            const double vmin0 = 0.0;
+            double vmin = vmin0, vmax = 0.0;
+            for (int i = 0; i < n; ++i) {
+                const double g = c->G[k * n + i];
+                c->Gq[k * n + i] = g;
+                if (g < vmin) vmin = g;
+                if (g > vmax) vmax = g;
+            }
+            const int live = !(vmin >= c->lo[k] && vmax <= c->hi[k]);
+            c->loq[k] = live ? c->lo[k] : -INFINITY;
+            c->hiq[k] = live ? c->hi[k] : INFINITY;
+        }
+    }
+    r->live_rows = n_live;
+    r->qp_instance = compact ? 1 : 2;
+    double th[2] = {0.0, 0.0};
+    int status;
+    pthread_mutex_lock(&qp_lock);
+    if (hopeless) {
+        r->qp_instance = 0;
+        infeasible(c, compact, th, r);
+        status = RMPC_STATUS_INFEASIBLE_RECOVERED;
+    } else {
+        const int q = rmpc_qp_index[n][compact ? 0 : 1];
+        int solver;
+        const int finite = qp_solve(c, q, &solver);
+        r->solver_status = solver;
+        r->qp_iterations = solver == RMPC_SOLVER_ERROR ? 0 : c->qi[1];
+        status = accept(c, q, compact, finite, solver, th, r);
+    }
+    pthread_mutex_unlock(&qp_lock);
+    /* the command, checked, and the plan it continues */
+    double w0[NX];
+    for (int j = 0; j < NU; ++j) {
+        double s = c->DU[j * 3];
+        for (int i = 0; i < n; ++i) s += c->DU[j * 3 + 1 + i] * th[i];
+        r->du[j] = s;
+    }
+    for (int k = 0; k < NX; ++k) {
+        double s = c->V[k * 3];
+        for (int i = 0; i < n; ++i) s += c->V[k * 3 + 1 + i] * th[i];
+        w0[k] = s;
+    }
+    r->alpha = th[0];
+    r->beta = n == 2 ? th[1] : 0.0;
+    r->cost = cost(c, th);
+    r->max_violation = violation(c, th);
+    if (!all_finite(r->du, NU) || !isfinite(r->cost) || !isfinite(r->max_violation)) {
+        memset(r->du, 0, sizeof r->du);
+        r->error = RMPC_ERR_COMMAND_NOT_FINITE;
+        return RMPC_INTERNAL_ERROR;
+    }
+    if (n == 2) continue_plan(c, w0);
+    r->status = status;
+    int64_t t5 = now_ns();
+    r->ns[RMPC_PHASE_MODEL] = t1 - t0;
+    r->ns[RMPC_PHASE_GAINS] = (t2 - t1) + (t_ml - t_check);
+    r->ns[RMPC_PHASE_COST_MATRIX] = t3 - t_ml;
+    r->ns[RMPC_PHASE_CONSTRAINTS] = (t_check - t2) + (t4 - t3);
+    r->ns[RMPC_PHASE_QP] = t5 - t4;
+    return status == RMPC_STATUS_OPTIMAL_CONSTRAINED ? RMPC_OK : RMPC_RECOVERED;
+}
+
+int RMPC_FN(cycle)(RMPC_CONTEXT* c, const double* dx, const double* x, const double* u_prev, const double* U,
+                   const double* X, rmpc_result* r) {
+    if (!r) return RMPC_BAD_INPUT;
+    begin(r);
+    if (!c) return bad(RMPC_ARG_CONTEXT, r);
+    int64_t t0 = now_ns();
+    /* Every input checked before anything is touched. */
+    if (!all_finite(dx, NX)) return bad(RMPC_ARG_DX, r);
+    if (!all_finite(x, NX)) return bad(RMPC_ARG_X, r);
+    if (!all_finite(u_prev, NU)) return bad(RMPC_ARG_U_PREV, r);
+    int code = check_window(c, U, X, r);
+    if (code) return code;
+    /* model: (A, B) at (x_k, u_{k-1}) */
+    if (rmpc_linearize(x, u_prev, c->A, c->B)) {
+        r->error = RMPC_ERR_MODEL_NOT_FINITE;
+        return RMPC_INTERNAL_ERROR;
+    }
+    return finish(c, dx, U, X, r, t0, now_ns());
+}
+
+int RMPC_FN(cycle_model)(RMPC_CONTEXT* c, const double* dx, const double* A, const double* B, const double* U,
+                         const double* X, rmpc_result* r) {
+    if (!r) return RMPC_BAD_INPUT;
+    begin(r);
+    if (!c) return bad(RMPC_ARG_CONTEXT, r);
+    int64_t t0 = now_ns();
+    if (!all_finite(dx, NX)) return bad(RMPC_ARG_DX, r);
+    if (!all_finite(A, NX * NX)) return bad(RMPC_ARG_A, r);
+    if (!all_finite(B, NX * NU)) return bad(RMPC_ARG_B, r);
+    int code = check_window(c, U, X, r);
+    if (code) return code;
+    memcpy(c->A, A, sizeof c->A);
+    memcpy(c->B, B, sizeof c->B);
+    return finish(c, dx, U, X, r, t0, now_ns());
+}
