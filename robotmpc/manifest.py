@@ -124,6 +124,9 @@ def load_library(prefix: str, kind: str, parameters: dict, directory: Path | Non
     directory = Path(directory) if directory is not None else default_directory()
     hint = "run `make codegen`" + ("" if kind != "arm" or parameters == ArmParams().to_dict()
                                    else " or robotmpc.codegen.build_arm(params, directory)")
+    if kind == "cycle":
+        hint += (" (it builds the paper arm's cycle in the paper's layout and with the soft policy), or for "
+                 "this arm and layout robotmpc.cycle_codegen.build_cycle(arm.params, config, directory)")
     if not (directory / "manifest.json").exists():
         raise GeneratedCodeError(f"no generated code in {directory} (manifest.json missing): {hint}")
     manifest = read_manifest(directory)

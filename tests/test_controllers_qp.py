@@ -195,11 +195,13 @@ class Record:
 N_INSTANCES = 200
 
 
-@pytest.fixture(scope="module")
-def records(la, arm):
-    """200 seeded instances x 2 cycles, through LM and LMT (same inputs)."""
+@pytest.fixture(scope="module", params=["python", "c"])
+def records(la, arm, request):
+    """200 seeded instances x 2 cycles, through LM and LMT (same inputs), on
+    each backend: the Python pipeline and the generated C cycle."""
     cfg = ControllerConfig(horizon=N)
-    ctl = {"lm": LM(cfg, linalg=la), "lmt": LMT(cfg, linalg=la)}
+    be = request.param
+    ctl = {"lm": LM(cfg, arm=arm, linalg=la, backend=be), "lmt": LMT(cfg, arm=arm, linalg=la, backend=be)}
     rng = np.random.default_rng(20240601)
     out = []
     for k in range(N_INSTANCES):

@@ -1,0 +1,227 @@
+"""The generated C cycle of LM and LMT against the Python pipeline (issue 10).
+
+The Python pipeline (robotmpc/controllers/interpolation.py) is the reference
+and runs on its own OSQP (the Python interface); the C cycle
+(robotmpc/csrc/cycle.c) runs OSQP's embedded C compiled into the library.
+Checked here: the six paper runs cycle by cycle, other layouts (state bounds
+and the soft policy, built here), injected failures, the fallback to
+Python, and that contexts sharing a library stay independent and that
+`reset` equals a fresh context. The exact 2-variable QP oracle runs on the
+C backend in tests/test_controllers_qp.py (its `records` fixture takes both).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import random_arm_point
+from robotmpc.controllers import LM, LMT, LQ, ControllerConfig, ControlStatus, OSQPSettings
+from robotmpc.controllers.interpolation import CONTROLLERS
+from robotmpc.cycle_codegen import build_cycle
+from robotmpc.scenarios import paper_scenarios
+from robotmpc.simulation import simulate
+
+OPT = (ControlStatus.OPTIMAL_UNCONSTRAINED, ControlStatus.OPTIMAL_CONSTRAINED)
+
+
+def _run(arm, la, sc, backend, config=None, directory=None):
+    ctrl = CONTROLLERS[sc.controller](config or sc.controller_config, arm=arm, linalg=la, backend=backend,
+                                      directory=directory)
+    return simulate(arm, ctrl, sc.trajectory, sc.disturbance, sc.duration, sc.stability), ctrl
+
+
+def _assert_same_run(a, b, du_tol=1e-7):
+    assert a.trace.status == b.trace.status
+    np.testing.assert_allclose(b.trace.u_command, a.trace.u_command, rtol=0, atol=du_tol)
+    np.testing.assert_allclose(b.trace.alpha, a.trace.alpha, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(b.trace.beta, a.trace.beta, rtol=0, atol=1e-6)
+    assert b.summary.J == pytest.approx(a.summary.J, rel=1e-8)
+    assert b.summary.verdict == a.summary.verdict
+
+
+@pytest.mark.parametrize("name", [s.name for s in paper_scenarios()])
+def test_paper_runs_agree_cycle_by_cycle(arm, la, name):
+    """Issue 10's bounds: every cycle's status, du within 1e-7 N m, alpha and
+    beta within 1e-6, J to 1e-8 relative; and the QP really ran in C."""
+    sc = next(s for s in paper_scenarios() if s.name == name)
+    py, _ = _run(arm, la, sc, "python")
+    c, ctrl = _run(arm, la, sc, "c")
+    _assert_same_run(py, c)
+    assert ctrl.c_fallbacks == 0
+    if sc.controller != "lq":
+        assert ControlStatus.OPTIMAL_CONSTRAINED in c.trace.status  # not a run the LQ plan alone decides
+
+
+@pytest.fixture(scope="module")
+def bounded_soft(tmp_path_factory, arm):
+    """A second layout, built here (~20 s): horizon 12, state bounds, soft policy."""
+    cfg = ControllerConfig(horizon=12, policy="soft", x_min=[-np.inf, -2.0, -np.inf, -2.5],
+                           x_max=[np.inf, 2.0, np.inf, 2.5])
+    d = tmp_path_factory.mktemp("cycle_bounded_soft")
+    build_cycle(arm.params, cfg, directory=d)
+    return cfg, d
+
+
+def test_state_bounds_and_soft_policy_agree_on_random_cycles(arm, la, bounded_soft):
+    """The rows of x_1..x_12 (two prediction blocks), the slack QP and its
+    "pure candidate kept" branch, on seeded random two-cycle instances."""
+    cfg, d = bounded_soft
+    rng = np.random.default_rng(7)
+    seen = set()
+    for cls in (LM, LMT):
+        py, c = cls(cfg, arm=arm, linalg=la), cls(cfg, arm=arm, linalg=la, backend="c", directory=d)
+        for _ in range(150):
+            py.reset()
+            c.reset()
+            x, u = random_arm_point(rng)
+            for _ in range(2):
+                dx = rng.normal(scale=[0.3, 2.0, 0.3, 2.0])
+                U = np.clip(rng.uniform(-1, 1, 2) * cfg.u_max + rng.normal(scale=3.0, size=(12, 2)),
+                            -0.98 * cfg.u_max, 0.98 * cfg.u_max)
+                X = x + rng.normal(scale=0.2, size=(12, 4))
+                a = py.compute(dx, U, x=x, u_prev=u, x_nominal=X)
+                b = c.compute(dx, U, x=x, u_prev=u, x_nominal=X)
+                seen.add(a.status)
+                assert b.status is a.status, (a.solver_status, b.solver_status)
+                assert b.solver_status == a.solver_status
+                np.testing.assert_allclose(b.du, a.du, rtol=0, atol=1e-7)
+                assert (b.alpha, b.beta) == pytest.approx((a.alpha, a.beta), abs=1e-6)
+                assert b.max_violation == pytest.approx(a.max_violation, abs=1e-7)
+        assert c.c_fallbacks == 0
+    assert {ControlStatus.OPTIMAL_UNCONSTRAINED, ControlStatus.OPTIMAL_CONSTRAINED,
+            ControlStatus.INFEASIBLE_RECOVERED} <= seen
+
+
+def test_state_bounds_need_the_nominal_states(arm, la, bounded_soft):
+    cfg, d = bounded_soft
+    c = LMT(cfg, arm=arm, linalg=la, backend="c", directory=d)
+    with pytest.raises(ValueError, match="x_nominal"):
+        c.compute(np.full(4, 0.1), np.zeros((12, 2)), x=np.zeros(4), u_prev=np.zeros(2))
+    X = np.zeros((12, 4))
+    X[3, 2] = np.nan
+    with pytest.raises(ValueError, match="^x_nominal contains NaN or inf"):
+        c.compute(np.full(4, 0.1), np.zeros((12, 2)), x=np.zeros(4), u_prev=np.zeros(2), x_nominal=X)
+
+
+@pytest.fixture(scope="module")
+def one_iteration(tmp_path_factory, arm):
+    """OSQP capped at one iteration: every QP fails, recovery decides (~20 s build)."""
+    cfg = ControllerConfig(osqp=OSQPSettings(max_iter=1))
+    d = tmp_path_factory.mktemp("cycle_max_iter_1")
+    build_cycle(arm.params, cfg, directory=d)
+    return cfg, d
+
+
+@pytest.mark.parametrize("name", ["lmt-late", "lm-early"])
+def test_an_osqp_capped_at_one_iteration_takes_the_same_recovery_path(arm, la, one_iteration, name):
+    cfg, d = one_iteration
+    sc = next(s for s in paper_scenarios() if s.name == name)
+    py, _ = _run(arm, la, sc, "python", cfg)
+    c, _ = _run(arm, la, sc, "c", cfg, d)
+    assert ControlStatus.SOLVER_FAILED_RECOVERED in py.trace.status
+    _assert_same_run(py, c)
+
+
+@pytest.mark.parametrize("which", ["A", "B"])
+@pytest.mark.parametrize("bad", [np.nan, np.inf])
+def test_a_non_finite_model_is_refused_by_both_backends_naming_it(arm, which, bad):
+    A = np.eye(4) + 0.01 * np.eye(4, k=1)
+    B = np.array([[0.0, 0.0], [0.01, -0.02], [0.0, 0.0], [-0.02, 0.07]])
+    model = {"A": A.copy(), "B": B.copy()}
+    model[which][1, 1] = bad
+    for backend in ("python", "c"):
+        ctrl = LMT(arm=arm, backend=backend)
+        with pytest.raises(ValueError, match=f"^{which} contains NaN or inf"):
+            ctrl.compute(np.full(4, 0.1), np.zeros((50, 2)), model=(model["A"], model["B"]))
+        ok = ctrl.compute(np.full(4, 0.1), np.zeros((50, 2)), model=(A, B))  # still usable
+        assert ok.status in OPT
+
+
+def test_a_non_finite_window_is_refused_in_c_and_the_context_stays_usable(arm):
+    c = LMT(arm=arm, backend="c")
+    x, u, dx = np.array([0.3, 0.1, -0.4, 0.2]), np.array([30.0, 5.0]), np.array([0.05, 0.8, -0.05, 0.6])
+    U = np.tile([85.0, 14.0], (50, 1))
+    first = c.compute(dx, U, x=x, u_prev=u)
+    c.reset()
+    bad = U.copy()
+    bad[49, 1] = np.inf
+    with pytest.raises(ValueError, match="^u_nominal contains NaN or inf"):
+        c.compute(dx, bad, x=x, u_prev=u)
+    again = c.compute(dx, U, x=x, u_prev=u)
+    np.testing.assert_array_equal(again.du, first.du)
+    assert (again.status, again.alpha, again.beta) == (first.status, first.alpha, first.beta)
+
+
+def test_a_riccati_the_c_cannot_converge_is_handed_to_python_and_the_plan_carries_over(arm, la):
+    """A mode with a time constant of minutes: the doubling leaves its
+    indicator large, the C says so, the Python pipeline solves that cycle with
+    scipy, and the next C cycle continues the plan Python made."""
+    # q1's mode is uncontrollable at 0.99999 per period: 2^16 doubled terms
+    # still leave 0.99999^65536 ~ 0.5 of it (stabilisable: scipy solves it).
+    slow = np.diag([0.99999, 0.9, 1.0, 0.95]) + np.diag([0.0, 0.0, 0.01], k=1)
+    B = np.array([[0.0, 0.0], [0.01, -0.02], [0.0, 0.0], [-0.02, 0.07]])
+    A_ok = np.eye(4) + np.array([[0, 0.01, 0, 0], [0.4, 0, 0, 0], [0, 0, 0, 0.01], [0, 0, 0.4, 0]])
+    B_ok = np.array([[0.0, 0.0], [0.01, -0.02], [0.0, 0.0], [-0.02, 0.07]])
+    U = np.tile([80.0, 13.0], (50, 1))
+    py, c = LMT(arm=arm, linalg=la), LMT(arm=arm, linalg=la, backend="c")
+    for model, dx in (((A_ok, B_ok), np.full(4, 0.3)), ((slow, B), np.full(4, 0.2)), ((A_ok, B_ok), np.full(4, 0.3))):
+        a, b = py.compute(dx, U, model=model), c.compute(dx, U, model=model)
+        assert b.status is a.status
+        np.testing.assert_allclose(b.du, a.du, rtol=0, atol=1e-7)
+        assert (b.alpha, b.beta) == pytest.approx((a.alpha, a.beta), abs=1e-6)
+    assert c.c_fallbacks == 1
+
+
+def test_contexts_sharing_a_library_are_independent(arm, la):
+    """Two LMT controllers of one layout (one library, one OSQP workspace in
+    C) flying two scenarios in alternating cycles give bit for bit what each
+    gives flying alone; a third with other weights does not disturb them."""
+    late, early = (next(s for s in paper_scenarios() if s.name == n) for n in ("lmt-late", "lmt-early"))
+    alone = [_run(arm, la, sc, "c")[0] for sc in (late, early)]
+    from robotmpc.simulation import ClosedLoop
+
+    other = LMT(ControllerConfig(Q=np.diag([3000.0, 40.0, 1000.0, 10.0])), arm=arm, backend="c")
+    loops = [ClosedLoop(arm, LMT(sc.controller_config, arm=arm, backend="c"), sc.trajectory, sc.disturbance,
+                        sc.duration, sc.stability) for sc in (late, early)]
+    k = 0
+    while not all(lp.done for lp in loops):
+        for lp in loops:
+            if not lp.done:
+                lp.step()
+        other.compute(np.full(4, 0.3), np.tile([80.0, 13.0], (50, 1)), x=np.zeros(4), u_prev=np.zeros(2))
+        k += 1
+    for lp, ref in zip(loops, alone):
+        res = lp.result()
+        assert res.trace.status == ref.trace.status
+        np.testing.assert_array_equal(res.trace.u_command, ref.trace.u_command)
+        assert res.summary.J == ref.summary.J
+
+
+def test_reset_equals_a_fresh_controller_bit_for_bit(arm):
+    sc = next(s for s in paper_scenarios() if s.name == "lmt-late")
+    used = LMT(sc.controller_config, arm=arm, backend="c")
+    simulate(arm, used, sc.trajectory, sc.disturbance, sc.duration, sc.stability)
+    used.reset()
+    assert used._cycle.tail is None
+    again = simulate(arm, used, sc.trajectory, sc.disturbance, sc.duration, sc.stability)
+    fresh = simulate(arm, LMT(sc.controller_config, arm=arm, backend="c"), sc.trajectory, sc.disturbance,
+                     sc.duration, sc.stability)
+    np.testing.assert_array_equal(again.trace.u_command, fresh.trace.u_command)
+    assert again.trace.status == fresh.trace.status and again.summary.J == fresh.summary.J
+
+
+def test_lq_in_any_layout_runs_in_the_default_library(arm):
+    """LQ ignores horizon and policy: no library per layout for it."""
+    a = LQ(ControllerConfig(horizon=7, policy="soft"), arm=arm, backend="c")
+    b = LQ(arm=arm, backend="c")
+    x, u, dx = np.array([0.3, 0.1, -0.4, 0.2]), np.array([30.0, 5.0]), np.array([0.05, 0.8, -0.05, 0.6])
+    np.testing.assert_array_equal(a.compute(dx, x=x, u_prev=u).du, b.compute(dx, x=x, u_prev=u).du)
+    assert a._cycle.prefix == b._cycle.prefix
+
+
+def test_a_layout_that_was_not_built_is_refused_with_the_way_to_build_it(arm, tmp_path):
+    from robotmpc import GeneratedCodeError
+
+    with pytest.raises(GeneratedCodeError, match="no generated cycle library"):
+        LMT(ControllerConfig(horizon=9), arm=arm, backend="c")
