@@ -14,9 +14,16 @@ every controller runs `warm_up()` (all code paths once) before its run, and
 the garbage collector is paused while timing (as a real-time loop would),
 which the output states.
 
-Controllers: ``lq``, ``lm``, ``lmt`` (the generated pipeline), ``mpc`` (full
-constrained linear MPC by OSQP, the optimality reference) and ``naive``
-(LMT the plain way: scipy Riccati/Lyapunov, CasADi Function calls).
+Controllers: ``lq``, ``lm``, ``lmt`` (the C backend: one call into the
+generated cycle), ``lq-python``, ``lm-python``, ``lmt-python`` (the Python
+reference pipeline on the same generated linear algebra), ``mpc-python``
+(full constrained linear MPC by OSQP's Python interface, the optimality
+reference), ``naive`` (LMT the plain way: scipy Riccati/Lyapunov, CasADi
+Function calls) and ``do-mpc`` (the nonlinear MPC a user might pick instead,
+`robotmpc.controllers.do_mpc_peer`, when ``robotmpc[peers]`` is installed; at
+~10 ms a cycle it runs only the first ``--do-mpc-cycles`` cycles of the first
+pass). ``c_floor`` is the same six runs replayed in pure C
+(`robotmpc.bench_floor`), no Python.
 """
 
 from __future__ import annotations
@@ -42,7 +49,16 @@ from .scenarios import paper_scenarios
 from .simulation import ClosedLoop
 
 BENCH_SCHEMA = "robotmpc.bench/1"
-ALL = ("lq", "lm", "lmt", "mpc", "naive")
+ALL = ("lq", "lm", "lmt", "lq-python", "lm-python", "lmt-python", "mpc-python", "naive", "do-mpc")
+DEFAULT = tuple(c for c in ALL if c != "do-mpc")  # do-mpc joins when installed (see `available`)
+
+
+def available(names=ALL) -> tuple:
+    """``names`` without do-mpc when the peer's package is missing."""
+    import importlib.util
+
+    have = importlib.util.find_spec("do_mpc") is not None
+    return tuple(n for n in names if n != "do-mpc" or have)
 
 
 def _cpu_model() -> str:
@@ -70,8 +86,14 @@ def machine() -> dict:
 def _controller(name, scenario, arm, linalg, casadi_model):
     if name == "naive":
         ctrl = LMT(scenario.controller_config, arm=casadi_model, linalg=NaiveLinearAlgebra())
+    elif name == "do-mpc":
+        from .controllers.do_mpc_peer import DoMPC
+
+        ctrl = DoMPC(scenario.controller_config, arm=arm)
+    elif name.endswith("-python"):
+        ctrl = make_controller(name[:-len("-python")], scenario, arm, linalg, backend="python")
     else:
-        ctrl = make_controller(name, scenario, arm, linalg)
+        ctrl = make_controller(name, scenario, arm, linalg, backend="c")
     ctrl.warm_up()  # as a real-time loop would before going live
     return ctrl
 
@@ -81,7 +103,8 @@ def _stats(us: np.ndarray) -> dict:
             "p999": float(np.percentile(us, 99.9)), "max": float(us.max())}
 
 
-def run(controllers=ALL, cycles: int = 10000, progress: bool = True) -> dict:
+def run(controllers=DEFAULT, cycles: int = 10000, progress: bool = True, do_mpc_cycles: int = 600,
+        floor_passes: int | None = 10) -> dict:
     """Run the benchmark and return the ``robotmpc.bench/1`` record."""
     scenarios = paper_scenarios()
     arm = Arm(scenarios[0].arm)
@@ -90,7 +113,9 @@ def run(controllers=ALL, cycles: int = 10000, progress: bool = True) -> dict:
     per_pass = sum(int(round(s.duration / arm.dt)) for s in scenarios)
     passes = max(1, math.ceil(cycles / per_pass))
 
-    def one_pass(record: bool, limit: int | None = None):
+    slow_limit = max(1, math.ceil(do_mpc_cycles / len(scenarios)))
+
+    def one_pass(record: bool, limit: int | None = None, first: bool = False):
         out = {c: {"total": [], **{p: [] for p in PHASES}} for c in controllers}
         J = {c: {} for c in controllers}
         stable = {c: {} for c in controllers}
@@ -103,9 +128,14 @@ def run(controllers=ALL, cycles: int = 10000, progress: bool = True) -> dict:
             order = list(controllers)
             shift = scenarios.index(sc) % len(order)
             for c in order[shift:] + order[:shift]:
+                cap = limit
+                if c == "do-mpc":
+                    if not first:
+                        continue
+                    cap = slow_limit if limit is None else min(limit, slow_limit)
                 lp = ClosedLoop(arm, _controller(c, sc, arm, linalg, casadi_model), sc.trajectory,
                                 sc.disturbance, sc.duration, sc.stability)
-                while not lp.done and (limit is None or lp.k < limit):
+                while not lp.done and (cap is None or lp.k < cap):
                     lp.step()
                 loops[c] = lp
             for c, lp in loops.items():
@@ -119,7 +149,7 @@ def run(controllers=ALL, cycles: int = 10000, progress: bool = True) -> dict:
                     stable[c][sc.name] = res.summary.stable
         return out, J, stable
 
-    one_pass(False, limit=20)  # warm-up: caches, OSQP workspaces, branch predictors
+    one_pass(False, limit=20, first=True)  # warm-up: caches, OSQP workspaces, branch predictors
     samples = {c: {"total": [], **{p: [] for p in PHASES}} for c in controllers}
     J = stable = None
     gc.collect()
@@ -131,7 +161,7 @@ def run(controllers=ALL, cycles: int = 10000, progress: bool = True) -> dict:
         # every scenario; its J then covers only those steps ("partial").
         limit = None if cycles >= per_pass else max(1, math.ceil(cycles / len(scenarios)))
         for i in range(passes):
-            got, j, st = one_pass(i == 0, limit=limit)
+            got, j, st = one_pass(i == 0, limit=limit, first=i == 0)
             if i == 0:
                 J, stable = j, st
             for c in controllers:
@@ -161,19 +191,32 @@ def run(controllers=ALL, cycles: int = 10000, progress: bool = True) -> dict:
             "J_by_scenario": J[c],
             "stable_by_scenario": stable[c],
         }
+    if "do-mpc" in controllers:
+        result["notes"].append(f"do-mpc: the first {slow_limit} cycles of each run, first pass only "
+                               "(its J covers those cycles)")
     C = result["controllers"]
     ratios = {}
+    for c in ("lq", "lm", "lmt"):
+        if c in C and f"{c}-python" in C:
+            for q in ("p50", "p99"):
+                ratios[f"{c}_c_speedup_over_python_{q}"] = C[f"{c}-python"]["total_us"][q] / C[c]["total_us"][q]
     if "lmt" in C:
-        for peer in ("mpc", "naive"):
+        for peer in ("mpc-python", "naive", "do-mpc"):
             if peer in C:
-                ratios[f"lmt_speedup_over_{peer}_p50"] = C[peer]["total_us"]["p50"] / C["lmt"]["total_us"]["p50"]
-                ratios[f"lmt_speedup_over_{peer}_p99"] = C[peer]["total_us"]["p99"] / C["lmt"]["total_us"]["p99"]
-        if "mpc" in C:
-            ratios["J_lmt_over_J_mpc"] = C["lmt"]["J"] / C["mpc"]["J"]
-            both = [s for s, ok in C["lmt"]["stable_by_scenario"].items() if ok and C["mpc"]["stable_by_scenario"].get(s)]
-            ratios["J_lmt_over_J_mpc_by_scenario"] = {s: C["lmt"]["J_by_scenario"][s] / C["mpc"]["J_by_scenario"][s]
+                key = peer.replace("-", "_")
+                ratios[f"lmt_speedup_over_{key}_p50"] = C[peer]["total_us"]["p50"] / C["lmt"]["total_us"]["p50"]
+                ratios[f"lmt_speedup_over_{key}_p99"] = C[peer]["total_us"]["p99"] / C["lmt"]["total_us"]["p99"]
+        if "mpc-python" in C:
+            M = C["mpc-python"]
+            ratios["J_lmt_over_J_mpc"] = C["lmt"]["J"] / M["J"]
+            both = [s for s, ok in C["lmt"]["stable_by_scenario"].items() if ok and M["stable_by_scenario"].get(s)]
+            ratios["J_lmt_over_J_mpc_by_scenario"] = {s: C["lmt"]["J_by_scenario"][s] / M["J_by_scenario"][s]
                                                       for s in both}
     result["ratios"] = ratios
+    if floor_passes:
+        from .bench_floor import floor  # compiles the C replay with gcc
+
+        result["c_floor"] = floor(passes=floor_passes)
     return result
 
 
@@ -199,6 +242,13 @@ def table(result: dict) -> str:
                 lines.append(f"{k}: " + ", ".join(f"{s} {r:.3f}" for s, r in v.items()))
             else:
                 lines.append(f"{k}: {v:.2f}")
+    fl = result.get("c_floor")
+    if fl:
+        lines += ["", f"pure C floor (the six runs replayed in C, {fl['passes']} passes, no Python; "
+                      f"bit-identical to the Python calls: {fl['bit_identical_to_python_call']}) [us]:"]
+        for c, d in fl["controllers"].items():
+            lines.append(f"{c + ' (C)':<10} {d['calls']:>7} {d['min_us']:>8.1f} {d['p50_us']:>8.1f} {d['p99_us']:>8.1f} "
+                         f"{d['p99.9_us']:>8.1f} {d['max_us']:>9.1f}")
     lines.append("budget: the paper's T = 10 ms; a 1 kHz loop leaves 1 ms")
     return "\n".join(lines)
 
@@ -206,7 +256,11 @@ def table(result: dict) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="robotmpc bench", description="per-cycle latency of LQ, LM, LMT and peers")
     ap.add_argument("--cycles", type=int, default=10000, help="timed cycles per controller (default 10000)")
-    ap.add_argument("--controllers", default=",".join(ALL), help=f"comma-separated subset of {','.join(ALL)}")
+    ap.add_argument("--controllers", default=",".join(available()),
+                    help=f"comma-separated subset of {','.join(ALL)} (default: all installed)")
+    ap.add_argument("--do-mpc-cycles", type=int, default=600, help="cycles of the do-mpc peer (default 600)")
+    ap.add_argument("--floor-passes", type=int, default=10,
+                    help="passes of the pure-C replay (0: skip it; needs gcc)")
     ap.add_argument("--json", dest="json_out", help="write the robotmpc.bench/1 record here")
     args = ap.parse_args(argv)
     ctrls = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
@@ -215,7 +269,9 @@ def main(argv=None) -> int:
         ap.error(f"unknown controllers {bad}; choose from {ALL}")
     if args.cycles < 1:
         ap.error("--cycles must be positive")
-    result = run(ctrls, args.cycles)
+    if "do-mpc" in ctrls and "do-mpc" not in available():
+        ap.error("do-mpc is not installed: pip install 'robotmpc[peers]'")
+    result = run(ctrls, args.cycles, do_mpc_cycles=args.do_mpc_cycles, floor_passes=args.floor_passes)
     if args.json_out:
         with open(args.json_out, "w") as fh:
             json.dump(result, fh, indent=1)

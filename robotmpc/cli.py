@@ -17,6 +17,8 @@ def _simulate(args) -> int:
     sc = load_scenario(args.scenario)
     if args.controller:
         sc = sc.with_controller(args.controller)
+    if args.backend:
+        sc = sc.with_backend(args.backend)
     arm = Arm(sc.arm)
     t0 = time.perf_counter()
     res = run_scenario(sc, arm)
@@ -26,7 +28,8 @@ def _simulate(args) -> int:
     if args.plot:
         plot_run(rec, args.plot)
     s = res.summary
-    print(f"{sc.name} ({sc.controller}): {'stable' if s.stable else 'UNSTABLE'}, J = {s.J:.1f}, "
+    print(f"{sc.name} ({sc.controller}, {res.backend or 'python'} backend): "
+          f"{'stable' if s.stable else 'UNSTABLE'}, J = {s.J:.1f}, "
           f"max tracking error {s.max_tracking_error:.4f} rad, saturated {s.saturated_steps} steps, "
           f"infeasible {s.infeasible_steps} steps; {s.steps} periods simulated in {elapsed:.2f} s -> {args.out}")
     return 0
@@ -48,6 +51,8 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("simulate", help="run one scenario file")
     p.add_argument("scenario", type=Path)
     p.add_argument("--controller", choices=["lq", "lm", "lmt", "mpc"])
+    p.add_argument("--backend", choices=["c", "python"],
+                   help="where the cycle runs: the generated C (the scenario default) or the Python reference")
     p.add_argument("--out", type=Path, required=True, help="run record (JSON, schema robotmpc.run/1)")
     p.add_argument("--plot", type=Path, help="figure (PNG)")
     p.set_defaults(func=_simulate)

@@ -165,12 +165,22 @@ def largest_tracked_payload(scenario: Scenario, arm: Arm, linalg, controllers=CO
 
 def ideal_arm(params, payload_kg: float, directory=None) -> Arm:
     """The arm that knows the payload: ``params`` with it lumped into link 2
-    (built with `robotmpc.codegen.build_arm` when no build exists yet)."""
+    (built with `robotmpc.codegen.build_arm` when no build exists yet), and
+    its controllers' C cycle in the paper's layout (built likewise)."""
     lumped = lumped_payload(params, payload_kg)
+    from .cycle_codegen import cycle_parameters, cycle_prefix  # the controllers' C cycle for that arm, too
+    from .manifest import load_library
+
+    try:
+        load_library(cycle_prefix(lumped), "cycle", cycle_parameters(lumped), directory)
+    except GeneratedCodeError:
+        from .cycle_codegen import build_cycle  # the generator: only when a build is missing
+
+        build_cycle(lumped, directory=directory)
     try:
         return Arm(lumped, directory=directory)
     except GeneratedCodeError:
-        from . import codegen  # the generator: only when a build is missing
+        from . import codegen
 
         codegen.build_arm(lumped, directory)
         return Arm(lumped, directory=directory)

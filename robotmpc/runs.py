@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 
 import numpy as np
 
 from .arm import Arm
 from .controllers import CONTROLLERS, CycleLinearAlgebra
+from .manifest import GeneratedCodeError
 from .plants import Plant, make_plant
 from .scenarios import Scenario
 from .simulation import RunResult, simulate
@@ -16,11 +18,18 @@ from .simulation import RunResult, simulate
 RUN_SCHEMA = "robotmpc.run/1"
 
 
-def make_controller(name: str, scenario: Scenario, arm: Arm, linalg: CycleLinearAlgebra | None = None):
-    """The controller ``name`` configured as the scenario says: wrapped in
+def make_controller(name: str, scenario: Scenario, arm: Arm, linalg: CycleLinearAlgebra | None = None,
+                    backend: str | None = None):
+    """The controller ``name`` configured as the scenario says, on the
+    scenario's backend (or ``backend``): wrapped in
     `robotmpc.controllers.OffsetFree` when ``controller_config.offset_free``
-    is set, the plain controller otherwise."""
+    is set, the plain controller otherwise. The MPC peer runs in Python.
+    With backend "c" and no C cycle built for the arm and the config's layout
+    (``make codegen`` builds the paper's), the run warns (RuntimeWarning, with
+    how to build it) and uses the Python pipeline, which gives the same
+    answers; the run record's ``config.backend`` says which ran."""
     cfg = scenario.controller_config
+    backend = backend or scenario.backend
     if name == "mpc":
         from .controllers.mpc import MPC  # the full-MPC peer (benchmark issue)
 
@@ -30,7 +39,15 @@ def make_controller(name: str, scenario: Scenario, arm: Arm, linalg: CycleLinear
             cls = CONTROLLERS[name]
         except KeyError:
             raise ValueError(f"unknown controller {name!r}; known: {sorted(CONTROLLERS) + ['mpc']}") from None
-        ctrl = cls(cfg, arm=arm, linalg=linalg)
+        try:
+            ctrl = cls(cfg, arm=arm, linalg=linalg, backend=backend)
+        except GeneratedCodeError as exc:
+            if backend != "c":
+                raise
+            # Same answers (tests/test_cycle_c_equivalence.py), only slower: say so, once per call.
+            warnings.warn(f"no C cycle built for this arm and controller layout, running the Python pipeline "
+                          f"({exc})", RuntimeWarning, stacklevel=2)
+            ctrl = cls(cfg, arm=arm, linalg=linalg, backend="python")
     if cfg.offset_free:
         from .controllers.offset_free import OffsetFree
 
@@ -78,6 +95,7 @@ def run_record(scenario: Scenario, result: RunResult, controller: str | None = N
         "figure": scenario.figure,
         "config": {
             "controller": controller or scenario.controller,
+            "backend": result.backend or "python",
             "dt": scenario.arm.dt,
             "horizon": cfg.horizon,
             "Q": cfg.Q.tolist(),

@@ -26,6 +26,10 @@ from .trajectory import QuinticTrajectory
 
 PAPER_SCENARIO_DIR = Path(__file__).resolve().parent / "scenario_files"
 CONTROLLER_NAMES = ("lq", "lm", "lmt", "mpc")
+# Where the cycle runs (`robotmpc.controllers.Controller`): the generated C
+# cycle by default; "python" is the readable reference pipeline. The MPC peer
+# runs in Python either way (it has no C cycle yet).
+BACKENDS = ("c", "python")
 MAX_DURATION = 120.0  # s
 
 
@@ -47,6 +51,12 @@ class Scenario:
     figure: str = "-"
     description: str = ""
     source: str = ""
+    backend: str = "c"
+
+    def with_backend(self, backend: str) -> "Scenario":
+        if backend not in BACKENDS:
+            raise ScenarioError(f"backend must be one of {BACKENDS}, got {backend!r}")
+        return _replace(self, backend=backend)
 
     def with_controller(self, controller: str) -> "Scenario":
         if controller not in CONTROLLER_NAMES:
@@ -71,7 +81,7 @@ _SCHEMA = {
     "trajectory": {"kind": str, "q_start": list, "q_end": list, "t_start": float, "duration": float},
     "disturbance": {"channel": str, "t_on": float, "t_off": float, "amplitude": list},
     "controller": {"horizon": int, "ml_factor": float, "policy": str, "Q": list, "R": list, "u_max": list,
-                   "soft_penalty": float, "x_min": list, "x_max": list, "offset_free": bool,
+                   "soft_penalty": float, "x_min": list, "x_max": list, "offset_free": bool, "backend": str,
                    "observer_gain": float},
     "stability": {"settle_time": float, "settle_bound": float, "diverge_bound": float, "abort_bound": float},
     "arm": {"m1": float, "m2": float, "l1": float, "l2": float, "lc1": float, "lc2": float,
@@ -150,8 +160,12 @@ def scenario_from_dict(data: dict, where: str = "<scenario>") -> Scenario:
         raise ScenarioError(f"{where}: {exc}") from None
     if disturbance.channel != "none" and disturbance.t_off > duration:
         raise ScenarioError(f"{where}: [disturbance] window ends at {disturbance.t_off} s, after the run ({duration} s)")
+    ctrl_table = dict(data.get("controller", {}))
+    backend = ctrl_table.pop("backend", "c")
+    if backend not in BACKENDS:
+        raise ScenarioError(f"{where}: [controller] backend must be one of {BACKENDS}, got {backend!r}")
     try:
-        config = ControllerConfig(**data.get("controller", {}))
+        config = ControllerConfig(**ctrl_table)
     except (ValueError, TypeError) as exc:
         raise ScenarioError(f"{where}: [controller] {exc}") from None
     try:
@@ -172,7 +186,8 @@ def scenario_from_dict(data: dict, where: str = "<scenario>") -> Scenario:
         raise ScenarioError(f"{where}: [plant] {exc}") from None
     return Scenario(name=sc["name"], controller=sc["controller"], duration=duration, trajectory=trajectory,
                     disturbance=disturbance, controller_config=config, stability=stability, arm=arm, plant=plant,
-                    figure=sc.get("figure", "-"), description=sc.get("description", ""), source=where)
+                    figure=sc.get("figure", "-"), description=sc.get("description", ""), source=where,
+                    backend=backend)
 
 
 def paper_scenarios() -> list[Scenario]:

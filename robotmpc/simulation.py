@@ -155,6 +155,7 @@ class RunResult:
     trace: Trace
     summary: Summary
     plant: dict | None = None  # what stepped the run (`Plant.to_dict`)
+    backend: str | None = None  # where the controller's cycles ran ("c" or "python")
 
 
 def tracking_error(x: np.ndarray, x_nominal: np.ndarray) -> np.ndarray:
@@ -279,7 +280,8 @@ class ClosedLoop:
             max_tracking_error=float(err.max()), final_tracking_error=float(err[-1]),
             diverged_at=self.diverged_at, steps=n, verdict=verdict,
         )
-        return RunResult(trace, summary, self.plant.to_dict())
+        inner = getattr(self.controller, "inner", self.controller)  # through an OffsetFree wrapper
+        return RunResult(trace, summary, self.plant.to_dict(), getattr(inner, "backend", None))
 
 
 def simulate(arm: Arm, controller: Controller, trajectory: QuinticTrajectory, disturbance: Disturbance,

@@ -25,7 +25,37 @@ def test_simulate_writes_run_and_plot(tmp_path, capsys):
     assert rec["schema"] == "robotmpc.run/1" and rec["config"]["controller"] == "lmt"
     assert len(rec["trace"]["t"]) == 600
     assert png.stat().st_size > 10_000 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert "lm-early (lmt)" in capsys.readouterr().out
+    assert "lm-early (lmt, c backend)" in capsys.readouterr().out
+    assert rec["config"]["backend"] == "c"
+
+
+def test_simulate_takes_the_backend_and_both_give_the_same_run(tmp_path, capsys):
+    recs = {}
+    for backend in ("python", "c"):
+        out = tmp_path / f"{backend}.json"
+        assert main(["simulate", str(PAPER_SCENARIO_DIR / "lmt-late.toml"), "--backend", backend,
+                     "--out", str(out)]) == 0
+        recs[backend] = json.loads(out.read_text())
+        assert recs[backend]["config"]["backend"] == backend
+        assert f"lmt-late (lmt, {backend} backend)" in capsys.readouterr().out
+    assert recs["c"]["summary"]["J"] == pytest.approx(recs["python"]["summary"]["J"], rel=1e-8)
+    assert recs["c"]["trace"]["status"] == recs["python"]["trace"]["status"]
+    with pytest.raises(SystemExit):
+        main(["simulate", str(PAPER_SCENARIO_DIR / "lmt-late.toml"), "--backend", "fortran", "--out",
+              str(tmp_path / "x.json")])
+
+
+def test_a_scenario_file_names_its_backend(tmp_path):
+    from robotmpc.scenarios import ScenarioError, load_scenario
+
+    text = (PAPER_SCENARIO_DIR / "lmt-late.toml").read_text()
+    assert load_scenario(PAPER_SCENARIO_DIR / "lmt-late.toml").backend == "c"  # the default
+    f = tmp_path / "s.toml"
+    f.write_text(text.replace('policy = "saturate"', 'policy = "saturate"\nbackend = "python"'))
+    assert load_scenario(f).backend == "python"
+    f.write_text(text.replace('policy = "saturate"', 'policy = "saturate"\nbackend = "fortran"'))
+    with pytest.raises(ScenarioError, match=r"\[controller\] backend must be one of \('c', 'python'\)"):
+        load_scenario(f)
 
 
 def test_simulate_reports_a_bad_file_without_a_traceback(tmp_path, capsys):

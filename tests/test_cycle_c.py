@@ -132,6 +132,7 @@ def _cycle_copy(arm, tmp_path):
     d = tmp_path / "cycle"
     d.mkdir()
     for name in [*entry["sources"], entry["library"]]:
+        (d / name).parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(src / name, d / name)
     manifest.write_manifest(d, {"schema": built["schema"], "libraries": {prefix: entry}})
     return d, prefix
@@ -147,15 +148,19 @@ def test_the_cycle_library_is_guarded_like_the_arm(arm, tmp_path):
 
 
 def test_a_pure_c_replay_gives_the_python_calls_outputs_bit_for_bit(arm, tmp_path):
-    """benchmarks/cycle_floor.py records the paper's LQ cycles, compiles
-    benchmarks/cycle_bench.c against the generated header and .so with gcc,
-    replays them in C and compares du with the Python calls of the same C."""
-    proc = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "cycle_floor.py"), "--repeats", "1",
+    """benchmarks/cycle_floor.py records the six paper runs (LQ, LM, LMT),
+    compiles benchmarks/cycle_bench.c against the generated header and .so
+    with gcc, replays them in C (resetting where each run started) and
+    compares du, alpha, beta, status and every tail with the Python calls of
+    the same C cycle."""
+    proc = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "cycle_floor.py"), "--passes", "2",
                            "--out-dir", str(tmp_path)], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr + proc.stdout
     out = json.loads(proc.stdout)
-    assert out["schema"] == "robotmpc.bench-c/1" and out["failures"] == 0
-    assert out["bit_identical_to_python_call"] is True
-    assert out["cycles"] == 1200
-    for key in ("min_us", "p50_us", "p99_us", "p99.9_us", "max_us"):
-        assert out[key] > 0
+    assert out["schema"] == "robotmpc.bench-c/2" and out["failures"] == 0
+    assert out["bit_identical_to_python_call"] is True and out["tail_mismatches"] == 0
+    assert out["cycles"] == 3600 and out["passes"] == 2
+    assert set(out["controllers"]) == {"lq", "lm", "lmt"}
+    for stats in out["controllers"].values():
+        assert stats["calls"] == 2 * 1200
+        assert 0 < stats["min_us"] <= stats["p50_us"] <= stats["p99_us"] <= stats["max_us"]

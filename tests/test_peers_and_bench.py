@@ -64,22 +64,33 @@ def test_mpc_refuses_state_bounds():
 
 def test_brief_benchmark_record_has_the_fields(tmp_path, capsys):
     out = tmp_path / "bench.json"
-    assert bench_main(["--cycles", "300", "--json", str(out)]) == 0
+    assert bench_main(["--cycles", "300", "--do-mpc-cycles", "30", "--floor-passes", "1", "--json", str(out)]) == 0
     data = json.loads(out.read_text())
     assert data["schema"] == BENCH_SCHEMA
     for key in ("cpu", "cores", "python", "packages"):
         assert key in data["machine"]
-    assert set(data["controllers"]) == {"lq", "lm", "lmt", "mpc", "naive"}
+    assert set(data["controllers"]) == {"lq", "lm", "lmt", "lq-python", "lm-python", "lmt-python", "mpc-python",
+                                        "naive", "do-mpc"}
     for name, c in data["controllers"].items():
-        assert data["cycles"][name] >= 300
+        assert data["cycles"][name] >= (30 if name == "do-mpc" else 300)
         assert set(c["total_us"]) == {"min", "p50", "p99", "p999", "max"}
         t = c["total_us"]
         assert 0 < t["min"] <= t["p50"] <= t["p99"] <= t["p999"] <= t["max"]
         assert set(c["phases_us"]) == {"model", "gains", "cost_matrix", "constraints", "qp"}
         for key in ("misses_10ms", "misses_1ms", "J"):
             assert key in c
-    assert "lmt_speedup_over_mpc_p50" in data["ratios"] and "J_lmt_over_J_mpc" in data["ratios"]
-    assert "lmt" in capsys.readouterr().out
+    for key in ("lmt_c_speedup_over_python_p50", "lq_c_speedup_over_python_p99", "lmt_speedup_over_mpc_python_p50",
+                "lmt_speedup_over_do_mpc_p50", "J_lmt_over_J_mpc"):
+        assert key in data["ratios"], key
+    # The same runs on both backends: the same J (partial runs of 50 cycles each here).
+    for c in ("lq", "lm", "lmt"):
+        for sc, J in data["controllers"][c]["J_by_scenario"].items():
+            assert J == pytest.approx(data["controllers"][f"{c}-python"]["J_by_scenario"][sc], rel=1e-8)
+    floor = data["c_floor"]
+    assert floor["bit_identical_to_python_call"] is True and floor["failures"] == 0
+    assert set(floor["controllers"]) == {"lq", "lm", "lmt"}
+    printed = capsys.readouterr().out
+    assert "lmt-python" in printed and "pure C floor" in printed
 
 
 def test_benchmark_rejects_unknown_controllers():

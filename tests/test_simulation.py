@@ -207,7 +207,7 @@ def test_state_bounds_run_in_the_closed_loop(arm, linalg, scenarios):
     binding ones are honoured by the plan (the run completes, statuses say so)."""
     import dataclasses
 
-    sc = scenarios["lmt-late"]
+    sc = scenarios["lmt-late"].with_backend("python")  # one pipeline for all three (no C build of these layouts)
     loose = dataclasses.replace(sc.controller_config, x_min=[-np.inf, -50.0, -np.inf, -50.0],
                                 x_max=[np.inf, 50.0, np.inf, 50.0])
     plain = run_scenario(sc, arm, linalg)
