@@ -9,8 +9,8 @@ describe  -> what a cycle library is specialised on (`cycle_parameters`): the
              libraries); the (alpha, beta) QPs of LM and LMT as OSQP's own
              embedded C (`robotmpc.qp_codegen.generate_qp`, matrices
              updatable, one prefix per instance)
-generate  -> CasADi's C, OSQP's C, the wrapper, the cycle (robotmpc/csrc/cycle.c,
-             a real C file, configured by the generated ``<prefix>_layout.h``)
+generate  -> CasADi's C, OSQP's C, the wrapper, the cycle (robotmpc/csrc/: real C
+             files, configured by the generated ``<prefix>_layout.h``)
              and the public header ``<prefix>_cycle.h`` (`robotmpc.cycle_header`)
 build     -> `robotmpc.codegen.generate_library`: ONE shared object,
              ``libcycle_<hash>.so``, guarded by the manifest like every
@@ -39,9 +39,12 @@ from .params import ArmParams
 # `robotmpc.controllers.linalg.CycleLinearAlgebra.CONVERGED`).
 CONVERGED = 1e-12
 KIND = "cycle"
-CSRC = Path(__file__).resolve().parent / "csrc" / "cycle.c"
-# The line of csrc/cycle.c that the generated copy points at its layout header.
-LAYOUT_INCLUDE = '#include "RMPC_LAYOUT_H"'
+CSRC_DIR = Path(__file__).resolve().parent / "csrc"
+# The C of the cycle (csrc/) and the name of each file's copy in a library;
+# the copies' includes of "RMPC_LAYOUT_H" and "RMPC_INTERNAL_H" point at the
+# library's own headers.
+CSRC = {"cycle_internal.h": "{prefix}_cycle_internal.h", "context.c": "{prefix}_context.c",
+        "cycle.c": "{prefix}_cycle.c"}
 # OSQP's statuses the cycle compares (by name, from the installed osqp).
 _STATUSES = ("OSQP_SOLVED", "OSQP_SOLVED_INACCURATE", "OSQP_PRIMAL_INFEASIBLE", "OSQP_PRIMAL_INFEASIBLE_INACCURATE")
 CONTROLLERS = ("lq", "lm", "lmt")
@@ -96,10 +99,9 @@ def qp_roles(config: ControllerConfig) -> list:
     return out
 
 
-def _layout_header(prefix: str, lay: dict, sizes: dict, roles, specs: dict) -> str:
+def _layout_header(prefix: str, lay: dict, c: ControllerConfig, sizes: dict, roles, specs: dict) -> str:
     """The internal header csrc/cycle.c is compiled with: sizes, names and
-    the QP instance table."""
-    c = layout_config(lay)
+    the QP instance table (``c``: a config of the layout ``lay``)."""
     N = lay["horizon"]
     rows = 2 * N + (4 * N if lay["state_bounds"] else 0)
     st = {name: int(getattr(osqp.SolverStatus, name)) for name in _STATUSES}
@@ -136,7 +138,7 @@ def _layout_header(prefix: str, lay: dict, sizes: dict, roles, specs: dict) -> s
                   f"int {p}set_eps(double, double);", f"size_t {p}state_bytes(void);",
                   f"void {p}state_save(unsigned char*);", f"void {p}state_load(const unsigned char*);"]
     lines += ["typedef struct {",
-              f"  int (*solve){qp_args.replace('(', '(', 1)};",
+              f"  int (*solve){qp_args};",
               f"  int (*update_solve){qp_args};",
               "  int (*set_eps)(double, double);", "  size_t (*state_bytes)(void);",
               "  void (*save)(unsigned char*);", "  void (*load)(const unsigned char*);",
@@ -163,6 +165,20 @@ def _layout_header(prefix: str, lay: dict, sizes: dict, roles, specs: dict) -> s
     return "\n".join(lines)
 
 
+def _cycle_sources(prefix: str) -> dict:
+    """csrc/'s files as a library's copies, their includes pointed at its headers."""
+    includes = {'"RMPC_LAYOUT_H"': f'"{prefix}_layout.h"', '"RMPC_INTERNAL_H"': f'"{prefix}_cycle_internal.h"'}
+    out = {}
+    for name, copy in CSRC.items():
+        text = (CSRC_DIR / name).read_text()
+        for token, header in includes.items():
+            text = text.replace(f"#include {token}", f"#include {header}")
+        if '#include "RMPC_' in text:
+            raise RuntimeError(f"csrc/{name} includes a header the generator does not know; update CSRC")
+        out[copy.format(prefix=prefix)] = text
+    return out
+
+
 def build_cycle(params: ArmParams | None = None, config: ControllerConfig | None = None,
                 directory: Path | None = None, cc: str = "gcc") -> dict:
     """Describe, generate and build the control-cycle library of ``params``
@@ -170,7 +186,7 @@ def build_cycle(params: ArmParams | None = None, config: ControllerConfig | None
     from . import linalg_symbolic
     from .codegen import generate_library
     from .manifest import default_directory, description_hash
-    from .qp_codegen import generate_qp, prune_stale_qp, remove_empty_osqp_dirs
+    from .qp_codegen import generate_qp, remove_empty_osqp_dirs
     from .symbolic import build_functions
 
     params = params or ArmParams()
@@ -186,27 +202,21 @@ def build_cycle(params: ArmParams | None = None, config: ControllerConfig | None
                                                         ("riccati", "cost_matrix", "prediction", "lq_prediction")}}
     sizes = {"nx": int(functions["linearize"].sparsity_in(0).numel()),
              "nu": int(functions["linearize"].sparsity_in(1).numel()), "block": linalg_symbolic.PREDICTION_BLOCK}
-    roles = qp_roles(layout_config(lay))
-    gen = generate_qp(roles, layout_config(lay).osqp, prefix, directory, dhash, library_symbols=False)
-    cycle_c = CSRC.read_text()
-    if cycle_c.count(LAYOUT_INCLUDE) != 1:
-        raise RuntimeError(f"{CSRC} must include its layout header exactly once as {LAYOUT_INCLUDE}")
+    lay_config = layout_config(lay)
+    roles = qp_roles(lay_config)
+    gen = generate_qp(roles, lay_config.osqp, prefix, directory, dhash, library_symbols=False)
     extra_sources = {
         f"{prefix}_cycle.h": public_header(prefix, dhash, sizes, lay),
-        f"{prefix}_layout.h": _layout_header(prefix, lay, sizes, roles, gen.specs),
-        f"{prefix}_cycle.c": cycle_c.replace(LAYOUT_INCLUDE, f'#include "{prefix}_layout.h"'),
+        f"{prefix}_layout.h": _layout_header(prefix, lay, lay_config, sizes, roles, gen.specs),
+        **_cycle_sources(prefix),
     }
-
-    def prune(directory, manifest):
-        prune_stale_qp(directory, manifest)
-        remove_empty_osqp_dirs(directory, manifest)
 
     return generate_library(prefix, KIND, parameters, functions, directory, cc,
                             extra={"sizes": sizes, "layout": lay, "osqp_version": osqp.__version__,
                                    "osqp_dir": gen.osqp_dir, "qp": gen.specs},
                             extra_sources=extra_sources,
                             compiled_sources=[(s, gen.flags) for s in gen.sources] + gen.headers,
-                            link_flags=("-pthread",), on_manifest=prune)
+                            link_flags=("-pthread",), on_manifest=remove_empty_osqp_dirs)
 
 
 def _builder(policy: InfeasibilityPolicy):

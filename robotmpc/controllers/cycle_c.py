@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import osqp
 
-from ..cycle_header import result_fields, settings_fields
+from ..cycle_header import ARRAYS, result_fields, settings_fields
 from ..manifest import load_library
 from ..params import ArmParams
 from .result import ControlResult, ControlStatus, PhaseTimes
@@ -44,7 +44,6 @@ SOLVER_NOT_RUN, SOLVER_ERROR = -1, -2
 ERR_MODEL, ERR_RICCATI, ERR_COMMAND, ERR_STEIN, ERR_PREDICTION = 1, 2, 3, 4, 5
 FALLBACK_ERRORS = (ERR_RICCATI, ERR_STEIN)
 _CTYPES = {"int32_t": ctypes.c_int32, "int64_t": ctypes.c_int64, "double": ctypes.c_double}
-_ARRAYS = ("Q", "R", "u_max", "x_min", "x_max", "du", "ns")
 
 
 class CycleError(RuntimeError):
@@ -57,7 +56,7 @@ class CycleError(RuntimeError):
 
 
 def _ctypes_fields(fields):
-    return [(name, _CTYPES[ctype] * count if name in _ARRAYS else _CTYPES[ctype])
+    return [(name, _CTYPES[ctype] * count if name in ARRAYS else _CTYPES[ctype])
             for name, ctype, count, _ in fields]
 
 

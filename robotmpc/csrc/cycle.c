@@ -1,10 +1,8 @@
 /* cycle.c -- one control cycle of LQ, LM or LMT in C (robotmpc).
  *
- * robotmpc.cycle_codegen copies this file into each cycle library as
- * <prefix>_cycle.c, pointing the include below at the library's generated
- * <prefix>_layout.h: the sizes (NX, NU, horizon N), the layout (state bounds,
- * policy), the names of the generated CasADi functions and the table of the
- * embedded OSQP instances. The public API is <prefix>_cycle.h.
+ * How it is built into each cycle library: cycle_internal.h. The contexts'
+ * life and the solver state they share: context.c. The public API is
+ * <prefix>_cycle.h.
  *
  * The readable reference is the Python pipeline, step for step:
  * robotmpc/controllers/base.py (Controller.compute) and
@@ -14,214 +12,18 @@
  */
 #define _POSIX_C_SOURCE 200112L
 #include <math.h>
-#include <pthread.h>
-#include <stdlib.h>
 #include <string.h>
 #include <time.h>
 
-#include "RMPC_LAYOUT_H"
+#include "RMPC_INTERNAL_H"
 
-#define NX RMPC_NX
-#define NU RMPC_NU
-#define N RMPC_N
-#define ROWS RMPC_ROWS
-#define NV2 (2 * NX) /* the split [w; z] */
-/* Steps predicted: x_1 .. x_N need N + 1 with state bounds. */
-#define NPRED (RMPC_SB ? N + 1 : N)
-#define NBLOCKS ((NPRED + RMPC_BLOCK - 1) / RMPC_BLOCK)
-#define PRED (NBLOCKS * RMPC_BLOCK)
-#define RIDGE 1e-10
-#define REFINE_EPS 1e-10
-
-RMPC_CONTEXT {
-    rmpc_settings s;
-    double R_ml[NU * NU];
-    int has_tail;
-    double tail[NX];
-    /* work arrays, reused every cycle */
-    double A[NX * NX], B[NX * NU];
-    double K[NU * NX], P[NX * NX], res[2];
-    double K_ml[NU * NX], P_ml[NX * NX], res_ml[2];
-    double Pc[NV2 * NV2], res_c[4];
-    double V[NV2 * 3], Vw[NV2 * 3], Vn[NV2 * 3];
-    double DU[2 * PRED * 3], DX[NX * PRED * 3];
-    double du_lq[NU * PRED], dx_lq[NX * PRED], w[NX], wn[NX];
-    double lo_raw[ROWS], hi_raw[ROWS], lo[ROWS], hi[ROWS], G[ROWS * 2];
-    double Gq[ROWS * 2], loq[ROWS], hiq[ROWS];
-    double H[4], f[2], J0;
-    double qx[RMPC_MAX_NV], qy[RMPC_MAX_M], qd[4];
-    int qi[4];
-    int n; /* interpolation parameters: 0 (LQ), 1 (LM), 2 (LMT) */
-    unsigned char* state[RMPC_N_QP]; /* this context's copy of each QP instance's solver state */
-};
+#define all_finite rmpc_all_finite
 
 /* ------------------------------------------------------------------ helpers */
 static int64_t now_ns(void) {
     struct timespec t;
     clock_gettime(CLOCK_MONOTONIC, &t);
     return (int64_t)t.tv_sec * 1000000000LL + t.tv_nsec;
-}
-
-static int all_finite(const double* v, int n) {
-    if (!v) return 0;
-    for (int i = 0; i < n; ++i)
-        if (!isfinite(v[i])) return 0;
-    return 1;
-}
-
-static int symmetric(const double* M, int n) {
-    for (int i = 0; i < n; ++i)
-        for (int j = 0; j < i; ++j)
-            if (fabs(M[i * n + j] - M[j * n + i]) > 1e-12 * (fabs(M[i * n + j]) + fabs(M[j * n + i]) + 1e-300))
-                return 0;
-    return 1;
-}
-
-/* Positive definite by Cholesky (n small). */
-static int positive_definite(const double* M, int n) {
-    double L[NU * NU > NX * NX ? NU * NU : NX * NX];
-    for (int i = 0; i < n; ++i)
-        for (int j = 0; j <= i; ++j) {
-            double s = M[i * n + j];
-            for (int k = 0; k < j; ++k) s -= L[i * n + k] * L[j * n + k];
-            if (i == j) {
-                if (!(s > 0.0)) return 0;
-                L[i * n + i] = sqrt(s);
-            } else {
-                L[i * n + j] = s / L[j * n + j];
-            }
-        }
-    return 1;
-}
-
-static int positive(double v) { return isfinite(v) && v > 0.0; }
-
-/* ------------------------------------------------ the QP instances' state
- * OSQP's embedded workspace of an instance is a set of C globals. Each
- * context keeps its own copy of it; the instance's globals hold the copy of
- * the context that used it last (owner), and a context whose turn follows
- * another's saves that one's and loads its own. The pristine state (as OSQP's
- * codegen wrote it: set up, never solved) is captured at the first create,
- * before any solve, and is what create and reset give a context. */
-static pthread_mutex_t qp_lock = PTHREAD_MUTEX_INITIALIZER;
-static RMPC_CONTEXT* qp_owner[RMPC_N_QP];
-static unsigned char* qp_pristine[RMPC_N_QP];
-
-static void qp_acquire(RMPC_CONTEXT* c, int q) {
-    if (qp_owner[q] == c) return;
-    if (qp_owner[q]) rmpc_qp[q].save(qp_owner[q]->state[q]);
-    rmpc_qp[q].load(c->state[q]);
-    qp_owner[q] = c;
-}
-
-/* After an error OSQP reported: the instance back to its initial state. */
-static void qp_restore_pristine(RMPC_CONTEXT* c, int q) {
-    memcpy(c->state[q], qp_pristine[q], rmpc_qp[q].state_bytes());
-    rmpc_qp[q].load(c->state[q]);
-    qp_owner[q] = c;
-}
-
-/* ---------------------------------------------------------- create & co. */
-int RMPC_FN(create)(const rmpc_settings* settings, RMPC_CONTEXT** out, int32_t* error) {
-    int32_t err = RMPC_ERR_NONE;
-    if (!out) return RMPC_BAD_INPUT;
-    *out = NULL;
-    if (!settings || settings->controller < RMPC_LQ || settings->controller > RMPC_LMT)
-        err = RMPC_ERR_SETTINGS_CONTROLLER;
-    else if (!all_finite(settings->Q, NX * NX) || !symmetric(settings->Q, NX))
-        err = RMPC_ERR_SETTINGS_Q;
-    else if (!all_finite(settings->R, NU * NU) || !symmetric(settings->R, NU) || !positive_definite(settings->R, NU))
-        err = RMPC_ERR_SETTINGS_R;
-    else if (!all_finite(settings->u_max, NU))
-        err = RMPC_ERR_SETTINGS_U_MAX;
-    else if (!positive(settings->riccati_tol) || !positive(settings->simplex_tol) || !positive(settings->constraint_tol))
-        err = RMPC_ERR_SETTINGS_TOL;
-    else if (!(isfinite(settings->ml_factor) && settings->ml_factor >= 1.0))
-        err = RMPC_ERR_SETTINGS_ML_FACTOR;
-    if (err == RMPC_ERR_NONE)
-        for (int i = 0; i < NU; ++i)
-            if (!(settings->u_max[i] > 0.0)) err = RMPC_ERR_SETTINGS_U_MAX;
-    if (err == RMPC_ERR_NONE && RMPC_SB && settings->controller != RMPC_LQ)
-        for (int i = 0; i < NX; ++i)
-            if (isnan(settings->x_min[i]) || isnan(settings->x_max[i]) || !(settings->x_min[i] < settings->x_max[i]))
-                err = RMPC_ERR_SETTINGS_X_BOUNDS;
-    if (err != RMPC_ERR_NONE) {
-        if (error) *error = err;
-        return RMPC_BAD_INPUT;
-    }
-    size_t bytes[RMPC_N_QP], total = 0;
-    for (int q = 0; q < RMPC_N_QP; ++q) total += (bytes[q] = rmpc_qp[q].state_bytes());
-    RMPC_CONTEXT* c = (RMPC_CONTEXT*)calloc(1, sizeof *c + total);
-    if (!c) {
-        if (error) *error = RMPC_ERR_OUT_OF_MEMORY;
-        return RMPC_INTERNAL_ERROR;
-    }
-    pthread_mutex_lock(&qp_lock);
-    int oom = 0;
-    for (int q = 0; q < RMPC_N_QP && !oom; ++q)
-        if (!qp_pristine[q]) { /* the first create: nothing has solved yet */
-            qp_pristine[q] = (unsigned char*)malloc(bytes[q]);
-            if (qp_pristine[q]) rmpc_qp[q].save(qp_pristine[q]);
-            else oom = 1;
-        }
-    if (!oom) {
-        unsigned char* at = (unsigned char*)(c + 1);
-        for (int q = 0; q < RMPC_N_QP; ++q) {
-            c->state[q] = at;
-            memcpy(at, qp_pristine[q], bytes[q]);
-            at += bytes[q];
-        }
-    }
-    pthread_mutex_unlock(&qp_lock);
-    if (oom) {
-        free(c);
-        if (error) *error = RMPC_ERR_OUT_OF_MEMORY;
-        return RMPC_INTERNAL_ERROR;
-    }
-    c->s = *settings;
-    for (int i = 0; i < NU * NU; ++i) c->R_ml[i] = settings->R[i] * settings->ml_factor;
-    c->n = settings->controller == RMPC_LQ ? 0 : (settings->controller == RMPC_LM ? 1 : 2);
-    *out = c;
-    if (error) *error = RMPC_ERR_NONE;
-    return RMPC_OK;
-}
-
-void RMPC_FN(destroy)(RMPC_CONTEXT* c) {
-    if (!c) return;
-    pthread_mutex_lock(&qp_lock);
-    for (int q = 0; q < RMPC_N_QP; ++q)
-        if (qp_owner[q] == c) qp_owner[q] = NULL;
-    pthread_mutex_unlock(&qp_lock);
-    free(c);
-}
-
-void RMPC_FN(reset)(RMPC_CONTEXT* c) {
-    if (!c) return;
-    c->has_tail = 0;
-    pthread_mutex_lock(&qp_lock);
-    for (int q = 0; q < RMPC_N_QP; ++q) {
-        memcpy(c->state[q], qp_pristine[q], rmpc_qp[q].state_bytes());
-        if (qp_owner[q] == c) qp_owner[q] = NULL; /* its next use loads the pristine copy */
-    }
-    pthread_mutex_unlock(&qp_lock);
-}
-
-int RMPC_FN(tail)(const RMPC_CONTEXT* c, double* tail) {
-    if (!c || !c->has_tail) return 0;
-    if (tail) memcpy(tail, c->tail, sizeof c->tail);
-    return 1;
-}
-
-int RMPC_FN(set_tail)(RMPC_CONTEXT* c, const double* tail) {
-    if (!c) return RMPC_BAD_INPUT;
-    if (!tail) {
-        c->has_tail = 0;
-        return RMPC_OK;
-    }
-    if (!all_finite(tail, NX)) return RMPC_BAD_INPUT;
-    memcpy(c->tail, tail, sizeof c->tail);
-    c->has_tail = 1;
-    return RMPC_OK;
 }
 
 /* ------------------------------------------------------------ the cycle */
@@ -320,19 +122,18 @@ static int project(const double* t, int n, double tol, double* p) {
     return 1;
 }
 
-/* The pure candidates: LQ, ML (LM); LQ, tail, ML (LMT). */
-static void vertex(int n, int k, double* th) {
+/* Pure candidate k: LQ, ML (LM); LQ, tail, ML (LMT). */
+static void vertex(int k, double* th) {
     th[0] = th[1] = 0.0;
     if (k > 0) th[k - 1] = 1.0;
-    (void)n;
 }
 
 /* Solve instance q on the packed rows; 1 if x is a finite point. */
 static int qp_solve(RMPC_CONTEXT* c, int q, int* status) {
-    qp_acquire(c, q);
+    RMPC_FN(qp_acquire)(c, q);
     int rc = rmpc_qp[q].solve(c->H, c->f, c->Gq, c->loq, c->hiq, c->qx, c->qy, c->qi, c->qd);
     if (rc) {
-        qp_restore_pristine(c, q);
+        RMPC_FN(qp_restore_pristine)(c, q);
         *status = RMPC_SOLVER_ERROR;
         return 0;
     }
@@ -345,7 +146,7 @@ static void infeasible(RMPC_CONTEXT* c, int compact, double* th, rmpc_result* r)
     const int n = c->n;
     double best[2] = {0.0, 0.0}, v, best_v = 0.0, best_c = 0.0, cand[2];
     for (int k = 0; k <= n; ++k) {
-        vertex(n, k, cand);
+        vertex(k, cand);
         /* as Python's key (round(violation, 9), cost) */
         v = round(violation(c, cand) * 1e9) / 1e9;
         double J = cost(c, cand);
@@ -392,7 +193,7 @@ static int accept(RMPC_CONTEXT* c, int q, int compact, int finite, int status, d
         int rc = rmpc_qp[q].update_solve(NULL, NULL, NULL, NULL, NULL, c->qx, c->qy, c->qi, c->qd);
         rmpc_qp[q].set_eps(RMPC_EPS_ABS, RMPC_EPS_REL);
         if (rc) {
-            qp_restore_pristine(c, q);
+            RMPC_FN(qp_restore_pristine)(c, q);
             status = RMPC_SOLVER_ERROR;
             have = 0;
         } else {
@@ -409,7 +210,7 @@ static int accept(RMPC_CONTEXT* c, int q, int compact, int finite, int status, d
     int found = 0;
     double best_c = 0.0, cand[2];
     for (int k = 0; k <= n + (have ? 1 : 0); ++k) {
-        if (k <= n) vertex(n, k, cand);
+        if (k <= n) vertex(k, cand);
         else {
             cand[0] = p[0];
             cand[1] = p[1];
@@ -609,9 +410,9 @@ static int finish(RMPC_CONTEXT* c, const double* dx, const double* U, const doub
             if (g < vmin) vmin = g;
             if (g > vmax) vmax = g;
         }
-        const int live = !(vmin >= c->lo[k] && vmax <= c->hi[k]);
+        c->live[k] = !(vmin >= c->lo[k] && vmax <= c->hi[k]);
         if (vmax < c->lo[k] || vmin > c->hi[k]) hopeless = 1;
-        if (live) {
+        if (c->live[k]) {
             if (n_live < RMPC_SLOTS) {
                 for (int i = 0; i < n; ++i) c->Gq[n_live * n + i] = c->G[k * n + i];
                 c->loq[n_live] = c->lo[k];
@@ -628,25 +429,17 @@ static int finish(RMPC_CONTEXT* c, const double* dx, const double* U, const doub
             c->hiq[k] = INFINITY;
         }
     } else {
+        memcpy(c->Gq, c->G, sizeof(double) * ROWS * n);
         for (int k = 0; k < ROWS; ++k) {
-            const double vmin0 = 0.0;
-            double vmin = vmin0, vmax = 0.0;
-            for (int i = 0; i < n; ++i) {
-                const double g = c->G[k * n + i];
-                c->Gq[k * n + i] = g;
-                if (g < vmin) vmin = g;
-                if (g > vmax) vmax = g;
-            }
-            const int live = !(vmin >= c->lo[k] && vmax <= c->hi[k]);
-            c->loq[k] = live ? c->lo[k] : -INFINITY;
-            c->hiq[k] = live ? c->hi[k] : INFINITY;
+            c->loq[k] = c->live[k] ? c->lo[k] : -INFINITY;
+            c->hiq[k] = c->live[k] ? c->hi[k] : INFINITY;
         }
     }
     r->live_rows = n_live;
     r->qp_instance = compact ? 1 : 2;
     double th[2] = {0.0, 0.0};
     int status;
-    pthread_mutex_lock(&qp_lock);
+    RMPC_FN(qp_lock)();
     if (hopeless) {
         r->qp_instance = 0;
         infeasible(c, compact, th, r);
@@ -659,7 +452,7 @@ static int finish(RMPC_CONTEXT* c, const double* dx, const double* U, const doub
         r->qp_iterations = solver == RMPC_SOLVER_ERROR ? 0 : c->qi[1];
         status = accept(c, q, compact, finite, solver, th, r);
     }
-    pthread_mutex_unlock(&qp_lock);
+    RMPC_FN(qp_unlock)();
     /* the command, checked, and the plan it continues */
     double w0[NX];
     for (int j = 0; j < NU; ++j) {
@@ -692,17 +485,24 @@ static int finish(RMPC_CONTEXT* c, const double* dx, const double* U, const doub
     return status == RMPC_STATUS_OPTIMAL_CONSTRAINED ? RMPC_OK : RMPC_RECOVERED;
 }
 
-int RMPC_FN(cycle)(RMPC_CONTEXT* c, const double* dx, const double* x, const double* u_prev, const double* U,
-                   const double* X, rmpc_result* r) {
+/* The checks every cycle starts with (result, context, dx); the result cleared. */
+static int start(const RMPC_CONTEXT* c, const double* dx, rmpc_result* r) {
     if (!r) return RMPC_BAD_INPUT;
     begin(r);
     if (!c) return bad(RMPC_ARG_CONTEXT, r);
+    if (!all_finite(dx, NX)) return bad(RMPC_ARG_DX, r);
+    return RMPC_OK;
+}
+
+int RMPC_FN(cycle)(RMPC_CONTEXT* c, const double* dx, const double* x, const double* u_prev, const double* U,
+                   const double* X, rmpc_result* r) {
     int64_t t0 = now_ns();
     /* Every input checked before anything is touched. */
-    if (!all_finite(dx, NX)) return bad(RMPC_ARG_DX, r);
+    int code = start(c, dx, r);
+    if (code) return code;
     if (!all_finite(x, NX)) return bad(RMPC_ARG_X, r);
     if (!all_finite(u_prev, NU)) return bad(RMPC_ARG_U_PREV, r);
-    int code = check_window(c, U, X, r);
+    code = check_window(c, U, X, r);
     if (code) return code;
     /* model: (A, B) at (x_k, u_{k-1}) */
     if (rmpc_linearize(x, u_prev, c->A, c->B)) {
@@ -714,14 +514,12 @@ int RMPC_FN(cycle)(RMPC_CONTEXT* c, const double* dx, const double* x, const dou
 
 int RMPC_FN(cycle_model)(RMPC_CONTEXT* c, const double* dx, const double* A, const double* B, const double* U,
                          const double* X, rmpc_result* r) {
-    if (!r) return RMPC_BAD_INPUT;
-    begin(r);
-    if (!c) return bad(RMPC_ARG_CONTEXT, r);
     int64_t t0 = now_ns();
-    if (!all_finite(dx, NX)) return bad(RMPC_ARG_DX, r);
+    int code = start(c, dx, r);
+    if (code) return code;
     if (!all_finite(A, NX * NX)) return bad(RMPC_ARG_A, r);
     if (!all_finite(B, NX * NU)) return bad(RMPC_ARG_B, r);
-    int code = check_window(c, U, X, r);
+    code = check_window(c, U, X, r);
     if (code) return code;
     memcpy(c->A, A, sizeof c->A);
     memcpy(c->B, B, sizeof c->B);

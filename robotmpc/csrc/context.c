@@ -1,0 +1,171 @@
+/* context.c -- a generated control cycle's contexts: create, destroy, reset,
+ * the tail, and the OSQP solver state they share in turn (robotmpc; see
+ * cycle_internal.h for how it is built). */
+#define _POSIX_C_SOURCE 200112L
+#include <math.h>
+#include <pthread.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "RMPC_INTERNAL_H"
+
+#define all_finite rmpc_all_finite
+
+/* ------------------------------------------------------------------ helpers */
+static int symmetric(const double* M, int n) {
+    for (int i = 0; i < n; ++i)
+        for (int j = 0; j < i; ++j)
+            if (fabs(M[i * n + j] - M[j * n + i]) > 1e-12 * (fabs(M[i * n + j]) + fabs(M[j * n + i]) + 1e-300))
+                return 0;
+    return 1;
+}
+
+/* Positive definite by Cholesky (n small). */
+static int positive_definite(const double* M, int n) {
+    double L[NU * NU > NX * NX ? NU * NU : NX * NX];
+    for (int i = 0; i < n; ++i)
+        for (int j = 0; j <= i; ++j) {
+            double s = M[i * n + j];
+            for (int k = 0; k < j; ++k) s -= L[i * n + k] * L[j * n + k];
+            if (i == j) {
+                if (!(s > 0.0)) return 0;
+                L[i * n + i] = sqrt(s);
+            } else {
+                L[i * n + j] = s / L[j * n + j];
+            }
+        }
+    return 1;
+}
+
+static int positive(double v) { return isfinite(v) && v > 0.0; }
+
+/* ------------------------------------------------ the QP instances' state
+ * OSQP's embedded workspace of an instance is a set of C globals. Each
+ * context keeps its own copy of it; the instance's globals hold the copy of
+ * the context that used it last (owner), and a context whose turn follows
+ * another's saves that one's and loads its own. The pristine state (as OSQP's
+ * codegen wrote it: set up, never solved) is captured at the first create,
+ * before any solve, and is what create and reset give a context. */
+static pthread_mutex_t qp_lock = PTHREAD_MUTEX_INITIALIZER;
+static RMPC_CONTEXT* qp_owner[RMPC_N_QP];
+static unsigned char* qp_pristine[RMPC_N_QP];
+
+void RMPC_FN(qp_lock)(void) { pthread_mutex_lock(&qp_lock); }
+void RMPC_FN(qp_unlock)(void) { pthread_mutex_unlock(&qp_lock); }
+
+void RMPC_FN(qp_acquire)(RMPC_CONTEXT* c, int q) {
+    if (qp_owner[q] == c) return;
+    if (qp_owner[q]) rmpc_qp[q].save(qp_owner[q]->state[q]);
+    rmpc_qp[q].load(c->state[q]);
+    qp_owner[q] = c;
+}
+
+/* After an error OSQP reported: the instance back to its initial state. */
+void RMPC_FN(qp_restore_pristine)(RMPC_CONTEXT* c, int q) {
+    memcpy(c->state[q], qp_pristine[q], rmpc_qp[q].state_bytes());
+    rmpc_qp[q].load(c->state[q]);
+    qp_owner[q] = c;
+}
+
+/* ---------------------------------------------------------- create & co. */
+int RMPC_FN(create)(const rmpc_settings* settings, RMPC_CONTEXT** out, int32_t* error) {
+    int32_t err = RMPC_ERR_NONE;
+    if (!out) return RMPC_BAD_INPUT;
+    *out = NULL;
+    if (!settings || settings->controller < RMPC_LQ || settings->controller > RMPC_LMT)
+        err = RMPC_ERR_SETTINGS_CONTROLLER;
+    else if (!all_finite(settings->Q, NX * NX) || !symmetric(settings->Q, NX))
+        err = RMPC_ERR_SETTINGS_Q;
+    else if (!all_finite(settings->R, NU * NU) || !symmetric(settings->R, NU) || !positive_definite(settings->R, NU))
+        err = RMPC_ERR_SETTINGS_R;
+    else if (!all_finite(settings->u_max, NU))
+        err = RMPC_ERR_SETTINGS_U_MAX;
+    else if (!positive(settings->riccati_tol) || !positive(settings->simplex_tol) || !positive(settings->constraint_tol))
+        err = RMPC_ERR_SETTINGS_TOL;
+    else if (!(isfinite(settings->ml_factor) && settings->ml_factor >= 1.0))
+        err = RMPC_ERR_SETTINGS_ML_FACTOR;
+    if (err == RMPC_ERR_NONE)
+        for (int i = 0; i < NU; ++i)
+            if (!(settings->u_max[i] > 0.0)) err = RMPC_ERR_SETTINGS_U_MAX;
+    if (err == RMPC_ERR_NONE && RMPC_SB && settings->controller != RMPC_LQ)
+        for (int i = 0; i < NX; ++i)
+            if (isnan(settings->x_min[i]) || isnan(settings->x_max[i]) || !(settings->x_min[i] < settings->x_max[i]))
+                err = RMPC_ERR_SETTINGS_X_BOUNDS;
+    if (err != RMPC_ERR_NONE) {
+        if (error) *error = err;
+        return RMPC_BAD_INPUT;
+    }
+    size_t bytes[RMPC_N_QP], total = 0;
+    for (int q = 0; q < RMPC_N_QP; ++q) total += (bytes[q] = rmpc_qp[q].state_bytes());
+    RMPC_CONTEXT* c = (RMPC_CONTEXT*)calloc(1, sizeof *c + total);
+    if (!c) {
+        if (error) *error = RMPC_ERR_OUT_OF_MEMORY;
+        return RMPC_INTERNAL_ERROR;
+    }
+    pthread_mutex_lock(&qp_lock);
+    int oom = 0;
+    for (int q = 0; q < RMPC_N_QP && !oom; ++q)
+        if (!qp_pristine[q]) { /* the first create: nothing has solved yet */
+            qp_pristine[q] = (unsigned char*)malloc(bytes[q]);
+            if (qp_pristine[q]) rmpc_qp[q].save(qp_pristine[q]);
+            else oom = 1;
+        }
+    if (!oom) {
+        unsigned char* at = (unsigned char*)(c + 1);
+        for (int q = 0; q < RMPC_N_QP; ++q) {
+            c->state[q] = at;
+            memcpy(at, qp_pristine[q], bytes[q]);
+            at += bytes[q];
+        }
+    }
+    pthread_mutex_unlock(&qp_lock);
+    if (oom) {
+        free(c);
+        if (error) *error = RMPC_ERR_OUT_OF_MEMORY;
+        return RMPC_INTERNAL_ERROR;
+    }
+    c->s = *settings;
+    for (int i = 0; i < NU * NU; ++i) c->R_ml[i] = settings->R[i] * settings->ml_factor;
+    c->n = settings->controller == RMPC_LQ ? 0 : (settings->controller == RMPC_LM ? 1 : 2);
+    *out = c;
+    if (error) *error = RMPC_ERR_NONE;
+    return RMPC_OK;
+}
+
+void RMPC_FN(destroy)(RMPC_CONTEXT* c) {
+    if (!c) return;
+    pthread_mutex_lock(&qp_lock);
+    for (int q = 0; q < RMPC_N_QP; ++q)
+        if (qp_owner[q] == c) qp_owner[q] = NULL;
+    pthread_mutex_unlock(&qp_lock);
+    free(c);
+}
+
+void RMPC_FN(reset)(RMPC_CONTEXT* c) {
+    if (!c) return;
+    c->has_tail = 0;
+    pthread_mutex_lock(&qp_lock);
+    for (int q = 0; q < RMPC_N_QP; ++q) {
+        memcpy(c->state[q], qp_pristine[q], rmpc_qp[q].state_bytes());
+        if (qp_owner[q] == c) qp_owner[q] = NULL; /* its next use loads the pristine copy */
+    }
+    pthread_mutex_unlock(&qp_lock);
+}
+
+int RMPC_FN(tail)(const RMPC_CONTEXT* c, double* tail) {
+    if (!c || !c->has_tail) return 0;
+    if (tail) memcpy(tail, c->tail, sizeof c->tail);
+    return 1;
+}
+
+int RMPC_FN(set_tail)(RMPC_CONTEXT* c, const double* tail) {
+    if (!c) return RMPC_BAD_INPUT;
+    if (!tail) {
+        c->has_tail = 0;
+        return RMPC_OK;
+    }
+    if (!all_finite(tail, NX)) return RMPC_BAD_INPUT;
+    memcpy(c->tail, tail, sizeof c->tail);
+    c->has_tail = 1;
+    return RMPC_OK;
+}

@@ -1,0 +1,71 @@
+/* cycle_internal.h -- what the two halves of a generated control cycle share (robotmpc).
+ *
+ * robotmpc.cycle_codegen copies this header and csrc/context.c, csrc/cycle.c
+ * into each cycle library (as <prefix>_cycle_internal.h, <prefix>_context.c,
+ * <prefix>_cycle.c), pointing the include below at the library's generated
+ * <prefix>_layout.h: the sizes, the layout, the generated functions' names and
+ * the table of the embedded OSQP instances. The public API is <prefix>_cycle.h.
+ *
+ * context.c: a context's life (create, destroy, reset, the tail) and the
+ *            solver state contexts of one library share in turn.
+ * cycle.c:   one cycle, step for step as the Python reference.
+ */
+#ifndef RMPC_CYCLE_INTERNAL_H
+#define RMPC_CYCLE_INTERNAL_H
+#include <math.h>
+
+#include "RMPC_LAYOUT_H"
+
+#define NX RMPC_NX
+#define NU RMPC_NU
+#define N RMPC_N
+#define ROWS RMPC_ROWS
+#define NV2 (2 * NX) /* the split [w; z] */
+/* Steps predicted: x_1 .. x_N need N + 1 with state bounds. */
+#define NPRED (RMPC_SB ? N + 1 : N)
+#define NBLOCKS ((NPRED + RMPC_BLOCK - 1) / RMPC_BLOCK)
+#define PRED (NBLOCKS * RMPC_BLOCK)
+#define RIDGE 1e-10
+#define REFINE_EPS 1e-10
+
+RMPC_CONTEXT {
+    rmpc_settings s;
+    double R_ml[NU * NU];
+    int has_tail;
+    double tail[NX];
+    /* work arrays, reused every cycle */
+    double A[NX * NX], B[NX * NU];
+    double K[NU * NX], P[NX * NX], res[2];
+    double K_ml[NU * NX], P_ml[NX * NX], res_ml[2];
+    double Pc[NV2 * NV2], res_c[4];
+    double V[NV2 * 3], Vw[NV2 * 3], Vn[NV2 * 3];
+    double DU[2 * PRED * 3], DX[NX * PRED * 3];
+    double du_lq[NU * PRED], dx_lq[NX * PRED], w[NX], wn[NX];
+    double lo_raw[ROWS], hi_raw[ROWS], lo[ROWS], hi[ROWS], G[ROWS * 2];
+    double Gq[ROWS * 2], loq[ROWS], hiq[ROWS];
+    unsigned char live[ROWS]; /* 1: the row can bind somewhere on the simplex */
+    double H[4], f[2], J0;
+    double qx[RMPC_MAX_NV], qy[RMPC_MAX_M], qd[4];
+    int qi[4];
+    int n; /* interpolation parameters: 0 (LQ), 1 (LM), 2 (LMT) */
+    unsigned char* state[RMPC_N_QP]; /* this context's copy of each QP instance's solver state */
+};
+
+/* Internal to the library (hidden), named with its prefix all the same. */
+#define RMPC_HIDDEN __attribute__((visibility("hidden")))
+
+static inline int rmpc_all_finite(const double* v, int n) {
+    if (!v) return 0;
+    for (int i = 0; i < n; ++i)
+        if (!isfinite(v[i])) return 0;
+    return 1;
+}
+
+/* context.c: the QP instances' state (see there). Hold the lock around any
+ * use of an instance; acquire makes the instance's globals this context's. */
+RMPC_HIDDEN void RMPC_FN(qp_lock)(void);
+RMPC_HIDDEN void RMPC_FN(qp_unlock)(void);
+RMPC_HIDDEN void RMPC_FN(qp_acquire)(RMPC_CONTEXT* c, int q);
+RMPC_HIDDEN void RMPC_FN(qp_restore_pristine)(RMPC_CONTEXT* c, int q);
+
+#endif
