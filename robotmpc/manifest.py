@@ -65,12 +65,14 @@ def description_hash(kind: str, parameters: dict) -> str:
     return h.hexdigest()
 
 
-# Extra description modules per kind of generated library.
-_EXTRA_MODULES: dict[str, tuple[str, ...]] = {"linalg": ("linalg_symbolic.py",),
-                                              "cycle": ("linalg_symbolic.py", "cycle_codegen.py", "cycle_header.py",
-                                                        "csrc/cycle.c", "qp_codegen.py", "qp_wrapper_c.py",
-                                                        "controllers/qp.py"),
-                                              "qp": ("qp_codegen.py", "qp_wrapper_c.py", "controllers/qp.py")}
+# Extra description modules per kind of generated library (paths below robotmpc/).
+_QP_SOURCES = ("qp_codegen.py", "qp_tracing.py", "qp_wrapper_c.py", "csrc/qp_polish.c", "controllers/qp.py")
+_EXTRA_MODULES: dict[str, tuple[str, ...]] = {
+    "linalg": ("linalg_symbolic.py",),
+    "cycle": ("linalg_symbolic.py", "cycle_codegen.py", "cycle_header.py", "csrc/cycle_internal.h", "csrc/context.c",
+              "csrc/cycle.c", *_QP_SOURCES),
+    "qp": _QP_SOURCES,
+}
 
 
 def spec_hash(specs: dict) -> str:

@@ -26,7 +26,7 @@ What the wrapper adds to OSQP's embedded API
   map from (H, f, G, lo, hi) to those arrays is not re-implemented: it is
   traced from `SimplexQP.solve` at generation time (every input entry gets
   a distinct tag value, a stand-in solver records what `solve` hands OSQP),
-  checked with a second set of tags, and emitted as index tables; the fixed
+  checked with a second set of tags (`robotmpc.qp_tracing`), and emitted as index tables; the fixed
   entries (simplex rows, slack column, bounds) are emitted as they were.
 * **Polishing.** OSQP's embedded mode compiles polishing out (``polish.c``
   allocates), yet the controllers rely on it (`OSQPSettings.polish`). The
@@ -69,24 +69,21 @@ from __future__ import annotations
 
 import hashlib
 import importlib.resources
-import re
 import shutil
 import tempfile
 from dataclasses import asdict, dataclass
 from functools import lru_cache
 from pathlib import Path
-from types import SimpleNamespace
 
 import casadi as ca
-import numpy as np
 import osqp
-import scipy.sparse as sp
 
 from .codegen import CFLAGS, compile_library, compiler_version
 from .controllers.base import QP_ROW_SLOTS
 from .controllers.config import ControllerConfig, InfeasibilityPolicy, OSQPSettings
 from .controllers.qp import RHO0, SimplexQP
-from .qp_wrapper_c import DSTAT, ISTAT, _TARGETS, _wrapper_c, instance_prefix
+from .qp_tracing import STAMP, EMBEDDED, append_state_functions, normalise, polish_orders, trace_packing
+from .qp_wrapper_c import DSTAT, ISTAT, _wrapper_c, instance_prefix
 from .manifest import (
     default_directory,
     description_hash,
@@ -106,13 +103,6 @@ QP_FORMAT = "1"
 # in them (zero-initialised fields, empty if bodies); silence just those.
 QP_CFLAGS = CFLAGS + ("-O3", "-fvisibility=hidden", "-Wno-missing-field-initializers", "-Wno-empty-body",
                       "-Wno-parentheses", "-Wno-unused-function")
-# Codegen options (part of the description).
-EMBEDDED = {"parameters": "matrices", "use_float": False, "printing_enable": False,
-            "profiling_enable": False, "interrupt_enable": False}
-# Integer / float status words each solve returns (see `_wrapper_c`).
-_HERE = Path(__file__).resolve().parent
-# Modules whose text defines the generated code beyond manifest._DESCRIPTION_MODULES.
-DESCRIPTION_SOURCES = ("qp_codegen.py", "qp_wrapper_c.py", "controllers/qp.py")
 
 
 # --------------------------------------------------------------- describe
@@ -175,13 +165,6 @@ def osqp_codegen_digest() -> str:
     return h.hexdigest()
 
 
-def description_sources_sha256() -> dict:
-    """SHA-256 of the modules that define the QP and its C (until
-    manifest._EXTRA_MODULES lists them for kind "qp", this is how their
-    edits invalidate a build)."""
-    return {name: sha256_file(_HERE / name) for name in DESCRIPTION_SOURCES}
-
-
 def qp_parameters(config: ControllerConfig | None, n_params: int) -> dict:
     """What a QP library is specialised on (JSON-ready; the manifest's
     ``parameters``)."""
@@ -190,7 +173,6 @@ def qp_parameters(config: ControllerConfig | None, n_params: int) -> dict:
         "format": QP_FORMAT,
         "osqp_version": osqp.__version__,
         "osqp_codegen_sha256": osqp_codegen_digest(),
-        "sources_sha256": description_sources_sha256(),
         "embedded": dict(EMBEDDED),
         "rho0": RHO0,
         "settings": _settings_dict(c.osqp),
@@ -202,145 +184,6 @@ def qp_parameters(config: ControllerConfig | None, n_params: int) -> dict:
 def qp_prefix(config: ControllerConfig | None, n_params: int) -> str:
     """C symbol prefix of the QP library for ``config``: ``qp_<12 hex>``."""
     return "qp_" + description_hash(KIND, qp_parameters(config, n_params))[:12]
-
-
-# ---------------------------------------------------------- trace packing
-_SOURCES = ("H", "f", "G", "lo", "hi")
-
-
-class _Recorder:
-    """Stands in for `SimplexQP.solver`: records what `SimplexQP.solve` hands OSQP."""
-
-    def __init__(self):
-        self.data = None
-
-    def update(self, **kwargs):
-        self.data = {k: np.array(v, dtype=float).ravel() for k, v in kwargs.items()}
-
-    def solve(self, raise_error=False):
-        info = SimpleNamespace(status_val=int(osqp.SolverStatus.OSQP_SOLVED), iter=0)
-        return SimpleNamespace(x=None, y=None, info=info)
-
-
-def _tagged_inputs(n: int, rows: int, base: float):
-    sizes = {"H": n * n, "f": n, "G": rows * n, "lo": rows, "hi": rows}
-    tags, arrays, k = {}, {}, 0
-    for name in _SOURCES:
-        vals = base + 0.25 + np.arange(k, k + sizes[name], dtype=float)
-        for i, v in enumerate(vals):
-            tags[float(v)] = (name, i)
-        arrays[name] = vals
-        k += sizes[name]
-    arrays["H"] = arrays["H"].reshape(n, n)
-    arrays["G"] = arrays["G"].reshape(rows, n)
-    return arrays, tags
-
-
-def trace_packing(inst: QPInstance, settings: OSQPSettings) -> dict:
-    """How `SimplexQP.solve` fills OSQP's arrays for ``inst``.
-
-    Returns, per target array (Px, Ax, q, l, u), ``template`` (its values
-    with the input-fed entries zeroed) and ``copies``: a list of (target
-    index, source name, flat source index). H and G are read C-order
-    (``H[i, j]`` is ``i * n + j``). Raises RuntimeError if the packing is not
-    plain copies into fixed positions (then this generator cannot mirror it).
-    """
-    traces = []
-    for base in (1.0e6, -3.0e7):
-        qp = inst.simplex_qp(settings)
-        rec = _Recorder()
-        qp.solver = rec
-        arrays, tags = _tagged_inputs(inst.n, inst.rows, base)
-        qp.solve(arrays["H"], arrays["f"], arrays["G"], arrays["lo"], arrays["hi"])
-        if rec.data is None or set(rec.data) != set(_TARGETS):
-            raise RuntimeError(f"SimplexQP.solve no longer updates exactly {_TARGETS}; update robotmpc.qp_codegen")
-        out = {}
-        for t in _TARGETS:
-            vals = rec.data[t]
-            template = vals.copy()
-            copies = []
-            for i, v in enumerate(vals.tolist()):
-                if v in tags:
-                    copies.append((i, *tags[v]))
-                    template[i] = 0.0
-            out[t] = {"template": template, "copies": copies}
-        traces.append(out)
-    # A value computed from the inputs (rather than copied) differs between
-    # the two tag sets, and so does a template value that happened to equal
-    # a tag.
-    a, b = traces
-    for t in _TARGETS:
-        if a[t]["copies"] != b[t]["copies"] or not np.array_equal(a[t]["template"], b[t]["template"]):
-            raise RuntimeError(f"SimplexQP.solve does not fill OSQP's {t} by plain copies into fixed "
-                               "positions: robotmpc.qp_codegen cannot mirror it")
-    return a
-
-
-# ------------------------------------------------------- AMD orderings
-_INT_ARRAY = r"OSQPInt {name}\[(\d+)\] = \{{([^}}]*)\}}"
-
-
-def _parse_int_array(text: str, name: str) -> list[int]:
-    match = re.search(_INT_ARRAY.format(name=re.escape(name)), text)
-    if match is None:
-        raise RuntimeError(f"OSQP's generated workspace has no array {name}; update robotmpc.qp_codegen")
-    values = [int(v) for v in match.group(2).replace("\n", " ").split(",") if v.strip()]
-    if len(values) != int(match.group(1)):
-        raise RuntimeError(f"could not parse {name} from OSQP's generated workspace")
-    return values
-
-
-def _workspace_patterns(text: str, prefix: str) -> dict:
-    names = ("P_csc_p", "P_csc_i", "A_csc_p", "A_csc_i")
-    return {name: _parse_int_array(text, f"{prefix}data_{name}") for name in names}
-
-
-@lru_cache(maxsize=None)
-def amd_order(P_indptr: tuple, P_indices: tuple, k: int) -> tuple[int, ...]:
-    """OSQP's own AMD ordering of the KKT matrix ``[P + sigma I, A'; A,
-    -D]`` for a P of this upper-triangular pattern and a structurally dense
-    A of ``k`` rows: the matrix polish() factors when ``k`` constraints are
-    active (the pattern of the reduced A does not depend on which ones).
-    Read from the workspace OSQP writes for such a problem (the ordering is
-    not otherwise exposed)."""
-    nv = len(P_indptr) - 1
-    cols = np.repeat(np.arange(nv), np.diff(P_indptr))
-    values = np.where(np.asarray(P_indices) == cols, nv + 1.0, 0.5)  # diagonally dominant: positive definite
-    P = sp.csc_matrix((values, list(P_indices), list(P_indptr)), shape=(nv, nv))
-    A = sp.csc_matrix(np.ones((k, nv)))
-    solver = osqp.OSQP()
-    solver.setup(P, np.zeros(nv), A, -np.ones(k), np.ones(k), verbose=False)
-    with tempfile.TemporaryDirectory(prefix="robotmpc-amd-") as tmp:
-        solver.codegen(tmp, extension_name=None, include_codegen_src=False, force_rewrite=True, prefix="amd_",
-                       compile=False, **EMBEDDED)
-        text = (Path(tmp) / "amd_workspace.c").read_text()
-    order = _parse_int_array(text, "amd_linsys_P")
-    if sorted(order) != list(range(nv + k)):
-        raise RuntimeError(f"OSQP's KKT ordering for k = {k} is not a permutation of {nv + k}")
-    pattern = _workspace_patterns(text, "amd_")
-    if pattern["P_csc_p"] != list(P_indptr) or pattern["P_csc_i"] != list(P_indices):
-        raise RuntimeError("OSQP changed the pattern of P; update robotmpc.qp_codegen")
-    return tuple(order)
-
-
-def _polish_orders(workspace_text: str, prefix: str, nv: int, m: int) -> dict:
-    """The AMD orderings polish() would use, for k = 1 .. m active rows."""
-    pat = _workspace_patterns(workspace_text, prefix)
-    if pat["A_csc_p"] != list(range(0, m * nv + 1, m)) or pat["A_csc_i"] != list(range(m)) * nv:
-        raise RuntimeError("A is not structurally dense in OSQP's workspace: the polish orderings would depend "
-                           "on which rows are active; update robotmpc.qp_codegen")
-    key = (tuple(pat["P_csc_p"]), tuple(pat["P_csc_i"]))
-    return {"key": key, "orders": [amd_order(*key, k) for k in range(1, m + 1)]}
-
-
-_STAMP = re.compile(r"This file was autogenerated by OSQP on .*")
-
-
-def _normalise(path: Path) -> None:
-    """Drop OSQP's generation timestamp so identical problems give identical
-    sources (and builds)."""
-    text = path.read_text()
-    path.write_text(_STAMP.sub(f"This file was autogenerated by OSQP {osqp.__version__} (robotmpc.qp_codegen)", text))
 
 
 def _function_spec(lib_prefix: str, inst: QPInstance, d: dict) -> dict:
@@ -361,27 +204,6 @@ def _function_spec(lib_prefix: str, inst: QPInstance, d: dict) -> dict:
     }
 
 
-def prune_stale_qp(directory: Path, manifest: dict) -> None:
-    """Drop qp entries built from another description (what
-    `robotmpc.manifest.prune_stale` checks), from other module sources or
-    from another osqp: they can never load again. Unlike prune_stale this
-    also removes their copy of the OSQP sources (a directory)."""
-    current = (description_sources_sha256(), osqp.__version__, osqp_codegen_digest(), QP_FORMAT)
-    for prefix, entry in list(manifest["libraries"].items()):
-        if entry.get("kind") != KIND:
-            continue
-        p = entry.get("parameters", {})
-        try:
-            fresh = description_hash(KIND, p) == entry.get("description_hash")
-        except (KeyError, TypeError):
-            fresh = False
-        if fresh and (p.get("sources_sha256"), p.get("osqp_version"), p.get("osqp_codegen_sha256"),
-                      p.get("format")) == current:
-            continue
-        _remove_files(directory, entry)
-        del manifest["libraries"][prefix]
-
-
 def remove_empty_osqp_dirs(directory: Path, manifest: dict) -> None:
     """`robotmpc.manifest.prune_stale` removes a stale entry's files but not
     the (then empty) directory tree of its OSQP sources."""
@@ -389,15 +211,6 @@ def remove_empty_osqp_dirs(directory: Path, manifest: dict) -> None:
     for d in [*directory.glob("qp_*_osqp"), *directory.glob("cycle_*_osqp")]:
         if d.is_dir() and d.name not in used and not any(p.is_file() for p in d.rglob("*")):
             shutil.rmtree(d, ignore_errors=True)
-
-
-def _remove_files(directory: Path, entry: dict) -> None:
-    for name in list(entry.get("sources", {})) + [entry.get("library", "")]:
-        if name:
-            (directory / name).unlink(missing_ok=True)
-    osqp_dir = entry.get("osqp_dir")
-    if osqp_dir and (directory / osqp_dir).is_dir():
-        shutil.rmtree(directory / osqp_dir, ignore_errors=True)
 
 
 @dataclass
@@ -410,47 +223,6 @@ class GeneratedQP:
     osqp_dir: str          # the directory (relative to the library's) holding OSQP's solver sources
     includes: list         # the include flags, relative to the library's directory
     flags: tuple           # QP_CFLAGS plus the include flags, absolute
-
-
-# Appended to each OSQP workspace file: the instance's whole mutable state
-# (every object OSQP's codegen defines there) saved to and loaded from a
-# caller's buffer, so several contexts can share one workspace in turn
-# (robotmpc/csrc/cycle.c). Pointers inside the structs always point at the
-# same globals, so a byte copy is exact.
-_STATE_C = """
-/* ---- robotmpc: save / load this instance's state (robotmpc.qp_codegen) ---- */
-#include <string.h>
-static const struct {{ void* at; size_t bytes; }} {p}state_objects[{count}] = {{
-{entries}
-}};
-size_t {p}state_bytes(void) {{
-  size_t total = 0;
-  for (int i = 0; i < {count}; ++i) total += {p}state_objects[i].bytes;
-  return total;
-}}
-void {p}state_save(unsigned char* out) {{
-  for (int i = 0; i < {count}; ++i) {{
-    memcpy(out, {p}state_objects[i].at, {p}state_objects[i].bytes);
-    out += {p}state_objects[i].bytes;
-  }}
-}}
-void {p}state_load(const unsigned char* in) {{
-  for (int i = 0; i < {count}; ++i) {{
-    memcpy({p}state_objects[i].at, in, {p}state_objects[i].bytes);
-    in += {p}state_objects[i].bytes;
-  }}
-}}
-"""
-_GLOBAL = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*\s+([A-Za-z_][A-Za-z0-9_]*)\s*(\[\d+\])?\s*[=;]", re.M)
-
-
-def _append_state_functions(path: Path, prefix: str) -> None:
-    text = path.read_text()
-    names = [m.group(1) for m in _GLOBAL.finditer(text) if m.group(1).startswith(prefix)]
-    if f"{prefix}solver" not in names or len(names) != len(set(names)):
-        raise RuntimeError(f"could not list the objects of OSQP's workspace {path.name}; update robotmpc.qp_codegen")
-    entries = ",\n".join(f"  {{(void*)&{n}, sizeof {n}}}" for n in names)
-    path.write_text(text + _STATE_C.format(p=prefix, count=len(names), entries=entries))
 
 
 def generate_qp(instances, settings: OSQPSettings, lib_prefix: str, directory: Path, dhash: str,
@@ -474,21 +246,21 @@ def generate_qp(instances, settings: OSQPSettings, lib_prefix: str, directory: P
             qp.solver.codegen(str(out), extension_name=None, include_codegen_src=(k == 0), force_rewrite=True,
                               prefix=p, compile=False, **EMBEDDED)
             text = (out / "osqp_configure.h").read_text()
-            if configure is not None and _STAMP.sub("", text) != _STAMP.sub("", configure):
+            if configure is not None and STAMP.sub("", text) != STAMP.sub("", configure):
                 raise RuntimeError("OSQP wrote different osqp_configure.h for two instances of one library")
             configure = text
             for suffix in ("workspace.c", "workspace.h"):
                 dst = directory / f"{p}{suffix}"
                 shutil.copyfile(out / f"{p}{suffix}", dst)
-                _normalise(dst)
+                normalise(dst)
                 if suffix.endswith(".c"):
-                    _append_state_functions(dst, p)
+                    append_state_functions(dst, p)
                 (sources if suffix.endswith(".c") else headers).append(dst)
             traces[inst.role] = trace_packing(inst, settings)
             nnz_P = len(traces[inst.role]["Px"]["template"])
             nnz_A = len(traces[inst.role]["Ax"]["template"])
             dims[inst.role] = {"nv": qp.nv, "m": qp.m, "nnz_P": nnz_P, "nnz_A": nnz_A}
-            amd[inst.role] = _polish_orders((out / f"{p}workspace.c").read_text(), p, qp.nv, qp.m)
+            amd[inst.role] = polish_orders((out / f"{p}workspace.c").read_text(), p, qp.nv, qp.m)
             if (qp.solver.n, qp.solver.m) != (qp.nv, qp.m):
                 raise RuntimeError(f"OSQP sees ({qp.solver.n}, {qp.solver.m}), SimplexQP says ({qp.nv}, {qp.m})")
         # One copy of OSQP's solver sources for all the workspaces.
@@ -501,7 +273,7 @@ def generate_qp(instances, settings: OSQPSettings, lib_prefix: str, directory: P
             dst.parent.mkdir(parents=True, exist_ok=True)
             shutil.copyfile(first / rel, dst)
             if rel == "osqp_configure.h":
-                _normalise(dst)
+                normalise(dst)
             (sources if rel.endswith(".c") else headers).append(dst)
     specs = {inst.role: _function_spec(lib_prefix, inst, dims[inst.role]) for inst in instances}
     api = directory / f"{lib_prefix}_qp_api.c"
@@ -545,7 +317,6 @@ def build_qp(config: ControllerConfig | None = None, directory: Path | None = No
         "functions": gen.specs,
     }
     manifest = read_manifest(directory)
-    prune_stale_qp(directory, manifest)
     prune_stale(directory, manifest)
     remove_empty_osqp_dirs(directory, manifest)
     manifest["libraries"][lib_prefix] = entry

@@ -442,7 +442,7 @@ def test_rebuild_is_reproducible_and_prunes(small_build, tmp_path):
     d, prefix, entry = _copy(small_build, tmp_path)
     again = build_qp(SMALL, d, n_params=1)
     assert again["sources"] == entry["sources"]
-    _edit_manifest(d, prefix, lambda e: e["parameters"]["sources_sha256"].__setitem__("qp_codegen.py", "0" * 64))
+    _edit_manifest(d, prefix, lambda e: e.__setitem__("description_hash", "0" * 64))
     build_qp(SMALL, d, n_params=2)
     libraries = read_manifest(d)["libraries"]
     assert prefix not in libraries and qp_prefix(SMALL, 2) in libraries
