@@ -15,10 +15,10 @@ the garbage collector is paused while timing (as a real-time loop would),
 which the output states.
 
 Controllers: ``lq``, ``lm``, ``lmt`` (the C backend: one call into the
-generated cycle), ``lq-python``, ``lm-python``, ``lmt-python`` (the Python
-reference pipeline on the same generated linear algebra), ``mpc-python``
-(full constrained linear MPC by OSQP's Python interface, the optimality
-reference), ``naive`` (LMT the plain way: scipy Riccati/Lyapunov, CasADi
+generated cycle), ``mpc`` (full constrained linear MPC, the optimality
+reference, generated the same way: its sparse QP on OSQP's embedded C),
+``lq-python``, ``lm-python``, ``lmt-python``, ``mpc-python`` (the same on
+the Python backend: the reference pipeline, OSQP's Python interface), ``naive`` (LMT the plain way: scipy Riccati/Lyapunov, CasADi
 Function calls) and ``do-mpc`` (the nonlinear MPC a user might pick instead,
 `robotmpc.controllers.do_mpc_peer`, when ``robotmpc[peers]`` is installed; at
 ~10 ms a cycle it runs only the first ``--do-mpc-cycles`` cycles of the first
@@ -49,7 +49,7 @@ from .scenarios import paper_scenarios
 from .simulation import ClosedLoop
 
 BENCH_SCHEMA = "robotmpc.bench/1"
-ALL = ("lq", "lm", "lmt", "lq-python", "lm-python", "lmt-python", "mpc-python", "naive", "do-mpc")
+ALL = ("lq", "lm", "lmt", "mpc", "lq-python", "lm-python", "lmt-python", "mpc-python", "naive", "do-mpc")
 DEFAULT = tuple(c for c in ALL if c != "do-mpc")  # do-mpc joins when installed (see `available`)
 
 
@@ -196,18 +196,19 @@ def run(controllers=DEFAULT, cycles: int = 10000, progress: bool = True, do_mpc_
                                "(its J covers those cycles)")
     C = result["controllers"]
     ratios = {}
-    for c in ("lq", "lm", "lmt"):
+    for c in ("lq", "lm", "lmt", "mpc"):
         if c in C and f"{c}-python" in C:
             for q in ("p50", "p99"):
                 ratios[f"{c}_c_speedup_over_python_{q}"] = C[f"{c}-python"]["total_us"][q] / C[c]["total_us"][q]
     if "lmt" in C:
-        for peer in ("mpc-python", "naive", "do-mpc"):
+        for peer in ("mpc", "mpc-python", "naive", "do-mpc"):
             if peer in C:
                 key = peer.replace("-", "_")
                 ratios[f"lmt_speedup_over_{key}_p50"] = C[peer]["total_us"]["p50"] / C["lmt"]["total_us"]["p50"]
                 ratios[f"lmt_speedup_over_{key}_p99"] = C[peer]["total_us"]["p99"] / C["lmt"]["total_us"]["p99"]
-        if "mpc-python" in C:
-            M = C["mpc-python"]
+        mpc = "mpc" if "mpc" in C else "mpc-python" if "mpc-python" in C else None  # the same runs on either backend
+        if mpc:
+            M = C[mpc]
             ratios["J_lmt_over_J_mpc"] = C["lmt"]["J"] / M["J"]
             both = [s for s, ok in C["lmt"]["stable_by_scenario"].items() if ok and M["stable_by_scenario"].get(s)]
             ratios["J_lmt_over_J_mpc_by_scenario"] = {s: C["lmt"]["J_by_scenario"][s] / M["J_by_scenario"][s]

@@ -47,7 +47,7 @@ CSRC = {"cycle_internal.h": "{prefix}_cycle_internal.h", "context.c": "{prefix}_
         "cycle.c": "{prefix}_cycle.c"}
 # OSQP's statuses the cycle compares (by name, from the installed osqp).
 _STATUSES = ("OSQP_SOLVED", "OSQP_SOLVED_INACCURATE", "OSQP_PRIMAL_INFEASIBLE", "OSQP_PRIMAL_INFEASIBLE_INACCURATE")
-CONTROLLERS = ("lq", "lm", "lmt")
+CONTROLLERS = ("lq", "lm", "lmt", "mpc")
 
 
 def layout(config: ControllerConfig | None, controller: str = "lmt") -> dict:
@@ -90,12 +90,15 @@ def cycle_prefix(params: ArmParams, config: ControllerConfig | None = None, cont
 def qp_roles(config: ControllerConfig) -> list:
     """The QP instances of LM and LMT in a cycle library, in the order of
     the cycle's table: ``lm_compact``, ``lm_full`` (, ``lm_soft_full``,
-    ``lm_soft_compact``), then the same for ``lmt``."""
-    from .qp_codegen import qp_instances
+    ``lm_soft_compact``), then the same for ``lmt``, then (without state
+    bounds) the full-MPC peer's ``mpc``."""
+    from .qp_codegen import MPCInstance, qp_instances
 
     out = []
     for name, n in (("lm", 1), ("lmt", 2)):
         out += [replace(inst, role=f"{name}_{inst.role}") for inst in qp_instances(config, n)]
+    if not config.has_state_bounds:  # the MPC peer imposes input limits only
+        out.append(MPCInstance("mpc", config.horizon))
     return out
 
 
@@ -148,7 +151,8 @@ def _layout_header(prefix: str, lay: dict, c: ControllerConfig, sizes: dict, rol
     for inst in roles:
         p = specs[inst.role]["prefix"]
         d = specs[inst.role]["dims"]
-        entries.append(f"  {{{p}solve, {p}update_solve, {p}set_eps, {p}state_bytes, {p}state_save, "
+        solve = f"{p}solve" if "solve" in specs[inst.role]["symbols"] else "NULL"
+        entries.append(f"  {{{solve}, {p}update_solve, {p}set_eps, {p}state_bytes, {p}state_save, "
                        f"{p}state_load, {inst.n}, {inst.rows}, {d['nv']}, {d['m']}, {1 if inst.soft else 0}}}"
                        f"  /* {inst.role} */")
     lines += ["static const rmpc_qp_instance rmpc_qp[RMPC_N_QP] = {", ",\n".join(entries), "};"]
@@ -157,12 +161,38 @@ def _layout_header(prefix: str, lay: dict, c: ControllerConfig, sizes: dict, rol
     for name in CONTROLLERS:
         row = [index.get(f"{name}_{r}", -1) for r in ("compact", "full", "soft_compact", "soft_full")]
         table.append("{" + ", ".join(map(str, row)) + "}")
-    lines += ["/* Per controller (LQ, LM, LMT): the compact, full, soft compact and soft full instances. */",
-              "static const int rmpc_qp_index[3][4] = {" + ", ".join(table) + "};",
+    lines += ["/* Per controller (LQ, LM, LMT, MPC): the compact, full, soft compact and soft full instances. */",
+              f"static const int rmpc_qp_index[{len(CONTROLLERS)}][4] = {{" + ", ".join(table) + "};",
               f"#define RMPC_MAX_NV {max(specs[i.role]['dims']['nv'] for i in roles)}",
               f"#define RMPC_MAX_M {max(specs[i.role]['dims']['m'] for i in roles)}",
-              "", "#endif", ""]
+              *_mpc_tables(lay, index), "", "#endif", ""]
     return "\n".join(lines)
+
+
+def _mpc_tables(lay: dict, index: dict) -> list:
+    """The full-MPC peer's QP layout for csrc/cycle.c: per stored entry of P
+    and A what fills it (`robotmpc.controllers.mpc.SparseMPC`)."""
+    if "mpc" not in index:
+        return ["#define RMPC_QP_MPC (-1)  /* no MPC peer with state bounds */",
+                "#define RMPC_MPC_NNZ_P 1", "#define RMPC_MPC_NNZ_A 1", "#define RMPC_MPC_M 1"]
+    from .controllers.mpc import sparse_mpc
+
+    qp = sparse_mpc(lay["horizon"])
+    P_kind = {"Q": 0, "R": 1, "T": 2}
+    A_kind = {"I": 0, "A": 1, "B": 2}
+
+    def table(name, values):
+        return f"static const int {name}[{len(values)}] = {{{', '.join(map(str, values))}}};"
+
+    return [f"#define RMPC_QP_MPC {index['mpc']}", f"#define RMPC_MPC_NXV {qp.nxv}", f"#define RMPC_MPC_NV {qp.nv}",
+            f"#define RMPC_MPC_M {qp.m}", f"#define RMPC_MPC_NEQ {qp.n_eq}",
+            f"#define RMPC_MPC_NNZ_P {len(qp.P_tags)}", f"#define RMPC_MPC_NNZ_A {len(qp.A_tags)}",
+            "/* P entry k = 2 M[i][j] with M = Q (0), R (1) or the terminal P_LQ (2) */",
+            table("rmpc_mpc_P_kind", [P_kind[t] for t, _, _ in qp.P_tags]),
+            table("rmpc_mpc_P_i", [i for _, i, _ in qp.P_tags]), table("rmpc_mpc_P_j", [j for _, _, j in qp.P_tags]),
+            "/* A entry k = 1 (0), -A[i][j] (1) or -B[i][j] (2) */",
+            table("rmpc_mpc_A_kind", [A_kind[t] for t, _, _ in qp.A_tags]),
+            table("rmpc_mpc_A_i", [i for _, i, _ in qp.A_tags]), table("rmpc_mpc_A_j", [j for _, _, j in qp.A_tags])]
 
 
 def _cycle_sources(prefix: str) -> dict:

@@ -13,7 +13,8 @@ COMMON_HEADER = r"""/* The C API of a generated robotmpc control cycle (robotmpc
  * Each cycle library libcycle_<hash>.so comes with <prefix>_cycle.h, which
  * declares that library's sizes, structs and functions (all symbols carry
  * the library's prefix, so libraries of different arms or layouts coexist in
- * one process). A library runs LQ, LM and LMT for one arm and one layout
+ * one process). A library runs LQ, LM, LMT (and the full-MPC peer, for
+ * comparisons) for one arm and one layout
  * (horizon, state bounds on or off, infeasibility policy, OSQP settings),
  * which its header states.
  *
@@ -87,7 +88,8 @@ typedef enum {
 } rmpc_error;
 
 /* The controller a context runs. */
-typedef enum { RMPC_LQ = 0, RMPC_LM = 1, RMPC_LMT = 2 } rmpc_controller;
+typedef enum { RMPC_LQ = 0, RMPC_LM = 1, RMPC_LMT = 2, RMPC_MPC = 3 /* the full-MPC peer (no state bounds) */
+} rmpc_controller;
 
 /* How the command was obtained (as robotmpc.controllers.ControlStatus). */
 typedef enum {

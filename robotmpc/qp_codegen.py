@@ -128,6 +128,33 @@ class QPInstance:
         return asdict(self)
 
 
+@dataclass(frozen=True)
+class MPCInstance:
+    """The sparse QP of the full-MPC peer (`robotmpc.controllers.mpc.MPC`):
+    its workspace is generated as the peer sets it up; it is neither packed
+    nor polished (the peer is not), and its caller fills OSQP's arrays."""
+
+    role: str
+    horizon: int
+    n = 0          # no interpolation parameters
+    soft = False
+    soft_penalty = None
+
+    @property
+    def rows(self) -> int:
+        return 2 * self.horizon  # its input-limit rows
+
+    def setup(self, settings: OSQPSettings):
+        """The peer's QP structure and its OSQP, set up as the peer sets them up."""
+        from .controllers.mpc import setup_solver, sparse_mpc
+
+        qp = sparse_mpc(self.horizon)
+        return qp, setup_solver(qp, ControllerConfig(horizon=self.horizon, osqp=settings))
+
+    def to_dict(self) -> dict:
+        return {"role": self.role, "kind": "mpc", "horizon": self.horizon}
+
+
 def qp_instances(config: ControllerConfig | None, n_params: int) -> tuple[QPInstance, ...]:
     """The QP instances `Controller.__init__` builds for ``config`` and
     ``n_params`` interpolation parameters (1: LM, 2: LMT), in its order:
@@ -186,16 +213,18 @@ def qp_prefix(config: ControllerConfig | None, n_params: int) -> str:
     return "qp_" + description_hash(KIND, qp_parameters(config, n_params))[:12]
 
 
-def _function_spec(lib_prefix: str, inst: QPInstance, d: dict) -> dict:
+def _function_spec(lib_prefix: str, inst, d: dict) -> dict:
     p = instance_prefix(lib_prefix, inst.role)
+    packed = not isinstance(inst, MPCInstance)
     return {
         "prefix": p,
         "symbols": {name: p + name for name in
-                    ("solve", "update_solve", "cold_start", "warm_start", "update_rho", "set_eps", "get_eps", "dims")},
+                    ("solve", "update_solve", "cold_start", "warm_start", "update_rho", "set_eps", "get_eps", "dims")
+                    if packed or name != "solve"},
         "instance": inst.to_dict(),
         "dims": d,
         "inputs": [["H", [inst.n, inst.n]], ["f", [inst.n]], ["G", [inst.rows, inst.n]],
-                   ["lo", [inst.rows]], ["hi", [inst.rows]]],
+                   ["lo", [inst.rows]], ["hi", [inst.rows]]] if packed else [],
         "raw_inputs": [["Px", [d["nnz_P"]]], ["Ax", [d["nnz_A"]]], ["q", [d["nv"]]], ["l", [d["m"]]],
                        ["u", [d["m"]]]],
         "outputs": [["x", [d["nv"]]], ["y", [d["m"]]], ["istat", [len(ISTAT)]], ["dstat", [len(DSTAT)]]],
@@ -240,10 +269,16 @@ def generate_qp(instances, settings: OSQPSettings, lib_prefix: str, directory: P
         tmp = Path(tmp)
         configure = None
         for k, inst in enumerate(instances):
-            qp = inst.simplex_qp(settings)   # set up, never solved: its state is the workspace's
+            mpc = isinstance(inst, MPCInstance)
+            # set up, never solved: its state is the workspace's
+            if mpc:
+                qp, solver = inst.setup(settings)
+            else:
+                qp = inst.simplex_qp(settings)
+                solver = qp.solver
             p = instance_prefix(lib_prefix, inst.role)
             out = tmp / inst.role
-            qp.solver.codegen(str(out), extension_name=None, include_codegen_src=(k == 0), force_rewrite=True,
+            solver.codegen(str(out), extension_name=None, include_codegen_src=(k == 0), force_rewrite=True,
                               prefix=p, compile=False, **EMBEDDED)
             text = (out / "osqp_configure.h").read_text()
             if configure is not None and STAMP.sub("", text) != STAMP.sub("", configure):
@@ -256,13 +291,16 @@ def generate_qp(instances, settings: OSQPSettings, lib_prefix: str, directory: P
                 if suffix.endswith(".c"):
                     append_state_functions(dst, p)
                 (sources if suffix.endswith(".c") else headers).append(dst)
+            if mpc:
+                dims[inst.role] = {"nv": qp.nv, "m": qp.m, "nnz_P": len(qp.P_tags), "nnz_A": len(qp.A_tags)}
+                continue
             traces[inst.role] = trace_packing(inst, settings)
             nnz_P = len(traces[inst.role]["Px"]["template"])
             nnz_A = len(traces[inst.role]["Ax"]["template"])
             dims[inst.role] = {"nv": qp.nv, "m": qp.m, "nnz_P": nnz_P, "nnz_A": nnz_A}
             amd[inst.role] = polish_orders((out / f"{p}workspace.c").read_text(), p, qp.nv, qp.m)
-            if (qp.solver.n, qp.solver.m) != (qp.nv, qp.m):
-                raise RuntimeError(f"OSQP sees ({qp.solver.n}, {qp.solver.m}), SimplexQP says ({qp.nv}, {qp.m})")
+            if (solver.n, solver.m) != (qp.nv, qp.m):
+                raise RuntimeError(f"OSQP sees ({solver.n}, {solver.m}), SimplexQP says ({qp.nv}, {qp.m})")
         # One copy of OSQP's solver sources for all the workspaces.
         first = tmp / instances[0].role
         if (directory / osqp_dir).exists():

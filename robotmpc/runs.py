@@ -23,31 +23,32 @@ def make_controller(name: str, scenario: Scenario, arm: Arm, linalg: CycleLinear
     """The controller ``name`` configured as the scenario says, on the
     scenario's backend (or ``backend``): wrapped in
     `robotmpc.controllers.OffsetFree` when ``controller_config.offset_free``
-    is set, the plain controller otherwise. The MPC peer runs in Python.
-    With backend "c" and no C cycle built for the arm and the config's layout
-    (``make codegen`` builds the paper's), the run warns (RuntimeWarning, with
-    how to build it) and uses the Python pipeline, which gives the same
-    answers; the run record's ``config.backend`` says which ran."""
+    is set, the plain controller otherwise (the full-MPC peer too; it has no
+    state bounds). With backend "c" and no C cycle built for the arm and the
+    config's layout (``make codegen`` builds the paper's), the run warns
+    (RuntimeWarning, with how to build it) and uses the Python pipeline,
+    which gives the same answers; the run record's ``config.backend`` says
+    which ran."""
     cfg = scenario.controller_config
     backend = backend or scenario.backend
     if name == "mpc":
         from .controllers.mpc import MPC  # the full-MPC peer (benchmark issue)
 
-        ctrl = MPC(cfg, arm=arm)
+        cls = MPC
     else:
         try:
             cls = CONTROLLERS[name]
         except KeyError:
             raise ValueError(f"unknown controller {name!r}; known: {sorted(CONTROLLERS) + ['mpc']}") from None
-        try:
-            ctrl = cls(cfg, arm=arm, linalg=linalg, backend=backend)
-        except GeneratedCodeError as exc:
-            if backend != "c":
-                raise
-            # Same answers (tests/test_cycle_c_equivalence.py), only slower: say so, once per call.
-            warnings.warn(f"no C cycle built for this arm and controller layout, running the Python pipeline "
-                          f"({exc})", RuntimeWarning, stacklevel=2)
-            ctrl = cls(cfg, arm=arm, linalg=linalg, backend="python")
+    try:
+        ctrl = cls(cfg, arm=arm, linalg=linalg, backend=backend)
+    except GeneratedCodeError as exc:
+        if backend != "c":
+            raise
+        # Same answers (tests/test_cycle_c_equivalence.py), only slower: say so, once per call.
+        warnings.warn(f"no C cycle built for this arm and controller layout, running the Python pipeline "
+                      f"({exc})", RuntimeWarning, stacklevel=2)
+        ctrl = cls(cfg, arm=arm, linalg=linalg, backend="python")
     if cfg.offset_free:
         from .controllers.offset_free import OffsetFree
 

@@ -27,8 +27,7 @@ from .trajectory import QuinticTrajectory
 PAPER_SCENARIO_DIR = Path(__file__).resolve().parent / "scenario_files"
 CONTROLLER_NAMES = ("lq", "lm", "lmt", "mpc")
 # Where the cycle runs (`robotmpc.controllers.Controller`): the generated C
-# cycle by default; "python" is the readable reference pipeline. The MPC peer
-# runs in Python either way (it has no C cycle yet).
+# cycle by default; "python" is the readable reference pipeline.
 BACKENDS = ("c", "python")
 MAX_DURATION = 120.0  # s
 

@@ -17,7 +17,9 @@ import pytest
 
 from conftest import random_arm_point
 from robotmpc.controllers import LM, LMT, LQ, ControllerConfig, ControlStatus, OSQPSettings
+from robotmpc.controllers.cycle_c import CCycle
 from robotmpc.controllers.interpolation import CONTROLLERS
+from robotmpc.controllers.mpc import MPC
 from robotmpc.cycle_codegen import build_cycle
 from robotmpc.scenarios import paper_scenarios
 from robotmpc.simulation import simulate
@@ -25,9 +27,9 @@ from robotmpc.simulation import simulate
 OPT = (ControlStatus.OPTIMAL_UNCONSTRAINED, ControlStatus.OPTIMAL_CONSTRAINED)
 
 
-def _run(arm, la, sc, backend, config=None, directory=None):
-    ctrl = CONTROLLERS[sc.controller](config or sc.controller_config, arm=arm, linalg=la, backend=backend,
-                                      directory=directory)
+def _run(arm, la, sc, backend, config=None, directory=None, controller=None):
+    cls = MPC if controller == "mpc" else CONTROLLERS[controller or sc.controller]
+    ctrl = cls(config or sc.controller_config, arm=arm, linalg=la, backend=backend, directory=directory)
     return simulate(arm, ctrl, sc.trajectory, sc.disturbance, sc.duration, sc.stability), ctrl
 
 
@@ -51,6 +53,18 @@ def test_paper_runs_agree_cycle_by_cycle(arm, la, name):
     assert ctrl.c_fallbacks == 0
     if sc.controller != "lq":
         assert ControlStatus.OPTIMAL_CONSTRAINED in c.trace.status  # not a run the LQ plan alone decides
+
+
+@pytest.mark.parametrize("name", ["lmt-late", "lmt-early"])
+def test_the_mpc_peer_in_c_gives_the_python_peers_runs(arm, la, name):
+    """The full-MPC peer's sparse QP on OSQP's embedded C (no polish, warm
+    starts) against OSQP's Python interface: the same bounds."""
+    sc = next(s for s in paper_scenarios() if s.name == name)
+    py, _ = _run(arm, la, sc, "python", controller="mpc")
+    c, ctrl = _run(arm, la, sc, "c", controller="mpc")
+    assert set(py.trace.status) == {ControlStatus.OPTIMAL_CONSTRAINED.value}
+    _assert_same_run(py, c)
+    assert ctrl.c_fallbacks == 0 and ctrl._cycle.controller == "mpc"
 
 
 @pytest.fixture(scope="module")
@@ -93,6 +107,12 @@ def test_state_bounds_and_soft_policy_agree_on_random_cycles(arm, la, bounded_so
             ControlStatus.INFEASIBLE_RECOVERED} <= seen
 
 
+def test_a_state_bounded_library_has_no_mpc_peer(arm, bounded_soft):
+    cfg, d = bounded_soft
+    with pytest.raises(ValueError, match="the MPC peer has no state bounds"):
+        CCycle(arm.params, "mpc", cfg, d)
+
+
 def test_state_bounds_need_the_nominal_states(arm, la, bounded_soft):
     cfg, d = bounded_soft
     c = LMT(cfg, arm=arm, linalg=la, backend="c", directory=d)
@@ -113,12 +133,12 @@ def one_iteration(tmp_path_factory, arm):
     return cfg, d
 
 
-@pytest.mark.parametrize("name", ["lmt-late", "lm-early"])
-def test_an_osqp_capped_at_one_iteration_takes_the_same_recovery_path(arm, la, one_iteration, name):
+@pytest.mark.parametrize("name, controller", [("lmt-late", None), ("lm-early", None), ("lmt-late", "mpc")])
+def test_an_osqp_capped_at_one_iteration_takes_the_same_recovery_path(arm, la, one_iteration, name, controller):
     cfg, d = one_iteration
     sc = next(s for s in paper_scenarios() if s.name == name)
-    py, _ = _run(arm, la, sc, "python", cfg)
-    c, _ = _run(arm, la, sc, "c", cfg, d)
+    py, _ = _run(arm, la, sc, "python", cfg, controller=controller)
+    c, _ = _run(arm, la, sc, "c", cfg, d, controller=controller)
     assert ControlStatus.SOLVER_FAILED_RECOVERED in py.trace.status
     _assert_same_run(py, c)
 

@@ -69,8 +69,8 @@ def test_brief_benchmark_record_has_the_fields(tmp_path, capsys):
     assert data["schema"] == BENCH_SCHEMA
     for key in ("cpu", "cores", "python", "packages"):
         assert key in data["machine"]
-    assert set(data["controllers"]) == {"lq", "lm", "lmt", "lq-python", "lm-python", "lmt-python", "mpc-python",
-                                        "naive", "do-mpc"}
+    assert set(data["controllers"]) == {"lq", "lm", "lmt", "mpc", "lq-python", "lm-python", "lmt-python",
+                                        "mpc-python", "naive", "do-mpc"}
     for name, c in data["controllers"].items():
         assert data["cycles"][name] >= (30 if name == "do-mpc" else 300)
         assert set(c["total_us"]) == {"min", "p50", "p99", "p999", "max"}
@@ -79,11 +79,12 @@ def test_brief_benchmark_record_has_the_fields(tmp_path, capsys):
         assert set(c["phases_us"]) == {"model", "gains", "cost_matrix", "constraints", "qp"}
         for key in ("misses_10ms", "misses_1ms", "J"):
             assert key in c
-    for key in ("lmt_c_speedup_over_python_p50", "lq_c_speedup_over_python_p99", "lmt_speedup_over_mpc_python_p50",
-                "lmt_speedup_over_do_mpc_p50", "J_lmt_over_J_mpc"):
+    for key in ("lmt_c_speedup_over_python_p50", "lq_c_speedup_over_python_p99", "mpc_c_speedup_over_python_p50",
+                "lmt_speedup_over_mpc_p50", "lmt_speedup_over_mpc_python_p50", "lmt_speedup_over_do_mpc_p50",
+                "J_lmt_over_J_mpc"):
         assert key in data["ratios"], key
     # The same runs on both backends: the same J (partial runs of 50 cycles each here).
-    for c in ("lq", "lm", "lmt"):
+    for c in ("lq", "lm", "lmt", "mpc"):
         for sc, J in data["controllers"][c]["J_by_scenario"].items():
             assert J == pytest.approx(data["controllers"][f"{c}-python"]["J_by_scenario"][sc], rel=1e-8)
     floor = data["c_floor"]

@@ -17,6 +17,7 @@ import numpy as np
 
 from ..arm import Arm
 from .config import ControllerConfig, InfeasibilityPolicy
+from .cycle_c import FALLBACK_ERRORS, CCycle, CycleError
 from .linalg import CycleLinearAlgebra
 from .qp import SimplexQP
 from .result import ControlResult, ControlStatus
@@ -84,9 +85,7 @@ class Controller:
         if backend == "c":
             if arm is None:
                 raise ValueError("backend 'c' needs the arm (its cycle library is built for the arm's parameters)")
-            from .cycle_c import CCycle  # the C backend, loaded only when asked for
-
-            if self.name not in ("lq", "lm", "lmt"):
+            if self.name not in ("lq", "lm", "lmt", "mpc"):
                 raise ValueError(f"backend 'c': {self.name} has no C cycle")
             self._cycle = CCycle(arm.params, self.name, self.config, directory)
         self.linalg = linalg if linalg is not None else CycleLinearAlgebra(directory, tol=self.config.riccati_tol)
@@ -204,8 +203,6 @@ class Controller:
     # ----------------------------------------------------------------- runtime
     def _compute_c(self, dx, u_nominal, x, u_prev, model, x_nominal) -> ControlResult | None:
         """The cycle in C, or None when the Python pipeline must take it over."""
-        from .cycle_c import FALLBACK_ERRORS, CycleError
-
         try:
             if model is None:
                 if x is None or u_prev is None:

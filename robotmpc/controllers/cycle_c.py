@@ -31,18 +31,20 @@ ERRORS = {1: "the linearisation is not finite (state far outside the model's ran
           2: "the Riccati solver did not converge", 3: "the computed command is not finite",
           4: "the cost matrix's Stein solver did not converge", 5: "the horizon prediction is not finite",
           10: "Q must be finite and symmetric", 11: "R must be finite, symmetric and positive definite",
-          12: "u_max must be finite and positive", 13: "unknown controller",
+          12: "u_max must be finite and positive",
+          13: "a controller this library does not run (the MPC peer has no state bounds)",
           14: "riccati_tol, simplex_tol and constraint_tol must be finite and positive",
           15: "ml_factor must be finite and >= 1", 16: "x_min, x_max must be free of NaN with x_min < x_max",
           20: "out of memory"}
 STATUSES = [ControlStatus.OPTIMAL_UNCONSTRAINED, ControlStatus.OPTIMAL_CONSTRAINED,
             ControlStatus.INFEASIBLE_RECOVERED, ControlStatus.SOLVER_FAILED_RECOVERED]
-CONTROLLER_IDS = {"lq": 0, "lm": 1, "lmt": 2}
+CONTROLLER_IDS = {"lq": 0, "lm": 1, "lmt": 2, "mpc": 3}
 SOLVER_NOT_RUN, SOLVER_ERROR = -1, -2
 # The errors on which the Python pipeline, which has scipy to fall back on,
 # takes the cycle over (a C loop has no such fallback: it gets the code).
 ERR_MODEL, ERR_RICCATI, ERR_COMMAND, ERR_STEIN, ERR_PREDICTION = 1, 2, 3, 4, 5
 FALLBACK_ERRORS = (ERR_RICCATI, ERR_STEIN)
+_F64 = np.dtype(np.float64)
 _CTYPES = {"int32_t": ctypes.c_int32, "int64_t": ctypes.c_int64, "double": ctypes.c_double}
 
 
@@ -83,7 +85,7 @@ class CCycle:
     ----------
     params : ArmParams
         The controller's arm (its cycle library must be built).
-    controller : {"lq", "lm", "lmt"}
+    controller : {"lq", "lm", "lmt", "mpc"}
         The controller the context runs.
     config : ControllerConfig
         Its layout (horizon, state bounds, policy, OSQP settings) selects the
@@ -148,6 +150,7 @@ class CCycle:
         self._X = np.zeros((config.horizon, nx))
         self._tail_buf = np.zeros(nx)
         self._result = Result()
+        self._du = np.ctypeslib.as_array(self._result.du)  # a view of the result's du
         r = ctypes.addressof(self._result)
         self._args = [ctx.value, self._dx.ctypes.data, self._x.ctypes.data, self._u_prev.ctypes.data,
                       self._U.ctypes.data, self._X.ctypes.data, r]
@@ -184,6 +187,9 @@ class CCycle:
             raise ValueError("tail contains NaN or inf")
 
     def _load(self, name, buf, value) -> None:
+        if type(value) is np.ndarray and value.dtype is _F64 and value.shape == buf.shape:
+            buf[...] = value  # the common case, without the conversions below (they cost microseconds)
+            return
         if np.iscomplexobj(value):
             raise ValueError(f"{name} must be real, got a complex array")
         v = np.asarray(value, dtype=float)
@@ -234,7 +240,7 @@ class CCycle:
             solver += f"; soft: {_status_name(r.soft_status)}" + (", pure candidate kept" if r.soft_kept_candidate
                                                                    else "")
         ns = r.ns
-        return ControlResult(np.array(r.du[:]), r.alpha, r.beta, STATUSES[r.status], r.cost, r.max_violation,
+        return ControlResult(self._du.copy(), r.alpha, r.beta, STATUSES[r.status], r.cost, r.max_violation,
                              solver, r.qp_iterations, PhaseTimes(ns[0], ns[1], ns[2], ns[3], ns[4]))
 
     @property

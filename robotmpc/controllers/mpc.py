@@ -15,6 +15,7 @@ the limits beyond N, so its closed-loop J is directly comparable with LMT's.
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 
 import numpy as np
 import osqp
@@ -28,72 +29,133 @@ from .result import ControlResult, ControlStatus, PhaseTimes
 _clock = time.perf_counter_ns
 
 
+@dataclass(frozen=True)
+class SparseMPC:
+    """The fixed structure of the sparse MPC QP for a horizon N (variables
+    ``[x_0 .. x_N, u_0 .. u_N-1]``, constraints ``x_0 = dx``, the dynamics,
+    the input boxes), shared by the Python peer and its generated C.
+
+    ``P_tags`` / ``A_tags`` name, per stored entry of P (upper triangle) and
+    A (CSC order), what fills it: ``("Q", i, j)``, ``("R", i, j)`` or the
+    terminal ``("T", i, j)`` (times 2: OSQP's objective is 0.5 z'Pz);
+    ``("I", 0, 0)`` (1), ``("A", i, j)`` or ``("B", i, j)`` (negated).
+    """
+
+    horizon: int
+    nxv: int
+    nv: int
+    m: int
+    n_eq: int
+    P: sp.csc_matrix
+    P_tags: tuple
+    A: sp.csc_matrix
+    A_tags: tuple
+
+    def positions(self, tags, kind: str):
+        """(positions, i, j) of the entries of ``kind``."""
+        hits = [(k, i, j) for k, (t, i, j) in enumerate(tags) if t == kind]
+        return tuple(np.array([h[c] for h in hits], dtype=int) for c in range(3))
+
+    def P_data(self, Q, R, P_terminal) -> np.ndarray:
+        src = {"Q": Q, "R": R, "T": P_terminal}
+        return np.array([2.0 * src[t][i, j] for t, i, j in self.P_tags])
+
+    def A_template(self) -> np.ndarray:
+        """A's stored values with the identity entries set, A and B zero."""
+        return np.array([1.0 if t == "I" else 0.0 for t, _, _ in self.A_tags])
+
+
+def _csc(rows, cols, tags, shape):
+    """A CSC matrix of the given entries (ones) and the tag of each stored entry."""
+    order = np.arange(len(rows))
+    M = sp.csc_matrix((order + 1.0, (rows, cols)), shape=shape)
+    perm = (M.data - 1).astype(int)  # CSC position -> entry
+    M.data[:] = 1.0
+    return M, tuple(tags[i] for i in perm)
+
+
+def sparse_mpc(N: int) -> SparseMPC:
+    """The structure of the horizon-N sparse MPC QP. Every block of P is a
+    full upper triangle (structural zeros kept), so any Q, R fit it."""
+    nxv = NX * (N + 1)
+    nv = nxv + NU * N
+    rows, cols, tags = [], [], []
+    for k in range(N + 1):                   # Q blocks, the terminal block last
+        kind = "T" if k == N else "Q"
+        for j in range(NX):
+            for i in range(j + 1):
+                rows.append(NX * k + i), cols.append(NX * k + j), tags.append((kind, i, j))
+    for k in range(N):                       # R blocks
+        for j in range(NU):
+            for i in range(j + 1):
+                rows.append(nxv + NU * k + i), cols.append(nxv + NU * k + j), tags.append(("R", i, j))
+    P, P_tags = _csc(rows, cols, tags, (nv, nv))
+    rows, cols, tags = [], [], []
+    for i in range(NX):                      # x0 = dx
+        rows.append(i), cols.append(i), tags.append(("I", 0, 0))
+    for k in range(N):                       # x_{k+1} - A x_k - B u_k = 0
+        r0 = NX * (k + 1)
+        for i in range(NX):
+            rows.append(r0 + i), cols.append(NX * (k + 1) + i), tags.append(("I", 0, 0))
+            for j in range(NX):
+                rows.append(r0 + i), cols.append(NX * k + j), tags.append(("A", i, j))
+            for j in range(NU):
+                rows.append(r0 + i), cols.append(nxv + NU * k + j), tags.append(("B", i, j))
+    n_eq = NX * (N + 1)
+    for k in range(N):                       # input boxes
+        for j in range(NU):
+            rows.append(n_eq + NU * k + j), cols.append(nxv + NU * k + j), tags.append(("I", 0, 0))
+    m = n_eq + NU * N
+    A, A_tags = _csc(rows, cols, tags, (m, nv))
+    return SparseMPC(N, nxv, nv, m, n_eq, P, P_tags, A, A_tags)
+
+
+def setup_solver(qp: SparseMPC, config: ControllerConfig) -> osqp.OSQP:
+    """OSQP set up for ``qp`` as the peer uses it (not polished, warm-started)."""
+    P = qp.P.copy()
+    P.data[:] = qp.P_data(config.Q, config.R, np.ones((NX, NX)))
+    A = qp.A.copy()
+    A.data[:] = 1.0
+    solver = osqp.OSQP()
+    solver.setup(P, np.zeros(qp.nv), A, np.zeros(qp.m), np.zeros(qp.m), verbose=False, eps_abs=1e-6,
+                 eps_rel=1e-6, max_iter=config.osqp.max_iter, polishing=False, warm_starting=True, rho=RHO0)
+    return solver
+
+
 class MPC(Controller):
     """Sparse-form constrained linear MPC by OSQP (see module docstring).
 
     State bounds, if configured, are not imposed (the paper's results use
     input limits only); a ValueError says so rather than ignore them.
+    ``backend="c"`` runs the whole cycle in the generated C (the same QP on
+    OSQP's embedded C, `robotmpc.cycle_codegen`); ``"python"`` (the default)
+    on OSQP's Python interface.
     """
 
     name = "mpc"
     n_params = 0
 
-    def __init__(self, config: ControllerConfig | None = None, arm=None, linalg=None, directory=None):
-        super().__init__(config, arm, linalg, directory)  # the Python backend: the peer has no C cycle
-        c = self.config
-        if c.has_state_bounds:
+    def __init__(self, config: ControllerConfig | None = None, arm=None, linalg=None, directory=None,
+                 backend: str = "python"):
+        if config is not None and config.has_state_bounds:
             raise ValueError("MPC peer: state bounds are not supported (input limits only)")
+        super().__init__(config, arm, linalg, directory, backend=backend)
+        c = self.config
         N = c.horizon
         self._N = N
-        nxv = NX * (N + 1)
-        nv = nxv + NU * N
-        self._nxv = nxv
-        # Objective: block-diagonal P = 2 diag(Q, ..., Q, P_N, R, ..., R), upper triangle.
-        blocks = [c.Q] * N + [np.ones((NX, NX))] + [c.R] * N
-        P = sp.triu(sp.block_diag([2.0 * b for b in blocks], format="csc"), format="csc")
-        # Fix the pattern of the terminal block to its full upper triangle.
-        self._P = P
-        self._terminal_ij = [(i, j) for j in range(NX) for i in range(j + 1)]
-        self._P_terminal = self._locate(P, [(nxv - NX + i, nxv - NX + j) for i, j in self._terminal_ij])
-        ti = np.array(self._terminal_ij)
-        self._terminal_rows, self._terminal_cols = ti[:, 0], ti[:, 1]
-        # Constraints: x0 = dx; x_{i+1} - A x_i - B u_i = 0; box on u.
-        rows, cols, tags = [], [], []
-        for i in range(NX):                      # x0 = dx
-            rows.append(i), cols.append(i), tags.append(("I", 0, 0))
-        for k in range(N):
-            r0 = NX * (k + 1)
-            for i in range(NX):
-                rows.append(r0 + i), cols.append(NX * (k + 1) + i), tags.append(("I", 0, 0))
-                for j in range(NX):
-                    rows.append(r0 + i), cols.append(NX * k + j), tags.append(("A", i, j))
-                for j in range(NU):
-                    rows.append(r0 + i), cols.append(nxv + NU * k + j), tags.append(("B", i, j))
-        n_eq = NX * (N + 1)
-        for k in range(N):
-            for j in range(NU):
-                rows.append(n_eq + NU * k + j), cols.append(nxv + NU * k + j), tags.append(("I", 0, 0))
-        m = n_eq + NU * N
-        self._nv, self._m = nv, m
-        order = np.arange(len(rows))
-        A = sp.csc_matrix((order + 1.0, (rows, cols)), shape=(m, nv))
-        perm = (A.data - 1).astype(int)          # CSC position -> tag index
-        self._A_tags = [tags[i] for i in perm]
-        self._Ax = np.array([1.0 if t[0] == "I" else 0.0 for t in self._A_tags])
-        self._A_idx = {"A": [], "B": []}
-        for pos, (kind, i, j) in enumerate(self._A_tags):
-            if kind in ("A", "B"):
-                self._A_idx[kind].append((pos, i, j))
-        self._A_pos = {k: np.array([p for p, _, _ in v]) for k, v in self._A_idx.items()}
-        self._A_ij = {k: (np.array([i for _, i, _ in v]), np.array([j for _, _, j in v])) for k, v in self._A_idx.items()}
-        A.data[:] = 1.0
-        self._l = np.zeros(m)
-        self._u = np.zeros(m)
-        self._n_eq = n_eq
-        self._solver = osqp.OSQP()
-        s = c.osqp
-        self._solver.setup(P, np.zeros(nv), A, self._l, self._u, verbose=False, eps_abs=1e-6, eps_rel=1e-6,
-                           max_iter=s.max_iter, polishing=False, warm_starting=True, rho=RHO0)
+        qp = self._qp_structure = sparse_mpc(N)
+        self._nxv, self._nv, self._m, self._n_eq = qp.nxv, qp.nv, qp.m, qp.n_eq
+        self._P = qp.P.copy()
+        self._P.data[:] = qp.P_data(c.Q, c.R, np.zeros((NX, NX)))
+        self._P_terminal, self._terminal_rows, self._terminal_cols = qp.positions(qp.P_tags, "T")
+        self._Ax = qp.A_template()
+        self._A_pos, self._A_ij = {}, {}
+        for kind in ("A", "B"):
+            pos, i, j = qp.positions(qp.A_tags, kind)
+            self._A_pos[kind], self._A_ij[kind] = pos, (i, j)
+        self._l = np.zeros(qp.m)
+        self._u = np.zeros(qp.m)
+        self._solver = setup_solver(qp, c)
 
     def reset(self) -> None:
         """Forget OSQP's warm start before a new run."""
@@ -102,17 +164,6 @@ class MPC(Controller):
         if solver is not None:
             solver.warm_start(x=np.zeros(self._nv), y=np.zeros(self._m))
             solver.update_settings(rho=RHO0)
-
-    @staticmethod
-    def _locate(P: sp.csc_matrix, entries):
-        pos = []
-        for i, j in entries:
-            start, end = P.indptr[j], P.indptr[j + 1]
-            hit = np.nonzero(P.indices[start:end] == i)[0]
-            if hit.size != 1:
-                raise RuntimeError("terminal block not in the pattern")
-            pos.append(start + hit[0])
-        return np.array(pos)
 
     def _finish(self, dx, A, B, K_lq, P_lq, u_nominal, x_nominal, ts):
         t0, t1, t2 = ts

@@ -72,7 +72,8 @@ int RMPC_FN(create)(const rmpc_settings* settings, RMPC_CONTEXT** out, int32_t* 
     int32_t err = RMPC_ERR_NONE;
     if (!out) return RMPC_BAD_INPUT;
     *out = NULL;
-    if (!settings || settings->controller < RMPC_LQ || settings->controller > RMPC_LMT)
+    if (!settings || settings->controller < RMPC_LQ || settings->controller > RMPC_MPC
+        || (settings->controller == RMPC_MPC && RMPC_QP_MPC < 0))
         err = RMPC_ERR_SETTINGS_CONTROLLER;
     else if (!all_finite(settings->Q, NX * NX) || !symmetric(settings->Q, NX))
         err = RMPC_ERR_SETTINGS_Q;
@@ -126,7 +127,17 @@ int RMPC_FN(create)(const rmpc_settings* settings, RMPC_CONTEXT** out, int32_t* 
     }
     c->s = *settings;
     for (int i = 0; i < NU * NU; ++i) c->R_ml[i] = settings->R[i] * settings->ml_factor;
-    c->n = settings->controller == RMPC_LQ ? 0 : (settings->controller == RMPC_LM ? 1 : 2);
+    c->n = settings->controller == RMPC_LM ? 1 : (settings->controller == RMPC_LMT ? 2 : 0);
+#if RMPC_QP_MPC >= 0
+    if (settings->controller == RMPC_MPC) {
+        for (int k = 0; k < RMPC_MPC_NNZ_P; ++k) {
+            const int i = rmpc_mpc_P_i[k], j = rmpc_mpc_P_j[k];
+            c->mpc_P[k] = rmpc_mpc_P_kind[k] == 0 ? 2.0 * settings->Q[i * NX + j]
+                        : (rmpc_mpc_P_kind[k] == 1 ? 2.0 * settings->R[i * NU + j] : 0.0);
+        }
+        for (int k = 0; k < RMPC_MPC_NNZ_A; ++k) c->mpc_Ax[k] = rmpc_mpc_A_kind[k] == 0 ? 1.0 : 0.0;
+    }
+#endif
     *out = c;
     if (error) *error = RMPC_ERR_NONE;
     return RMPC_OK;

@@ -47,7 +47,11 @@ RMPC_CONTEXT {
     double H[4], f[2], J0;
     double qx[RMPC_MAX_NV], qy[RMPC_MAX_M], qd[4];
     int qi[4];
-    int n; /* interpolation parameters: 0 (LQ), 1 (LM), 2 (LMT) */
+    int n; /* interpolation parameters: 0 (LQ, MPC), 1 (LM), 2 (LMT) */
+    /* the full-MPC peer's QP data (RMPC_MPC): P with Q and R filled in at
+       creation, A with its identity entries, the bounds */
+    double mpc_P[RMPC_MPC_NNZ_P], mpc_Px[RMPC_MPC_NNZ_P], mpc_Ax[RMPC_MPC_NNZ_A];
+    double mpc_l[RMPC_MPC_M], mpc_u[RMPC_MPC_M];
     unsigned char* state[RMPC_N_QP]; /* this context's copy of each QP instance's solver state */
 };
 
