@@ -38,6 +38,9 @@ from .params import ArmParams
 # Largest accepted convergence indicator of the doubling solvers (as
 # `robotmpc.controllers.linalg.CycleLinearAlgebra.CONVERGED`).
 CONVERGED = 1e-12
+# The C cycle's Newton step stops its Stein doubling once ||M||^2 is below
+# this: a further step would add terms ~1e-20 relative, far below roundoff.
+STEIN_EXIT = 1e-20
 KIND = "cycle"
 CSRC_DIR = Path(__file__).resolve().parent / "csrc"
 # The C of the cycle (csrc/) and the name of each file's copy in a library;
@@ -118,11 +121,18 @@ def _layout_header(prefix: str, lay: dict, c: ControllerConfig, sizes: dict, rol
              f"#define RMPC_SB {1 if lay['state_bounds'] else 0}",
              f"#define RMPC_SOFT {1 if c.policy is InfeasibilityPolicy.SOFT else 0}",
              f"#define RMPC_BLOCK {sizes['block']}", f"#define RMPC_CONVERGED {CONVERGED!r}",
+             f"#define RMPC_DOUBLING_STEPS {sizes['doubling_steps']}", f"#define RMPC_STEIN_EXIT {STEIN_EXIT!r}",
              f"#define RMPC_EPS_ABS {c.osqp.eps_abs!r}", f"#define RMPC_EPS_REL {c.osqp.eps_rel!r}",
              *[f"#define RMPC_{name} {value}" for name, value in st.items()], ""]
+    m = "const double* A, const double* B, const double* Q, const double* R"
     for fn, args in (("linearize", "const double* x, const double* u, double* A, double* B"),
-                     ("riccati", "const double* A, const double* B, const double* Q, const double* R, double* K, "
-                                 "double* P, double* residual"),
+                     ("sda_start", "const double* B, const double* R, double* G"),
+                     ("sda_step", "const double* A, const double* G, const double* H, double* A_next, "
+                                  "double* G_next, double* H_next, double* indicator"),
+                     ("newton_start", f"{m}, const double* X, double* F, double* C"),
+                     ("stein_step", "const double* X, const double* M, double* X_next, double* M_next, "
+                                    "double* indicator"),
+                     ("riccati_finish", f"{m}, const double* X, double* K, double* P, double* residual"),
                      ("cost_matrix", "const double* A, const double* B, const double* K_LQ, const double* K_ML, "
                                      "const double* P_LQ, const double* Q, const double* R, double* P, "
                                      "double* residual"),
@@ -228,10 +238,11 @@ def build_cycle(params: ArmParams | None = None, config: ControllerConfig | None
     directory.mkdir(parents=True, exist_ok=True)
     arm_fns = build_functions(params, prefix)
     la_fns = linalg_symbolic.build_functions(prefix)
-    functions = {"linearize": arm_fns["linearize"], **{k: la_fns[k] for k in
-                                                        ("riccati", "cost_matrix", "prediction", "lq_prediction")}}
+    functions = {"linearize": arm_fns["linearize"], **linalg_symbolic.build_riccati_steps(prefix),
+                 **{k: la_fns[k] for k in ("cost_matrix", "prediction", "lq_prediction")}}
     sizes = {"nx": int(functions["linearize"].sparsity_in(0).numel()),
-             "nu": int(functions["linearize"].sparsity_in(1).numel()), "block": linalg_symbolic.PREDICTION_BLOCK}
+             "nu": int(functions["linearize"].sparsity_in(1).numel()), "block": linalg_symbolic.PREDICTION_BLOCK,
+             "doubling_steps": linalg_symbolic.DOUBLING_STEPS}
     lay_config = layout_config(lay)
     roles = qp_roles(lay_config)
     gen = generate_qp(roles, lay_config.osqp, prefix, directory, dhash, library_symbols=False)

@@ -49,49 +49,110 @@ def _sym(M):
     return 0.5 * (M + M.T)
 
 
+def sda_start(B, R):
+    """G_0 = B R^-1 B' of the doubling algorithm (A_0 = A, H_0 = Q)."""
+    return _sym(ca.mtimes([B, ca.solve(R, B.T)]))
+
+
+def sda_step(Ak, Gk, Hk):
+    """One SDA doubling step: (A, G, H) -> (A W^-1 A, G + A W^-1 G A', H + A' H W^-1 A)."""
+    W = ca.SX.eye(NX) + ca.mtimes(Gk, Hk)
+    WiA = ca.solve(W, Ak)
+    WiG = ca.solve(W, Gk)
+    return ca.mtimes(Ak, WiA), _sym(Gk + ca.mtimes([Ak, WiG, Ak.T])), _sym(Hk + ca.mtimes([Ak.T, Hk, WiA]))
+
+
+def gain(A, B, R, X):
+    """K = (R + B'XB)^-1 B'XA."""
+    BtX = ca.mtimes(B.T, X)
+    return ca.solve(R + ca.mtimes(BtX, B), ca.mtimes(BtX, A))
+
+
+def newton_start(A, B, Q, R, X):
+    """The Newton (Hewer) step's Stein equation X = F' X F + C for the gain of X."""
+    K0 = gain(A, B, R, X)
+    F = A - ca.mtimes(B, K0)
+    return F, Q + ca.mtimes([K0.T, R, K0])
+
+
+def riccati_finish(A, B, Q, R, X):
+    """The symmetrised solution, its gain and its relative DARE residual."""
+    X = _sym(X)
+    K = gain(A, B, R, X)
+    Ac = A - ca.mtimes(B, K)
+    residual_m = ca.mtimes([Ac.T, X, Ac]) + Q + ca.mtimes([K.T, R, K]) - X
+    return X, K, ca.norm_fro(residual_m) / (ca.norm_fro(X) + 1e-300)
+
+
 def dare_sda(A, B, Q, R, steps: int = DOUBLING_STEPS):
     """Stabilising DARE solution X and gain K = (R + B'XB)^-1 B'XA."""
-    Ak = A
-    Gk = _sym(ca.mtimes([B, ca.solve(R, B.T)]))
-    Hk = Q
-    eye = ca.SX.eye(NX)
+    Ak, Gk, Hk = A, sda_start(B, R), Q
     for _ in range(steps):
-        W = eye + ca.mtimes(Gk, Hk)
-        WiA = ca.solve(W, Ak)
-        WiG = ca.solve(W, Gk)
-        A_next = ca.mtimes(Ak, WiA)
-        Gk = _sym(Gk + ca.mtimes([Ak, WiG, Ak.T]))
-        Hk = _sym(Hk + ca.mtimes([Ak.T, Hk, WiA]))
-        Ak = A_next
-    X = Hk
-    BtX = ca.mtimes(B.T, X)
-    K0 = ca.solve(R + ca.mtimes(BtX, B), ca.mtimes(BtX, A))
+        Ak, Gk, Hk = sda_step(Ak, Gk, Hk)
     # One Newton (Hewer) step: the cost of the SDA gain by a Stein solve on
     # its (stable) closed loop, then the improved gain. SDA loses digits when
     # I + G H is ill-conditioned (cheap control: large B or small R); the
     # Newton step squares the error back to roundoff level.
-    Ac0 = A - ca.mtimes(B, K0)
-    X, _ = stein_doubling(Ac0, Ac0, Q + ca.mtimes([K0.T, R, K0]), steps)
-    X = _sym(X)
-    BtX = ca.mtimes(B.T, X)
-    K = ca.solve(R + ca.mtimes(BtX, B), ca.mtimes(BtX, A))
-    Ac = A - ca.mtimes(B, K)
-    residual_m = ca.mtimes([Ac.T, X, Ac]) + Q + ca.mtimes([K.T, R, K]) - X
-    residual = ca.norm_fro(residual_m) / (ca.norm_fro(X) + 1e-300)
+    F, C = newton_start(A, B, Q, R, Hk)
+    X, _ = stein_doubling(F, F, C, steps)
+    X, K, residual = riccati_finish(A, B, Q, R, X)
     # ||A_k|| -> 0 (like rho^(2^k)) is the convergence indicator: a slow mode
     # leaves it large even when roundoff keeps the residual small.
     return X, K, ca.vertcat(residual, ca.norm_fro(Ak))
+
+
+def stein_step(X, M1, M2):
+    """One Stein doubling step: (X, M1, M2) -> (X + M1' X M2, M1^2, M2^2)."""
+    return X + ca.mtimes([M1.T, X, M2]), ca.mtimes(M1, M1), ca.mtimes(M2, M2)
 
 
 def stein_doubling(F1, F2, C, steps: int = DOUBLING_STEPS):
     """X = sum_k F1'^k C F2^k, the solution of X = F1' X F2 + C."""
     X, M1, M2 = C, F1, F2
     for _ in range(steps):
-        X = X + ca.mtimes([M1.T, X, M2])
-        M1 = ca.mtimes(M1, M1)
-        M2 = ca.mtimes(M2, M2)
+        X, M1, M2 = stein_step(X, M1, M2)
     residual = ca.norm_fro(ca.mtimes([F1.T, X, F2]) + C - X) / (ca.norm_fro(X) + 1e-300)
     return X, ca.vertcat(residual, ca.norm_fro(M1) * ca.norm_fro(M2))
+
+
+def build_riccati_steps(prefix: str) -> dict[str, ca.Function]:
+    """The DARE solver of `dare_sda` in its pieces, for a caller that loops
+    and stops once converged (the C cycle, robotmpc/csrc/cycle.c): the same
+    expressions step for step, so the same numbers up to the steps it skips
+    (each skipped step would add terms below roundoff). C-order buffers:
+
+    * ``sda_start(B, R) -> G``;
+    * ``sda_step(A, G, H) -> (A, G, H, indicator = ||A_next||_F)``;
+    * ``newton_start(A, B, Q, R, X) -> (F, C)``;
+    * ``stein_step(X, M) -> (X, M, indicator = ||M_next||_F^2)``;
+    * ``riccati_finish(A, B, Q, R, X) -> (K, P, residual)``.
+    """
+    syms = {}
+
+    def c_order(name, rows, cols):
+        s = ca.SX.sym(name, cols, rows)
+        syms[name] = s
+        return s.T
+
+    A, B, Q, R = c_order("A", NX, NX), c_order("B", NX, NU), c_order("Q", NX, NX), c_order("R", NU, NU)
+    G, H, X, M = c_order("G", NX, NX), c_order("H", NX, NX), c_order("X", NX, NX), c_order("M", NX, NX)
+
+    def fn(name, names_in, outs, names_out):
+        ins = [syms[n] for n in names_in]
+        return ca.Function(f"{prefix}_{name}", ins, [ca.densify(o) for o in outs], names_in, names_out)
+
+    A1, G1, H1 = sda_step(A, G, H)
+    F, C = newton_start(A, B, Q, R, X)
+    X1, M1, _ = stein_step(X, M, M)
+    P, K, residual = riccati_finish(A, B, Q, R, X)
+    return {
+        "sda_start": fn("sda_start", ["B", "R"], [sda_start(B, R).T], ["G"]),
+        "sda_step": fn("sda_step", ["A", "G", "H"], [A1.T, G1.T, H1.T, ca.norm_fro(A1)],
+                       ["A_next", "G_next", "H_next", "indicator"]),
+        "newton_start": fn("newton_start", ["A", "B", "Q", "R", "X"], [F.T, C.T], ["F", "C"]),
+        "stein_step": fn("stein_step", ["X", "M"], [X1.T, M1.T, ca.norm_fro(M1) ** 2], ["X_next", "M_next", "indicator"]),
+        "riccati_finish": fn("riccati_finish", ["A", "B", "Q", "R", "X"], [K.T, P.T, residual], ["K", "P", "residual"]),
+    }
 
 
 def build_functions(prefix: str = "linalg", block: int = PREDICTION_BLOCK) -> dict[str, ca.Function]:

@@ -65,6 +65,36 @@ static double quad(const double* M, const double* v, int n) {
     return s;
 }
 
+/* The stabilising DARE solution P and gain K of (A, B, Q, R): the generated
+   doubling algorithm of robotmpc/linalg_symbolic.py (dare_sda) step by step,
+   stopping once converged instead of always running RMPC_DOUBLING_STEPS
+   (the skipped steps would add terms below roundoff), then the Newton step.
+   res = [relative residual, ||A_k|| at the stop]: as dare_sda's. Returns
+   nonzero if a generated step overflowed. */
+static int riccati(const double* A, const double* B, const double* Q, const double* R, double* K, double* P,
+                   double* res) {
+    double Ak[NX * NX], G[NX * NX], H[NX * NX], M[NX * NX], X[NX * NX], next[3][NX * NX], indicator = INFINITY;
+    if (rmpc_sda_start(B, R, G)) return 1;
+    memcpy(Ak, A, sizeof Ak);
+    memcpy(H, Q, sizeof H);
+    for (int k = 0; k < RMPC_DOUBLING_STEPS && !(indicator <= RMPC_CONVERGED); ++k) {
+        if (rmpc_sda_step(Ak, G, H, next[0], next[1], next[2], &indicator)) return 1;
+        memcpy(Ak, next[0], sizeof Ak);
+        memcpy(G, next[1], sizeof G);
+        memcpy(H, next[2], sizeof H);
+    }
+    if (rmpc_newton_start(A, B, Q, R, H, M, X)) return 1;
+    double stein = INFINITY;
+    for (int k = 0; k < RMPC_DOUBLING_STEPS && !(stein <= RMPC_STEIN_EXIT); ++k) {
+        if (rmpc_stein_step(X, M, next[0], next[1], &stein)) return 1;
+        memcpy(X, next[0], sizeof X);
+        memcpy(M, next[1], sizeof M);
+    }
+    if (rmpc_riccati_finish(A, B, Q, R, X, K, P, res)) return 1;
+    res[1] = indicator;
+    return 0;
+}
+
 /* tail = (A - B K) w */
 static void continue_plan(RMPC_CONTEXT* c, const double* w) {
     double Phi[NX * NX];
@@ -322,7 +352,7 @@ static int finish(RMPC_CONTEXT* c, const double* dx, const double* U, const doub
                   int64_t t1) {
     const int n = c->n;
     /* gains: K_LQ, P_LQ */
-    if (rmpc_riccati(c->A, c->B, c->s.Q, c->s.R, c->K, c->P, c->res) || !(c->res[0] <= c->s.riccati_tol)
+    if (riccati(c->A, c->B, c->s.Q, c->s.R, c->K, c->P, c->res) || !(c->res[0] <= c->s.riccati_tol)
         || !(c->res[1] <= RMPC_CONVERGED)) {
         r->error = RMPC_ERR_RICCATI_NOT_CONVERGED;
         r->ns[RMPC_PHASE_MODEL] = t1 - t0;
@@ -396,7 +426,7 @@ static int finish(RMPC_CONTEXT* c, const double* dx, const double* U, const doub
     }
     int64_t t_check = now_ns();
     /* gains: K_ML */
-    if (rmpc_riccati(c->A, c->B, c->s.Q, c->R_ml, c->K_ml, c->P_ml, c->res_ml) || !(c->res_ml[0] <= c->s.riccati_tol)
+    if (riccati(c->A, c->B, c->s.Q, c->R_ml, c->K_ml, c->P_ml, c->res_ml) || !(c->res_ml[0] <= c->s.riccati_tol)
         || !(c->res_ml[1] <= RMPC_CONVERGED)) {
         r->error = RMPC_ERR_RICCATI_NOT_CONVERGED;
         return RMPC_INTERNAL_ERROR;
