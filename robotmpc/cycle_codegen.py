@@ -56,11 +56,12 @@ CONTROLLERS = ("lq", "lm", "lmt", "mpc")
 def layout(config: ControllerConfig | None, controller: str = "lmt") -> dict:
     """The part of ``config`` compiled into a cycle library (JSON-ready).
     LQ's cycle does not depend on it: LQ gets the default layout."""
+    from .qp_codegen import osqp_settings_dict
+
     c = config if config is not None and controller != "lq" else ControllerConfig()
     return {"horizon": c.horizon, "state_bounds": c.has_state_bounds, "policy": c.policy.value,
             "soft_penalty": c.soft_penalty if c.policy is InfeasibilityPolicy.SOFT else None,
-            "osqp": {"eps_abs": c.osqp.eps_abs, "eps_rel": c.osqp.eps_rel, "max_iter": c.osqp.max_iter,
-                     "polish": c.osqp.polish}}
+            "osqp": osqp_settings_dict(c.osqp)}
 
 
 def layout_config(lay: dict) -> ControllerConfig:
@@ -75,8 +76,8 @@ def layout_config(lay: dict) -> ControllerConfig:
 
 def cycle_parameters(params: ArmParams, config: ControllerConfig | None = None, controller: str = "lmt") -> dict:
     """What a cycle library is specialised on: the arm, the layout and the
-    OSQP that generated its QPs (the text of csrc/cycle.c and of the
-    generating modules is in the description hash, `robotmpc.manifest`)."""
+    OSQP that generated its QPs (the text of csrc/ and of the generating
+    modules is in the description hash, `robotmpc.manifest`)."""
     from .qp_codegen import QP_FORMAT, osqp_codegen_digest
 
     return {"arm": params.to_dict(), "layout": layout(config, controller), "controllers": list(CONTROLLERS),

@@ -173,7 +173,7 @@ def qp_instances(config: ControllerConfig | None, n_params: int) -> tuple[QPInst
     return tuple(out)
 
 
-def _settings_dict(s: OSQPSettings) -> dict:
+def osqp_settings_dict(s: OSQPSettings) -> dict:
     """The OSQPSettings fields OSQP sees (the acceptance tolerances are
     robotmpc's own checks and need no rebuild)."""
     return {"eps_abs": s.eps_abs, "eps_rel": s.eps_rel, "max_iter": s.max_iter, "polish": s.polish}
@@ -202,7 +202,7 @@ def qp_parameters(config: ControllerConfig | None, n_params: int) -> dict:
         "osqp_codegen_sha256": osqp_codegen_digest(),
         "embedded": dict(EMBEDDED),
         "rho0": RHO0,
-        "settings": _settings_dict(c.osqp),
+        "settings": osqp_settings_dict(c.osqp),
         "n_params": n_params,
         "instances": [inst.to_dict() for inst in qp_instances(c, n_params)],
     }

@@ -167,23 +167,22 @@ def ideal_arm(params, payload_kg: float, directory=None) -> Arm:
     """The arm that knows the payload: ``params`` with it lumped into link 2
     (built with `robotmpc.codegen.build_arm` when no build exists yet), and
     its controllers' C cycle in the paper's layout (built likewise)."""
-    lumped = lumped_payload(params, payload_kg)
-    from .cycle_codegen import cycle_parameters, cycle_prefix  # the controllers' C cycle for that arm, too
+    from . import codegen, cycle_codegen  # the generators: only run when a build is missing
     from .manifest import load_library
 
-    try:
-        load_library(cycle_prefix(lumped), "cycle", cycle_parameters(lumped), directory)
-    except GeneratedCodeError:
-        from .cycle_codegen import build_cycle  # the generator: only when a build is missing
+    lumped = lumped_payload(params, payload_kg)
 
-        build_cycle(lumped, directory=directory)
-    try:
-        return Arm(lumped, directory=directory)
-    except GeneratedCodeError:
-        from . import codegen
+    def built(load, build):
+        try:
+            return load()
+        except GeneratedCodeError:
+            build()
+            return load()
 
-        codegen.build_arm(lumped, directory)
-        return Arm(lumped, directory=directory)
+    built(lambda: load_library(cycle_codegen.cycle_prefix(lumped), "cycle", cycle_codegen.cycle_parameters(lumped),
+                               directory),
+          lambda: cycle_codegen.build_cycle(lumped, directory=directory))
+    return built(lambda: Arm(lumped, directory=directory), lambda: codegen.build_arm(lumped, directory))
 
 
 def payload_rejection(late: Scenario, arm: Arm, linalg, payload_kg: float = 1.0, controllers=("lq", "lmt"),

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .controllers import ControllerConfig
+from .controllers.base import BACKENDS  # scenario files run on the generated C by default
 from .disturbance import Disturbance
 from .params import ArmParams
 from .plants import PlantSpec
@@ -26,9 +27,6 @@ from .trajectory import QuinticTrajectory
 
 PAPER_SCENARIO_DIR = Path(__file__).resolve().parent / "scenario_files"
 CONTROLLER_NAMES = ("lq", "lm", "lmt", "mpc")
-# Where the cycle runs (`robotmpc.controllers.Controller`): the generated C
-# cycle by default; "python" is the readable reference pipeline.
-BACKENDS = ("c", "python")
 MAX_DURATION = 120.0  # s
 
 

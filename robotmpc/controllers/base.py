@@ -24,7 +24,7 @@ from .result import ControlResult, ControlStatus
 
 NX, NU = 4, 2
 QP_ROW_SLOTS = 12  # rows of the compact OSQP instance
-BACKENDS = ("python", "c")
+BACKENDS = ("c", "python")  # where a cycle runs: the generated C, or this pipeline
 _clock = time.perf_counter_ns
 
 
