@@ -47,7 +47,7 @@ CSRC_DIR = Path(__file__).resolve().parent / "csrc"
 # the copies' includes of "RMPC_LAYOUT_H" and "RMPC_INTERNAL_H" point at the
 # library's own headers.
 CSRC = {"cycle_internal.h": "{prefix}_cycle_internal.h", "context.c": "{prefix}_context.c",
-        "cycle.c": "{prefix}_cycle.c"}
+        "cycle.c": "{prefix}_cycle.c", "answer.c": "{prefix}_answer.c", "mpc.c": "{prefix}_mpc.c"}
 # OSQP's statuses the cycle compares (by name, from the installed osqp).
 _STATUSES = ("OSQP_SOLVED", "OSQP_SOLVED_INACCURATE", "OSQP_PRIMAL_INFEASIBLE", "OSQP_PRIMAL_INFEASIBLE_INACCURATE")
 CONTROLLERS = ("lq", "lm", "lmt", "mpc")

@@ -19,13 +19,6 @@
 
 #define all_finite rmpc_all_finite
 
-/* ------------------------------------------------------------------ helpers */
-static int64_t now_ns(void) {
-    struct timespec t;
-    clock_gettime(CLOCK_MONOTONIC, &t);
-    return (int64_t)t.tv_sec * 1000000000LL + t.tv_nsec;
-}
-
 /* ------------------------------------------------------------ the cycle */
 static int bad(int32_t arg, rmpc_result* r) {
     r->bad_argument = arg;
@@ -44,15 +37,6 @@ static int check_window(const RMPC_CONTEXT* c, const double* U, const double* X,
     if (!all_finite(U, N * NU)) return bad(RMPC_ARG_U_NOMINAL, r);
     if (RMPC_SB && !all_finite(X, N * NX)) return bad(RMPC_ARG_X_NOMINAL, r);
     return RMPC_OK;
-}
-
-/* y = M v, M (rows x cols) row-major */
-static void matvec(const double* M, const double* v, int rows, int cols, double* y) {
-    for (int i = 0; i < rows; ++i) {
-        double s = 0.0;
-        for (int j = 0; j < cols; ++j) s += M[i * cols + j] * v[j];
-        y[i] = s;
-    }
 }
 
 static double quad(const double* M, const double* v, int n) {
@@ -104,161 +88,8 @@ static void continue_plan(RMPC_CONTEXT* c, const double* w) {
             for (int k = 0; k < NU; ++k) s += c->B[i * NU + k] * c->K[k * NX + j];
             Phi[i * NX + j] = c->A[i * NX + j] - s;
         }
-    matvec(Phi, w, NX, NX, c->tail);
+    rmpc_matvec(Phi, w, NX, NX, c->tail);
     c->has_tail = 1;
-}
-
-/* Largest predicted violation of the horizon rows at theta. */
-static double violation(const RMPC_CONTEXT* c, const double* th) {
-    double v = 0.0;
-    const int n = c->n;
-    for (int r = 0; r < ROWS; ++r) {
-        double g = 0.0;
-        for (int i = 0; i < n; ++i) g += c->G[r * n + i] * th[i];
-        if (c->lo[r] - g > v) v = c->lo[r] - g;
-        if (g - c->hi[r] > v) v = g - c->hi[r];
-    }
-    return v;
-}
-
-static double cost(const RMPC_CONTEXT* c, const double* th) {
-    const int n = c->n;
-    double lin = 0.0, q = 0.0;
-    for (int i = 0; i < n; ++i) lin += c->f[i] * th[i];
-    for (int i = 0; i < n; ++i) {
-        double t = 0.0;
-        for (int j = 0; j < n; ++j) t += c->H[i * n + j] * th[j];
-        q += th[i] * t;
-    }
-    return c->J0 + lin + 0.5 * q;
-}
-
-/* The nearest simplex point if t is within tol of the simplex (else 0). */
-static int project(const double* t, int n, double tol, double* p) {
-    double lo = t[0], hi = t[0], total = 0.0;
-    for (int i = 0; i < n; ++i) {
-        if (t[i] < lo) lo = t[i];
-        if (t[i] > hi) hi = t[i];
-        total += t[i];
-    }
-    if (lo < -tol || hi > 1.0 + tol || total > 1.0 + tol) return 0;
-    total = 0.0;
-    for (int i = 0; i < n; ++i) {
-        p[i] = t[i] < 0.0 ? 0.0 : (t[i] > 1.0 ? 1.0 : t[i]);
-        total += p[i];
-    }
-    if (total > 1.0)
-        for (int i = 0; i < n; ++i) p[i] /= total;
-    return 1;
-}
-
-/* Pure candidate k: LQ, ML (LM); LQ, tail, ML (LMT). */
-static void vertex(int k, double* th) {
-    th[0] = th[1] = 0.0;
-    if (k > 0) th[k - 1] = 1.0;
-}
-
-/* Solve instance q on the packed rows; 1 if x is a finite point. */
-static int qp_solve(RMPC_CONTEXT* c, int q, int* status) {
-    RMPC_FN(qp_acquire)(c, q);
-    int rc = rmpc_qp[q].solve(c->H, c->f, c->Gq, c->loq, c->hiq, c->qx, c->qy, c->qi, c->qd);
-    if (rc) {
-        RMPC_FN(qp_restore_pristine)(c, q);
-        *status = RMPC_SOLVER_ERROR;
-        return 0;
-    }
-    *status = c->qi[0];
-    return all_finite(c->qx, rmpc_qp[q].nv);
-}
-
-/* The policy's choice when no candidate is feasible (Python: _infeasible). */
-static void infeasible(RMPC_CONTEXT* c, int compact, double* th, rmpc_result* r) {
-    const int n = c->n;
-    double best[2] = {0.0, 0.0}, v, best_v = 0.0, best_c = 0.0, cand[2];
-    for (int k = 0; k <= n; ++k) {
-        vertex(k, cand);
-        /* as Python's key (round(violation, 9), cost) */
-        v = round(violation(c, cand) * 1e9) / 1e9;
-        double J = cost(c, cand);
-        if (k == 0 || v < best_v || (v == best_v && J < best_c)) {
-            best_v = v;
-            best_c = J;
-            best[0] = cand[0];
-            best[1] = cand[1];
-        }
-    }
-    th[0] = best[0];
-    th[1] = best[1];
-    if (!RMPC_SOFT) return;
-    int q = rmpc_qp_index[n][compact ? 2 : 3];
-    int status;
-    int finite = qp_solve(c, q, &status);
-    r->soft_status = status;
-    double p[2] = {0.0, 0.0};
-    if (finite && status != RMPC_SOLVER_ERROR && project(c->qx, n, c->s.simplex_tol, p)
-        && violation(c, p) < violation(c, best)) {
-        th[0] = p[0];
-        th[1] = p[1];
-        r->soft_kept_candidate = 0;
-    } else {
-        r->soft_kept_candidate = 1;
-    }
-}
-
-/* Check OSQP's answer, re-solve tighter once, or recover (Python: _accept). */
-static int accept(RMPC_CONTEXT* c, int q, int compact, int finite, int status, double* th, rmpc_result* r) {
-    const int n = c->n;
-    const double tol = c->s.constraint_tol;
-    double p[2] = {0.0, 0.0};
-    int have = finite && project(c->qx, n, c->s.simplex_tol, p);
-    if (status == RMPC_OSQP_SOLVED && have && violation(c, p) <= tol) {
-        th[0] = p[0];
-        th[1] = p[1];
-        return RMPC_STATUS_OPTIMAL_CONSTRAINED;
-    }
-    if (status == RMPC_OSQP_SOLVED || status == RMPC_OSQP_SOLVED_INACCURATE) {
-        /* Polishing failed and plain ADMM accuracy misses the checks: one
-           tighter, warm-started solve of the same data. */
-        rmpc_qp[q].set_eps(REFINE_EPS, REFINE_EPS);
-        int rc = rmpc_qp[q].update_solve(NULL, NULL, NULL, NULL, NULL, c->qx, c->qy, c->qi, c->qd);
-        rmpc_qp[q].set_eps(RMPC_EPS_ABS, RMPC_EPS_REL);
-        if (rc) {
-            RMPC_FN(qp_restore_pristine)(c, q);
-            status = RMPC_SOLVER_ERROR;
-            have = 0;
-        } else {
-            status = c->qi[0];
-            have = all_finite(c->qx, rmpc_qp[q].nv) && project(c->qx, n, c->s.simplex_tol, p);
-        }
-        if (status == RMPC_OSQP_SOLVED && have && violation(c, p) <= tol) {
-            th[0] = p[0];
-            th[1] = p[1];
-            return RMPC_STATUS_OPTIMAL_CONSTRAINED;
-        }
-    }
-    /* The feasible candidates we can certify: the pure ones, and OSQP's point. */
-    int found = 0;
-    double best_c = 0.0, cand[2];
-    for (int k = 0; k <= n + (have ? 1 : 0); ++k) {
-        if (k <= n) vertex(k, cand);
-        else {
-            cand[0] = p[0];
-            cand[1] = p[1];
-        }
-        if (violation(c, cand) <= tol) {
-            double J = cost(c, cand);
-            if (!found || J < best_c) {
-                found = 1;
-                best_c = J;
-                th[0] = cand[0];
-                th[1] = cand[1];
-            }
-        }
-    }
-    if (found) return RMPC_STATUS_SOLVER_FAILED_RECOVERED;
-    int claimed = status == RMPC_OSQP_PRIMAL_INFEASIBLE || status == RMPC_OSQP_PRIMAL_INFEASIBLE_INACCURATE;
-    infeasible(c, compact, th, r);
-    return claimed ? RMPC_STATUS_INFEASIBLE_RECOVERED : RMPC_STATUS_SOLVER_FAILED_RECOVERED;
 }
 
 /* The interpolation columns V = [s0, S]: [w; z] = s0 + S theta. */
@@ -282,72 +113,6 @@ static void columns(RMPC_CONTEXT* c, const double* dx) {
     }
 }
 
-/* The full-MPC peer (Python: controllers/mpc.py MPC._finish): the sparse QP
-   of this model on OSQP's embedded C, its first input clipped to the limits;
-   if OSQP gives no solved, finite answer, the LQ command clipped. */
-static int finish_mpc(RMPC_CONTEXT* c, const double* dx, const double* U, rmpc_result* r, int64_t t0, int64_t t1,
-                      int64_t t2) {
-#if RMPC_QP_MPC >= 0
-    const int q = RMPC_QP_MPC;
-    /* cost_matrix: P's terminal block, A's model entries */
-    for (int k = 0; k < RMPC_MPC_NNZ_P; ++k)
-        c->mpc_Px[k] = rmpc_mpc_P_kind[k] == 2 ? 2.0 * c->P[rmpc_mpc_P_i[k] * NX + rmpc_mpc_P_j[k]] : c->mpc_P[k];
-    for (int k = 0; k < RMPC_MPC_NNZ_A; ++k) {
-        const int kind = rmpc_mpc_A_kind[k], i = rmpc_mpc_A_i[k], j = rmpc_mpc_A_j[k];
-        if (kind == 1) c->mpc_Ax[k] = -c->A[i * NX + j];
-        else if (kind == 2) c->mpc_Ax[k] = -c->B[i * NU + j];
-    }
-    int64_t t3 = now_ns();
-    /* constraints: x_0 = dx, the input boxes */
-    for (int i = 0; i < NX; ++i) c->mpc_l[i] = c->mpc_u[i] = dx[i];
-    for (int k = 0; k < N; ++k)
-        for (int j = 0; j < NU; ++j) {
-            c->mpc_l[RMPC_MPC_NEQ + k * NU + j] = -c->s.u_max[j] - U[k * NU + j];
-            c->mpc_u[RMPC_MPC_NEQ + k * NU + j] = c->s.u_max[j] - U[k * NU + j];
-        }
-    int64_t t4 = now_ns();
-    RMPC_FN(qp_lock)();
-    RMPC_FN(qp_acquire)(c, q);
-    int rc = rmpc_qp[q].update_solve(c->mpc_Px, c->mpc_Ax, NULL, c->mpc_l, c->mpc_u, c->qx, c->qy, c->qi, c->qd);
-    if (rc) RMPC_FN(qp_restore_pristine)(c, q);
-    RMPC_FN(qp_unlock)();
-    r->solver_status = rc ? RMPC_SOLVER_ERROR : c->qi[0];
-    r->qp_iterations = rc ? 0 : c->qi[1];
-    const double* lo = c->mpc_l + RMPC_MPC_NEQ;
-    const double* hi = c->mpc_u + RMPC_MPC_NEQ;
-    int status;
-    if (!rc && c->qi[0] == RMPC_OSQP_SOLVED && all_finite(c->qx, RMPC_MPC_NV)) {
-        for (int j = 0; j < NU; ++j) r->du[j] = c->qx[RMPC_MPC_NXV + j];
-        r->cost = c->qd[0];
-        status = RMPC_STATUS_OPTIMAL_CONSTRAINED;
-    } else {
-        matvec(c->K, dx, NU, NX, r->du);
-        for (int j = 0; j < NU; ++j) r->du[j] = -r->du[j];
-        r->cost = NAN;
-        status = RMPC_STATUS_SOLVER_FAILED_RECOVERED;
-    }
-    for (int j = 0; j < NU; ++j) r->du[j] = r->du[j] < lo[j] ? lo[j] : (r->du[j] > hi[j] ? hi[j] : r->du[j]);
-    if (!all_finite(r->du, NU)) {
-        memset(r->du, 0, sizeof r->du);
-        r->error = RMPC_ERR_COMMAND_NOT_FINITE;
-        return RMPC_INTERNAL_ERROR;
-    }
-    r->status = status;
-    r->max_violation = 0.0;
-    int64_t t5 = now_ns();
-    r->ns[RMPC_PHASE_MODEL] = t1 - t0;
-    r->ns[RMPC_PHASE_GAINS] = t2 - t1;
-    r->ns[RMPC_PHASE_COST_MATRIX] = t3 - t2;
-    r->ns[RMPC_PHASE_CONSTRAINTS] = t4 - t3;
-    r->ns[RMPC_PHASE_QP] = t5 - t4;
-    return status == RMPC_STATUS_OPTIMAL_CONSTRAINED ? RMPC_OK : RMPC_RECOVERED;
-#else
-    (void)c, (void)dx, (void)U, (void)t0, (void)t1, (void)t2;
-    r->error = RMPC_ERR_SETTINGS_CONTROLLER; /* create refuses MPC in this layout */
-    return RMPC_INTERNAL_ERROR;
-#endif
-}
-
 static int finish(RMPC_CONTEXT* c, const double* dx, const double* U, const double* X, rmpc_result* r, int64_t t0,
                   int64_t t1) {
     const int n = c->n;
@@ -358,10 +123,10 @@ static int finish(RMPC_CONTEXT* c, const double* dx, const double* U, const doub
         r->ns[RMPC_PHASE_MODEL] = t1 - t0;
         return RMPC_INTERNAL_ERROR;
     }
-    int64_t t2 = now_ns();
-    if (c->s.controller == RMPC_MPC) return finish_mpc(c, dx, U, r, t0, t1, t2);
+    int64_t t2 = rmpc_now_ns();
+    if (c->s.controller == RMPC_MPC) return RMPC_FN(finish_mpc)(c, dx, U, r, t0, t1, t2);
     if (c->s.controller == RMPC_LQ) { /* LQ: du = -K_LQ dx */
-        matvec(c->K, dx, NU, NX, r->du);
+        rmpc_matvec(c->K, dx, NU, NX, r->du);
         for (int i = 0; i < NU; ++i) r->du[i] = -r->du[i];
         r->cost = quad(c->P, dx, NX);
         if (!all_finite(r->du, NU) || !isfinite(r->cost)) {
@@ -371,7 +136,7 @@ static int finish(RMPC_CONTEXT* c, const double* dx, const double* U, const doub
         }
         r->status = RMPC_STATUS_OPTIMAL_UNCONSTRAINED;
         r->ns[RMPC_PHASE_MODEL] = t1 - t0;
-        r->ns[RMPC_PHASE_GAINS] = now_ns() - t1;
+        r->ns[RMPC_PHASE_GAINS] = rmpc_now_ns() - t1;
         return RMPC_OK;
     }
     /* constraints: the rows' bounds before the offset */
@@ -407,8 +172,8 @@ static int finish(RMPC_CONTEXT* c, const double* dx, const double* U, const doub
         if (!(c->dx_lq[NX + k] >= c->lo_raw[2 * N + k] && c->dx_lq[NX + k] <= c->hi_raw[2 * N + k])) feasible = 0;
 #endif
     if (feasible) {
-        int64_t t3 = now_ns();
-        matvec(c->K, dx, NU, NX, r->du);
+        int64_t t3 = rmpc_now_ns();
+        rmpc_matvec(c->K, dx, NU, NX, r->du);
         for (int i = 0; i < NU; ++i) r->du[i] = -r->du[i];
         r->cost = quad(c->P, dx, NX);
         if (!all_finite(r->du, NU) || !isfinite(r->cost)) {
@@ -424,14 +189,14 @@ static int finish(RMPC_CONTEXT* c, const double* dx, const double* U, const doub
         r->ns[RMPC_PHASE_CONSTRAINTS] = t3 - t2;
         return RMPC_OK;
     }
-    int64_t t_check = now_ns();
+    int64_t t_check = rmpc_now_ns();
     /* gains: K_ML */
     if (riccati(c->A, c->B, c->s.Q, c->R_ml, c->K_ml, c->P_ml, c->res_ml) || !(c->res_ml[0] <= c->s.riccati_tol)
         || !(c->res_ml[1] <= RMPC_CONVERGED)) {
         r->error = RMPC_ERR_RICCATI_NOT_CONVERGED;
         return RMPC_INTERNAL_ERROR;
     }
-    int64_t t_ml = now_ns();
+    int64_t t_ml = rmpc_now_ns();
     /* cost_matrix: P (8x8) */
     if (rmpc_cost_matrix(c->A, c->B, c->K, c->K_ml, c->P, c->s.Q, c->s.R, c->Pc, c->res_c)
         || !(c->res_c[0] <= c->s.riccati_tol && c->res_c[2] <= c->s.riccati_tol)
@@ -439,7 +204,7 @@ static int finish(RMPC_CONTEXT* c, const double* dx, const double* U, const doub
         r->error = RMPC_ERR_STEIN_NOT_CONVERGED;
         return RMPC_INTERNAL_ERROR;
     }
-    int64_t t3 = now_ns();
+    int64_t t3 = rmpc_now_ns();
     /* constraints: the rows, linear in theta */
     columns(c, dx);
     memcpy(c->Vw, c->V, sizeof c->V);
@@ -466,7 +231,7 @@ static int finish(RMPC_CONTEXT* c, const double* dx, const double* U, const doub
         c->hi[row] = c->hi_raw[row] - off;
     }
 #endif
-    int64_t t4 = now_ns();
+    int64_t t4 = rmpc_now_ns();
     /* qp: J(theta) = J0 + f' theta + 0.5 theta' H theta */
     {
         double PS[NV2 * 2], trace = 0.0;
@@ -539,15 +304,15 @@ static int finish(RMPC_CONTEXT* c, const double* dx, const double* U, const doub
     RMPC_FN(qp_lock)();
     if (hopeless) {
         r->qp_instance = 0;
-        infeasible(c, compact, th, r);
+        RMPC_FN(infeasible)(c, compact, th, r);
         status = RMPC_STATUS_INFEASIBLE_RECOVERED;
     } else {
         const int q = rmpc_qp_index[n][compact ? 0 : 1];
         int solver;
-        const int finite = qp_solve(c, q, &solver);
+        const int finite = RMPC_FN(qp_solve)(c, q, &solver);
         r->solver_status = solver;
         r->qp_iterations = solver == RMPC_SOLVER_ERROR ? 0 : c->qi[1];
-        status = accept(c, q, compact, finite, solver, th, r);
+        status = RMPC_FN(accept)(c, q, compact, finite, solver, th, r);
     }
     RMPC_FN(qp_unlock)();
     /* the command, checked, and the plan it continues */
@@ -564,8 +329,8 @@ static int finish(RMPC_CONTEXT* c, const double* dx, const double* U, const doub
     }
     r->alpha = th[0];
     r->beta = n == 2 ? th[1] : 0.0;
-    r->cost = cost(c, th);
-    r->max_violation = violation(c, th);
+    r->cost = RMPC_FN(cost)(c, th);
+    r->max_violation = RMPC_FN(violation)(c, th);
     if (!all_finite(r->du, NU) || !isfinite(r->cost) || !isfinite(r->max_violation)) {
         memset(r->du, 0, sizeof r->du);
         r->error = RMPC_ERR_COMMAND_NOT_FINITE;
@@ -573,7 +338,7 @@ static int finish(RMPC_CONTEXT* c, const double* dx, const double* U, const doub
     }
     if (n == 2) continue_plan(c, w0);
     r->status = status;
-    int64_t t5 = now_ns();
+    int64_t t5 = rmpc_now_ns();
     r->ns[RMPC_PHASE_MODEL] = t1 - t0;
     r->ns[RMPC_PHASE_GAINS] = (t2 - t1) + (t_ml - t_check);
     r->ns[RMPC_PHASE_COST_MATRIX] = t3 - t_ml;
@@ -593,7 +358,7 @@ static int start(const RMPC_CONTEXT* c, const double* dx, rmpc_result* r) {
 
 int RMPC_FN(cycle)(RMPC_CONTEXT* c, const double* dx, const double* x, const double* u_prev, const double* U,
                    const double* X, rmpc_result* r) {
-    int64_t t0 = now_ns();
+    int64_t t0 = rmpc_now_ns();
     /* Every input checked before anything is touched. */
     int code = start(c, dx, r);
     if (code) return code;
@@ -606,12 +371,12 @@ int RMPC_FN(cycle)(RMPC_CONTEXT* c, const double* dx, const double* x, const dou
         r->error = RMPC_ERR_MODEL_NOT_FINITE;
         return RMPC_INTERNAL_ERROR;
     }
-    return finish(c, dx, U, X, r, t0, now_ns());
+    return finish(c, dx, U, X, r, t0, rmpc_now_ns());
 }
 
 int RMPC_FN(cycle_model)(RMPC_CONTEXT* c, const double* dx, const double* A, const double* B, const double* U,
                          const double* X, rmpc_result* r) {
-    int64_t t0 = now_ns();
+    int64_t t0 = rmpc_now_ns();
     int code = start(c, dx, r);
     if (code) return code;
     if (!all_finite(A, NX * NX)) return bad(RMPC_ARG_A, r);
@@ -620,5 +385,5 @@ int RMPC_FN(cycle_model)(RMPC_CONTEXT* c, const double* dx, const double* A, con
     if (code) return code;
     memcpy(c->A, A, sizeof c->A);
     memcpy(c->B, B, sizeof c->B);
-    return finish(c, dx, U, X, r, t0, now_ns());
+    return finish(c, dx, U, X, r, t0, rmpc_now_ns());
 }

@@ -9,10 +9,14 @@
  * context.c: a context's life (create, destroy, reset, the tail) and the
  *            solver state contexts of one library share in turn.
  * cycle.c:   one cycle, step for step as the Python reference.
+ * answer.c:  the QP's answer checked, re-solved once or recovered.
+ * mpc.c:     the full-MPC peer's QP (the benchmark's reference).
+ * Each .c file defines _POSIX_C_SOURCE before including this header.
  */
 #ifndef RMPC_CYCLE_INTERNAL_H
 #define RMPC_CYCLE_INTERNAL_H
 #include <math.h>
+#include <time.h>
 
 #include "RMPC_LAYOUT_H"
 
@@ -64,6 +68,34 @@ static inline int rmpc_all_finite(const double* v, int n) {
         if (!isfinite(v[i])) return 0;
     return 1;
 }
+
+static inline int64_t rmpc_now_ns(void) {
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    return (int64_t)t.tv_sec * 1000000000LL + t.tv_nsec;
+}
+
+/* y = M v, M (rows x cols) row-major */
+static inline void rmpc_matvec(const double* M, const double* v, int rows, int cols, double* y) {
+    for (int i = 0; i < rows; ++i) {
+        double s = 0.0;
+        for (int j = 0; j < cols; ++j) s += M[i * cols + j] * v[j];
+        y[i] = s;
+    }
+}
+
+/* answer.c: the horizon rows' largest violation and the cost at theta; one
+ * solve of QP instance q (1 if it gave a finite point); the policy's choice
+ * when no candidate is feasible; the checked answer of a solve. */
+RMPC_HIDDEN double RMPC_FN(violation)(const RMPC_CONTEXT* c, const double* th);
+RMPC_HIDDEN double RMPC_FN(cost)(const RMPC_CONTEXT* c, const double* th);
+RMPC_HIDDEN int RMPC_FN(qp_solve)(RMPC_CONTEXT* c, int q, int* status);
+RMPC_HIDDEN void RMPC_FN(infeasible)(RMPC_CONTEXT* c, int compact, double* th, rmpc_result* r);
+RMPC_HIDDEN int RMPC_FN(accept)(RMPC_CONTEXT* c, int q, int compact, int finite, int status, double* th,
+                                rmpc_result* r);
+/* mpc.c: the MPC peer's cycle once (A, B), K_LQ and P_LQ are in the context. */
+RMPC_HIDDEN int RMPC_FN(finish_mpc)(RMPC_CONTEXT* c, const double* dx, const double* U, rmpc_result* r, int64_t t0,
+                                    int64_t t1, int64_t t2);
 
 /* context.c: the QP instances' state (see there). Hold the lock around any
  * use of an instance; acquire makes the instance's globals this context's. */

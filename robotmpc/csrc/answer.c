@@ -1,0 +1,165 @@
+/* answer.c -- the (alpha, beta) QP's answer checked, re-solved once or recovered (robotmpc).
+ *
+ * Python: controllers/interpolation.py _Interpolating._accept, _infeasible,
+ * _project. How it is built into each cycle library: cycle_internal.h.
+ */
+#define _POSIX_C_SOURCE 200112L
+#include <math.h>
+#include <string.h>
+
+#include "RMPC_INTERNAL_H"
+
+#define all_finite rmpc_all_finite
+
+/* Largest predicted violation of the horizon rows at theta. */
+double RMPC_FN(violation)(const RMPC_CONTEXT* c, const double* th) {
+    double v = 0.0;
+    const int n = c->n;
+    for (int r = 0; r < ROWS; ++r) {
+        double g = 0.0;
+        for (int i = 0; i < n; ++i) g += c->G[r * n + i] * th[i];
+        if (c->lo[r] - g > v) v = c->lo[r] - g;
+        if (g - c->hi[r] > v) v = g - c->hi[r];
+    }
+    return v;
+}
+
+double RMPC_FN(cost)(const RMPC_CONTEXT* c, const double* th) {
+    const int n = c->n;
+    double lin = 0.0, q = 0.0;
+    for (int i = 0; i < n; ++i) lin += c->f[i] * th[i];
+    for (int i = 0; i < n; ++i) {
+        double t = 0.0;
+        for (int j = 0; j < n; ++j) t += c->H[i * n + j] * th[j];
+        q += th[i] * t;
+    }
+    return c->J0 + lin + 0.5 * q;
+}
+
+/* The nearest simplex point if t is within tol of the simplex (else 0). */
+static int project(const double* t, int n, double tol, double* p) {
+    double lo = t[0], hi = t[0], total = 0.0;
+    for (int i = 0; i < n; ++i) {
+        if (t[i] < lo) lo = t[i];
+        if (t[i] > hi) hi = t[i];
+        total += t[i];
+    }
+    if (lo < -tol || hi > 1.0 + tol || total > 1.0 + tol) return 0;
+    total = 0.0;
+    for (int i = 0; i < n; ++i) {
+        p[i] = t[i] < 0.0 ? 0.0 : (t[i] > 1.0 ? 1.0 : t[i]);
+        total += p[i];
+    }
+    if (total > 1.0)
+        for (int i = 0; i < n; ++i) p[i] /= total;
+    return 1;
+}
+
+/* Pure candidate k: LQ, ML (LM); LQ, tail, ML (LMT). */
+static void vertex(int k, double* th) {
+    th[0] = th[1] = 0.0;
+    if (k > 0) th[k - 1] = 1.0;
+}
+
+/* Solve instance q on the packed rows; 1 if x is a finite point. */
+int RMPC_FN(qp_solve)(RMPC_CONTEXT* c, int q, int* status) {
+    RMPC_FN(qp_acquire)(c, q);
+    int rc = rmpc_qp[q].solve(c->H, c->f, c->Gq, c->loq, c->hiq, c->qx, c->qy, c->qi, c->qd);
+    if (rc) {
+        RMPC_FN(qp_restore_pristine)(c, q);
+        *status = RMPC_SOLVER_ERROR;
+        return 0;
+    }
+    *status = c->qi[0];
+    return all_finite(c->qx, rmpc_qp[q].nv);
+}
+
+/* The policy's choice when no candidate is feasible (Python: _infeasible). */
+void RMPC_FN(infeasible)(RMPC_CONTEXT* c, int compact, double* th, rmpc_result* r) {
+    const int n = c->n;
+    double best[2] = {0.0, 0.0}, v, best_v = 0.0, best_c = 0.0, cand[2];
+    for (int k = 0; k <= n; ++k) {
+        vertex(k, cand);
+        /* as Python's key (round(violation, 9), cost) */
+        v = round(RMPC_FN(violation)(c, cand) * 1e9) / 1e9;
+        double J = RMPC_FN(cost)(c, cand);
+        if (k == 0 || v < best_v || (v == best_v && J < best_c)) {
+            best_v = v;
+            best_c = J;
+            best[0] = cand[0];
+            best[1] = cand[1];
+        }
+    }
+    th[0] = best[0];
+    th[1] = best[1];
+    if (!RMPC_SOFT) return;
+    int q = rmpc_qp_index[n][compact ? 2 : 3];
+    int status;
+    int finite = RMPC_FN(qp_solve)(c, q, &status);
+    r->soft_status = status;
+    double p[2] = {0.0, 0.0};
+    if (finite && status != RMPC_SOLVER_ERROR && project(c->qx, n, c->s.simplex_tol, p)
+        && RMPC_FN(violation)(c, p) < RMPC_FN(violation)(c, best)) {
+        th[0] = p[0];
+        th[1] = p[1];
+        r->soft_kept_candidate = 0;
+    } else {
+        r->soft_kept_candidate = 1;
+    }
+}
+
+/* Check OSQP's answer, re-solve tighter once, or recover (Python: _accept). */
+int RMPC_FN(accept)(RMPC_CONTEXT* c, int q, int compact, int finite, int status, double* th, rmpc_result* r) {
+    const int n = c->n;
+    const double tol = c->s.constraint_tol;
+    double p[2] = {0.0, 0.0};
+    int have = finite && project(c->qx, n, c->s.simplex_tol, p);
+    if (status == RMPC_OSQP_SOLVED && have && RMPC_FN(violation)(c, p) <= tol) {
+        th[0] = p[0];
+        th[1] = p[1];
+        return RMPC_STATUS_OPTIMAL_CONSTRAINED;
+    }
+    if (status == RMPC_OSQP_SOLVED || status == RMPC_OSQP_SOLVED_INACCURATE) {
+        /* Polishing failed and plain ADMM accuracy misses the checks: one
+           tighter, warm-started solve of the same data. */
+        rmpc_qp[q].set_eps(REFINE_EPS, REFINE_EPS);
+        int rc = rmpc_qp[q].update_solve(NULL, NULL, NULL, NULL, NULL, c->qx, c->qy, c->qi, c->qd);
+        rmpc_qp[q].set_eps(RMPC_EPS_ABS, RMPC_EPS_REL);
+        if (rc) {
+            RMPC_FN(qp_restore_pristine)(c, q);
+            status = RMPC_SOLVER_ERROR;
+            have = 0;
+        } else {
+            status = c->qi[0];
+            have = all_finite(c->qx, rmpc_qp[q].nv) && project(c->qx, n, c->s.simplex_tol, p);
+        }
+        if (status == RMPC_OSQP_SOLVED && have && RMPC_FN(violation)(c, p) <= tol) {
+            th[0] = p[0];
+            th[1] = p[1];
+            return RMPC_STATUS_OPTIMAL_CONSTRAINED;
+        }
+    }
+    /* The feasible candidates we can certify: the pure ones, and OSQP's point. */
+    int found = 0;
+    double best_c = 0.0, cand[2];
+    for (int k = 0; k <= n + (have ? 1 : 0); ++k) {
+        if (k <= n) vertex(k, cand);
+        else {
+            cand[0] = p[0];
+            cand[1] = p[1];
+        }
+        if (RMPC_FN(violation)(c, cand) <= tol) {
+            double J = RMPC_FN(cost)(c, cand);
+            if (!found || J < best_c) {
+                found = 1;
+                best_c = J;
+                th[0] = cand[0];
+                th[1] = cand[1];
+            }
+        }
+    }
+    if (found) return RMPC_STATUS_SOLVER_FAILED_RECOVERED;
+    int claimed = status == RMPC_OSQP_PRIMAL_INFEASIBLE || status == RMPC_OSQP_PRIMAL_INFEASIBLE_INACCURATE;
+    RMPC_FN(infeasible)(c, compact, th, r);
+    return claimed ? RMPC_STATUS_INFEASIBLE_RECOVERED : RMPC_STATUS_SOLVER_FAILED_RECOVERED;
+}
