@@ -11,7 +11,7 @@ bitwise identical (the asserted tolerance is 1e-9), polished points match
 the oracle to ~1e-15, unpolished ones (no active set) to ~1e-5.
 
 The comparisons use the libraries `make codegen` builds into generated/; the
-guard tests build a small layout into a temporary directory.
+guards of a QP library are tested in tests/test_qp_embedded_guards.py.
 """
 
 from __future__ import annotations
@@ -23,12 +23,11 @@ import numpy as np
 import osqp
 import pytest
 
-from robotmpc import GeneratedCodeError
 from robotmpc.controllers import LM, LMT, ControllerConfig, InfeasibilityPolicy
 from robotmpc.controllers.qp import RHO0
 from robotmpc.controllers.qp_embedded import QPLibrary
 from robotmpc.manifest import default_directory, read_manifest
-from robotmpc.qp_codegen import build_qp, qp_instances, qp_prefix
+from robotmpc.qp_codegen import qp_instances, qp_prefix
 
 try:
     from tests.oracles.qp_exact import solve_qp_exact
@@ -344,106 +343,3 @@ def test_bad_data_is_refused(pair):
         emb.solve(H, f, G[:5], lo, hi)
     # Nothing was spoiled: the next good solve is Python's.
     assert_same(py.solve(H, f, G, lo, hi), emb.solve(H, f, G, lo, hi))
-
-
-# --------------------------------------------------------------- guards
-SMALL = ControllerConfig(horizon=3)
-
-
-@pytest.fixture(scope="module")
-def small_build(tmp_path_factory):
-    """The LM layout of a 3-step horizon, built into its own directory (a
-    real build, ~2 s)."""
-    d = tmp_path_factory.mktemp("qp")
-    entry = build_qp(SMALL, d, n_params=1)
-    return d, entry
-
-
-def _copy(small_build, tmp_path):
-    src, entry = small_build
-    d = tmp_path / "g"
-    shutil.copytree(src, d)
-    return d, qp_prefix(SMALL, 1), entry
-
-
-def _edit_manifest(d, prefix, edit):
-    path = d / "manifest.json"
-    m = json.loads(path.read_text())
-    edit(m["libraries"][prefix])
-    path.write_text(json.dumps(m))
-
-
-def test_small_build_loads_and_solves(small_build, tmp_path):
-    d, prefix, entry = _copy(small_build, tmp_path)
-    lib = QPLibrary(SMALL, 1, d)
-    assert lib.prefix == prefix and lib.roles == ("compact", "full")
-    assert sorted(entry["functions"]) == ["compact", "full"]
-    py, emb = lib.instances["full"].simplex_qp(SMALL.osqp), lib.qp("full")
-    rng = np.random.default_rng(5)
-    for _ in range(20):
-        data = random_qp(rng, 1, 6)
-        assert_same(py.solve(*data), emb.solve(*data))
-    emb.release()
-
-
-def _tamper_workspace(d, prefix, entry):
-    src = d / f"{prefix}_full_workspace.c"
-    src.write_text(src.read_text().replace("(OSQPFloat)0.10000000000000000555", "(OSQPFloat)0.2", 1))
-
-
-def _tamper_osqp_source(d, prefix, entry):
-    src = d / f"{prefix}_osqp" / "src" / "auxil.c"
-    src.write_text(src.read_text() + "\n/* edit */\n")
-
-
-def _tamper_library(d, prefix, entry):
-    lib = d / entry["library"]
-    lib.write_bytes(lib.read_bytes() + b"\0")
-
-
-def _tamper_parameters(d, prefix, entry):
-    _edit_manifest(d, prefix, lambda e: e["parameters"].__setitem__("osqp_version", "0.0.1"))
-
-
-def _tamper_shapes(d, prefix, entry):
-    _edit_manifest(d, prefix, lambda e: e["functions"]["full"]["dims"].__setitem__("m", 99))
-
-
-def _tamper_description(d, prefix, entry):
-    _edit_manifest(d, prefix, lambda e: e.__setitem__("description_hash", "0" * 64))
-
-
-@pytest.mark.parametrize("tamper, message", [
-    (_tamper_workspace, r"generated source \S*_full_workspace\.c is missing or edited"),
-    (_tamper_osqp_source, r"generated source \S*_osqp/src/auxil\.c is missing or edited"),
-    (_tamper_library, r"does not match the manifest \(rebuilt by hand\?\)"),
-    (_tamper_parameters, "was generated from another description or parameters"),
-    (_tamper_shapes, r"the function shapes in \S*manifest\.json were edited since"),
-    (_tamper_description, "was generated from another description or parameters"),
-], ids=["workspace", "osqp-source", "library", "parameters", "shapes", "description"])
-def test_tampered_build_is_refused(small_build, tmp_path, tamper, message):
-    d, prefix, entry = _copy(small_build, tmp_path)
-    tamper(d, prefix, entry)
-    with pytest.raises(GeneratedCodeError, match=message):
-        QPLibrary(SMALL, 1, d)
-
-
-def test_unbuilt_layout_is_refused(small_build, tmp_path):
-    d, _, _ = _copy(small_build, tmp_path)
-    with pytest.raises(GeneratedCodeError, match="no generated qp library"):
-        QPLibrary(SMALL, 2, d)  # LMT was not built there
-    with pytest.raises(GeneratedCodeError, match="no generated qp library"):
-        QPLibrary(ControllerConfig(horizon=3, osqp=type(SMALL.osqp)(eps_abs=1e-6)), 1, d)
-
-
-def test_rebuild_is_reproducible_and_prunes(small_build, tmp_path):
-    """Rebuilding gives the same sources; a build from another description
-    of the QP modules is dropped with its OSQP copy."""
-    d, prefix, entry = _copy(small_build, tmp_path)
-    again = build_qp(SMALL, d, n_params=1)
-    assert again["sources"] == entry["sources"]
-    _edit_manifest(d, prefix, lambda e: e.__setitem__("description_hash", "0" * 64))
-    build_qp(SMALL, d, n_params=2)
-    libraries = read_manifest(d)["libraries"]
-    assert prefix not in libraries and qp_prefix(SMALL, 2) in libraries
-    assert not (d / f"{prefix}_osqp").exists() and not (d / entry["library"]).exists()
