@@ -51,6 +51,7 @@ class Arm:
         if not isinstance(self.params, ArmParams):
             raise TypeError(f"params must be an ArmParams, got {type(self.params).__name__}")
         self.prefix = arm_prefix(self.params)
+        self.directory = Path(directory) if directory is not None else None  # None: the default directory
         self._lib, self.manifest_entry = load_library(
             self.prefix, "arm", self.params.to_dict(), Path(directory) if directory is not None else None
         )

@@ -38,6 +38,13 @@ class GeneratedCodeError(RuntimeError):
     """The compiled code is missing, stale, or does not match what was asked."""
 
 
+class NotBuiltError(GeneratedCodeError):
+    """No build at all for what was asked (no manifest, or no entry for these
+    parameters): nothing stale was found, only nothing. The C backend of a
+    controller runs the Python pipeline then (with a RuntimeWarning); a
+    stale, edited or foreign build is always refused."""
+
+
 def default_directory() -> Path:
     """Where generated code lives: $ROBOTMPC_GENERATED_DIR or <repo>/generated."""
     env = os.environ.get("ROBOTMPC_GENERATED_DIR")
@@ -130,13 +137,13 @@ def load_library(prefix: str, kind: str, parameters: dict, directory: Path | Non
         hint += (" (it builds the paper arm's cycle in the paper's layout and with the soft policy), or for "
                  "this arm and layout robotmpc.cycle_codegen.build_cycle(arm.params, config, directory)")
     if not (directory / "manifest.json").exists():
-        raise GeneratedCodeError(f"no generated code in {directory} (manifest.json missing): {hint}")
+        raise NotBuiltError(f"no generated code in {directory} (manifest.json missing): {hint}")
     manifest = read_manifest(directory)
     entry = manifest["libraries"].get(prefix)
     expected = description_hash(kind, parameters)
     if entry is None:
         known = sorted(manifest["libraries"])
-        raise GeneratedCodeError(
+        raise NotBuiltError(
             f"no generated {kind} library {prefix} for these parameters in {directory} "
             f"(manifest has {known}); the description or parameters changed since the last build: {hint}"
         )

@@ -3,14 +3,12 @@
 from __future__ import annotations
 
 import json
-import warnings
 from pathlib import Path
 
 import numpy as np
 
 from .arm import Arm
 from .controllers import CONTROLLERS, CycleLinearAlgebra
-from .manifest import GeneratedCodeError
 from .plants import Plant, make_plant
 from .scenarios import Scenario
 from .simulation import RunResult, simulate
@@ -40,15 +38,7 @@ def make_controller(name: str, scenario: Scenario, arm: Arm, linalg: CycleLinear
             cls = CONTROLLERS[name]
         except KeyError:
             raise ValueError(f"unknown controller {name!r}; known: {sorted(CONTROLLERS) + ['mpc']}") from None
-    try:
-        ctrl = cls(cfg, arm=arm, linalg=linalg, backend=backend)
-    except GeneratedCodeError as exc:
-        if backend != "c":
-            raise
-        # Same answers (tests/test_cycle_c_equivalence.py), only slower: say so, once per call.
-        warnings.warn(f"no C cycle built for this arm and controller layout, running the Python pipeline "
-                      f"({exc})", RuntimeWarning, stacklevel=2)
-        ctrl = cls(cfg, arm=arm, linalg=linalg, backend="python")
+    ctrl = cls(cfg, arm=arm, linalg=linalg, backend=backend)  # warns and runs Python when no C cycle is built
     if cfg.offset_free:
         from .controllers.offset_free import OffsetFree
 

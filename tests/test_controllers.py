@@ -89,7 +89,7 @@ def test_lmt_predicted_cost_never_increases_on_a_fixed_linear_model(arm, la):
     """Paper's property: with no disturbance the tail keeps the previous plan
     available, so the optimal predicted cost is non-increasing (horizon 100)."""
     cfg = ControllerConfig(horizon=100)
-    lmt = LMT(cfg, linalg=la)
+    lmt = LMT(cfg, linalg=la, backend="python")
     rng = np.random.default_rng(103)
     runs = constrained = tried = 0
     problems = []
@@ -316,21 +316,26 @@ def test_valid_config_is_frozen_and_paper_default():
     assert ControllerConfig(Q=np.zeros((4, 4))).Q.sum() == 0  # PSD, not PD, is allowed
 
 
-def test_warm_up_reaches_the_qp_and_leaves_no_trace(arm, la):
+@pytest.mark.parametrize("backend", ["python", "c"])
+def test_warm_up_reaches_the_qp_and_leaves_no_trace(arm, la, backend):
     """warm_up really solves constrained QPs, then resets: the next cycles
     are identical to a fresh controller's (soft policy and state bounds
-    included), because reset also cold-starts every OSQP instance."""
+    included), because reset also cold-starts every OSQP instance (in C:
+    restores every instance's initial state)."""
     from robotmpc.controllers.mpc import MPC
 
     A, B = arm.linearize([0.3, 0.0, -0.4, 0.0], [35.0, 9.0])
     configs = [ControllerConfig(), ControllerConfig(policy="soft"),
                ControllerConfig(x_min=[-np.inf, -3.0, -np.inf, -3.0], x_max=[np.inf, 3.0, np.inf, 3.0])]
+    if backend == "c":
+        configs = configs[:2]  # the layouts make codegen builds
     for cfg in configs:
         U = np.tile([35.0, 9.0], (cfg.horizon, 1))
         X = np.zeros((cfg.horizon, 4)) if cfg.has_state_bounds else None
         classes = (LM, LMT) + ((MPC,) if not cfg.has_state_bounds else ())
         for cls in classes:
-            fresh, warmed = cls(cfg, linalg=la), cls(cfg, linalg=la)
+            fresh, warmed = cls(cfg, linalg=la, backend=backend), cls(cfg, linalg=la, backend=backend)
+            assert fresh.backend == warmed.backend == backend
             seen = warmed.warm_up()
             if cls is not MPC:
                 assert ControlStatus.OPTIMAL_CONSTRAINED in seen, seen

@@ -183,7 +183,7 @@ def _two_cycles(arm, la, case, cfg=None):
     A, B = arm.linearize(np.array(case["x"]), np.array(case["u"]))
     U = np.tile(case["U"], (N, 1))
     M = Model(A, B, cfg)
-    c = LMT(cfg, linalg=la)
+    c = LMT(cfg, linalg=la, backend="python")
     dx1, dx2 = np.array(case["dx1"]), np.array(case["dx2"])
     r1 = c.compute(dx1, U, model=(A, B))
     q1 = build_qp(M, "lmt", dx1, U)
@@ -215,7 +215,7 @@ def _policy_runs(arm, la, cfg_variant, n_inst, seed):
     the same inputs; each with the oracle QP of its own tail."""
     base = ControllerConfig(horizon=N)
     out = []
-    ctl = {kind: (C(base, linalg=la), C(cfg_variant, linalg=la)) for kind, C in (("lm", LM), ("lmt", LMT))}
+    ctl = {kind: (C(base, linalg=la, backend="python"), C(cfg_variant, linalg=la, backend="python")) for kind, C in (("lm", LM), ("lmt", LMT))}
     rng = np.random.default_rng(seed)
     for k in range(n_inst):
         (A1, B1), (A2, B2), dx1, dx2, U1, U2 = random_instance(rng, arm, base)
@@ -311,7 +311,7 @@ def test_soft_policy_on_infeasible_instances(arm, la):
 def test_state_bounds_hold_when_binding(arm, la):
     cfg = ControllerConfig(horizon=30, x_min=[-np.inf, -2.0, -np.inf, -2.0], x_max=[np.inf, 2.0, np.inf, 2.0])
     n_h = cfg.horizon
-    ctl = {"lm": LM(cfg, linalg=la), "lmt": LMT(cfg, linalg=la)}
+    ctl = {"lm": LM(cfg, linalg=la, backend="python"), "lmt": LMT(cfg, linalg=la, backend="python")}
     rng = np.random.default_rng(91)
     binding = compared = 0
     problems = []
@@ -356,7 +356,7 @@ def test_state_bounds_need_x_nominal(la):
     B = np.vstack([np.zeros((1, 2)), [[0.01, 0.0]], np.zeros((1, 2)), [[0.0, 0.01]]])
     U = np.zeros((10, 2))
     for C in (LM, LMT):
-        c = C(cfg, linalg=la)
+        c = C(cfg, linalg=la, backend="python")
         with pytest.raises(ValueError, match="x_nominal"):
             c.compute(np.full(4, 0.1), U, model=(A, B))
         with pytest.raises(ValueError, match="x_nominal"):

@@ -32,7 +32,7 @@ def c_lq(arm):
 def test_random_cycles_equal_the_python_pipeline(arm, la, c_lq):
     """Same generated model and Riccati code, summed in another order:
     du to 1e-12 relative, the cost to 1e-12, status and phases as Python's."""
-    py = LQ(arm=arm, linalg=la)
+    py = LQ(arm=arm, linalg=la, backend="python")
     rng = np.random.default_rng(11)
     for _ in range(300):
         x, u = random_arm_point(rng)
@@ -104,8 +104,11 @@ def test_the_c_side_refuses_bad_settings(arm, change, message):
 def test_backend_arguments_are_checked(arm):
     with pytest.raises(ValueError, match="backend must be one of"):
         LQ(arm=arm, backend="fortran")
-    with pytest.raises(ValueError, match="needs the arm"):
-        LMT(backend="c")
+    # Without an arm the C cycle runs on a given model only, as the Python pipeline does.
+    lmt = LMT(backend="c")
+    assert lmt.backend == "c"
+    with pytest.raises(ValueError, match="construct the controller with an arm"):
+        lmt.compute(np.zeros(4), np.zeros((50, 2)), x=np.zeros(4), u_prev=np.zeros(2))
 
 
 def test_two_contexts_are_independent(arm, la):
@@ -113,7 +116,7 @@ def test_two_contexts_are_independent(arm, la):
     Python pipeline gives with its own weights."""
     heavy = ControllerConfig(Q=np.diag([3000.0, 40.0, 1000.0, 10.0]), R=np.diag([0.2, 0.05]))
     a, b = LQ(arm=arm, backend="c"), LQ(heavy, arm=arm, backend="c")
-    pa, pb = LQ(arm=arm, linalg=la), LQ(heavy, arm=arm, linalg=la)
+    pa, pb = LQ(arm=arm, linalg=la, backend="python"), LQ(heavy, arm=arm, linalg=la, backend="python")
     rng = np.random.default_rng(4)
     for _ in range(20):
         x, u = random_arm_point(rng)

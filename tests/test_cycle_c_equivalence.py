@@ -84,7 +84,7 @@ def test_state_bounds_and_soft_policy_agree_on_random_cycles(arm, la, bounded_so
     rng = np.random.default_rng(7)
     seen = set()
     for cls in (LM, LMT):
-        py, c = cls(cfg, arm=arm, linalg=la), cls(cfg, arm=arm, linalg=la, backend="c", directory=d)
+        py, c = cls(cfg, arm=arm, linalg=la, backend="python"), cls(cfg, arm=arm, linalg=la, backend="c", directory=d)
         for _ in range(150):
             py.reset()
             c.reset()
@@ -240,8 +240,14 @@ def test_lq_in_any_layout_runs_in_the_default_library(arm):
     assert a._cycle.prefix == b._cycle.prefix
 
 
-def test_a_layout_that_was_not_built_is_refused_with_the_way_to_build_it(arm, tmp_path):
-    from robotmpc import GeneratedCodeError
-
-    with pytest.raises(GeneratedCodeError, match="no generated cycle library"):
-        LMT(ControllerConfig(horizon=9), arm=arm, backend="c")
+def test_a_layout_that_was_not_built_warns_with_the_way_to_build_it_and_runs_python(arm, la):
+    """The default backend is C; a layout with no build says so once, names
+    how to build it and runs the reference pipeline (the same answers)."""
+    cfg = ControllerConfig(horizon=9)
+    with pytest.warns(RuntimeWarning, match=r"lmt: no C cycle is built .*horizon 9.*build_cycle"):
+        ctrl = LMT(cfg, arm=arm, linalg=la)
+    assert ctrl.backend == "python" and ctrl._cycle is None
+    ref = LMT(cfg, arm=arm, linalg=la, backend="python")
+    x, u, dx = np.array([0.3, 0.1, -0.4, 0.2]), np.array([80.0, 13.0]), np.array([0.05, 0.8, -0.05, 0.6])
+    U = np.tile(u, (9, 1))
+    np.testing.assert_array_equal(ctrl.compute(dx, U, x=x, u_prev=u).du, ref.compute(dx, U, x=x, u_prev=u).du)

@@ -191,13 +191,26 @@ def test_the_disturbance_enters_exactly_in_its_periods(arm, channel, t_on, t_off
         np.testing.assert_array_equal(u_plant, res.trace.u[k] + (d if channel == "torque" and k in inside else 0.0))
 
 
-def test_a_real_controller_linearises_at_the_state_and_the_last_applied_torque(arm):
-    """LMT and LQ call the arm's linearize once a cycle at (x_k, u_{k-1})."""
+@pytest.mark.parametrize("backend", ["python", "c"])
+def test_a_real_controller_linearises_at_the_state_and_the_last_applied_torque(arm, backend):
+    """LMT and LQ linearise once a cycle at (x_k, u_{k-1}): the Python
+    pipeline through the arm's linearize, the C cycle inside its one call
+    (recorded at that call)."""
     sc = next(s for s in paper_scenarios() if s.name == "lmt-late")
     for cls in (LMT, LQ):
         rarm = RecordingArm(arm)
         d = Disturbance("state", 0.05, 0.12, (0.0, 0.4, 0.0, 0.4))  # makes LMT constrained and clipping
-        res = simulate(rarm, cls(sc.controller_config, arm=rarm), TRAJ, d, 0.3)
+        ctrl = cls(sc.controller_config, arm=rarm, backend=backend)
+        assert ctrl.backend == backend
+        if backend == "c":
+            cycle = ctrl._cycle.cycle
+
+            def recorded(dx, x, u_prev, *rest):
+                rarm.linearize_calls.append((np.array(x, dtype=float), np.array(u_prev, dtype=float)))
+                return cycle(dx, x, u_prev, *rest)
+
+            ctrl._cycle.cycle = recorded
+        res = simulate(rarm, ctrl, TRAJ, d, 0.3)
         K = res.summary.steps
         assert len(rarm.linearize_calls) == K == 30
         u_start = plan(arm, 0)[1]

@@ -136,7 +136,7 @@ def assert_same(a, b, what=""):
 @pytest.mark.parametrize("cls", [LM, LMT])
 def test_instances_are_the_controllers(la, config, cls):
     """qp_instances lists exactly the SimplexQPs Controller.__init__ builds."""
-    ctrl = cls(config, linalg=la)
+    ctrl = cls(config, linalg=la, backend="python")
     built = ctrl._qp_instances()
     listed = qp_instances(config, cls.n_params)
     order = {"compact": ctrl._qp_small, "full": ctrl._qp, "soft_compact": ctrl._soft_small, "soft_full": ctrl._soft}
@@ -294,7 +294,7 @@ def test_an_instance_has_one_owner(libs):
 def test_controller_qps_match(la, libs):
     """The QPs a real controller poses (its warm-up cycles), through both."""
     lib = libs(True, 2)
-    ctrl = LMT(SOFT, linalg=la)
+    ctrl = LMT(SOFT, linalg=la, backend="python")
 
     class Twin:
         def __init__(self, py, emb):

@@ -11,13 +11,16 @@ a controller keeps between cycles (the tail, the QP warm starts) and its
 from __future__ import annotations
 
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
 
 from ..arm import Arm
+from ..manifest import NotBuiltError
+from ..params import ArmParams
 from .config import ControllerConfig, InfeasibilityPolicy
-from .cycle_c import FALLBACK_ERRORS, CCycle, CycleError
+from .cycle_c import CONTROLLER_IDS, FALLBACK_ERRORS, CCycle, CycleError
 from .linalg import CycleLinearAlgebra
 from .qp import SimplexQP
 from .result import ControlResult, ControlStatus
@@ -26,6 +29,17 @@ NX, NU = 4, 2
 QP_ROW_SLOTS = 12  # rows of the compact OSQP instance
 BACKENDS = ("c", "python")  # where a cycle runs: the generated C, or this pipeline
 _clock = time.perf_counter_ns
+
+
+def _caller_level() -> int:
+    """The stack level of the first frame outside robotmpc.controllers (the
+    user's constructor call, through subclasses' __init__)."""
+    import sys
+
+    frame, level = sys._getframe(1), 1
+    while frame is not None and frame.f_globals.get("__name__", "").startswith("robotmpc.controllers"):
+        frame, level = frame.f_back, level + 1
+    return level
 
 
 def _vector(name: str, value, shape) -> np.ndarray:
@@ -54,17 +68,21 @@ class Controller:
         ``config.riccati_tol``); loaded from ``directory`` otherwise.
     directory : path, optional
         Generated-code directory.
-    backend : {"python", "c"}
-        ``"python"`` (the default): this pipeline, the readable reference.
-        ``"c"``: each cycle is one call into the generated C cycle
-        (`robotmpc.controllers.cycle_c`): linearised at ``x``, ``u_prev``, or
-        on a given ``model``. Needs ``arm`` (its library is built for the
-        arm's parameters and the config's layout: horizon, state bounds,
-        policy, OSQP settings; ``make codegen`` builds the paper's, and
-        `robotmpc.cycle_codegen.build_cycle` any other). A cycle whose
-        Riccati or Stein solve the C cannot converge is handed to this
-        pipeline, which has scipy to fall back on (counted in
+    backend : {"c", "python"}
+        ``"c"`` (the default): each cycle is one call into the generated C
+        cycle (`robotmpc.controllers.cycle_c`), linearised at ``x``,
+        ``u_prev`` (needs ``arm``) or on a given ``model``. Its library is
+        built per arm (the paper's when ``arm`` is omitted) and layout
+        (horizon, state bounds, policy, OSQP settings): ``make codegen``
+        builds the paper's, `robotmpc.cycle_codegen.build_cycle` any other.
+        When none is built for this arm and layout the controller warns
+        (RuntimeWarning, with how to build it) and runs the Python pipeline,
+        which gives the same answers; ``backend`` then reads ``"python"``.
+        A stale, edited or foreign build is refused (GeneratedCodeError). A
+        cycle whose Riccati or Stein solve the C cannot converge is handed
+        to the Python pipeline, which has scipy to fall back on (counted in
         ``c_fallbacks``; the plan carries over both ways).
+        ``"python"``: this pipeline, the readable reference.
     """
 
     name = "base"
@@ -72,7 +90,7 @@ class Controller:
 
     def __init__(self, config: ControllerConfig | None = None, arm: Arm | None = None,
                  linalg: CycleLinearAlgebra | None = None, directory: str | Path | None = None,
-                 backend: str = "python"):
+                 backend: str = "c"):
         self.config = config if config is not None else ControllerConfig()
         if not isinstance(self.config, ControllerConfig):
             raise TypeError("config must be a ControllerConfig")
@@ -83,11 +101,21 @@ class Controller:
         self._cycle = None
         self.c_fallbacks = 0  # C cycles handed to the Python pipeline (Riccati not converged in C)
         if backend == "c":
-            if arm is None:
-                raise ValueError("backend 'c' needs the arm (its cycle library is built for the arm's parameters)")
-            if self.name not in ("lq", "lm", "lmt", "mpc"):
+            if self.name not in CONTROLLER_IDS:
                 raise ValueError(f"backend 'c': {self.name} has no C cycle")
-            self._cycle = CCycle(arm.params, self.name, self.config, directory)
+            params = arm.params if arm is not None else ArmParams()
+            if directory is None and arm is not None:
+                directory = getattr(arm, "directory", None)  # the arm's build directory holds its cycles too
+            try:
+                self._cycle = CCycle(params, self.name, self.config, directory)
+            except NotBuiltError:
+                # Same answers (tests/test_cycle_c_equivalence.py), only slower: say so.
+                warnings.warn(f"{self.name}: no C cycle is built for this arm and controller layout (horizon "
+                              f"{self.config.horizon}, policy {self.config.policy.value}, state bounds "
+                              f"{'on' if self.config.has_state_bounds else 'off'}); running the Python pipeline, "
+                              f"which gives the same answers. Build it with robotmpc.cycle_codegen.build_cycle("
+                              f"arm.params, config, directory)", RuntimeWarning, stacklevel=_caller_level())
+                self.backend = "python"
         self.linalg = linalg if linalg is not None else CycleLinearAlgebra(directory, tol=self.config.riccati_tol)
         c = self.config
         self._R_ml = c.R * c.ml_factor
@@ -205,6 +233,8 @@ class Controller:
         """The cycle in C, or None when the Python pipeline must take it over."""
         try:
             if model is None:
+                if self.arm is None:
+                    raise ValueError("give model=(A, B), or construct the controller with an arm and give x and u_prev")
                 if x is None or u_prev is None:
                     raise ValueError("x and u_prev are needed to linearise (or give model=(A, B))")
                 return self._cycle.cycle(dx, x, u_prev, u_nominal, x_nominal)
