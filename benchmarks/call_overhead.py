@@ -5,7 +5,8 @@ Usage: python benchmarks/call_overhead.py [--number 100000]
 Times (timeit, microseconds per call, one LMT controller on the C backend at
 a fixed, feasible point) the whole `compute`, the foreign call alone, and
 the Python pieces around it: loading one input array, the horizon window,
-building the `ControlResult` and its `PhaseTimes`, reading the C result.
+building the result (`fast_result`, `fast_times`; the dataclass constructors
+beside them for comparison), reading the C result.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import numpy as np
 
 from robotmpc import Arm
 from robotmpc.controllers import LMT
-from robotmpc.controllers.result import ControlResult, ControlStatus, PhaseTimes
+from robotmpc.controllers.result import ControlResult, ControlStatus, PhaseTimes, fast_result, fast_times
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -35,9 +36,12 @@ def main(argv: list[str] | None = None) -> int:
         "loading one input array": lambda: cy._load("dx", cy._dx, dx),
         "loading the U_N window": lambda: cy._window(U, X),
         "reading the C result": lambda: cy._answer(0),
-        "  of which ControlResult(...)": lambda: ControlResult(dx, 0.0, 0.0, ControlStatus.OPTIMAL_CONSTRAINED, 1.0,
-                                                               0.0, "s", 3, None),
-        "  of which PhaseTimes(...)": lambda: PhaseTimes(1, 2, 3, 4, 5),
+        "  of which fast_result(...)": lambda: fast_result(dx, 0.0, 0.0, ControlStatus.OPTIMAL_CONSTRAINED, 1.0,
+                                                           0.0, "s", 3, None),
+        "  of which fast_times(...)": lambda: fast_times(1, 2, 3, 4, 5),
+        "(ControlResult(...) instead)": lambda: ControlResult(dx, 0.0, 0.0, ControlStatus.OPTIMAL_CONSTRAINED, 1.0,
+                                                              0.0, "s", 3, None),
+        "(PhaseTimes(...) instead)": lambda: PhaseTimes(1, 2, 3, 4, 5),
     }
     for f in pieces.values():  # warm
         f()

@@ -15,7 +15,7 @@ import pytest
 
 from conftest import random_arm_point
 from robotmpc import GeneratedCodeError, manifest
-from robotmpc.controllers import LM, LMT, LQ, ControllerConfig
+from robotmpc.controllers import LM, LMT, LQ, ControllerConfig, ControlStatus
 from robotmpc.controllers.cycle_c import CCycle
 from robotmpc.cycle_codegen import cycle_prefix
 from robotmpc.runs import run_scenario
@@ -167,3 +167,24 @@ def test_a_pure_c_replay_gives_the_python_calls_outputs_bit_for_bit(arm, tmp_pat
     for stats in out["controllers"].values():
         assert stats["calls"] == 2 * 1200
         assert 0 < stats["min_us"] <= stats["p50_us"] <= stats["p99_us"] <= stats["max_us"]
+
+
+def test_the_fast_result_is_the_dataclass_it_stands_for():
+    """The C backend's shortcut constructor gives an object the dataclass
+    constructor would: same class, same fields, frozen, replaceable."""
+    import dataclasses
+
+    from robotmpc.controllers.result import ControlResult, PhaseTimes, fast_result, fast_times
+
+    du = np.array([1.5, -2.0])
+    args = (du, 0.25, 0.5, ControlStatus.OPTIMAL_CONSTRAINED, 12.0, 0.0, "solved", 7)
+    a = fast_result(*args, fast_times(1, 2, 3, 4, 5))
+    b = ControlResult(*args, PhaseTimes(1, 2, 3, 4, 5))
+    assert type(a) is ControlResult and type(a.times) is PhaseTimes
+    for f in dataclasses.fields(ControlResult):
+        if f.name != "du":
+            assert getattr(a, f.name) == getattr(b, f.name), f.name
+    assert a.du is du and a.times == b.times and a.times.total == 15
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        a.alpha = 1.0
+    assert dataclasses.replace(a, alpha=1.0).alpha == 1.0

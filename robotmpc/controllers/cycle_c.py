@@ -21,7 +21,7 @@ import osqp
 from ..cycle_header import ARRAYS, result_fields, settings_fields
 from ..manifest import load_library
 from ..params import ArmParams
-from .result import ControlResult, ControlStatus, PhaseTimes
+from .result import ControlResult, ControlStatus, fast_result, fast_times
 
 # rmpc_code, rmpc_arg, rmpc_error, rmpc_status (the C header's enums)
 OK, BAD_INPUT, RECOVERED, INTERNAL_ERROR = 0, 1, 2, 3
@@ -156,6 +156,7 @@ class CCycle:
                       self._U.ctypes.data, self._X.ctypes.data, r]
         self._model_args = [ctx.value, self._dx.ctypes.data, self._A.ctypes.data, self._B.ctypes.data,
                             self._U.ctypes.data, self._X.ctypes.data, r]
+        self._solver_names: dict[tuple, str] = {}
         self._uses_window = controller != "lq"
         self._uses_states = controller != "lq" and config.has_state_bounds
 
@@ -231,17 +232,24 @@ class CCycle:
             raise ValueError(f"{name} contains NaN or inf")
         if code == INTERNAL_ERROR:
             raise CycleError(r.error, f"C cycle: {ERRORS.get(r.error, r.error)}")
-        if r.solver_status == SOLVER_NOT_RUN:
-            solver = ("not-run" if r.status == 0 or self.controller == "lq"
+        key = (r.solver_status, r.soft_status, r.soft_kept_candidate, r.status == 0)
+        solver = self._solver_names.get(key)
+        if solver is None:
+            solver = self._solver_names[key] = self._solver_name(*key)
+        ns = r.ns
+        return fast_result(self._du.copy(), r.alpha, r.beta, STATUSES[r.status], r.cost, r.max_violation,
+                           solver, r.qp_iterations, fast_times(ns[0], ns[1], ns[2], ns[3], ns[4]))
+
+    def _solver_name(self, solver_status: int, soft_status: int, kept: int, unconstrained: bool) -> str:
+        """The result's ``solver_status`` text (cached per combination by `_answer`)."""
+        if solver_status == SOLVER_NOT_RUN:
+            solver = ("not-run" if unconstrained or self.controller == "lq"
                       else "not-run (a row is infeasible on the whole simplex)")
         else:
-            solver = _status_name(r.solver_status)
-        if r.soft_status != SOLVER_NOT_RUN:
-            solver += f"; soft: {_status_name(r.soft_status)}" + (", pure candidate kept" if r.soft_kept_candidate
-                                                                   else "")
-        ns = r.ns
-        return ControlResult(self._du.copy(), r.alpha, r.beta, STATUSES[r.status], r.cost, r.max_violation,
-                             solver, r.qp_iterations, PhaseTimes(ns[0], ns[1], ns[2], ns[3], ns[4]))
+            solver = _status_name(solver_status)
+        if soft_status != SOLVER_NOT_RUN:
+            solver += f"; soft: {_status_name(soft_status)}" + (", pure candidate kept" if kept else "")
+        return solver
 
     @property
     def last(self):

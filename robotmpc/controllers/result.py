@@ -83,3 +83,27 @@ class ControlResult:
     qp_iterations: int
     times: PhaseTimes
     torque_offset: np.ndarray | None = None
+
+
+_new = object.__new__
+
+
+def fast_result(du, alpha, beta, status, cost, max_violation, solver_status, qp_iterations,
+                times: PhaseTimes) -> ControlResult:
+    """A `ControlResult` equal to ``ControlResult(du, ..., times)``, made
+    without the frozen dataclass's per-field ``object.__setattr__``: the C
+    backend's cycle returns one every call, and the dataclass constructor
+    alone was 1.3 us of a 15 us cycle (`benchmarks/call_overhead.py`). The
+    object is the same class, as frozen and as comparable."""
+    r = _new(ControlResult)
+    r.__dict__.update(du=du, alpha=alpha, beta=beta, status=status, cost=cost, max_violation=max_violation,
+                      solver_status=solver_status, qp_iterations=qp_iterations, times=times, torque_offset=None)
+    return r
+
+
+def fast_times(model: int, gains: int, cost_matrix: int, constraints: int, qp: int) -> PhaseTimes:
+    """``PhaseTimes(model, gains, cost_matrix, constraints, qp)``, made the
+    same way as `fast_result`."""
+    t = _new(PhaseTimes)
+    t.__dict__.update(model=model, gains=gains, cost_matrix=cost_matrix, constraints=constraints, qp=qp)
+    return t
