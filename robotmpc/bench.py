@@ -85,7 +85,7 @@ def machine() -> dict:
 
 def _controller(name, scenario, arm, linalg, casadi_model):
     if name == "naive":
-        ctrl = LMT(scenario.controller_config, arm=casadi_model, linalg=NaiveLinearAlgebra())
+        ctrl = LMT(scenario.controller_config, arm=casadi_model, linalg=NaiveLinearAlgebra(), backend="python")
     elif name == "do-mpc":
         from .controllers.do_mpc_peer import DoMPC
 

@@ -188,3 +188,16 @@ def test_the_fast_result_is_the_dataclass_it_stands_for():
     with pytest.raises(dataclasses.FrozenInstanceError):
         a.alpha = 1.0
     assert dataclasses.replace(a, alpha=1.0).alpha == 1.0
+
+
+def test_the_default_backend_is_c_unless_the_arm_or_linalg_is_the_users(arm, la):
+    """Omitted, the backend is C for a compiled Arm (or none); a model of the
+    user's own, or a linear algebra of another kind, is only called by the
+    Python pipeline, which then runs; asking for C with such a model is an error."""
+    from robotmpc.controllers.naive import CasadiModel, NaiveLinearAlgebra
+
+    assert LMT(arm=arm).backend == "c" and LMT().backend == "c" and LQ(arm=arm, linalg=la).backend == "c"
+    assert LMT(arm=CasadiModel(arm)).backend == "python"
+    assert LMT(arm=arm, linalg=NaiveLinearAlgebra()).backend == "python"
+    with pytest.raises(ValueError, match="give a robotmpc.Arm, not a CasadiModel"):
+        LMT(arm=CasadiModel(arm), backend="c")

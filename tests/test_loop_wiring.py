@@ -200,7 +200,9 @@ def test_a_real_controller_linearises_at_the_state_and_the_last_applied_torque(a
     for cls in (LMT, LQ):
         rarm = RecordingArm(arm)
         d = Disturbance("state", 0.05, 0.12, (0.0, 0.4, 0.0, 0.4))  # makes LMT constrained and clipping
-        ctrl = cls(sc.controller_config, arm=rarm, backend=backend)
+        # The C cycle linearises the compiled arm's parameters itself (a
+        # recording model is for the Python pipeline), so it is recorded at its call.
+        ctrl = cls(sc.controller_config, arm=rarm if backend == "python" else arm, backend=backend)
         assert ctrl.backend == backend
         if backend == "c":
             cycle = ctrl._cycle.cycle

@@ -68,10 +68,11 @@ class Controller:
         ``config.riccati_tol``); loaded from ``directory`` otherwise.
     directory : path, optional
         Generated-code directory.
-    backend : {"c", "python"}
-        ``"c"`` (the default): each cycle is one call into the generated C
-        cycle (`robotmpc.controllers.cycle_c`), linearised at ``x``,
-        ``u_prev`` (needs ``arm``) or on a given ``model``. Its library is
+    backend : {"c", "python"}, optional
+        ``"c"``: each cycle is one call into the generated C cycle
+        (`robotmpc.controllers.cycle_c`), linearised at ``x``, ``u_prev``
+        (needs ``arm``, a compiled `robotmpc.Arm`: the C linearises the
+        arm's parameters itself) or on a given ``model``. Its library is
         built per arm (the paper's when ``arm`` is omitted) and layout
         (horizon, state bounds, policy, OSQP settings): ``make codegen``
         builds the paper's, `robotmpc.cycle_codegen.build_cycle` any other.
@@ -83,6 +84,9 @@ class Controller:
         to the Python pipeline, which has scipy to fall back on (counted in
         ``c_fallbacks``; the plan carries over both ways).
         ``"python"``: this pipeline, the readable reference.
+        Omitted: ``"c"``, unless ``arm`` is a model of your own (not an
+        `Arm`: its ``linearize`` is what you want called) or ``linalg`` is
+        not a `CycleLinearAlgebra`; only the Python pipeline calls those.
     """
 
     name = "base"
@@ -90,11 +94,15 @@ class Controller:
 
     def __init__(self, config: ControllerConfig | None = None, arm: Arm | None = None,
                  linalg: CycleLinearAlgebra | None = None, directory: str | Path | None = None,
-                 backend: str = "c"):
+                 backend: str | None = None):
         self.config = config if config is not None else ControllerConfig()
         if not isinstance(self.config, ControllerConfig):
             raise TypeError("config must be a ControllerConfig")
         self.arm = arm
+        own_model = arm is not None and not isinstance(arm, Arm)
+        if backend is None:
+            own_linalg = linalg is not None and not isinstance(linalg, CycleLinearAlgebra)
+            backend = "python" if own_model or own_linalg else "c"
         if backend not in BACKENDS:
             raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
         self.backend = backend
@@ -103,6 +111,9 @@ class Controller:
         if backend == "c":
             if self.name not in CONTROLLER_IDS:
                 raise ValueError(f"backend 'c': {self.name} has no C cycle")
+            if own_model:
+                raise ValueError(f"backend 'c' linearises the arm in C from its parameters: give a robotmpc.Arm, not "
+                                 f"a {type(arm).__name__} (or backend='python', which calls its linearize)")
             params = arm.params if arm is not None else ArmParams()
             if directory is None and arm is not None:
                 directory = getattr(arm, "directory", None)  # the arm's build directory holds its cycles too

@@ -127,7 +127,7 @@ class MPC(Controller):
 
     State bounds, if configured, are not imposed (the paper's results use
     input limits only); a ValueError says so rather than ignore them.
-    ``backend="c"`` (the default) runs the whole cycle in the generated C
+    ``backend="c"`` (the default, as for `Controller`) runs the whole cycle in the generated C
     (the same QP on OSQP's embedded C, `robotmpc.cycle_codegen`; see
     `Controller` for what happens without a build); ``"python"`` on OSQP's
     Python interface.
@@ -137,7 +137,7 @@ class MPC(Controller):
     n_params = 0
 
     def __init__(self, config: ControllerConfig | None = None, arm=None, linalg=None, directory=None,
-                 backend: str = "c"):
+                 backend: str | None = None):
         if config is not None and config.has_state_bounds:
             raise ValueError("MPC peer: state bounds are not supported (input limits only)")
         super().__init__(config, arm, linalg, directory, backend=backend)
