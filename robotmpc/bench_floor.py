@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import contract
 from .arm import Arm
 from .controllers.interpolation import CONTROLLERS
 from .cycle_codegen import cycle_prefix
@@ -70,10 +71,11 @@ def record(arm: Arm):
 
 
 def write_cycles(path: Path, rows: np.ndarray, config) -> None:
-    head = np.array([2, len(rows), 4, 2, config.horizon], dtype="<i8")
+    head = np.array([3, len(rows), 4, 2, config.horizon], dtype="<i8")
     settings = np.concatenate([np.ravel(config.Q), np.ravel(config.R), config.u_max,
                                [config.ml_factor, config.riccati_tol, config.osqp.simplex_tol,
-                                config.osqp.constraint_tol]])
+                                config.osqp.constraint_tol], contract.STATE_BOUND, contract.DEVIATION_BOUND,
+                               [contract.TORQUE_BOUND, contract.MODEL_BOUND]])
     with open(path, "wb") as f:
         f.write(head.tobytes())
         f.write(np.ascontiguousarray(settings, dtype="<f8").tobytes())

@@ -36,9 +36,14 @@ COMMON_HEADER = r"""/* The C API of a generated robotmpc control cycle (robotmpc
  *   C global: the QP phase of a cycle holds a library-wide mutex, and a
  *   context whose turn follows another's first loads its own solver state
  *   (a copy of a few kB). One context per library costs neither.
- * - Every call returns an rmpc_code. Inputs are checked (NaN/inf) before
- *   anything is touched: on RMPC_BAD_INPUT the result names the argument
- *   (result.bad_argument) and the context is unchanged and usable for the
+ * - Every call returns an rmpc_code. Inputs are checked before anything is
+ *   touched: finite, and inside the magnitude bounds the settings give
+ *   (state_bound, deviation_bound, torque_bound, model_bound: robotmpc's
+ *   input contract, robotmpc/contract.py, recommends 3 pi rad and 50 rad/s
+ *   per state entry, twice that for deviations, 1e4 N m, 1e6). On
+ *   RMPC_BAD_INPUT the result names the argument (result.bad_argument), the
+ *   reason (result.bad_reason) and the first offending element
+ *   (result.bad_index), and the context is unchanged and usable for the
  *   next call. The command in a result is valid only when the code is
  *   RMPC_OK or RMPC_RECOVERED; it has then been checked to be finite, and
  *   an (alpha, beta) inside the simplex whose predicted horizon rows were
@@ -84,8 +89,12 @@ typedef enum {
     RMPC_ERR_SETTINGS_TOL = 14,         /* riccati_tol, simplex_tol or constraint_tol not finite and positive */
     RMPC_ERR_SETTINGS_ML_FACTOR = 15,   /* ml_factor not finite or below 1 */
     RMPC_ERR_SETTINGS_X_BOUNDS = 16,    /* x_min, x_max NaN or not x_min < x_max (with state bounds) */
+    RMPC_ERR_SETTINGS_INPUT_BOUNDS = 17,/* state_bound, deviation_bound, torque_bound or model_bound not finite and positive */
     RMPC_ERR_OUT_OF_MEMORY = 20
 } rmpc_error;
+
+/* Why an argument was refused (result.bad_reason on RMPC_BAD_INPUT). */
+typedef enum { RMPC_BAD_NONE = 0, RMPC_BAD_NOT_FINITE = 1, RMPC_BAD_OUT_OF_BOUNDS = 2 } rmpc_bad_reason;
 
 /* The controller a context runs. */
 typedef enum { RMPC_LQ = 0, RMPC_LM = 1, RMPC_LMT = 2, RMPC_MPC = 3 /* the full-MPC peer (no state bounds) */
@@ -111,7 +120,7 @@ enum { RMPC_PHASE_MODEL = 0, RMPC_PHASE_GAINS, RMPC_PHASE_COST_MATRIX, RMPC_PHAS
 
 
 # The fields that are arrays (whatever their length).
-ARRAYS = ("Q", "R", "u_max", "x_min", "x_max", "du", "ns")
+ARRAYS = ("Q", "R", "u_max", "x_min", "x_max", "state_bound", "deviation_bound", "du", "ns")
 
 
 def settings_fields(nx: int, nu: int) -> list:
@@ -128,6 +137,10 @@ def settings_fields(nx: int, nu: int) -> list:
         ("riccati_tol", "double", 1, "largest accepted relative Riccati / Stein residual (1e-8 in robotmpc)"),
         ("simplex_tol", "double", 1, "how far outside the simplex a QP answer may be and still be projected (1e-6)"),
         ("constraint_tol", "double", 1, "accepted predicted violation of a horizon row [N m, rad, rad/s] (1e-6)"),
+        ("state_bound", "double", nx, "|x_i|, |x_N,i| <= state_bound_i, else RMPC_BAD_INPUT (3 pi, 50, 3 pi, 50)"),
+        ("deviation_bound", "double", nx, "|dx_i| <= deviation_bound_i (twice state_bound)"),
+        ("torque_bound", "double", 1, "|u_prev|, |U_N| entries <= torque_bound [N m] (1e4)"),
+        ("model_bound", "double", 1, "|A_ij|, |B_ij| <= model_bound in <prefix>_cycle_model (1e6)"),
     ]
 
 
@@ -148,6 +161,8 @@ def result_fields(nx: int, nu: int) -> list:
         ("soft_kept_candidate", "int32_t", 1, "1 if the slack QP's point was not better than a pure candidate"),
         ("qp_instance", "int32_t", 1, "0: no QP, 1: the compact instance, 2: the full one"),
         ("live_rows", "int32_t", 1, "horizon rows that can bind somewhere on the simplex"),
+        ("bad_reason", "int32_t", 1, "rmpc_bad_reason on RMPC_BAD_INPUT, else RMPC_BAD_NONE"),
+        ("bad_index", "int32_t", 1, "the first offending element of bad_argument (row-major), else -1"),
         ("reserved", "int32_t", 1, ""),
         ("ns", "int64_t", 5, "CLOCK_MONOTONIC nanoseconds per phase (RMPC_PHASE_*)"),
     ]

@@ -81,9 +81,24 @@ def test_wrong_shapes_and_complex_input_are_refused(c_lq):
         c_lq.compute(np.zeros(4, complex), x=np.zeros(4), u_prev=np.zeros(2))
 
 
-def test_an_overflowing_model_is_an_error_not_a_command(c_lq):
-    with pytest.raises(FloatingPointError, match="linearisation is not finite"):
+def test_an_absurd_state_is_refused_in_c_naming_the_bound(c_lq):
+    from robotmpc.contract import InputError
+
+    with pytest.raises(InputError, match=r"^x is outside its bound: \|x\[1\]\| = 1e\+200 > 50") as info:
         c_lq.compute(np.zeros(4), x=np.array([0.0, 1e200, 0.0, 1e200]), u_prev=np.zeros(2))
+    assert info.value.argument == "x" and info.value.bound == 50.0
+    assert c_lq.compute(np.zeros(4), x=np.zeros(4), u_prev=np.zeros(2)).status.value == "optimal-unconstrained"
+
+
+def test_an_overflowing_model_is_an_error_not_a_command(arm, monkeypatch):
+    """With bounds widened past the contract (a C user may set any), the
+    linearisation overflows and the C says so instead of giving a command."""
+    from robotmpc import contract
+
+    monkeypatch.setattr(contract, "STATE_BOUND", np.full(4, 1e300))
+    wide = LQ(arm=arm, backend="c")
+    with pytest.raises(FloatingPointError, match="linearisation is not finite"):
+        wide.compute(np.zeros(4), x=np.array([0.0, 1e200, 0.0, 1e200]), u_prev=np.zeros(2))
 
 
 @pytest.mark.parametrize("change, message", [

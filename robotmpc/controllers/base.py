@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ..arm import Arm
+from ..contract import DEVIATION_BOUND, InputError, MODEL_BOUND, STATE_BOUND, TORQUE_BOUND, real_array
 from ..manifest import NotBuiltError
 from ..params import ArmParams
 from .config import ControllerConfig, InfeasibilityPolicy
@@ -42,15 +43,14 @@ def _caller_level() -> int:
     return level
 
 
-def _vector(name: str, value, shape) -> np.ndarray:
-    if np.iscomplexobj(value):
-        raise ValueError(f"{name} must be real, got a complex array")
-    arr = np.asarray(value, dtype=float)
-    if arr.shape != shape:
-        raise ValueError(f"{name} must have shape {shape}, got {arr.shape}")
-    if not np.isfinite(arr).all():
-        raise ValueError(f"{name} contains NaN or inf")
-    return arr
+def _vector(name: str, value, shape, bound=None) -> np.ndarray:
+    return real_array(name, value, shape, bound)
+
+
+def _model_pair(model):
+    if not isinstance(model, (tuple, list)) or len(model) != 2:
+        raise InputError("model", f"must be a pair (A (4, 4), B (4, 2)), got {type(model).__name__}")
+    return model
 
 
 class Controller:
@@ -199,43 +199,46 @@ class Controller:
         seen = []
         constrained = 0
         for scale in np.geomspace(1e-3, 1e3, attempts):
-            r = self.compute(np.full(NX, scale), U, model=(A, B), x_nominal=X)
+            dx = np.minimum(scale, DEVIATION_BOUND)  # inside the input contract
+            r = self.compute(dx, U, model=(A, B), x_nominal=X)
             seen.append(r.status)
             if r.status is ControlStatus.OPTIMAL_CONSTRAINED:
                 constrained += 1
-                self.compute(np.full(NX, scale), U, model=(A, B), x_nominal=X)  # again, with a tail
+                self.compute(dx, U, model=(A, B), x_nominal=X)  # again, with a tail
             if constrained >= 2:
                 break
-        seen.append(self.compute(np.full(NX, 1e3), U, model=(A, B), x_nominal=X).status)
+        seen.append(self.compute(DEVIATION_BOUND.copy(), U, model=(A, B), x_nominal=X).status)
         self.reset()
         return seen
 
     # ------------------------------------------------------------------ inputs
     def _model(self, x, u_prev, model):
         if model is not None:
-            A, B = model
-            return _vector("A", A, (NX, NX)), _vector("B", B, (NX, NU))
+            A, B = _model_pair(model)
+            return _vector("A", A, (NX, NX), MODEL_BOUND), _vector("B", B, (NX, NU), MODEL_BOUND)
         if self.arm is None:
-            raise ValueError("give model=(A, B), or construct the controller with an arm and give x and u_prev")
+            raise InputError("model", "=(A, B) is needed, or construct the controller with an arm and give x and u_prev")
         if x is None or u_prev is None:
-            raise ValueError("x and u_prev are needed to linearise (or give model=(A, B))")
-        return self.arm.linearize(x, u_prev)
+            raise InputError("x", "and u_prev are needed to linearise (or give model=(A, B))")
+        return self.arm.linearize(_vector("x", x, (NX,), STATE_BOUND), _vector("u_prev", u_prev, (NU,), TORQUE_BOUND))
 
     def _bounds(self, u_nominal, x_nominal) -> None:
         """lo/hi of the horizon rows on du_i (and dx_i), before the offset."""
         c = self.config
         N = c.horizon
-        U = _vector("u_nominal", u_nominal, (N, NU))
+        if u_nominal is None:
+            raise InputError("u_nominal", f"({N}, {NU}) is needed by {self.name.upper()}")
+        U = _vector("u_nominal", u_nominal, (N, NU), TORQUE_BOUND)
         lo, hi = self._lo, self._hi
         np.subtract(-c.u_max, U, out=lo[: 2 * N].reshape(N, NU))
         np.subtract(c.u_max, U, out=hi[: 2 * N].reshape(N, NU))
         if c.has_state_bounds:
             if x_nominal is None:
-                raise ValueError("x_nominal (horizon, 4) is needed when state bounds are configured")
+                raise InputError("x_nominal", f"({N}, {NX}) is needed when state bounds are configured")
             # Rows i = 1..N: x_0 is the measured state, which no (alpha,
             # beta) can change, so a bound it already violates must not make
             # every plan infeasible.
-            X = _vector("x_nominal", x_nominal, (N, NX))
+            X = _vector("x_nominal", x_nominal, (N, NX), STATE_BOUND)
             np.subtract(c.x_min, X, out=lo[2 * N:].reshape(N, NX))
             np.subtract(c.x_max, X, out=hi[2 * N:].reshape(N, NX))
 
@@ -245,11 +248,11 @@ class Controller:
         try:
             if model is None:
                 if self.arm is None:
-                    raise ValueError("give model=(A, B), or construct the controller with an arm and give x and u_prev")
+                    raise InputError("model", "=(A, B) is needed, or construct the controller with an arm and give x and u_prev")
                 if x is None or u_prev is None:
-                    raise ValueError("x and u_prev are needed to linearise (or give model=(A, B))")
+                    raise InputError("x", "and u_prev are needed to linearise (or give model=(A, B))")
                 return self._cycle.cycle(dx, x, u_prev, u_nominal, x_nominal)
-            A, B = model
+            A, B = _model_pair(model)
             return self._cycle.cycle_model(dx, A, B, u_nominal, x_nominal)
         except CycleError as exc:
             if exc.error not in FALLBACK_ERRORS:
@@ -283,8 +286,12 @@ class Controller:
 
         Raises
         ------
-        ValueError
-            On wrong shapes or NaN/inf in any input.
+        robotmpc.contract.InputError
+            A ValueError naming the argument: a wrong shape or kind (strings,
+            bools, complex and object arrays are refused), NaN/inf, or a
+            magnitude outside the contract's bounds (`robotmpc.contract`:
+            |q| <= 3 pi rad, |dq| <= 50 rad/s per state entry, twice that
+            for ``dx``, torques <= 1e4 N m, model entries <= 1e6).
         """
         if self._cycle is not None:
             res = self._compute_c(dx, u_nominal, x, u_prev, model, x_nominal)
@@ -300,7 +307,7 @@ class Controller:
 
     def _compute_python(self, dx, u_nominal, x, u_prev, model, x_nominal) -> ControlResult:
         t0 = _clock()
-        dx = _vector("dx", dx, (NX,))
+        dx = _vector("dx", dx, (NX,), DEVIATION_BOUND)
         A, B = self._model(x, u_prev, model)
         t1 = _clock()
         la, c = self.linalg, self.config

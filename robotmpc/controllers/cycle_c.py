@@ -18,6 +18,8 @@ from pathlib import Path
 import numpy as np
 import osqp
 
+from .. import contract
+from ..contract import InputError
 from ..cycle_header import ARRAYS, result_fields, settings_fields
 from ..manifest import load_library
 from ..params import ArmParams
@@ -35,7 +37,8 @@ ERRORS = {1: "the linearisation is not finite (state far outside the model's ran
           13: "a controller this library does not run (the MPC peer has no state bounds)",
           14: "riccati_tol, simplex_tol and constraint_tol must be finite and positive",
           15: "ml_factor must be finite and >= 1", 16: "x_min, x_max must be free of NaN with x_min < x_max",
-          20: "out of memory"}
+          17: "the input bounds must be finite and positive", 20: "out of memory"}
+BAD_NOT_FINITE, BAD_OUT_OF_BOUNDS = 1, 2  # rmpc_bad_reason
 STATUSES = [ControlStatus.OPTIMAL_UNCONSTRAINED, ControlStatus.OPTIMAL_CONSTRAINED,
             ControlStatus.INFEASIBLE_RECOVERED, ControlStatus.SOLVER_FAILED_RECOVERED]
 CONTROLLER_IDS = {"lq": 0, "lm": 1, "lmt": 2, "mpc": 3}
@@ -138,6 +141,14 @@ class CCycle:
         s.riccati_tol = float(config.riccati_tol)
         s.simplex_tol = float(config.osqp.simplex_tol)
         s.constraint_tol = float(config.osqp.constraint_tol)
+        # The input contract's bounds (robotmpc.contract), checked by the C with the finiteness.
+        s.state_bound[:] = contract.STATE_BOUND.tolist()
+        s.deviation_bound[:] = contract.DEVIATION_BOUND.tolist()
+        s.torque_bound = contract.TORQUE_BOUND
+        s.model_bound = contract.MODEL_BOUND
+        self._bounds = {"dx": contract.DEVIATION_BOUND, "x": contract.STATE_BOUND, "x_nominal": contract.STATE_BOUND,
+                        "u_prev": contract.TORQUE_BOUND, "u_nominal": contract.TORQUE_BOUND,
+                        "A": contract.MODEL_BOUND, "B": contract.MODEL_BOUND}
         ctx, err = ctypes.c_void_p(), ctypes.c_int32(0)
         code = self._create(ctypes.byref(s), ctypes.byref(ctx), ctypes.byref(err))
         if code != OK:
@@ -183,29 +194,25 @@ class CCycle:
             self._set_tail(self._ctx, None)
             return
         buf = self._tail_buf
-        buf[...] = np.asarray(value, dtype=float).reshape(self.nx)
+        buf[...] = contract.real_array("tail", value, (self.nx,))
         if self._set_tail(self._ctx, buf.ctypes.data) != OK:
-            raise ValueError("tail contains NaN or inf")
+            raise InputError("tail", "contains NaN or inf")
 
     def _load(self, name, buf, value) -> None:
         if type(value) is np.ndarray and value.dtype is _F64 and value.shape == buf.shape:
             buf[...] = value  # the common case, without the conversions below (they cost microseconds)
             return
-        if np.iscomplexobj(value):
-            raise ValueError(f"{name} must be real, got a complex array")
-        v = np.asarray(value, dtype=float)
-        if v.shape != buf.shape:
-            raise ValueError(f"{name} must have shape {buf.shape}, got {v.shape}")
-        buf[...] = v
+        # Kinds and shapes by the contract; finiteness and magnitudes by the C.
+        buf[...] = contract.real_array(name, value, buf.shape)
 
     def _window(self, u_nominal, x_nominal) -> None:
         if self._uses_window:
             if u_nominal is None:
-                raise ValueError(f"u_nominal ({self.horizon}, {self.nu}) is needed by {self.controller.upper()}")
+                raise InputError("u_nominal", f"({self.horizon}, {self.nu}) is needed by {self.controller.upper()}")
             self._load("u_nominal", self._U, u_nominal)
         if self._uses_states:
             if x_nominal is None:
-                raise ValueError(f"x_nominal ({self.horizon}, {self.nx}) is needed when state bounds are configured")
+                raise InputError("x_nominal", f"({self.horizon}, {self.nx}) is needed when state bounds are configured")
             self._load("x_nominal", self._X, x_nominal)
 
     def cycle(self, dx, x, u_prev, u_nominal=None, x_nominal=None) -> ControlResult:
@@ -228,8 +235,7 @@ class CCycle:
     def _answer(self, code: int) -> ControlResult:
         r = self._result
         if code == BAD_INPUT:
-            name = ARGUMENTS.get(r.bad_argument, r.bad_argument)
-            raise ValueError(f"{name} contains NaN or inf")
+            self._refused(r)
         if code == INTERNAL_ERROR:
             raise CycleError(r.error, f"C cycle: {ERRORS.get(r.error, r.error)}")
         key = (r.solver_status, r.soft_status, r.soft_kept_candidate, r.status == 0)
@@ -239,6 +245,17 @@ class CCycle:
         ns = r.ns
         return fast_result(self._du.copy(), r.alpha, r.beta, STATUSES[r.status], r.cost, r.max_violation,
                            solver, r.qp_iterations, fast_times(ns[0], ns[1], ns[2], ns[3], ns[4]))
+
+    def _refused(self, r) -> None:
+        """The InputError the C's refusal stands for, worded as the contract's."""
+        name = ARGUMENTS.get(r.bad_argument, str(r.bad_argument))
+        if r.bad_reason == BAD_OUT_OF_BOUNDS:
+            buf = {"dx": self._dx, "x": self._x, "u_prev": self._u_prev, "u_nominal": self._U, "x_nominal": self._X,
+                   "A": self._A, "B": self._B}[name]
+            contract.real_array(name, buf, buf.shape, self._bounds[name])  # raises, naming the element and bound
+        if r.bad_reason == BAD_NOT_FINITE:
+            raise InputError(name, "contains NaN or inf")
+        raise InputError(name, "was refused by the C cycle")
 
     def _solver_name(self, solver_status: int, soft_status: int, kept: int, unconstrained: bool) -> str:
         """The result's ``solver_status`` text (cached per combination by `_answer`)."""

@@ -88,6 +88,11 @@ int RMPC_FN(create)(const rmpc_settings* settings, RMPC_CONTEXT** out, int32_t* 
     if (err == RMPC_ERR_NONE)
         for (int i = 0; i < NU; ++i)
             if (!(settings->u_max[i] > 0.0)) err = RMPC_ERR_SETTINGS_U_MAX;
+    if (err == RMPC_ERR_NONE) {
+        int ok = positive(settings->torque_bound) && positive(settings->model_bound);
+        for (int i = 0; i < NX; ++i) ok = ok && positive(settings->state_bound[i]) && positive(settings->deviation_bound[i]);
+        if (!ok) err = RMPC_ERR_SETTINGS_INPUT_BOUNDS;
+    }
     if (err == RMPC_ERR_NONE && RMPC_SB && settings->controller != RMPC_LQ)
         for (int i = 0; i < NX; ++i)
             if (isnan(settings->x_min[i]) || isnan(settings->x_max[i]) || !(settings->x_min[i] < settings->x_max[i]))

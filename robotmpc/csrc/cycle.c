@@ -20,9 +20,20 @@
 #define all_finite rmpc_all_finite
 
 /* ------------------------------------------------------------ the cycle */
-static int bad(int32_t arg, rmpc_result* r) {
+static int refuse(int32_t arg, int32_t reason, int32_t index, rmpc_result* r) {
     r->bad_argument = arg;
+    r->bad_reason = reason;
+    r->bad_index = index;
     return RMPC_BAD_INPUT;
+}
+
+/* v (n entries) finite and |v[i]| <= bound[i % nb]; else refused, naming arg. */
+static int check(const double* v, int n, const double* bound, int nb, int32_t arg, rmpc_result* r) {
+    for (int i = 0; i < n; ++i) {
+        if (!isfinite(v[i])) return refuse(arg, RMPC_BAD_NOT_FINITE, i, r);
+        if (fabs(v[i]) > bound[i % nb]) return refuse(arg, RMPC_BAD_OUT_OF_BOUNDS, i, r);
+    }
+    return RMPC_OK;
 }
 
 static void begin(rmpc_result* r) {
@@ -30,13 +41,14 @@ static void begin(rmpc_result* r) {
     r->solver_status = RMPC_SOLVER_NOT_RUN;
     r->soft_status = RMPC_SOLVER_NOT_RUN;
     r->max_violation = NAN;
+    r->bad_index = -1;
 }
 
 static int check_window(const RMPC_CONTEXT* c, const double* U, const double* X, rmpc_result* r) {
     if (c->s.controller == RMPC_LQ) return RMPC_OK; /* LQ ignores the horizon */
-    if (!all_finite(U, N * NU)) return bad(RMPC_ARG_U_NOMINAL, r);
-    if (RMPC_SB && !all_finite(X, N * NX)) return bad(RMPC_ARG_X_NOMINAL, r);
-    return RMPC_OK;
+    int code = check(U, N * NU, &c->s.torque_bound, 1, RMPC_ARG_U_NOMINAL, r);
+    if (!code && RMPC_SB) code = check(X, N * NX, c->s.state_bound, NX, RMPC_ARG_X_NOMINAL, r);
+    return code;
 }
 
 static double quad(const double* M, const double* v, int n) {
@@ -351,9 +363,8 @@ static int finish(RMPC_CONTEXT* c, const double* dx, const double* U, const doub
 static int start(const RMPC_CONTEXT* c, const double* dx, rmpc_result* r) {
     if (!r) return RMPC_BAD_INPUT;
     begin(r);
-    if (!c) return bad(RMPC_ARG_CONTEXT, r);
-    if (!all_finite(dx, NX)) return bad(RMPC_ARG_DX, r);
-    return RMPC_OK;
+    if (!c) return refuse(RMPC_ARG_CONTEXT, RMPC_BAD_NONE, -1, r);
+    return check(dx, NX, c->s.deviation_bound, NX, RMPC_ARG_DX, r);
 }
 
 int RMPC_FN(cycle)(RMPC_CONTEXT* c, const double* dx, const double* x, const double* u_prev, const double* U,
@@ -361,10 +372,9 @@ int RMPC_FN(cycle)(RMPC_CONTEXT* c, const double* dx, const double* x, const dou
     int64_t t0 = rmpc_now_ns();
     /* Every input checked before anything is touched. */
     int code = start(c, dx, r);
-    if (code) return code;
-    if (!all_finite(x, NX)) return bad(RMPC_ARG_X, r);
-    if (!all_finite(u_prev, NU)) return bad(RMPC_ARG_U_PREV, r);
-    code = check_window(c, U, X, r);
+    if (!code) code = check(x, NX, c->s.state_bound, NX, RMPC_ARG_X, r);
+    if (!code) code = check(u_prev, NU, &c->s.torque_bound, 1, RMPC_ARG_U_PREV, r);
+    if (!code) code = check_window(c, U, X, r);
     if (code) return code;
     /* model: (A, B) at (x_k, u_{k-1}) */
     if (rmpc_linearize(x, u_prev, c->A, c->B)) {
@@ -378,10 +388,9 @@ int RMPC_FN(cycle_model)(RMPC_CONTEXT* c, const double* dx, const double* A, con
                          const double* X, rmpc_result* r) {
     int64_t t0 = rmpc_now_ns();
     int code = start(c, dx, r);
-    if (code) return code;
-    if (!all_finite(A, NX * NX)) return bad(RMPC_ARG_A, r);
-    if (!all_finite(B, NX * NU)) return bad(RMPC_ARG_B, r);
-    code = check_window(c, U, X, r);
+    if (!code) code = check(A, NX * NX, &c->s.model_bound, 1, RMPC_ARG_A, r);
+    if (!code) code = check(B, NX * NU, &c->s.model_bound, 1, RMPC_ARG_B, r);
+    if (!code) code = check_window(c, U, X, r);
     if (code) return code;
     memcpy(c->A, A, sizeof c->A);
     memcpy(c->B, B, sizeof c->B);

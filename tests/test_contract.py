@@ -1,0 +1,115 @@
+"""The input contract (robotmpc/contract.py) at the controllers' entry, on both backends.
+
+Expectations are written out by hand from the documented bounds (3 pi rad,
+50 rad/s, twice that for deviations, 1e4 N m, 1e6 for model entries), not
+computed with the contract's own code.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from robotmpc.contract import InputError, real_array, real_number
+from robotmpc.controllers import LMT, LQ, ControllerConfig
+
+N = 50
+X0, U0 = np.array([0.3, 0.1, -0.4, 0.2]), np.array([30.0, 5.0])
+DX0 = np.array([0.01, 0.1, -0.01, 0.1])
+A0 = np.eye(4) + np.diag([0.01, 0.0, 0.01], 1)
+B0 = np.array([[0.0, 0.0], [0.01, -0.02], [0.0, 0.0], [-0.02, 0.07]])
+
+
+def _call(ctrl, **change):
+    args = {"dx": DX0, "u_nominal": np.tile(U0, (N, 1)), "x": X0, "u_prev": U0}
+    args.update(change)
+    return ctrl.compute(args.pop("dx"), args.pop("u_nominal"), **args)
+
+
+@pytest.fixture(params=["c", "python"])
+def lmt(request, arm, la):
+    return LMT(arm=arm, linalg=la, backend=request.param)
+
+
+# (argument, bad value, the message's start, the bound broken or None)
+BAD = [
+    ("dx", np.array([0.0, 100.5, 0.0, 0.0]), r"dx is outside its bound: \|dx\[1\]\| = 100\.5 > 100", 100.0),
+    ("dx", np.array([19.0, 0.0, 0.0, 0.0]), r"dx is outside its bound: \|dx\[0\]\| = 19 > 18\.8496", 6 * math.pi),
+    ("x", np.array([0.0, 0.0, 0.0, -50.01]), r"x is outside its bound: \|x\[3\]\| = 50\.01 > 50", 50.0),
+    ("x", np.array([9.5, 0.0, 0.0, 0.0]), r"x is outside its bound: \|x\[0\]\| = 9\.5 > 9\.42478", 3 * math.pi),
+    ("u_prev", np.array([0.0, -1.0001e4]), r"u_prev is outside its bound: \|u_prev\[1\]\| = 10001 > 10000", 1e4),
+    ("dx", np.array([0.0, np.nan, 0.0, 0.0]), "dx contains NaN or inf", None),
+    ("x", np.array([np.inf, 0.0, 0.0, 0.0]), "x contains NaN or inf", None),
+    ("dx", [0.0, 0.1, 0.0, 0.1j], r"dx must be real numbers", None),
+    ("dx", np.array([True, False, True, False]), r"dx must be real numbers", None),
+    ("dx", ["0.1", "0", "0", "0"], r"dx must be real numbers", None),
+    ("dx", {"q1": 0.1}, r"dx must be real numbers", None),
+    ("dx", np.array([0.1, None, 0.0, 0.0], dtype=object), r"dx must be real numbers", None),
+    ("u_prev", "1.5", r"u_prev must be real numbers", None),
+    ("dx", np.zeros(3), r"dx must have shape \(4,\), got \(3,\)", None),
+    ("dx", 0.1, r"dx must have shape \(4,\), got \(\)", None),
+]
+
+
+@pytest.mark.parametrize("argument, value, message, bound", BAD)
+def test_every_bad_input_is_one_named_input_error_and_the_controller_stays_usable(lmt, argument, value, message,
+                                                                                   bound):
+    before = _call(lmt)
+    lmt.reset()
+    with pytest.raises(InputError, match="^" + message) as info:
+        _call(lmt, **{argument: value})
+    assert isinstance(info.value, ValueError)
+    assert info.value.argument == argument
+    assert info.value.bound == (None if bound is None else pytest.approx(bound, rel=1e-15))
+    again = _call(lmt)
+    np.testing.assert_array_equal(again.du, before.du)
+
+
+@pytest.mark.parametrize("row, col, value, message", [
+    (49, 0, 1.00001e4, r"u_nominal is outside its bound: \|u_nominal\[49, 0\]\| = 10000\.1 > 10000"),
+    (0, 1, np.nan, "u_nominal contains NaN or inf"),
+])
+def test_the_nominal_window_is_checked_element_by_element(lmt, row, col, value, message):
+    U = np.tile(U0, (N, 1))
+    U[row, col] = value
+    with pytest.raises(InputError, match="^" + message):
+        _call(lmt, u_nominal=U)
+
+
+@pytest.mark.parametrize("backend", ["c", "python"])
+@pytest.mark.parametrize("which, index, value, message", [
+    ("A", (2, 3), 2e6, r"A is outside its bound: \|A\[2, 3\]\| = 2e\+06 > 1e\+06"),
+    ("B", (3, 1), -1.5e6, r"B is outside its bound: \|B\[3, 1\]\| = 1\.5e\+06 > 1e\+06"),
+])
+def test_a_given_model_is_bounded(arm, la, backend, which, index, value, message):
+    ctrl = LQ(arm=arm, linalg=la, backend=backend)
+    A, B = A0.copy(), B0.copy()
+    {"A": A, "B": B}[which][index] = value
+    with pytest.raises(InputError, match="^" + message):
+        ctrl.compute(DX0, model=(A, B))
+    with pytest.raises(InputError, match="^model must be a pair"):
+        ctrl.compute(DX0, model=A)
+
+
+@pytest.mark.parametrize("backend", ["c", "python"])
+def test_values_on_the_bounds_are_accepted_and_give_a_finite_command(arm, la, backend):
+    ctrl = LMT(arm=arm, linalg=la, backend=backend)
+    r = _call(ctrl, dx=np.array([6 * math.pi, 100.0, -6 * math.pi, -100.0]),
+              x=np.array([3 * math.pi, 50.0, -3 * math.pi, -50.0]), u_prev=np.array([1e4, -1e4]))
+    assert np.isfinite(r.du).all()
+
+
+def test_real_array_and_real_number_by_hand():
+    np.testing.assert_array_equal(real_array("v", [1, 2]), [1.0, 2.0])  # ints are numbers
+    assert real_array("v", np.arange(3, dtype=np.int32)).dtype == np.float64
+    for bad in (True, "2", None, 1j, np.bool_(True)):
+        with pytest.raises(InputError, match="^k must be a real number"):
+            real_number("k", bad)
+    assert real_number("k", 3, integer=True, low=1) == 3
+    with pytest.raises(InputError, match=r"^k must be >= 1, got 0") as info:
+        real_number("k", 0, low=1)
+    assert info.value.bound == 1
+    with pytest.raises(InputError, match=r"^k must be an integer, got 2\.5"):
+        real_number("k", 2.5, integer=True)
