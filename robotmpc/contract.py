@@ -151,7 +151,7 @@ def real_number(argument: str, value, low: float | None = None, high: float | No
     if integer and v != int(v):
         raise InputError(argument, f"must be an integer, got {value!r}")
     if low is not None and v < low:
-        raise InputError(argument, f"must be >= {low:g}, got {value!r}", bound=low)
+        raise InputError(argument, f"must be >= {low:g}, got {v:.6g}", bound=low)
     if high is not None and v > high:
-        raise InputError(argument, f"must be <= {high:g}, got {value!r}", bound=high)
+        raise InputError(argument, f"must be <= {high:g}, got {v:.6g}", bound=high)
     return int(v) if integer else v

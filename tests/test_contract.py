@@ -113,3 +113,35 @@ def test_real_array_and_real_number_by_hand():
     assert info.value.bound == 1
     with pytest.raises(InputError, match=r"^k must be an integer, got 2\.5"):
         real_number("k", 2.5, integer=True)
+
+
+# ----------------------------------------------------------------- configs
+@pytest.mark.parametrize("kwargs, message, bound", [
+    (dict(ml_factor=1e15), r"ml_factor must be <= 1e\+06, got 1e\+15", 1e6),
+    (dict(ml_factor=True), r"ml_factor must be a real number", None),
+    (dict(Q=1e200 * np.eye(4)), r"Q is outside its bound: largest eigenvalue 1e\+200 > 1e\+08", 1e8),
+    (dict(R=1e300 * np.eye(2)), r"R is outside its bound: eigenvalues 1e\+300 \.\. 1e\+300", 1e8),
+    (dict(R=np.diag([1e-7, 1e-7])), r"R is outside its bound: eigenvalues 1e-07", 1e-6),
+    (dict(R=np.diag([1e-5, 1e4])), r"R is too ill-conditioned: condition number 1e\+09 > 1e\+08", 1e8),
+    (dict(Q=np.diag([1e8, 0, 0, 0]), R=np.diag([1e-5, 1e-5])), r"Q is too heavy for R: .* 1e\+13 > 1e\+12", 1e12),
+    (dict(Q=np.eye(4) * (1 + 1e-3j)), r"Q must be real numbers", None),
+    (dict(R=[[0.1, 0], [0, "0.1"]]), r"R must be real numbers", None),
+    (dict(u_max=[90.0, 15.0 + 0j]), r"u_max must be real numbers", None),
+    (dict(u_max=[2e4, 15.0]), r"u_max is outside its bound: \|u_max\[0\]\| = 20000 > 10000", 1e4),
+    (dict(x_min=[-1, -2j, -1, -2], x_max=[1, 2, 1, 2]), r"x_min must be real numbers", None),
+    (dict(x_min=[-np.inf, -60.0, -np.inf, -2], x_max=[np.inf, 2, np.inf, 2]),
+     r"x_min is outside its bound: \|x_min\[1\]\| = 60 > 50", 50.0),
+    (dict(soft_penalty=1e13), r"soft_penalty must be <= 1e\+12", 1e12),
+    (dict(observer_gain=0.0), r"observer_gain must be in \(0, 1\]", 0.0),
+])
+def test_a_config_outside_the_contract_is_refused_naming_the_field(kwargs, message, bound):
+    with pytest.raises(InputError, match="^" + message) as info:
+        ControllerConfig(**kwargs)
+    assert info.value.bound == bound
+
+
+def test_the_paper_config_and_unbounded_state_entries_are_inside_the_contract():
+    cfg = ControllerConfig(x_min=[-np.inf, -2.0, -np.inf, -2.5], x_max=[np.inf, 2.0, np.inf, 2.5])
+    assert np.isinf(cfg.x_min[0]) and cfg.x_max[3] == 2.5
+    assert ControllerConfig(Q=np.zeros((4, 4))).Q.sum() == 0
+    assert ControllerConfig(ml_factor=1e6, R=np.diag([1e-6, 1e2])).ml_factor == 1e6

@@ -48,9 +48,30 @@ def test_bad_out_argument(arm):
         arm.step(X, U, out=np.empty(4, dtype=np.float32))
 
 
-def test_overflowing_result_is_an_error_not_garbage(arm):
-    with pytest.raises(FloatingPointError):
+def test_an_absurd_state_is_refused_by_the_contract(arm):
+    from robotmpc.contract import InputError
+
+    with pytest.raises(InputError, match=r"^x is outside its bound: \|x\[1\]\| = 1e\+200 > 50"):
         arm.step(np.array([0.0, 1e200, 0.0, 1e200]), U)
+    with pytest.raises(InputError, match=r"^u is outside its bound: \|u\[0\]\| = 20000 > 10000"):
+        arm.linearize(X, np.array([2e4, 0.0]))
+    with pytest.raises(InputError, match=r"^ddq is outside its bound"):
+        arm.inverse_dynamics(X[[0, 2]], X[[1, 3]], np.array([0.0, 2e4]))
+    with pytest.raises(InputError, match=r"^x must be real numbers"):
+        arm.step([True, False, True, False], U)
+
+
+def test_overflowing_result_is_an_error_not_garbage(arm):
+    """Past the contract's bounds (switched off here) the generated C's own
+    check stops a non-finite result."""
+    fn = arm._step
+    bounds = fn.bounds
+    fn.bounds = [None] * len(bounds)
+    try:
+        with pytest.raises(FloatingPointError):
+            arm.step(np.array([0.0, 1e200, 0.0, 1e200]), U)
+    finally:
+        fn.bounds = bounds
 
 
 def test_lists_accepted(arm):

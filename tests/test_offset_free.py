@@ -345,7 +345,7 @@ def test_config_validates_and_records_the_offset_free_settings():
     d = cfg.to_dict()
     assert d["offset_free"] is True and d["observer_gain"] == 1.0
     for bad in (0, 0.0, -0.1, 1.01, float("nan"), float("inf"), True, "0.1", None):
-        with pytest.raises(ValueError, match=r"observer_gain must be a number in \(0, 1\]"):
+        with pytest.raises(ValueError, match=r"^observer_gain must be (a real number|finite|<= 1|in \(0, 1\])"):
             ControllerConfig(observer_gain=bad)
     for bad in (1, "yes", None):
         with pytest.raises(ValueError, match="offset_free must be a bool"):

@@ -178,7 +178,7 @@ BASE = (PAPER_SCENARIO_DIR / "lm-late.toml").read_text()
     (("t_off = 3.4", "t_off = 3.1"), "must be before t_off"),
     (("t_off = 3.4", "t_off = 7.0"), "after the run"),
     (("horizon = 50", "horizon = 0"), "horizon must be in"),
-    (("ml_factor = 1000.0", "ml_factor = -1.0"), "ml_factor must be positive"),
+    (("ml_factor = 1000.0", "ml_factor = -1.0"), "ml_factor must be >= 1"),
     (('policy = "saturate"', 'policy = "pray"'), "policy must be one of"),
     (("settle_bound = 0.02", "settle_bound = 2.0"), "stability bounds"),
     (("[stability]", "[stabilty]"), "unknown section"),

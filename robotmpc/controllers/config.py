@@ -6,11 +6,13 @@ The defaults are the paper's: Q and R of eq. 20, input limits of eq. 19.
 from __future__ import annotations
 
 import enum
-import math
 import numbers
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from ..contract import (ML_FACTOR_MAX, Q_OVER_R_MAX, R_CONDITION_MAX, STATE_BOUND, TORQUE_BOUND, WEIGHT_MAX,
+                        WEIGHT_MIN, InputError, real_array, real_number)
 
 NX = 4
 NU = 2
@@ -41,27 +43,56 @@ class InfeasibilityPolicy(str, enum.Enum):
     SOFT = "soft"
 
 
-def _matrix(name: str, value, shape) -> np.ndarray:
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a numeric array of shape {shape}: {exc}") from None
-    if arr.shape != shape:
-        raise ValueError(f"{name} must have shape {shape}, got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite")
+def _matrix(name: str, value, shape, bound=None) -> np.ndarray:
+    arr = np.array(real_array(name, value, shape, bound))  # a copy: the config owns it
     arr.setflags(write=False)
     return arr
 
 
-def _positive(name: str, value, integer: bool = False):
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ValueError(f"{name} must be a number, got {value!r}")
-    if integer and int(value) != value:
-        raise ValueError(f"{name} must be an integer, got {value!r}")
-    if not math.isfinite(value) or value <= 0:
-        raise ValueError(f"{name} must be positive and finite, got {value!r}")
-    return int(value) if integer else float(value)
+def _positive(name: str, value, integer: bool = False, high: float | None = None):
+    v = real_number(name, value, high=high, integer=integer)
+    if v <= 0:
+        raise InputError(name, f"must be positive, got {value!r}", bound=0.0)
+    return v
+
+
+def _weights(Q: np.ndarray, R: np.ndarray, ml_factor: float) -> None:
+    """The contract's conditioning of Q and R (robotmpc.contract)."""
+    scale = lambda M: max(1.0, float(np.abs(M).max()))  # noqa: E731
+    if not np.allclose(Q, Q.T, rtol=0, atol=1e-12 * scale(Q)):
+        raise InputError("Q", "must be symmetric")
+    q = np.linalg.eigvalsh(Q)
+    if q.min() < -1e-12 * scale(Q):
+        raise InputError("Q", f"must be positive semidefinite (smallest eigenvalue {q.min():.3g})")
+    if q.max() > WEIGHT_MAX:
+        raise InputError("Q", f"is outside its bound: largest eigenvalue {q.max():.3g} > {WEIGHT_MAX:g} "
+                              f"(robotmpc.contract)", bound=WEIGHT_MAX)
+    if not np.allclose(R, R.T, rtol=0, atol=1e-12 * scale(R)):
+        raise InputError("R", "must be symmetric")
+    r = np.linalg.eigvalsh(R)
+    if r.min() <= 0:
+        raise InputError("R", f"must be positive definite (smallest eigenvalue {r.min():.3g})")
+    if r.min() < WEIGHT_MIN or r.max() > WEIGHT_MAX:
+        raise InputError("R", f"is outside its bound: eigenvalues {r.min():.3g} .. {r.max():.3g}, allowed "
+                              f"{WEIGHT_MIN:g} .. {WEIGHT_MAX:g} (robotmpc.contract)",
+                         bound=WEIGHT_MIN if r.min() < WEIGHT_MIN else WEIGHT_MAX)
+    if r.max() / r.min() > R_CONDITION_MAX:
+        raise InputError("R", f"is too ill-conditioned: condition number {r.max() / r.min():.3g} > "
+                              f"{R_CONDITION_MAX:g} (robotmpc.contract)", bound=R_CONDITION_MAX)
+    if q.max() / r.min() > Q_OVER_R_MAX:
+        raise InputError("Q", f"is too heavy for R: largest eigenvalue of Q over smallest of R {q.max() / r.min():.3g}"
+                              f" > {Q_OVER_R_MAX:g} (robotmpc.contract)", bound=Q_OVER_R_MAX)
+
+
+def _with_inf(name: str, value) -> np.ndarray:
+    """A state bound vector: real numbers, +-inf allowed (an unbounded entry), finite ones inside the contract."""
+    arr = np.asarray(value)
+    if arr.dtype.kind not in "fiu":
+        real_array(name, value, (NX,))  # raises, naming the kind
+    arr = arr.astype(float)
+    finite = np.where(np.isinf(arr), 0.0, arr)
+    real_array(name, finite, (NX,), STATE_BOUND)  # shape, NaN and the finite entries' bounds
+    return arr
 
 
 @dataclass(frozen=True)
@@ -100,31 +131,37 @@ def _default_r():
 class ControllerConfig:
     """Weights, limits and solver settings shared by LQ, LM and LMT.
 
+    Every field is checked against the input contract (`robotmpc.contract`);
+    a bad one raises `robotmpc.contract.InputError` (a ValueError) naming it.
+
     Parameters
     ----------
     Q : array_like (4, 4)
         State weight, symmetric positive semidefinite (eq. 20:
-        diag(1500, 20, 500, 5)).
+        diag(1500, 20, 500, 5)), largest eigenvalue <= 1e8 and <= 1e12
+        times R's smallest.
     R : array_like (2, 2)
-        Input weight, symmetric positive definite (eq. 20: 0.1 I).
+        Input weight, symmetric positive definite (eq. 20: 0.1 I),
+        eigenvalues in [1e-6, 1e8], condition number <= 1e8.
     u_max : array_like (2,)
         Torque limits |u_i| <= u_max_i on the total torque [N m] (eq. 19:
-        90, 15).
+        90, 15), positive and <= 1e4.
     horizon : int
         Number N of predicted steps on which the constraints are imposed,
         1 <= N <= 1000.
     ml_factor : float
         The mean-level problem uses R * ml_factor ("much more strong weights
-        in R than in Q"). Default 1000.
+        in R than in Q"), 1 <= ml_factor <= 1e6. Default 1000.
     x_min, x_max : array_like (4,) or None
         Optional state bounds (eq. 8) on the total state, off by default;
-        entries may be +-inf.
+        entries may be +-inf, finite ones within the input contract's state
+        bounds (|q| <= 3 pi rad, |dq| <= 50 rad/s).
     policy : InfeasibilityPolicy
         What to do when the horizon constraints admit no (alpha, beta).
     soft_penalty : float
-        Cost per unit of slack for the SOFT policy.
+        Cost per unit of slack for the SOFT policy (positive, <= 1e12).
     riccati_tol : float
-        Largest accepted relative residual of the generated Riccati and Stein
+        Largest accepted relative residual (positive, <= 1e-2) of the generated Riccati and Stein
         solutions before the cycle falls back to scipy (their convergence
         indicator is checked too). On the arm's models converged doubling
         leaves ~1e-15; cheap-control problems (large B / R) lose digits to the
@@ -159,18 +196,10 @@ class ControllerConfig:
     def __post_init__(self):
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen)
         Q = _matrix("Q", self.Q, (NX, NX))
-        if not np.allclose(Q, Q.T, rtol=0, atol=1e-12 * max(1.0, np.abs(Q).max())):
-            raise ValueError("Q must be symmetric")
-        if np.linalg.eigvalsh(Q).min() < -1e-12 * max(1.0, np.abs(Q).max()):
-            raise ValueError("Q must be positive semidefinite")
         R = _matrix("R", self.R, (NU, NU))
-        if not np.allclose(R, R.T, rtol=0, atol=1e-12 * max(1.0, np.abs(R).max())):
-            raise ValueError("R must be symmetric")
-        if np.linalg.eigvalsh(R).min() <= 0:
-            raise ValueError("R must be positive definite")
-        u_max = _matrix("u_max", self.u_max, (NU,))
+        u_max = _matrix("u_max", self.u_max, (NU,), TORQUE_BOUND)
         if np.any(u_max <= 0):
-            raise ValueError(f"u_max must be positive, got {u_max.tolist()}")
+            raise InputError("u_max", f"must be positive, got {u_max.tolist()}", bound=0.0)
         set_("Q", Q)
         set_("R", R)
         set_("u_max", u_max)
@@ -179,21 +208,20 @@ class ControllerConfig:
         if not 1 <= self.horizon <= MAX_HORIZON:
             raise ValueError(f"horizon must be in [1, {MAX_HORIZON}], got {self.horizon}")
         set_("horizon", int(self.horizon))
-        set_("ml_factor", _positive("ml_factor", self.ml_factor))
-        if self.ml_factor < 1.0:
-            raise ValueError(f"ml_factor must be >= 1 (ML weighs R more than LQ does), got {self.ml_factor}")
-        set_("soft_penalty", _positive("soft_penalty", self.soft_penalty))
-        set_("riccati_tol", _positive("riccati_tol", self.riccati_tol))
+        ml = real_number("ml_factor", self.ml_factor, high=ML_FACTOR_MAX)
+        if ml < 1.0:
+            raise InputError("ml_factor", f"must be >= 1 (ML weighs R more than LQ does), got {self.ml_factor!r}",
+                             bound=1.0)
+        set_("ml_factor", ml)
+        _weights(Q, R, ml)
+        set_("soft_penalty", _positive("soft_penalty", self.soft_penalty, high=1e12))
+        set_("riccati_tol", _positive("riccati_tol", self.riccati_tol, high=1e-2))
         if (self.x_min is None) != (self.x_max is None):
             raise ValueError("x_min and x_max must be given together (use +-inf for unbounded entries)")
         if self.x_min is not None:
-            lo = np.array(self.x_min, dtype=float)
-            hi = np.array(self.x_max, dtype=float)
-            for name, arr in (("x_min", lo), ("x_max", hi)):
-                if arr.shape != (NX,) or np.any(np.isnan(arr)):
-                    raise ValueError(f"{name} must be shape (4,) without NaN, got {arr!r}")
+            lo, hi = (_with_inf(name, v) for name, v in (("x_min", self.x_min), ("x_max", self.x_max)))
             if np.any(lo >= hi):
-                raise ValueError("x_min must be below x_max in every entry")
+                raise InputError("x_min", "must be below x_max in every entry")
             lo.setflags(write=False)
             hi.setflags(write=False)
             set_("x_min", lo)
@@ -207,11 +235,11 @@ class ControllerConfig:
         if not isinstance(self.offset_free, (bool, np.bool_)):
             raise ValueError(f"offset_free must be a bool, got {self.offset_free!r}")
         set_("offset_free", bool(self.offset_free))
-        g = self.observer_gain
-        if isinstance(g, bool) or not isinstance(g, numbers.Real) or not math.isfinite(g) or not 0.0 < g <= 1.0:
-            raise ValueError(f"observer_gain must be a number in (0, 1] (the estimate's error decays as "
-                             f"(1 - gain)^k per period), got {g!r}")
-        set_("observer_gain", float(g))
+        g = real_number("observer_gain", self.observer_gain, high=1.0)
+        if not g > 0.0:
+            raise InputError("observer_gain", f"must be in (0, 1] (the estimate's error decays as (1 - gain)^k per "
+                                              f"period), got {self.observer_gain!r}", bound=0.0)
+        set_("observer_gain", g)
 
     @property
     def has_state_bounds(self) -> bool:
