@@ -72,9 +72,14 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     try:
         return args.func(args)
-    except (ValueError, RuntimeError) as exc:
+    except (ValueError, RuntimeError, ArithmeticError, OSError) as exc:
+        # Bad input (robotmpc.contract.InputError is a ValueError), a missing
+        # build, a file that cannot be read or written: one line, exit code 2.
         print(f"robotmpc {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"robotmpc {args.command}: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

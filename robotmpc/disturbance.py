@@ -24,9 +24,13 @@ steps ``k``), with one of three channels:
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
+
+from . import contract
+from .contract import InputError, real_array
 
 CHANNELS = {"none": 0, "state": 4, "torque": 2, "measurement": 4}
 UNITS = {"state": "rad, rad/s, rad, rad/s per period", "torque": "N m", "measurement": "rad, rad/s, rad, rad/s"}
@@ -42,7 +46,10 @@ class Disturbance:
     t_on, t_off : float
         Window [s], ``t_on < t_off``.
     amplitude : sequence of float
-        Length 4 for state and measurement, 2 for torque, empty for none.
+        Length 4 for state and measurement, 2 for torque, empty for none;
+        inside the input contract (`robotmpc.contract`): a state or
+        measurement amplitude within the deviation bounds (6 pi rad,
+        100 rad/s per entry), a torque within 1e4 N m.
     """
 
     channel: str = "none"
@@ -53,17 +60,16 @@ class Disturbance:
     def __post_init__(self):
         if self.channel not in CHANNELS:
             raise ValueError(f"disturbance.channel must be one of {sorted(CHANNELS)}, got {self.channel!r}")
-        if any(isinstance(a, bool) or not isinstance(a, (int, float)) for a in self.amplitude):
-            raise ValueError(f"disturbance.amplitude must be numbers, got {list(self.amplitude)!r}")
-        amp = tuple(float(a) for a in self.amplitude)
-        if len(amp) != CHANNELS[self.channel]:
-            raise ValueError(
-                f"disturbance.amplitude must have {CHANNELS[self.channel]} entries for channel "
-                f"{self.channel!r}, got {len(amp)}"
-            )
-        if not all(math.isfinite(a) for a in amp):
-            raise ValueError("disturbance.amplitude must be finite")
-        object.__setattr__(self, "amplitude", amp)
+        if any(isinstance(a, (bool, np.bool_)) or not isinstance(a, numbers.Real) for a in self.amplitude):
+            raise InputError("disturbance.amplitude", f"must be real numbers, got {list(self.amplitude)!r}")
+        n = CHANNELS[self.channel]
+        if len(self.amplitude) != n:
+            raise InputError("disturbance.amplitude", f"must have {n} entries for channel {self.channel!r}, "
+                                                      f"got {len(self.amplitude)}")
+        bound = contract.TORQUE_BOUND if self.channel == "torque" else contract.DEVIATION_BOUND
+        amp = real_array("disturbance.amplitude", [float(a) for a in self.amplitude], (n,),
+                         bound if n else None)
+        object.__setattr__(self, "amplitude", tuple(amp.tolist()))
         for name in ("t_on", "t_off"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:

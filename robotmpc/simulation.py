@@ -20,7 +20,17 @@ end of the run, stays below ``settle_bound``. A run whose error passes
 ``abort_bound`` is stopped early (it has diverged; integrating further only
 produces numbers without meaning). Each run also gets a verdict saying how
 it ended (`VERDICTS`): stable, not-settled (slow recovery), excursion (past
-diverge_bound) or diverged (past abort_bound).
+diverge_bound) or diverged (stopped).
+
+A run is also stopped, verdict ``diverged`` with the reason and the time in
+its summary (``stop_reason``, ``diverged_at``), never with a traceback, when
+the state leaves the model's range (non-finite, or outside the input
+contract's state bounds, `robotmpc.contract`), the plant or the controller
+cannot go on (an error they raise, a non-finite command), or the
+measurement supervisor (`robotmpc.supervisor`) has rejected too many
+measurements in a row; a rejected measurement is not shown to the
+controller, the loop holds the nominal torque instead (status
+``measurement-fault``).
 """
 
 from __future__ import annotations
@@ -31,14 +41,20 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import contract
 from .arm import Arm
 from .controllers import PHASES, Controller, ControlStatus
+from .controllers.cycle_c import CycleError
 from .disturbance import Disturbance
 from .plants import ModelPlant, Plant, PlantSpec
+from .supervisor import MeasurementSupervisor, SupervisorConfig
 from .trajectory import Nominal, QuinticTrajectory, nominal
 
 _clock = time.perf_counter_ns
 SATURATION_TOL = 1e-9  # N m
+MEASUREMENT_FAULT = "measurement-fault"  # Trace.status of a period whose measurement the supervisor rejected
+# What the plant or the controller may raise when it cannot go on (the run then stops, "diverged").
+_LOOP_ERRORS = (ValueError, ArithmeticError, CycleError)
 
 
 @dataclass(frozen=True)
@@ -135,6 +151,8 @@ class Summary:
     diverged_at: float | None
     steps: int
     verdict: str  # see VERDICTS
+    stop_reason: str | None = None  # why the loop stopped the run early (None: it ran to its end)
+    measurement_faults: int = 0  # measurements the supervisor rejected
 
     def to_dict(self) -> dict:
         return dict(self.__dict__)
@@ -145,7 +163,7 @@ VERDICTS = {
     "stable": "never past diverge_bound, and below settle_bound from settle_time after the disturbance",
     "not-settled": "never past diverge_bound, but still above settle_bound after settle_time (slow recovery)",
     "excursion": "passed diverge_bound but never abort_bound (the run went to its end)",
-    "diverged": "passed abort_bound: the run was stopped",
+    "diverged": "stopped: passed abort_bound, or the loop could not go on (see the summary's stop_reason)",
     "incomplete": "the loop has not reached its last period yet (a result taken mid-run)",
 }
 
@@ -182,7 +200,8 @@ class ClosedLoop:
     """
 
     def __init__(self, arm: Arm, controller: Controller, trajectory: QuinticTrajectory, disturbance: Disturbance,
-                 duration: float, stability: StabilityCriterion | None = None, plant: Plant | None = None):
+                 duration: float, stability: StabilityCriterion | None = None, plant: Plant | None = None,
+                 supervisor: SupervisorConfig | None = None):
         self.stability = stability or StabilityCriterion()
         self.arm, self.controller, self.disturbance = arm, controller, disturbance
         self.plant = plant if plant is not None else ModelPlant(PlantSpec(), arm.params, arm=arm)
@@ -211,14 +230,22 @@ class ClosedLoop:
         self.x = self.nom.x[0].copy()
         self.u_prev = self.nom.u[0].copy()
         self.plant.reset(u_initial=self.u_prev)
+        self.supervisor = MeasurementSupervisor(arm, supervisor)
+        self.supervisor.reset(self.x)
         self.k = 0
         self.saturated = 0
         self.infeasible = 0
         self.diverged_at: float | None = None
+        self.stop_reason: str | None = None
 
     @property
     def done(self) -> bool:
         return self.k >= self.K or self.diverged_at is not None
+
+    def _stop(self, k: int, reason: str) -> None:
+        """Stop the run after period k (k + 1 periods recorded or not, see callers)."""
+        self.diverged_at = float(k * self.arm.dt)
+        self.stop_reason = reason
 
     def step(self) -> None:
         """One control period (see the module docstring)."""
@@ -228,37 +255,65 @@ class ClosedLoop:
         x_meas = self.plant.measure(x)
         if ch == "measurement" and in_window:
             x_meas = x_meas + self._d
+        fault = self.supervisor.check(x_meas)
         t0 = _clock()
-        res = self.controller.compute(x_meas - nom.x[k], nom.u[k:k + self.N], x=x_meas, u_prev=self.u_prev,
-                                      x_nominal=nom.x[k + 1:k + 1 + self.N])
-        self.cycle_ns[k] = _clock() - t0
-        u_c = nom.u[k] + res.du
+        if fault is None:
+            try:
+                res = self.controller.compute(x_meas - nom.x[k], nom.u[k:k + self.N], x=x_meas, u_prev=self.u_prev,
+                                              x_nominal=nom.x[k + 1:k + 1 + self.N])
+            except _LOOP_ERRORS as exc:
+                return self._stop(k, f"the controller could not go on at t = {k * self.arm.dt:.2f} s: {exc}")
+            self.cycle_ns[k] = _clock() - t0
+            if not np.isfinite(res.du).all():  # a controller of the user's own may break the promise
+                return self._stop(k, f"the controller returned a non-finite command at t = {k * self.arm.dt:.2f} s")
+            self.supervisor.accept(x_meas)
+            du, status = res.du, res.status.value
+        else:
+            if self.supervisor.reject():
+                return self._stop(k, f"measurement supervisor: {self.supervisor.consecutive} consecutive faults, "
+                                     f"the last at t = {k * self.arm.dt:.2f} s: {fault}")
+            res, du, status = None, 0.0, MEASUREMENT_FAULT  # hold the nominal torque
+        u_c = nom.u[k] + du
         u = np.clip(u_c, -self._u_max, self._u_max)
         # Counted when the actuator really had to clip (not for a last-ulp
         # overshoot of a command computed to sit exactly on the limit).
         if np.any(np.abs(u_c) > self._u_max + SATURATION_TOL):
             self.saturated += 1
-        if res.status is ControlStatus.INFEASIBLE_RECOVERED:
+        if res is not None and res.status is ControlStatus.INFEASIBLE_RECOVERED:
             self.infeasible += 1
         self.ucmd[k] = u_c
         self.us[k] = u
-        self.alpha[k], self.beta[k] = res.alpha, res.beta
-        self.status.append(res.status.value)
-        if getattr(res, "torque_offset", None) is not None:
-            if self.offset is None:
-                self.offset = np.zeros((self.K, 2))
-            self.offset[k] = res.torque_offset
-        t = res.times
-        for p in PHASES:
-            self.phase_ns[p][k] = getattr(t, p)
-        x = self.plant.step(x, u, external=self._d if (ch == "torque" and in_window) else None)
+        self.status.append(status)
+        if res is not None:
+            self.alpha[k], self.beta[k] = res.alpha, res.beta
+            if getattr(res, "torque_offset", None) is not None:
+                if self.offset is None:
+                    self.offset = np.zeros((self.K, 2))
+                self.offset[k] = res.torque_offset
+            t = res.times
+            for p in PHASES:
+                self.phase_ns[p][k] = getattr(t, p)
+        self.k = k + 1
+        try:
+            x = self.plant.step(x, u, external=self._d if (ch == "torque" and in_window) else None)
+        except _LOOP_ERRORS as exc:
+            return self._stop(k + 1, f"the plant could not go on at t = {k * self.arm.dt:.2f} s: {exc}")
         if ch == "state" and in_window:
             x = x + self._d
+        self.supervisor.advance(u)
         self.x, self.u_prev = x, u
-        self.k = k + 1
+        t_next = (k + 1) * self.arm.dt
+        if not np.isfinite(x).all():
+            return self._stop(k + 1, f"the state is not finite at t = {t_next:.2f} s")
+        over = np.abs(x) > contract.STATE_BOUND
+        if over.any():
+            i = int(np.flatnonzero(over)[0])
+            return self._stop(k + 1, f"the state left the model's range at t = {t_next:.2f} s: |x[{i}]| = "
+                                     f"{abs(x[i]):.6g} > {contract.STATE_BOUND[i]:g} (robotmpc.contract)")
         err = max(abs(x[0] - nom.x[k + 1, 0]), abs(x[2] - nom.x[k + 1, 2]))
-        if err > self.stability.abort_bound or not np.all(np.isfinite(x)):
-            self.diverged_at = float((k + 1) * self.arm.dt)
+        if err > self.stability.abort_bound:
+            self._stop(k + 1, f"the tracking error passed abort_bound at t = {t_next:.2f} s: {err:.6g} > "
+                              f"{self.stability.abort_bound:g} rad")
 
     def result(self) -> RunResult:
         """Trace and summary of the steps run so far."""
@@ -268,24 +323,28 @@ class ClosedLoop:
         trace = Trace(nom.t[sl], self.xs[sl], nom.x[sl], self.us[sl], nom.u[sl], self.ucmd[sl], self.alpha[sl],
                       self.beta[sl], list(self.status), self.cycle_ns[sl], {p: v[sl] for p, v in self.phase_ns.items()},
                       None if self.offset is None else self.offset[sl])
-        err = tracking_error(trace.x, trace.x_nominal)
+        # A run stopped in its first period has no full period: judge the state it had.
+        m = max(n, 1)
+        err = tracking_error(self.xs[:m], nom.x[:m])
         cfg = self.controller.config
         J = measured_cost(trace.x, trace.x_nominal, trace.u, trace.u_nominal, cfg.Q, cfg.R)
         verdict = self.stability.verdict(trace.t, err, self.disturbance.end, stopped=self.diverged_at is not None,
                                          complete=n >= self.K)
         stable = verdict == "stable"
         summary = Summary(
-            J=J, stable=bool(stable), max_abs_u=np.abs(trace.u).max(axis=0).tolist(),
+            J=J, stable=bool(stable), max_abs_u=np.abs(trace.u).max(axis=0).tolist() if n else [0.0, 0.0],
             saturated_steps=self.saturated, infeasible_steps=self.infeasible,
             max_tracking_error=float(err.max()), final_tracking_error=float(err[-1]),
-            diverged_at=self.diverged_at, steps=n, verdict=verdict,
+            diverged_at=self.diverged_at, steps=n, verdict=verdict, stop_reason=self.stop_reason,
+            measurement_faults=self.supervisor.faults,
         )
         inner = getattr(self.controller, "inner", self.controller)  # through an OffsetFree wrapper
         return RunResult(trace, summary, self.plant.to_dict(), getattr(inner, "backend", None))
 
 
 def simulate(arm: Arm, controller: Controller, trajectory: QuinticTrajectory, disturbance: Disturbance,
-             duration: float, stability: StabilityCriterion | None = None, plant: Plant | None = None) -> RunResult:
+             duration: float, stability: StabilityCriterion | None = None, plant: Plant | None = None,
+             supervisor: SupervisorConfig | None = None) -> RunResult:
     """Run the closed loop for ``duration`` seconds from the plan's start.
 
     Parameters
@@ -302,12 +361,15 @@ def simulate(arm: Arm, controller: Controller, trajectory: QuinticTrajectory, di
     plant : Plant, optional
         What is controlled (`robotmpc.plants`); by default the arm's own
         equations (`ModelPlant` of ``arm``), as in the paper.
+    supervisor : SupervisorConfig, optional
+        The measurement supervisor's bounds (`robotmpc.supervisor`; its
+        defaults if omitted).
 
     Returns
     -------
     RunResult
     """
-    loop = ClosedLoop(arm, controller, trajectory, disturbance, duration, stability, plant)
+    loop = ClosedLoop(arm, controller, trajectory, disturbance, duration, stability, plant, supervisor)
     while not loop.done:
         loop.step()
     return loop.result()

@@ -103,3 +103,25 @@ def test_sweep_brackets_the_limit(arm):
     for amp, expected in ((lo, True), (hi, False)):
         d = Disturbance("state", 3.2, 3.4, (0.0, amp, 0.0, amp))
         assert run_scenario(sc.with_disturbance(d), arm, la).summary.stable is expected
+
+
+@pytest.mark.parametrize("problem, message", [
+    ("missing", "nowhere.toml: no such scenario file"),
+    ("unwritable", "Is a directory"),
+    ("out-of-contract", "disturbance.amplitude is outside its bound"),
+])
+def test_every_user_facing_error_is_one_line_and_exit_code_2(tmp_path, capsys, problem, message):
+    from robotmpc.scenarios import PAPER_SCENARIO_DIR
+
+    src = PAPER_SCENARIO_DIR / "lmt-late.toml"
+    f, out = src, tmp_path / "r.json"
+    if problem == "missing":
+        f = tmp_path / "nowhere.toml"
+    elif problem == "unwritable":
+        out.mkdir()
+    else:
+        f = tmp_path / "s.toml"
+        f.write_text(src.read_text().replace("amplitude = [0.0, 0.32, 0.0, 0.32]", "amplitude = [0.0, 1e9, 0.0, 0]"))
+    assert main(["simulate", str(f), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("robotmpc simulate: error: ") and message in err and err.count("\n") == 1

@@ -49,6 +49,9 @@ class RecordingArm:
     def inverse_dynamics(self, q, dq, ddq, out=None):
         return self.real.inverse_dynamics(q, dq, ddq, out=out)
 
+    def step(self, x, u, out=None):  # the measurement supervisor's prediction
+        return self.real.step(x, u, out=out)
+
     def linearize(self, x, u, out=None):
         self.linearize_calls.append((np.array(x, dtype=float), np.array(u, dtype=float)))
         return self.real.linearize(x, u, out=out)

@@ -183,7 +183,7 @@ BASE = (PAPER_SCENARIO_DIR / "lm-late.toml").read_text()
     (("settle_bound = 0.02", "settle_bound = 2.0"), "stability bounds"),
     (("[stability]", "[stabilty]"), "unknown section"),
     (("settle_time = 1.0", "settle_time = 2.7"), "stability check starts at 6.1 s"),
-    (("amplitude = [0.0, 0.32, 0.0, 0.32]", "amplitude = [false, true, false, true]"), "must be numbers"),
+    (("amplitude = [0.0, 0.32, 0.0, 0.32]", "amplitude = [false, true, false, true]"), "must be real numbers"),
     (("ml_factor = 1000.0", "ml_factor = 0.5"), "ml_factor must be >= 1"),
 ])
 def test_bad_scenario_files_fail_clearly(tmp_path, edit, message):
