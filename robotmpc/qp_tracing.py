@@ -78,6 +78,7 @@ def trace_packing(inst, settings: OSQPSettings) -> dict:
         qp = inst.simplex_qp(settings)
         rec = _Recorder()
         qp.solver = rec
+        qp._acceptable = lambda *data: True  # the tags are no convex problem; only where they land matters
         arrays, tags = _tagged_inputs(inst.n, inst.rows, base)
         qp.solve(arrays["H"], arrays["f"], arrays["G"], arrays["lo"], arrays["hi"])
         if rec.data is None or set(rec.data) != set(_TARGETS):

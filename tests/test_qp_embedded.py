@@ -315,6 +315,10 @@ def test_controller_qps_match(la, libs):
             self.py.cold_start()
             self.emb.cold_start()
 
+        def rebuild(self):  # the controller's reset; both instances are fresh when it is first called
+            self.py.rebuild()
+            self.emb.cold_start()
+
     twins = {}
     for attr, role in (("_qp_small", "compact"), ("_qp", "full"), ("_soft", "soft_full"),
                        ("_soft_small", "soft_compact")):

@@ -161,11 +161,13 @@ class Controller:
         self.reset()
 
     def reset(self) -> None:
-        """Forget the previous plan (tail) and every QP warm start before a
-        new run, so that a run does not depend on what came before it."""
+        """Forget the previous plan (tail) and every QP solver's state before
+        a new run (each OSQP instance is set up anew; in C, restored to its
+        initial state), so that a reset controller is a fresh one, bit for
+        bit, and a run does not depend on what came before it."""
         self._tail = None
         for qp in self._qp_instances():
-            qp.cold_start()
+            qp.rebuild()  # set up anew: a reset controller is a fresh one, bit for bit
         if getattr(self, "_cycle", None) is not None:
             self._cycle.reset()
 

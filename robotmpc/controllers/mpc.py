@@ -22,6 +22,7 @@ import osqp
 import scipy.sparse as sp
 
 from .config import ControllerConfig
+from ..contract import TORQUE_BOUND
 from .base import NX, NU, Controller, _vector
 from .qp import RHO0, Status
 from .result import ControlResult, ControlStatus, PhaseTimes
@@ -156,15 +157,14 @@ class MPC(Controller):
             self._A_pos[kind], self._A_ij[kind] = pos, (i, j)
         self._l = np.zeros(qp.m)
         self._u = np.zeros(qp.m)
+        self._sparse = qp
         self._solver = setup_solver(qp, c)
 
     def reset(self) -> None:
-        """Forget OSQP's warm start before a new run."""
+        """Before a new run: OSQP set up anew, as a fresh controller has it."""
         super().reset()
-        solver = getattr(self, "_solver", None)
-        if solver is not None:
-            solver.warm_start(x=np.zeros(self._nv), y=np.zeros(self._m))
-            solver.update_settings(rho=RHO0)
+        if getattr(self, "_solver", None) is not None:
+            self._solver = setup_solver(self._sparse, self.config)
 
     def _finish(self, dx, A, B, K_lq, P_lq, u_nominal, x_nominal, ts):
         t0, t1, t2 = ts
@@ -175,7 +175,7 @@ class MPC(Controller):
         Ax[self._A_pos["A"]] = -A[self._A_ij["A"]]
         Ax[self._A_pos["B"]] = -B[self._A_ij["B"]]
         t3 = _clock()
-        U = _vector("u_nominal", u_nominal, (N, NU))
+        U = _vector("u_nominal", u_nominal, (N, NU), TORQUE_BOUND)
         l, u = self._l, self._u
         l[:NX] = dx
         u[:NX] = dx
@@ -186,6 +186,8 @@ class MPC(Controller):
         res = self._solver.solve(raise_error=False)
         status = Status(res.info.status_val)
         z = res.x
+        if status in (Status.OSQP_NON_CVX, Status.OSQP_UNSOLVED):
+            self._solver = setup_solver(self._sparse, c)  # no later cycle inherits a broken instance
         t5 = _clock()
         ok = status is Status.OSQP_SOLVED and z is not None and np.all(np.isfinite(z))
         if ok:

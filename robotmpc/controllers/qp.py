@@ -9,6 +9,14 @@ solver is set up once with a fixed, dense sparsity pattern; each cycle
 `solve` updates the data in place and OSQP warm-starts from the previous
 solution. The soft variant adds one slack ``s >= 0`` shared by every row,
 ``lo - s <= G th <= hi + s``, with cost ``penalty * s``.
+
+Solver health: OSQP never sees data it would refuse (non-finite values,
+``lo > hi``, an objective that is not convex to roundoff): such data are
+answered with `DATA_REJECTED` without calling it, so it has nothing to print
+and no state to spoil. An instance whose solve reports a broken problem
+(non-convex, unsolved) is rebuilt from scratch before the next cycle, and
+`SimplexQP.rebuild` (used by the controllers' ``reset``) makes it exactly
+the instance a fresh controller has.
 """
 
 from __future__ import annotations
@@ -25,6 +33,10 @@ from .config import OSQPSettings
 Status = osqp.SolverStatus
 _INF = np.inf
 RHO0 = 0.1  # OSQP's initial ADMM step size (its default), set explicitly at setup
+# Not sent to OSQP: the data failed the checks (QPSolution.status; OSQP's own UNSOLVED value).
+DATA_REJECTED = Status.OSQP_UNSOLVED
+# Statuses after which an instance is rebuilt: its factorisation or iterates cannot be trusted.
+_BROKEN = (Status.OSQP_NON_CVX, Status.OSQP_UNSOLVED)
 
 
 @dataclass(frozen=True)
@@ -115,14 +127,42 @@ class SimplexQP:
             mu = 0.01 * soft_penalty if soft_quadratic is None else soft_quadratic
             self._Px[-1] = 2.0 * mu  # OSQP's objective is 0.5 z'Pz
         self._eps = (settings.eps_abs, settings.eps_rel)
+        self._settings = settings
         self._zero_x = np.zeros(nv)
         self._zero_y = np.zeros(self.m)
+        self._P, self._A = P, A
+        # What setup sees, kept to rebuild the instance exactly.
+        self._initial = (self._Px.copy(), self._q.copy(), self._A_data.copy(), self._l.copy(), self._u.copy())
+        self.rebuilds = 0  # after a broken solve (not counting reset)
+        self.rejected = 0  # data answered with DATA_REJECTED
+        self.rebuild()
+
+    def rebuild(self) -> None:
+        """Set OSQP up anew on the initial data: the instance a fresh
+        controller has, bit for bit (no warm start, no adapted step size, no
+        factorisation carried over)."""
+        Px, q, A_data, lo, hi = self._initial
+        self._Px[...], self._q[...], self._A_data[...], self._l[...], self._u[...] = Px, q, A_data, lo, hi
+        settings = self._settings
         self.solver = osqp.OSQP()
         self.solver.setup(
-            P, self._q, A, self._l, self._u,
+            self._P, self._q, self._A, self._l, self._u,
             verbose=False, eps_abs=settings.eps_abs, eps_rel=settings.eps_rel,
             max_iter=settings.max_iter, polishing=settings.polish, warm_starting=True, rho=RHO0,
         )
+
+    def _acceptable(self, H, f, G, lo, hi) -> bool:
+        """The checks OSQP would make on the data (and the one it would print about)."""
+        if not (np.isfinite(H).all() and np.isfinite(f).all() and np.isfinite(G).all()):
+            return False
+        if np.isnan(lo).any() or np.isnan(hi).any() or (lo > hi).any():
+            return False
+        # Convex to roundoff: OSQP's KKT matrix is quasidefinite only then.
+        if self.n == 1:
+            return H[0, 0] >= -1e-12 * max(1.0, abs(H[0, 0]))
+        a, b, d = H[0, 0], 0.5 * (H[0, 1] + H[1, 0]), H[1, 1]
+        scale = max(1.0, abs(a), abs(d))
+        return a + d >= -1e-12 * scale and a * d - b * b >= -1e-12 * scale * scale
 
     def solve(self, H: np.ndarray, f: np.ndarray, G: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> QPSolution:
         """Update the data and solve (warm-started).
@@ -135,6 +175,9 @@ class SimplexQP:
             Horizon rows ``lo <= G th <= hi``.
         """
         n, r = self.n, self.rows
+        if not self._acceptable(H, f, G, lo, hi):
+            self.rejected += 1
+            return QPSolution(None, 0.0, DATA_REJECTED, 0)
         for k, (i, j) in enumerate(self._tri):
             self._Px[k] = H[i, j]
         self._q[:n] = f
@@ -153,7 +196,8 @@ class SimplexQP:
 
     def cold_start(self) -> None:
         """Forget the last solution and the adapted step size: the next solve
-        starts as the first one after setup did."""
+        starts as the first one after setup did (the factorisation of the
+        last data is kept: `rebuild` for an instance exactly as new)."""
         self.solver.warm_start(x=self._zero_x, y=self._zero_y)
         self.solver.update_settings(rho=RHO0)
 
@@ -171,6 +215,10 @@ class SimplexQP:
         n = self.n
         res = self.solver.solve(raise_error=False)
         status = Status(res.info.status_val)
+        if status in _BROKEN:
+            self.rebuilds += 1
+            self.rebuild()  # the next cycle starts from a sound instance; this one's answer is unusable
+            return QPSolution(None, 0.0, status, int(res.info.iter))
         x = res.x
         theta = None
         slack = 0.0
