@@ -71,11 +71,11 @@ def record(arm: Arm):
 
 
 def write_cycles(path: Path, rows: np.ndarray, config) -> None:
-    head = np.array([3, len(rows), 4, 2, config.horizon], dtype="<i8")
+    head = np.array([4, len(rows), 4, 2, config.horizon], dtype="<i8")
     settings = np.concatenate([np.ravel(config.Q), np.ravel(config.R), config.u_max,
                                [config.ml_factor, config.riccati_tol, config.osqp.simplex_tol,
                                 config.osqp.constraint_tol], contract.STATE_BOUND, contract.DEVIATION_BOUND,
-                               [contract.TORQUE_BOUND, contract.MODEL_BOUND]])
+                               [contract.TORQUE_BOUND, contract.MODEL_BOUND, config.deadline_us]])
     with open(path, "wb") as f:
         f.write(head.tobytes())
         f.write(np.ascontiguousarray(settings, dtype="<f8").tobytes())

@@ -31,7 +31,9 @@ from pathlib import Path
 import osqp
 
 from .controllers.base import QP_ROW_SLOTS
-from .controllers.config import ControllerConfig, InfeasibilityPolicy
+from .controllers.config import DEADLINE_MIN_US, ControllerConfig, InfeasibilityPolicy
+from .controllers.interpolation import DEADLINE_RESERVE_NS
+from .controllers.qp import MIN_ITER, iteration_ns
 from .cycle_header import public_header
 from .params import ArmParams
 
@@ -49,7 +51,8 @@ CSRC_DIR = Path(__file__).resolve().parent / "csrc"
 CSRC = {"cycle_internal.h": "{prefix}_cycle_internal.h", "context.c": "{prefix}_context.c",
         "cycle.c": "{prefix}_cycle.c", "answer.c": "{prefix}_answer.c", "mpc.c": "{prefix}_mpc.c"}
 # OSQP's statuses the cycle compares (by name, from the installed osqp).
-_STATUSES = ("OSQP_SOLVED", "OSQP_SOLVED_INACCURATE", "OSQP_PRIMAL_INFEASIBLE", "OSQP_PRIMAL_INFEASIBLE_INACCURATE")
+_STATUSES = ("OSQP_SOLVED", "OSQP_SOLVED_INACCURATE", "OSQP_PRIMAL_INFEASIBLE", "OSQP_PRIMAL_INFEASIBLE_INACCURATE",
+             "OSQP_DUAL_INFEASIBLE", "OSQP_TIME_LIMIT_REACHED")
 CONTROLLERS = ("lq", "lm", "lmt", "mpc")
 
 
@@ -124,6 +127,8 @@ def _layout_header(prefix: str, lay: dict, c: ControllerConfig, sizes: dict, rol
              f"#define RMPC_BLOCK {sizes['block']}", f"#define RMPC_CONVERGED {CONVERGED!r}",
              f"#define RMPC_DOUBLING_STEPS {sizes['doubling_steps']}", f"#define RMPC_STEIN_EXIT {STEIN_EXIT!r}",
              f"#define RMPC_EPS_ABS {c.osqp.eps_abs!r}", f"#define RMPC_EPS_REL {c.osqp.eps_rel!r}",
+             f"#define RMPC_MAX_ITER {c.osqp.max_iter}", f"#define RMPC_MIN_ITER {MIN_ITER}",
+             f"#define RMPC_DEADLINE_RESERVE_NS {DEADLINE_RESERVE_NS}", f"#define RMPC_DEADLINE_MIN_US {DEADLINE_MIN_US!r}",
              *[f"#define RMPC_{name} {value}" for name, value in st.items()], ""]
     m = "const double* A, const double* B, const double* Q, const double* R"
     for fn, args in (("linearize", "const double* x, const double* u, double* A, double* B"),
@@ -149,23 +154,25 @@ def _layout_header(prefix: str, lay: dict, c: ControllerConfig, sizes: dict, rol
     for inst in roles:
         p = specs[inst.role]["prefix"]
         lines += [f"int {p}solve{qp_args};", f"int {p}update_solve{qp_args};",
-                  f"int {p}set_eps(double, double);", f"size_t {p}state_bytes(void);",
+                  f"int {p}set_eps(double, double);", f"void {p}set_max_iter(int);", f"size_t {p}state_bytes(void);",
                   f"void {p}state_save(unsigned char*);", f"void {p}state_load(const unsigned char*);"]
     lines += ["typedef struct {",
               f"  int (*solve){qp_args};",
               f"  int (*update_solve){qp_args};",
-              "  int (*set_eps)(double, double);", "  size_t (*state_bytes)(void);",
+              "  int (*set_eps)(double, double);", "  void (*set_max_iter)(int);", "  size_t (*state_bytes)(void);",
               "  void (*save)(unsigned char*);", "  void (*load)(const unsigned char*);",
-              "  int n, rows, nv, m, soft;", "} rmpc_qp_instance;",
+              "  int n, rows, nv, m, soft;",
+              "  int64_t iter_ns; /* the deadline's budgeted ns per ADMM iteration (qp.iteration_ns) */",
+              "} rmpc_qp_instance;",
               f"#define RMPC_N_QP {len(roles)}"]
     entries = []
     for inst in roles:
         p = specs[inst.role]["prefix"]
         d = specs[inst.role]["dims"]
         solve = f"{p}solve" if "solve" in specs[inst.role]["symbols"] else "NULL"
-        entries.append(f"  {{{solve}, {p}update_solve, {p}set_eps, {p}state_bytes, {p}state_save, "
-                       f"{p}state_load, {inst.n}, {inst.rows}, {d['nv']}, {d['m']}, {1 if inst.soft else 0}}}"
-                       f"  /* {inst.role} */")
+        entries.append(f"  {{{solve}, {p}update_solve, {p}set_eps, {p}set_max_iter, {p}state_bytes, {p}state_save, "
+                       f"{p}state_load, {inst.n}, {inst.rows}, {d['nv']}, {d['m']}, {1 if inst.soft else 0}, "
+                       f"{iteration_ns(d['m'])}}}  /* {inst.role} */")
     lines += ["static const rmpc_qp_instance rmpc_qp[RMPC_N_QP] = {", ",\n".join(entries), "};"]
     index = {inst.role: k for k, inst in enumerate(roles)}
     table = []

@@ -90,6 +90,7 @@ typedef enum {
     RMPC_ERR_SETTINGS_ML_FACTOR = 15,   /* ml_factor not finite or below 1 */
     RMPC_ERR_SETTINGS_X_BOUNDS = 16,    /* x_min, x_max NaN or not x_min < x_max (with state bounds) */
     RMPC_ERR_SETTINGS_INPUT_BOUNDS = 17,/* state_bound, deviation_bound, torque_bound or model_bound not finite and positive */
+    RMPC_ERR_SETTINGS_DEADLINE = 18,    /* deadline_us not finite or below 150 us, or deadline_clock not 0 or 1 */
     RMPC_ERR_OUT_OF_MEMORY = 20
 } rmpc_error;
 
@@ -105,7 +106,9 @@ typedef enum {
     RMPC_STATUS_OPTIMAL_UNCONSTRAINED = 0,  /* the LQ plan meets every horizon row */
     RMPC_STATUS_OPTIMAL_CONSTRAINED = 1,    /* the QP's answer, checked */
     RMPC_STATUS_INFEASIBLE_RECOVERED = 2,   /* no (alpha, beta) meets the rows: the policy's choice */
-    RMPC_STATUS_SOLVER_FAILED_RECOVERED = 3 /* the QP's answer failed its checks: the best certified candidate */
+    RMPC_STATUS_SOLVER_FAILED_RECOVERED = 3,/* the QP's answer failed its checks: the best certified candidate */
+    RMPC_STATUS_DEADLINE_FALLBACK = 4       /* settings.deadline_us cut or skipped a QP solve: the best checked
+                                               command at hand (as SOLVER_FAILED_RECOVERED) */
 } rmpc_status;
 
 /* Phases of a cycle, indexing result.ns (as robotmpc.controllers.PHASES). */
@@ -127,7 +130,8 @@ def settings_fields(nx: int, nu: int) -> list:
     """(name, C type, count, comment) of ``<prefix>_settings``, in order."""
     return [
         ("controller", "int32_t", 1, "rmpc_controller"),
-        ("reserved", "int32_t", 1, "set to 0"),
+        ("deadline_clock", "int32_t", 1, "1: also start no QP solve once the cycle's clock is past deadline_us "
+                                         "(machine-dependent); 0: the iteration caps alone (deterministic)"),
         ("Q", "double", nx * nx, "state weight, symmetric positive semidefinite (row-major)"),
         ("R", "double", nu * nu, "input weight, symmetric positive definite (row-major)"),
         ("u_max", "double", nu, "torque limits |u_i| <= u_max_i on the total torque [N m]"),
@@ -141,6 +145,8 @@ def settings_fields(nx: int, nu: int) -> list:
         ("deviation_bound", "double", nx, "|dx_i| <= deviation_bound_i (twice state_bound)"),
         ("torque_bound", "double", 1, "|u_prev|, |U_N| entries <= torque_bound [N m] (1e4)"),
         ("model_bound", "double", 1, "|A_ij|, |B_ij| <= model_bound in <prefix>_cycle_model (1e6)"),
+        ("deadline_us", "double", 1, "the cycle's budget [us] (>= 150; 1000 in robotmpc): QP solves are capped at "
+                                     "the ADMM iterations it pays for, none starts past it"),
     ]
 
 

@@ -219,7 +219,8 @@ def _function_spec(lib_prefix: str, inst, d: dict) -> dict:
     return {
         "prefix": p,
         "symbols": {name: p + name for name in
-                    ("solve", "update_solve", "cold_start", "warm_start", "update_rho", "set_eps", "get_eps", "dims")
+                    ("solve", "update_solve", "cold_start", "warm_start", "update_rho", "set_eps", "get_eps",
+                                 "set_max_iter", "dims")
                     if packed or name != "solve"},
         "instance": inst.to_dict(),
         "dims": d,

@@ -108,6 +108,8 @@ RMPC_API int {p}set_eps(double eps_abs, double eps_rel) {{
   return (int)osqp_update_settings(S_, &s);
 }}
 RMPC_API void {p}get_eps(double* out) {{ out[0] = S_->settings->eps_abs; out[1] = S_->settings->eps_rel; }}
+/* The iteration cap of the next solves (>= 1; as SimplexQP.solve's max_iter). */
+RMPC_API void {p}set_max_iter(int n) {{ S_->settings->max_iter = n; }}
 #undef S_
 """
 

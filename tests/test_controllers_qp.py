@@ -56,13 +56,17 @@ class Record:
 
 
 N_INSTANCES = 200
+# These tests ask for the QP's exact optimum, however many iterations OSQP
+# needs; the default 1 ms deadline cuts a few of these random instances
+# short (that is tested in tests/test_deadline.py).
+NO_DEADLINE = 1e7
 
 
 @pytest.fixture(scope="module", params=["python", "c"])
 def records(la, arm, request):
     """200 seeded instances x 2 cycles, through LM and LMT (same inputs), on
     each backend: the Python pipeline and the generated C cycle."""
-    cfg = ControllerConfig(horizon=N)
+    cfg = ControllerConfig(horizon=N, deadline_us=NO_DEADLINE)
     be = request.param
     ctl = {"lm": LM(cfg, arm=arm, linalg=la, backend=be), "lmt": LMT(cfg, arm=arm, linalg=la, backend=be)}
     rng = np.random.default_rng(20240601)
@@ -213,7 +217,7 @@ def test_lmt_clearly_infeasible_qp_is_reported_infeasible_known_instance(arm, la
 def _policy_runs(arm, la, cfg_variant, n_inst, seed):
     """Second cycles of the saturate (default) controller and of a variant on
     the same inputs; each with the oracle QP of its own tail."""
-    base = ControllerConfig(horizon=N)
+    base = ControllerConfig(horizon=N, deadline_us=NO_DEADLINE)
     out = []
     ctl = {kind: (C(base, linalg=la, backend="python"), C(cfg_variant, linalg=la, backend="python")) for kind, C in (("lm", LM), ("lmt", LMT))}
     rng = np.random.default_rng(seed)
@@ -281,7 +285,7 @@ def test_a_loosely_solved_answer_is_rechecked_before_it_is_called_optimal(arm, l
 
 
 def test_soft_policy_on_infeasible_instances(arm, la):
-    variant = ControllerConfig(horizon=N, policy="soft")
+    variant = ControllerConfig(horizon=N, policy="soft", deadline_us=NO_DEADLINE)
     infeasible = same = 0
     for kind, k, M, (q0, sat), (q, soft) in _policy_runs(arm, la, variant, 80, 78):
         if soft.status in OPT:

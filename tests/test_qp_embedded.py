@@ -299,15 +299,16 @@ def test_controller_qps_match(la, libs):
     class Twin:
         def __init__(self, py, emb):
             self.py, self.emb, self.calls = py, emb, 0
+            self.max_iter, self.iter_ns = py.max_iter, py.iter_ns
 
-        def solve(self, *data):
-            a, b = self.py.solve(*data), self.emb.solve(*data)
+        def solve(self, *data, **kw):
+            a, b = self.py.solve(*data, **kw), self.emb.solve(*data, **kw)
             assert_same(a, b)
             self.calls += 1
             return a
 
-        def refine(self, eps=1e-10):
-            a, b = self.py.refine(eps), self.emb.refine(eps)
+        def refine(self, eps=1e-10, **kw):
+            a, b = self.py.refine(eps, **kw), self.emb.refine(eps, **kw)
             assert_same(a, b)
             return a
 

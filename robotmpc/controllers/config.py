@@ -22,6 +22,8 @@ MAX_HORIZON = 1000
 # The offset-free observer's default gain (see `robotmpc.controllers.offset_free`):
 # the estimation error's pole is 1 - gain per period.
 DEFAULT_OBSERVER_GAIN = 0.07
+# The smallest deadline: the reserve for the non-QP work (100 us) plus room for one short solve.
+DEADLINE_MIN_US = 150.0
 
 
 class InfeasibilityPolicy(str, enum.Enum):
@@ -172,6 +174,22 @@ class ControllerConfig:
         `robotmpc.controllers.offset_free.OffsetFree`, which estimates a
         constant torque offset and feeds it forward (`make_controller` does
         the wrapping). Off by default: the paper's controllers as published.
+    deadline_us : float
+        The cycle's time budget [us] (default 1000, a 1 kHz loop's period;
+        at least 150): every QP solve of LM and LMT is capped at the ADMM
+        iterations the rest of the budget pays for (100 us are reserved for
+        the rest of the cycle; the cost model is
+        `robotmpc.controllers.qp.iteration_ns`; see also
+        ``deadline_clock``). A cycle whose QP it cut returns
+        the best checked command at hand with status ``deadline-fallback``.
+        Deterministic: the caps count iterations, so both backends and any
+        machine cut at the same iteration. The MPC peer's solves are not
+        capped.
+    deadline_clock : bool
+        Also start no QP solve once the cycle's own clock has passed
+        ``deadline_us`` (a guard against machine stalls for a real-time
+        deployment; the results then depend on the machine's timing). Off by
+        default, so simulations and their recorded results reproduce.
     observer_gain : float
         Gain of the offset estimate's update, in (0, 1]: its error decays as
         (1 - gain)^k, a time constant of about T / gain (default 0.07: 0.14 s
@@ -192,6 +210,8 @@ class ControllerConfig:
     osqp: OSQPSettings = field(default_factory=OSQPSettings)
     offset_free: bool = False
     observer_gain: float = DEFAULT_OBSERVER_GAIN
+    deadline_us: float = 1000.0
+    deadline_clock: bool = False
 
     def __post_init__(self):
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen)
@@ -240,6 +260,10 @@ class ControllerConfig:
             raise InputError("observer_gain", f"must be in (0, 1] (the estimate's error decays as (1 - gain)^k per "
                                               f"period), got {self.observer_gain!r}", bound=0.0)
         set_("observer_gain", g)
+        set_("deadline_us", real_number("deadline_us", self.deadline_us, low=DEADLINE_MIN_US, high=1e7))
+        if not isinstance(self.deadline_clock, (bool, np.bool_)):
+            raise InputError("deadline_clock", f"must be a bool, got {self.deadline_clock!r}")
+        set_("deadline_clock", bool(self.deadline_clock))
 
     @property
     def has_state_bounds(self) -> bool:
@@ -259,4 +283,6 @@ class ControllerConfig:
             "soft_penalty": self.soft_penalty,
             "offset_free": self.offset_free,
             "observer_gain": self.observer_gain,
+            "deadline_us": self.deadline_us,
+            "deadline_clock": self.deadline_clock,
         }

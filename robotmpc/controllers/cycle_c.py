@@ -37,10 +37,11 @@ ERRORS = {1: "the linearisation is not finite (state far outside the model's ran
           13: "a controller this library does not run (the MPC peer has no state bounds)",
           14: "riccati_tol, simplex_tol and constraint_tol must be finite and positive",
           15: "ml_factor must be finite and >= 1", 16: "x_min, x_max must be free of NaN with x_min < x_max",
-          17: "the input bounds must be finite and positive", 20: "out of memory"}
+          17: "the input bounds must be finite and positive", 18: "deadline_us must be finite and >= 150, deadline_clock 0 or 1",
+          20: "out of memory"}
 BAD_NOT_FINITE, BAD_OUT_OF_BOUNDS = 1, 2  # rmpc_bad_reason
 STATUSES = [ControlStatus.OPTIMAL_UNCONSTRAINED, ControlStatus.OPTIMAL_CONSTRAINED,
-            ControlStatus.INFEASIBLE_RECOVERED, ControlStatus.SOLVER_FAILED_RECOVERED]
+            ControlStatus.INFEASIBLE_RECOVERED, ControlStatus.SOLVER_FAILED_RECOVERED, ControlStatus.DEADLINE_FALLBACK]
 CONTROLLER_IDS = {"lq": 0, "lm": 1, "lmt": 2, "mpc": 3}
 SOLVER_NOT_RUN, SOLVER_ERROR = -1, -2
 # The errors on which the Python pipeline, which has scipy to fall back on,
@@ -146,6 +147,8 @@ class CCycle:
         s.deviation_bound[:] = contract.DEVIATION_BOUND.tolist()
         s.torque_bound = contract.TORQUE_BOUND
         s.model_bound = contract.MODEL_BOUND
+        s.deadline_us = float(config.deadline_us)
+        s.deadline_clock = 1 if config.deadline_clock else 0
         self._bounds = {"dx": contract.DEVIATION_BOUND, "x": contract.STATE_BOUND, "x_nominal": contract.STATE_BOUND,
                         "u_prev": contract.TORQUE_BOUND, "u_nominal": contract.TORQUE_BOUND,
                         "A": contract.MODEL_BOUND, "B": contract.MODEL_BOUND}

@@ -32,8 +32,14 @@ from __future__ import annotations
 import numpy as np
 
 from .base import NX, Controller, _clock
-from .qp import Status
+from .qp import MIN_ITER, QPSolution, Status
 from .result import ControlResult, ControlStatus, PhaseTimes
+
+# The deadline's reserve for a cycle's work outside the QP solves (linearise,
+# gains, cost matrix, rows): what ControllerConfig.deadline_us leaves them [ns].
+DEADLINE_RESERVE_NS = 100_000
+# Statuses of a solve that ended by itself (not cut by its iteration cap).
+_FINISHED = (Status.OSQP_SOLVED, Status.OSQP_PRIMAL_INFEASIBLE, Status.OSQP_DUAL_INFEASIBLE)
 
 
 class LQ(Controller):
@@ -63,6 +69,7 @@ class _Interpolating(Controller):
 
     def _finish(self, dx, A, B, K_lq, P_lq, u_nominal, x_nominal, ts):
         t0, t1, t2 = ts
+        self._t_cycle = t0
         cfg, la, n = self.config, self.linalg, self.n_params
         N = cfg.horizon
         self._bounds(u_nominal, x_nominal)
@@ -84,6 +91,9 @@ class _Interpolating(Controller):
             return ControlResult(-K_lq @ dx, 0.0, 0.0, ControlStatus.OPTIMAL_UNCONSTRAINED, float(dx @ P_lq @ dx),
                                  0.0, "not-run", 0, PhaseTimes(t1 - t0, t2 - t1, 0, t3 - t2, 0))
         t_check = _clock()
+        # The deadline's budget for this cycle's QP solves (see _solve).
+        self._budget_ns = int(cfg.deadline_us * 1e3) - DEADLINE_RESERVE_NS
+        self._deadline_hit = False
 
         K_ml = la.riccati(A, B, cfg.Q, self._R_ml)[0]
         t_ml = _clock()
@@ -141,8 +151,10 @@ class _Interpolating(Controller):
         else:
             compact, G_q, lo_q, hi_q = self._qp_data[2:]
             self._active_qp = self._qp_small if compact else self._qp
-            sol = self._active_qp.solve(H, f, G_q, lo_q, hi_q)
+            sol = self._solve(self._active_qp, H, f, G_q, lo_q, hi_q)
             theta, status = self._accept(sol, violation, cost)
+        if self._deadline_hit and status is not ControlStatus.OPTIMAL_CONSTRAINED:
+            status = ControlStatus.DEADLINE_FALLBACK
         du = DU[0:2, 0] + DU[0:2, 1:1 + n] @ theta
         w0 = V[:NX, 0] + V[:NX, 1:1 + n] @ theta
         self._after(A, B, K_lq, w0)
@@ -157,6 +169,23 @@ class _Interpolating(Controller):
 
     def _letters(self, theta) -> tuple[float, float]:
         raise NotImplementedError
+
+    def _solve(self, qp, *data, refine: bool = False):
+        """One OSQP call within the deadline: capped at the iterations the
+        cycle's budget still pays for (`robotmpc.controllers.qp.iteration_ns`),
+        or not made when fewer than MIN_ITER remain or (``deadline_clock``)
+        the cycle's clock has passed ``deadline_us``; either way the cycle is
+        marked, and ends in DEADLINE_FALLBACK unless an answer was accepted."""
+        cap = int(self._budget_ns // qp.iter_ns)
+        c = self.config
+        if cap < MIN_ITER or (c.deadline_clock and _clock() - self._t_cycle > c.deadline_us * 1e3):
+            self._deadline_hit = True
+            return QPSolution(None, 0.0, Status.OSQP_TIME_LIMIT_REACHED, 0)
+        sol = qp.refine(max_iter=cap) if refine else qp.solve(*data, max_iter=cap)
+        self._budget_ns -= sol.iterations * qp.iter_ns
+        if cap < qp.max_iter and sol.iterations >= cap and sol.status not in _FINISHED:
+            self._deadline_hit = True
+        return sol
 
     # ------------------------------------------------------------ QP checking
     def _project(self, theta):
@@ -186,7 +215,7 @@ class _Interpolating(Controller):
         if sol.status in (Status.OSQP_SOLVED, Status.OSQP_SOLVED_INACCURATE):
             # Polishing failed and plain ADMM accuracy misses the checks: one
             # tighter, warm-started OSQP solve usually settles it.
-            sol = self._active_qp.refine()
+            sol = self._solve(self._active_qp, refine=True)
             theta = self._project(sol.theta)
             if sol.status is Status.OSQP_SOLVED and theta is not None and violation(theta) <= tol:
                 return theta, ControlStatus.OPTIMAL_CONSTRAINED
@@ -232,7 +261,7 @@ class _Interpolating(Controller):
         if self._soft is None:
             return vertex
         H, f, compact, G_q, lo_q, hi_q = self._qp_data
-        sol = (self._soft_small if compact else self._soft).solve(H, f, G_q, lo_q, hi_q)
+        sol = self._solve(self._soft_small if compact else self._soft, H, f, G_q, lo_q, hi_q)
         theta = self._project(sol.theta)
         if theta is not None and violation(theta) < violation(vertex):
             self._soft_note = f"; soft: {sol.status.name}"

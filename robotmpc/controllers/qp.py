@@ -38,6 +38,21 @@ DATA_REJECTED = Status.OSQP_UNSOLVED
 # Statuses after which an instance is rebuilt: its factorisation or iterates cannot be trusted.
 _BROKEN = (Status.OSQP_NON_CVX, Status.OSQP_UNSOLVED)
 
+# The deadline's cost model (ControllerConfig.deadline_us): the time of one
+# ADMM iteration of an instance with m constraint rows, as budgeted; set
+# above what this machine measures (benchmarks/stress.py prints both), so a
+# budget in iterations is a budget in time. The same numbers drive the C
+# cycle, so both backends cut a solve at the same iteration.
+ITER_NS_BASE = 100
+ITER_NS_PER_ROW = 20
+MIN_ITER = 25  # OSQP checks termination every 25 iterations: a smaller cap cannot finish
+
+
+def iteration_ns(m: int) -> int:
+    """Budgeted nanoseconds per ADMM iteration of an m-row instance (an
+    integer, so the budget's arithmetic is exact and the same in C)."""
+    return ITER_NS_BASE + ITER_NS_PER_ROW * m
+
 
 @dataclass(frozen=True)
 class QPSolution:
@@ -127,6 +142,8 @@ class SimplexQP:
             mu = 0.01 * soft_penalty if soft_quadratic is None else soft_quadratic
             self._Px[-1] = 2.0 * mu  # OSQP's objective is 0.5 z'Pz
         self._eps = (settings.eps_abs, settings.eps_rel)
+        self.max_iter = settings.max_iter
+        self.iter_ns = iteration_ns(self.m)
         self._settings = settings
         self._zero_x = np.zeros(nv)
         self._zero_y = np.zeros(self.m)
@@ -144,6 +161,7 @@ class SimplexQP:
         Px, q, A_data, lo, hi = self._initial
         self._Px[...], self._q[...], self._A_data[...], self._l[...], self._u[...] = Px, q, A_data, lo, hi
         settings = self._settings
+        self._cap = settings.max_iter
         self.solver = osqp.OSQP()
         self.solver.setup(
             self._P, self._q, self._A, self._l, self._u,
@@ -164,7 +182,14 @@ class SimplexQP:
         scale = max(1.0, abs(a), abs(d))
         return a + d >= -1e-12 * scale and a * d - b * b >= -1e-12 * scale * scale
 
-    def solve(self, H: np.ndarray, f: np.ndarray, G: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> QPSolution:
+    def _limit(self, max_iter: int | None) -> None:
+        cap = self.max_iter if max_iter is None else min(int(max_iter), self.max_iter)
+        if cap != self._cap:
+            self.solver.update_settings(max_iter=cap)
+            self._cap = cap
+
+    def solve(self, H: np.ndarray, f: np.ndarray, G: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+              max_iter: int | None = None) -> QPSolution:
         """Update the data and solve (warm-started).
 
         Parameters
@@ -173,11 +198,14 @@ class SimplexQP:
             Objective ``0.5 th' H th + f' th``.
         G : (rows, n), lo, hi : (rows,)
             Horizon rows ``lo <= G th <= hi``.
+        max_iter : int, optional
+            An iteration cap below the settings' (the deadline's budget).
         """
         n, r = self.n, self.rows
         if not self._acceptable(H, f, G, lo, hi):
             self.rejected += 1
             return QPSolution(None, 0.0, DATA_REJECTED, 0)
+        self._limit(max_iter)
         for k, (i, j) in enumerate(self._tri):
             self._Px[k] = H[i, j]
         self._q[:n] = f
@@ -201,10 +229,11 @@ class SimplexQP:
         self.solver.warm_start(x=self._zero_x, y=self._zero_y)
         self.solver.update_settings(rho=RHO0)
 
-    def refine(self, eps: float = 1e-10) -> QPSolution:
+    def refine(self, eps: float = 1e-10, max_iter: int | None = None) -> QPSolution:
         """Solve the current data again to ``eps``, warm-started from the last
         iterate (for the rare answer whose polish failed and which misses the
-        checks at the normal tolerance)."""
+        checks at the normal tolerance); ``max_iter`` as in `solve`."""
+        self._limit(max_iter)
         self.solver.update_settings(eps_abs=eps, eps_rel=eps)
         try:
             return self._run()

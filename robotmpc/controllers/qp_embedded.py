@@ -29,7 +29,7 @@ import osqp
 from ..manifest import GeneratedCodeError, load_library
 from ..qp_codegen import DSTAT, ISTAT, KIND, qp_instances, qp_parameters, qp_prefix
 from .config import ControllerConfig
-from .qp import QPSolution
+from .qp import QPSolution, iteration_ns
 
 Status = osqp.SolverStatus
 _dp = ctypes.POINTER(ctypes.c_double)
@@ -98,6 +98,8 @@ class EmbeddedSimplexQP:
         d = spec["dims"]
         self.n, self.rows, self.soft = inst.n, inst.rows, inst.soft
         self.nv, self.m = d["nv"], d["m"]
+        self.max_iter = int(library.entry["parameters"]["settings"]["max_iter"])
+        self.iter_ns = iteration_ns(self.m)
         if spec["instance"] != inst.to_dict() or self.nv != self.n + (1 if self.soft else 0):
             raise GeneratedCodeError(f"{library.prefix}: manifest instance {role} does not match the layout asked for")
         lib = library.lib
@@ -121,6 +123,9 @@ class EmbeddedSimplexQP:
         self._set_eps_c = getattr(lib, sym["set_eps"])
         self._set_eps_c.argtypes = [ctypes.c_double, ctypes.c_double]
         self._set_eps_c.restype = ctypes.c_int
+        self._set_max_iter_c = getattr(lib, sym["set_max_iter"])
+        self._set_max_iter_c.argtypes = [ctypes.c_int]
+        self._set_max_iter_c.restype = None
         self._get_eps_c = getattr(lib, sym["get_eps"])
         self._warm_start_c = getattr(lib, sym["warm_start"])
         self._warm_start_c.argtypes = [_v, _v]
@@ -147,8 +152,14 @@ class EmbeddedSimplexQP:
         _OWNERS[key] = weakref.ref(self)
 
     # --------------------------------------------------------------- SimplexQP
-    def solve(self, H: np.ndarray, f: np.ndarray, G: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> QPSolution:
-        """Update the data and solve (warm-started), as `SimplexQP.solve`.
+    def _limit(self, max_iter: int | None) -> None:
+        cap = self.max_iter if max_iter is None else min(int(max_iter), self.max_iter)
+        self._set_max_iter_c(cap)
+
+    def solve(self, H: np.ndarray, f: np.ndarray, G: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+              max_iter: int | None = None) -> QPSolution:
+        """Update the data and solve (warm-started), as `SimplexQP.solve`
+        (``max_iter``: an iteration cap below the settings').
 
         Parameters
         ----------
@@ -167,6 +178,7 @@ class EmbeddedSimplexQP:
         self._G[...] = G
         self._lo[...] = lo
         self._hi[...] = hi
+        self._limit(max_iter)
         rc = self._solve_c(*self._args)
         if rc:
             self._raise(rc)
@@ -179,9 +191,10 @@ class EmbeddedSimplexQP:
         if rc:
             raise RuntimeError(f"OSQP cold start failed with code {rc}")
 
-    def refine(self, eps: float = 1e-10) -> QPSolution:
+    def refine(self, eps: float = 1e-10, max_iter: int | None = None) -> QPSolution:
         """Solve the current data again to ``eps``, warm-started from the last
         iterate, then restore the configured tolerances (as `SimplexQP.refine`)."""
+        self._limit(max_iter)
         rc = self._set_eps_c(eps, eps)
         if rc:
             raise ValueError(f"OSQP refused eps = {eps!r} (code {rc})")

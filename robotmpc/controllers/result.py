@@ -27,6 +27,12 @@ class ControlStatus(str, enum.Enum):
     re-solve) and did not prove infeasibility: the cheapest candidate
     certified feasible was used (OSQP's point, or a pure candidate), or, if
     none could be certified, the infeasibility policy's choice."""
+    DEADLINE_FALLBACK = "deadline-fallback"
+    """The cycle's deadline (`ControllerConfig.deadline_us`) cut or skipped a
+    QP solve before it gave a usable answer: the command is the best checked
+    one at hand, as for SOLVER_FAILED_RECOVERED (the cheapest certified
+    feasible candidate, else the infeasibility policy's choice from what
+    could still run)."""
 
 
 @dataclass(frozen=True)

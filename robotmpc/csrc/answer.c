@@ -62,14 +62,46 @@ static void vertex(int k, double* th) {
 }
 
 /* Solve instance q on the packed rows; 1 if x is a finite point. */
+/* The deadline (Python: _Interpolating._solve): the iteration cap the
+   cycle's budget still pays for, or 0 when no solve may start (fewer than
+   RMPC_MIN_ITER left, or, with deadline_clock, the cycle's clock past
+   deadline_us). */
+static int deadline_cap(RMPC_CONTEXT* c, int q) {
+    const int64_t cap = c->budget_ns / rmpc_qp[q].iter_ns;
+    if (cap < RMPC_MIN_ITER
+        || (c->s.deadline_clock && (double)(rmpc_now_ns() - c->t_cycle) > c->s.deadline_us * 1e3)) {
+        c->deadline_hit = 1;
+        c->qi[0] = RMPC_OSQP_TIME_LIMIT_REACHED;
+        c->qi[1] = 0;
+        return 0;
+    }
+    return cap < RMPC_MAX_ITER ? (int)cap : RMPC_MAX_ITER;
+}
+
+/* What a solve of instance q capped at cap spent, and whether the cap cut it. */
+static void deadline_spent(RMPC_CONTEXT* c, int q, int cap) {
+    const int st = c->qi[0];
+    c->budget_ns -= (int64_t)c->qi[1] * rmpc_qp[q].iter_ns;
+    if (cap < RMPC_MAX_ITER && c->qi[1] >= cap && st != RMPC_OSQP_SOLVED && st != RMPC_OSQP_PRIMAL_INFEASIBLE
+        && st != RMPC_OSQP_DUAL_INFEASIBLE)
+        c->deadline_hit = 1;
+}
+
 int RMPC_FN(qp_solve)(RMPC_CONTEXT* c, int q, int* status) {
+    const int cap = deadline_cap(c, q);
+    if (!cap) {
+        *status = RMPC_OSQP_TIME_LIMIT_REACHED;
+        return 0;
+    }
     RMPC_FN(qp_acquire)(c, q);
+    rmpc_qp[q].set_max_iter(cap);
     int rc = rmpc_qp[q].solve(c->H, c->f, c->Gq, c->loq, c->hiq, c->qx, c->qy, c->qi, c->qd);
     if (rc) {
         RMPC_FN(qp_restore_pristine)(c, q);
         *status = RMPC_SOLVER_ERROR;
         return 0;
     }
+    deadline_spent(c, q, cap);
     *status = c->qi[0];
     return all_finite(c->qx, rmpc_qp[q].nv);
 }
@@ -122,14 +154,23 @@ int RMPC_FN(accept)(RMPC_CONTEXT* c, int q, int compact, int finite, int status,
     if (status == RMPC_OSQP_SOLVED || status == RMPC_OSQP_SOLVED_INACCURATE) {
         /* Polishing failed and plain ADMM accuracy misses the checks: one
            tighter, warm-started solve of the same data. */
-        rmpc_qp[q].set_eps(REFINE_EPS, REFINE_EPS);
-        int rc = rmpc_qp[q].update_solve(NULL, NULL, NULL, NULL, NULL, c->qx, c->qy, c->qi, c->qd);
-        rmpc_qp[q].set_eps(RMPC_EPS_ABS, RMPC_EPS_REL);
-        if (rc) {
+        const int cap = deadline_cap(c, q);
+        int rc = 0;
+        if (cap) {
+            rmpc_qp[q].set_max_iter(cap);
+            rmpc_qp[q].set_eps(REFINE_EPS, REFINE_EPS);
+            rc = rmpc_qp[q].update_solve(NULL, NULL, NULL, NULL, NULL, c->qx, c->qy, c->qi, c->qd);
+            rmpc_qp[q].set_eps(RMPC_EPS_ABS, RMPC_EPS_REL);
+        }
+        if (!cap) {
+            status = RMPC_OSQP_TIME_LIMIT_REACHED;
+            have = 0;
+        } else if (rc) {
             RMPC_FN(qp_restore_pristine)(c, q);
             status = RMPC_SOLVER_ERROR;
             have = 0;
         } else {
+            deadline_spent(c, q, cap);
             status = c->qi[0];
             have = all_finite(c->qx, rmpc_qp[q].nv) && project(c->qx, n, c->s.simplex_tol, p);
         }

@@ -92,6 +92,9 @@ int RMPC_FN(create)(const rmpc_settings* settings, RMPC_CONTEXT** out, int32_t* 
         int ok = positive(settings->torque_bound) && positive(settings->model_bound);
         for (int i = 0; i < NX; ++i) ok = ok && positive(settings->state_bound[i]) && positive(settings->deviation_bound[i]);
         if (!ok) err = RMPC_ERR_SETTINGS_INPUT_BOUNDS;
+        else if (!(isfinite(settings->deadline_us) && settings->deadline_us >= RMPC_DEADLINE_MIN_US)
+                 || (settings->deadline_clock != 0 && settings->deadline_clock != 1))
+            err = RMPC_ERR_SETTINGS_DEADLINE;
     }
     if (err == RMPC_ERR_NONE && RMPC_SB && settings->controller != RMPC_LQ)
         for (int i = 0; i < NX; ++i)

@@ -128,6 +128,9 @@ static void columns(RMPC_CONTEXT* c, const double* dx) {
 static int finish(RMPC_CONTEXT* c, const double* dx, const double* U, const double* X, rmpc_result* r, int64_t t0,
                   int64_t t1) {
     const int n = c->n;
+    c->t_cycle = t0;
+    c->budget_ns = (int64_t)(c->s.deadline_us * 1e3) - RMPC_DEADLINE_RESERVE_NS;
+    c->deadline_hit = 0;
     /* gains: K_LQ, P_LQ */
     if (riccati(c->A, c->B, c->s.Q, c->s.R, c->K, c->P, c->res) || !(c->res[0] <= c->s.riccati_tol)
         || !(c->res[1] <= RMPC_CONVERGED)) {
@@ -327,6 +330,7 @@ static int finish(RMPC_CONTEXT* c, const double* dx, const double* U, const doub
         status = RMPC_FN(accept)(c, q, compact, finite, solver, th, r);
     }
     RMPC_FN(qp_unlock)();
+    if (c->deadline_hit && status != RMPC_STATUS_OPTIMAL_CONSTRAINED) status = RMPC_STATUS_DEADLINE_FALLBACK;
     /* the command, checked, and the plan it continues */
     double w0[NX];
     for (int j = 0; j < NU; ++j) {

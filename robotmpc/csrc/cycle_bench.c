@@ -6,10 +6,11 @@
  * -DPFX=<prefix> ... -l:lib<prefix>.so) and runs
  *   cycle_bench CYCLES.bin [PASSES] [OUTPUTS.bin]
  *
- * Input file (little-endian, written by cycle_floor.py): int64 version (3),
+ * Input file (little-endian, written by cycle_floor.py): int64 version (4),
  * count, nx, nu, horizon; the settings as doubles: Q (nx*nx), R (nu*nu),
  * u_max (nu), ml_factor, riccati_tol, simplex_tol, constraint_tol,
- * state_bound (nx), deviation_bound (nx), torque_bound, model_bound; then per
+ * state_bound (nx), deviation_bound (nx), torque_bound, model_bound,
+ * deadline_us; then per
  * cycle, as doubles: controller (0 LQ, 1 LM, 2 LMT), reset (1 on a run's
  * first cycle), has_tail, tail[nx] (the context's tail before the cycle),
  * dx[nx], x[nx], u_prev[nu], u_nominal[horizon * nu].
@@ -67,8 +68,8 @@ int main(int argc, char** argv) {
         return 2;
     }
     int64_t head[5];
-    if (fread(head, sizeof head[0], 5, f) != 5 || head[0] != 3) {
-        fprintf(stderr, "%s: not a version-3 recording\n", argv[1]);
+    if (fread(head, sizeof head[0], 5, f) != 5 || head[0] != 4) {
+        fprintf(stderr, "%s: not a version-4 recording\n", argv[1]);
         return 2;
     }
     const int64_t count = head[1], nx = head[2], nu = head[3], N = head[4];
@@ -79,10 +80,10 @@ int main(int argc, char** argv) {
     }
     CAT(PFX, _settings) s;
     memset(&s, 0, sizeof s);
-    double tol[4], bounds[2];
+    double tol[4], bounds[3];
     if (!read_doubles(f, s.Q, nx * nx) || !read_doubles(f, s.R, nu * nu) || !read_doubles(f, s.u_max, nu)
         || !read_doubles(f, tol, 4) || !read_doubles(f, s.state_bound, nx) || !read_doubles(f, s.deviation_bound, nx)
-        || !read_doubles(f, bounds, 2)) {
+        || !read_doubles(f, bounds, 3)) {
         fprintf(stderr, "%s: truncated settings\n", argv[1]);
         return 2;
     }
@@ -92,6 +93,7 @@ int main(int argc, char** argv) {
     s.constraint_tol = tol[3];
     s.torque_bound = bounds[0];
     s.model_bound = bounds[1];
+    s.deadline_us = bounds[2];
     const size_t per = (size_t)(3 + nx + nx + nx + nu + N * nu);
     double* rec = malloc(sizeof(double) * per * (size_t)count);
     if (!rec || !read_doubles(f, rec, per * (size_t)count)) {

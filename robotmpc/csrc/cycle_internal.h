@@ -51,6 +51,10 @@ RMPC_CONTEXT {
     double H[4], f[2], J0;
     double qx[RMPC_MAX_NV], qy[RMPC_MAX_M], qd[4];
     int qi[4];
+    /* the deadline (Python: _Interpolating._solve): this cycle's QP budget in
+       budgeted iteration-nanoseconds, its start, and whether it cut a solve */
+    int64_t budget_ns, t_cycle;
+    int deadline_hit;
     int n; /* interpolation parameters: 0 (LQ, MPC), 1 (LM), 2 (LMT) */
     /* the full-MPC peer's QP data (RMPC_MPC): P with Q and R filled in at
        creation, A with its identity entries, the bounds */
