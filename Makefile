@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: install codegen test bench bench-c reproduce pin mutate clean
+.PHONY: install codegen test bench bench-c stress reproduce pin mutate clean
 
 install: $(STAMP)
 
@@ -28,6 +28,10 @@ bench: install codegen
 # benchmarks/cycle_bench.c against the generated header and .so, replay them in C.
 bench-c: install codegen
 	$(PY) benchmarks/cycle_floor.py --out-dir build
+
+# 100,000 seeded closed-loop cycles with injected faults (robotmpc/stress.py).
+stress: install codegen
+	$(PY) benchmarks/stress.py --cycles 100000 --seed 0 --json results/stress.json
 
 reproduce: install codegen
 	$(VENV)/bin/robotmpc reproduce --out results

@@ -1,4 +1,4 @@
-"""Command line: ``robotmpc simulate | reproduce | bench``."""
+"""Command line: ``robotmpc simulate | reproduce | bench | stress``."""
 
 from __future__ import annotations
 
@@ -32,6 +32,8 @@ def _simulate(args) -> int:
           f"{'stable' if s.stable else 'UNSTABLE'}, J = {s.J:.1f}, "
           f"max tracking error {s.max_tracking_error:.4f} rad, saturated {s.saturated_steps} steps, "
           f"infeasible {s.infeasible_steps} steps; {s.steps} periods simulated in {elapsed:.2f} s -> {args.out}")
+    if s.stop_reason:
+        print(f"  stopped ({s.verdict}) at t = {s.diverged_at:.2f} s: {s.stop_reason}")
     return 0
 
 
@@ -63,12 +65,18 @@ def main(argv: list[str] | None = None) -> int:
                    help="skip the robustness study on mismatched plants (it needs MuJoCo)")
     p.set_defaults(func=_reproduce)
     sub.add_parser("bench", help="real-time latency benchmark (robotmpc bench --help)", add_help=False)
+    sub.add_parser("stress", help="seeded closed loops with injected faults, counted (robotmpc stress --help)",
+                   add_help=False)
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv[:1] == ["bench"]:
         # The benchmark owns its options (shared with benchmarks/latency.py).
         from .bench import main as bench_main
 
         return bench_main(argv[1:])
+    if argv[:1] == ["stress"]:
+        from .stress import main as stress_main  # its options are shared with benchmarks/stress.py
+
+        return stress_main(argv[1:])
     args = ap.parse_args(argv)
     try:
         return args.func(args)
