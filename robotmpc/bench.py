@@ -39,7 +39,7 @@ import time
 
 import numpy as np
 
-from . import __version__
+from . import __version__, files
 from .arm import Arm
 from .controllers import PHASES, CycleLinearAlgebra
 from .controllers.interpolation import LMT
@@ -274,9 +274,7 @@ def main(argv=None) -> int:
         ap.error("do-mpc is not installed: pip install 'robotmpc[peers]'")
     result = run(ctrls, args.cycles, do_mpc_cycles=args.do_mpc_cycles, floor_passes=args.floor_passes)
     if args.json_out:
-        with open(args.json_out, "w") as fh:
-            json.dump(result, fh, indent=1)
-            fh.write("\n")
+        files.write_text(args.json_out, json.dumps(result, indent=1) + "\n")
         print(f"wrote {args.json_out}", file=sys.stderr)
     print(table(result))
     return 0

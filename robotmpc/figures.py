@@ -10,6 +10,15 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from . import files  # noqa: E402
+
+
+def _save(fig, path, **kw) -> None:
+    """The figure written whole or not at all (robotmpc.files)."""
+    path = Path(path)
+    with files.atomic_path(path) as tmp:
+        fig.savefig(tmp, format=path.suffix.lstrip(".") or "png", **kw)
+
 
 def _shade(ax, disturbance: dict) -> None:
     if disturbance.get("channel", "none") != "none":
@@ -79,7 +88,7 @@ def plot_run(record: dict, path: str | Path) -> Path:
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    _save(fig, path, dpi=110)
     plt.close(fig)
     return path
 
@@ -109,7 +118,7 @@ def plot_sweep(sweep: dict, path: str | Path) -> Path:
         ax.legend(fontsize=8)
     fig.tight_layout()
     path = Path(path)
-    fig.savefig(path, dpi=110)
+    _save(fig, path, dpi=110)
     plt.close(fig)
     return path
 
@@ -150,6 +159,6 @@ def plot_robustness(study: dict, path: str | Path) -> Path:
     fig.suptitle("Controllers on mismatched plants (OF = offset-free tracking; S stable, N not settled, "
                  "E excursion, D diverged)", fontsize=9)
     path = Path(path)
-    fig.savefig(path, dpi=110, bbox_inches="tight")
+    _save(fig, path, dpi=110, bbox_inches="tight")
     plt.close(fig)
     return path

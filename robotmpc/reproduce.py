@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
+from . import __version__, files
 from .arm import Arm
 from .controllers import CycleLinearAlgebra
 from .figures import plot_robustness, plot_run, plot_sweep
@@ -189,13 +189,13 @@ def reproduce(out: str | Path, with_sweep: bool = True, progress: bool = True, w
                    "early": next(s for s in scenarios if s.name == "lm-early")}
         sw = sweep(windows, arm, linalg, progress=progress)
         write_json(out / "sweep.json", sw)
-        (out / "sweep.md").write_text(sweep_markdown(sw) + "\n")
+        files.write_text(out / "sweep.md", sweep_markdown(sw) + "\n")
         plot_sweep(sw, out / "sweep.png")
         results["sweep"] = sw
     if with_robustness:
         results["robustness"] = _robustness(out, scenarios, arm, linalg, progress)
     write_json(out / "results.json", results)
-    (out / "results.md").write_text(results_markdown(results))
+    files.write_text(out / "results.md", results_markdown(results))
     return results
 
 
@@ -211,6 +211,6 @@ def _robustness(out: Path, scenarios, arm, linalg, progress: bool) -> dict:
               "payload_limits": rb.largest_tracked_payload(windows["late"], arm, linalg),
               "payload_rejection": rb.payload_rejection(windows["late"], arm, linalg, progress=progress)}
     write_json(out / "robustness.json", result)
-    (out / "robustness.md").write_text(rb.robustness_markdown(result) + "\n")
+    files.write_text(out / "robustness.md", rb.robustness_markdown(result) + "\n")
     plot_robustness(result["study"], out / "robustness.png")
     return {"file": "robustness.json", "markdown": rb.robustness_markdown(result)}

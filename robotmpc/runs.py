@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import files
 from .arm import Arm
 from .controllers import CONTROLLERS, CycleLinearAlgebra
 from .plants import Plant, make_plant
@@ -119,10 +120,7 @@ def run_record(scenario: Scenario, result: RunResult, controller: str | None = N
 
 
 def write_json(path: str | Path, data: dict) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(data, indent=1, allow_nan=False, default=_json_default) + "\n")
-    return path
+    return files.write_text(path, json.dumps(data, indent=1, allow_nan=False, default=_json_default) + "\n")
 
 
 def _json_default(o):
