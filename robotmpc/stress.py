@@ -47,7 +47,7 @@ import numpy as np
 from . import contract
 from .arm import Arm
 from .contract import InputError
-from .controllers import CONTROLLERS, ControllerConfig, ControlStatus, CycleLinearAlgebra, OSQPSettings
+from .controllers import PHASES, CONTROLLERS, ControllerConfig, ControlStatus, CycleLinearAlgebra, OSQPSettings
 from .disturbance import Disturbance
 from .plants import ModelPlant, PlantSpec
 from .runs import run_record, write_json
@@ -112,7 +112,15 @@ class _Watched:
                 c["faults"]["absurd_deviation"]["handled"] += 1
         t0 = _clock()
         res = self.main.compute(dx, u_nominal, **kw)
-        self.times.append(_clock() - t0)
+        ns = _clock() - t0
+        self.times.append(ns)
+        worst = c["worst"].get(self.config.policy.value)
+        if worst is None or ns > worst["us"] * 1e3:
+            c["worst"][self.config.policy.value] = {
+                "us": ns / 1e3, "controller": self.name, "backend": self.backend, "horizon": self.config.horizon,
+                "state_bounds": self.config.has_state_bounds, "status": res.status.value,
+                "solver_status": res.solver_status, "qp_iterations": res.qp_iterations,
+                "phases_us": {p: getattr(res.times, p) / 1e3 for p in PHASES}}
         ref = self.twin.compute(dx, u_nominal, **kw)
         c["cycles"] += 1
         if not np.isfinite(res.du).all():
@@ -171,7 +179,7 @@ def _empty_counts() -> dict:
     return {"cycles": 0, "runs": 0, "faults": {f: {"injected": 0, "handled": 0} for f in FAULTS},
             "non_finite_commands": 0, "exceptions_escaped": 0, "poisoned_controllers": 0, "poisoned_cycles": 0,
             "infeasible_claimed_feasible": 0, "lost_records": 0, "deadline_fallbacks": 0, "python_pipeline_runs": 0,
-            "stopped_runs": 0, "verdicts": {}, "escaped": []}
+            "stopped_runs": 0, "verdicts": {}, "escaped": [], "worst": {}}
 
 
 def run_case(case: dict, arm: Arm, la, counts: dict, times: dict, out_dir: Path, scenario) -> None:
@@ -270,6 +278,11 @@ def format_report(r: dict) -> str:
     for p, c in r["cycle_us"].items():
         lines.append(f"cycle_us {p}: {c['calls']} calls, p50 {c['p50']}, p99 {c['p99']}, max {c['max']} "
                      f"(deadline {r['deadline_us']:g} us)")
+    for p, w in sorted(r["worst"].items()):
+        lines.append(f"slowest {p} cycle: {w['us']:.0f} us, {w['controller']} on {w['backend']}, N = {w['horizon']}"
+                     f"{', state bounds' if w['state_bounds'] else ''}, {w['status']} ({w['solver_status']}, "
+                     f"{w['qp_iterations']} iterations); phases [us] "
+                     + ", ".join(f"{k} {v:.0f}" for k, v in w["phases_us"].items()))
     for e in r["escaped"][:5]:
         lines.append(f"escaped: {e}")
     return "\n".join(lines)
