@@ -121,6 +121,8 @@ def real_array(argument: str, value, shape: tuple | None = None, bound=None) -> 
             raise _kind_error(argument, value, shape) from None
         if raw.dtype.kind not in "fiu":  # b (bool), c (complex), O, U, S, ... are refused
             raise _kind_error(argument, value, shape)
+        if not isinstance(value, np.ndarray) and _has_bool(value):  # [True, 15.0] is a float array to numpy
+            raise _kind_error(argument, value, shape)
         arr = raw.astype(float)
     if shape is not None and arr.shape != tuple(shape):
         raise InputError(argument, f"must have shape {tuple(shape)}, got {arr.shape}")
@@ -134,6 +136,14 @@ def real_array(argument: str, value, shape: tuple | None = None, bound=None) -> 
             raise InputError(argument, f"is outside its bound: |{argument}[{_index(arr.shape, i)}]| = "
                              f"{abs(arr.flat[i]):.6g} > {b:.6g} (robotmpc.contract)", bound=b)
     return arr
+
+
+def _has_bool(value) -> bool:
+    if isinstance(value, (bool, np.bool_)):
+        return True
+    if isinstance(value, (list, tuple)):
+        return any(_has_bool(v) for v in value)
+    return isinstance(value, np.ndarray) and value.dtype.kind == "b"
 
 
 def _index(shape, flat: int) -> str:

@@ -127,6 +127,7 @@ def test_real_array_and_real_number_by_hand():
     (dict(Q=np.eye(4) * (1 + 1e-3j)), r"Q must be real numbers", None),
     (dict(R=[[0.1, 0], [0, "0.1"]]), r"R must be real numbers", None),
     (dict(u_max=[90.0, 15.0 + 0j]), r"u_max must be real numbers", None),
+    (dict(u_max=[True, 15.0]), r"u_max must be real numbers", None),  # numpy would make it [1.0, 15.0]
     (dict(u_max=[2e4, 15.0]), r"u_max is outside its bound: \|u_max\[0\]\| = 20000 > 10000", 1e4),
     (dict(x_min=[-1, -2j, -1, -2], x_max=[1, 2, 1, 2]), r"x_min must be real numbers", None),
     (dict(x_min=[-np.inf, -60.0, -np.inf, -2], x_max=[np.inf, 2, np.inf, 2]),

@@ -1,0 +1,98 @@
+"""Property tests (hypothesis, derandomized: the same examples every run) of the
+input contract and the controllers' invariants, on both backends.
+
+Properties, not point checks: for *every* input inside the contract a
+controller returns a finite command and an (alpha, beta) in the simplex, and
+an optimal status never comes with a first predicted torque outside the
+limits; for every input outside it, one InputError naming the argument.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from robotmpc.contract import InputError
+from robotmpc.controllers import LM, LMT, LQ, ControllerConfig, ControlStatus
+
+N = 50
+SETTINGS = settings(derandomize=True, max_examples=150, deadline=None,
+                    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+ANGLE, RATE = 3 * math.pi, 50.0
+
+
+def _floats(bound):
+    return st.floats(-bound, bound, allow_nan=False, allow_infinity=False)
+
+
+states = st.tuples(_floats(ANGLE), _floats(RATE), _floats(ANGLE), _floats(RATE)).map(np.array)
+deviations = st.tuples(_floats(0.5), _floats(5.0), _floats(0.5), _floats(5.0)).map(np.array)
+torques = st.tuples(_floats(90.0), _floats(15.0)).map(np.array)
+
+
+@pytest.fixture(scope="module")
+def controllers(arm, la):
+    out = {}
+    for policy in ("saturate", "soft"):
+        cfg = ControllerConfig(policy=policy)
+        for cls in (LQ, LM, LMT):
+            for be in ("c", "python"):
+                out[(cls.name, policy, be)] = cls(cfg, arm=arm, linalg=la, backend=be)
+    return out
+
+
+@SETTINGS
+@given(x=states, dx=deviations, u_prev=torques, u_nom=torques, name=st.sampled_from(["lq", "lm", "lmt"]),
+       policy=st.sampled_from(["saturate", "soft"]), backend=st.sampled_from(["c", "python"]))
+def test_every_input_inside_the_contract_gives_a_finite_checked_command(controllers, x, dx, u_prev, u_nom, name,
+                                                                        policy, backend):
+    ctrl = controllers[(name, policy, backend)]
+    U = np.tile(u_nom, (N, 1))
+    r = ctrl.compute(dx, U, x=x, u_prev=u_prev)
+    assert np.isfinite(r.du).all() and r.du.shape == (2,)
+    assert r.alpha >= -1e-12 and r.beta >= -1e-12 and r.alpha + r.beta <= 1 + 1e-12
+    if name != "lq" and r.status in (ControlStatus.OPTIMAL_UNCONSTRAINED, ControlStatus.OPTIMAL_CONSTRAINED):
+        u0 = u_nom + r.du
+        assert np.all(np.abs(u0) <= ctrl.config.u_max + ctrl.config.osqp.constraint_tol), (r.status, u0)
+        assert r.max_violation <= ctrl.config.osqp.constraint_tol
+
+
+bad_entries = st.one_of(st.just(math.nan), st.just(math.inf), st.just(-math.inf),
+                        st.floats(101.0, 1e300), st.floats(-1e300, -101.0))
+
+
+@SETTINGS
+@given(index=st.integers(0, 3), value=bad_entries, backend=st.sampled_from(["c", "python"]),
+       name=st.sampled_from(["lq", "lmt"]))
+def test_every_deviation_outside_the_contract_is_one_named_input_error(controllers, index, value, backend, name):
+    ctrl = controllers[(name, "saturate", backend)]
+    dx = np.zeros(4)
+    dx[index] = value
+    with pytest.raises(InputError) as info:
+        ctrl.compute(dx, np.zeros((N, 2)), x=np.zeros(4), u_prev=np.zeros(2))
+    assert info.value.argument == "dx"
+
+
+@SETTINGS
+@given(q=st.lists(st.floats(0.0, 1e6), min_size=4, max_size=4), r=st.lists(st.floats(1e-3, 1e3), min_size=2,
+                                                                            max_size=2),
+       ml=st.floats(1.0, 1e6))
+def test_configs_inside_the_contract_are_accepted_and_kept_exactly(q, r, ml):
+    cfg = ControllerConfig(Q=np.diag(q), R=np.diag(r), ml_factor=ml)
+    np.testing.assert_array_equal(np.diag(cfg.Q), q)
+    np.testing.assert_array_equal(np.diag(cfg.R), r)
+    assert cfg.ml_factor == ml and not cfg.Q.flags.writeable
+
+
+@SETTINGS
+@given(value=st.one_of(st.text(max_size=3), st.booleans(), st.none(), st.complex_numbers(allow_nan=False),
+                       st.dictionaries(st.text(max_size=2), st.integers(), max_size=2)))
+def test_no_non_number_is_taken_for_a_number(value):
+    with pytest.raises(InputError):
+        ControllerConfig(ml_factor=value)
+    with pytest.raises(InputError):
+        ControllerConfig(u_max=[value, 15.0])
