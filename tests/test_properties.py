@@ -54,6 +54,8 @@ def test_every_input_inside_the_contract_gives_a_finite_checked_command(controll
     U = np.tile(u_nom, (N, 1))
     r = ctrl.compute(dx, U, x=x, u_prev=u_prev)
     assert np.isfinite(r.du).all() and r.du.shape == (2,)
+    # The clipped total torque it implies, by numpy's clip: finite, inside the limits.
+    np.testing.assert_array_equal(r.u, np.clip(u_nom + r.du, -ctrl.config.u_max, ctrl.config.u_max))
     assert r.alpha >= -1e-12 and r.beta >= -1e-12 and r.alpha + r.beta <= 1 + 1e-12
     if name != "lq" and r.status in (ControlStatus.OPTIMAL_UNCONSTRAINED, ControlStatus.OPTIMAL_CONSTRAINED):
         u0 = u_nom + r.du

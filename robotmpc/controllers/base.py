@@ -130,6 +130,7 @@ class Controller:
         self.linalg = linalg if linalg is not None else CycleLinearAlgebra(directory, tol=self.config.riccati_tol)
         c = self.config
         self._R_ml = c.R * c.ml_factor
+        self._u_max = c.u_max.tolist()
         N = c.horizon
         self._rows = 2 * N + (4 * N if c.has_state_bounds else 0)
         if self.n_params:
@@ -297,15 +298,33 @@ class Controller:
         """
         if self._cycle is not None:
             res = self._compute_c(dx, u_nominal, x, u_prev, model, x_nominal)
-            if res is not None:
-                return res
-            # This cycle in Python, continuing the C context's plan.
-            self._tail = self._cycle.tail
-            try:
-                return self._compute_python(dx, u_nominal, x, u_prev, model, x_nominal)
-            finally:
-                self._cycle.tail = self._tail
-        return self._compute_python(dx, u_nominal, x, u_prev, model, x_nominal)
+            if res is None:
+                # This cycle in Python, continuing the C context's plan.
+                self._tail = self._cycle.tail
+                try:
+                    res = self._compute_python(dx, u_nominal, x, u_prev, model, x_nominal)
+                finally:
+                    self._cycle.tail = self._tail
+        else:
+            res = self._compute_python(dx, u_nominal, x, u_prev, model, x_nominal)
+        return self._with_command(res, u_nominal)
+
+    def _with_command(self, res: ControlResult, u_nominal) -> ControlResult:
+        """``res`` with ``u``, the clipped total torque (on Python floats:
+        numpy's clip costs microseconds for two numbers). LM, LMT and the MPC
+        checked the whole window already; LQ, which ignores it, checks its
+        first row here."""
+        if u_nominal is None:
+            return res
+        if self.name == "lq":
+            row = real_array("u_nominal[0]", u_nominal[0], (NU,), TORQUE_BOUND).tolist()
+        else:
+            row = u_nominal[0].tolist() if type(u_nominal) is np.ndarray else [float(v) for v in u_nominal[0]]
+        d0, d1 = res.du.tolist()
+        m0, m1 = self._u_max
+        u = np.array([min(max(row[0] + d0, -m0), m0), min(max(row[1] + d1, -m1), m1)])
+        object.__setattr__(res, "u", u)  # the result was made this call, not yet handed out
+        return res
 
     def _compute_python(self, dx, u_nominal, x, u_prev, model, x_nominal) -> ControlResult:
         t0 = _clock()

@@ -77,6 +77,10 @@ class ControlResult:
         estimated torque offset ``d`` [N m] this cycle fed forward, i.e. the
         model's belief that the joints feel ``u + d`` when ``u`` is applied;
         ``du`` then already contains ``-d``. None without offset-free.
+    u : ndarray (2,) or None
+        The total torque the command implies, ``clip(U_N,k + du, -u_max,
+        u_max)`` [N m] (finite, inside the limits), when ``u_nominal`` was
+        given; what the actuator applies.
     """
 
     du: np.ndarray
@@ -89,6 +93,7 @@ class ControlResult:
     qp_iterations: int
     times: PhaseTimes
     torque_offset: np.ndarray | None = None
+    u: np.ndarray | None = None
 
 
 _new = object.__new__
@@ -103,7 +108,8 @@ def fast_result(du, alpha, beta, status, cost, max_violation, solver_status, qp_
     object is the same class, as frozen and as comparable."""
     r = _new(ControlResult)
     r.__dict__.update(du=du, alpha=alpha, beta=beta, status=status, cost=cost, max_violation=max_violation,
-                      solver_status=solver_status, qp_iterations=qp_iterations, times=times, torque_offset=None)
+                      solver_status=solver_status, qp_iterations=qp_iterations, times=times, torque_offset=None,
+                      u=None)
     return r
 
 
