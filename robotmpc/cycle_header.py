@@ -123,7 +123,7 @@ enum { RMPC_PHASE_MODEL = 0, RMPC_PHASE_GAINS, RMPC_PHASE_COST_MATRIX, RMPC_PHAS
 
 
 # The fields that are arrays (whatever their length).
-ARRAYS = ("Q", "R", "u_max", "x_min", "x_max", "state_bound", "deviation_bound", "du", "ns")
+ARRAYS = ("Q", "R", "u_max", "x_min", "x_max", "state_bound", "deviation_bound", "du", "u", "ns")
 
 
 def settings_fields(nx: int, nu: int) -> list:
@@ -154,6 +154,8 @@ def result_fields(nx: int, nu: int) -> list:
     """(name, C type, count, comment) of ``<prefix>_result``, in order."""
     return [
         ("du", "double", nu, "feedback torque deviation [N m]: the command is U_N,k + du"),
+        ("u", "double", nu, "clip(U_N,k + du, -u_max, u_max) [N m], the torque the command implies (LQ: NaN "
+                            "unless U is given, finite and inside torque_bound)"),
         ("alpha", "double", 1, "interpolation weights (LQ: 0, 0; LM: beta = 0)"),
         ("beta", "double", 1, ""),
         ("cost", "double", 1, "predicted cost of the chosen plan"),

@@ -314,7 +314,7 @@ class Controller:
         numpy's clip costs microseconds for two numbers). LM, LMT and the MPC
         checked the whole window already; LQ, which ignores it, checks its
         first row here."""
-        if u_nominal is None:
+        if u_nominal is None or res.u is not None:  # None, or the C cycle clipped it already
             return res
         if self.name == "lq":
             row = real_array("u_nominal[0]", u_nominal[0], (NU,), TORQUE_BOUND).tolist()

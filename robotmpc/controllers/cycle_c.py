@@ -165,6 +165,7 @@ class CCycle:
         self._tail_buf = np.zeros(nx)
         self._result = Result()
         self._du = np.ctypeslib.as_array(self._result.du)  # a view of the result's du
+        self._u = np.ctypeslib.as_array(self._result.u)  # and of the clipped torque it implies
         r = ctypes.addressof(self._result)
         self._args = [ctx.value, self._dx.ctypes.data, self._x.ctypes.data, self._u_prev.ctypes.data,
                       self._U.ctypes.data, self._X.ctypes.data, r]
@@ -247,7 +248,8 @@ class CCycle:
             solver = self._solver_names[key] = self._solver_name(*key)
         ns = r.ns
         return fast_result(self._du.copy(), r.alpha, r.beta, STATUSES[r.status], r.cost, r.max_violation,
-                           solver, r.qp_iterations, fast_times(ns[0], ns[1], ns[2], ns[3], ns[4]))
+                           solver, r.qp_iterations, fast_times(ns[0], ns[1], ns[2], ns[3], ns[4]),
+                           None if self.controller == "lq" else self._u.copy())
 
     def _refused(self, r) -> None:
         """The InputError the C's refusal stands for, worded as the contract's."""

@@ -100,7 +100,7 @@ _new = object.__new__
 
 
 def fast_result(du, alpha, beta, status, cost, max_violation, solver_status, qp_iterations,
-                times: PhaseTimes) -> ControlResult:
+                times: PhaseTimes, u=None) -> ControlResult:
     """A `ControlResult` equal to ``ControlResult(du, ..., times)``, made
     without the frozen dataclass's per-field ``object.__setattr__``: the C
     backend's cycle returns one every call, and the dataclass constructor
@@ -109,7 +109,7 @@ def fast_result(du, alpha, beta, status, cost, max_violation, solver_status, qp_
     r = _new(ControlResult)
     r.__dict__.update(du=du, alpha=alpha, beta=beta, status=status, cost=cost, max_violation=max_violation,
                       solver_status=solver_status, qp_iterations=qp_iterations, times=times, torque_offset=None,
-                      u=None)
+                      u=u)
     return r
 
 

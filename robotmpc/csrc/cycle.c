@@ -363,6 +363,19 @@ static int finish(RMPC_CONTEXT* c, const double* dx, const double* U, const doub
     return status == RMPC_STATUS_OPTIMAL_CONSTRAINED ? RMPC_OK : RMPC_RECOVERED;
 }
 
+/* The total torque the command implies, clip(U_N,k + du) (result.u), on a
+   valid command; NaN when U is not given or not valid (LQ ignores it). */
+static int with_command(const RMPC_CONTEXT* c, const double* U, int code, rmpc_result* r) {
+    if (code != RMPC_OK && code != RMPC_RECOVERED) return code;
+    int ok = U != NULL;
+    for (int j = 0; ok && j < NU; ++j) ok = isfinite(U[j]) && fabs(U[j]) <= c->s.torque_bound;
+    for (int j = 0; j < NU; ++j) {
+        const double v = ok ? U[j] + r->du[j] : NAN, m = c->s.u_max[j];
+        r->u[j] = v < -m ? -m : (v > m ? m : v);
+    }
+    return code;
+}
+
 /* The checks every cycle starts with (result, context, dx); the result cleared. */
 static int start(const RMPC_CONTEXT* c, const double* dx, rmpc_result* r) {
     if (!r) return RMPC_BAD_INPUT;
@@ -385,7 +398,7 @@ int RMPC_FN(cycle)(RMPC_CONTEXT* c, const double* dx, const double* x, const dou
         r->error = RMPC_ERR_MODEL_NOT_FINITE;
         return RMPC_INTERNAL_ERROR;
     }
-    return finish(c, dx, U, X, r, t0, rmpc_now_ns());
+    return with_command(c, U, finish(c, dx, U, X, r, t0, rmpc_now_ns()), r);
 }
 
 int RMPC_FN(cycle_model)(RMPC_CONTEXT* c, const double* dx, const double* A, const double* B, const double* U,
@@ -398,5 +411,5 @@ int RMPC_FN(cycle_model)(RMPC_CONTEXT* c, const double* dx, const double* A, con
     if (code) return code;
     memcpy(c->A, A, sizeof c->A);
     memcpy(c->B, B, sizeof c->B);
-    return finish(c, dx, U, X, r, t0, rmpc_now_ns());
+    return with_command(c, U, finish(c, dx, U, X, r, t0, rmpc_now_ns()), r);
 }
