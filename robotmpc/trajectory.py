@@ -15,6 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import contract
+
 from .arm import Arm
 
 
@@ -38,14 +40,22 @@ class QuinticTrajectory:
 
     def __post_init__(self):
         for name in ("q_start", "q_end"):
-            v = getattr(self, name)
-            if len(v) != 2 or not all(isinstance(a, (int, float)) and math.isfinite(a) for a in v):
-                raise ValueError(f"trajectory.{name} must be two finite angles [rad], got {v!r}")
-            object.__setattr__(self, name, tuple(float(a) for a in v))
-        if not (isinstance(self.duration, (int, float)) and math.isfinite(self.duration) and self.duration > 0):
-            raise ValueError(f"trajectory.duration must be positive [s], got {self.duration!r}")
-        if not (isinstance(self.t_start, (int, float)) and math.isfinite(self.t_start) and self.t_start >= 0):
-            raise ValueError(f"trajectory.t_start must be >= 0 [s], got {self.t_start!r}")
+            q = contract.real_array(f"trajectory.{name}", getattr(self, name), (2,), contract.ANGLE_BOUND)
+            object.__setattr__(self, name, tuple(q.tolist()))
+        T = contract.real_number("trajectory.duration", self.duration, high=1e4)
+        if T <= 0:
+            raise contract.InputError("trajectory.duration", f"must be positive [s], got {self.duration!r}", bound=0.0)
+        object.__setattr__(self, "duration", T)
+        object.__setattr__(self, "t_start", contract.real_number("trajectory.t_start", self.t_start, low=0.0,
+                                                                 high=1e4))
+        # The quintic's peak rate and acceleration (15/8 and 10/sqrt(3) times |dq| / T, |dq| / T^2) must be
+        # states and accelerations of the input contract, or every cycle along it would be refused.
+        dq = max(abs(a - b) for a, b in zip(self.q_end, self.q_start))
+        if 1.875 * dq / T > contract.RATE_BOUND or 10.0 / math.sqrt(3.0) * dq / T ** 2 > contract.ACCEL_BOUND:
+            raise contract.InputError("trajectory.duration", f"is too short for the motion: its peak rate "
+                                      f"{1.875 * dq / T:.4g} rad/s must stay within {contract.RATE_BOUND:g} rad/s "
+                                      f"and its peak acceleration {10.0 / math.sqrt(3.0) * dq / T ** 2:.4g} within "
+                                      f"{contract.ACCEL_BOUND:g} rad/s^2 (robotmpc.contract)")
 
     def sample(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Angles, rates and accelerations at times ``t``.

@@ -146,3 +146,20 @@ def test_the_paper_config_and_unbounded_state_entries_are_inside_the_contract():
     assert np.isinf(cfg.x_min[0]) and cfg.x_max[3] == 2.5
     assert ControllerConfig(Q=np.zeros((4, 4))).Q.sum() == 0
     assert ControllerConfig(ml_factor=1e6, R=np.diag([1e-6, 1e2])).ml_factor == 1e6
+
+
+# ------------------------------------------------------------- trajectories
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(q_start=(0.0, True), q_end=(1.0, 1.0)), r"trajectory.q_start must be real numbers"),
+    (dict(q_start=(0.0, 0.0), q_end=(10.0, 0.0)), r"trajectory.q_end is outside its bound: .* 10 > 9\.42478"),
+    # 1.875 * 3 / 0.1 = 56.25 rad/s > 50
+    (dict(q_start=(0.0, 0.0), q_end=(3.0, 0.0), duration=0.1), r"trajectory.duration is too short .* 56\.25 rad/s"),
+    (dict(q_start=(0.0, 0.0), q_end=(1.0, 0.0), duration=0.0), r"trajectory.duration must be positive"),
+    (dict(q_start=(0.0, 0.0), q_end=(1.0, 0.0), t_start=-1.0), r"trajectory.t_start must be >= 0"),
+])
+def test_a_trajectory_outside_the_contract_is_refused(kwargs, message):
+    from robotmpc.trajectory import QuinticTrajectory
+
+    with pytest.raises(InputError, match="^" + message):
+        QuinticTrajectory(**kwargs)
+    assert QuinticTrajectory(q_start=(0.0, 0.0), q_end=(3.0, 0.0), duration=0.2).duration == 0.2  # 28 rad/s

@@ -24,6 +24,9 @@ def report(tmp_path_factory):
                            "--json", str(out)], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "non_finite_commands: 0" in proc.stdout
+    # OSQP printed nothing into the loop (it prints "ERROR in ..." and "... not quasidefinite" when fed bad data).
+    printed = proc.stdout + proc.stderr
+    assert "ERROR" not in printed and "quasidefinite" not in printed, printed[:2000]
     return json.loads(out.read_text())
 
 
