@@ -134,6 +134,22 @@ class _Interpolating(Controller):
         def cost(th):
             return J0 + float(f @ th) + 0.5 * float(th @ H @ th)
 
+        def toward(v, p):
+            """The cheapest point of the segment from the feasible v towards p
+            that keeps every row inside its bounds (the rows are linear in
+            theta: a ratio test, against the bounds themselves, so the point
+            is feasible with the tolerance to spare; the cost is a parabola
+            along it)."""
+            d = p - v
+            gv, gd = G @ v, G @ d
+            with np.errstate(divide="ignore", invalid="ignore"):
+                up = np.where(gd > 0, (hi - gv) / gd, np.inf)
+                down = np.where(gd < 0, (lo - gv) / gd, np.inf)
+            s = max(min(1.0, float(up.min()), float(down.min())), 0.0)
+            slope, curv = float((f + H @ v) @ d), float(d @ H @ d)
+            t = min(max(-slope / curv, 0.0), s) if curv > 0 else s
+            return v + t * d
+
         # A row is linear in theta, so over the simplex it ranges between its
         # values at the vertices (the pure candidates). That settles two
         # things exactly and cheaply: a row whose range misses [lo, hi] makes
@@ -152,7 +168,7 @@ class _Interpolating(Controller):
             compact, G_q, lo_q, hi_q = self._qp_data[2:]
             self._active_qp = self._qp_small if compact else self._qp
             sol = self._solve(self._active_qp, H, f, G_q, lo_q, hi_q)
-            theta, status = self._accept(sol, violation, cost)
+            theta, status = self._accept(sol, violation, cost, toward)
         if self._deadline_hit and status is not ControlStatus.OPTIMAL_CONSTRAINED:
             status = ControlStatus.DEADLINE_FALLBACK
         du = DU[0:2, 0] + DU[0:2, 1:1 + n] @ theta
@@ -207,7 +223,7 @@ class _Interpolating(Controller):
             p = [v / total for v in p]
         return np.array(p)
 
-    def _accept(self, sol, violation, cost):
+    def _accept(self, sol, violation, cost, toward):
         tol = self.config.osqp.constraint_tol
         theta = self._project(sol.theta)
         if sol.status is Status.OSQP_SOLVED and theta is not None and violation(theta) <= tol:
@@ -226,6 +242,18 @@ class _Interpolating(Controller):
         feasible = [th for th in candidates if violation(th) <= tol]
         claimed_infeasible = sol.status in (Status.OSQP_PRIMAL_INFEASIBLE, Status.OSQP_PRIMAL_INFEASIBLE_INACCURATE)
         if feasible:
+            if sol.theta is not None and (theta is None or violation(theta) > tol):
+                # OSQP's last iterate (cut short, or not accurate enough) is not
+                # feasible, but points towards where the optimum lies: the best
+                # feasible point on the way there from each feasible vertex.
+                p = np.clip(sol.theta, 0.0, 1.0)
+                total = float(p.sum())
+                if total > 1.0:
+                    p = p / total
+                for v in [v for v in self._vertices if violation(v) <= tol]:
+                    q = toward(v, p)
+                    if violation(q) <= tol:
+                        feasible.append(q)
             # Feasible after all (whatever OSQP said): the cheapest certified point.
             return min(feasible, key=cost), ControlStatus.SOLVER_FAILED_RECOVERED
         chosen = self._infeasible(violation, cost)

@@ -55,6 +55,46 @@ static int project(const double* t, int n, double tol, double* p) {
     return 1;
 }
 
+/* The cheapest point of the segment from the feasible v towards p that keeps
+   every row inside its bounds (Python: toward in _Interpolating._finish). */
+static void toward(const RMPC_CONTEXT* c, const double* v, const double* p, double* out) {
+    const int n = c->n;
+    double d[2] = {0.0, 0.0}, s = 1.0;
+    for (int i = 0; i < n; ++i) d[i] = p[i] - v[i];
+    for (int r = 0; r < ROWS; ++r) {
+        double gv = 0.0, gd = 0.0;
+        for (int i = 0; i < n; ++i) {
+            gv += c->G[r * n + i] * v[i];
+            gd += c->G[r * n + i] * d[i];
+        }
+        if (gd > 0) {
+            const double b = (c->hi[r] - gv) / gd;
+            if (b < s) s = b;
+        } else if (gd < 0) {
+            const double b = (c->lo[r] - gv) / gd;
+            if (b < s) s = b;
+        }
+    }
+    if (s < 0.0) s = 0.0;
+    double slope = 0.0, curv = 0.0;
+    for (int i = 0; i < n; ++i) {
+        double hv = 0.0, hd = 0.0;
+        for (int j = 0; j < n; ++j) {
+            hv += c->H[i * n + j] * v[j];
+            hd += c->H[i * n + j] * d[j];
+        }
+        slope += (c->f[i] + hv) * d[i];
+        curv += d[i] * hd;
+    }
+    double t = s;
+    if (curv > 0) {
+        t = -slope / curv;
+        t = t < 0.0 ? 0.0 : (t > s ? s : t);
+    }
+    out[0] = v[0] + t * d[0];
+    out[1] = v[1] + t * d[1];
+}
+
 /* Pure candidate k: LQ, ML (LM); LQ, tail, ML (LMT). */
 static void vertex(int k, double* th) {
     th[0] = th[1] = 0.0;
@@ -89,6 +129,7 @@ static void deadline_spent(RMPC_CONTEXT* c, int q, int cap) {
 
 int RMPC_FN(qp_solve)(RMPC_CONTEXT* c, int q, int* status) {
     const int cap = deadline_cap(c, q);
+    c->qx_fresh = 0;
     if (!cap) {
         *status = RMPC_OSQP_TIME_LIMIT_REACHED;
         return 0;
@@ -103,7 +144,7 @@ int RMPC_FN(qp_solve)(RMPC_CONTEXT* c, int q, int* status) {
     }
     deadline_spent(c, q, cap);
     *status = c->qi[0];
-    return all_finite(c->qx, rmpc_qp[q].nv);
+    return c->qx_fresh = all_finite(c->qx, rmpc_qp[q].nv);
 }
 
 /* The policy's choice when no candidate is feasible (Python: _infeasible). */
@@ -156,6 +197,7 @@ int RMPC_FN(accept)(RMPC_CONTEXT* c, int q, int compact, int finite, int status,
            tighter, warm-started solve of the same data. */
         const int cap = deadline_cap(c, q);
         int rc = 0;
+        c->qx_fresh = 0;
         if (cap) {
             rmpc_qp[q].set_max_iter(cap);
             rmpc_qp[q].set_eps(REFINE_EPS, REFINE_EPS);
@@ -172,7 +214,8 @@ int RMPC_FN(accept)(RMPC_CONTEXT* c, int q, int compact, int finite, int status,
         } else {
             deadline_spent(c, q, cap);
             status = c->qi[0];
-            have = all_finite(c->qx, rmpc_qp[q].nv) && project(c->qx, n, c->s.simplex_tol, p);
+            c->qx_fresh = all_finite(c->qx, rmpc_qp[q].nv);
+            have = c->qx_fresh && project(c->qx, n, c->s.simplex_tol, p);
         }
         if (status == RMPC_OSQP_SOLVED && have && RMPC_FN(violation)(c, p) <= tol) {
             th[0] = p[0];
@@ -196,6 +239,31 @@ int RMPC_FN(accept)(RMPC_CONTEXT* c, int q, int compact, int finite, int status,
                 best_c = J;
                 th[0] = cand[0];
                 th[1] = cand[1];
+            }
+        }
+    }
+    if (found && c->qx_fresh && !(have && RMPC_FN(violation)(c, p) <= tol)) {
+        /* OSQP's last iterate is not feasible but points towards the optimum:
+           the best feasible point on the way there from each feasible vertex
+           (Python: toward in _Interpolating._finish). */
+        double pc[2] = {0.0, 0.0}, q[2], total = 0.0;
+        for (int i = 0; i < n; ++i) {
+            pc[i] = c->qx[i] < 0.0 ? 0.0 : (c->qx[i] > 1.0 ? 1.0 : c->qx[i]);
+            total += pc[i];
+        }
+        if (total > 1.0)
+            for (int i = 0; i < n; ++i) pc[i] /= total;
+        for (int k = 0; k <= n; ++k) {
+            vertex(k, cand);
+            if (!(RMPC_FN(violation)(c, cand) <= tol)) continue;
+            toward(c, cand, pc, q);
+            if (RMPC_FN(violation)(c, q) <= tol) {
+                double J = RMPC_FN(cost)(c, q);
+                if (J < best_c) {
+                    best_c = J;
+                    th[0] = q[0];
+                    th[1] = q[1];
+                }
             }
         }
     }

@@ -55,6 +55,7 @@ RMPC_CONTEXT {
        budgeted iteration-nanoseconds, its start, and whether it cut a solve */
     int64_t budget_ns, t_cycle;
     int deadline_hit;
+    int qx_fresh; /* qx is the last solve call's finite point (Python: sol.theta is not None) */
     int n; /* interpolation parameters: 0 (LQ, MPC), 1 (LM), 2 (LMT) */
     /* the full-MPC peer's QP data (RMPC_MPC): P with Q and R filled in at
        creation, A with its identity entries, the bounds */
