@@ -84,9 +84,10 @@ class _FaultyPlant(ModelPlant):
 class _Watched:
     """The controller under test, its twin, and the injections (see the module docstring)."""
 
-    def __init__(self, main, twin, absurd_at: set, reset_at: set, counts: dict, times: list):
+    def __init__(self, main, twin, absurd_at: set, reset_at: set, counts: dict, times: list, by_backend: list):
         self.main, self.twin, self.config, self.name = main, twin, main.config, main.name
         self.absurd_at, self.reset_at, self.counts, self.times = absurd_at, reset_at, counts, times
+        self.by_backend = by_backend
         self.k = 0
         self.backend = getattr(main, "backend", None)
 
@@ -114,6 +115,7 @@ class _Watched:
         res = self.main.compute(dx, u_nominal, **kw)
         ns = _clock() - t0
         self.times.append(ns)
+        self.by_backend.append(ns)
         worst = c["worst"].get(self.config.policy.value)
         if worst is None or ns > worst["us"] * 1e3:
             c["worst"][self.config.policy.value] = {
@@ -196,7 +198,7 @@ def run_case(case: dict, arm: Arm, la, counts: dict, times: dict, out_dir: Path,
     sensor.update({k: "spike_measurement" for k in f["spike_measurement"]})
     plant = _FaultyPlant(arm, sensor)
     watched = _Watched(main, twin, set(f["absurd_deviation"]), set(f["reset"]), counts,
-                       times.setdefault(case["policy"], []))
+                       times.setdefault(case["policy"], []), times.setdefault(f"{case['policy']}/{main.backend}", []))
     counts["_poisoned_run"] = False
     d = case["disturbance"]
     dist = Disturbance(d["channel"], d["t_on"], d["t_off"], tuple(d["amplitude"]))
@@ -261,6 +263,7 @@ def stress(cycles: int = 100_000, seed: int = 0, progress=None) -> dict:
     counts.pop("_poisoned_run", None)
     report = {"schema": SCHEMA, "seed": seed, "cycles_asked": cycles, **counts,
               "cycle_us": {p: _percentiles(times.get(p, [])) for p in ("saturate", "soft")},
+              "cycle_us_by_backend": {k: _percentiles(v) for k, v in sorted(times.items()) if "/" in k},
               "deadline_us": ControllerConfig().deadline_us, "seconds": round(time.perf_counter() - t0, 1),
               "bounds": {"state": contract.STATE_BOUND.tolist(), "torque": contract.TORQUE_BOUND}}
     return report
@@ -278,6 +281,8 @@ def format_report(r: dict) -> str:
     for p, c in r["cycle_us"].items():
         lines.append(f"cycle_us {p}: {c['calls']} calls, p50 {c['p50']}, p99 {c['p99']}, max {c['max']} "
                      f"(deadline {r['deadline_us']:g} us)")
+    for k, c in r["cycle_us_by_backend"].items():
+        lines.append(f"  {k}: {c['calls']} calls, p50 {c['p50']}, p99 {c['p99']}, max {c['max']}")
     for p, w in sorted(r["worst"].items()):
         lines.append(f"slowest {p} cycle: {w['us']:.0f} us, {w['controller']} on {w['backend']}, N = {w['horizon']}"
                      f"{', state bounds' if w['state_bounds'] else ''}, {w['status']} ({w['solver_status']}, "
