@@ -126,16 +126,40 @@ def real_array(argument: str, value, shape: tuple | None = None, bound=None) -> 
         arr = raw.astype(float)
     if shape is not None and arr.shape != tuple(shape):
         raise InputError(argument, f"must have shape {tuple(shape)}, got {arr.shape}")
+    if bound is None:
+        if not np.isfinite(arr).all():
+            raise InputError(argument, "contains NaN or inf")
+        return arr
+    # One pass that fails on NaN and inf as well as on a magnitude (a comparison
+    # with NaN is false); short vectors on Python floats, cheaper than numpy's
+    # per-call overhead on the controllers' per-cycle inputs.
+    if arr.ndim == 1 and arr.size <= 8:
+        ok = all(-b <= v <= b for v, b in zip(arr.tolist(), _bound_list(bound, arr.size)))
+    else:
+        ok = bool((np.abs(arr) <= bound).all())
+    if ok:
+        return arr
     if not np.isfinite(arr).all():
         raise InputError(argument, "contains NaN or inf")
-    if bound is not None:
-        over = np.abs(arr) > bound
-        if over.any():
-            i = int(np.flatnonzero(over)[0])
-            b = float(np.broadcast_to(bound, arr.shape).flat[i])
-            raise InputError(argument, f"is outside its bound: |{argument}[{_index(arr.shape, i)}]| = "
-                             f"{abs(arr.flat[i]):.6g} > {b:.6g} (robotmpc.contract)", bound=b)
-    return arr
+    over = np.abs(arr) > bound
+    i = int(np.flatnonzero(over)[0])
+    b = float(np.broadcast_to(bound, arr.shape).flat[i])
+    raise InputError(argument, f"is outside its bound: |{argument}[{_index(arr.shape, i)}]| = "
+                     f"{abs(arr.flat[i]):.6g} > {b:.6g} (robotmpc.contract)", bound=b)
+
+
+_BOUND_LISTS: dict = {}
+
+
+def _bound_list(bound, n: int) -> list:
+    """``bound`` for n elements as a list of floats (cached for the module's constant vectors)."""
+    if isinstance(bound, (int, float)):
+        return [float(bound)] * n
+    key = (id(bound), n)
+    hit = _BOUND_LISTS.get(key)
+    if hit is None or hit[0] is not bound:
+        hit = _BOUND_LISTS[key] = (bound, np.broadcast_to(bound, (n,)).tolist())
+    return hit[1]
 
 
 def _has_bool(value) -> bool:

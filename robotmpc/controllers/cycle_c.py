@@ -210,6 +210,17 @@ class CCycle:
         buf[...] = contract.real_array(name, value, buf.shape)
 
     def _window(self, u_nominal, x_nominal) -> None:
+        if not self._uses_window:
+            # LQ ignores the window, but its first row gives the command's
+            # total torque (result.u, checked by the C: NaN when not valid).
+            if u_nominal is None:
+                self._U[0] = np.nan
+            elif type(u_nominal) is np.ndarray and u_nominal.dtype is _F64 and u_nominal.ndim == 2 \
+                    and u_nominal.shape[1] == self.nu:
+                self._U[0] = u_nominal[0]
+            else:
+                self._U[0] = np.nan  # the Python side checks it (Controller._with_command)
+            return
         if self._uses_window:
             if u_nominal is None:
                 raise InputError("u_nominal", f"({self.horizon}, {self.nu}) is needed by {self.controller.upper()}")
@@ -247,9 +258,12 @@ class CCycle:
         if solver is None:
             solver = self._solver_names[key] = self._solver_name(*key)
         ns = r.ns
+        u = self._u.copy()
+        if self.controller == "lq" and not all(v == v for v in u.tolist()):
+            u = None  # no valid first row given: the Python side says why, if one was given
         return fast_result(self._du.copy(), r.alpha, r.beta, STATUSES[r.status], r.cost, r.max_violation,
                            solver, r.qp_iterations, fast_times(ns[0], ns[1], ns[2], ns[3], ns[4]),
-                           None if self.controller == "lq" else self._u.copy())
+                           u)
 
     def _refused(self, r) -> None:
         """The InputError the C's refusal stands for, worded as the contract's."""
