@@ -49,7 +49,8 @@ CSRC_DIR = Path(__file__).resolve().parent / "csrc"
 # the copies' includes of "RMPC_LAYOUT_H" and "RMPC_INTERNAL_H" point at the
 # library's own headers.
 CSRC = {"cycle_internal.h": "{prefix}_cycle_internal.h", "context.c": "{prefix}_context.c",
-        "cycle.c": "{prefix}_cycle.c", "answer.c": "{prefix}_answer.c", "mpc.c": "{prefix}_mpc.c"}
+        "cycle.c": "{prefix}_cycle.c", "entry.c": "{prefix}_entry.c", "answer.c": "{prefix}_answer.c",
+        "mpc.c": "{prefix}_mpc.c"}
 # OSQP's statuses the cycle compares (by name, from the installed osqp).
 _STATUSES = ("OSQP_SOLVED", "OSQP_SOLVED_INACCURATE", "OSQP_PRIMAL_INFEASIBLE", "OSQP_PRIMAL_INFEASIBLE_INACCURATE",
              "OSQP_DUAL_INFEASIBLE", "OSQP_TIME_LIMIT_REACHED")

@@ -77,7 +77,7 @@ _QP_SOURCES = ("qp_codegen.py", "qp_tracing.py", "qp_wrapper_c.py", "csrc/qp_pol
 _EXTRA_MODULES: dict[str, tuple[str, ...]] = {
     "linalg": ("linalg_symbolic.py",),
     "cycle": ("linalg_symbolic.py", "cycle_codegen.py", "cycle_header.py", "csrc/cycle_internal.h", "csrc/context.c",
-              "csrc/cycle.c", "csrc/answer.c", "csrc/mpc.c", "controllers/mpc.py", *_QP_SOURCES),
+              "csrc/cycle.c", "csrc/entry.c", "csrc/answer.c", "csrc/mpc.c", "controllers/mpc.py", *_QP_SOURCES),
     "qp": _QP_SOURCES,
 }
 

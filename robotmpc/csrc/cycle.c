@@ -1,4 +1,5 @@
-/* cycle.c -- one control cycle of LQ, LM or LMT in C (robotmpc).
+/* cycle.c -- one control cycle of LQ, LM or LMT in C (robotmpc), once its
+ * inputs are checked (entry.c: the public entry points).
  *
  * How it is built into each cycle library: cycle_internal.h. The contexts'
  * life and the solver state they share: context.c. The public API is
@@ -20,37 +21,6 @@
 #define all_finite rmpc_all_finite
 
 /* ------------------------------------------------------------ the cycle */
-static int refuse(int32_t arg, int32_t reason, int32_t index, rmpc_result* r) {
-    r->bad_argument = arg;
-    r->bad_reason = reason;
-    r->bad_index = index;
-    return RMPC_BAD_INPUT;
-}
-
-/* v (n entries) finite and |v[i]| <= bound[i % nb]; else refused, naming arg. */
-static int check(const double* v, int n, const double* bound, int nb, int32_t arg, rmpc_result* r) {
-    for (int i = 0; i < n; ++i) {
-        if (!isfinite(v[i])) return refuse(arg, RMPC_BAD_NOT_FINITE, i, r);
-        if (fabs(v[i]) > bound[i % nb]) return refuse(arg, RMPC_BAD_OUT_OF_BOUNDS, i, r);
-    }
-    return RMPC_OK;
-}
-
-static void begin(rmpc_result* r) {
-    memset(r, 0, sizeof *r);
-    r->solver_status = RMPC_SOLVER_NOT_RUN;
-    r->soft_status = RMPC_SOLVER_NOT_RUN;
-    r->max_violation = NAN;
-    r->bad_index = -1;
-}
-
-static int check_window(const RMPC_CONTEXT* c, const double* U, const double* X, rmpc_result* r) {
-    if (c->s.controller == RMPC_LQ) return RMPC_OK; /* LQ ignores the horizon */
-    int code = check(U, N * NU, &c->s.torque_bound, 1, RMPC_ARG_U_NOMINAL, r);
-    if (!code && RMPC_SB) code = check(X, N * NX, c->s.state_bound, NX, RMPC_ARG_X_NOMINAL, r);
-    return code;
-}
-
 static double quad(const double* M, const double* v, int n) {
     double s = 0.0;
     for (int i = 0; i < n; ++i) {
@@ -125,8 +95,8 @@ static void columns(RMPC_CONTEXT* c, const double* dx) {
     }
 }
 
-static int finish(RMPC_CONTEXT* c, const double* dx, const double* U, const double* X, rmpc_result* r, int64_t t0,
-                  int64_t t1) {
+int RMPC_FN(finish)(RMPC_CONTEXT* c, const double* dx, const double* U, const double* X, rmpc_result* r, int64_t t0,
+                    int64_t t1) {
     const int n = c->n;
     c->t_cycle = t0;
     c->budget_ns = (int64_t)(c->s.deadline_us * 1e3) - RMPC_DEADLINE_RESERVE_NS;
@@ -361,55 +331,4 @@ static int finish(RMPC_CONTEXT* c, const double* dx, const double* U, const doub
     r->ns[RMPC_PHASE_CONSTRAINTS] = (t_check - t2) + (t4 - t3);
     r->ns[RMPC_PHASE_QP] = t5 - t4;
     return status == RMPC_STATUS_OPTIMAL_CONSTRAINED ? RMPC_OK : RMPC_RECOVERED;
-}
-
-/* The total torque the command implies, clip(U_N,k + du) (result.u), on a
-   valid command; NaN when U is not given or not valid (LQ ignores it). */
-static int with_command(const RMPC_CONTEXT* c, const double* U, int code, rmpc_result* r) {
-    if (code != RMPC_OK && code != RMPC_RECOVERED) return code;
-    int ok = U != NULL;
-    for (int j = 0; ok && j < NU; ++j) ok = isfinite(U[j]) && fabs(U[j]) <= c->s.torque_bound;
-    for (int j = 0; j < NU; ++j) {
-        const double v = ok ? U[j] + r->du[j] : NAN, m = c->s.u_max[j];
-        r->u[j] = v < -m ? -m : (v > m ? m : v);
-    }
-    return code;
-}
-
-/* The checks every cycle starts with (result, context, dx); the result cleared. */
-static int start(const RMPC_CONTEXT* c, const double* dx, rmpc_result* r) {
-    if (!r) return RMPC_BAD_INPUT;
-    begin(r);
-    if (!c) return refuse(RMPC_ARG_CONTEXT, RMPC_BAD_NONE, -1, r);
-    return check(dx, NX, c->s.deviation_bound, NX, RMPC_ARG_DX, r);
-}
-
-int RMPC_FN(cycle)(RMPC_CONTEXT* c, const double* dx, const double* x, const double* u_prev, const double* U,
-                   const double* X, rmpc_result* r) {
-    int64_t t0 = rmpc_now_ns();
-    /* Every input checked before anything is touched. */
-    int code = start(c, dx, r);
-    if (!code) code = check(x, NX, c->s.state_bound, NX, RMPC_ARG_X, r);
-    if (!code) code = check(u_prev, NU, &c->s.torque_bound, 1, RMPC_ARG_U_PREV, r);
-    if (!code) code = check_window(c, U, X, r);
-    if (code) return code;
-    /* model: (A, B) at (x_k, u_{k-1}) */
-    if (rmpc_linearize(x, u_prev, c->A, c->B)) {
-        r->error = RMPC_ERR_MODEL_NOT_FINITE;
-        return RMPC_INTERNAL_ERROR;
-    }
-    return with_command(c, U, finish(c, dx, U, X, r, t0, rmpc_now_ns()), r);
-}
-
-int RMPC_FN(cycle_model)(RMPC_CONTEXT* c, const double* dx, const double* A, const double* B, const double* U,
-                         const double* X, rmpc_result* r) {
-    int64_t t0 = rmpc_now_ns();
-    int code = start(c, dx, r);
-    if (!code) code = check(A, NX * NX, &c->s.model_bound, 1, RMPC_ARG_A, r);
-    if (!code) code = check(B, NX * NU, &c->s.model_bound, 1, RMPC_ARG_B, r);
-    if (!code) code = check_window(c, U, X, r);
-    if (code) return code;
-    memcpy(c->A, A, sizeof c->A);
-    memcpy(c->B, B, sizeof c->B);
-    return with_command(c, U, finish(c, dx, U, X, r, t0, rmpc_now_ns()), r);
 }

@@ -98,6 +98,9 @@ RMPC_HIDDEN int RMPC_FN(qp_solve)(RMPC_CONTEXT* c, int q, int* status);
 RMPC_HIDDEN void RMPC_FN(infeasible)(RMPC_CONTEXT* c, int compact, double* th, rmpc_result* r);
 RMPC_HIDDEN int RMPC_FN(accept)(RMPC_CONTEXT* c, int q, int compact, int finite, int status, double* th,
                                 rmpc_result* r);
+/* cycle.c: the cycle once its inputs are checked (entry.c) and, from (x, u_prev), linearised. */
+RMPC_HIDDEN int RMPC_FN(finish)(RMPC_CONTEXT* c, const double* dx, const double* U, const double* X, rmpc_result* r,
+                                int64_t t0, int64_t t1);
 /* mpc.c: the MPC peer's cycle once (A, B), K_LQ and P_LQ are in the context. */
 RMPC_HIDDEN int RMPC_FN(finish_mpc)(RMPC_CONTEXT* c, const double* dx, const double* U, rmpc_result* r, int64_t t0,
                                     int64_t t1, int64_t t2);
