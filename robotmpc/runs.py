@@ -74,7 +74,7 @@ def run_scenario(scenario: Scenario, arm: Arm | None = None, linalg: CycleLinear
         raise ValueError("the plant was built for another [plant] section than the scenario's")
     ctrl = make_controller(controller or scenario.controller, scenario, arm, linalg)
     return simulate(arm, ctrl, scenario.trajectory, scenario.disturbance, scenario.duration, scenario.stability,
-                    plant)
+                    plant, scenario.supervisor)
 
 
 def run_record(scenario: Scenario, result: RunResult, controller: str | None = None) -> dict:
@@ -95,6 +95,9 @@ def run_record(scenario: Scenario, result: RunResult, controller: str | None = N
             "u_max": cfg.u_max.tolist(),
             "ml_factor": cfg.ml_factor,
             "policy": cfg.policy.value,
+            "deadline_us": cfg.deadline_us,
+            "deadline_clock": cfg.deadline_clock,
+            "supervisor": scenario.supervisor.to_dict(),
             "arm": scenario.arm.to_dict(),
             "plant": result.plant if result.plant is not None else {"spec": scenario.plant.to_dict()},
             "trajectory": scenario.trajectory.to_dict(),

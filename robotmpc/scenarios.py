@@ -3,8 +3,10 @@
 A scenario names the controller, the run length, the planned trajectory,
 the disturbance and, optionally, controller settings, the stability
 criterion, the arm parameters (the controller's model, from which the nominal
-torques come too) and the plant (``[plant]``: how the simulated arm differs
-from that model; absent keys mean the model itself, see `PlantSpec`). The files of the paper's figures ship in
+torques come too), the plant (``[plant]``: how the simulated arm differs
+from that model; absent keys mean the model itself, see `PlantSpec`) and the
+measurement supervisor (``[supervisor]``: ``jump_bound``, ``max_consecutive``,
+see `robotmpc.supervisor`). The files of the paper's figures ship in
 ``robotmpc/scenario_files/``. Loading validates every section and key: an unknown
 key, a wrong type or a value outside its unit range fails with a message
 naming the file, the section and the key.
@@ -23,6 +25,7 @@ from .disturbance import Disturbance
 from .params import ArmParams
 from .plants import PlantSpec
 from .simulation import StabilityCriterion
+from .supervisor import SupervisorConfig
 from .trajectory import QuinticTrajectory
 
 PAPER_SCENARIO_DIR = Path(__file__).resolve().parent / "scenario_files"
@@ -45,6 +48,7 @@ class Scenario:
     stability: StabilityCriterion = field(default_factory=StabilityCriterion)
     arm: ArmParams = field(default_factory=ArmParams)
     plant: PlantSpec = field(default_factory=PlantSpec)
+    supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
     figure: str = "-"
     description: str = ""
     source: str = ""
@@ -79,7 +83,8 @@ _SCHEMA = {
     "disturbance": {"channel": str, "t_on": float, "t_off": float, "amplitude": list},
     "controller": {"horizon": int, "ml_factor": float, "policy": str, "Q": list, "R": list, "u_max": list,
                    "soft_penalty": float, "x_min": list, "x_max": list, "offset_free": bool, "backend": str,
-                   "observer_gain": float},
+                   "observer_gain": float, "deadline_us": float, "deadline_clock": bool},
+    "supervisor": {"jump_bound": list, "max_consecutive": int},
     "stability": {"settle_time": float, "settle_bound": float, "diverge_bound": float, "abort_bound": float},
     "arm": {"m1": float, "m2": float, "l1": float, "l2": float, "lc1": float, "lc2": float,
             "I1": float, "I2": float, "g": float, "dt": float, "substeps": int, "plant_substeps": int},
@@ -181,8 +186,14 @@ def scenario_from_dict(data: dict, where: str = "<scenario>") -> Scenario:
         plant = PlantSpec(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.get("plant", {}).items()})
     except (ValueError, TypeError) as exc:
         raise ScenarioError(f"{where}: [plant] {exc}") from None
+    try:
+        supervisor = SupervisorConfig(**{k: tuple(v) if isinstance(v, list) else v
+                                         for k, v in data.get("supervisor", {}).items()})
+    except (ValueError, TypeError) as exc:
+        raise ScenarioError(f"{where}: [supervisor] {exc}") from None
     return Scenario(name=sc["name"], controller=sc["controller"], duration=duration, trajectory=trajectory,
                     disturbance=disturbance, controller_config=config, stability=stability, arm=arm, plant=plant,
+                    supervisor=supervisor,
                     figure=sc.get("figure", "-"), description=sc.get("description", ""), source=where,
                     backend=backend)
 

@@ -143,3 +143,30 @@ def test_the_cli_reports_a_diverged_run_and_writes_its_record(tmp_path):
     rec = json.loads(out.read_text())
     assert rec["summary"]["verdict"] == "diverged"
     assert rec["summary"]["stop_reason"].startswith("the state left the model's range")
+
+
+def test_a_scenario_file_sets_the_supervisor_and_the_deadline(arm, tmp_path):
+    """[supervisor] and [controller] deadline_us reach the loop and the run record."""
+    from robotmpc.runs import run_record, run_scenario
+    from robotmpc.scenarios import PAPER_SCENARIO_DIR, ScenarioError, load_scenario
+
+    text = (PAPER_SCENARIO_DIR / "lmt-late.toml").read_text()
+    text = text.replace('[disturbance]\nchannel = "state"', '[disturbance]\nchannel = "measurement"')
+    assert 'channel = "measurement"' in text
+    text = text.replace("amplitude = [0.0, 0.32, 0.0, 0.32]", "amplitude = [0.0, 30.0, 0.0, 0.0]")
+    f = tmp_path / "s.toml"
+    f.write_text(text + '\n[supervisor]\nmax_consecutive = 2\njump_bound = [0.25, 20.0, 0.25, 20.0]\n')
+    sc = load_scenario(f)
+    assert sc.supervisor.max_consecutive == 2
+    res = run_scenario(sc, arm)
+    # The window opens at t = 3.2 s: faults at k = 320, 321; the second stops the run before period 321.
+    assert res.summary.measurement_faults == 2 and res.summary.steps == 321
+    assert res.summary.stop_reason.startswith("measurement supervisor: 2 consecutive faults")
+    rec = run_record(sc, res)
+    assert rec["config"]["supervisor"]["max_consecutive"] == 2 and rec["config"]["deadline_us"] == 1000.0
+    f.write_text(text + '\n[supervisor]\nmax_consecutive = 0\n')
+    with pytest.raises(ScenarioError, match=r"\[supervisor\] supervisor.max_consecutive must be >= 1"):
+        load_scenario(f)
+    f.write_text(text.replace('policy = "saturate"', 'policy = "saturate"\ndeadline_us = 50.0'))
+    with pytest.raises(ScenarioError, match=r"\[controller\] deadline_us must be >= 150"):
+        load_scenario(f)
