@@ -82,3 +82,23 @@ def test_payload_rejection_against_the_ideal(arm, la, scenarios, payload_arm_dir
 def test_unknown_case_is_refused():
     with pytest.raises(ValueError, match="unknown robustness case"):
         rb.case_spec("payload-9kg")
+
+
+def test_a_controller_of_an_arm_built_elsewhere_finds_its_cycle_there_and_the_linear_algebra_as_usual(
+        params, tmp_path):
+    """The C cycle is looked up in the arm's build directory; the linear
+    algebra (which that directory need not hold) in the default one."""
+    import numpy as np
+
+    from robotmpc import Arm
+    from robotmpc.codegen import build_arm
+    from robotmpc.controllers import LMT
+    from robotmpc.plants import lumped_payload
+
+    lumped = lumped_payload(params, 0.5)
+    build_arm(lumped, directory=tmp_path)  # the arm only: no cycle, no linear algebra there
+    arm = Arm(lumped, directory=tmp_path)
+    with pytest.warns(RuntimeWarning, match="no C cycle is built"):
+        ctrl = LMT(arm=arm)
+    assert ctrl.backend == "python"
+    assert np.isfinite(ctrl.compute(np.zeros(4), np.zeros((50, 2)), x=np.zeros(4), u_prev=np.zeros(2)).du).all()

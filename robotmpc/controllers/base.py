@@ -115,10 +115,10 @@ class Controller:
                 raise ValueError(f"backend 'c' linearises the arm in C from its parameters: give a robotmpc.Arm, not "
                                  f"a {type(arm).__name__} (or backend='python', which calls its linearize)")
             params = arm.params if arm is not None else ArmParams()
-            if directory is None and arm is not None:
-                directory = getattr(arm, "directory", None)  # the arm's build directory holds its cycles too
+            # The arm's build directory holds its cycles too (the linear algebra stays where directory says).
+            cycle_dir = directory if directory is not None or arm is None else getattr(arm, "directory", None)
             try:
-                self._cycle = CCycle(params, self.name, self.config, directory)
+                self._cycle = CCycle(params, self.name, self.config, cycle_dir)
             except NotBuiltError:
                 # Same answers (tests/test_cycle_c_equivalence.py), only slower: say so.
                 warnings.warn(f"{self.name}: no C cycle is built for this arm and controller layout (horizon "
