@@ -236,13 +236,12 @@ class _Interpolating(Controller):
             if sol.status is Status.OSQP_SOLVED and theta is not None and violation(theta) <= tol:
                 return theta, ControlStatus.OPTIMAL_CONSTRAINED
         # Anything else: gather the feasible candidates we can certify.
-        candidates = [v for v in self._vertices]
-        if theta is not None:
-            candidates.append(theta)
-        feasible = [th for th in candidates if violation(th) <= tol]
+        vertices = [v for v in self._vertices if violation(v) <= tol]
+        theta_ok = theta is not None and violation(theta) <= tol
+        feasible = vertices + ([theta] if theta_ok else [])
         claimed_infeasible = sol.status in (Status.OSQP_PRIMAL_INFEASIBLE, Status.OSQP_PRIMAL_INFEASIBLE_INACCURATE)
         if feasible:
-            if sol.theta is not None and (theta is None or violation(theta) > tol):
+            if sol.theta is not None and not theta_ok:
                 # OSQP's last iterate (cut short, or not accurate enough) is not
                 # feasible, but points towards where the optimum lies: the best
                 # feasible point on the way there from each feasible vertex.
@@ -250,7 +249,7 @@ class _Interpolating(Controller):
                 total = float(p.sum())
                 if total > 1.0:
                     p = p / total
-                for v in [v for v in self._vertices if violation(v) <= tol]:
+                for v in vertices:
                     q = toward(v, p)
                     if violation(q) <= tol:
                         feasible.append(q)

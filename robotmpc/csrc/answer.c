@@ -224,7 +224,7 @@ int RMPC_FN(accept)(RMPC_CONTEXT* c, int q, int compact, int finite, int status,
         }
     }
     /* The feasible candidates we can certify: the pure ones, and OSQP's point. */
-    int found = 0;
+    int found = 0, ok[4] = {0, 0, 0, 0}; /* ok[k]: candidate k (the vertices, then OSQP's point) is feasible */
     double best_c = 0.0, cand[2];
     for (int k = 0; k <= n + (have ? 1 : 0); ++k) {
         if (k <= n) vertex(k, cand);
@@ -232,7 +232,7 @@ int RMPC_FN(accept)(RMPC_CONTEXT* c, int q, int compact, int finite, int status,
             cand[0] = p[0];
             cand[1] = p[1];
         }
-        if (RMPC_FN(violation)(c, cand) <= tol) {
+        if ((ok[k] = RMPC_FN(violation)(c, cand) <= tol)) {
             double J = RMPC_FN(cost)(c, cand);
             if (!found || J < best_c) {
                 found = 1;
@@ -242,7 +242,7 @@ int RMPC_FN(accept)(RMPC_CONTEXT* c, int q, int compact, int finite, int status,
             }
         }
     }
-    if (found && c->qx_fresh && !(have && RMPC_FN(violation)(c, p) <= tol)) {
+    if (found && c->qx_fresh && !(have && ok[n + 1])) {
         /* OSQP's last iterate is not feasible but points towards the optimum:
            the best feasible point on the way there from each feasible vertex
            (Python: toward in _Interpolating._finish). */
@@ -254,8 +254,8 @@ int RMPC_FN(accept)(RMPC_CONTEXT* c, int q, int compact, int finite, int status,
         if (total > 1.0)
             for (int i = 0; i < n; ++i) pc[i] /= total;
         for (int k = 0; k <= n; ++k) {
+            if (!ok[k]) continue;
             vertex(k, cand);
-            if (!(RMPC_FN(violation)(c, cand) <= tol)) continue;
             toward(c, cand, pc, q);
             if (RMPC_FN(violation)(c, q) <= tol) {
                 double J = RMPC_FN(cost)(c, q);

@@ -95,6 +95,20 @@ static void columns(RMPC_CONTEXT* c, const double* dx) {
     }
 }
 
+/* The LQ command du = -K_LQ dx and its cost dx' P_LQ dx into r; nonzero (and
+   r->error set, du zeroed) if either is not finite. */
+static int lq_command(const RMPC_CONTEXT* c, const double* dx, rmpc_result* r) {
+    rmpc_matvec(c->K, dx, NU, NX, r->du);
+    for (int i = 0; i < NU; ++i) r->du[i] = -r->du[i];
+    r->cost = quad(c->P, dx, NX);
+    if (!all_finite(r->du, NU) || !isfinite(r->cost)) {
+        memset(r->du, 0, sizeof r->du);
+        r->error = RMPC_ERR_COMMAND_NOT_FINITE;
+        return 1;
+    }
+    return 0;
+}
+
 int RMPC_FN(finish)(RMPC_CONTEXT* c, const double* dx, const double* U, const double* X, rmpc_result* r, int64_t t0,
                     int64_t t1) {
     const int n = c->n;
@@ -110,15 +124,8 @@ int RMPC_FN(finish)(RMPC_CONTEXT* c, const double* dx, const double* U, const do
     }
     int64_t t2 = rmpc_now_ns();
     if (c->s.controller == RMPC_MPC) return RMPC_FN(finish_mpc)(c, dx, U, r, t0, t1, t2);
-    if (c->s.controller == RMPC_LQ) { /* LQ: du = -K_LQ dx */
-        rmpc_matvec(c->K, dx, NU, NX, r->du);
-        for (int i = 0; i < NU; ++i) r->du[i] = -r->du[i];
-        r->cost = quad(c->P, dx, NX);
-        if (!all_finite(r->du, NU) || !isfinite(r->cost)) {
-            memset(r->du, 0, sizeof r->du);
-            r->error = RMPC_ERR_COMMAND_NOT_FINITE;
-            return RMPC_INTERNAL_ERROR;
-        }
+    if (c->s.controller == RMPC_LQ) {
+        if (lq_command(c, dx, r)) return RMPC_INTERNAL_ERROR;
         r->status = RMPC_STATUS_OPTIMAL_UNCONSTRAINED;
         r->ns[RMPC_PHASE_MODEL] = t1 - t0;
         r->ns[RMPC_PHASE_GAINS] = rmpc_now_ns() - t1;
@@ -158,14 +165,7 @@ int RMPC_FN(finish)(RMPC_CONTEXT* c, const double* dx, const double* U, const do
 #endif
     if (feasible) {
         int64_t t3 = rmpc_now_ns();
-        rmpc_matvec(c->K, dx, NU, NX, r->du);
-        for (int i = 0; i < NU; ++i) r->du[i] = -r->du[i];
-        r->cost = quad(c->P, dx, NX);
-        if (!all_finite(r->du, NU) || !isfinite(r->cost)) {
-            memset(r->du, 0, sizeof r->du);
-            r->error = RMPC_ERR_COMMAND_NOT_FINITE;
-            return RMPC_INTERNAL_ERROR;
-        }
+        if (lq_command(c, dx, r)) return RMPC_INTERNAL_ERROR;
         if (n == 2) continue_plan(c, dx);
         r->status = RMPC_STATUS_OPTIMAL_UNCONSTRAINED;
         r->max_violation = 0.0;
