@@ -124,7 +124,7 @@ def real_array(argument: str, value, shape: tuple | None = None, bound=None) -> 
         if not isinstance(value, np.ndarray) and _has_bool(value):  # [True, 15.0] is a float array to numpy
             raise _kind_error(argument, value, shape)
         arr = raw.astype(float)
-    if shape is not None and arr.shape != tuple(shape):
+    if shape is not None and arr.shape != shape and arr.shape != tuple(shape):
         raise InputError(argument, f"must have shape {tuple(shape)}, got {arr.shape}")
     if bound is None:
         if not np.isfinite(arr).all():
@@ -134,10 +134,12 @@ def real_array(argument: str, value, shape: tuple | None = None, bound=None) -> 
     # with NaN is false); short vectors on Python floats, cheaper than numpy's
     # per-call overhead on the controllers' per-cycle inputs.
     if arr.ndim == 1 and arr.size <= 8:
-        ok = all(-b <= v <= b for v, b in zip(arr.tolist(), _bound_list(bound, arr.size)))
-    else:
-        ok = bool((np.abs(arr) <= bound).all())
-    if ok:
+        for v, b in zip(arr.tolist(), _bound_list(bound, arr.size)):
+            if not -b <= v <= b:
+                break
+        else:
+            return arr
+    elif (np.abs(arr) <= bound).all():
         return arr
     if not np.isfinite(arr).all():
         raise InputError(argument, "contains NaN or inf")
@@ -152,13 +154,13 @@ _BOUND_LISTS: dict = {}
 
 
 def _bound_list(bound, n: int) -> list:
-    """``bound`` for n elements as a list of floats (cached for the module's constant vectors)."""
-    if isinstance(bound, (int, float)):
-        return [float(bound)] * n
+    """``bound`` for n elements as a list of floats (vectors cached: the callers pass the module's constants)."""
+    if isinstance(bound, float):
+        return [bound] * n
     key = (id(bound), n)
     hit = _BOUND_LISTS.get(key)
     if hit is None or hit[0] is not bound:
-        hit = _BOUND_LISTS[key] = (bound, np.broadcast_to(bound, (n,)).tolist())
+        hit = _BOUND_LISTS[key] = (bound, np.broadcast_to(np.asarray(bound, dtype=float), (n,)).tolist())
     return hit[1]
 
 
