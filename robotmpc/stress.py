@@ -89,6 +89,7 @@ class _Watched:
         self.absurd_at, self.reset_at, self.counts, self.times = absurd_at, reset_at, counts, times
         self.by_backend = by_backend
         self.k = 0
+        self.poisoned = False  # the twin disagreed at least once this run
         self.backend = getattr(main, "backend", None)
 
     def reset(self):
@@ -129,7 +130,7 @@ class _Watched:
             c["non_finite_commands"] += 1
         if not np.array_equal(res.du, ref.du):
             c["poisoned_cycles"] += 1
-            c["_poisoned_run"] = True
+            self.poisoned = True
         if res.status is ControlStatus.DEADLINE_FALLBACK:
             c["deadline_fallbacks"] += 1
         if self.name != "lq" and res.status in (ControlStatus.OPTIMAL_UNCONSTRAINED, ControlStatus.OPTIMAL_CONSTRAINED):
@@ -199,7 +200,6 @@ def run_case(case: dict, arm: Arm, la, counts: dict, times: dict, out_dir: Path,
     plant = _FaultyPlant(arm, sensor)
     watched = _Watched(main, twin, set(f["absurd_deviation"]), set(f["reset"]), counts,
                        times.setdefault(case["policy"], []), times.setdefault(f"{case['policy']}/{main.backend}", []))
-    counts["_poisoned_run"] = False
     d = case["disturbance"]
     dist = Disturbance(d["channel"], d["t_on"], d["t_off"], tuple(d["amplitude"]))
     sc = dataclasses.replace(scenario, name="stress", controller=case["controller"], duration=RUN_SECONDS,
@@ -212,7 +212,7 @@ def run_case(case: dict, arm: Arm, la, counts: dict, times: dict, out_dir: Path,
         counts["escaped"].append(f"{type(exc).__name__}: {exc}"[:300])
         return
     counts["runs"] += 1
-    counts["poisoned_controllers"] += counts.pop("_poisoned_run")
+    counts["poisoned_controllers"] += watched.poisoned
     s = res.summary
     counts["verdicts"][s.verdict] = counts["verdicts"].get(s.verdict, 0) + 1
     counts["stopped_runs"] += s.stop_reason is not None
@@ -260,7 +260,6 @@ def stress(cycles: int = 100_000, seed: int = 0, progress=None) -> dict:
             run_case(random_case(rng), arm, la, counts, times, Path(tmp), scenario)
             if progress is not None:
                 progress(counts["cycles"], cycles)
-    counts.pop("_poisoned_run", None)
     report = {"schema": SCHEMA, "seed": seed, "cycles_asked": cycles, **counts,
               "cycle_us": {p: _percentiles(times.get(p, [])) for p in ("saturate", "soft")},
               "cycle_us_by_backend": {k: _percentiles(v) for k, v in sorted(times.items()) if "/" in k},

@@ -58,7 +58,7 @@ def _positive(name: str, value, integer: bool = False, high: float | None = None
     return v
 
 
-def _weights(Q: np.ndarray, R: np.ndarray, ml_factor: float) -> None:
+def _weights(Q: np.ndarray, R: np.ndarray) -> None:
     """The contract's conditioning of Q and R (robotmpc.contract)."""
     scale = lambda M: max(1.0, float(np.abs(M).max()))  # noqa: E731
     if not np.allclose(Q, Q.T, rtol=0, atol=1e-12 * scale(Q)):
@@ -233,7 +233,7 @@ class ControllerConfig:
             raise InputError("ml_factor", f"must be >= 1 (ML weighs R more than LQ does), got {self.ml_factor!r}",
                              bound=1.0)
         set_("ml_factor", ml)
-        _weights(Q, R, ml)
+        _weights(Q, R)
         set_("soft_penalty", _positive("soft_penalty", self.soft_penalty, high=1e12))
         set_("riccati_tol", _positive("riccati_tol", self.riccati_tol, high=1e-2))
         if (self.x_min is None) != (self.x_max is None):
