@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from mutants import run
+from mutants import run, suite
 
 GOOD_FILE = "pkg/mod.py"
 GOOD_TEXT = "def f(x):\n    if x > 0:\n        return 1\n    return 0  # zero\n    return 0  # zero\n"
@@ -137,17 +137,17 @@ def test_junit_failures_become_node_ids(tmp_path):
         '<testcase classname="tests.test_a" name="test_skip"><skipped message="no"/></testcase>'
         '<testcase classname="" name="tests.test_b"><error message="collection failure"/></testcase>'
         '</testsuite></testsuites>')
-    assert run.failing_tests(junit, tmp_path) == [
+    assert suite.failing_tests(junit, tmp_path) == [
         "tests/test_a.py::TestK::test_err",
         "tests/test_a.py::test_bad[1.5-x]",
         "tests/test_b.py",
     ]
-    assert run.failing_tests(tmp_path / "missing.xml", tmp_path) == []
+    assert suite.failing_tests(tmp_path / "missing.xml", tmp_path) == []
 
 
 def test_child_env_drops_the_generated_dir_override(tmp_path, monkeypatch):
     monkeypatch.setenv("ROBOTMPC_GENERATED_DIR", str(run.REPO_ROOT / "generated"))
-    env = run._child_env(tmp_path)
+    env = suite._child_env(tmp_path)
     assert "ROBOTMPC_GENERATED_DIR" not in env
     assert env["PYTHONPATH"] == str(tmp_path)
 
@@ -156,4 +156,4 @@ def test_isolation_check_refuses_a_copy_that_imports_other_code(tmp_path):
     # No robotmpc/ in this "copy": the import falls through to the installed
     # (editable) package outside it, which the check must refuse.
     with pytest.raises(run.RunnerError, match="outside the copy"):
-        run._check_isolation(tmp_path, run._child_env(tmp_path))
+        suite._check_isolation(tmp_path, suite._child_env(tmp_path))
