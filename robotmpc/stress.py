@@ -133,6 +133,8 @@ class _Watched:
             self.poisoned = True
         if res.status is ControlStatus.DEADLINE_FALLBACK:
             c["deadline_fallbacks"] += 1
+            by = c["deadline_fallbacks_by_policy"]
+            by[self.config.policy.value] = by.get(self.config.policy.value, 0) + 1
         if self.name != "lq" and res.status in (ControlStatus.OPTIMAL_UNCONSTRAINED, ControlStatus.OPTIMAL_CONSTRAINED):
             u = np.asarray(u_nominal, dtype=float)[0] + res.du
             if np.any(np.abs(u) > self.config.u_max + self.config.osqp.constraint_tol):
@@ -181,7 +183,8 @@ def _config(case: dict) -> ControllerConfig:
 def _empty_counts() -> dict:
     return {"cycles": 0, "runs": 0, "faults": {f: {"injected": 0, "handled": 0} for f in FAULTS},
             "non_finite_commands": 0, "exceptions_escaped": 0, "poisoned_controllers": 0, "poisoned_cycles": 0,
-            "infeasible_claimed_feasible": 0, "lost_records": 0, "deadline_fallbacks": 0, "python_pipeline_runs": 0,
+            "infeasible_claimed_feasible": 0, "lost_records": 0, "deadline_fallbacks": 0, "deadline_fallbacks_by_policy": {},
+            "python_pipeline_runs": 0,
             "stopped_runs": 0, "verdicts": {}, "escaped": [], "worst": {}}
 
 
@@ -276,6 +279,9 @@ def format_report(r: dict) -> str:
     for key in ("non_finite_commands", "exceptions_escaped", "poisoned_controllers", "infeasible_claimed_feasible",
                 "lost_records", "deadline_fallbacks", "stopped_runs"):
         lines.append(f"{key}: {r[key]}")
+    by = r["deadline_fallbacks_by_policy"]
+    lines.append("deadline fallbacks by policy: " + ", ".join(
+        f"{p} {by.get(p, 0)} of {r['cycle_us'][p]['calls']}" for p in ("saturate", "soft")))
     lines.append("verdicts: " + ", ".join(f"{k} {v}" for k, v in sorted(r["verdicts"].items())))
     for p, c in r["cycle_us"].items():
         lines.append(f"cycle_us {p}: {c['calls']} calls, p50 {c['p50']}, p99 {c['p99']}, max {c['max']} "

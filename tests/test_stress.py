@@ -39,6 +39,8 @@ def test_the_report_has_the_schema_and_its_keys(report):
     for policy in ("saturate", "soft"):
         c = report["cycle_us"][policy]
         assert c["calls"] > 0 and 0 < c["p50"] <= c["p99"] <= c["max"]
+    by = report["deadline_fallbacks_by_policy"]
+    assert set(by) <= {"saturate", "soft"} and sum(by.values()) == report["deadline_fallbacks"]
 
 
 def test_nothing_escapes_and_every_fault_is_handled(report):
