@@ -162,3 +162,44 @@ def plot_robustness(study: dict, path: str | Path) -> Path:
     _save(fig, path, dpi=110, bbox_inches="tight")
     plt.close(fig)
     return path
+
+
+def plot_margin_map(m: dict, path: str | Path) -> Path:
+    """Margin against onset, a curve per controller, one column per channel
+    (`robotmpc.margin_map`); below, LMT - LM shaded green where LMT rejects
+    more and red where it rejects less; the paper's windows marked."""
+    chans = list(m["channels"])
+    fig, axes = plt.subplots(2, len(chans), figsize=(6.5 * len(chans), 7), squeeze=False,
+                             gridspec_kw={"height_ratios": [2, 1]}, sharex=True)
+    t = np.asarray(m["onsets"])
+    colors = {"lq": "tab:gray", "lm": "tab:blue", "lmt": "tab:green", "mpc": "tab:purple"}
+    for j, ch in enumerate(chans):
+        e = m["channels"][ch]
+        top, bottom = axes[0, j], axes[1, j]
+        for c in m["controllers"]:
+            top.plot(t, e["margins"][c], "-o", ms=2.5, lw=1.2, color=colors.get(c), label=c.upper())
+        for ax in (top, bottom):
+            for k, (a, b) in m["paper_windows"].items():
+                ax.axvspan(a, b, color="tab:orange", alpha=0.15, lw=0)
+                if ax is top:
+                    ax.text(a, 1.0, f" {k}", transform=ax.get_xaxis_transform(), va="top", fontsize=8)
+            ax.grid(alpha=0.3)
+        top.set_title(f"channel {ch}")
+        top.set_ylabel(f"largest rejected a\n({e['units'].split(':')[0]})", fontsize=8)
+        top.legend(fontsize=8, loc="best")
+        if "lmt_minus_lm" in e:
+            d = np.asarray(e["lmt_minus_lm"])
+            bottom.plot(t, d, "k-", lw=0.8)
+            bottom.fill_between(t, d, 0, where=d > 0, color="tab:green", alpha=0.4, interpolate=True,
+                                label="LMT rejects more")
+            bottom.fill_between(t, d, 0, where=d < 0, color="tab:red", alpha=0.4, interpolate=True,
+                                label="LMT rejects less")
+            bottom.axhline(0, color="k", lw=0.5)
+            bottom.legend(fontsize=8, loc="best")
+        bottom.set_ylabel("LMT - LM")
+        bottom.set_xlabel("disturbance onset t_on [s]")
+    fig.suptitle(f"Margin map: {m['base_scenario']}, {m['window']:g} s windows", fontsize=11)
+    fig.tight_layout()
+    _save(fig, path, dpi=110)
+    plt.close(fig)
+    return Path(path)

@@ -202,3 +202,18 @@ def paper_scenarios() -> list[Scenario]:
     """The shipped scenario files of the paper's figures, in a fixed order."""
     order = ["lq-late", "lm-late", "lmt-late", "lq-early", "lm-early", "lmt-early"]
     return [load_scenario(PAPER_SCENARIO_DIR / f"{name}.toml") for name in order]
+
+
+def scenario_data(name_or_path: str | Path) -> dict:
+    """The plain data (the parsed TOML) of a bundled scenario (by name, e.g.
+    ``"lmt-late"``) or of a scenario file; validated, so a task built from it
+    fails here, not in a worker. Tasks carry scenarios in this form
+    (`robotmpc.tasks`)."""
+    path = Path(name_or_path)
+    if not path.suffix:
+        path = PAPER_SCENARIO_DIR / f"{name_or_path}.toml"
+        if not path.is_file():
+            known = sorted(p.stem for p in PAPER_SCENARIO_DIR.glob("*.toml"))
+            raise ScenarioError(f"no bundled scenario {str(name_or_path)!r} (bundled: {known})")
+    load_scenario(path)
+    return tomllib.loads(path.read_text())

@@ -1,0 +1,206 @@
+"""What a worker runs: margin bisections and study samples, on cached models.
+
+`run_task` is the one task function the executors (`robotmpc.executors`)
+call; a task is plain data (its ``kind`` says which runner takes it) and so
+is its result. A scenario travels as the dict a scenario file's TOML parses
+to (`robotmpc.scenarios.scenario_from_dict` reads it in the worker), so a
+task is readable, storable and the same on every executor.
+
+Each worker process builds its compiled arm, linear algebra, plants and
+controllers once, on first use, and reuses them across tasks (a controller
+is reset before every run, and a reset controller is a fresh one bit for
+bit), so a task costs its runs, not its set-up.
+
+Margins: the largest rejected amplitude ``a`` of the disturbance
+``d = a * shape`` (see `channel_shape`) is found by `largest_rejected`:
+the run at ``a = 0`` first, then doubling from a start until a run is not
+stable (or the cap, which gives a censored margin), then bisection. A
+bisection finds *a* stability boundary; where stability is not monotone in
+``a`` the margin is the boundary the bracket led to (the sweep's grid shows
+such cases on the paper's windows).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import warnings
+from collections.abc import Callable
+
+from .scenarios import scenario_from_dict
+
+CHANNELS = ("state", "torque")
+CHANNEL_UNITS = {
+    "state": "rad/s per period on both joints' velocities: d = a [0, 1, 0, 1]",
+    "torque": "fraction of the torque limits: d = a u_max [N m]",
+}
+
+
+def channel_shape(channel: str, u_max) -> tuple[float, ...]:
+    """The disturbance direction whose multiples a margin measures.
+
+    ``state``: ``[0, 1, 0, 1]`` (a velocity kick on both joints each period,
+    the paper's); ``torque``: ``u_max`` (so ``a`` is the fraction of each
+    joint's torque limit).
+    """
+    if channel == "state":
+        return (0.0, 1.0, 0.0, 1.0)
+    if channel == "torque":
+        return tuple(float(v) for v in u_max)
+    raise ValueError(f"margin channel must be one of {CHANNELS}, got {channel!r}")
+
+
+def largest_rejected(stable_at: Callable[[float], bool], start: float, cap: float, steps: int) -> dict:
+    """The largest amplitude at which ``stable_at`` holds, by doubling and bisection.
+
+    Parameters
+    ----------
+    stable_at : callable
+        ``stable_at(a) -> bool`` (one closed-loop run).
+    start : float
+        First amplitude tried after 0 (> 0).
+    cap : float
+        Largest amplitude tried; stable there means a censored margin.
+    steps : int
+        Bisection steps after the bracket (the bracket shrinks 2**steps).
+
+    Returns
+    -------
+    dict
+        ``margin`` (the largest stable amplitude found; 0 when the run at 0
+        is not stable), ``bracket`` [stable, unstable] (unstable None when
+        censored), ``censored``, ``stable_at_zero`` and ``runs``.
+    """
+    if not (0 < start <= cap) or steps < 0:
+        raise ValueError(f"need 0 < start <= cap and steps >= 0, got start={start}, cap={cap}, steps={steps}")
+    runs = 1
+    if not stable_at(0.0):
+        return {"margin": 0.0, "bracket": [0.0, 0.0], "censored": False, "stable_at_zero": False, "runs": runs}
+    lo, hi = 0.0, start
+    while True:
+        runs += 1
+        if not stable_at(hi):
+            break
+        lo = hi
+        if hi >= cap:
+            return {"margin": lo, "bracket": [lo, None], "censored": True, "stable_at_zero": True, "runs": runs}
+        hi = min(2.0 * hi, cap)
+    for _ in range(steps):
+        mid = 0.5 * (lo + hi)
+        runs += 1
+        if stable_at(mid):
+            lo = mid
+        else:
+            hi = mid
+    return {"margin": lo, "bracket": [lo, hi], "censored": False, "stable_at_zero": True, "runs": runs}
+
+
+class _Worker:
+    """One process's models, built on first use (see the module docstring)."""
+
+    def __init__(self):
+        self.arms, self.plants, self.controllers = {}, {}, {}
+        self.linalg = None
+
+    def run(self, data: dict, controller: str, where: str):
+        from .arm import Arm
+        from .controllers import CycleLinearAlgebra
+        from .plants import make_plant
+        from .runs import make_controller
+        from .simulation import simulate
+
+        sc = scenario_from_dict(data, where)
+        arm_key = _key(data.get("arm", {}))
+        arm = self.arms.get(arm_key)
+        if arm is None:
+            arm = self.arms[arm_key] = Arm(sc.arm)
+        if self.linalg is None:
+            self.linalg = CycleLinearAlgebra()
+        plant_key = (arm_key, _key(data.get("plant", {})))
+        plant = self.plants.get(plant_key)
+        if plant is None:
+            plant = self.plants[plant_key] = make_plant(sc.plant, sc.arm, arm=arm)
+        ctrl_key = (controller, arm_key, _key(data.get("controller", {})))
+        ctrl = self.controllers.get(ctrl_key)
+        if ctrl is None:
+            with warnings.catch_warnings():
+                # A layout without a C cycle runs on the Python pipeline; the result says which ran.
+                warnings.simplefilter("ignore", RuntimeWarning)
+                ctrl = self.controllers[ctrl_key] = make_controller(controller, sc, arm, self.linalg)
+        return simulate(arm, ctrl, sc.trajectory, sc.disturbance, sc.duration, sc.stability, plant, sc.supervisor)
+
+
+_WORKER: _Worker | None = None
+
+
+def _worker() -> _Worker:
+    global _WORKER
+    if _WORKER is None:
+        _WORKER = _Worker()
+    return _WORKER
+
+
+def _key(table: dict) -> str:
+    return json.dumps(table, sort_keys=True)
+
+
+def _finite(v):
+    return v if isinstance(v, (int, float)) and math.isfinite(v) else None
+
+
+def _with_amplitude(data: dict, amplitude: list[float]) -> dict:
+    out = dict(data)
+    out["disturbance"] = dict(data["disturbance"], amplitude=list(amplitude))
+    return out
+
+
+def run_summary(result) -> dict:
+    """What a study keeps of a run (plain data; non-finite numbers as None)."""
+    s = result.summary
+    return {"verdict": s.verdict, "stable": bool(s.stable), "J": _finite(s.J),
+            "max_tracking_error": _finite(s.max_tracking_error), "saturated_steps": s.saturated_steps,
+            "infeasible_steps": s.infeasible_steps, "backend": result.backend or "python"}
+
+
+def _margin(task: dict, data: dict, controller: str) -> dict:
+    shape = task["shape"]
+    m = task["margin"]
+    worker = _worker()
+
+    def stable_at(a: float) -> bool:
+        res = worker.run(_with_amplitude(data, [a * s for s in shape]), controller, f"task {task['id']}")
+        return bool(res.summary.stable)
+
+    return largest_rejected(stable_at, m["start"], m["cap"], m["steps"])
+
+
+def _margin_task(task: dict) -> dict:
+    return _margin(task, task["scenario"], task["controller"])
+
+
+def _sample_task(task: dict) -> dict:
+    """LQ's margin for the sample's configuration, then every controller at
+    ``amplitude_factor`` times it."""
+    data = task["scenario"]
+    lq = _margin(task, data, "lq")
+    out = {"lq_margin": lq, "amplitude": None, "runs": {}}
+    if lq["margin"] <= 0.0:
+        return out  # LQ does not track this plan undisturbed: the sample is void
+    a = task["amplitude_factor"] * lq["margin"]
+    out["amplitude"] = a
+    run_data = _with_amplitude(data, [a * s for s in task["shape"]])
+    for name in task["controllers"]:
+        out["runs"][name] = run_summary(_worker().run(run_data, name, f"task {task['id']}"))
+    return out
+
+
+_RUNNERS = {"margin": _margin_task, "sample": _sample_task}
+
+
+def run_task(task: dict) -> dict:
+    """The task function of the executors: ``task["kind"]`` picks the runner."""
+    try:
+        runner = _RUNNERS[task["kind"]]
+    except KeyError:
+        raise ValueError(f"task {task.get('id')}: unknown kind {task.get('kind')!r} (known: {sorted(_RUNNERS)})") from None
+    return runner(task)
