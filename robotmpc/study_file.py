@@ -243,14 +243,22 @@ def _values(spec) -> list:
 
 
 def _check_extremes(study: Study) -> None:
-    """Build the scenario at the first sample, so a bad [controller] or
-    [plant] value fails at load time with the file's name, not in a worker."""
+    """Build the scenario at every end of every distribution (each choice,
+    each bound; one key at a time from the first sample's values), so a bad
+    [controller] or [plant] value fails at load time with the file's name,
+    not in a worker."""
     rng = np.random.default_rng([study.seed, 0])
-    values = {s: {k: _draw(v, rng) for k, v in d.items()} for s, d in study.distributions.items()}
-    try:
-        scenario_from_dict(_scenario(study, values), study.source)
-    except (ScenarioError, ValueError, TypeError) as exc:
-        raise StudyError(f"{study.source}: a sampled scenario is not valid: {exc}") from None
+    first = {s: {k: _draw(v, rng) for k, v in d.items()} for s, d in study.distributions.items()}
+    variants = [first]
+    for section, d in study.distributions.items():
+        for key, spec in d.items():
+            for v in _values(spec) if isinstance(spec, dict) else ():
+                variants.append({**first, section: {**first[section], key: copy.deepcopy(v)}})
+    for values in variants:
+        try:
+            scenario_from_dict(_scenario(study, values), study.source)
+        except (ScenarioError, ValueError, TypeError) as exc:
+            raise StudyError(f"{study.source}: a sampled scenario is not valid: {exc}") from None
 
 
 def _scenario(study: Study, v: dict) -> dict:

@@ -1,0 +1,303 @@
+"""The Monte-Carlo study (robotmpc/study.py, robotmpc/study_file.py, robotmpc/tasks.py).
+
+Oracles: scipy's Wilson interval, hand-counted claims on hand-built
+results, a synthetic threshold for the bisection, and the study itself run
+on other executors (local with 1 and 2 workers, Dask on a LocalCluster),
+interrupted with a real SIGINT and resumed.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.stats import binomtest
+
+from robotmpc.arm import Arm
+from robotmpc.executors import DaskExecutor, LocalExecutor
+from robotmpc.study import claim_table, run_study, summarise, wilson
+from robotmpc.study_file import DEFAULT_STUDY, StudyError, draw_sample, load_study
+from robotmpc.taskstore import StoreError
+from robotmpc.tasks import largest_rejected
+
+SMALL = """
+[study]
+name = "small"
+description = "a small study for the tests"
+samples = 6
+seed = 11
+controllers = ["lq", "lm", "lmt"]
+
+[margin]
+bisection_steps = 3
+
+[trajectory]
+q1_start = {uniform = [-1.0, -0.5]}
+q2_start = {uniform = [0.3, 0.8]}
+q1_end = {uniform = [0.5, 1.0]}
+q2_end = {uniform = [-1.0, -0.5]}
+duration = {uniform = [2.0, 3.0]}
+
+[disturbance]
+channel = {choice = ["state", "torque"]}
+onset = {uniform = [0.0, 0.9]}
+amplitude_factor = {uniform = [0.9, 1.6]}
+
+[controller]
+ml_factor = {log_uniform = [300.0, 3000.0]}
+horizon = {choice = [2, 50]}
+"""
+
+
+@pytest.fixture(scope="module")
+def small_file(tmp_path_factory) -> Path:
+    p = tmp_path_factory.mktemp("study") / "small.toml"
+    p.write_text(SMALL)
+    return p
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return Arm()
+
+
+def _comparable(report: dict) -> dict:
+    return {k: v for k, v in report.items() if k != "run_info"}
+
+
+@pytest.fixture(scope="module")
+def serial(small_file, tmp_path_factory, arm):
+    out = tmp_path_factory.mktemp("serial")
+    with LocalExecutor(1) as ex:
+        return out, run_study(load_study(small_file), out, ex, arm=arm, show_progress=False)
+
+
+# ------------------------------------------------------------------ statistics
+@pytest.mark.parametrize("k,n", [(0, 10), (3, 10), (10, 10), (1, 1), (37, 300)])
+def test_the_wilson_interval_is_scipys(k, n):
+    ci = binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
+    assert wilson(k, n) == pytest.approx((ci.low, ci.high), abs=1e-12)
+
+
+def _sample(lq, lm, lmt, j_lm=100.0, j_lmt=99.0, onset=0.5):
+    run = lambda s, j: {"stable": s, "J": j, "verdict": "stable" if s else "excursion"}  # noqa: E731
+    return {"free": {"onset": onset, "channel": "state"},
+            "result": {"runs": {"lq": run(lq, 1.0), "lm": run(lm, j_lm), "lmt": run(lmt, j_lmt)},
+                       "lq_margin": {"runs": 1}}}
+
+
+def test_the_claims_count_what_they_say():
+    samples = [_sample(False, False, True), _sample(False, True, False), _sample(True, True, True, 100, 101),
+               _sample(False, True, True, 100, 90), _sample(False, False, False)]
+    claims = claim_table(("lq", "lm", "lmt"))
+    from robotmpc.study import _fractions
+
+    f = _fractions(samples, claims)
+    assert (f["lm-fails-lmt-holds"]["k"], f["lm-fails-lmt-holds"]["n"]) == (1, 5)
+    assert (f["lmt-fails-lm-holds"]["k"], f["lmt-fails-lm-holds"]["n"]) == (1, 5)
+    assert (f["lq-fails-lmt-holds"]["k"], f["lq-fails-lm-holds"]["k"]) == (2, 2)
+    assert (f["lmt-cheaper-than-lm"]["k"], f["lmt-cheaper-than-lm"]["n"]) == (1, 2)  # among the both-stable two
+    assert f["lm-fails-lmt-holds"]["holds"] == pytest.approx(0.2)
+
+
+# ------------------------------------------------------------------ bisection
+@pytest.mark.parametrize("threshold", [0.0371, 0.29, 1.7, 5.0])
+def test_the_bisection_brackets_a_known_threshold(threshold):
+    calls = []
+
+    def stable_at(a):
+        calls.append(a)
+        return a <= threshold
+
+    r = largest_rejected(stable_at, start=0.1, cap=12.8, steps=8)
+    lo, hi = r["bracket"]
+    assert lo <= threshold < hi and r["margin"] == lo and not r["censored"]
+    assert hi - lo <= max(0.1, threshold) / 2 ** 8 * 2 + 1e-15
+    assert r["runs"] == len(calls) and calls[0] == 0.0
+
+
+def test_the_bisection_says_censored_and_void():
+    assert largest_rejected(lambda a: True, 0.1, 0.8, 5) == {
+        "margin": 0.8, "bracket": [0.8, None], "censored": True, "stable_at_zero": True, "runs": 5}
+    r = largest_rejected(lambda a: False, 0.1, 0.8, 5)
+    assert r["margin"] == 0.0 and not r["stable_at_zero"] and r["runs"] == 1
+
+
+# ------------------------------------------------------------------ sampling
+def test_a_sample_depends_on_its_index_and_seed_only(small_file, arm):
+    st = load_study(small_file)
+    alone = draw_sample(st, 4, arm)
+    in_order = [draw_sample(st, i, arm) for i in range(5)][4]
+    assert alone == in_order
+    assert draw_sample(st.with_counts(seed=12), 4, arm)["free"] != alone["free"]
+    f = alone["free"]
+    assert -1.0 <= f["q1_start"] <= -0.5 and 2.0 <= f["duration"] <= 3.0 and f["horizon"] in (2, 50)
+    assert 300.0 <= f["ml_factor"] <= 3000.0 and f["channel"] in ("state", "torque")
+
+
+def test_every_sampled_plan_keeps_its_torques_inside_the_margin(small_file, arm):
+    st = load_study(small_file)
+    for i in range(6):
+        sc = draw_sample(st, i, arm)["scenario"]
+        q0, q1 = np.array(sc["trajectory"]["q_start"]), np.array(sc["trajectory"]["q_end"])
+        t0, T = sc["trajectory"]["t_start"], sc["trajectory"]["duration"]
+        # The quintic's own formula, worked here (not robotmpc.trajectory's).
+        for t in np.arange(t0, t0 + T, 0.01):
+            s = (t - t0) / T
+            pos = q0 + (q1 - q0) * (10 * s**3 - 15 * s**4 + 6 * s**5)
+            vel = (q1 - q0) * (30 * s**2 - 60 * s**3 + 30 * s**4) / T
+            acc = (q1 - q0) * (60 * s - 180 * s**2 + 120 * s**3) / T**2
+            u = arm.inverse_dynamics(pos, vel, acc)
+            assert np.all(np.abs(u) <= 0.8 * np.array([90.0, 15.0]) + 1e-9), (i, t, u)
+
+
+def test_the_bundled_study_loads():
+    st = load_study()
+    assert st.source == str(DEFAULT_STUDY) and st.samples >= 100 and "mpc" in st.controllers
+
+
+BAD = [
+    ("[study]\nname='x'\nsamples=3\nbogus=1\n", r"unknown key 'bogus' in \[study\]"),
+    ("[study]\nname='x'\nsamples=-3\n", r"\[study\] samples must be an integer >= 1"),
+    ("[disturbance]\nchannel = {choice = []}\n", r"\[disturbance\] channel = \{choice = \.\.\.\} needs a non-empty list"),
+    ("[controller]\nml_factor = {uniform = [10.0, 1.0]}\n", r"\[controller\] ml_factor = \{uniform = \[10.0, 1.0\]\} is empty"),
+    ("[controller]\nml_factor = {gaussian = [10.0, 1.0]}\n", r"\[controller\] ml_factor must be a constant or one of"),
+    ("[controller]\nwarp = 9\n", r"unknown key 'warp' in \[controller\]"),
+    ("[controller]\nhorizon = {choice = [0, 5]}\n", r"a sampled scenario is not valid"),
+    ("[disturbance]\nonset = 1.5\n", r"\[disturbance\] onset is a fraction"),
+    ("[galaxy]\nx = 1\n", r"unknown section \[galaxy\]"),
+]
+
+
+@pytest.mark.parametrize("patch,message", BAD)
+def test_a_bad_study_file_names_the_file_and_the_key(tmp_path, patch, message):
+    import tomllib
+
+    data = tomllib.loads(SMALL)
+    for section, table in tomllib.loads(patch).items():
+        data.setdefault(section, {}).update(table)
+    import tomli_w
+
+    p = tmp_path / "bad.toml"
+    p.write_text(tomli_w.dumps(data))
+    with pytest.raises(StudyError, match=message) as info:
+        load_study(p)
+    assert str(p) in str(info.value)
+
+
+def test_the_cli_turns_a_bad_study_file_into_one_line(tmp_path):
+    p = tmp_path / "bad.toml"
+    p.write_text(SMALL.replace("samples = 6", "samples = -6"))
+    proc = subprocess.run([sys.executable, "-m", "robotmpc.cli", "study", str(p), "--out", str(tmp_path / "o")],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1, proc.stderr
+    assert str(p) in proc.stderr and "samples" in proc.stderr
+
+
+# ------------------------------------------------------------------ runs
+def test_the_study_report_has_the_schema_and_one_record_per_sample(serial):
+    out, r = serial
+    assert r["schema"] == "robotmpc.study/1" and r["samples"] == 6 and r["seed"] == 11
+    for cid in ("lm-fails-lmt-holds", "lmt-fails-lm-holds", "lmt-cheaper-than-lm", "lq-fails-lmt-holds"):
+        c = r["claims"][cid]
+        assert set(c) >= {"holds", "n", "ci_low", "ci_high"} and 0 <= c["ci_low"] <= c["ci_high"] <= 1
+    records = sorted((out / "samples").glob("*.json"))
+    assert [p.name for p in records] == [f"sample-{i:05d}.json" for i in range(6)]
+    assert json.loads((out / "study.json").read_text()) == json.loads(json.dumps(r))
+    # Recount one claim from the per-sample records (the files, not the code's lists).
+    runs = [json.loads(p.read_text())["result"]["runs"] for p in records]
+    valid = [x for x in runs if x]
+    k = sum(1 for x in valid if x["lq"]["stable"] is False and x["lmt"]["stable"])
+    assert r["claims"]["lq-fails-lmt-holds"]["k"] == k and r["claims"]["lq-fails-lmt-holds"]["n"] == len(valid)
+    assert "| `lm-fails-lmt-holds` |" in (out / "study.md").read_text()
+
+
+def test_each_sample_ran_at_its_factor_of_the_lq_margin(serial):
+    out, _ = serial
+    for p in sorted((out / "samples").glob("*.json")):
+        rec = json.loads(p.read_text())
+        m = rec["result"]["lq_margin"]
+        if rec["result"]["runs"]:
+            assert rec["result"]["amplitude"] == pytest.approx(rec["task"]["amplitude_factor"] * m["margin"])
+            assert m["bracket"][0] <= m["margin"]
+
+
+def test_the_same_study_on_two_local_workers_and_on_dask_is_identical(serial, small_file, tmp_path, arm):
+    _, ref = serial
+    st = load_study(small_file)
+    with LocalExecutor(2) as ex:
+        two = run_study(st, tmp_path / "two", ex, arm=arm, show_progress=False)
+    with DaskExecutor(workers=2) as ex:
+        dask = run_study(st, tmp_path / "dask", ex, arm=arm, show_progress=False)
+    assert _comparable(two) == _comparable(ref)
+    assert _comparable(dask) == _comparable(ref)
+    assert dask["run_info"]["executor"] == "dask" and two["run_info"]["workers"] == 2
+    for p in sorted((tmp_path / "dask" / "samples").glob("*.json")):
+        assert p.read_text() == (tmp_path / "two" / "samples" / p.name).read_text()
+
+
+def test_a_study_on_dask_survives_a_killed_worker(serial, small_file, tmp_path, arm):
+    _, ref = serial
+    st = load_study(small_file)
+    with DaskExecutor(workers=2) as ex:
+        import robotmpc.study as study_mod
+
+        original = ex.run
+
+        def run_and_kill(fn, tasks):
+            for i, item in enumerate(original(fn, tasks)):
+                if i == 0:
+                    os.kill(next(iter(ex.client.run(os.getpid).values())), signal.SIGKILL)
+                yield item
+
+        ex.run = run_and_kill
+        r = study_mod.run_study(st, tmp_path / "k", ex, arm=arm, show_progress=False)
+    assert _comparable(r) == _comparable(ref)
+    assert len(list((tmp_path / "k" / "samples").glob("*.json"))) == 6
+
+
+def test_an_interrupted_study_resumes_to_the_uninterrupted_result(serial, small_file, tmp_path):
+    _, ref = serial
+    out = tmp_path / "int"
+    cmd = [sys.executable, "-m", "robotmpc.cli", "study", str(small_file), "--out", str(out), "--workers", "1"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while len(list((out / "samples").glob("*.json"))) < 2 and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    done = len(list((out / "samples").glob("sample-*.json")))
+    assert 2 <= done < 6 and not (out / "study.json").exists()
+    again = subprocess.run(cmd, capture_output=True, text=True)
+    assert again.returncode == 2 and "--resume" in again.stderr  # not overwritten silently
+    resumed = subprocess.run(cmd + ["--resume"], capture_output=True, text=True)
+    assert resumed.returncode == 0, resumed.stderr
+    r = json.loads((out / "study.json").read_text())
+    assert r["run_info"]["samples_run_now"] == 6 - done
+    assert _comparable(r) == _comparable(json.loads(json.dumps(ref)))
+
+
+def test_resuming_with_another_seed_is_refused(serial, small_file, tmp_path, arm):
+    out, _ = serial
+    import shutil
+
+    shutil.copytree(out, tmp_path / "copy")
+    with LocalExecutor(1) as ex, pytest.raises(StoreError, match="recorded for a different task"):
+        run_study(load_study(small_file).with_counts(seed=12), tmp_path / "copy", ex, arm=arm, resume=True,
+                  show_progress=False)
+
+
+def test_summarise_does_not_depend_on_the_order_of_finishing(serial, small_file, arm):
+    out, ref = serial
+    recs = [json.loads(p.read_text()) for p in sorted((out / "samples").glob("*.json"))]
+    st = load_study(small_file)
+    again = summarise(st, [r["task"] for r in recs], [r["result"] for r in recs])
+    assert json.loads(json.dumps(again)) == json.loads(json.dumps(_comparable(ref)))
