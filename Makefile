@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: install codegen test bench bench-c stress reproduce pin mutate clean
+.PHONY: install codegen test bench bench-c stress reproduce map study pin mutate clean
 
 install: $(STAMP)
 
@@ -35,6 +35,14 @@ stress: install codegen
 
 reproduce: install codegen
 	$(VENV)/bin/robotmpc reproduce --out results
+
+# Beyond one configuration (robotmpc/margin_map.py, robotmpc/study.py): run before
+# `make reproduce` and results/results.md cites them.
+map: install codegen
+	$(VENV)/bin/robotmpc map --out results/map --resume
+
+study: install codegen
+	$(VENV)/bin/robotmpc study --out results/study --resume
 
 # Regenerate the pinned published results (tests/pinned/paper.toml) and print the diff.
 pin: install codegen

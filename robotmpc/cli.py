@@ -193,7 +193,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"robotmpc {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"robotmpc {args.command}: interrupted", file=sys.stderr)
+        kept = (f"; the finished tasks are kept in {args.out}: the same command with --resume continues"
+                if args.command in ("map", "study") else "")
+        print(f"robotmpc {args.command}: interrupted{kept}", file=sys.stderr)
         return 130
 
 

@@ -38,12 +38,17 @@ START = {"state": 0.1, "torque": 0.1}
 CAP = {"state": 12.8, "torque": 12.8}
 
 
-def onset_grid(start: float = 0.5, stop: float = 5.0, step: float = 0.1) -> list[float]:
-    """Onsets ``start, start + step, ..., stop`` [s] (rounded to 1e-9 s)."""
+def onset_grid(start: float = 0.5, stop: float = 5.0, step: float = 0.1, paper: bool = True) -> list[float]:
+    """Onsets ``start, start + step, ..., stop`` [s] (rounded to 1e-9 s),
+    with the paper's two onsets (0.75 and 3.2 s) added where they fall inside
+    ``[start, stop]`` and ``paper`` is set, so the map always shows them."""
     if not (step > 0 and stop >= start >= 0):
         raise ValueError(f"onsets need 0 <= start <= stop and step > 0, got {start}:{stop}:{step}")
     n = int(np.floor((stop - start) / step + 1e-9)) + 1
-    return [round(start + i * step, 9) for i in range(n)]
+    grid = {round(start + i * step, 9) for i in range(n)}
+    if paper:
+        grid |= {a for a, _ in PAPER_WINDOWS.values() if start - 1e-9 <= a <= stop + 1e-9}
+    return sorted(grid)
 
 
 def _window_data(base: dict, t_on: float, window: float, channel: str) -> dict:

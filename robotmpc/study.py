@@ -203,6 +203,12 @@ def _pct(v: dict) -> str:
     return f"{100 * v['holds']:.1f}% [{100 * v['ci_low']:.1f}, {100 * v['ci_high']:.1f}] (n = {v['n']})"
 
 
+def _file_arg(source: str) -> str:
+    from .study_file import DEFAULT_STUDY
+
+    return "" if Path(source) == DEFAULT_STUDY else f"{source} "
+
+
 def study_markdown(r: dict) -> str:
     lines = [f"# Study `{r['study']}`: {r['samples']} samples, seed {r['seed']}", "", r["description"], "",
              f"{r['valid_samples']} valid samples ({r['void_samples']} void: {r['void_reason']}).", "",
@@ -223,6 +229,6 @@ def study_markdown(r: dict) -> str:
             lines.append(f"| {name} | {row['bin']} | {row['samples']} | "
                          + " | ".join(_pct(row["claims"][c]) for c in DEPENDENCE_CLAIMS) + " |")
     lines += ["", f"onset is the window's start as a fraction of the motion; amplitude_factor the amplitude in "
-              f"units of the sample's LQ margin. Command: `robotmpc study {r['file']} --samples {r['samples']} "
-              f"--seed {r['seed']}`."]
+              f"units of the sample's LQ margin. Command: `robotmpc study {_file_arg(r['file'])}--samples {r['samples']} "
+              f"--seed {r['seed']} --out DIR`."]
     return "\n".join(lines)

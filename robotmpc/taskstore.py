@@ -1,19 +1,37 @@
 """Task results on disk, one file each, as they finish: what makes a long run resumable.
 
-A `TaskStore` keeps ``DIR/<id>.json`` holding ``{"task": ..., "result": ...}``
-for each finished task, written atomically (`robotmpc.files`), so a run
-killed at any moment leaves only complete records. Opening a store that
-already holds records needs ``resume=True``; a record is then reused only if
-its task equals the one asked for now (same plain data), so a changed study
-file or seed is refused rather than mixed in.
+A `TaskStore` keeps ``DIR/<id>.json`` holding ``{"task": ..., "result": ...,
+"code": ...}`` for each finished task, written atomically (`robotmpc.files`),
+so a run killed at any moment leaves only complete records. Opening a store
+that already holds records needs ``resume=True``; a record is then reused
+only if its task equals the one asked for now (same plain data) and it was
+computed by the same code (``code``: a hash of the package's source and data
+files, `code_fingerprint`), so a changed study file, seed or robotmpc is
+refused rather than mixed in.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
+from functools import lru_cache
 from pathlib import Path
 
 from . import files
+
+_PACKAGE = Path(__file__).resolve().parent
+
+
+@lru_cache(maxsize=1)
+def code_fingerprint() -> str:
+    """sha256 (first 16 hex digits) of robotmpc's Python sources, C sources
+    and bundled scenario and study files: what a task's result depends on
+    besides the task itself."""
+    h = hashlib.sha256()
+    for path in sorted(p for pattern in ("**/*.py", "**/*.c", "**/*.h", "**/*.toml") for p in _PACKAGE.glob(pattern)):
+        h.update(str(path.relative_to(_PACKAGE)).encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()[:16]
 
 
 class StoreError(ValueError):
@@ -70,13 +88,18 @@ class TaskStore:
             if _canonical(rec["task"]) != _canonical(asked[tid]):
                 raise StoreError(f"{self.directory / (tid + '.json')} was recorded for a different task "
                                  f"(another study file, seed or option): resume only the same run")
+            if rec.get("code") != code_fingerprint():
+                raise StoreError(f"{self.directory / (tid + '.json')} was computed by another version of robotmpc "
+                                 f"(code {rec.get('code')}, now {code_fingerprint()}): remove {self.directory} "
+                                 f"or choose another output directory")
         return [t for t in tasks if t["id"] not in self._records]
 
     def put(self, task: dict, result: dict) -> Path:
         """Record ``task``'s result (atomically)."""
         path = self.directory / f"{task['id']}.json"
-        files.write_text(path, json.dumps({"task": task, "result": result}, indent=1, allow_nan=False) + "\n")
-        self._records[task["id"]] = {"task": task, "result": result}
+        rec = {"task": task, "result": result, "code": code_fingerprint()}
+        files.write_text(path, json.dumps(rec, indent=1, allow_nan=False) + "\n")
+        self._records[task["id"]] = rec
         return path
 
     def results(self, tasks: list[dict]) -> list[dict]:

@@ -129,3 +129,17 @@ def test_a_truncated_record_is_refused(tmp_path):
     (d / "t000.json").write_text('{"task": {"id": "t000"}, "res')
     with pytest.raises(StoreError, match="not a task record"):
         TaskStore(d, resume=True)
+
+
+def test_records_of_other_code_are_not_resumed(tmp_path):
+    import json
+
+    tasks = _tasks(2)
+    TaskStore(tmp_path / "s").put(tasks[0], {"square": 0})
+    path = tmp_path / "s" / "t000.json"
+    rec = json.loads(path.read_text())
+    assert len(rec["code"]) == 16
+    rec["code"] = "0" * 16  # as if an older robotmpc had computed it
+    path.write_text(json.dumps(rec))
+    with pytest.raises(StoreError, match="computed by another version of robotmpc"):
+        TaskStore(tmp_path / "s", resume=True).pending(tasks)

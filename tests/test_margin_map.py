@@ -78,8 +78,9 @@ def test_the_cli_map_runs_the_torque_channel_and_the_mpc(tmp_path):
 
 
 def test_the_onset_grid_and_bad_options():
-    assert onset_grid(0.5, 5.0, 0.1)[:3] == [0.5, 0.6, 0.7] and onset_grid(0.5, 5.0, 0.1)[-1] == 5.0
-    assert len(onset_grid(0.5, 5.0, 0.1)) == 46
+    assert onset_grid(0.5, 5.0, 0.1)[:4] == [0.5, 0.6, 0.7, 0.75] and onset_grid(0.5, 5.0, 0.1)[-1] == 5.0
+    assert len(onset_grid(0.5, 5.0, 0.1)) == 47  # 46 on the grid, and the paper's early onset
+    assert len(onset_grid(0.5, 5.0, 0.1, paper=False)) == 46 and onset_grid(1.0, 2.0, 0.5) == [1.0, 1.5, 2.0]
     with pytest.raises(ValueError, match="onsets need"):
         onset_grid(1.0, 0.5, 0.1)
     with pytest.raises(ValueError, match="unknown controller 'pid'"):

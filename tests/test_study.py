@@ -136,6 +136,7 @@ def test_a_sample_depends_on_its_index_and_seed_only(small_file, arm):
     alone = draw_sample(st, 4, arm)
     in_order = [draw_sample(st, i, arm) for i in range(5)][4]
     assert alone == in_order
+    assert draw_sample(st, 3, arm)["free"] != alone["free"]  # each index its own draw
     assert draw_sample(st.with_counts(seed=12), 4, arm)["free"] != alone["free"]
     f = alone["free"]
     assert -1.0 <= f["q1_start"] <= -0.5 and 2.0 <= f["duration"] <= 3.0 and f["horizon"] in (2, 50)
@@ -216,6 +217,11 @@ def test_the_study_report_has_the_schema_and_one_record_per_sample(serial):
     valid = [x for x in runs if x]
     k = sum(1 for x in valid if x["lq"]["stable"] is False and x["lmt"]["stable"])
     assert r["claims"]["lq-fails-lmt-holds"]["k"] == k and r["claims"]["lq-fails-lmt-holds"]["n"] == len(valid)
+    recs = [json.loads(p.read_text()) for p in records]
+    early = [x for x in recs if x["result"]["runs"] and x["task"]["free"]["onset"] < r["early_onset_fraction"]]
+    assert r["claims"]["lm-fails-lmt-holds-early"]["n"] == len(early) < len(valid)
+    assert r["claims"]["lm-fails-lmt-holds-early"]["k"] == sum(
+        1 for x in early if not x["result"]["runs"]["lm"]["stable"] and x["result"]["runs"]["lmt"]["stable"])
     assert "| `lm-fails-lmt-holds` |" in (out / "study.md").read_text()
 
 
@@ -273,7 +279,7 @@ def test_an_interrupted_study_resumes_to_the_uninterrupted_result(serial, small_
         time.sleep(0.05)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 130, err
+    assert proc.returncode == 130 and "kept in" in err and "--resume" in err, err
     done = len(list((out / "samples").glob("sample-*.json")))
     assert 2 <= done < 6 and not (out / "study.json").exists()
     again = subprocess.run(cmd, capture_output=True, text=True)
@@ -301,3 +307,32 @@ def test_summarise_does_not_depend_on_the_order_of_finishing(serial, small_file,
     st = load_study(small_file)
     again = summarise(st, [r["task"] for r in recs], [r["result"] for r in recs])
     assert json.loads(json.dumps(again)) == json.loads(json.dumps(_comparable(ref)))
+
+
+def test_reproduce_cites_the_map_and_the_study_when_they_are_there(serial, tmp_path):
+    import shutil
+
+    from robotmpc.margin_map import margin_map
+    from robotmpc.reproduce import beyond, beyond_markdown
+
+    out, ref = serial
+    assert beyond(tmp_path) == {}
+    assert "No study here" in "\n".join(beyond_markdown({}))
+    shutil.copytree(out, tmp_path / "study")
+    with LocalExecutor(1) as ex:
+        m = margin_map(tmp_path / "map", ex, onsets=[3.2], controllers=("lm", "lmt"), channels=("state",),
+                       bisection_steps=2, show_progress=False)
+    b = beyond(tmp_path)
+    assert b["study"]["claims"]["lm-fails-lmt-holds"] == json.loads(json.dumps(ref["claims"]["lm-fails-lmt-holds"]))
+    d = m["channels"]["state"]["lmt_minus_lm"][0]
+    assert b["map"]["channels"]["state"]["lmt_vs_lm"]["above"] == int(d > 0)
+    assert b["map"]["channels"]["state"]["at_paper_windows"]["late"]["lmt"] == m["channels"]["state"]["margins"]["lmt"][0]
+    proc = subprocess.run([sys.executable, "-m", "robotmpc.cli", "reproduce", "--no-sweep", "--no-robustness",
+                           "--out", str(tmp_path)], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    md = (tmp_path / "results.md").read_text()
+    c = ref["claims"]["lm-fails-lmt-holds"]
+    assert "## Beyond one configuration" in md and "**Study** `small`" in md
+    assert f"`lm-fails-lmt-holds`: {100 * c['holds']:.1f}% [{100 * c['ci_low']:.1f}, {100 * c['ci_high']:.1f}]" in md
+    (tmp_path / "study" / "study.json").write_text('{"schema": "robotmpc.study/0"}')
+    assert "expected 'robotmpc.study/1'" in beyond(tmp_path)["study"]["error"]
