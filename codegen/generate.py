@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 
-from robotmpc import codegen, cycle_codegen, qp_codegen
+from robotmpc import codegen
+from robotmpc.locate import build_all
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -23,11 +23,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cc", default="gcc", help="C compiler")
     args = ap.parse_args(argv)
     # The CasADi libraries, the embedded-OSQP QP libraries (robotmpc.qp_codegen)
-    # and the control cycles in C (robotmpc.cycle_codegen).
-    for label, build in {**codegen.BUILDERS, **qp_codegen.BUILDERS, **cycle_codegen.BUILDERS}.items():
-        t0 = time.perf_counter()
-        entry = build(directory=args.out, cc=args.cc)
-        print(f"{label}: {entry['library']} ({len(entry['functions'])} functions) in {time.perf_counter() - t0:.1f} s")
+    # and the control cycles in C (robotmpc.cycle_codegen): robotmpc.locate.build_all,
+    # which `robotmpc codegen` runs too.
+    build_all(args.out, args.cc, report=print)
     return 0
 
 

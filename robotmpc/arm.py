@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from .codegen import EXPOSED_ARM_FUNCTIONS, arm_prefix
-from .manifest import load_library
+from .locate import check_build_policy, load_or_build
 from .native import NativeFunction, deliver
 from .params import ArmParams
 
@@ -29,14 +29,24 @@ class Arm:
     params : ArmParams, optional
         Physical parameters; the paper's by default.
     directory : path, optional
-        Generated-code directory (default: $ROBOTMPC_GENERATED_DIR or
-        ``<repo>/generated``).
+        Generated-code directory (default: $ROBOTMPC_GENERATED_DIR, the
+        checkout's ``generated/``, or the per-user cache; see
+        `robotmpc.locate`).
+    build : {"auto", "never"}
+        With ``"auto"`` a missing or stale shared object is built there on
+        first use (logged, a few seconds); ``"never"`` refuses instead, for
+        deployments that must not compile at start-up. Controllers built on
+        this arm follow the same policy for their compiled cycles.
 
     Raises
     ------
     robotmpc.manifest.GeneratedCodeError
-        If no up-to-date shared object for ``params`` exists there. The
-        message says to run ``make codegen`` (or ``codegen.build_arm``).
+        If no up-to-date shared object for ``params`` exists there and
+        ``build="never"``. The message says to run ``robotmpc codegen`` (or
+        ``codegen.build_arm``).
+    robotmpc.locate.BuildError
+        If the first-use build cannot run (no C compiler: it names the one it
+        looked for).
 
     Notes
     -----
@@ -46,15 +56,19 @@ class Arm:
     thread.
     """
 
-    def __init__(self, params: ArmParams | None = None, directory: str | Path | None = None):
+    def __init__(self, params: ArmParams | None = None, directory: str | Path | None = None, build: str = "auto"):
+        from .codegen import build_arm
+
         self.params = params if params is not None else ArmParams()
         if not isinstance(self.params, ArmParams):
             raise TypeError(f"params must be an ArmParams, got {type(self.params).__name__}")
         self.prefix = arm_prefix(self.params)
         self.directory = Path(directory) if directory is not None else None  # None: the default directory
-        self._lib, self.manifest_entry = load_library(
-            self.prefix, "arm", self.params.to_dict(), Path(directory) if directory is not None else None
-        )
+        self.build = check_build_policy(build)
+        params = self.params
+        self._lib, self.manifest_entry = load_or_build(
+            self.prefix, "arm", self.params.to_dict(), self.directory, build,
+            lambda d, cc: build_arm(params, directory=d, cc=cc), "the arm's model")
         specs = self.manifest_entry["functions"]
         missing = [n for n in EXPOSED_ARM_FUNCTIONS if n not in specs]
         if missing:

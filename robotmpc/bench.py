@@ -255,7 +255,9 @@ def table(result: dict) -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="robotmpc bench", description="per-cycle latency of LQ, LM, LMT and peers")
+    ap = argparse.ArgumentParser(prog="robotmpc bench", description="per-cycle latency of LQ, LM, LMT and peers",
+                                 epilog="example: robotmpc bench --cycles 10000 --controllers lq,lmt,lmt-python "
+                                        "--json bench.json")
     ap.add_argument("--cycles", type=int, default=10000, help="timed cycles per controller (default 10000)")
     ap.add_argument("--controllers", default=",".join(available()),
                     help=f"comma-separated subset of {','.join(ALL)} (default: all installed)")

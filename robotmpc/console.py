@@ -13,32 +13,48 @@ from rich import box
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
+from rich.text import Text
+
+
+class _Bar:
+    """What `progress` yields: ``bar.advance(n=1, note="")`` (or ``bar()``)."""
+
+    def __init__(self, progress=None, task=None, description: str = ""):
+        self._p, self._t, self._d = progress, task, description
+
+    def advance(self, n: int = 1, note: str = "") -> None:
+        if self._p is not None:
+            self._p.update(self._t, advance=n, description=f"{self._d} {note}".rstrip() if note else None)
+
+    __call__ = advance
 
 
 @contextmanager
 def progress(total: int, description: str, enabled: bool = True):
-    """``with progress(n, "study") as advance: ... advance()`` (one task done).
+    """``with progress(n, "study") as bar: ... bar.advance(note="...")`` (one
+    unit done; ``bar()`` is the same).
 
     Drawn on stderr when it is a terminal and ``enabled``; otherwise
-    ``advance`` does nothing.
+    nothing is drawn.
     """
     console = Console(stderr=True)
     if not (enabled and console.is_terminal):
-        yield lambda n=1: None
+        yield _Bar()
         return
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                TextColumn("eta"), TimeRemainingColumn())
-    with Progress(*columns, console=console, transient=False) as bar:
-        tid = bar.add_task(description, total=total)
-        yield lambda n=1: bar.advance(tid, n)
+    with Progress(*columns, console=console, transient=False) as p:
+        yield _Bar(p, p.add_task(description, total=max(1, total)), description)
 
 
 def print_table(title: str, columns: list[str], rows: list[list[str]]) -> None:
-    """A table on stdout (boxed on a terminal, plain text otherwise)."""
+    """A table on stdout (boxed on a terminal, plain text otherwise); cells
+    are plain text (no rich markup: ``[rad]`` stays ``[rad]``)."""
     console = Console()
-    table = Table(title=title, box=box.SIMPLE_HEAVY if console.is_terminal else box.ASCII)
+    table = Table(title=Text(title), box=box.SIMPLE_HEAVY if console.is_terminal else box.ASCII,
+                  show_header=any(columns))
     for c in columns:
-        table.add_column(c)
+        table.add_column(Text(c))
     for r in rows:
-        table.add_row(*r)
+        table.add_row(*(Text(str(v)) for v in r))
     console.print(table)

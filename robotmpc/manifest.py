@@ -46,9 +46,12 @@ class NotBuiltError(GeneratedCodeError):
 
 
 def default_directory() -> Path:
-    """Where generated code lives: $ROBOTMPC_GENERATED_DIR or <repo>/generated."""
-    env = os.environ.get("ROBOTMPC_GENERATED_DIR")
-    return Path(env) if env else REPO_ROOT / "generated"
+    """Where generated code lives when no directory is given:
+    $ROBOTMPC_GENERATED_DIR, the checkout's ``generated/``, or the per-user
+    cache (`robotmpc.locate.generated_directory`)."""
+    from .locate import generated_directory
+
+    return generated_directory(None)[0]
 
 
 def _sha256_bytes(data: bytes) -> str:
@@ -131,8 +134,8 @@ def load_library(prefix: str, kind: str, parameters: dict, directory: Path | Non
         any recorded hash or version differs from what is asked for now.
     """
     directory = Path(directory) if directory is not None else default_directory()
-    hint = "run `make codegen`" + ("" if kind != "arm" or parameters == ArmParams().to_dict()
-                                   else " or robotmpc.codegen.build_arm(params, directory)")
+    hint = "run `robotmpc codegen` (`make codegen` in a checkout), or load with build=\"auto\"" + (
+        "" if kind != "arm" or parameters == ArmParams().to_dict() else " or robotmpc.codegen.build_arm(params, directory)")
     if kind == "cycle":
         hint += (" (it builds the paper arm's cycle in the paper's layout and with the soft policy), or for "
                  "this arm and layout robotmpc.cycle_codegen.build_cycle(arm.params, config, directory)")

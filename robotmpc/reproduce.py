@@ -19,10 +19,10 @@ from . import __version__, files
 from .arm import Arm
 from .controllers import CycleLinearAlgebra
 from .figures import plot_robustness, plot_run, plot_sweep
-from .progress import Progress
+from .console import progress as progress_bar
 from .runs import run_record, run_scenario, write_json
 from .scenarios import paper_scenarios
-from .sweep import NULL_STREAM, sweep, sweep_markdown
+from .sweep import sweep, sweep_markdown
 
 REPRODUCE_SCHEMA = "robotmpc.reproduce/1"
 PAPER_J = {"lm-late": 36442.0, "lmt-late": 35757.0}
@@ -250,7 +250,7 @@ def reproduce(out: str | Path, with_sweep: bool = True, progress: bool = True, w
     arm = Arm(scenarios[0].arm)
     linalg = CycleLinearAlgebra(tol=scenarios[0].controller_config.riccati_tol)
     records, runs = {}, []
-    with Progress(len(scenarios), "scenarios", stream=None if progress else NULL_STREAM) as bar:
+    with progress_bar(len(scenarios), "scenarios", progress) as bar:
         for sc in scenarios:
             res = run_scenario(sc, arm, linalg)
             rec = run_record(sc, res)

@@ -29,11 +29,11 @@ from .arm import Arm
 from .disturbance import Disturbance
 from .manifest import GeneratedCodeError
 from .plants import PlantSpec, lumped_payload, make_plant
-from .progress import Progress
+from .console import progress as progress_bar
 from .runs import run_scenario
 from .scenarios import Scenario
 from .simulation import tracking_error
-from .sweep import NULL_STREAM, sweep
+from .sweep import sweep
 
 SCHEMA = "robotmpc.robustness/1"
 CONTROLLERS = ("lq", "lm", "lmt", "mpc")
@@ -115,7 +115,7 @@ def study(windows: dict[str, Scenario], arm: Arm, linalg, controllers=CONTROLLER
     disturbances = {"none": Disturbance(), **{w: sc.disturbance for w, sc in windows.items()}}
     rows = []
     total = len(cases) * len(disturbances) * len(controllers) * 2
-    with Progress(total, "robustness", stream=None if progress else NULL_STREAM) as bar:
+    with progress_bar(total, "robustness", progress) as bar:
         for case in cases:
             spec = case_spec(case, engine)
             plant = make_plant(spec, arm.params, arm=arm)

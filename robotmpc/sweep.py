@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .progress import Progress
+from .console import progress as progress_bar
 from .runs import run_scenario
 from .scenarios import Scenario
 
@@ -37,7 +37,7 @@ def sweep(scenarios: dict[str, Scenario], arm, linalg, controllers=("lq", "lm", 
     grid = np.round(np.arange(0.0, 0.601, 0.02), 4) if grid is None else np.asarray(grid, float)
     total = len(scenarios) * len(controllers) * (len(grid) + bisection_steps + 2)
     out = {"windows": {}, "bisection_steps": bisection_steps}
-    with Progress(total, "sweep", stream=None if progress else NULL_STREAM) as bar:
+    with progress_bar(total, "sweep", progress) as bar:
         for wname, sc in scenarios.items():
             out["scenario_amplitude"] = max(abs(a) for a in sc.disturbance.amplitude)
             w = {"t_on": sc.disturbance.t_on, "t_off": sc.disturbance.t_off, "grid": {}, "limits": {}, "brackets": {}}
@@ -74,22 +74,6 @@ def sweep(scenarios: dict[str, Scenario], arm, linalg, controllers=("lq", "lm", 
                 w["brackets"][ctrl] = [lo, hi]
             out["windows"][wname] = w
     return out
-
-
-class _Null:
-    """A stream that swallows the progress bar (``progress=False``)."""
-
-    def write(self, *_):
-        pass
-
-    def flush(self):
-        pass
-
-    def isatty(self):
-        return False
-
-
-NULL_STREAM = _Null()
 
 
 def _first(rows: dict, verdicts: tuple[str, ...]) -> str:

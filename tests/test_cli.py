@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
+import tomllib
 
 import pytest
 
@@ -25,7 +27,7 @@ def test_simulate_writes_run_and_plot(tmp_path, capsys):
     assert rec["schema"] == "robotmpc.run/1" and rec["config"]["controller"] == "lmt"
     assert len(rec["trace"]["t"]) == 600
     assert png.stat().st_size > 10_000 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert "lm-early (lmt, c backend)" in capsys.readouterr().out
+    assert "lm-early: LMT on the c backend" in capsys.readouterr().out
     assert rec["config"]["backend"] == "c"
 
 
@@ -37,7 +39,7 @@ def test_simulate_takes_the_backend_and_both_give_the_same_run(tmp_path, capsys)
                      "--out", str(out)]) == 0
         recs[backend] = json.loads(out.read_text())
         assert recs[backend]["config"]["backend"] == backend
-        assert f"lmt-late (lmt, {backend} backend)" in capsys.readouterr().out
+        assert f"lmt-late: LMT on the {backend} backend" in capsys.readouterr().out
     assert recs["c"]["summary"]["J"] == pytest.approx(recs["python"]["summary"]["J"], rel=1e-8)
     assert recs["c"]["trace"]["status"] == recs["python"]["trace"]["status"]
     with pytest.raises(SystemExit):
@@ -125,3 +127,54 @@ def test_every_user_facing_error_is_one_line_and_exit_code_2(tmp_path, capsys, p
     assert main(["simulate", str(f), "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert err.startswith("robotmpc simulate: error: ") and message in err and err.count("\n") == 1
+
+
+# ------------------------------------------------------------------ the CLI that teaches (issue 13)
+def test_version_and_every_help_has_an_example(capsys):
+    from robotmpc import __version__
+
+    with pytest.raises(SystemExit) as e:
+        main(["--version"])
+    assert e.value.code == 0 and capsys.readouterr().out.strip() == f"robotmpc {__version__}"
+    for cmd in ("simulate", "scenarios", "plot", "reproduce", "codegen", "map", "study", "bench", "stress"):
+        with pytest.raises(SystemExit) as e:
+            main([cmd, "--help"])
+        out = capsys.readouterr().out
+        assert e.value.code == 0 and "example" in out and f"robotmpc {cmd}" in out, cmd
+
+
+def test_scenarios_lists_every_bundled_file(capsys):
+    assert main(["scenarios"]) == 0
+    out = capsys.readouterr().out
+    names = sorted(p.stem for p in PAPER_SCENARIO_DIR.glob("*.toml"))
+    assert len(names) == 6 and all(f"| {n} " in out for n in names)
+    assert "state 3.2-3.4 s" in out and "state 0.75-0.95 s" in out
+
+
+def test_simulate_by_name_without_out_prints_the_summary_and_writes_nothing(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["simulate", "lq-late"]) == 0
+    out = capsys.readouterr().out
+    pinned = tomllib.loads((Path(__file__).parent / "pinned" / "paper.toml").read_text())["scenarios"]["lq-late"]
+    assert "lq-late: LQ on the c backend" in out and f"| verdict " in out and pinned["verdict"] in out
+    assert f"{pinned['J']:.1f}" in out and "max tracking error [rad]" in out
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_plot_redraws_a_saved_run_and_refuses_other_files(tmp_path, capsys):
+    run = tmp_path / "run.json"
+    assert main(["simulate", "lmt-early", "--out", str(run)]) == 0
+    png = tmp_path / "again.png"
+    assert main(["plot", str(run), "--out", str(png)]) == 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
+    other = tmp_path / "other.json"
+    other.write_text('{"schema": "robotmpc.study/1"}')
+    capsys.readouterr()
+    assert main(["plot", str(other), "--out", str(tmp_path / "x.png")]) == 2
+    assert "not a run record" in capsys.readouterr().err and not (tmp_path / "x.png").exists()
+
+
+def test_codegen_names_a_missing_compiler(tmp_path, capsys):
+    assert main(["codegen", "--dir", str(tmp_path / "g"), "--cc", "no-such-cc"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "looked for 'no-such-cc'" in err

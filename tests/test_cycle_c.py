@@ -162,7 +162,7 @@ def test_the_cycle_library_is_guarded_like_the_arm(arm, tmp_path):
     src = d / f"{prefix}_cycle.c"
     src.write_text(src.read_text() + "\n/* edit */\n")
     with pytest.raises(GeneratedCodeError, match=rf"{prefix}_cycle\.c is missing or edited"):
-        CCycle(arm.params, "lq", ControllerConfig(), directory=d)
+        CCycle(arm.params, "lq", ControllerConfig(), directory=d, build="never")
 
 
 def test_a_pure_c_replay_gives_the_python_calls_outputs_bit_for_bit(arm, tmp_path):

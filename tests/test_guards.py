@@ -138,7 +138,7 @@ def test_untampered_copy_loads(other_dir, tmp_path):
 
 def test_missing_directory_is_refused(tmp_path):
     with pytest.raises(GeneratedCodeError, match=r"manifest\.json missing"):
-        Arm(directory=tmp_path / "nothing")
+        Arm(directory=tmp_path / "nothing", build="never")
 
 
 def test_manifest_of_other_schema_is_refused(other_dir, tmp_path):
@@ -147,14 +147,14 @@ def test_manifest_of_other_schema_is_refused(other_dir, tmp_path):
     m["schema"] = "robotmpc.generated/0"
     _write_manifest(d, m)
     with pytest.raises(GeneratedCodeError, match=r"has schema 'robotmpc\.generated/0', expected"):
-        Arm(OTHER, directory=d)
+        Arm(OTHER, directory=d, build="never")
 
 
 def test_parameters_without_build_are_refused(other_dir):
     p = ArmParams(m1=5.5)
     with pytest.raises(GeneratedCodeError,
                        match=rf"no generated arm library {codegen.arm_prefix(p)} for these parameters"):
-        Arm(p, directory=other_dir)
+        Arm(p, directory=other_dir, build="never")
 
 
 def test_manifest_with_other_description_hash_is_refused(other_dir, tmp_path):
@@ -163,7 +163,7 @@ def test_manifest_with_other_description_hash_is_refused(other_dir, tmp_path):
     m["libraries"][prefix]["description_hash"] = "0" * 64
     _write_manifest(d, m)
     with pytest.raises(GeneratedCodeError, match="was generated from another description or parameters"):
-        Arm(OTHER, directory=d)
+        Arm(OTHER, directory=d, build="never")
 
 
 def test_manifest_with_edited_parameters_is_refused(other_dir, tmp_path):
@@ -175,7 +175,7 @@ def test_manifest_with_edited_parameters_is_refused(other_dir, tmp_path):
     _write_manifest(d, m)
     assert m["libraries"][prefix]["description_hash"] == entry["description_hash"]
     with pytest.raises(GeneratedCodeError, match="was generated from another description or parameters"):
-        Arm(OTHER, directory=d)
+        Arm(OTHER, directory=d, build="never")
 
 
 def test_manifest_from_other_casadi_is_refused(other_dir, tmp_path):
@@ -184,14 +184,14 @@ def test_manifest_from_other_casadi_is_refused(other_dir, tmp_path):
     m["libraries"][prefix]["casadi_version"] = "0.0.1"
     _write_manifest(d, m)
     with pytest.raises(GeneratedCodeError, match=r"was generated with CasADi 0\.0\.1, this is"):
-        Arm(OTHER, directory=d)
+        Arm(OTHER, directory=d, build="never")
 
 
 def test_missing_source_is_refused(other_dir, tmp_path):
     d, prefix, _ = _other_copy(other_dir, tmp_path)
     (d / f"{prefix}_step.c").unlink()
     with pytest.raises(GeneratedCodeError, match=rf"generated source \S*{prefix}_step\.c is missing or edited"):
-        Arm(OTHER, directory=d)
+        Arm(OTHER, directory=d, build="never")
 
 
 def test_edited_source_is_refused(other_dir, tmp_path):
@@ -199,14 +199,14 @@ def test_edited_source_is_refused(other_dir, tmp_path):
     src = d / f"{prefix}_step.c"
     src.write_text(src.read_text() + "\n/* edit */\n")
     with pytest.raises(GeneratedCodeError, match=rf"generated source \S*{prefix}_step\.c is missing or edited"):
-        Arm(OTHER, directory=d)
+        Arm(OTHER, directory=d, build="never")
 
 
 def test_missing_library_is_refused(other_dir, tmp_path):
     d, prefix, _ = _other_copy(other_dir, tmp_path)
     (d / f"lib{prefix}.so").unlink()
     with pytest.raises(GeneratedCodeError, match=rf"shared object \S*lib{prefix}\.so is missing"):
-        Arm(OTHER, directory=d)
+        Arm(OTHER, directory=d, build="never")
 
 
 def test_tampered_library_is_refused(other_dir, tmp_path):
@@ -214,7 +214,7 @@ def test_tampered_library_is_refused(other_dir, tmp_path):
     lib = d / f"lib{prefix}.so"
     lib.write_bytes(lib.read_bytes() + b"\0")
     with pytest.raises(GeneratedCodeError, match=r"does not match the manifest \(rebuilt by hand\?\)"):
-        Arm(OTHER, directory=d)
+        Arm(OTHER, directory=d, build="never")
 
 
 def test_library_embedding_other_description_hash_is_refused(other_dir, tmp_path):
@@ -244,7 +244,7 @@ def test_library_embedding_other_description_hash_is_refused(other_dir, tmp_path
     assert fake.encode() in data and real.encode() not in data
     assert manifest.spec_hash(edited["functions"]).encode() in data
     with pytest.raises(GeneratedCodeError, match=rf"lib{prefix}\.so embeds another description hash"):
-        Arm(OTHER, directory=d)
+        Arm(OTHER, directory=d, build="never")
 
 
 def test_manifest_with_edited_shapes_is_refused(other_dir, tmp_path):
@@ -255,7 +255,7 @@ def test_manifest_with_edited_shapes_is_refused(other_dir, tmp_path):
     m["libraries"][prefix]["functions"]["step"]["outputs"] = [["x_next", [2]]]
     _write_manifest(d, m)
     with pytest.raises(GeneratedCodeError, match=r"the function shapes in \S*manifest\.json were edited since"):
-        Arm(OTHER, directory=d)
+        Arm(OTHER, directory=d, build="never")
 
 
 # The controllers' linear algebra goes through the same loader.
@@ -319,7 +319,7 @@ def test_tampered_linalg_is_refused(linalg_dir, tmp_path, tamper, message):
     prefix = codegen.linalg_prefix()
     tamper(d, prefix, _manifest(d)["libraries"][prefix])
     with pytest.raises(GeneratedCodeError, match=message):
-        CycleLinearAlgebra(d)
+        CycleLinearAlgebra(d, build="never")
 
 
 def test_complex_input_is_refused(arm):

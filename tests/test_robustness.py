@@ -97,7 +97,7 @@ def test_a_controller_of_an_arm_built_elsewhere_finds_its_cycle_there_and_the_li
 
     lumped = lumped_payload(params, 0.5)
     build_arm(lumped, directory=tmp_path)  # the arm only: no cycle, no linear algebra there
-    arm = Arm(lumped, directory=tmp_path)
+    arm = Arm(lumped, directory=tmp_path, build="never")  # never: no first-use build of its cycle either
     with pytest.warns(RuntimeWarning, match="no C cycle is built"):
         ctrl = LMT(arm=arm)
     assert ctrl.backend == "python"

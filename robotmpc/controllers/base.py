@@ -118,7 +118,7 @@ class Controller:
             # The arm's build directory holds its cycles too (the linear algebra stays where directory says).
             cycle_dir = directory if directory is not None or arm is None else getattr(arm, "directory", None)
             try:
-                self._cycle = CCycle(params, self.name, self.config, cycle_dir)
+                self._cycle = CCycle(params, self.name, self.config, cycle_dir, getattr(arm, "build", "auto"))
             except NotBuiltError:
                 # Same answers (tests/test_cycle_c_equivalence.py), only slower: say so.
                 warnings.warn(f"{self.name}: no C cycle is built for this arm and controller layout (horizon "
@@ -127,7 +127,8 @@ class Controller:
                               f"which gives the same answers. Build it with robotmpc.cycle_codegen.build_cycle("
                               f"arm.params, config, directory)", RuntimeWarning, stacklevel=_caller_level())
                 self.backend = "python"
-        self.linalg = linalg if linalg is not None else CycleLinearAlgebra(directory, tol=self.config.riccati_tol)
+        self.linalg = linalg if linalg is not None else CycleLinearAlgebra(directory, tol=self.config.riccati_tol,
+                                                                           build=getattr(arm, "build", "auto"))
         c = self.config
         self._R_ml = c.R * c.ml_factor
         self._u_max = c.u_max.tolist()

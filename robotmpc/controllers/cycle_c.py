@@ -21,7 +21,7 @@ import osqp
 from .. import contract
 from ..contract import InputError
 from ..cycle_header import ARRAYS, result_fields, settings_fields
-from ..manifest import load_library
+from ..locate import load_or_build
 from ..params import ArmParams
 from .result import ControlResult, ControlStatus, fast_result, fast_times
 
@@ -106,14 +106,21 @@ class CCycle:
         If the C side refuses the settings (the message names the field).
     """
 
-    def __init__(self, params: ArmParams, controller: str, config, directory: str | Path | None = None):
-        from ..cycle_codegen import cycle_parameters, cycle_prefix
+    def __init__(self, params: ArmParams, controller: str, config, directory: str | Path | None = None,
+                 build: str = "auto"):
+        from ..cycle_codegen import build_cycle, cycle_parameters, cycle_prefix, layout, layout_config
 
         if controller not in CONTROLLER_IDS:
             raise ValueError(f"controller must be one of {sorted(CONTROLLER_IDS)}, got {controller!r}")
         prefix = cycle_prefix(params, config, controller)
-        lib, entry = load_library(prefix, "cycle", cycle_parameters(params, config, controller),
-                                  Path(directory) if directory is not None else None)
+        parameters = cycle_parameters(params, config, controller)
+        # First-use builds cover the layouts `robotmpc codegen` builds (the paper's, with either
+        # policy), for any arm; another layout is built on request (build_cycle), not at start-up.
+        lay = parameters["layout"]
+        built_by_default = lay in [layout(type(config)(policy=p), controller) for p in ("saturate", "soft")]
+        builder = (lambda d, cc: build_cycle(params, layout_config(lay), d, cc)) if built_by_default else None
+        lib, entry = load_or_build(prefix, "cycle", parameters, Path(directory) if directory is not None else None,
+                                   build, builder, f"the control cycle in C ({controller}, {lay['policy']} policy)")
         self._lib = lib
         self.prefix = prefix
         self.library = Path(lib._name)

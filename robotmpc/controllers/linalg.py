@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 import scipy.linalg as sla
 
-from ..codegen import linalg_parameters, linalg_prefix
-from ..manifest import load_library
+from ..codegen import build_linalg, linalg_parameters, linalg_prefix
+from ..locate import load_or_build
 from ..native import NativeFunction
 
 
@@ -30,6 +30,9 @@ class CycleLinearAlgebra:
     tol : float
         Largest accepted relative residual of a generated solution (its
         convergence indicator must also be below `CONVERGED`).
+    build : {"auto", "never"}
+        Build the library on first use when it is missing or stale (see
+        `robotmpc.locate`), or refuse.
 
     Attributes
     ----------
@@ -40,10 +43,11 @@ class CycleLinearAlgebra:
     # Largest accepted convergence indicator (norm of the last doubled matrix).
     CONVERGED = 1e-12
 
-    def __init__(self, directory: str | Path | None = None, tol: float = 1e-8):
+    def __init__(self, directory: str | Path | None = None, tol: float = 1e-8, build: str = "auto"):
         prefix = linalg_prefix()
         params = linalg_parameters()
-        lib, entry = load_library(prefix, "linalg", params, Path(directory) if directory is not None else None)
+        lib, entry = load_or_build(prefix, "linalg", params, Path(directory) if directory is not None else None, build,
+                                   lambda d, cc: build_linalg(directory=d, cc=cc), "the controllers' linear algebra")
         self._lib = lib  # keep the shared object alive
         self.block = params["prediction_block"]
         specs = entry["functions"]

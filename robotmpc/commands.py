@@ -1,0 +1,156 @@
+"""What each ``robotmpc`` command does (`robotmpc.cli` parses the command line)."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def simulate(args) -> int:
+    from .arm import Arm
+    from .console import print_table
+    from .figures import plot_run
+    from .runs import run_record, run_scenario, write_json
+    from .scenarios import load_scenario
+
+    sc = load_scenario(bundled_or_path(args.scenario))
+    if args.controller:
+        sc = sc.with_controller(args.controller)
+    if args.backend:
+        sc = sc.with_backend(args.backend)
+    arm = Arm(sc.arm)
+    t0 = time.perf_counter()
+    res = run_scenario(sc, arm)
+    elapsed = time.perf_counter() - t0
+    rec = run_record(sc, res)
+    if args.out is not None:
+        write_json(args.out, rec)
+    if args.plot:
+        plot_run(rec, args.plot)
+    s = res.summary
+    rows = [["verdict", s.verdict + ("" if s.stable else " (UNSTABLE)")], ["J", f"{s.J:.1f}"],
+            ["max tracking error [rad]", f"{s.max_tracking_error:.4f}"],
+            ["final tracking error [rad]", f"{s.final_tracking_error:.2g}"],
+            ["saturated / infeasible steps", f"{s.saturated_steps} / {s.infeasible_steps}"],
+            ["max |u| [N m]", ", ".join(f"{v:.1f}" for v in s.max_abs_u)],
+            ["periods", f"{s.steps} in {elapsed:.2f} s"]]
+    if s.stop_reason:
+        rows.append(["stopped", f"at t = {s.diverged_at:.2f} s: {s.stop_reason}"])
+    print_table(f"{sc.name}: {sc.controller.upper()} on the {res.backend or 'python'} backend", ["", ""], rows)
+    for what, path in (("run record", args.out), ("figure", args.plot)):
+        if path is not None:
+            print(f"wrote {what} {path}")
+    return 0
+
+
+def bundled_or_path(arg: Path) -> Path:
+    """A scenario file's path; a bare name (``lmt-late``) that is no file
+    here names a bundled one."""
+    from .scenarios import PAPER_SCENARIO_DIR
+
+    if not arg.exists() and not arg.suffix and len(arg.parts) == 1 and (PAPER_SCENARIO_DIR / f"{arg}.toml").is_file():
+        return PAPER_SCENARIO_DIR / f"{arg}.toml"
+    return arg
+
+
+def reproduce(args) -> int:
+    from .reproduce import reproduce
+
+    res = reproduce(args.out, with_sweep=not args.no_sweep, with_robustness=not args.no_robustness)
+    for c in res["claims"]:
+        print(f"{'HOLDS ' if c['holds'] else 'FAILS '} {c['id']}: {c['evidence']}")
+    print(f"wrote {Path(args.out) / 'results.md'}")
+    return 0
+
+
+def executor(args):
+    from .executors import make_executor
+
+    return make_executor(args.executor, args.workers, args.scheduler)
+
+
+def margin_map(args) -> int:
+    from .console import print_table
+    from .margin_map import lmt_vs_lm, margin_map, onset_grid
+
+    start, stop, step = args.onsets
+    onsets = onset_grid(start, stop, step)
+    with executor(args) as ex:
+        m = margin_map(args.out, ex, onsets, tuple(args.controllers), tuple(args.channels), args.window,
+                       args.bisection_steps, args.base, args.resume)
+    rows = []
+    for ch, e in m["channels"].items():
+        for c in m["controllers"]:
+            v = e["margins"][c]
+            rows.append([ch, c.upper(), f"{min(v):.4f}", f"{np.median(v):.4f}", f"{max(v):.4f}"])
+        if "lmt_minus_lm" in e:
+            d = lmt_vs_lm(e, 1e-12)
+            rows.append([ch, "LMT - LM", f"above at {d['above']}", f"below at {d['below']}", f"mean {d['mean']:+.4f}"])
+    print_table(f"margin map: {len(onsets)} onsets, {m['run_info']['tasks']} tasks in {m['run_info']['seconds']} s "
+                f"({m['run_info']['executor']}, {m['run_info']['workers']} workers)",
+                ["channel", "controller", "min", "median", "max"], rows)
+    print(f"wrote {Path(args.out) / 'map.json'}, map.md, map.png")
+    return 0
+
+
+def study(args) -> int:
+    from .console import print_table
+    from .study import run_study
+    from .study_file import load_study
+
+    st = load_study(args.file).with_counts(args.samples, args.seed)
+    with executor(args) as ex:
+        r = run_study(st, args.out, ex, resume=args.resume)
+    rows = [[cid, "-" if v["holds"] is None else f"{100 * v['holds']:.1f}%",
+             f"[{100 * v['ci_low']:.1f}, {100 * v['ci_high']:.1f}]", str(v["n"])] for cid, v in r["claims"].items()]
+    info = r["run_info"]
+    print_table(f"study {r['study']}: {r['samples']} samples (seed {r['seed']}), {r['valid_samples']} valid; "
+                f"{info['samples_run_now']} run now in {info['seconds']} s ({info['executor']}, {info['workers']} workers)",
+                ["claim", "holds", "95% Wilson", "n"], rows)
+    print(f"wrote {Path(args.out) / 'study.json'}, study.md, samples/")
+    return 0
+
+
+def codegen(args) -> int:
+    from .locate import build_all, generated_directory
+
+    d, origin = generated_directory(args.dir)
+    t0 = time.perf_counter()
+    build_all(d, args.cc, report=print)
+    print(f"built every library into {d} ({origin}) in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+def scenarios(args) -> int:
+    from .console import print_table
+    from .scenarios import PAPER_SCENARIO_DIR, load_scenario
+
+    rows = []
+    for path in sorted(PAPER_SCENARIO_DIR.glob("*.toml")):
+        sc = load_scenario(path)
+        d = sc.disturbance
+        rows.append([path.stem, sc.controller.upper(), f"{d.channel} {d.t_on:g}-{d.t_off:g} s", sc.description])
+    print_table(f"bundled scenario files ({PAPER_SCENARIO_DIR})", ["name", "controller", "disturbance", "what it is"],
+                rows)
+    print("run one: robotmpc simulate NAME (e.g. robotmpc simulate lmt-late); to vary one, copy its file and edit it")
+    return 0
+
+
+def plot(args) -> int:
+    import json
+
+    from .figures import plot_run
+
+    try:
+        record = json.loads(Path(args.run).read_text())
+    except FileNotFoundError:
+        raise ValueError(f"{args.run}: no such run record") from None
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{args.run}: not a run record (invalid JSON: {exc})") from None
+    if not isinstance(record, dict) or record.get("schema") != "robotmpc.run/1":
+        raise ValueError(f"{args.run}: not a run record (schema robotmpc.run/1, from robotmpc simulate --out)")
+    plot_run(record, args.out)
+    print(f"wrote {args.out}")
+    return 0

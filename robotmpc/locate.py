@@ -1,0 +1,177 @@
+"""Where the generated code lives, and its build on first use.
+
+Resolution order of the generated-code directory (`generated_directory`):
+
+1. the ``directory=`` argument;
+2. ``$ROBOTMPC_GENERATED_DIR``;
+3. the checkout's ``generated/`` when robotmpc runs from a source tree
+   (a ``pyproject.toml`` and ``codegen/generate.py`` beside the package);
+4. the per-user cache, ``platformdirs.user_cache_dir("robotmpc")/<key>``,
+   one subdirectory per description (`cache_key`: the describing modules,
+   the CasADi and OSQP versions), so two robotmpc versions never share a
+   build.
+
+`load_or_build` is the loader every compiled object goes through: it loads
+the library through the manifest's guard (`robotmpc.manifest.load_library`)
+and, when there is no valid build and ``build="auto"`` (the default), builds
+it -- the same describe -> generate -> build -> manifest path as
+``robotmpc codegen`` -- under a file lock in that directory, so that two
+processes starting at once build once and neither reads a half-written
+object, and logs one line saying what it built and how long it took. A stale
+or foreign object is never used: under ``"auto"`` it is rebuilt (logged),
+under ``"never"`` (for real-time deployments that must not compile at start)
+it is refused with the guard's error. A failed build names the compiler.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+import shutil
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+BUILD_POLICIES = ("auto", "never")
+REPO_ROOT = Path(__file__).resolve().parents[1]
+_log = logging.getLogger("robotmpc")
+
+
+def checkout_root() -> Path | None:
+    """The source tree robotmpc runs from, or None (an installed package)."""
+    if (REPO_ROOT / "pyproject.toml").is_file() and (REPO_ROOT / "codegen" / "generate.py").is_file():
+        return REPO_ROOT
+    return None
+
+
+def cache_key() -> str:
+    """16 hex digits naming a cache subdirectory: every describing module's
+    text, the generated API's format, the CasADi and OSQP versions."""
+    import casadi
+    import osqp
+
+    from .manifest import _DESCRIPTION_MODULES, _EXTRA_MODULES, FORMAT_VERSION
+
+    here = Path(__file__).resolve().parent
+    names = sorted(set(_DESCRIPTION_MODULES) | {m for ms in _EXTRA_MODULES.values() for m in ms})
+    h = hashlib.sha256()
+    for name in names:
+        h.update(name.encode())
+        h.update((here / name).read_bytes())
+    h.update(f"format={FORMAT_VERSION};casadi={casadi.__version__};osqp={osqp.__version__}".encode())
+    return h.hexdigest()[:16]
+
+
+def cache_directory() -> Path:
+    """This description's subdirectory of the per-user cache."""
+    import platformdirs
+
+    return Path(platformdirs.user_cache_dir("robotmpc")) / cache_key()
+
+
+def generated_directory(directory: str | Path | None = None) -> tuple[Path, str]:
+    """The generated-code directory and where it came from (``"argument"``,
+    ``"environment"``, ``"checkout"`` or ``"user cache"``); see the module
+    docstring."""
+    if directory is not None:
+        return Path(directory), "argument"
+    env = os.environ.get("ROBOTMPC_GENERATED_DIR")
+    if env:
+        return Path(env), "environment"
+    root = checkout_root()
+    if root is not None:
+        return root / "generated", "checkout"
+    return cache_directory(), "user cache"
+
+
+def check_build_policy(build: str) -> str:
+    if build not in BUILD_POLICIES:
+        raise ValueError(f"build must be one of {BUILD_POLICIES}, got {build!r}")
+    return build
+
+
+def _compiler_check(cc: str) -> None:
+    if shutil.which(cc) is None:
+        raise BuildError(f"building the generated C needs a C compiler: looked for {cc!r} on PATH and found none "
+                         f"(install gcc, or set $CC to one), or use a directory that holds a build "
+                         f"($ROBOTMPC_GENERATED_DIR)")
+
+
+class BuildError(RuntimeError):
+    """A first-use build that could not run (no compiler, a failed compile)."""
+
+
+def load_or_build(prefix: str, kind: str, parameters: dict, directory: str | Path | None, build: str,
+                  builder: Callable[[Path, str], object] | None, what: str):
+    """Load a generated library, building it first when allowed.
+
+    Parameters
+    ----------
+    prefix, kind, parameters
+        As `robotmpc.manifest.load_library`.
+    directory : path or None
+        Resolved by `generated_directory`.
+    build : {"auto", "never"}
+    builder : callable or None
+        ``builder(directory, cc)`` builds the library (None: this library is
+        never built on first use, e.g. a controller layout ``robotmpc
+        codegen`` does not build; the guard's error is raised as it is).
+    what : str
+        What is built, for the log line.
+
+    Returns
+    -------
+    (ctypes.CDLL, dict)
+        The library and its manifest entry.
+    """
+    from filelock import FileLock
+
+    from .manifest import GeneratedCodeError, load_library
+
+    check_build_policy(build)
+    d, origin = generated_directory(directory)
+    try:
+        return load_library(prefix, kind, parameters, d)
+    except GeneratedCodeError as exc:
+        if build == "never" or builder is None:
+            raise
+        first = exc
+    d.mkdir(parents=True, exist_ok=True)
+    with FileLock(str(d / ".robotmpc-build.lock")):
+        try:
+            return load_library(prefix, kind, parameters, d)  # another process built it while we waited
+        except GeneratedCodeError:
+            pass
+        cc = os.environ.get("CC", "gcc")
+        _compiler_check(cc)
+        t0 = time.perf_counter()
+        try:
+            builder(d, cc)
+        except (OSError, RuntimeError) as exc:
+            raise BuildError(f"building {what} into {d} with {cc!r} failed: {exc}") from exc
+        reason = "no build was there" if type(first).__name__ == "NotBuiltError" else f"the build there was refused: {first}"
+        _log.warning("robotmpc: built %s into %s (%s) in %.1f s (first use: %s)", what, d, origin,
+                     time.perf_counter() - t0, reason)
+    return load_library(prefix, kind, parameters, d)
+
+
+def build_all(directory: str | Path | None = None, cc: str = "gcc", report: Callable[[str], None] | None = None) -> Path:
+    """Describe, generate and build every library ``robotmpc codegen`` (``make
+    codegen``) builds into ``directory`` (resolved as `generated_directory`),
+    under the same lock as first-use builds; returns the directory."""
+    from filelock import FileLock
+
+    from . import codegen, cycle_codegen, qp_codegen
+
+    d, _ = generated_directory(directory)
+    d.mkdir(parents=True, exist_ok=True)
+    _compiler_check(cc)
+    with FileLock(str(d / ".robotmpc-build.lock")):
+        for label, build in {**codegen.BUILDERS, **qp_codegen.BUILDERS, **cycle_codegen.BUILDERS}.items():
+            t0 = time.perf_counter()
+            entry = build(directory=d, cc=cc)
+            if report is not None:
+                report(f"{label}: {entry['library']} ({len(entry['functions'])} functions) in "
+                       f"{time.perf_counter() - t0:.1f} s")
+    return d
