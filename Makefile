@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: install codegen test bench bench-c stress reproduce map study pin mutate clean
+.PHONY: install codegen lint docs test bench bench-c stress reproduce map study pin mutate clean
 
 install: $(STAMP)
 
@@ -18,7 +18,17 @@ $(STAMP): pyproject.toml
 codegen: install
 	$(PY) codegen/generate.py --out generated
 
-test: install codegen
+# ruff's lint and format check (configured in pyproject.toml); `ruff format .` fixes the format.
+lint: install
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+
+# The Sphinx site (docs/): the API from the numpydoc docstrings and the README's sections as
+# pages; warnings are errors, so an undocumented or misnamed parameter fails the build.
+docs: install
+	$(PY) -m sphinx -E -a -W --keep-going -q -b html docs build/docs
+
+test: install lint docs codegen
 	$(PY) -m pytest
 
 bench: install codegen

@@ -26,21 +26,31 @@ from robotmpc.simulation import simulate
 def main() -> int:
     scenarios = paper_scenarios()
     arm, la = Arm(scenarios[0].arm), CycleLinearAlgebra()
-    print(f"{'scenario':<10} {'controller':<10} {'status':>7} {'max |du|':>10} {'max |alpha|,|beta|':>19} "
-          f"{'J rel':>9}")
+    print(f"{'scenario':<10} {'controller':<10} {'status':>7} {'max |du|':>10} {'max |alpha|,|beta|':>19} {'J rel':>9}")
     worst = 0.0
     for sc in scenarios:
         for name in (sc.controller, "mpc"):
             cls = MPC if name == "mpc" else CONTROLLERS[name]
-            runs = [simulate(arm, cls(sc.controller_config, arm=arm, linalg=la, backend=b), sc.trajectory,
-                             sc.disturbance, sc.duration, sc.stability) for b in ("python", "c")]
+            runs = [
+                simulate(
+                    arm,
+                    cls(sc.controller_config, arm=arm, linalg=la, backend=b),
+                    sc.trajectory,
+                    sc.disturbance,
+                    sc.duration,
+                    sc.stability,
+                )
+                for b in ("python", "c")
+            ]
             a, c = (r.trace for r in runs)
             du = float(np.abs(c.u_command - a.u_command).max())
             ab = float(max(np.abs(c.alpha - a.alpha).max(), np.abs(c.beta - a.beta).max()))
             rel = abs(runs[1].summary.J / runs[0].summary.J - 1.0)
             worst = max(worst, du)
-            print(f"{sc.name:<10} {name:<10} {'same' if a.status == c.status else 'DIFFER':>7} {du:>10.2e} "
-                  f"{ab:>19.2e} {rel:>9.1e}")
+            print(
+                f"{sc.name:<10} {name:<10} {'same' if a.status == c.status else 'DIFFER':>7} {du:>10.2e} "
+                f"{ab:>19.2e} {rel:>9.1e}"
+            )
     return 0 if worst <= 1e-7 else 1
 
 

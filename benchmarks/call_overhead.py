@@ -36,11 +36,13 @@ def main(argv: list[str] | None = None) -> int:
         "loading one input array": lambda: cy._load("dx", cy._dx, dx),
         "loading the U_N window": lambda: cy._window(U, X),
         "reading the C result": lambda: cy._answer(0),
-        "  of which fast_result(...)": lambda: fast_result(dx, 0.0, 0.0, ControlStatus.OPTIMAL_CONSTRAINED, 1.0,
-                                                           0.0, "s", 3, None),
+        "  of which fast_result(...)": lambda: fast_result(
+            dx, 0.0, 0.0, ControlStatus.OPTIMAL_CONSTRAINED, 1.0, 0.0, "s", 3, None
+        ),
         "  of which fast_times(...)": lambda: fast_times(1, 2, 3, 4, 5),
-        "(ControlResult(...) instead)": lambda: ControlResult(dx, 0.0, 0.0, ControlStatus.OPTIMAL_CONSTRAINED, 1.0,
-                                                              0.0, "s", 3, None),
+        "(ControlResult(...) instead)": lambda: ControlResult(
+            dx, 0.0, 0.0, ControlStatus.OPTIMAL_CONSTRAINED, 1.0, 0.0, "s", 3, None
+        ),
         "(PhaseTimes(...) instead)": lambda: PhaseTimes(1, 2, 3, 4, 5),
     }
     for f in pieces.values():  # warm

@@ -37,8 +37,10 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     arm = Arm()
     for cls in (LM, LMT):
-        cut, ctl = cls(ControllerConfig(deadline_us=args.deadline_us), arm=arm), cls(ControllerConfig(deadline_us=1e7),
-                                                                                     arm=arm)
+        cut, ctl = (
+            cls(ControllerConfig(deadline_us=args.deadline_us), arm=arm),
+            cls(ControllerConfig(deadline_us=1e7), arm=arm),
+        )
         rng = np.random.default_rng(args.seed)
         ratios, qp = [], 0
         for _ in range(args.cycles):
@@ -54,8 +56,10 @@ def main(argv=None) -> int:
         r = np.array(ratios)
         line = f"{cls.name}: {2 * args.cycles} cycles, {qp} with a QP, {r.size} cut by the {args.deadline_us:g} us deadline"
         if r.size:
-            line += (f"; fallback cost / optimum: median {np.median(r):.4f}, p90 {np.percentile(r, 90):.4f}, "
-                     f"max {r.max():.4f}")
+            line += (
+                f"; fallback cost / optimum: median {np.median(r):.4f}, p90 {np.percentile(r, 90):.4f}, "
+                f"max {r.max():.4f}"
+            )
         print(line)
     return 0
 

@@ -44,8 +44,10 @@ def _fly(ctrl, sc, arm, start: int, cycles: int):
 
 def _row(name, us, qp, statuses, err):
     p = lambda q: float(np.percentile(us, q))  # noqa: E731
-    print(f"{name:>8} {len(us):6d} {us.min():9.0f} {p(50):9.0f} {p(99):9.0f} {us.max():9.0f} "
-          f"{float(np.median(qp)):9.0f} {err:10.4f}  {dict(statuses)}")
+    print(
+        f"{name:>8} {len(us):6d} {us.min():9.0f} {p(50):9.0f} {p(99):9.0f} {us.max():9.0f} "
+        f"{float(np.median(qp)):9.0f} {err:10.4f}  {dict(statuses)}"
+    )
 
 
 def main(argv=None) -> int:
@@ -65,10 +67,14 @@ def main(argv=None) -> int:
     import casadi
 
     do_mpc = _import_do_mpc()  # quietly (do-mpc warns about its optional extras on import)
-    print(f"{args.scenario}, cycles {args.start}..{args.start + args.cycles - 1}; python {platform.python_version()}, "
-          f"do-mpc {do_mpc.__version__}, casadi {casadi.__version__} (IPOPT, MUMPS)")
-    print(f"{'':>8} {'cycles':>6} {'min':>9} {'p50':>9} {'p99':>9} {'max':>9} {'solve p50':>9} {'max error':>10}"
-          "  statuses   [us; rad]")
+    print(
+        f"{args.scenario}, cycles {args.start}..{args.start + args.cycles - 1}; python {platform.python_version()}, "
+        f"do-mpc {do_mpc.__version__}, casadi {casadi.__version__} (IPOPT, MUMPS)"
+    )
+    print(
+        f"{'':>8} {'cycles':>6} {'min':>9} {'p50':>9} {'p99':>9} {'max':>9} {'solve p50':>9} {'max error':>10}"
+        "  statuses   [us; rad]"
+    )
     peer = DoMPC(sc.controller_config, arm=arm)
     _row(peer.name, *_fly(peer, sc, arm, args.start, args.cycles))
     if args.compare != "none":

@@ -55,8 +55,10 @@ def main(argv=None) -> int:
         "forward_dynamics": (lambda: arm.forward_dynamics(x, u), lambda: sym["forward_dynamics"](x, u)),
         "inverse_dynamics": (lambda: arm.inverse_dynamics(q, dq, ddq), lambda: sym["inverse_dynamics"](q, dq, ddq)),
     }
-    print(f"robotmpc model calls, {args.calls} interleaved calls each, on {platform.processor() or platform.machine()}"
-          f" ({platform.python_implementation()} {platform.python_version()})")
+    print(
+        f"robotmpc model calls, {args.calls} interleaved calls each, on {platform.processor() or platform.machine()}"
+        f" ({platform.python_implementation()} {platform.python_version()})"
+    )
     print("shared machine: absolute times are noisy, the ratio (same run, interleaved) is the figure to compare")
     print(f"{'function':<18} {'compiled p50':>12} {'p99':>8} {'casadi p50':>11} {'p99':>8} {'speed-up':>9}  [us]")
     for name, (fast, ref) in cases.items():

@@ -57,9 +57,11 @@ def main(argv=None) -> int:
     plants = {"model": lambda: ModelPlant(PlantSpec(), arm.params, arm=arm)}
     for k in args.substeps:
         plants[f"mujoco/{k}"] = lambda k=k: MujocoPlant(PlantSpec(engine="mujoco"), arm.params, substeps=k)
-    print(f"{args.scenario}: {int(round(sc.duration / arm.dt))} periods, {args.repeats} interleaved repetitions; "
-          f"mujoco {mujoco.__version__}; {platform.processor() or platform.machine()} "
-          f"({platform.python_implementation()} {platform.python_version()})")
+    print(
+        f"{args.scenario}: {int(round(sc.duration / arm.dt))} periods, {args.repeats} interleaved repetitions; "
+        f"mujoco {mujoco.__version__}; {platform.processor() or platform.machine()} "
+        f"({platform.python_implementation()} {platform.python_version()})"
+    )
     print("shared machine: absolute times are noisy, the ratio (same run, interleaved) is the figure to compare")
     _run(sc, arm, plants["model"]())  # warm-up (imports, caches)
     times = {name: [] for name in plants}
@@ -77,8 +79,10 @@ def main(argv=None) -> int:
     for name, ts in times.items():
         med = float(np.median(ts))
         paired = np.array(ts) / np.array(times["model"])
-        print(f"{name:<12} {med:10.3f} {min(ts):7.3f}-{max(ts):.3f} {med / base:6.2f} "
-              f"{np.median(paired):8.2f} ({paired.min():.2f}-{paired.max():.2f})  {J[name]!r}")
+        print(
+            f"{name:<12} {med:10.3f} {min(ts):7.3f}-{max(ts):.3f} {med / base:6.2f} "
+            f"{np.median(paired):8.2f} ({paired.min():.2f}-{paired.max():.2f})  {J[name]!r}"
+        )
     # The plants alone, on the model run's states and applied torques.
     n = min(len(model_trace.x), len(model_trace.u))
     xs, us = np.ascontiguousarray(model_trace.x[:n]), np.ascontiguousarray(model_trace.u[:n])

@@ -29,8 +29,11 @@ from robotmpc.files import write_text
 from robotmpc.study import run_study
 from robotmpc.study_file import load_study
 
-CONFIGS = {"local-1": lambda: LocalExecutor(1), "local-2": lambda: LocalExecutor(2),
-           "dask-2": lambda: DaskExecutor(workers=2)}
+CONFIGS = {
+    "local-1": lambda: LocalExecutor(1),
+    "local-2": lambda: LocalExecutor(2),
+    "dask-2": lambda: DaskExecutor(workers=2),
+}
 
 
 def main(argv=None) -> int:
@@ -56,18 +59,28 @@ def main(argv=None) -> int:
     out = {"samples": args.samples, "runs": runs, "repeats": args.repeats, "identical_reports": same, "executors": {}}
     for name, s in seconds.items():
         med = statistics.median(s)
-        out["executors"][name] = {"seconds_median": round(med, 2), "seconds_min": round(min(s), 2),
-                                  "seconds_max": round(max(s), 2), "runs_per_second": round(runs / med, 1),
-                                  "samples_per_second": round(args.samples / med, 2)}
+        out["executors"][name] = {
+            "seconds_median": round(med, 2),
+            "seconds_min": round(min(s), 2),
+            "seconds_max": round(max(s), 2),
+            "runs_per_second": round(runs / med, 1),
+            "samples_per_second": round(args.samples / med, 2),
+        }
     one = out["executors"]["local-1"]["runs_per_second"]
     for name in ("local-2", "dask-2"):
-        out["executors"][name]["efficiency_vs_local_1"] = round(out["executors"][name]["runs_per_second"] / (2 * one), 3)
-    print(f"study throughput: {args.samples} samples, {runs} closed-loop runs each, {args.repeats} repeats; "
-          f"identical reports: {same}")
+        out["executors"][name]["efficiency_vs_local_1"] = round(
+            out["executors"][name]["runs_per_second"] / (2 * one), 3
+        )
+    print(
+        f"study throughput: {args.samples} samples, {runs} closed-loop runs each, {args.repeats} repeats; "
+        f"identical reports: {same}"
+    )
     for name, e in out["executors"].items():
         eff = f", efficiency {e['efficiency_vs_local_1']:.2f}" if "efficiency_vs_local_1" in e else ""
-        print(f"  {name}: {e['seconds_median']} s (min {e['seconds_min']}, max {e['seconds_max']}), "
-              f"{e['runs_per_second']} runs/s, {e['samples_per_second']} samples/s{eff}")
+        print(
+            f"  {name}: {e['seconds_median']} s (min {e['seconds_min']}, max {e['seconds_max']}), "
+            f"{e['runs_per_second']} runs/s, {e['samples_per_second']} samples/s{eff}"
+        )
     if args.json_out:
         write_text(args.json_out, json.dumps(out, indent=1) + "\n")
     return 0 if same else 1

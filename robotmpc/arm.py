@@ -21,6 +21,7 @@ from .locate import check_build_policy, load_or_build
 from .native import NativeFunction, deliver
 from .params import ArmParams
 
+
 class Arm:
     """The two-link arm of the paper as compiled C.
 
@@ -67,8 +68,14 @@ class Arm:
         self.build = check_build_policy(build)
         params = self.params
         self._lib, self.manifest_entry = load_or_build(
-            self.prefix, "arm", self.params.to_dict(), self.directory, build,
-            lambda d, cc: build_arm(params, directory=d, cc=cc), "the arm's model")
+            self.prefix,
+            "arm",
+            self.params.to_dict(),
+            self.directory,
+            build,
+            lambda d, cc: build_arm(params, directory=d, cc=cc),
+            "the arm's model",
+        )
         specs = self.manifest_entry["functions"]
         missing = [n for n in EXPOSED_ARM_FUNCTIONS if n not in specs]
         if missing:
@@ -114,13 +121,32 @@ class Arm:
 
         Classical RK4 with ``params.substeps`` substeps, ``u`` held constant
         (zero-order hold). Shapes as `forward_dynamics`.
+
+        Parameters
+        ----------
+        x : array_like (4,)
+            State [rad, rad/s].
+        u : array_like (2,)
+            Torque [N m], held over the period.
+        out : ndarray (4,), optional
+            Written in place and returned (no allocation).
         """
         self._run2(self._step, x, u)
         return deliver(self._step.outs[0], out)
 
     def plant_step(self, x, u, out: np.ndarray | None = None) -> np.ndarray:
         """The finer map used as the simulated plant: RK4 with
-        ``params.plant_substeps`` substeps over `dt`, ``u`` held constant."""
+        ``params.plant_substeps`` substeps over `dt`, ``u`` held constant.
+
+        Parameters
+        ----------
+        x : array_like (4,)
+            State [rad, rad/s].
+        u : array_like (2,)
+            Torque [N m], held over the period.
+        out : ndarray (4,), optional
+            Written in place and returned (no allocation).
+        """
         self._run2(self._plant, x, u)
         return deliver(self._plant.outs[0], out)
 
@@ -170,6 +196,11 @@ class Arm:
 
     def lagrange(self, q, dq):
         """Terms of ``u = D(q) ddq + h(q, dq) + c(q)`` (eq. 1).
+
+        Parameters
+        ----------
+        q, dq : array_like (2,)
+            Joint angles [rad] and rates [rad/s].
 
         Returns
         -------

@@ -77,10 +77,19 @@ def machine() -> dict:
     import osqp
     import scipy
 
-    return {"cpu": _cpu_model(), "cores": os.cpu_count(), "platform": platform.platform(),
-            "python": platform.python_version(),
-            "packages": {"robotmpc": __version__, "numpy": np.__version__, "scipy": scipy.__version__,
-                         "osqp": osqp.__version__, "casadi": casadi.__version__}}
+    return {
+        "cpu": _cpu_model(),
+        "cores": os.cpu_count(),
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "packages": {
+            "robotmpc": __version__,
+            "numpy": np.__version__,
+            "scipy": scipy.__version__,
+            "osqp": osqp.__version__,
+            "casadi": casadi.__version__,
+        },
+    }
 
 
 def _controller(name, scenario, arm, linalg, casadi_model):
@@ -91,7 +100,7 @@ def _controller(name, scenario, arm, linalg, casadi_model):
 
         ctrl = DoMPC(scenario.controller_config, arm=arm)
     elif name.endswith("-python"):
-        ctrl = make_controller(name[:-len("-python")], scenario, arm, linalg, backend="python")
+        ctrl = make_controller(name[: -len("-python")], scenario, arm, linalg, backend="python")
     else:
         ctrl = make_controller(name, scenario, arm, linalg, backend="c")
     ctrl.warm_up()  # as a real-time loop would before going live
@@ -99,12 +108,22 @@ def _controller(name, scenario, arm, linalg, casadi_model):
 
 
 def _stats(us: np.ndarray) -> dict:
-    return {"min": float(us.min()), "p50": float(np.percentile(us, 50)), "p99": float(np.percentile(us, 99)),
-            "p999": float(np.percentile(us, 99.9)), "max": float(us.max())}
+    return {
+        "min": float(us.min()),
+        "p50": float(np.percentile(us, 50)),
+        "p99": float(np.percentile(us, 99)),
+        "p999": float(np.percentile(us, 99.9)),
+        "max": float(us.max()),
+    }
 
 
-def run(controllers=DEFAULT, cycles: int = 10000, progress: bool = True, do_mpc_cycles: int = 600,
-        floor_passes: int | None = 10) -> dict:
+def run(
+    controllers=DEFAULT,
+    cycles: int = 10000,
+    progress: bool = True,
+    do_mpc_cycles: int = 600,
+    floor_passes: int | None = 10,
+) -> dict:
     """Run the benchmark and return the ``robotmpc.bench/1`` record."""
     scenarios = paper_scenarios()
     arm = Arm(scenarios[0].arm)
@@ -133,8 +152,14 @@ def run(controllers=DEFAULT, cycles: int = 10000, progress: bool = True, do_mpc_
                     if not first:
                         continue
                     cap = slow_limit if limit is None else min(limit, slow_limit)
-                lp = ClosedLoop(arm, _controller(c, sc, arm, linalg, casadi_model), sc.trajectory,
-                                sc.disturbance, sc.duration, sc.stability)
+                lp = ClosedLoop(
+                    arm,
+                    _controller(c, sc, arm, linalg, casadi_model),
+                    sc.trajectory,
+                    sc.disturbance,
+                    sc.duration,
+                    sc.stability,
+                )
                 while not lp.done and (cap is None or lp.k < cap):
                     lp.step()
                 loops[c] = lp
@@ -172,19 +197,28 @@ def run(controllers=DEFAULT, cycles: int = 10000, progress: bool = True, do_mpc_
     finally:
         if gc_was:
             gc.enable()
-    result = {"schema": BENCH_SCHEMA, "machine": machine(), "cycles": {}, "controllers": {},
-              "partial_runs": limit is not None,
-              "notes": ["shared machine: absolute times are noisy; compare the ratios, measured side by side "
-                        "in one run with the controllers interleaved", "garbage collector paused while timing; each controller warmed up (Controller.warm_up) before its run",
-                        "total = wall time of the controller call; phases from the controller's own timestamps"]}
+    result = {
+        "schema": BENCH_SCHEMA,
+        "machine": machine(),
+        "cycles": {},
+        "controllers": {},
+        "partial_runs": limit is not None,
+        "notes": [
+            "shared machine: absolute times are noisy; compare the ratios, measured side by side "
+            "in one run with the controllers interleaved",
+            "garbage collector paused while timing; each controller warmed up (Controller.warm_up) before its run",
+            "total = wall time of the controller call; phases from the controller's own timestamps",
+        ],
+    }
     for c in controllers:
         tot = np.concatenate(samples[c]["total"]) / 1e3
         result["cycles"][c] = int(tot.size)
         phases = {p: np.concatenate(samples[c][p]) / 1e3 for p in PHASES}
         result["controllers"][c] = {
             "total_us": _stats(tot),
-            "phases_us": {p: {"p50": float(np.percentile(v, 50)), "p99": float(np.percentile(v, 99))}
-                          for p, v in phases.items()},
+            "phases_us": {
+                p: {"p50": float(np.percentile(v, 50)), "p99": float(np.percentile(v, 99))} for p, v in phases.items()
+            },
             "misses_10ms": int(np.sum(tot > 10_000)),
             "misses_1ms": int(np.sum(tot > 1_000)),
             "J": float(sum(J[c].values())),
@@ -192,8 +226,9 @@ def run(controllers=DEFAULT, cycles: int = 10000, progress: bool = True, do_mpc_
             "stable_by_scenario": stable[c],
         }
     if "do-mpc" in controllers:
-        result["notes"].append(f"do-mpc: the first {slow_limit} cycles of each run, first pass only "
-                               "(its J covers those cycles)")
+        result["notes"].append(
+            f"do-mpc: the first {slow_limit} cycles of each run, first pass only (its J covers those cycles)"
+        )
     C = result["controllers"]
     ratios = {}
     for c in ("lq", "lm", "lmt", "mpc"):
@@ -211,8 +246,9 @@ def run(controllers=DEFAULT, cycles: int = 10000, progress: bool = True, do_mpc_
             M = C[mpc]
             ratios["J_lmt_over_J_mpc"] = C["lmt"]["J"] / M["J"]
             both = [s for s, ok in C["lmt"]["stable_by_scenario"].items() if ok and M["stable_by_scenario"].get(s)]
-            ratios["J_lmt_over_J_mpc_by_scenario"] = {s: C["lmt"]["J_by_scenario"][s] / M["J_by_scenario"][s]
-                                                      for s in both}
+            ratios["J_lmt_over_J_mpc_by_scenario"] = {
+                s: C["lmt"]["J_by_scenario"][s] / M["J_by_scenario"][s] for s in both
+            }
     result["ratios"] = ratios
     if floor_passes:
         from .bench_floor import floor  # compiles the C replay with gcc
@@ -222,20 +258,27 @@ def run(controllers=DEFAULT, cycles: int = 10000, progress: bool = True, do_mpc_
 
 
 def table(result: dict) -> str:
-    lines = [f"robotmpc bench: {result['machine']['cpu']}, {result['machine']['cores']} cores, "
-             f"Python {result['machine']['python']}"]
+    lines = [
+        f"robotmpc bench: {result['machine']['cpu']}, {result['machine']['cores']} cores, "
+        f"Python {result['machine']['python']}"
+    ]
     lines += [f"  ({n})" for n in result["notes"]]
-    head = f"{'controller':<10} {'cycles':>7} {'min':>8} {'p50':>8} {'p99':>8} {'p99.9':>8} {'max':>9} " \
-           f"{'>10ms':>6} {'>1ms':>6} {'J':>10}   [us]"
+    head = (
+        f"{'controller':<10} {'cycles':>7} {'min':>8} {'p50':>8} {'p99':>8} {'p99.9':>8} {'max':>9} "
+        f"{'>10ms':>6} {'>1ms':>6} {'J':>10}   [us]"
+    )
     lines += ["", head, "-" * len(head)]
     for c, d in result["controllers"].items():
         t = d["total_us"]
-        lines.append(f"{c:<10} {result['cycles'][c]:>7} {t['min']:>8.1f} {t['p50']:>8.1f} {t['p99']:>8.1f} "
-                     f"{t['p999']:>8.1f} {t['max']:>9.1f} {d['misses_10ms']:>6} {d['misses_1ms']:>6} {d['J']:>10.0f}")
+        lines.append(
+            f"{c:<10} {result['cycles'][c]:>7} {t['min']:>8.1f} {t['p50']:>8.1f} {t['p99']:>8.1f} "
+            f"{t['p999']:>8.1f} {t['max']:>9.1f} {d['misses_10ms']:>6} {d['misses_1ms']:>6} {d['J']:>10.0f}"
+        )
     lines += ["", "phases p50 / p99 [us]:", f"{'controller':<10} " + " ".join(f"{p:>17}" for p in PHASES)]
     for c, d in result["controllers"].items():
-        lines.append(f"{c:<10} " + " ".join(f"{d['phases_us'][p]['p50']:>8.1f}/{d['phases_us'][p]['p99']:<8.1f}"
-                                            for p in PHASES))
+        lines.append(
+            f"{c:<10} " + " ".join(f"{d['phases_us'][p]['p50']:>8.1f}/{d['phases_us'][p]['p99']:<8.1f}" for p in PHASES)
+        )
     if result["ratios"]:
         lines.append("")
         for k, v in result["ratios"].items():
@@ -245,25 +288,34 @@ def table(result: dict) -> str:
                 lines.append(f"{k}: {v:.2f}")
     fl = result.get("c_floor")
     if fl:
-        lines += ["", f"pure C floor (the six runs replayed in C, {fl['passes']} passes, no Python; "
-                      f"bit-identical to the Python calls: {fl['bit_identical_to_python_call']}) [us]:"]
+        lines += [
+            "",
+            f"pure C floor (the six runs replayed in C, {fl['passes']} passes, no Python; "
+            f"bit-identical to the Python calls: {fl['bit_identical_to_python_call']}) [us]:",
+        ]
         for c, d in fl["controllers"].items():
-            lines.append(f"{c + ' (C)':<10} {d['calls']:>7} {d['min_us']:>8.1f} {d['p50_us']:>8.1f} {d['p99_us']:>8.1f} "
-                         f"{d['p99.9_us']:>8.1f} {d['max_us']:>9.1f}")
+            lines.append(
+                f"{c + ' (C)':<10} {d['calls']:>7} {d['min_us']:>8.1f} {d['p50_us']:>8.1f} {d['p99_us']:>8.1f} "
+                f"{d['p99.9_us']:>8.1f} {d['max_us']:>9.1f}"
+            )
     lines.append("budget: the paper's T = 10 ms; a 1 kHz loop leaves 1 ms")
     return "\n".join(lines)
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="robotmpc bench", description="per-cycle latency of LQ, LM, LMT and peers",
-                                 epilog="example: robotmpc bench --cycles 10000 --controllers lq,lmt,lmt-python "
-                                        "--json bench.json")
+    ap = argparse.ArgumentParser(
+        prog="robotmpc bench",
+        description="per-cycle latency of LQ, LM, LMT and peers",
+        epilog="example: robotmpc bench --cycles 10000 --controllers lq,lmt,lmt-python --json bench.json",
+    )
     ap.add_argument("--cycles", type=int, default=10000, help="timed cycles per controller (default 10000)")
-    ap.add_argument("--controllers", default=",".join(available()),
-                    help=f"comma-separated subset of {','.join(ALL)} (default: all installed)")
+    ap.add_argument(
+        "--controllers",
+        default=",".join(available()),
+        help=f"comma-separated subset of {','.join(ALL)} (default: all installed)",
+    )
     ap.add_argument("--do-mpc-cycles", type=int, default=600, help="cycles of the do-mpc peer (default 600)")
-    ap.add_argument("--floor-passes", type=int, default=10,
-                    help="passes of the pure-C replay (0: skip it; needs gcc)")
+    ap.add_argument("--floor-passes", type=int, default=10, help="passes of the pure-C replay (0: skip it; needs gcc)")
     ap.add_argument("--json", dest="json_out", help="write the robotmpc.bench/1 record here")
     args = ap.parse_args(argv)
     ctrls = tuple(c.strip() for c in args.controllers.split(",") if c.strip())

@@ -33,8 +33,12 @@ from .simulation import simulate
 
 BENCH_C = Path(__file__).resolve().parent / "csrc" / "cycle_bench.c"
 IDS = {"lq": 0, "lm": 1, "lmt": 2}
-STATUS_IDS = {"optimal-unconstrained": 0, "optimal-constrained": 1, "infeasible-recovered": 2,
-              "solver-failed-recovered": 3}
+STATUS_IDS = {
+    "optimal-unconstrained": 0,
+    "optimal-constrained": 1,
+    "infeasible-recovered": 2,
+    "solver-failed-recovered": 3,
+}
 
 
 class Recorder:
@@ -51,8 +55,11 @@ class Recorder:
         tail = self.inner._cycle.tail
         res = self.inner.compute(dx, u_nominal, **kw)
         head = [IDS[self.name], 1.0 if not self.rows else 0.0, 0.0 if tail is None else 1.0]
-        self.rows.append(np.concatenate([head, np.zeros(4) if tail is None else tail, dx, kw["x"], kw["u_prev"],
-                                         np.ravel(u_nominal)]))
+        self.rows.append(
+            np.concatenate(
+                [head, np.zeros(4) if tail is None else tail, dx, kw["x"], kw["u_prev"], np.ravel(u_nominal)]
+            )
+        )
         self.outputs.append(np.concatenate([res.du, [res.alpha, res.beta, STATUS_IDS[res.status.value]]]))
         self.calls.append((np.array(dx), np.array(u_nominal), dict(kw)))
         return res
@@ -72,10 +79,17 @@ def record(arm: Arm):
 
 def write_cycles(path: Path, rows: np.ndarray, config) -> None:
     head = np.array([4, len(rows), 4, 2, config.horizon], dtype="<i8")
-    settings = np.concatenate([np.ravel(config.Q), np.ravel(config.R), config.u_max,
-                               [config.ml_factor, config.riccati_tol, config.osqp.simplex_tol,
-                                config.osqp.constraint_tol], contract.STATE_BOUND, contract.DEVIATION_BOUND,
-                               [contract.TORQUE_BOUND, contract.MODEL_BOUND, config.deadline_us]])
+    settings = np.concatenate(
+        [
+            np.ravel(config.Q),
+            np.ravel(config.R),
+            config.u_max,
+            [config.ml_factor, config.riccati_tol, config.osqp.simplex_tol, config.osqp.constraint_tol],
+            contract.STATE_BOUND,
+            contract.DEVIATION_BOUND,
+            [contract.TORQUE_BOUND, contract.MODEL_BOUND, config.deadline_us],
+        ]
+    )
     with open(path, "wb") as f:
         f.write(head.tobytes())
         f.write(np.ascontiguousarray(settings, dtype="<f8").tobytes())
@@ -84,9 +98,22 @@ def write_cycles(path: Path, rows: np.ndarray, config) -> None:
 
 def compile_bench(out: Path, directory: Path, prefix: str) -> Path:
     exe = out / "cycle_bench"
-    cmd = ["gcc", "-O2", "-std=c99", "-Wall", "-Wextra", f"-I{directory}", f'-DCYCLE_HEADER="{prefix}_cycle.h"',
-           f"-DPFX={prefix}", str(BENCH_C), f"-L{directory}", f"-l:lib{prefix}.so",
-           f"-Wl,-rpath,{directory.resolve()}", "-o", str(exe)]
+    cmd = [
+        "gcc",
+        "-O2",
+        "-std=c99",
+        "-Wall",
+        "-Wextra",
+        f"-I{directory}",
+        f'-DCYCLE_HEADER="{prefix}_cycle.h"',
+        f"-DPFX={prefix}",
+        str(BENCH_C),
+        f"-L{directory}",
+        f"-l:lib{prefix}.so",
+        f"-Wl,-rpath,{directory.resolve()}",
+        "-o",
+        str(exe),
+    ]
     subprocess.run(cmd, check=True)
     return exe
 
@@ -102,8 +129,10 @@ def python_calls(recs, arm, backend: str) -> dict:
             t0 = time.perf_counter_ns()
             ctrl.compute(dx, U, **kw)
             ts.append(time.perf_counter_ns() - t0)
-    return {k: {"p50_us": round(float(np.median(v)) / 1e3, 3), "p99_us": round(float(np.percentile(v, 99)) / 1e3, 3)}
-            for k, v in out.items()}
+    return {
+        k: {"p50_us": round(float(np.median(v)) / 1e3, 3), "p99_us": round(float(np.percentile(v, 99)) / 1e3, 3)}
+        for k, v in out.items()
+    }
 
 
 def floor(passes: int = 20, out_dir: Path | None = None, directory: Path | None = None) -> dict:

@@ -15,12 +15,21 @@ from . import __version__, commands
 
 
 def _executor_options(p) -> None:
-    p.add_argument("--executor", choices=["local", "dask"], default="local",
-                   help="local: a process pool (default); dask: dask.distributed (pip install 'robotmpc[dask]')")
-    p.add_argument("--workers", type=int, help="worker processes (local: default the CPU count; dask: the "
-                   "LocalCluster's, default 2)")
-    p.add_argument("--scheduler", help="address of a running Dask scheduler (with --executor dask); without it a "
-                   "LocalCluster is started")
+    p.add_argument(
+        "--executor",
+        choices=["local", "dask"],
+        default="local",
+        help="local: a process pool (default); dask: dask.distributed (pip install 'robotmpc[dask]')",
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        help="worker processes (local: default the CPU count; dask: the LocalCluster's, default 2)",
+    )
+    p.add_argument(
+        "--scheduler",
+        help="address of a running Dask scheduler (with --executor dask); without it a LocalCluster is started",
+    )
     p.add_argument("--resume", action="store_true", help="continue an interrupted run in the same --out")
 
 
@@ -41,31 +50,50 @@ def _names(known):
         if bad or not names:
             raise argparse.ArgumentTypeError(f"expected a comma-separated subset of {','.join(known)}, got {text!r}")
         return names
+
     return parse
 
 
 def _command(sub, name: str, help: str, examples: list[str]):
-    return sub.add_parser(name, help=help, description=help[:1].upper() + help[1:] + ".",
-                          epilog="example" + ("s" if len(examples) > 1 else "") + ":\n"
-                          + "\n".join(f"  {e}" for e in examples),
-                          formatter_class=argparse.RawDescriptionHelpFormatter)
+    return sub.add_parser(
+        name,
+        help=help,
+        description=help[:1].upper() + help[1:] + ".",
+        epilog="example" + ("s" if len(examples) > 1 else "") + ":\n" + "\n".join(f"  {e}" for e in examples),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
 
 
 def parser() -> argparse.ArgumentParser:
     """The command line (`main` runs it)."""
-    ap = argparse.ArgumentParser(prog="robotmpc", description="Fast constrained predictive control for robot arms, "
-                                 "on generated C.", epilog="example:\n  robotmpc scenarios\n  robotmpc simulate lmt-late\n\n`robotmpc COMMAND --help` for each command.",
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        prog="robotmpc",
+        description="Fast constrained predictive control for robot arms, on generated C.",
+        epilog="example:\n  robotmpc scenarios\n  robotmpc simulate lmt-late\n\n`robotmpc COMMAND --help` for each command.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     ap.add_argument("--version", action="version", version=f"robotmpc {__version__}")
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    p = _command(sub, "simulate", "run one scenario file and print its summary",
-                 ["robotmpc simulate lmt-late", "robotmpc simulate my-scenario.toml --controller lq --out run.json "
-                  "--plot run.png"])
-    p.add_argument("scenario", type=Path, help="scenario file (TOML), or the name of a bundled one "
-                   "(`robotmpc scenarios` lists them)")
+    p = _command(
+        sub,
+        "simulate",
+        "run one scenario file and print its summary",
+        [
+            "robotmpc simulate lmt-late",
+            "robotmpc simulate my-scenario.toml --controller lq --out run.json --plot run.png",
+        ],
+    )
+    p.add_argument(
+        "scenario",
+        type=Path,
+        help="scenario file (TOML), or the name of a bundled one (`robotmpc scenarios` lists them)",
+    )
     p.add_argument("--controller", choices=["lq", "lm", "lmt", "mpc"], help="instead of the file's")
-    p.add_argument("--backend", choices=["c", "python"],
-                   help="where the cycle runs: the generated C (the scenario default) or the Python reference")
+    p.add_argument(
+        "--backend",
+        choices=["c", "python"],
+        help="where the cycle runs: the generated C (the scenario default) or the Python reference",
+    )
     p.add_argument("--out", type=Path, help="also write the run record (JSON, schema robotmpc.run/1)")
     p.add_argument("--plot", type=Path, help="also draw the run (PNG)")
     p.set_defaults(func=commands.simulate)
@@ -75,46 +103,89 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("run", type=Path, help="run record (from robotmpc simulate --out)")
     p.add_argument("--out", type=Path, required=True, help="figure (PNG)")
     p.set_defaults(func=commands.plot)
-    p = _command(sub, "reproduce", "run every paper scenario, the claims and the sweep",
-                 ["robotmpc reproduce --out results", "robotmpc reproduce --no-sweep --no-robustness --out quick"])
+    p = _command(
+        sub,
+        "reproduce",
+        "run every paper scenario, the claims and the sweep",
+        ["robotmpc reproduce --out results", "robotmpc reproduce --no-sweep --no-robustness --out quick"],
+    )
     p.add_argument("--out", type=Path, required=True, help="directory: results.md, results.json, runs/, figures")
     p.add_argument("--no-sweep", action="store_true", help="skip the disturbance sweep")
-    p.add_argument("--no-robustness", action="store_true",
-                   help="skip the robustness study on mismatched plants (it needs MuJoCo)")
+    p.add_argument(
+        "--no-robustness", action="store_true", help="skip the robustness study on mismatched plants (it needs MuJoCo)"
+    )
     p.set_defaults(func=commands.reproduce)
-    p = _command(sub, "codegen", "describe, generate and build every compiled library (what `make codegen` runs)",
-                 ["robotmpc codegen", "robotmpc codegen --dir /opt/robotmpc/generated"])
-    p.add_argument("--dir", type=Path, help="generated-code directory (default: $ROBOTMPC_GENERATED_DIR, the "
-                   "checkout's generated/, or the per-user cache)")
+    p = _command(
+        sub,
+        "codegen",
+        "describe, generate and build every compiled library (what `make codegen` runs)",
+        ["robotmpc codegen", "robotmpc codegen --dir /opt/robotmpc/generated"],
+    )
+    p.add_argument(
+        "--dir",
+        type=Path,
+        help="generated-code directory (default: $ROBOTMPC_GENERATED_DIR, the "
+        "checkout's generated/, or the per-user cache)",
+    )
     p.add_argument("--cc", default="gcc", help="C compiler (default gcc)")
     p.set_defaults(func=commands.codegen)
-    p = _command(sub, "map", "each controller's largest rejected disturbance against its onset",
-                 ["robotmpc map --out results/map --workers 2",
-                  "robotmpc map --out m --onsets 3.0:3.4:0.2 --controllers lm,lmt --channels state"])
-    p.add_argument("--out", type=Path, required=True, help="directory: map.json (robotmpc.map/1), map.md, map.png, tasks/")
-    p.add_argument("--onsets", type=_onsets, default=[0.5, 5.0, 0.1], metavar="START:STOP:STEP",
-                   help="disturbance onsets [s] (default 0.5:5.0:0.1)")
-    p.add_argument("--controllers", type=_names(("lq", "lm", "lmt", "mpc")), default=["lq", "lm", "lmt", "mpc"],
-                   help="comma-separated (default lq,lm,lmt,mpc)")
-    p.add_argument("--channels", type=_names(("state", "torque")), default=["state", "torque"],
-                   help="comma-separated (default state,torque)")
+    p = _command(
+        sub,
+        "map",
+        "each controller's largest rejected disturbance against its onset",
+        [
+            "robotmpc map --out results/map --workers 2",
+            "robotmpc map --out m --onsets 3.0:3.4:0.2 --controllers lm,lmt --channels state",
+        ],
+    )
+    p.add_argument(
+        "--out", type=Path, required=True, help="directory: map.json (robotmpc.map/1), map.md, map.png, tasks/"
+    )
+    p.add_argument(
+        "--onsets",
+        type=_onsets,
+        default=[0.5, 5.0, 0.1],
+        metavar="START:STOP:STEP",
+        help="disturbance onsets [s] (default 0.5:5.0:0.1)",
+    )
+    p.add_argument(
+        "--controllers",
+        type=_names(("lq", "lm", "lmt", "mpc")),
+        default=["lq", "lm", "lmt", "mpc"],
+        help="comma-separated (default lq,lm,lmt,mpc)",
+    )
+    p.add_argument(
+        "--channels",
+        type=_names(("state", "torque")),
+        default=["state", "torque"],
+        help="comma-separated (default state,torque)",
+    )
     p.add_argument("--window", type=float, default=0.2, help="disturbance window length [s] (default 0.2, the paper's)")
     p.add_argument("--bisection-steps", type=int, default=7, help="bisection steps per margin (default 7)")
     p.add_argument("--base", default="lmt-late", help="bundled scenario name or scenario file (default lmt-late)")
     _executor_options(p)
     p.set_defaults(func=commands.margin_map)
-    p = _command(sub, "study", "Monte-Carlo study of the paper's claims over its free choices",
-                 ["robotmpc study --out results/study --samples 300 --seed 0",
-                  "robotmpc study my-study.toml --out s --executor dask --scheduler tcp://host:8786"])
+    p = _command(
+        sub,
+        "study",
+        "Monte-Carlo study of the paper's claims over its free choices",
+        [
+            "robotmpc study --out results/study --samples 300 --seed 0",
+            "robotmpc study my-study.toml --out s --executor dask --scheduler tcp://host:8786",
+        ],
+    )
     p.add_argument("file", nargs="?", type=Path, help="study file (TOML; default: the bundled free-choices.toml)")
-    p.add_argument("--out", type=Path, required=True, help="directory: study.json (robotmpc.study/1), study.md, samples/")
+    p.add_argument(
+        "--out", type=Path, required=True, help="directory: study.json (robotmpc.study/1), study.md, samples/"
+    )
     p.add_argument("--samples", type=int, help="samples (default: the study file's)")
     p.add_argument("--seed", type=int, help="seed (default: the study file's)")
     _executor_options(p)
     p.set_defaults(func=commands.study)
     sub.add_parser("bench", help="real-time latency benchmark (robotmpc bench --help)", add_help=False)
-    sub.add_parser("stress", help="seeded closed loops with injected faults, counted (robotmpc stress --help)",
-                   add_help=False)
+    sub.add_parser(
+        "stress", help="seeded closed loops with injected faults, counted (robotmpc stress --help)", add_help=False
+    )
     return ap
 
 
@@ -139,8 +210,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"robotmpc {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        kept = (f"; the finished tasks are kept in {args.out}: the same command with --resume continues"
-                if args.command in ("map", "study") else "")
+        kept = (
+            f"; the finished tasks are kept in {args.out}: the same command with --resume continues"
+            if args.command in ("map", "study")
+            else ""
+        )
         print(f"robotmpc {args.command}: interrupted{kept}", file=sys.stderr)
         return 130
 

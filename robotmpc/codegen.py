@@ -66,6 +66,7 @@ class FunctionSpec:
         matrix is the C-order array of shape (c, r): the recorded shape is
         that reversed one.
         """
+
         def shape(sp, reverse):
             if sp.size2() == 1:
                 return (sp.size1(),)
@@ -91,8 +92,9 @@ def _numel(shape) -> int:
     return n
 
 
-def _flat_wrapper_c(prefix: str, headers: list[str], functions: dict[str, ca.Function], dhash: str,
-                    spec_hash: str) -> str:
+def _flat_wrapper_c(
+    prefix: str, headers: list[str], functions: dict[str, ca.Function], dhash: str, spec_hash: str
+) -> str:
     """C source of the flat API: one plain-pointer entry point per function.
 
     Each ``<symbol>_flat(in..., out...)`` checks every input is finite
@@ -121,7 +123,9 @@ def _flat_wrapper_c(prefix: str, headers: list[str], functions: dict[str, ca.Fun
         sym = f.name()
         ins = [f.nnz_in(i) for i in range(f.n_in())]
         outs = [f.nnz_out(i) for i in range(f.n_out())]
-        params = [f"const casadi_real* in{i}" for i in range(len(ins))] + [f"casadi_real* out{i}" for i in range(len(outs))]
+        params = [f"const casadi_real* in{i}" for i in range(len(ins))] + [
+            f"casadi_real* out{i}" for i in range(len(outs))
+        ]
         lines.append(f"int {sym}_flat({', '.join(params)}) {{")
         for i, n in enumerate(ins):
             lines.append(f"  if (!rmpc_all_finite(in{i}, {n})) return 1;")
@@ -235,8 +239,10 @@ def generate_library(
         "casadi_version": ca.__version__,
         "compiler": compiler_version(cc),
         "flags": list(CFLAGS) + ["-shared"],
-        "sources": {Path(p).relative_to(directory).as_posix(): sha256_file(p)
-                    for p in sources + [directory / h for h in headers]},
+        "sources": {
+            Path(p).relative_to(directory).as_posix(): sha256_file(p)
+            for p in sources + [directory / h for h in headers]
+        },
         "library": library.name,
         "library_sha256": sha256_file(library),
         "functions": specs,

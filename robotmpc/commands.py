@@ -30,12 +30,15 @@ def simulate(args) -> int:
     if args.plot:
         plot_run(rec, args.plot)
     s = res.summary
-    rows = [["verdict", s.verdict + ("" if s.stable else " (UNSTABLE)")], ["J", f"{s.J:.1f}"],
-            ["max tracking error [rad]", f"{s.max_tracking_error:.4f}"],
-            ["final tracking error [rad]", f"{s.final_tracking_error:.2g}"],
-            ["saturated / infeasible steps", f"{s.saturated_steps} / {s.infeasible_steps}"],
-            ["max |u| [N m]", ", ".join(f"{v:.1f}" for v in s.max_abs_u)],
-            ["periods", f"{s.steps} in {elapsed:.2f} s"]]
+    rows = [
+        ["verdict", s.verdict + ("" if s.stable else " (UNSTABLE)")],
+        ["J", f"{s.J:.1f}"],
+        ["max tracking error [rad]", f"{s.max_tracking_error:.4f}"],
+        ["final tracking error [rad]", f"{s.final_tracking_error:.2g}"],
+        ["saturated / infeasible steps", f"{s.saturated_steps} / {s.infeasible_steps}"],
+        ["max |u| [N m]", ", ".join(f"{v:.1f}" for v in s.max_abs_u)],
+        ["periods", f"{s.steps} in {elapsed:.2f} s"],
+    ]
     if s.stop_reason:
         rows.append(["stopped", f"at t = {s.diverged_at:.2f} s: {s.stop_reason}"])
     print_table(f"{sc.name}: {sc.controller.upper()} on the {res.backend or 'python'} backend", ["", ""], rows)
@@ -78,8 +81,17 @@ def margin_map(args) -> int:
     start, stop, step = args.onsets
     onsets = onset_grid(start, stop, step)
     with executor(args) as ex:
-        m = margin_map(args.out, ex, onsets, tuple(args.controllers), tuple(args.channels), args.window,
-                       args.bisection_steps, args.base, args.resume)
+        m = margin_map(
+            args.out,
+            ex,
+            onsets,
+            tuple(args.controllers),
+            tuple(args.channels),
+            args.window,
+            args.bisection_steps,
+            args.base,
+            args.resume,
+        )
     rows = []
     for ch, e in m["channels"].items():
         for c in m["controllers"]:
@@ -88,9 +100,12 @@ def margin_map(args) -> int:
         if "lmt_minus_lm" in e:
             d = lmt_vs_lm(e, 1e-12)
             rows.append([ch, "LMT - LM", f"above at {d['above']}", f"below at {d['below']}", f"mean {d['mean']:+.4f}"])
-    print_table(f"margin map: {len(onsets)} onsets, {m['run_info']['tasks']} tasks in {m['run_info']['seconds']} s "
-                f"({m['run_info']['executor']}, {m['run_info']['workers']} workers)",
-                ["channel", "controller", "min", "median", "max"], rows)
+    print_table(
+        f"margin map: {len(onsets)} onsets, {m['run_info']['tasks']} tasks in {m['run_info']['seconds']} s "
+        f"({m['run_info']['executor']}, {m['run_info']['workers']} workers)",
+        ["channel", "controller", "min", "median", "max"],
+        rows,
+    )
     print(f"wrote {Path(args.out) / 'map.json'}, map.md, map.png")
     return 0
 
@@ -103,12 +118,22 @@ def study(args) -> int:
     st = load_study(args.file).with_counts(args.samples, args.seed)
     with executor(args) as ex:
         r = run_study(st, args.out, ex, resume=args.resume)
-    rows = [[cid, "-" if v["holds"] is None else f"{100 * v['holds']:.1f}%",
-             f"[{100 * v['ci_low']:.1f}, {100 * v['ci_high']:.1f}]", str(v["n"])] for cid, v in r["claims"].items()]
+    rows = [
+        [
+            cid,
+            "-" if v["holds"] is None else f"{100 * v['holds']:.1f}%",
+            f"[{100 * v['ci_low']:.1f}, {100 * v['ci_high']:.1f}]",
+            str(v["n"]),
+        ]
+        for cid, v in r["claims"].items()
+    ]
     info = r["run_info"]
-    print_table(f"study {r['study']}: {r['samples']} samples (seed {r['seed']}), {r['valid_samples']} valid; "
-                f"{info['samples_run_now']} run now in {info['seconds']} s ({info['executor']}, {info['workers']} workers)",
-                ["claim", "holds", "95% Wilson", "n"], rows)
+    print_table(
+        f"study {r['study']}: {r['samples']} samples (seed {r['seed']}), {r['valid_samples']} valid; "
+        f"{info['samples_run_now']} run now in {info['seconds']} s ({info['executor']}, {info['workers']} workers)",
+        ["claim", "holds", "95% Wilson", "n"],
+        rows,
+    )
     print(f"wrote {Path(args.out) / 'study.json'}, study.md, samples/")
     return 0
 
@@ -132,8 +157,9 @@ def scenarios(args) -> int:
         sc = load_scenario(path)
         d = sc.disturbance
         rows.append([path.stem, sc.controller.upper(), f"{d.channel} {d.t_on:g}-{d.t_off:g} s", sc.description])
-    print_table(f"bundled scenario files ({PAPER_SCENARIO_DIR})", ["name", "controller", "disturbance", "what it is"],
-                rows)
+    print_table(
+        f"bundled scenario files ({PAPER_SCENARIO_DIR})", ["name", "controller", "disturbance", "what it is"], rows
+    )
     print("run one: robotmpc simulate NAME (e.g. robotmpc simulate lmt-late); to vary one, copy its file and edit it")
     return 0
 

@@ -41,8 +41,14 @@ def progress(total: int, description: str, enabled: bool = True):
     if not (enabled and console.is_terminal):
         yield _Bar()
         return
-    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-               TextColumn("eta"), TimeRemainingColumn())
+    columns = (
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        TextColumn("eta"),
+        TimeRemainingColumn(),
+    )
     with Progress(*columns, console=console, transient=False) as p:
         yield _Bar(p, p.add_task(description, total=max(1, total)), description)
 
@@ -51,8 +57,9 @@ def print_table(title: str, columns: list[str], rows: list[list[str]]) -> None:
     """A table on stdout (boxed on a terminal, plain text otherwise); cells
     are plain text (no rich markup: ``[rad]`` stays ``[rad]``)."""
     console = Console()
-    table = Table(title=Text(title), box=box.SIMPLE_HEAVY if console.is_terminal else box.ASCII,
-                  show_header=any(columns))
+    table = Table(
+        title=Text(title), box=box.SIMPLE_HEAVY if console.is_terminal else box.ASCII, show_header=any(columns)
+    )
     for c in columns:
         table.add_column(Text(c))
     for r in rows:

@@ -65,6 +65,15 @@ _F64 = np.dtype(np.float64)
 class InputError(ValueError):
     """An input that breaks the contract (see the module docstring).
 
+    Parameters
+    ----------
+    argument : str
+        The argument's name.
+    message : str
+        What is wrong, completing ``"<argument> <message>"``.
+    bound : float, optional
+        The magnitude bound it broke.
+
     Attributes
     ----------
     argument : str
@@ -146,8 +155,12 @@ def real_array(argument: str, value, shape: tuple | None = None, bound=None) -> 
     over = np.abs(arr) > bound
     i = int(np.flatnonzero(over)[0])
     b = float(np.broadcast_to(bound, arr.shape).flat[i])
-    raise InputError(argument, f"is outside its bound: |{argument}[{_index(arr.shape, i)}]| = "
-                     f"{abs(arr.flat[i]):.6g} > {b:.6g} (robotmpc.contract)", bound=b)
+    raise InputError(
+        argument,
+        f"is outside its bound: |{argument}[{_index(arr.shape, i)}]| = "
+        f"{abs(arr.flat[i]):.6g} > {b:.6g} (robotmpc.contract)",
+        bound=b,
+    )
 
 
 _BOUND_LISTS: dict = {}
@@ -176,8 +189,9 @@ def _index(shape, flat: int) -> str:
     return ", ".join(str(i) for i in np.unravel_index(flat, shape)) if shape else ""
 
 
-def real_number(argument: str, value, low: float | None = None, high: float | None = None,
-                integer: bool = False) -> float | int:
+def real_number(
+    argument: str, value, low: float | None = None, high: float | None = None, integer: bool = False
+) -> float | int:
     """A real scalar (not a bool, string or complex) in [low, high]."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
         raise InputError(argument, f"must be a real number, got {type(value).__name__} {value!r:.80}")

@@ -48,12 +48,23 @@ CSRC_DIR = Path(__file__).resolve().parent / "csrc"
 # The C of the cycle (csrc/) and the name of each file's copy in a library;
 # the copies' includes of "RMPC_LAYOUT_H" and "RMPC_INTERNAL_H" point at the
 # library's own headers.
-CSRC = {"cycle_internal.h": "{prefix}_cycle_internal.h", "context.c": "{prefix}_context.c",
-        "cycle.c": "{prefix}_cycle.c", "entry.c": "{prefix}_entry.c", "answer.c": "{prefix}_answer.c",
-        "mpc.c": "{prefix}_mpc.c"}
+CSRC = {
+    "cycle_internal.h": "{prefix}_cycle_internal.h",
+    "context.c": "{prefix}_context.c",
+    "cycle.c": "{prefix}_cycle.c",
+    "entry.c": "{prefix}_entry.c",
+    "answer.c": "{prefix}_answer.c",
+    "mpc.c": "{prefix}_mpc.c",
+}
 # OSQP's statuses the cycle compares (by name, from the installed osqp).
-_STATUSES = ("OSQP_SOLVED", "OSQP_SOLVED_INACCURATE", "OSQP_PRIMAL_INFEASIBLE", "OSQP_PRIMAL_INFEASIBLE_INACCURATE",
-             "OSQP_DUAL_INFEASIBLE", "OSQP_TIME_LIMIT_REACHED")
+_STATUSES = (
+    "OSQP_SOLVED",
+    "OSQP_SOLVED_INACCURATE",
+    "OSQP_PRIMAL_INFEASIBLE",
+    "OSQP_PRIMAL_INFEASIBLE_INACCURATE",
+    "OSQP_DUAL_INFEASIBLE",
+    "OSQP_TIME_LIMIT_REACHED",
+)
 CONTROLLERS = ("lq", "lm", "lmt", "mpc")
 
 
@@ -63,9 +74,13 @@ def layout(config: ControllerConfig | None, controller: str = "lmt") -> dict:
     from .qp_codegen import osqp_settings_dict
 
     c = config if config is not None and controller != "lq" else ControllerConfig()
-    return {"horizon": c.horizon, "state_bounds": c.has_state_bounds, "policy": c.policy.value,
-            "soft_penalty": c.soft_penalty if c.policy is InfeasibilityPolicy.SOFT else None,
-            "osqp": osqp_settings_dict(c.osqp)}
+    return {
+        "horizon": c.horizon,
+        "state_bounds": c.has_state_bounds,
+        "policy": c.policy.value,
+        "soft_penalty": c.soft_penalty if c.policy is InfeasibilityPolicy.SOFT else None,
+        "osqp": osqp_settings_dict(c.osqp),
+    }
 
 
 def layout_config(lay: dict) -> ControllerConfig:
@@ -74,8 +89,13 @@ def layout_config(lay: dict) -> ControllerConfig:
 
     bounds = {"x_min": [-1.0] * 4, "x_max": [1.0] * 4} if lay["state_bounds"] else {}
     extra = {"soft_penalty": lay["soft_penalty"]} if lay["soft_penalty"] is not None else {}
-    return ControllerConfig(horizon=lay["horizon"], policy=InfeasibilityPolicy(lay["policy"]),
-                            osqp=OSQPSettings(**lay["osqp"]), **bounds, **extra)
+    return ControllerConfig(
+        horizon=lay["horizon"],
+        policy=InfeasibilityPolicy(lay["policy"]),
+        osqp=OSQPSettings(**lay["osqp"]),
+        **bounds,
+        **extra,
+    )
 
 
 def cycle_parameters(params: ArmParams, config: ControllerConfig | None = None, controller: str = "lmt") -> dict:
@@ -84,9 +104,15 @@ def cycle_parameters(params: ArmParams, config: ControllerConfig | None = None, 
     modules is in the description hash, `robotmpc.manifest`)."""
     from .qp_codegen import QP_FORMAT, osqp_codegen_digest
 
-    return {"arm": params.to_dict(), "layout": layout(config, controller), "controllers": list(CONTROLLERS),
-            "converged": CONVERGED, "qp_format": QP_FORMAT, "osqp_version": osqp.__version__,
-            "osqp_codegen_sha256": osqp_codegen_digest()}
+    return {
+        "arm": params.to_dict(),
+        "layout": layout(config, controller),
+        "controllers": list(CONTROLLERS),
+        "converged": CONVERGED,
+        "qp_format": QP_FORMAT,
+        "osqp_version": osqp.__version__,
+        "osqp_codegen_sha256": osqp_codegen_digest(),
+    }
 
 
 def cycle_prefix(params: ArmParams, config: ControllerConfig | None = None, controller: str = "lmt") -> str:
@@ -116,75 +142,123 @@ def _layout_header(prefix: str, lay: dict, c: ControllerConfig, sizes: dict, rol
     N = lay["horizon"]
     rows = 2 * N + (4 * N if lay["state_bounds"] else 0)
     st = {name: int(getattr(osqp.SolverStatus, name)) for name in _STATUSES}
-    lines = [f"/* {prefix}_layout.h -- the layout csrc/cycle.c is compiled for (robotmpc.cycle_codegen). */",
-             f"#ifndef {prefix.upper()}_LAYOUT_H", f"#define {prefix.upper()}_LAYOUT_H", "#include <stddef.h>",
-             f'#include "{prefix}_cycle.h"', "",
-             f"#define RMPC_FN(name) {prefix}_##name", f"#define RMPC_CONTEXT struct {prefix}_context",
-             f"typedef {prefix}_settings rmpc_settings;", f"typedef {prefix}_result rmpc_result;",
-             f"#define RMPC_NX {sizes['nx']}", f"#define RMPC_NU {sizes['nu']}", f"#define RMPC_N {N}",
-             f"#define RMPC_ROWS {rows}", f"#define RMPC_SLOTS {min(QP_ROW_SLOTS, rows)}",
-             f"#define RMPC_SB {1 if lay['state_bounds'] else 0}",
-             f"#define RMPC_SOFT {1 if c.policy is InfeasibilityPolicy.SOFT else 0}",
-             f"#define RMPC_BLOCK {sizes['block']}", f"#define RMPC_CONVERGED {CONVERGED!r}",
-             f"#define RMPC_DOUBLING_STEPS {sizes['doubling_steps']}", f"#define RMPC_STEIN_EXIT {STEIN_EXIT!r}",
-             f"#define RMPC_EPS_ABS {c.osqp.eps_abs!r}", f"#define RMPC_EPS_REL {c.osqp.eps_rel!r}",
-             f"#define RMPC_MAX_ITER {c.osqp.max_iter}", f"#define RMPC_MIN_ITER {MIN_ITER}",
-             f"#define RMPC_DEADLINE_RESERVE_NS {DEADLINE_RESERVE_NS}", f"#define RMPC_DEADLINE_MIN_US {DEADLINE_MIN_US!r}",
-             *[f"#define RMPC_{name} {value}" for name, value in st.items()], ""]
+    lines = [
+        f"/* {prefix}_layout.h -- the layout csrc/cycle.c is compiled for (robotmpc.cycle_codegen). */",
+        f"#ifndef {prefix.upper()}_LAYOUT_H",
+        f"#define {prefix.upper()}_LAYOUT_H",
+        "#include <stddef.h>",
+        f'#include "{prefix}_cycle.h"',
+        "",
+        f"#define RMPC_FN(name) {prefix}_##name",
+        f"#define RMPC_CONTEXT struct {prefix}_context",
+        f"typedef {prefix}_settings rmpc_settings;",
+        f"typedef {prefix}_result rmpc_result;",
+        f"#define RMPC_NX {sizes['nx']}",
+        f"#define RMPC_NU {sizes['nu']}",
+        f"#define RMPC_N {N}",
+        f"#define RMPC_ROWS {rows}",
+        f"#define RMPC_SLOTS {min(QP_ROW_SLOTS, rows)}",
+        f"#define RMPC_SB {1 if lay['state_bounds'] else 0}",
+        f"#define RMPC_SOFT {1 if c.policy is InfeasibilityPolicy.SOFT else 0}",
+        f"#define RMPC_BLOCK {sizes['block']}",
+        f"#define RMPC_CONVERGED {CONVERGED!r}",
+        f"#define RMPC_DOUBLING_STEPS {sizes['doubling_steps']}",
+        f"#define RMPC_STEIN_EXIT {STEIN_EXIT!r}",
+        f"#define RMPC_EPS_ABS {c.osqp.eps_abs!r}",
+        f"#define RMPC_EPS_REL {c.osqp.eps_rel!r}",
+        f"#define RMPC_MAX_ITER {c.osqp.max_iter}",
+        f"#define RMPC_MIN_ITER {MIN_ITER}",
+        f"#define RMPC_DEADLINE_RESERVE_NS {DEADLINE_RESERVE_NS}",
+        f"#define RMPC_DEADLINE_MIN_US {DEADLINE_MIN_US!r}",
+        *[f"#define RMPC_{name} {value}" for name, value in st.items()],
+        "",
+    ]
     m = "const double* A, const double* B, const double* Q, const double* R"
-    for fn, args in (("linearize", "const double* x, const double* u, double* A, double* B"),
-                     ("sda_start", "const double* B, const double* R, double* G"),
-                     ("sda_step", "const double* A, const double* G, const double* H, double* A_next, "
-                                  "double* G_next, double* H_next, double* indicator"),
-                     ("newton_start", f"{m}, const double* X, double* F, double* C"),
-                     ("stein_step", "const double* X, const double* M, double* X_next, double* M_next, "
-                                    "double* indicator"),
-                     ("riccati_finish", f"{m}, const double* X, double* K, double* P, double* residual"),
-                     ("cost_matrix", "const double* A, const double* B, const double* K_LQ, const double* K_ML, "
-                                     "const double* P_LQ, const double* Q, const double* R, double* P, "
-                                     "double* residual"),
-                     ("prediction", "const double* A, const double* B, const double* K_LQ, const double* K_ML, "
-                                    "const double* V, double* DU, double* DX, double* V_next"),
-                     ("lq_prediction", "const double* A, const double* B, const double* K_LQ, const double* w, "
-                                       "double* DU, double* DX, double* w_next")):
+    for fn, args in (
+        ("linearize", "const double* x, const double* u, double* A, double* B"),
+        ("sda_start", "const double* B, const double* R, double* G"),
+        (
+            "sda_step",
+            "const double* A, const double* G, const double* H, double* A_next, "
+            "double* G_next, double* H_next, double* indicator",
+        ),
+        ("newton_start", f"{m}, const double* X, double* F, double* C"),
+        ("stein_step", "const double* X, const double* M, double* X_next, double* M_next, double* indicator"),
+        ("riccati_finish", f"{m}, const double* X, double* K, double* P, double* residual"),
+        (
+            "cost_matrix",
+            "const double* A, const double* B, const double* K_LQ, const double* K_ML, "
+            "const double* P_LQ, const double* Q, const double* R, double* P, "
+            "double* residual",
+        ),
+        (
+            "prediction",
+            "const double* A, const double* B, const double* K_LQ, const double* K_ML, "
+            "const double* V, double* DU, double* DX, double* V_next",
+        ),
+        (
+            "lq_prediction",
+            "const double* A, const double* B, const double* K_LQ, const double* w, "
+            "double* DU, double* DX, double* w_next",
+        ),
+    ):
         lines.append(f"int {prefix}_{fn}_flat({args});")
         lines.append(f"#define rmpc_{fn} {prefix}_{fn}_flat")
     lines += ["", "/* The embedded OSQP instances (robotmpc.qp_codegen, robotmpc.qp_wrapper_c). */"]
-    qp_args = "(const double*, const double*, const double*, const double*, const double*, double*, double*, " \
-              "int*, double*)"
+    qp_args = (
+        "(const double*, const double*, const double*, const double*, const double*, double*, double*, int*, double*)"
+    )
     for inst in roles:
         p = specs[inst.role]["prefix"]
-        lines += [f"int {p}solve{qp_args};", f"int {p}update_solve{qp_args};",
-                  f"int {p}set_eps(double, double);", f"void {p}set_max_iter(int);", f"size_t {p}state_bytes(void);",
-                  f"void {p}state_save(unsigned char*);", f"void {p}state_load(const unsigned char*);"]
-    lines += ["typedef struct {",
-              f"  int (*solve){qp_args};",
-              f"  int (*update_solve){qp_args};",
-              "  int (*set_eps)(double, double);", "  void (*set_max_iter)(int);", "  size_t (*state_bytes)(void);",
-              "  void (*save)(unsigned char*);", "  void (*load)(const unsigned char*);",
-              "  int n, rows, nv, m, soft;",
-              "  int64_t iter_ns; /* the deadline's budgeted ns per ADMM iteration (qp.iteration_ns) */",
-              "} rmpc_qp_instance;",
-              f"#define RMPC_N_QP {len(roles)}"]
+        lines += [
+            f"int {p}solve{qp_args};",
+            f"int {p}update_solve{qp_args};",
+            f"int {p}set_eps(double, double);",
+            f"void {p}set_max_iter(int);",
+            f"size_t {p}state_bytes(void);",
+            f"void {p}state_save(unsigned char*);",
+            f"void {p}state_load(const unsigned char*);",
+        ]
+    lines += [
+        "typedef struct {",
+        f"  int (*solve){qp_args};",
+        f"  int (*update_solve){qp_args};",
+        "  int (*set_eps)(double, double);",
+        "  void (*set_max_iter)(int);",
+        "  size_t (*state_bytes)(void);",
+        "  void (*save)(unsigned char*);",
+        "  void (*load)(const unsigned char*);",
+        "  int n, rows, nv, m, soft;",
+        "  int64_t iter_ns; /* the deadline's budgeted ns per ADMM iteration (qp.iteration_ns) */",
+        "} rmpc_qp_instance;",
+        f"#define RMPC_N_QP {len(roles)}",
+    ]
     entries = []
     for inst in roles:
         p = specs[inst.role]["prefix"]
         d = specs[inst.role]["dims"]
         solve = f"{p}solve" if "solve" in specs[inst.role]["symbols"] else "NULL"
-        entries.append(f"  {{{solve}, {p}update_solve, {p}set_eps, {p}set_max_iter, {p}state_bytes, {p}state_save, "
-                       f"{p}state_load, {inst.n}, {inst.rows}, {d['nv']}, {d['m']}, {1 if inst.soft else 0}, "
-                       f"{iteration_ns(d['m'])}}}  /* {inst.role} */")
+        entries.append(
+            f"  {{{solve}, {p}update_solve, {p}set_eps, {p}set_max_iter, {p}state_bytes, {p}state_save, "
+            f"{p}state_load, {inst.n}, {inst.rows}, {d['nv']}, {d['m']}, {1 if inst.soft else 0}, "
+            f"{iteration_ns(d['m'])}}}  /* {inst.role} */"
+        )
     lines += ["static const rmpc_qp_instance rmpc_qp[RMPC_N_QP] = {", ",\n".join(entries), "};"]
     index = {inst.role: k for k, inst in enumerate(roles)}
     table = []
     for name in CONTROLLERS:
         row = [index.get(f"{name}_{r}", -1) for r in ("compact", "full", "soft_compact", "soft_full")]
         table.append("{" + ", ".join(map(str, row)) + "}")
-    lines += ["/* Per controller (LQ, LM, LMT, MPC): the compact, full, soft compact and soft full instances. */",
-              f"static const int rmpc_qp_index[{len(CONTROLLERS)}][4] = {{" + ", ".join(table) + "};",
-              f"#define RMPC_MAX_NV {max(specs[i.role]['dims']['nv'] for i in roles)}",
-              f"#define RMPC_MAX_M {max(specs[i.role]['dims']['m'] for i in roles)}",
-              *_mpc_tables(lay, index), "", "#endif", ""]
+    lines += [
+        "/* Per controller (LQ, LM, LMT, MPC): the compact, full, soft compact and soft full instances. */",
+        f"static const int rmpc_qp_index[{len(CONTROLLERS)}][4] = {{" + ", ".join(table) + "};",
+        f"#define RMPC_MAX_NV {max(specs[i.role]['dims']['nv'] for i in roles)}",
+        f"#define RMPC_MAX_M {max(specs[i.role]['dims']['m'] for i in roles)}",
+        *_mpc_tables(lay, index),
+        "",
+        "#endif",
+        "",
+    ]
     return "\n".join(lines)
 
 
@@ -192,8 +266,12 @@ def _mpc_tables(lay: dict, index: dict) -> list:
     """The full-MPC peer's QP layout for csrc/cycle.c: per stored entry of P
     and A what fills it (`robotmpc.controllers.mpc.SparseMPC`)."""
     if "mpc" not in index:
-        return ["#define RMPC_QP_MPC (-1)  /* no MPC peer with state bounds */",
-                "#define RMPC_MPC_NNZ_P 1", "#define RMPC_MPC_NNZ_A 1", "#define RMPC_MPC_M 1"]
+        return [
+            "#define RMPC_QP_MPC (-1)  /* no MPC peer with state bounds */",
+            "#define RMPC_MPC_NNZ_P 1",
+            "#define RMPC_MPC_NNZ_A 1",
+            "#define RMPC_MPC_M 1",
+        ]
     from .controllers.mpc import sparse_mpc
 
     qp = sparse_mpc(lay["horizon"])
@@ -203,15 +281,23 @@ def _mpc_tables(lay: dict, index: dict) -> list:
     def table(name, values):
         return f"static const int {name}[{len(values)}] = {{{', '.join(map(str, values))}}};"
 
-    return [f"#define RMPC_QP_MPC {index['mpc']}", f"#define RMPC_MPC_NXV {qp.nxv}", f"#define RMPC_MPC_NV {qp.nv}",
-            f"#define RMPC_MPC_M {qp.m}", f"#define RMPC_MPC_NEQ {qp.n_eq}",
-            f"#define RMPC_MPC_NNZ_P {len(qp.P_tags)}", f"#define RMPC_MPC_NNZ_A {len(qp.A_tags)}",
-            "/* P entry k = 2 M[i][j] with M = Q (0), R (1) or the terminal P_LQ (2) */",
-            table("rmpc_mpc_P_kind", [P_kind[t] for t, _, _ in qp.P_tags]),
-            table("rmpc_mpc_P_i", [i for _, i, _ in qp.P_tags]), table("rmpc_mpc_P_j", [j for _, _, j in qp.P_tags]),
-            "/* A entry k = 1 (0), -A[i][j] (1) or -B[i][j] (2) */",
-            table("rmpc_mpc_A_kind", [A_kind[t] for t, _, _ in qp.A_tags]),
-            table("rmpc_mpc_A_i", [i for _, i, _ in qp.A_tags]), table("rmpc_mpc_A_j", [j for _, _, j in qp.A_tags])]
+    return [
+        f"#define RMPC_QP_MPC {index['mpc']}",
+        f"#define RMPC_MPC_NXV {qp.nxv}",
+        f"#define RMPC_MPC_NV {qp.nv}",
+        f"#define RMPC_MPC_M {qp.m}",
+        f"#define RMPC_MPC_NEQ {qp.n_eq}",
+        f"#define RMPC_MPC_NNZ_P {len(qp.P_tags)}",
+        f"#define RMPC_MPC_NNZ_A {len(qp.A_tags)}",
+        "/* P entry k = 2 M[i][j] with M = Q (0), R (1) or the terminal P_LQ (2) */",
+        table("rmpc_mpc_P_kind", [P_kind[t] for t, _, _ in qp.P_tags]),
+        table("rmpc_mpc_P_i", [i for _, i, _ in qp.P_tags]),
+        table("rmpc_mpc_P_j", [j for _, _, j in qp.P_tags]),
+        "/* A entry k = 1 (0), -A[i][j] (1) or -B[i][j] (2) */",
+        table("rmpc_mpc_A_kind", [A_kind[t] for t, _, _ in qp.A_tags]),
+        table("rmpc_mpc_A_i", [i for _, i, _ in qp.A_tags]),
+        table("rmpc_mpc_A_j", [j for _, _, j in qp.A_tags]),
+    ]
 
 
 def _cycle_sources(prefix: str) -> dict:
@@ -228,8 +314,12 @@ def _cycle_sources(prefix: str) -> dict:
     return out
 
 
-def build_cycle(params: ArmParams | None = None, config: ControllerConfig | None = None,
-                directory: Path | None = None, cc: str = "gcc") -> dict:
+def build_cycle(
+    params: ArmParams | None = None,
+    config: ControllerConfig | None = None,
+    directory: Path | None = None,
+    cc: str = "gcc",
+) -> dict:
     """Describe, generate and build the control-cycle library of ``params``
     and the layout of ``config`` (default: the paper's)."""
     from . import linalg_symbolic
@@ -247,11 +337,17 @@ def build_cycle(params: ArmParams | None = None, config: ControllerConfig | None
     directory.mkdir(parents=True, exist_ok=True)
     arm_fns = build_functions(params, prefix)
     la_fns = linalg_symbolic.build_functions(prefix)
-    functions = {"linearize": arm_fns["linearize"], **linalg_symbolic.build_riccati_steps(prefix),
-                 **{k: la_fns[k] for k in ("cost_matrix", "prediction", "lq_prediction")}}
-    sizes = {"nx": int(functions["linearize"].sparsity_in(0).numel()),
-             "nu": int(functions["linearize"].sparsity_in(1).numel()), "block": linalg_symbolic.PREDICTION_BLOCK,
-             "doubling_steps": linalg_symbolic.DOUBLING_STEPS}
+    functions = {
+        "linearize": arm_fns["linearize"],
+        **linalg_symbolic.build_riccati_steps(prefix),
+        **{k: la_fns[k] for k in ("cost_matrix", "prediction", "lq_prediction")},
+    }
+    sizes = {
+        "nx": int(functions["linearize"].sparsity_in(0).numel()),
+        "nu": int(functions["linearize"].sparsity_in(1).numel()),
+        "block": linalg_symbolic.PREDICTION_BLOCK,
+        "doubling_steps": linalg_symbolic.DOUBLING_STEPS,
+    }
     lay_config = layout_config(lay)
     roles = qp_roles(lay_config)
     gen = generate_qp(roles, lay_config.osqp, prefix, directory, dhash, library_symbols=False)
@@ -261,21 +357,37 @@ def build_cycle(params: ArmParams | None = None, config: ControllerConfig | None
         **_cycle_sources(prefix),
     }
 
-    return generate_library(prefix, KIND, parameters, functions, directory, cc,
-                            extra={"sizes": sizes, "layout": lay, "osqp_version": osqp.__version__,
-                                   "osqp_dir": gen.osqp_dir, "qp": gen.specs},
-                            extra_sources=extra_sources,
-                            compiled_sources=[(s, gen.flags) for s in gen.sources] + gen.headers,
-                            link_flags=("-pthread",), on_manifest=remove_empty_osqp_dirs)
+    return generate_library(
+        prefix,
+        KIND,
+        parameters,
+        functions,
+        directory,
+        cc,
+        extra={
+            "sizes": sizes,
+            "layout": lay,
+            "osqp_version": osqp.__version__,
+            "osqp_dir": gen.osqp_dir,
+            "qp": gen.specs,
+        },
+        extra_sources=extra_sources,
+        compiled_sources=[(s, gen.flags) for s in gen.sources] + gen.headers,
+        link_flags=("-pthread",),
+        on_manifest=remove_empty_osqp_dirs,
+    )
 
 
 def _builder(policy: InfeasibilityPolicy):
     def build(directory: Path | None = None, cc: str = "gcc") -> dict:
         return build_cycle(ArmParams(), ControllerConfig(policy=policy), directory, cc)
+
     return build
 
 
 # What `make codegen` builds: the paper arm's cycle in the paper's layout, and
 # with the SOFT policy.
-BUILDERS = {"control cycle in C (paper arm and layout)": _builder(InfeasibilityPolicy.SATURATE),
-            "control cycle in C (paper arm, soft policy)": _builder(InfeasibilityPolicy.SOFT)}
+BUILDERS = {
+    "control cycle in C (paper arm and layout)": _builder(InfeasibilityPolicy.SATURATE),
+    "control cycle in C (paper arm, soft policy)": _builder(InfeasibilityPolicy.SOFT),
+}

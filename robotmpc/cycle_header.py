@@ -130,8 +130,13 @@ def settings_fields(nx: int, nu: int) -> list:
     """(name, C type, count, comment) of ``<prefix>_settings``, in order."""
     return [
         ("controller", "int32_t", 1, "rmpc_controller"),
-        ("deadline_clock", "int32_t", 1, "1: also start no QP solve once the cycle's clock is past deadline_us "
-                                         "(machine-dependent); 0: the iteration caps alone (deterministic)"),
+        (
+            "deadline_clock",
+            "int32_t",
+            1,
+            "1: also start no QP solve once the cycle's clock is past deadline_us "
+            "(machine-dependent); 0: the iteration caps alone (deterministic)",
+        ),
         ("Q", "double", nx * nx, "state weight, symmetric positive semidefinite (row-major)"),
         ("R", "double", nu * nu, "input weight, symmetric positive definite (row-major)"),
         ("u_max", "double", nu, "torque limits |u_i| <= u_max_i on the total torque [N m]"),
@@ -145,8 +150,13 @@ def settings_fields(nx: int, nu: int) -> list:
         ("deviation_bound", "double", nx, "|dx_i| <= deviation_bound_i (twice state_bound)"),
         ("torque_bound", "double", 1, "|u_prev|, |U_N| entries <= torque_bound [N m] (1e4)"),
         ("model_bound", "double", 1, "|A_ij|, |B_ij| <= model_bound in <prefix>_cycle_model (1e6)"),
-        ("deadline_us", "double", 1, "the cycle's budget [us] (>= 150; 1000 in robotmpc): QP solves are capped at "
-                                     "the ADMM iterations it pays for, none starts past it"),
+        (
+            "deadline_us",
+            "double",
+            1,
+            "the cycle's budget [us] (>= 150; 1000 in robotmpc): QP solves are capped at "
+            "the ADMM iterations it pays for, none starts past it",
+        ),
     ]
 
 
@@ -154,8 +164,13 @@ def result_fields(nx: int, nu: int) -> list:
     """(name, C type, count, comment) of ``<prefix>_result``, in order."""
     return [
         ("du", "double", nu, "feedback torque deviation [N m]: the command is U_N,k + du"),
-        ("u", "double", nu, "clip(U_N,k + du, -u_max, u_max) [N m], the torque the command implies (LQ: NaN "
-                            "unless U is given, finite and inside torque_bound)"),
+        (
+            "u",
+            "double",
+            nu,
+            "clip(U_N,k + du, -u_max, u_max) [N m], the torque the command implies (LQ: NaN "
+            "unless U is given, finite and inside torque_bound)",
+        ),
         ("alpha", "double", 1, "interpolation weights (LQ: 0, 0; LM: beta = 0)"),
         ("beta", "double", 1, ""),
         ("cost", "double", 1, "predicted cost of the chosen plan"),
@@ -260,8 +275,16 @@ int {prefix}_set_tail({prefix}_context* context, const double* tail);
 def public_header(prefix: str, dhash: str, sizes: dict, layout: dict) -> str:
     nx, nu = sizes["nx"], sizes["nu"]
     return LIBRARY_HEADER.format(
-        prefix=prefix, PFX=prefix.upper(), guard=f"{prefix.upper()}_CYCLE_H", nx=nx, nu=nu,
-        horizon=layout["horizon"], state_bounds=1 if layout["state_bounds"] else 0,
-        soft=1 if layout["policy"] == "soft" else 0, dhash_short=dhash[:12], common=COMMON_HEADER.strip(),
+        prefix=prefix,
+        PFX=prefix.upper(),
+        guard=f"{prefix.upper()}_CYCLE_H",
+        nx=nx,
+        nu=nu,
+        horizon=layout["horizon"],
+        state_bounds=1 if layout["state_bounds"] else 0,
+        soft=1 if layout["policy"] == "soft" else 0,
+        dhash_short=dhash[:12],
+        common=COMMON_HEADER.strip(),
         settings=_struct(f"{prefix}_settings", settings_fields(nx, nu)),
-        result=_struct(f"{prefix}_result", result_fields(nx, nu)))
+        result=_struct(f"{prefix}_result", result_fields(nx, nu)),
+    )

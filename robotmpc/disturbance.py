@@ -64,11 +64,12 @@ class Disturbance:
             raise InputError("disturbance.amplitude", f"must be real numbers, got {list(self.amplitude)!r}")
         n = CHANNELS[self.channel]
         if len(self.amplitude) != n:
-            raise InputError("disturbance.amplitude", f"must have {n} entries for channel {self.channel!r}, "
-                                                      f"got {len(self.amplitude)}")
+            raise InputError(
+                "disturbance.amplitude",
+                f"must have {n} entries for channel {self.channel!r}, got {len(self.amplitude)}",
+            )
         bound = contract.TORQUE_BOUND if self.channel == "torque" else contract.DEVIATION_BOUND
-        amp = real_array("disturbance.amplitude", [float(a) for a in self.amplitude], (n,),
-                         bound if n else None)
+        amp = real_array("disturbance.amplitude", [float(a) for a in self.amplitude], (n,), bound if n else None)
         object.__setattr__(self, "amplitude", tuple(amp.tolist()))
         for name in ("t_on", "t_off"):
             v = getattr(self, name)
@@ -79,7 +80,13 @@ class Disturbance:
             raise ValueError(f"disturbance.t_on ({self.t_on}) must be before t_off ({self.t_off})")
 
     def window_steps(self, dt: float) -> range:
-        """Controller steps k with ``t_on <= k dt < t_off``."""
+        """Controller steps k with ``t_on <= k dt < t_off``.
+
+        Parameters
+        ----------
+        dt : float
+            The control period [s].
+        """
         if self.channel == "none":
             return range(0)
         # The 1e-9 guards against 3.2 / 0.01 = 319.99999999999994.
@@ -90,13 +97,23 @@ class Disturbance:
         """When the disturbance is over [s]: ``t_off``, or 0 for ``none``."""
         return self.t_off if self.channel != "none" else 0.0
 
-    def scaled(self, factor: float) -> "Disturbance":
-        """The same disturbance with the amplitude multiplied by ``factor``."""
+    def scaled(self, factor: float) -> Disturbance:
+        """The same disturbance with the amplitude multiplied by ``factor``.
+
+        Parameters
+        ----------
+        factor : float
+        """
         return Disturbance(self.channel, self.t_on, self.t_off, tuple(factor * a for a in self.amplitude))
 
     def vector(self) -> np.ndarray:
         return np.array(self.amplitude, dtype=float)
 
     def to_dict(self) -> dict:
-        return {"channel": self.channel, "t_on": self.t_on, "t_off": self.t_off, "amplitude": list(self.amplitude),
-                "units": UNITS.get(self.channel, "")}
+        return {
+            "channel": self.channel,
+            "t_on": self.t_on,
+            "t_off": self.t_off,
+            "amplitude": list(self.amplitude),
+            "units": UNITS.get(self.channel, ""),
+        }

@@ -181,15 +181,17 @@ class DaskExecutor(Executor):
         self.scheduler = scheduler
         self.cluster = None
         if scheduler is None:
-            self.cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                                    dashboard_address=None)
+            self.cluster = distributed.LocalCluster(
+                n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None
+            )
             self.client = distributed.Client(self.cluster)
         else:
             try:
                 self.client = distributed.Client(scheduler, timeout=timeout)
             except (OSError, TimeoutError) as exc:
-                raise ExecutorError(f"cannot reach the Dask scheduler at {scheduler} within {timeout:g} s "
-                                    f"({type(exc).__name__}: {exc})") from None
+                raise ExecutorError(
+                    f"cannot reach the Dask scheduler at {scheduler} within {timeout:g} s ({type(exc).__name__}: {exc})"
+                ) from None
         self.workers = len(self.client.scheduler_info(n_workers=-1).get("workers", {})) or workers
 
     def run(self, fn: TaskFn, tasks: Iterable[dict]) -> Iterator[tuple[dict, dict]]:
@@ -212,8 +214,11 @@ class DaskExecutor(Executor):
             self.client.cancel(list(futures))
 
     def describe(self) -> dict:
-        return {"executor": self.name, "workers": self.workers,
-                "scheduler": self.scheduler or "LocalCluster (started here)"}
+        return {
+            "executor": self.name,
+            "workers": self.workers,
+            "scheduler": self.scheduler or "LocalCluster (started here)",
+        }
 
     def close(self) -> None:
         self.client.close()

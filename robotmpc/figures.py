@@ -22,8 +22,7 @@ def _save(fig, path, **kw) -> None:
 
 def _shade(ax, disturbance: dict) -> None:
     if disturbance.get("channel", "none") != "none":
-        ax.axvspan(disturbance["t_on"], disturbance["t_off"], color="tab:red", alpha=0.12, lw=0,
-                   label="disturbance")
+        ax.axvspan(disturbance["t_on"], disturbance["t_off"], color="tab:red", alpha=0.12, lw=0, label="disturbance")
 
 
 def plot_run(record: dict, path: str | Path) -> Path:
@@ -74,15 +73,20 @@ def plot_run(record: dict, path: str | Path) -> Path:
     ax.set_xlabel("time [s]")
     ax.set_ylabel("[-]")
     ctrl = cfg["controller"]
-    ax.set_title({"lm": "LM: alpha = weight of the ML solution (eq. 10)",
-                  "lmt": "LMT: alpha = weight of the tail, beta = weight of ML (eq. 15)"}.get(
-                      ctrl, f"{ctrl.upper()}: no interpolation (alpha = beta = 0)"))
+    ax.set_title(
+        {
+            "lm": "LM: alpha = weight of the ML solution (eq. 10)",
+            "lmt": "LMT: alpha = weight of the tail, beta = weight of ML (eq. 15)",
+        }.get(ctrl, f"{ctrl.upper()}: no interpolation (alpha = beta = 0)")
+    )
     ax.legend(loc="upper right", fontsize=8)
     ax.grid(alpha=0.3)
     verdict = "stable" if summ["stable"] else "UNSTABLE"
-    fig.suptitle(f"{record['scenario']} ({ctrl.upper()}, fig. {record.get('figure', '-')}): {verdict}, "
-                 f"J = {summ['J']:.0f}, saturated {summ['saturated_steps']} steps, "
-                 f"disturbance {dist['t_on']:g}-{dist['t_off']:g} s")
+    fig.suptitle(
+        f"{record['scenario']} ({ctrl.upper()}, fig. {record.get('figure', '-')}): {verdict}, "
+        f"J = {summ['J']:.0f}, saturated {summ['saturated_steps']} steps, "
+        f"disturbance {dist['t_on']:g}-{dist['t_off']:g} s"
+    )
     for a in fig.axes[:4]:
         a.set_xlabel("time [s]")
     fig.tight_layout()
@@ -113,7 +117,9 @@ def plot_sweep(sweep: dict, path: str | Path) -> Path:
         ax.set_yscale("log")
         ax.set_xlabel("amplitude a [rad/s per period], d = [0, a, 0, a]")
         ax.set_ylabel("max tracking error [rad]")
-        ax.set_title(f"{wname} window {w['t_on']:g}-{w['t_off']:g} s\n(. not settled in time, o excursion past the bound, x diverged)")
+        ax.set_title(
+            f"{wname} window {w['t_on']:g}-{w['t_off']:g} s\n(. not settled in time, o excursion past the bound, x diverged)"
+        )
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=8)
     fig.tight_layout()
@@ -148,16 +154,27 @@ def plot_robustness(study: dict, path: str | Path) -> Path:
                 if r is None:
                     continue
                 grid[i, j] = min(max(r["max_tracking_error"], 1e-4), 3.0)
-                ax.text(j, i, _VERDICT_MARK.get(r["verdict"], "?"), ha="center", va="center", fontsize=7,
-                        color="white" if grid[i, j] > 0.05 else "black")
+                ax.text(
+                    j,
+                    i,
+                    _VERDICT_MARK.get(r["verdict"], "?"),
+                    ha="center",
+                    va="center",
+                    fontsize=7,
+                    color="white" if grid[i, j] > 0.05 else "black",
+                )
         im = ax.imshow(grid, norm=norm, cmap="viridis", aspect="auto")
-        ax.set_xticks(range(len(cols)), [f"{c.upper()}{' +OF' if on else ''}" for c, on in cols], rotation=60,
-                      fontsize=7)
+        ax.set_xticks(
+            range(len(cols)), [f"{c.upper()}{' +OF' if on else ''}" for c, on in cols], rotation=60, fontsize=7
+        )
         ax.set_yticks(range(len(cases)), cases if ax is axes[0][0] else [], fontsize=7)
         ax.set_title(f"disturbance: {d}", fontsize=9)
     fig.colorbar(im, ax=axes[0].tolist(), label="max tracking error [rad]")
-    fig.suptitle("Controllers on mismatched plants (OF = offset-free tracking; S stable, N not settled, "
-                 "E excursion, D diverged)", fontsize=9)
+    fig.suptitle(
+        "Controllers on mismatched plants (OF = offset-free tracking; S stable, N not settled, "
+        "E excursion, D diverged)",
+        fontsize=9,
+    )
     path = Path(path)
     _save(fig, path, dpi=110, bbox_inches="tight")
     plt.close(fig)
@@ -169,8 +186,9 @@ def plot_margin_map(m: dict, path: str | Path) -> Path:
     (`robotmpc.margin_map`); below, LMT - LM shaded green where LMT rejects
     more and red where it rejects less; the paper's windows marked."""
     chans = list(m["channels"])
-    fig, axes = plt.subplots(2, len(chans), figsize=(6.5 * len(chans), 7), squeeze=False,
-                             gridspec_kw={"height_ratios": [2, 1]}, sharex=True)
+    fig, axes = plt.subplots(
+        2, len(chans), figsize=(6.5 * len(chans), 7), squeeze=False, gridspec_kw={"height_ratios": [2, 1]}, sharex=True
+    )
     t = np.asarray(m["onsets"])
     colors = {"lq": "tab:gray", "lm": "tab:blue", "lmt": "tab:green", "mpc": "tab:purple"}
     for j, ch in enumerate(chans):
@@ -190,10 +208,12 @@ def plot_margin_map(m: dict, path: str | Path) -> Path:
         if "lmt_minus_lm" in e:
             d = np.asarray(e["lmt_minus_lm"])
             bottom.plot(t, d, "k-", lw=0.8)
-            bottom.fill_between(t, d, 0, where=d > 0, color="tab:green", alpha=0.4, interpolate=True,
-                                label="LMT rejects more")
-            bottom.fill_between(t, d, 0, where=d < 0, color="tab:red", alpha=0.4, interpolate=True,
-                                label="LMT rejects less")
+            bottom.fill_between(
+                t, d, 0, where=d > 0, color="tab:green", alpha=0.4, interpolate=True, label="LMT rejects more"
+            )
+            bottom.fill_between(
+                t, d, 0, where=d < 0, color="tab:red", alpha=0.4, interpolate=True, label="LMT rejects less"
+            )
             bottom.axhline(0, color="k", lw=0.5)
             bottom.legend(fontsize=8, loc="best")
         bottom.set_ylabel("LMT - LM")

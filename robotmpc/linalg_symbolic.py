@@ -147,10 +147,16 @@ def build_riccati_steps(prefix: str) -> dict[str, ca.Function]:
     P, K, residual = riccati_finish(A, B, Q, R, X)
     return {
         "sda_start": fn("sda_start", ["B", "R"], [sda_start(B, R).T], ["G"]),
-        "sda_step": fn("sda_step", ["A", "G", "H"], [A1.T, G1.T, H1.T, ca.norm_fro(A1)],
-                       ["A_next", "G_next", "H_next", "indicator"]),
+        "sda_step": fn(
+            "sda_step",
+            ["A", "G", "H"],
+            [A1.T, G1.T, H1.T, ca.norm_fro(A1)],
+            ["A_next", "G_next", "H_next", "indicator"],
+        ),
         "newton_start": fn("newton_start", ["A", "B", "Q", "R", "X"], [F.T, C.T], ["F", "C"]),
-        "stein_step": fn("stein_step", ["X", "M"], [X1.T, M1.T, ca.norm_fro(M1) ** 2], ["X_next", "M_next", "indicator"]),
+        "stein_step": fn(
+            "stein_step", ["X", "M"], [X1.T, M1.T, ca.norm_fro(M1) ** 2], ["X_next", "M_next", "indicator"]
+        ),
         "riccati_finish": fn("riccati_finish", ["A", "B", "Q", "R", "X"], [K.T, P.T, residual], ["K", "P", "residual"]),
     }
 
@@ -236,10 +242,14 @@ def build_functions(prefix: str = "linalg", block: int = PREDICTION_BLOCK) -> di
 
     return {
         "riccati": fn("riccati", ["A", "B", "Q", "R"], [K1.T, X1.T, r1], ["K", "P", "residual"]),
-        "cost_matrix": fn("cost_matrix", ["A", "B", "K_LQ", "K_ML", "P_LQ", "Q", "R"], [P.T, ca.horzcat(s12, s22)],
-                          ["P", "residual"]),
-        "prediction": fn("prediction", ["A", "B", "K_LQ", "K_ML", "V"], [DU.T, DX.T, V_next.T],
-                         ["DU", "DX", "V_next"]),
-        "lq_prediction": fn("lq_prediction", ["A", "B", "K_LQ", "w"], [ca.vertcat(*lq_du), ca.vertcat(*lq_dx), w],
-                            ["DU", "DX", "w_next"]),
+        "cost_matrix": fn(
+            "cost_matrix", ["A", "B", "K_LQ", "K_ML", "P_LQ", "Q", "R"], [P.T, ca.horzcat(s12, s22)], ["P", "residual"]
+        ),
+        "prediction": fn("prediction", ["A", "B", "K_LQ", "K_ML", "V"], [DU.T, DX.T, V_next.T], ["DU", "DX", "V_next"]),
+        "lq_prediction": fn(
+            "lq_prediction",
+            ["A", "B", "K_LQ", "w"],
+            [ca.vertcat(*lq_du), ca.vertcat(*lq_dx), w],
+            ["DU", "DX", "w_next"],
+        ),
     }

@@ -73,7 +73,13 @@ def cache_directory() -> Path:
 def generated_directory(directory: str | Path | None = None) -> tuple[Path, str]:
     """The generated-code directory and where it came from (``"argument"``,
     ``"environment"``, ``"checkout"`` or ``"user cache"``); see the module
-    docstring."""
+    docstring.
+
+    Parameters
+    ----------
+    directory : path, optional
+        Wins when given.
+    """
     if directory is not None:
         return Path(directory), "argument"
     env = os.environ.get("ROBOTMPC_GENERATED_DIR")
@@ -93,17 +99,26 @@ def check_build_policy(build: str) -> str:
 
 def _compiler_check(cc: str) -> None:
     if shutil.which(cc) is None:
-        raise BuildError(f"building the generated C needs a C compiler: looked for {cc!r} on PATH and found none "
-                         f"(install gcc, or set $CC to one), or use a directory that holds a build "
-                         f"($ROBOTMPC_GENERATED_DIR)")
+        raise BuildError(
+            f"building the generated C needs a C compiler: looked for {cc!r} on PATH and found none "
+            f"(install gcc, or set $CC to one), or use a directory that holds a build "
+            f"($ROBOTMPC_GENERATED_DIR)"
+        )
 
 
 class BuildError(RuntimeError):
     """A first-use build that could not run (no compiler, a failed compile)."""
 
 
-def load_or_build(prefix: str, kind: str, parameters: dict, directory: str | Path | None, build: str,
-                  builder: Callable[[Path, str], object] | None, what: str):
+def load_or_build(
+    prefix: str,
+    kind: str,
+    parameters: dict,
+    directory: str | Path | None,
+    build: str,
+    builder: Callable[[Path, str], object] | None,
+    what: str,
+):
     """Load a generated library, building it first when allowed.
 
     Parameters
@@ -150,16 +165,36 @@ def load_or_build(prefix: str, kind: str, parameters: dict, directory: str | Pat
             builder(d, cc)
         except (OSError, RuntimeError) as exc:
             raise BuildError(f"building {what} into {d} with {cc!r} failed: {exc}") from exc
-        reason = "no build was there" if type(first).__name__ == "NotBuiltError" else f"the build there was refused: {first}"
-        _log.warning("robotmpc: built %s into %s (%s) in %.1f s (first use: %s)", what, d, origin,
-                     time.perf_counter() - t0, reason)
+        reason = (
+            "no build was there" if type(first).__name__ == "NotBuiltError" else f"the build there was refused: {first}"
+        )
+        _log.warning(
+            "robotmpc: built %s into %s (%s) in %.1f s (first use: %s)",
+            what,
+            d,
+            origin,
+            time.perf_counter() - t0,
+            reason,
+        )
     return load_library(prefix, kind, parameters, d)
 
 
-def build_all(directory: str | Path | None = None, cc: str = "gcc", report: Callable[[str], None] | None = None) -> Path:
+def build_all(
+    directory: str | Path | None = None, cc: str = "gcc", report: Callable[[str], None] | None = None
+) -> Path:
     """Describe, generate and build every library ``robotmpc codegen`` (``make
     codegen``) builds into ``directory`` (resolved as `generated_directory`),
-    under the same lock as first-use builds; returns the directory."""
+    under the same lock as first-use builds; returns the directory.
+
+    Parameters
+    ----------
+    directory : path, optional
+        Where to build (resolved as `generated_directory`).
+    cc : str
+        The C compiler.
+    report : callable, optional
+        Called with one line per library built.
+    """
     from filelock import FileLock
 
     from . import codegen, cycle_codegen, qp_codegen
@@ -172,6 +207,8 @@ def build_all(directory: str | Path | None = None, cc: str = "gcc", report: Call
             t0 = time.perf_counter()
             entry = build(directory=d, cc=cc)
             if report is not None:
-                report(f"{label}: {entry['library']} ({len(entry['functions'])} functions) in "
-                       f"{time.perf_counter() - t0:.1f} s")
+                report(
+                    f"{label}: {entry['library']} ({len(entry['functions'])} functions) in "
+                    f"{time.perf_counter() - t0:.1f} s"
+                )
     return d

@@ -79,8 +79,19 @@ def description_hash(kind: str, parameters: dict) -> str:
 _QP_SOURCES = ("qp_codegen.py", "qp_tracing.py", "qp_wrapper_c.py", "csrc/qp_polish.c", "controllers/qp.py")
 _EXTRA_MODULES: dict[str, tuple[str, ...]] = {
     "linalg": ("linalg_symbolic.py",),
-    "cycle": ("linalg_symbolic.py", "cycle_codegen.py", "cycle_header.py", "csrc/cycle_internal.h", "csrc/context.c",
-              "csrc/cycle.c", "csrc/entry.c", "csrc/answer.c", "csrc/mpc.c", "controllers/mpc.py", *_QP_SOURCES),
+    "cycle": (
+        "linalg_symbolic.py",
+        "cycle_codegen.py",
+        "cycle_header.py",
+        "csrc/cycle_internal.h",
+        "csrc/context.c",
+        "csrc/cycle.c",
+        "csrc/entry.c",
+        "csrc/answer.c",
+        "csrc/mpc.c",
+        "controllers/mpc.py",
+        *_QP_SOURCES,
+    ),
     "qp": _QP_SOURCES,
 }
 
@@ -96,7 +107,9 @@ def read_manifest(directory: Path) -> dict:
         return {"schema": MANIFEST_SCHEMA, "libraries": {}}
     data = json.loads(path.read_text())
     if data.get("schema") != MANIFEST_SCHEMA:
-        raise GeneratedCodeError(f"{path} has schema {data.get('schema')!r}, expected {MANIFEST_SCHEMA!r}; run `make codegen`")
+        raise GeneratedCodeError(
+            f"{path} has schema {data.get('schema')!r}, expected {MANIFEST_SCHEMA!r}; run `make codegen`"
+        )
     return data
 
 
@@ -134,11 +147,16 @@ def load_library(prefix: str, kind: str, parameters: dict, directory: Path | Non
         any recorded hash or version differs from what is asked for now.
     """
     directory = Path(directory) if directory is not None else default_directory()
-    hint = "run `robotmpc codegen` (`make codegen` in a checkout), or load with build=\"auto\"" + (
-        "" if kind != "arm" or parameters == ArmParams().to_dict() else " or robotmpc.codegen.build_arm(params, directory)")
+    hint = 'run `robotmpc codegen` (`make codegen` in a checkout), or load with build="auto"' + (
+        ""
+        if kind != "arm" or parameters == ArmParams().to_dict()
+        else " or robotmpc.codegen.build_arm(params, directory)"
+    )
     if kind == "cycle":
-        hint += (" (it builds the paper arm's cycle in the paper's layout and with the soft policy), or for "
-                 "this arm and layout robotmpc.cycle_codegen.build_cycle(arm.params, config, directory)")
+        hint += (
+            " (it builds the paper arm's cycle in the paper's layout and with the soft policy), or for "
+            "this arm and layout robotmpc.cycle_codegen.build_cycle(arm.params, config, directory)"
+        )
     if not (directory / "manifest.json").exists():
         raise NotBuiltError(f"no generated code in {directory} (manifest.json missing): {hint}")
     manifest = read_manifest(directory)
@@ -151,7 +169,9 @@ def load_library(prefix: str, kind: str, parameters: dict, directory: Path | Non
             f"(manifest has {known}); the description or parameters changed since the last build: {hint}"
         )
     if entry["description_hash"] != expected or entry["parameters"] != parameters:
-        raise GeneratedCodeError(f"{prefix} in {directory} was generated from another description or parameters: {hint}")
+        raise GeneratedCodeError(
+            f"{prefix} in {directory} was generated from another description or parameters: {hint}"
+        )
     if entry["casadi_version"] != ca.__version__:
         raise GeneratedCodeError(
             f"{prefix} was generated with CasADi {entry['casadi_version']}, this is {ca.__version__}: {hint}"
@@ -173,6 +193,7 @@ def load_library(prefix: str, kind: str, parameters: dict, directory: Path | Non
     spec_getter = getattr(lib, f"{prefix}_spec_hash")
     spec_getter.restype = ctypes.c_char_p
     if spec_getter().decode() != spec_hash(entry["functions"]):
-        raise GeneratedCodeError(f"the function shapes in {directory / 'manifest.json'} were edited since {library} "
-                                 f"was built: {hint}")
+        raise GeneratedCodeError(
+            f"the function shapes in {directory / 'manifest.json'} were edited since {library} was built: {hint}"
+        )
     return lib, entry

@@ -27,8 +27,8 @@ from . import files
 from .console import progress
 from .runs import write_json
 from .scenarios import ScenarioError, scenario_data
-from .taskstore import TaskStore
 from .tasks import CHANNEL_UNITS, CHANNELS, channel_shape, run_task
+from .taskstore import TaskStore
 
 MAP_SCHEMA = "robotmpc.map/1"
 CONTROLLERS = ("lq", "lm", "lmt", "mpc")
@@ -56,13 +56,23 @@ def _window_data(base: dict, t_on: float, window: float, channel: str) -> dict:
     t_off = round(t_on + window, 9)
     settle = data.get("stability", {}).get("settle_time", 1.0)
     data["scenario"]["duration"] = max(float(data["scenario"]["duration"]), round(t_off + settle + 0.5, 9))
-    data["disturbance"] = {"channel": channel, "t_on": t_on, "t_off": t_off,
-                           "amplitude": [0.0] * (4 if channel == "state" else 2)}
+    data["disturbance"] = {
+        "channel": channel,
+        "t_on": t_on,
+        "t_off": t_off,
+        "amplitude": [0.0] * (4 if channel == "state" else 2),
+    }
     return data
 
 
-def map_tasks(onsets, controllers=CONTROLLERS, channels=CHANNELS, window: float = 0.2,
-              bisection_steps: int = 7, base: str = "lmt-late") -> list[dict]:
+def map_tasks(
+    onsets,
+    controllers=CONTROLLERS,
+    channels=CHANNELS,
+    window: float = 0.2,
+    bisection_steps: int = 7,
+    base: str = "lmt-late",
+) -> list[dict]:
     """The map's tasks (plain data; see `robotmpc.tasks.run_task`)."""
     for c in controllers:
         if c not in CONTROLLERS:
@@ -84,17 +94,55 @@ def map_tasks(onsets, controllers=CONTROLLERS, channels=CHANNELS, window: float 
             if t_on < float(traj.get("t_start", 0.0)) - 1e-9:
                 raise ScenarioError(f"onset {t_on} s is before the motion starts ({traj.get('t_start', 0.0)} s)")
             for c in controllers:
-                tasks.append({"id": f"{ch}-{c}-t{t_on:.3f}", "kind": "margin", "controller": c,
-                              "channel": ch, "t_on": float(t_on), "scenario": wdata,
-                              "shape": list(channel_shape(ch, u_max)),
-                              "margin": {"start": START[ch], "cap": CAP[ch], "steps": bisection_steps}})
+                tasks.append(
+                    {
+                        "id": f"{ch}-{c}-t{t_on:.3f}",
+                        "kind": "margin",
+                        "controller": c,
+                        "channel": ch,
+                        "t_on": float(t_on),
+                        "scenario": wdata,
+                        "shape": list(channel_shape(ch, u_max)),
+                        "margin": {"start": START[ch], "cap": CAP[ch], "steps": bisection_steps},
+                    }
+                )
     return tasks
 
 
-def margin_map(out_dir: str | Path, executor, onsets=None, controllers=CONTROLLERS, channels=CHANNELS,
-               window: float = 0.2, bisection_steps: int = 7, base: str = "lmt-late", resume: bool = False,
-               show_progress: bool = True) -> dict:
-    """Run (or resume) the map on ``executor`` and write its files; the map's dict."""
+def margin_map(
+    out_dir: str | Path,
+    executor,
+    onsets=None,
+    controllers=CONTROLLERS,
+    channels=CHANNELS,
+    window: float = 0.2,
+    bisection_steps: int = 7,
+    base: str = "lmt-late",
+    resume: bool = False,
+    show_progress: bool = True,
+) -> dict:
+    """Run (or resume) the map on ``executor`` and write its files; the map's dict.
+
+    Parameters
+    ----------
+    out_dir : path
+        Gets ``map.json``, ``map.md``, ``map.png`` and ``tasks/``.
+    executor : robotmpc.executors.Executor
+    onsets : list of float, optional
+        [s] (default `onset_grid`).
+    controllers, channels : tuple of str
+        Which controllers (lq, lm, lmt, mpc) and channels (state, torque).
+    window : float
+        [s] the disturbance's length.
+    bisection_steps : int
+        After the doubling bracket.
+    base : str
+        Bundled scenario name or scenario file: the plan and settings.
+    resume : bool
+        Keep the tasks already recorded in ``out_dir/tasks``.
+    show_progress : bool
+        Draw a progress bar on a terminal.
+    """
     onsets = onset_grid() if onsets is None else [float(t) for t in onsets]
     tasks = map_tasks(onsets, controllers, channels, window, bisection_steps, base)
     out_dir = Path(out_dir)
@@ -107,15 +155,29 @@ def margin_map(out_dir: str | Path, executor, onsets=None, controllers=CONTROLLE
             store.put(task, result)
             advance()
     results = store.results(tasks)
-    out = {"schema": MAP_SCHEMA, "base_scenario": base, "window": window, "onsets": onsets,
-           "controllers": list(controllers), "paper_windows": {k: list(v) for k, v in PAPER_WINDOWS.items()},
-           "bisection": {"steps": bisection_steps, "start": {c: START[c] for c in channels},
-                         "cap": {c: CAP[c] for c in channels}},
-           "channels": {}}
+    out = {
+        "schema": MAP_SCHEMA,
+        "base_scenario": base,
+        "window": window,
+        "onsets": onsets,
+        "controllers": list(controllers),
+        "paper_windows": {k: list(v) for k, v in PAPER_WINDOWS.items()},
+        "bisection": {
+            "steps": bisection_steps,
+            "start": {c: START[c] for c in channels},
+            "cap": {c: CAP[c] for c in channels},
+        },
+        "channels": {},
+    }
     by_id = {t["id"]: r for t, r in zip(tasks, results)}
     for ch in channels:
-        entry = {"units": CHANNEL_UNITS[ch], "shape": tasks[[t["channel"] for t in tasks].index(ch)]["shape"],
-                 "margins": {}, "brackets": {}, "censored": {}}
+        entry = {
+            "units": CHANNEL_UNITS[ch],
+            "shape": tasks[[t["channel"] for t in tasks].index(ch)]["shape"],
+            "margins": {},
+            "brackets": {},
+            "censored": {},
+        }
         for c in controllers:
             rs = [by_id[f"{ch}-{c}-t{t:.3f}"] for t in onsets]
             entry["margins"][c] = [r["margin"] for r in rs]
@@ -124,8 +186,12 @@ def margin_map(out_dir: str | Path, executor, onsets=None, controllers=CONTROLLE
         if "lm" in controllers and "lmt" in controllers:
             entry["lmt_minus_lm"] = [b - a for a, b in zip(entry["margins"]["lm"], entry["margins"]["lmt"])]
         out["channels"][ch] = entry
-    out["run_info"] = {**executor.describe(), "tasks": len(tasks), "tasks_run_now": len(todo),
-                       "seconds": round(time.perf_counter() - t0, 1)}
+    out["run_info"] = {
+        **executor.describe(),
+        "tasks": len(tasks),
+        "tasks_run_now": len(todo),
+        "seconds": round(time.perf_counter() - t0, 1),
+    }
     write_json(out_dir / "map.json", out)
     files.write_text(out_dir / "map.md", map_markdown(out) + "\n")
     from .figures import plot_margin_map
@@ -137,8 +203,12 @@ def margin_map(out_dir: str | Path, executor, onsets=None, controllers=CONTROLLE
 def lmt_vs_lm(entry: dict, resolution: float) -> dict:
     """How often LMT's margin is above, below or within ``resolution`` of LM's."""
     d = np.asarray(entry["lmt_minus_lm"])
-    return {"above": int((d > resolution).sum()), "below": int((d < -resolution).sum()),
-            "tied": int((np.abs(d) <= resolution).sum()), "mean": float(d.mean()) if d.size else 0.0}
+    return {
+        "above": int((d > resolution).sum()),
+        "below": int((d < -resolution).sum()),
+        "tied": int((np.abs(d) <= resolution).sum()),
+        "mean": float(d.mean()) if d.size else 0.0,
+    }
 
 
 def map_markdown(m: dict) -> str:
@@ -152,12 +222,15 @@ def map_markdown(m: dict) -> str:
             widths = [b[1] - b[0] for c in ("lm", "lmt") for b in e["brackets"][c] if b[1] is not None]
             res = max(widths) if widths else 0.0
             cmp_ = lmt_vs_lm(e, res)
-            lines.append(f"LMT - LM over {len(m['onsets'])} onsets: LMT higher at {cmp_['above']}, lower at "
-                         f"{cmp_['below']}, within the bisection's resolution ({res:.4f}) at {cmp_['tied']}; "
-                         f"mean difference {cmp_['mean']:+.4f}.")
+            lines.append(
+                f"LMT - LM over {len(m['onsets'])} onsets: LMT higher at {cmp_['above']}, lower at "
+                f"{cmp_['below']}, within the bisection's resolution ({res:.4f}) at {cmp_['tied']}; "
+                f"mean difference {cmp_['mean']:+.4f}."
+            )
             lines.append("")
-        lines.append("| onset [s] | " + " | ".join(c.upper() for c in ctrls)
-                     + (" | LMT - LM |" if "lmt_minus_lm" in e else " |"))
+        lines.append(
+            "| onset [s] | " + " | ".join(c.upper() for c in ctrls) + (" | LMT - LM |" if "lmt_minus_lm" in e else " |")
+        )
         lines.append("|---|" + "---|" * (len(ctrls) + ("lmt_minus_lm" in e)))
         for i, t in enumerate(m["onsets"]):
             mark = "".join(f" ({k})" for k, (a, b) in m["paper_windows"].items() if abs(t - a) < 1e-9)
@@ -166,7 +239,9 @@ def map_markdown(m: dict) -> str:
                 cells.append(f"{e['lmt_minus_lm'][i]:+.4f}")
             lines.append(f"| {t:.2f}{mark} | " + " | ".join(cells) + " |")
         lines.append("")
-    lines.append("A margin is the largest amplitude whose run is `stable` (bisected; `+`: stable up to the cap). "
-                 f"Command: `robotmpc map --out DIR`; {m['run_info']['tasks']} tasks, "
-                 f"{m['bisection']['steps']} bisection steps each.")
+    lines.append(
+        "A margin is the largest amplitude whose run is `stable` (bisected; `+`: stable up to the cap). "
+        f"Command: `robotmpc map --out DIR`; {m['run_info']['tasks']} tasks, "
+        f"{m['bisection']['steps']} bisection steps each."
+    )
     return "\n".join(lines)

@@ -17,8 +17,13 @@ from . import contract
 _F64 = np.dtype(np.float64)
 
 # The input contract's bound per input name of the arm's functions (robotmpc.contract).
-BOUNDS = {"x": contract.STATE_BOUND, "u": contract.TORQUE_BOUND, "q": contract.ANGLE_BOUND,
-          "dq": contract.RATE_BOUND, "ddq": contract.ACCEL_BOUND}
+BOUNDS = {
+    "x": contract.STATE_BOUND,
+    "u": contract.TORQUE_BOUND,
+    "q": contract.ANGLE_BOUND,
+    "dq": contract.RATE_BOUND,
+    "ddq": contract.ACCEL_BOUND,
+}
 
 _ERRORS = {
     1: (ValueError, "input contains NaN or inf"),
@@ -44,8 +49,10 @@ class NativeFunction:
         self.addresses = [a.ctypes.data for a in self.ins + self.outs]
         # Per input, its bound repeated per element (a plain list: checked in
         # Python at ~0.1 us per element, cheaper than numpy's reductions).
-        self.bounds = [np.broadcast_to(BOUNDS[n], buf.shape).ravel().tolist() if n in BOUNDS else None
-                       for n, buf in zip(self.in_names, self.ins)]
+        self.bounds = [
+            np.broadcast_to(BOUNDS[n], buf.shape).ravel().tolist() if n in BOUNDS else None
+            for n, buf in zip(self.in_names, self.ins)
+        ]
 
     def load(self, index: int, value) -> None:
         """Copy input ``index`` into its buffer after the input contract's

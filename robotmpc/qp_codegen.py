@@ -72,7 +72,7 @@ import importlib.resources
 import shutil
 import tempfile
 from dataclasses import asdict, dataclass
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 
 import casadi as ca
@@ -82,8 +82,6 @@ from .codegen import CFLAGS, compile_library, compiler_version
 from .controllers.base import QP_ROW_SLOTS
 from .controllers.config import ControllerConfig, InfeasibilityPolicy, OSQPSettings
 from .controllers.qp import RHO0, SimplexQP
-from .qp_tracing import STAMP, EMBEDDED, append_state_functions, normalise, polish_orders, trace_packing
-from .qp_wrapper_c import DSTAT, ISTAT, _wrapper_c, instance_prefix
 from .manifest import (
     default_directory,
     description_hash,
@@ -93,6 +91,8 @@ from .manifest import (
     spec_hash,
     write_manifest,
 )
+from .qp_tracing import EMBEDDED, STAMP, append_state_functions, normalise, polish_orders, trace_packing
+from .qp_wrapper_c import DSTAT, ISTAT, _wrapper_c, instance_prefix
 
 KIND = "qp"
 # Bump when the generated wrapper's API or the emitted layout changes.
@@ -101,8 +101,14 @@ QP_FORMAT = "1"
 # unchanged: ISO C99 mode does not contract floating-point operations).
 # OSQP's solver sources are third-party code: -Wextra finds harmless things
 # in them (zero-initialised fields, empty if bodies); silence just those.
-QP_CFLAGS = CFLAGS + ("-O3", "-fvisibility=hidden", "-Wno-missing-field-initializers", "-Wno-empty-body",
-                      "-Wno-parentheses", "-Wno-unused-function")
+QP_CFLAGS = CFLAGS + (
+    "-O3",
+    "-fvisibility=hidden",
+    "-Wno-missing-field-initializers",
+    "-Wno-empty-body",
+    "-Wno-parentheses",
+    "-Wno-unused-function",
+)
 
 
 # --------------------------------------------------------------- describe
@@ -121,8 +127,9 @@ class QPInstance:
         return self.soft_penalty is not None
 
     def simplex_qp(self, settings: OSQPSettings) -> SimplexQP:
-        return SimplexQP(self.n, self.rows, settings, soft_penalty=self.soft_penalty,
-                         soft_quadratic=self.soft_quadratic)
+        return SimplexQP(
+            self.n, self.rows, settings, soft_penalty=self.soft_penalty, soft_quadratic=self.soft_quadratic
+        )
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -136,7 +143,7 @@ class MPCInstance:
 
     role: str
     horizon: int
-    n = 0          # no interpolation parameters
+    n = 0  # no interpolation parameters
     soft = False
     soft_penalty = None
 
@@ -168,8 +175,10 @@ def qp_instances(config: ControllerConfig | None, n_params: int) -> tuple[QPInst
     slots = min(QP_ROW_SLOTS, rows)
     out = [QPInstance("compact", n_params, slots), QPInstance("full", n_params, rows)]
     if c.policy is InfeasibilityPolicy.SOFT:
-        out += [QPInstance("soft_full", n_params, rows, soft_penalty=c.soft_penalty),
-                QPInstance("soft_compact", n_params, slots, soft_penalty=c.soft_penalty)]
+        out += [
+            QPInstance("soft_full", n_params, rows, soft_penalty=c.soft_penalty),
+            QPInstance("soft_compact", n_params, slots, soft_penalty=c.soft_penalty),
+        ]
     return tuple(out)
 
 
@@ -179,7 +188,7 @@ def osqp_settings_dict(s: OSQPSettings) -> dict:
     return {"eps_abs": s.eps_abs, "eps_rel": s.eps_rel, "max_iter": s.max_iter, "polish": s.polish}
 
 
-@lru_cache(maxsize=None)
+@cache
 def osqp_codegen_digest() -> str:
     """SHA-256 over the installed osqp package's embedded C sources (what
     every generated library copies)."""
@@ -218,16 +227,33 @@ def _function_spec(lib_prefix: str, inst, d: dict) -> dict:
     packed = not isinstance(inst, MPCInstance)
     return {
         "prefix": p,
-        "symbols": {name: p + name for name in
-                    ("solve", "update_solve", "cold_start", "warm_start", "update_rho", "set_eps", "get_eps",
-                                 "set_max_iter", "dims")
-                    if packed or name != "solve"},
+        "symbols": {
+            name: p + name
+            for name in (
+                "solve",
+                "update_solve",
+                "cold_start",
+                "warm_start",
+                "update_rho",
+                "set_eps",
+                "get_eps",
+                "set_max_iter",
+                "dims",
+            )
+            if packed or name != "solve"
+        },
         "instance": inst.to_dict(),
         "dims": d,
-        "inputs": [["H", [inst.n, inst.n]], ["f", [inst.n]], ["G", [inst.rows, inst.n]],
-                   ["lo", [inst.rows]], ["hi", [inst.rows]]] if packed else [],
-        "raw_inputs": [["Px", [d["nnz_P"]]], ["Ax", [d["nnz_A"]]], ["q", [d["nv"]]], ["l", [d["m"]]],
-                       ["u", [d["m"]]]],
+        "inputs": [
+            ["H", [inst.n, inst.n]],
+            ["f", [inst.n]],
+            ["G", [inst.rows, inst.n]],
+            ["lo", [inst.rows]],
+            ["hi", [inst.rows]],
+        ]
+        if packed
+        else [],
+        "raw_inputs": [["Px", [d["nnz_P"]]], ["Ax", [d["nnz_A"]]], ["q", [d["nv"]]], ["l", [d["m"]]], ["u", [d["m"]]]],
         "outputs": [["x", [d["nv"]]], ["y", [d["m"]]], ["istat", [len(ISTAT)]], ["dstat", [len(DSTAT)]]],
         "istat": list(ISTAT),
         "dstat": list(DSTAT),
@@ -247,16 +273,17 @@ def remove_empty_osqp_dirs(directory: Path, manifest: dict) -> None:
 class GeneratedQP:
     """The written (not yet compiled) embedded-OSQP sources of a set of instances."""
 
-    sources: list          # .c files (OSQP's, the workspaces, the wrapper), compiled with `flags`
-    headers: list          # recorded in the manifest, not compiled
-    specs: dict            # per role: the manifest's function spec
-    osqp_dir: str          # the directory (relative to the library's) holding OSQP's solver sources
-    includes: list         # the include flags, relative to the library's directory
-    flags: tuple           # QP_CFLAGS plus the include flags, absolute
+    sources: list  # .c files (OSQP's, the workspaces, the wrapper), compiled with `flags`
+    headers: list  # recorded in the manifest, not compiled
+    specs: dict  # per role: the manifest's function spec
+    osqp_dir: str  # the directory (relative to the library's) holding OSQP's solver sources
+    includes: list  # the include flags, relative to the library's directory
+    flags: tuple  # QP_CFLAGS plus the include flags, absolute
 
 
-def generate_qp(instances, settings: OSQPSettings, lib_prefix: str, directory: Path, dhash: str,
-                library_symbols: bool = True) -> GeneratedQP:
+def generate_qp(
+    instances, settings: OSQPSettings, lib_prefix: str, directory: Path, dhash: str, library_symbols: bool = True
+) -> GeneratedQP:
     """Write the embedded-OSQP C of ``instances`` into ``directory``: one
     workspace per instance (named ``<lib_prefix>_<role>_``), one copy of
     OSQP's solver sources, and the wrapper (`robotmpc.qp_wrapper_c`).
@@ -279,8 +306,15 @@ def generate_qp(instances, settings: OSQPSettings, lib_prefix: str, directory: P
                 solver = qp.solver
             p = instance_prefix(lib_prefix, inst.role)
             out = tmp / inst.role
-            solver.codegen(str(out), extension_name=None, include_codegen_src=(k == 0), force_rewrite=True,
-                              prefix=p, compile=False, **EMBEDDED)
+            solver.codegen(
+                str(out),
+                extension_name=None,
+                include_codegen_src=(k == 0),
+                force_rewrite=True,
+                prefix=p,
+                compile=False,
+                **EMBEDDED,
+            )
             text = (out / "osqp_configure.h").read_text()
             if configure is not None and STAMP.sub("", text) != STAMP.sub("", configure):
                 raise RuntimeError("OSQP wrote different osqp_configure.h for two instances of one library")
@@ -306,8 +340,11 @@ def generate_qp(instances, settings: OSQPSettings, lib_prefix: str, directory: P
         first = tmp / instances[0].role
         if (directory / osqp_dir).exists():
             shutil.rmtree(directory / osqp_dir)
-        for rel in ["osqp_configure.h", *sorted(str(q.relative_to(first)) for q in (first / "inc").rglob("*.h")),
-                    *sorted(str(q.relative_to(first)) for q in (first / "src").glob("*.c"))]:
+        for rel in [
+            "osqp_configure.h",
+            *sorted(str(q.relative_to(first)) for q in (first / "inc").rglob("*.h")),
+            *sorted(str(q.relative_to(first)) for q in (first / "src").glob("*.c")),
+        ]:
             dst = directory / osqp_dir / rel
             dst.parent.mkdir(parents=True, exist_ok=True)
             shutil.copyfile(first / rel, dst)
@@ -316,16 +353,28 @@ def generate_qp(instances, settings: OSQPSettings, lib_prefix: str, directory: P
             (sources if rel.endswith(".c") else headers).append(dst)
     specs = {inst.role: _function_spec(lib_prefix, inst, dims[inst.role]) for inst in instances}
     api = directory / f"{lib_prefix}_qp_api.c"
-    api.write_text(_wrapper_c(lib_prefix, instances, traces, dims, amd, dhash, spec_hash(specs), settings.polish,
-                              library_symbols=library_symbols))
+    api.write_text(
+        _wrapper_c(
+            lib_prefix,
+            instances,
+            traces,
+            dims,
+            amd,
+            dhash,
+            spec_hash(specs),
+            settings.polish,
+            library_symbols=library_symbols,
+        )
+    )
     sources.append(api)
     includes = [f"-I{osqp_dir}/inc/public", f"-I{osqp_dir}/inc/private", f"-I{osqp_dir}"]
     flags = QP_CFLAGS + tuple(f"-I{directory.resolve() / i[2:]}" for i in includes)
     return GeneratedQP(sources, headers, specs, osqp_dir, includes, flags)
 
 
-def build_qp(config: ControllerConfig | None = None, directory: Path | None = None, cc: str = "gcc",
-             n_params: int = 2) -> dict:
+def build_qp(
+    config: ControllerConfig | None = None, directory: Path | None = None, cc: str = "gcc", n_params: int = 2
+) -> dict:
     """Generate and build the embedded-OSQP library of the QPs a controller
     with ``config`` and ``n_params`` interpolation parameters uses (1: LM,
     2: LMT), into ``directory`` (default: the generated-code directory).
@@ -366,6 +415,7 @@ def build_qp(config: ControllerConfig | None = None, directory: Path | None = No
 def _builder(n_params: int, policy: InfeasibilityPolicy):
     def build(directory: Path | None = None, cc: str = "gcc") -> dict:
         return build_qp(ControllerConfig(policy=policy), directory, cc, n_params=n_params)
+
     return build
 
 

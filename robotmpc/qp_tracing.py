@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import re
 import tempfile
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -28,8 +28,13 @@ from .controllers.config import OSQPSettings
 from .qp_wrapper_c import _TARGETS
 
 # OSQP's codegen options (part of the description).
-EMBEDDED = {"parameters": "matrices", "use_float": False, "printing_enable": False,
-            "profiling_enable": False, "interrupt_enable": False}
+EMBEDDED = {
+    "parameters": "matrices",
+    "use_float": False,
+    "printing_enable": False,
+    "profiling_enable": False,
+    "interrupt_enable": False,
+}
 
 
 # ---------------------------------------------------------- trace packing
@@ -100,8 +105,10 @@ def trace_packing(inst, settings: OSQPSettings) -> dict:
     a, b = traces
     for t in _TARGETS:
         if a[t]["copies"] != b[t]["copies"] or not np.array_equal(a[t]["template"], b[t]["template"]):
-            raise RuntimeError(f"SimplexQP.solve does not fill OSQP's {t} by plain copies into fixed "
-                               "positions: robotmpc.qp_codegen cannot mirror it")
+            raise RuntimeError(
+                f"SimplexQP.solve does not fill OSQP's {t} by plain copies into fixed "
+                "positions: robotmpc.qp_codegen cannot mirror it"
+            )
     return a
 
 
@@ -124,7 +131,7 @@ def _workspace_patterns(text: str, prefix: str) -> dict:
     return {name: _parse_int_array(text, f"{prefix}data_{name}") for name in names}
 
 
-@lru_cache(maxsize=None)
+@cache
 def amd_order(P_indptr: tuple, P_indices: tuple, k: int) -> tuple[int, ...]:
     """OSQP's own AMD ordering of the KKT matrix ``[P + sigma I, A'; A,
     -D]`` for a P of this upper-triangular pattern and a structurally dense
@@ -140,8 +147,15 @@ def amd_order(P_indptr: tuple, P_indices: tuple, k: int) -> tuple[int, ...]:
     solver = osqp.OSQP()
     solver.setup(P, np.zeros(nv), A, -np.ones(k), np.ones(k), verbose=False)
     with tempfile.TemporaryDirectory(prefix="robotmpc-amd-") as tmp:
-        solver.codegen(tmp, extension_name=None, include_codegen_src=False, force_rewrite=True, prefix="amd_",
-                       compile=False, **EMBEDDED)
+        solver.codegen(
+            tmp,
+            extension_name=None,
+            include_codegen_src=False,
+            force_rewrite=True,
+            prefix="amd_",
+            compile=False,
+            **EMBEDDED,
+        )
         text = (Path(tmp) / "amd_workspace.c").read_text()
     order = _parse_int_array(text, "amd_linsys_P")
     if sorted(order) != list(range(nv + k)):
@@ -156,8 +170,10 @@ def polish_orders(workspace_text: str, prefix: str, nv: int, m: int) -> dict:
     """The AMD orderings polish() would use, for k = 1 .. m active rows."""
     pat = _workspace_patterns(workspace_text, prefix)
     if pat["A_csc_p"] != list(range(0, m * nv + 1, m)) or pat["A_csc_i"] != list(range(m)) * nv:
-        raise RuntimeError("A is not structurally dense in OSQP's workspace: the polish orderings would depend "
-                           "on which rows are active; update robotmpc.qp_codegen")
+        raise RuntimeError(
+            "A is not structurally dense in OSQP's workspace: the polish orderings would depend "
+            "on which rows are active; update robotmpc.qp_codegen"
+        )
     key = (tuple(pat["P_csc_p"]), tuple(pat["P_csc_i"]))
     return {"key": key, "orders": [amd_order(*key, k) for k in range(1, m + 1)]}
 

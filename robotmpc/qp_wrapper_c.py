@@ -128,7 +128,9 @@ RMPC_API int {p}solve(const double* H, const double* f, const double* G, const d
   return {p}update_solve({p}Px, {p}Ax, {p}q, {p}l, {p}u, x, y, istat, dstat);
 }}
 """
-_POLISH_CALL = "  if (RMPC_POLISH && S_->info->status_val == OSQP_SOLVED) rmpc_polish(S_, {amd}_off, {amd}_perm, {amd}_kmax);"
+_POLISH_CALL = (
+    "  if (RMPC_POLISH && S_->info->status_val == OSQP_SOLVED) rmpc_polish(S_, {amd}_off, {amd}_perm, {amd}_kmax);"
+)
 
 
 def _packing_c(p: str, trace: dict) -> tuple[str, str]:
@@ -152,8 +154,17 @@ def _packing_c(p: str, trace: dict) -> tuple[str, str]:
     return "\n".join(arrays), "\n".join(loops)
 
 
-def _wrapper_c(lib_prefix: str, instances, traces, dims, amd: dict, dhash: str, shash: str, polish: bool,
-               library_symbols: bool = True) -> str:
+def _wrapper_c(
+    lib_prefix: str,
+    instances,
+    traces,
+    dims,
+    amd: dict,
+    dhash: str,
+    shash: str,
+    polish: bool,
+    library_symbols: bool = True,
+) -> str:
     simplex = [inst for inst in instances if inst.role in traces]  # polished, packed; the others (MPC) are not
     max_n = max(dims[i.role]["nv"] for i in simplex)
     max_m = max(dims[i.role]["m"] for i in simplex)
@@ -178,11 +189,17 @@ def _wrapper_c(lib_prefix: str, instances, traces, dims, amd: dict, dhash: str, 
         f"#define RMPC_MAX_M {max_m}",
         f"#define RMPC_MAX_PNZ {max_pnz}",
         "",
-        *([f'RMPC_API const char* {lib_prefix}_description_hash(void) {{ return "{dhash}"; }}',
-           "/* The shapes the manifest gives Python for this library's buffers: an",
-           "   edited manifest must not make the C write past them. */",
-           f'RMPC_API const char* {lib_prefix}_spec_hash(void) {{ return "{shash}"; }}', ""]
-          if library_symbols else []),
+        *(
+            [
+                f'RMPC_API const char* {lib_prefix}_description_hash(void) {{ return "{dhash}"; }}',
+                "/* The shapes the manifest gives Python for this library's buffers: an",
+                "   edited manifest must not make the C write past them. */",
+                f'RMPC_API const char* {lib_prefix}_spec_hash(void) {{ return "{shash}"; }}',
+                "",
+            ]
+            if library_symbols
+            else []
+        ),
         "static int rmpc_all_finite(const double* v, int n) {",
         "  for (int i = 0; i < n; ++i) if (!isfinite(v[i])) return 0;",
         "  return 1;",
@@ -216,20 +233,36 @@ def _wrapper_c(lib_prefix: str, instances, traces, dims, amd: dict, dhash: str, 
             off = [0, 0]
             for order in orders:
                 off.append(off[-1] + len(order))
-            parts.append(f"/* OSQP's AMD orderings of the reduced KKT matrix for k = 1 .. {len(orders)} active rows "
-                         f"(P pattern {list(key[0])}, {list(key[1])}) */\n"
-                         + f"#define {g}_kmax {len(orders)}\n"
-                         + _c_array("int", f"{g}_off", off) + "\n"
-                         + _c_array("int", f"{g}_perm", [v for order in orders for v in order]))
+            parts.append(
+                f"/* OSQP's AMD orderings of the reduced KKT matrix for k = 1 .. {len(orders)} active rows "
+                f"(P pattern {list(key[0])}, {list(key[1])}) */\n"
+                + f"#define {g}_kmax {len(orders)}\n"
+                + _c_array("int", f"{g}_off", off)
+                + "\n"
+                + _c_array("int", f"{g}_perm", [v for order in orders for v in order])
+            )
     for inst in instances:
         p = instance_prefix(lib_prefix, inst.role)
         d = dims[inst.role]
         packed = inst.role in traces
         polish = _POLISH_CALL.format(amd=groups[amd[inst.role]["key"]]) if packed else "  /* not polished */"
-        parts.append(_INSTANCE_C.format(
-            role=inst.role, p=p, n=inst.n, nv=d["nv"], m=d["m"], rows=inst.rows, nnz_P=d["nnz_P"],
-            nnz_A=d["nnz_A"], soft=f", soft (penalty {inst.soft_penalty!r})" if inst.soft else "",
-            polish=polish, rho0=RHO0.hex(), istat="{" + ", ".join(ISTAT) + "}", dstat="{" + ", ".join(DSTAT) + "}"))
+        parts.append(
+            _INSTANCE_C.format(
+                role=inst.role,
+                p=p,
+                n=inst.n,
+                nv=d["nv"],
+                m=d["m"],
+                rows=inst.rows,
+                nnz_P=d["nnz_P"],
+                nnz_A=d["nnz_A"],
+                soft=f", soft (penalty {inst.soft_penalty!r})" if inst.soft else "",
+                polish=polish,
+                rho0=RHO0.hex(),
+                istat="{" + ", ".join(ISTAT) + "}",
+                dstat="{" + ", ".join(DSTAT) + "}",
+            )
+        )
         if packed:
             arrays, loops = _packing_c(p, traces[inst.role])
             parts.append(arrays + "\n" + _SOLVE_C.format(p=p, n=inst.n, rows=inst.rows, packing=loops))

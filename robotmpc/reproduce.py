@@ -17,9 +17,9 @@ import numpy as np
 
 from . import __version__, files
 from .arm import Arm
+from .console import progress as progress_bar
 from .controllers import CycleLinearAlgebra
 from .figures import plot_robustness, plot_run, plot_sweep
-from .console import progress as progress_bar
 from .runs import run_record, run_scenario, write_json
 from .scenarios import paper_scenarios
 from .sweep import sweep, sweep_markdown
@@ -36,22 +36,28 @@ def _claim(cid: str, text: str, holds: bool, evidence: str, numbers: dict) -> di
 
 
 def _run_numbers(s: dict) -> dict:
-    return {"verdict": s["verdict"], "max_tracking_error": s["max_tracking_error"],
-            "saturated_steps": s["saturated_steps"], "infeasible_steps": s["infeasible_steps"]}
+    return {
+        "verdict": s["verdict"],
+        "max_tracking_error": s["max_tracking_error"],
+        "saturated_steps": s["saturated_steps"],
+        "infeasible_steps": s["infeasible_steps"],
+    }
 
 
 def _describe(name: str, s: dict, stability: dict) -> str:
     verdict = {
         "stable": "stable",
         "not-settled": f"unstable: not settled below {stability['settle_bound']:g} rad within "
-                       f"{stability['settle_time']:g} s",
+        f"{stability['settle_time']:g} s",
         "excursion": f"unstable: error exceeded the {stability['diverge_bound']:g} rad bound",
         "diverged": f"diverged (error past {stability['abort_bound']:g} rad at {s['diverged_at'] or 0:.2f} s)",
         "incomplete": "incomplete run",
     }[s["verdict"]]
-    return (f"{name}: {verdict}, max tracking error {s['max_tracking_error']:.3f} rad, "
-            f"final {s['final_tracking_error']:.2g} rad, saturated {s['saturated_steps']} steps, "
-            f"infeasible {s['infeasible_steps']} steps, J = {s['J']:.0f}")
+    return (
+        f"{name}: {verdict}, max tracking error {s['max_tracking_error']:.3f} rad, "
+        f"final {s['final_tracking_error']:.2g} rad, saturated {s['saturated_steps']} steps, "
+        f"infeasible {s['infeasible_steps']} steps, J = {s['J']:.0f}"
+    )
 
 
 def _alpha_evidence(record: dict) -> dict:
@@ -66,10 +72,13 @@ def _alpha_evidence(record: dict) -> dict:
     settle = dist["t_off"] + cfg["stability"]["settle_time"]
     tail = a[t >= settle - 1e-9]
     nonzero = np.nonzero(a > 0)[0]
-    return {"zero_before": bool(before.size and np.all(before == 0)),
-            "max_in_window": float(during.max()) if during.size else 0.0,
-            "last_nonzero_t": float(t[nonzero[-1]]) if nonzero.size else None,
-            "zero_from": float(settle), "zero_after": bool(tail.size and np.all(tail == 0))}
+    return {
+        "zero_before": bool(before.size and np.all(before == 0)),
+        "max_in_window": float(during.max()) if during.size else 0.0,
+        "last_nonzero_t": float(t[nonzero[-1]]) if nonzero.size else None,
+        "zero_from": float(settle),
+        "zero_after": bool(tail.size and np.all(tail == 0)),
+    }
 
 
 def evaluate_claims(records: dict[str, dict]) -> list[dict]:
@@ -86,59 +95,100 @@ def evaluate_claims(records: dict[str, dict]) -> list[dict]:
 
     claims = []
     lq = S["lq-late"]
-    claims.append(_claim(
-        "lq-unstable-late", "LQ goes unstable under the late disturbance, through saturation (fig. 3)",
-        lq["verdict"] != "stable" and lq["saturated_steps"] > 0, desc("lq-late"), _run_numbers(lq)))
-    for cid, text, name in (("lm-stable-late", "LM stays stable under the late disturbance (fig. 4)", "lm-late"),
-                            ("lmt-stable-late", "LMT stays stable under the late disturbance", "lmt-late")):
+    claims.append(
+        _claim(
+            "lq-unstable-late",
+            "LQ goes unstable under the late disturbance, through saturation (fig. 3)",
+            lq["verdict"] != "stable" and lq["saturated_steps"] > 0,
+            desc("lq-late"),
+            _run_numbers(lq),
+        )
+    )
+    for cid, text, name in (
+        ("lm-stable-late", "LM stays stable under the late disturbance (fig. 4)", "lm-late"),
+        ("lmt-stable-late", "LMT stays stable under the late disturbance", "lmt-late"),
+    ):
         claims.append(_claim(cid, text, S[name]["verdict"] == "stable", desc(name), _run_numbers(S[name])))
     j_lm, j_lmt = S["lm-late"]["J"], S["lmt-late"]["J"]
     change = 100.0 * (j_lmt - j_lm) / j_lm
     both = S["lm-late"]["verdict"] == "stable" and S["lmt-late"]["verdict"] == "stable"
-    claims.append(_claim(
-        "lmt-cheaper-than-lm-late", "LMT's measured cost is below LM's under the late disturbance (paper: -1.9%)",
-        both and j_lmt < j_lm,
-        f"J_LM = {j_lm:.0f}, J_LMT = {j_lmt:.0f}: {change:+.2f}% (paper: 36442 -> 35757, -1.88%)"
-        + ("" if both else "; not both stable, so the comparison is void"),
-        {"J_lm": j_lm, "J_lmt": j_lmt, "change_percent": change, "both_stable": both}))
+    claims.append(
+        _claim(
+            "lmt-cheaper-than-lm-late",
+            "LMT's measured cost is below LM's under the late disturbance (paper: -1.9%)",
+            both and j_lmt < j_lm,
+            f"J_LM = {j_lm:.0f}, J_LMT = {j_lmt:.0f}: {change:+.2f}% (paper: 36442 -> 35757, -1.88%)"
+            + ("" if both else "; not both stable, so the comparison is void"),
+            {"J_lm": j_lm, "J_lmt": j_lmt, "change_percent": change, "both_stable": both},
+        )
+    )
     ev = _alpha_evidence(records["lm-late"])
     t_on = records["lm-late"]["config"]["disturbance"]["t_on"]
     last = float("nan") if ev["last_nonzero_t"] is None else ev["last_nonzero_t"]
-    claims.append(_claim(
-        "alpha-returns-to-zero", "LM's alpha is 0 before the late disturbance, rises during it and returns to 0 (fig. 6)",
-        ev["zero_before"] and ev["max_in_window"] > 0 and ev["zero_after"],
-        f"alpha = 0 before {t_on} s: {ev['zero_before']}; max alpha in the window {ev['max_in_window']:.3f}; "
-        f"last nonzero alpha at {last:.2f} s; alpha = 0 from {ev['zero_from']:.2f} s to the end: {ev['zero_after']}",
-        ev))
+    claims.append(
+        _claim(
+            "alpha-returns-to-zero",
+            "LM's alpha is 0 before the late disturbance, rises during it and returns to 0 (fig. 6)",
+            ev["zero_before"] and ev["max_in_window"] > 0 and ev["zero_after"],
+            f"alpha = 0 before {t_on} s: {ev['zero_before']}; max alpha in the window {ev['max_in_window']:.3f}; "
+            f"last nonzero alpha at {last:.2f} s; alpha = 0 from {ev['zero_from']:.2f} s to the end: {ev['zero_after']}",
+            ev,
+        )
+    )
     e = S["lm-early"]
-    claims.append(_claim("lm-fails-early", "LM becomes infeasible, saturates and goes unstable under the early disturbance (fig. 5)",
-                         e["verdict"] != "stable" and e["infeasible_steps"] > 0 and e["saturated_steps"] > 0,
-                         desc("lm-early"), _run_numbers(e)))
-    claims.append(_claim("lmt-stable-early", "LMT stays stable under the early disturbance (figs. 7, 8)",
-                         S["lmt-early"]["verdict"] == "stable", desc("lmt-early"), _run_numbers(S["lmt-early"])))
+    claims.append(
+        _claim(
+            "lm-fails-early",
+            "LM becomes infeasible, saturates and goes unstable under the early disturbance (fig. 5)",
+            e["verdict"] != "stable" and e["infeasible_steps"] > 0 and e["saturated_steps"] > 0,
+            desc("lm-early"),
+            _run_numbers(e),
+        )
+    )
+    claims.append(
+        _claim(
+            "lmt-stable-early",
+            "LMT stays stable under the early disturbance (figs. 7, 8)",
+            S["lmt-early"]["verdict"] == "stable",
+            desc("lmt-early"),
+            _run_numbers(S["lmt-early"]),
+        )
+    )
     return claims
 
 
 def results_markdown(results: dict) -> str:
-    lines = ["# robotmpc: reproduction of the paper", "",
-             f"Generated by `robotmpc reproduce` (robotmpc {results['robotmpc_version']}, "
-             f"{results['machine']['python']}, {results['machine']['platform']}).", "",
-             "## Runs", "",
-             "| scenario | controller | paper fig. | stable | J | max tracking error [rad] | saturated steps | infeasible steps | max abs u [N m] |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "# robotmpc: reproduction of the paper",
+        "",
+        f"Generated by `robotmpc reproduce` (robotmpc {results['robotmpc_version']}, "
+        f"{results['machine']['python']}, {results['machine']['platform']}).",
+        "",
+        "## Runs",
+        "",
+        "| scenario | controller | paper fig. | stable | J | max tracking error [rad] | saturated steps | infeasible steps | max abs u [N m] |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in results["runs"]:
         s = r["summary"]
-        lines.append(f"| {r['scenario']} | {r['controller'].upper()} | {r['figure']} | {'yes' if s['stable'] else '**no**'} | "
-                     f"{s['J']:.0f} | {s['max_tracking_error']:.3f} | {s['saturated_steps']} | {s['infeasible_steps']} | "
-                     f"{s['max_abs_u'][0]:.1f}, {s['max_abs_u'][1]:.1f} |")
+        lines.append(
+            f"| {r['scenario']} | {r['controller'].upper()} | {r['figure']} | {'yes' if s['stable'] else '**no**'} | "
+            f"{s['J']:.0f} | {s['max_tracking_error']:.3f} | {s['saturated_steps']} | {s['infeasible_steps']} | "
+            f"{s['max_abs_u'][0]:.1f}, {s['max_abs_u'][1]:.1f} |"
+        )
     lines += ["", "## Claims", "", "| id | claim | holds | evidence |", "|---|---|---|---|"]
     for c in results["claims"]:
         lines.append(f"| `{c['id']}` | {c['text']} | {'yes' if c['holds'] else '**no**'} | {c['evidence']} |")
     if "sweep" in results:
         lines += ["", "## Disturbance sweep", "", sweep_markdown(results["sweep"]), "", "![sweep](sweep.png)"]
     if "robustness" in results:
-        lines += ["", "## Robustness: mismatched plants", "", results["robustness"]["markdown"],
-                  "![robustness](robustness.png)"]
+        lines += [
+            "",
+            "## Robustness: mismatched plants",
+            "",
+            results["robustness"]["markdown"],
+            "![robustness](robustness.png)",
+        ]
     lines += ["", "## Beyond one configuration", "", *beyond_markdown(results.get("beyond", {}))]
     lines += ["", "## Figures", ""]
     for r in results["runs"]:
@@ -147,8 +197,13 @@ def results_markdown(results: dict) -> str:
 
 
 BEYOND = {"map": ("map/map.json", "robotmpc.map/1"), "study": ("study/study.json", "robotmpc.study/1")}
-HEADLINE_CLAIMS = ("lm-fails-lmt-holds-early", "lm-fails-lmt-holds", "lmt-fails-lm-holds", "lmt-cheaper-than-lm",
-                   "lq-fails-lmt-holds")
+HEADLINE_CLAIMS = (
+    "lm-fails-lmt-holds-early",
+    "lm-fails-lmt-holds",
+    "lmt-fails-lm-holds",
+    "lmt-cheaper-than-lm",
+    "lq-fails-lmt-holds",
+)
 
 
 def beyond(out: Path) -> dict:
@@ -173,17 +228,32 @@ def beyond(out: Path) -> dict:
         if key == "map":
             from .margin_map import lmt_vs_lm
 
-            found[key] = {"file": rel, "onsets": len(data["onsets"]), "paper_windows": data["paper_windows"],
-                          "channels": {ch: {"lmt_vs_lm": lmt_vs_lm(e, 1e-12),
-                                            "at_paper_windows": {w: {c: e["margins"][c][data["onsets"].index(a)]
-                                                                     for c in data["controllers"]}
-                                                                 for w, (a, _) in data["paper_windows"].items()
-                                                                 if a in data["onsets"]}}
-                                       for ch, e in data["channels"].items() if "lmt_minus_lm" in e}}
+            found[key] = {
+                "file": rel,
+                "onsets": len(data["onsets"]),
+                "paper_windows": data["paper_windows"],
+                "channels": {
+                    ch: {
+                        "lmt_vs_lm": lmt_vs_lm(e, 1e-12),
+                        "at_paper_windows": {
+                            w: {c: e["margins"][c][data["onsets"].index(a)] for c in data["controllers"]}
+                            for w, (a, _) in data["paper_windows"].items()
+                            if a in data["onsets"]
+                        },
+                    }
+                    for ch, e in data["channels"].items()
+                    if "lmt_minus_lm" in e
+                },
+            }
         else:
-            found[key] = {"file": rel, "study": data["study"], "samples": data["samples"], "seed": data["seed"],
-                          "valid_samples": data["valid_samples"],
-                          "claims": {c: data["claims"][c] for c in HEADLINE_CLAIMS if c in data["claims"]}}
+            found[key] = {
+                "file": rel,
+                "study": data["study"],
+                "samples": data["samples"],
+                "seed": data["seed"],
+                "valid_samples": data["valid_samples"],
+                "claims": {c: data["claims"][c] for c in HEADLINE_CLAIMS if c in data["claims"]},
+            }
     return found
 
 
@@ -191,32 +261,46 @@ def beyond_markdown(b: dict) -> list[str]:
     lines = []
     m = b.get("map")
     if m is None:
-        lines.append("No margin map here: `robotmpc map --out DIR/map` (then `robotmpc reproduce` again) adds "
-                     "each controller's margin against the disturbance onset.")
+        lines.append(
+            "No margin map here: `robotmpc map --out DIR/map` (then `robotmpc reproduce` again) adds "
+            "each controller's margin against the disturbance onset."
+        )
     elif "error" in m:
         lines.append(f"`{m['file']}` was not read: {m['error']}.")
     else:
         lines.append(f"**Margin map** ([map.md](map/map.md), {m['onsets']} onsets):")
         for ch, e in m["channels"].items():
             d = e["lmt_vs_lm"]
-            at = "; ".join(f"{w}: " + ", ".join(f"{c.upper()} {v:.4f}" for c, v in vals.items())
-                           for w, vals in e["at_paper_windows"].items())
-            lines.append(f"- `{ch}`: LMT's margin above LM's at {d['above']} onsets, below at {d['below']}, "
-                         f"equal at {d['tied']} (mean LMT - LM {d['mean']:+.4f})" + (f"; at the paper's windows {at}" if at else ""))
+            at = "; ".join(
+                f"{w}: " + ", ".join(f"{c.upper()} {v:.4f}" for c, v in vals.items())
+                for w, vals in e["at_paper_windows"].items()
+            )
+            lines.append(
+                f"- `{ch}`: LMT's margin above LM's at {d['above']} onsets, below at {d['below']}, "
+                f"equal at {d['tied']} (mean LMT - LM {d['mean']:+.4f})"
+                + (f"; at the paper's windows {at}" if at else "")
+            )
     lines.append("")
     s = b.get("study")
     if s is None:
-        lines.append("No study here: `robotmpc study --out DIR/study` (then `robotmpc reproduce` again) adds the "
-                     "fraction of sampled configurations in which each claim holds.")
+        lines.append(
+            "No study here: `robotmpc study --out DIR/study` (then `robotmpc reproduce` again) adds the "
+            "fraction of sampled configurations in which each claim holds."
+        )
     elif "error" in s:
         lines.append(f"`{s['file']}` was not read: {s['error']}.")
     else:
-        lines.append(f"**Study** `{s['study']}` ([study.md](study/study.md), {s['samples']} samples, seed {s['seed']}, "
-                     f"{s['valid_samples']} valid): the claims hold in this fraction of the sampled configurations "
-                     f"[95% Wilson interval]:")
+        lines.append(
+            f"**Study** `{s['study']}` ([study.md](study/study.md), {s['samples']} samples, seed {s['seed']}, "
+            f"{s['valid_samples']} valid): the claims hold in this fraction of the sampled configurations "
+            f"[95% Wilson interval]:"
+        )
         for cid, c in s["claims"].items():
-            frac = "-" if c["holds"] is None else (f"{100 * c['holds']:.1f}% [{100 * c['ci_low']:.1f}, "
-                                                    f"{100 * c['ci_high']:.1f}]")
+            frac = (
+                "-"
+                if c["holds"] is None
+                else (f"{100 * c['holds']:.1f}% [{100 * c['ci_low']:.1f}, {100 * c['ci_high']:.1f}]")
+            )
             lines.append(f"- `{cid}`: {frac} of {c['n']} ({c['text']})")
     return lines
 
@@ -225,8 +309,13 @@ def machine_info() -> dict:
     import casadi
     import osqp
 
-    return {"platform": platform.platform(), "python": f"Python {platform.python_version()}",
-            "casadi": casadi.__version__, "osqp": osqp.__version__, "numpy": np.__version__}
+    return {
+        "platform": platform.platform(),
+        "python": f"Python {platform.python_version()}",
+        "casadi": casadi.__version__,
+        "osqp": osqp.__version__,
+        "numpy": np.__version__,
+    }
 
 
 def reproduce(out: str | Path, with_sweep: bool = True, progress: bool = True, with_robustness: bool = True) -> dict:
@@ -257,15 +346,29 @@ def reproduce(out: str | Path, with_sweep: bool = True, progress: bool = True, w
             records[sc.name] = rec
             run_file = write_json(out / "runs" / f"{sc.name}.json", rec)
             fig = plot_run(rec, out / f"{sc.name}.png")
-            runs.append({"scenario": sc.name, "controller": sc.controller, "figure": sc.figure,
-                         "run_file": str(run_file.relative_to(out)), "figure_file": fig.name,
-                         "summary": rec["summary"]})
+            runs.append(
+                {
+                    "scenario": sc.name,
+                    "controller": sc.controller,
+                    "figure": sc.figure,
+                    "run_file": str(run_file.relative_to(out)),
+                    "figure_file": fig.name,
+                    "summary": rec["summary"],
+                }
+            )
             bar.advance(note=sc.name)
-    results = {"schema": REPRODUCE_SCHEMA, "robotmpc_version": __version__, "machine": machine_info(),
-               "runs": runs, "claims": evaluate_claims(records)}
+    results = {
+        "schema": REPRODUCE_SCHEMA,
+        "robotmpc_version": __version__,
+        "machine": machine_info(),
+        "runs": runs,
+        "claims": evaluate_claims(records),
+    }
     if with_sweep:
-        windows = {"late": next(s for s in scenarios if s.name == "lm-late"),
-                   "early": next(s for s in scenarios if s.name == "lm-early")}
+        windows = {
+            "late": next(s for s in scenarios if s.name == "lm-late"),
+            "early": next(s for s in scenarios if s.name == "lm-early"),
+        }
         sw = sweep(windows, arm, linalg, progress=progress)
         write_json(out / "sweep.json", sw)
         files.write_text(out / "sweep.md", sweep_markdown(sw) + "\n")
@@ -286,12 +389,16 @@ def _robustness(out: Path, scenarios, arm, linalg, progress: bool) -> dict:
     writes ``robustness.json``, ``robustness.md`` and ``robustness.png``."""
     from . import robustness as rb
 
-    windows = {"late": next(s for s in scenarios if s.name == "lmt-late"),
-               "early": next(s for s in scenarios if s.name == "lmt-early")}
-    result = {"schema": rb.SCHEMA,
-              "study": rb.study(windows, arm, linalg, progress=progress),
-              "payload_limits": rb.largest_tracked_payload(windows["late"], arm, linalg),
-              "payload_rejection": rb.payload_rejection(windows["late"], arm, linalg, progress=progress)}
+    windows = {
+        "late": next(s for s in scenarios if s.name == "lmt-late"),
+        "early": next(s for s in scenarios if s.name == "lmt-early"),
+    }
+    result = {
+        "schema": rb.SCHEMA,
+        "study": rb.study(windows, arm, linalg, progress=progress),
+        "payload_limits": rb.largest_tracked_payload(windows["late"], arm, linalg),
+        "payload_rejection": rb.payload_rejection(windows["late"], arm, linalg, progress=progress),
+    }
     write_json(out / "robustness.json", result)
     files.write_text(out / "robustness.md", rb.robustness_markdown(result) + "\n")
     plot_robustness(result["study"], out / "robustness.png")

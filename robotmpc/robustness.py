@@ -26,10 +26,10 @@ import dataclasses
 import numpy as np
 
 from .arm import Arm
+from .console import progress as progress_bar
 from .disturbance import Disturbance
 from .manifest import GeneratedCodeError
 from .plants import PlantSpec, lumped_payload, make_plant
-from .console import progress as progress_bar
 from .runs import run_scenario
 from .scenarios import Scenario
 from .simulation import tracking_error
@@ -50,10 +50,14 @@ CASES: dict[str, tuple[str, dict]] = {
     "payload-2kg": ("2 kg point mass at the tip of link 2", {"payload_kg": 2.0}),
     "m2+20%": ("link 2 mass and inertia +20%", {"m2_scale": 1.2}),
     "m2-20%": ("link 2 mass and inertia -20%", {"m2_scale": 0.8}),
-    "friction": ("viscous 0.5 N m s/rad and Coulomb 1.0 / 0.3 N m on the joints",
-                 {"viscous": (0.5, 0.5), "coulomb": (1.0, 0.3)}),
-    "noise": ("measurement noise 1e-3 rad, 1e-2 rad/s (std, seeded)",
-              {"noise_std": (1e-3, 1e-2, 1e-3, 1e-2), "noise_seed": 1}),
+    "friction": (
+        "viscous 0.5 N m s/rad and Coulomb 1.0 / 0.3 N m on the joints",
+        {"viscous": (0.5, 0.5), "coulomb": (1.0, 0.3)},
+    ),
+    "noise": (
+        "measurement noise 1e-3 rad, 1e-2 rad/s (std, seeded)",
+        {"noise_std": (1e-3, 1e-2, 1e-3, 1e-2), "noise_seed": 1},
+    ),
     "delay-1": ("one-period actuation delay", {"delay_periods": 1}),
 }
 
@@ -69,8 +73,9 @@ def case_spec(name: str, engine: str = "mujoco") -> PlantSpec:
 
 def with_offset_free(scenario: Scenario, on: bool) -> Scenario:
     """``scenario`` with offset-free tracking switched on or off."""
-    return dataclasses.replace(scenario, controller_config=dataclasses.replace(scenario.controller_config,
-                                                                                offset_free=on))
+    return dataclasses.replace(
+        scenario, controller_config=dataclasses.replace(scenario.controller_config, offset_free=on)
+    )
 
 
 def _row(result, dt: float) -> dict:
@@ -78,14 +83,26 @@ def _row(result, dt: float) -> dict:
     t, x, xn = result.trace.t, result.trace.x, result.trace.x_nominal
     last = t >= t[-1] - STEADY_WINDOW + 0.5 * dt if s.steps else np.zeros(0, bool)
     err = tracking_error(x, xn)
-    return {"J": s.J, "verdict": s.verdict, "max_tracking_error": s.max_tracking_error,
-            "final_tracking_error": s.final_tracking_error,
-            "steady_error": float(err[last].max()) if last.any() else float("nan"),
-            "saturated_steps": s.saturated_steps, "infeasible_steps": s.infeasible_steps}
+    return {
+        "J": s.J,
+        "verdict": s.verdict,
+        "max_tracking_error": s.max_tracking_error,
+        "final_tracking_error": s.final_tracking_error,
+        "steady_error": float(err[last].max()) if last.any() else float("nan"),
+        "saturated_steps": s.saturated_steps,
+        "infeasible_steps": s.infeasible_steps,
+    }
 
 
-def study(windows: dict[str, Scenario], arm: Arm, linalg, controllers=CONTROLLERS, cases=None,
-          engine: str = "mujoco", progress: bool = True) -> dict:
+def study(
+    windows: dict[str, Scenario],
+    arm: Arm,
+    linalg,
+    controllers=CONTROLLERS,
+    cases=None,
+    engine: str = "mujoco",
+    progress: bool = True,
+) -> dict:
     """Every controller, with and without offset-free tracking, on every case.
 
     Parameters
@@ -124,16 +141,36 @@ def study(windows: dict[str, Scenario], arm: Arm, linalg, controllers=CONTROLLER
                 for ctrl in controllers:
                     for on in (False, True):
                         res = run_scenario(with_offset_free(sc, on), arm, linalg, ctrl, plant=plant)
-                        rows.append({"case": case, "disturbance": dname, "controller": ctrl, "offset_free": on,
-                                     **_row(res, arm.dt)})
+                        rows.append(
+                            {
+                                "case": case,
+                                "disturbance": dname,
+                                "controller": ctrl,
+                                "offset_free": on,
+                                **_row(res, arm.dt),
+                            }
+                        )
                         bar.advance(note=f"{case} {dname} {ctrl}{' +of' if on else ''}")
-    return {"schema": SCHEMA, "engine": engine, "steady_window": STEADY_WINDOW,
-            "cases": {c: {"description": CASES[c][0], "plant": case_spec(c, engine).to_dict()} for c in cases},
-            "disturbances": {k: v.to_dict() for k, v in disturbances.items()}, "rows": rows}
+    return {
+        "schema": SCHEMA,
+        "engine": engine,
+        "steady_window": STEADY_WINDOW,
+        "cases": {c: {"description": CASES[c][0], "plant": case_spec(c, engine).to_dict()} for c in cases},
+        "disturbances": {k: v.to_dict() for k, v in disturbances.items()},
+        "rows": rows,
+    }
 
 
-def largest_tracked_payload(scenario: Scenario, arm: Arm, linalg, controllers=CONTROLLERS, bound: float = 0.02,
-                            hi: float = 4.0, steps: int = 8, engine: str = "mujoco") -> dict:
+def largest_tracked_payload(
+    scenario: Scenario,
+    arm: Arm,
+    linalg,
+    controllers=CONTROLLERS,
+    bound: float = 0.02,
+    hi: float = 4.0,
+    steps: int = 8,
+    engine: str = "mujoco",
+) -> dict:
     """Largest payload [kg] each controller keeps within ``bound`` [rad] of
     the plan over the whole undisturbed run, without and with offset-free
     tracking: bisection on [0, hi] kg (``hi`` itself is tried first).
@@ -160,7 +197,7 @@ def largest_tracked_payload(scenario: Scenario, arm: Arm, linalg, controllers=CO
                 mid = 0.5 * (lo + top)
                 lo, top = (mid, top) if tracks(ctrl, on, mid) else (lo, mid)
             out[ctrl]["on" if on else "off"] = [lo, top]
-    return {"bound": bound, "disturbance": "none", "resolution_kg": hi / 2 ** steps, "limits": out}
+    return {"bound": bound, "disturbance": "none", "resolution_kg": hi / 2**steps, "limits": out}
 
 
 def ideal_arm(params, payload_kg: float, directory=None) -> Arm:
@@ -179,15 +216,27 @@ def ideal_arm(params, payload_kg: float, directory=None) -> Arm:
             build()
             return load()
 
-    built(lambda: load_library(cycle_codegen.cycle_prefix(lumped), "cycle", cycle_codegen.cycle_parameters(lumped),
-                               directory),
-          lambda: cycle_codegen.build_cycle(lumped, directory=directory))
+    built(
+        lambda: load_library(
+            cycle_codegen.cycle_prefix(lumped), "cycle", cycle_codegen.cycle_parameters(lumped), directory
+        ),
+        lambda: cycle_codegen.build_cycle(lumped, directory=directory),
+    )
     return built(lambda: Arm(lumped, directory=directory), lambda: codegen.build_arm(lumped, directory))
 
 
-def payload_rejection(late: Scenario, arm: Arm, linalg, payload_kg: float = 1.0, controllers=("lq", "lmt"),
-                      grid=None, bisection_steps: int = 8, engine: str = "mujoco", progress: bool = True,
-                      directory=None) -> dict:
+def payload_rejection(
+    late: Scenario,
+    arm: Arm,
+    linalg,
+    payload_kg: float = 1.0,
+    controllers=("lq", "lmt"),
+    grid=None,
+    bisection_steps: int = 8,
+    engine: str = "mujoco",
+    progress: bool = True,
+    directory=None,
+) -> dict:
     """Largest late-window amplitude each controller rejects with the payload.
 
     Modes: ``without`` (nominal model, offset-free off), ``with``
@@ -203,18 +252,31 @@ def payload_rejection(late: Scenario, arm: Arm, linalg, payload_kg: float = 1.0,
     modes = {
         "without": (with_offset_free(late, False).with_plant(spec), arm),
         "with": (with_offset_free(late, True).with_plant(spec), arm),
-        "ideal": (dataclasses.replace(with_offset_free(late, False), arm=lumped_arm.params, plant=PlantSpec()),
-                  lumped_arm),
+        "ideal": (
+            dataclasses.replace(with_offset_free(late, False), arm=lumped_arm.params, plant=PlantSpec()),
+            lumped_arm,
+        ),
     }
     out = {"payload_kg": payload_kg, "window": [late.disturbance.t_on, late.disturbance.t_off], "modes": {}}
     for mode, (sc, a) in modes.items():
-        sw = sweep({"late": sc}, a, linalg, controllers=controllers, grid=grid, bisection_steps=bisection_steps,
-                   progress=progress)
+        sw = sweep(
+            {"late": sc},
+            a,
+            linalg,
+            controllers=controllers,
+            grid=grid,
+            bisection_steps=bisection_steps,
+            progress=progress,
+        )
         w = sw["windows"]["late"]
-        out["modes"][mode] = {"limits": w["limits"], "brackets": w["brackets"],
-                              "grid": {c: {"amplitude": g["amplitude"], "verdict": g["verdict"],
-                                           "max_tracking_error": g["max_tracking_error"]}
-                                       for c, g in w["grid"].items()}}
+        out["modes"][mode] = {
+            "limits": w["limits"],
+            "brackets": w["brackets"],
+            "grid": {
+                c: {"amplitude": g["amplitude"], "verdict": g["verdict"], "max_tracking_error": g["max_tracking_error"]}
+                for c, g in w["grid"].items()
+            },
+        }
     return out
 
 
@@ -223,8 +285,10 @@ def robustness_markdown(result: dict) -> str:
     st = result["study"]
     rows = st["rows"]
     ctrls = list(dict.fromkeys(r["controller"] for r in rows))
-    lines = ["| case | disturbance | " + " | ".join(f"{c.upper()} | {c.upper()} + offset-free" for c in ctrls) + " |",
-             "|---|---|" + "---|---|" * len(ctrls)]
+    lines = [
+        "| case | disturbance | " + " | ".join(f"{c.upper()} | {c.upper()} + offset-free" for c in ctrls) + " |",
+        "|---|---|" + "---|---|" * len(ctrls),
+    ]
     index = {(r["case"], r["disturbance"], r["controller"], r["offset_free"]): r for r in rows}
     for case in st["cases"]:
         for d in st["disturbances"]:
@@ -234,26 +298,40 @@ def robustness_markdown(result: dict) -> str:
                     r = index.get((case, d, c, on))
                     cells.append("-" if r is None else _cell(r))
             lines.append(f"| {case} | {d} | " + " | ".join(cells) + " |")
-    lines += ["", f"Each cell: verdict, max tracking error / steady error (largest over the last "
-                  f"{st['steady_window']:g} s) [rad], J. Plant engine: {st['engine']}; the controllers keep the "
-                  "nominal model.", ""]
+    lines += [
+        "",
+        f"Each cell: verdict, max tracking error / steady error (largest over the last "
+        f"{st['steady_window']:g} s) [rad], J. Plant engine: {st['engine']}; the controllers keep the "
+        "nominal model.",
+        "",
+    ]
     if "payload_limits" in result:
         pl = result["payload_limits"]
-        lines += [f"Largest payload tracked within {pl['bound']:g} rad over the whole undisturbed run "
-                  f"(bisection, resolution {pl['resolution_kg']:.3g} kg):", "",
-                  "| controller | without offset-free [kg] | with offset-free [kg] |", "|---|---|---|"]
+        lines += [
+            f"Largest payload tracked within {pl['bound']:g} rad over the whole undisturbed run "
+            f"(bisection, resolution {pl['resolution_kg']:.3g} kg):",
+            "",
+            "| controller | without offset-free [kg] | with offset-free [kg] |",
+            "|---|---|---|",
+        ]
         for c, lim in pl["limits"].items():
             lines.append(f"| {c.upper()} | {_limit(lim['off'])} | {_limit(lim['on'])} |")
         lines.append("")
     if "payload_rejection" in result:
         pr = result["payload_rejection"]
-        lines += [f"Largest late-window amplitude rejected (stable verdict) with a {pr['payload_kg']:g} kg payload "
-                  "(a in rad/s per period, d = [0, a, 0, a]):", "",
-                  "| controller | without estimator | with offset-free | ideal (payload known exactly) |",
-                  "|---|---|---|---|"]
+        lines += [
+            f"Largest late-window amplitude rejected (stable verdict) with a {pr['payload_kg']:g} kg payload "
+            "(a in rad/s per period, d = [0, a, 0, a]):",
+            "",
+            "| controller | without estimator | with offset-free | ideal (payload known exactly) |",
+            "|---|---|---|---|",
+        ]
         for c in pr["modes"]["without"]["limits"]:
-            lines.append(f"| {c.upper()} | " + " | ".join(f"{pr['modes'][m]['limits'][c]:.4f}"
-                                                         for m in ("without", "with", "ideal")) + " |")
+            lines.append(
+                f"| {c.upper()} | "
+                + " | ".join(f"{pr['modes'][m]['limits'][c]:.4f}" for m in ("without", "with", "ideal"))
+                + " |"
+            )
         lines.append("")
     return "\n".join(lines)
 

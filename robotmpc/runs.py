@@ -17,8 +17,9 @@ from .simulation import RunResult, simulate
 RUN_SCHEMA = "robotmpc.run/1"
 
 
-def make_controller(name: str, scenario: Scenario, arm: Arm, linalg: CycleLinearAlgebra | None = None,
-                    backend: str | None = None):
+def make_controller(
+    name: str, scenario: Scenario, arm: Arm, linalg: CycleLinearAlgebra | None = None, backend: str | None = None
+):
     """The controller ``name`` configured as the scenario says, on the
     scenario's backend (or ``backend``): wrapped in
     `robotmpc.controllers.OffsetFree` when ``controller_config.offset_free``
@@ -47,8 +48,13 @@ def make_controller(name: str, scenario: Scenario, arm: Arm, linalg: CycleLinear
     return ctrl
 
 
-def run_scenario(scenario: Scenario, arm: Arm | None = None, linalg: CycleLinearAlgebra | None = None,
-                 controller: str | None = None, plant: Plant | None = None) -> RunResult:
+def run_scenario(
+    scenario: Scenario,
+    arm: Arm | None = None,
+    linalg: CycleLinearAlgebra | None = None,
+    controller: str | None = None,
+    plant: Plant | None = None,
+) -> RunResult:
     """Simulate ``scenario`` (optionally with another controller).
 
     Parameters
@@ -73,8 +79,16 @@ def run_scenario(scenario: Scenario, arm: Arm | None = None, linalg: CycleLinear
     elif plant.spec != scenario.plant:
         raise ValueError("the plant was built for another [plant] section than the scenario's")
     ctrl = make_controller(controller or scenario.controller, scenario, arm, linalg)
-    return simulate(arm, ctrl, scenario.trajectory, scenario.disturbance, scenario.duration, scenario.stability,
-                    plant, scenario.supervisor)
+    return simulate(
+        arm,
+        ctrl,
+        scenario.trajectory,
+        scenario.disturbance,
+        scenario.duration,
+        scenario.stability,
+        plant,
+        scenario.supervisor,
+    )
 
 
 def run_record(scenario: Scenario, result: RunResult, controller: str | None = None) -> dict:

@@ -54,20 +54,20 @@ class Scenario:
     source: str = ""
     backend: str = "c"
 
-    def with_backend(self, backend: str) -> "Scenario":
+    def with_backend(self, backend: str) -> Scenario:
         if backend not in BACKENDS:
             raise ScenarioError(f"backend must be one of {BACKENDS}, got {backend!r}")
         return _replace(self, backend=backend)
 
-    def with_controller(self, controller: str) -> "Scenario":
+    def with_controller(self, controller: str) -> Scenario:
         if controller not in CONTROLLER_NAMES:
             raise ScenarioError(f"controller must be one of {CONTROLLER_NAMES}, got {controller!r}")
         return _replace(self, controller=controller)
 
-    def with_disturbance(self, disturbance: Disturbance) -> "Scenario":
+    def with_disturbance(self, disturbance: Disturbance) -> Scenario:
         return _replace(self, disturbance=disturbance)
 
-    def with_plant(self, plant: PlantSpec) -> "Scenario":
+    def with_plant(self, plant: PlantSpec) -> Scenario:
         return _replace(self, plant=plant)
 
 
@@ -81,18 +81,56 @@ _SCHEMA = {
     "scenario": {"name": str, "figure": str, "description": str, "controller": str, "duration": float},
     "trajectory": {"kind": str, "q_start": list, "q_end": list, "t_start": float, "duration": float},
     "disturbance": {"channel": str, "t_on": float, "t_off": float, "amplitude": list},
-    "controller": {"horizon": int, "ml_factor": float, "policy": str, "Q": list, "R": list, "u_max": list,
-                   "soft_penalty": float, "x_min": list, "x_max": list, "offset_free": bool, "backend": str,
-                   "observer_gain": float, "deadline_us": float, "deadline_clock": bool},
+    "controller": {
+        "horizon": int,
+        "ml_factor": float,
+        "policy": str,
+        "Q": list,
+        "R": list,
+        "u_max": list,
+        "soft_penalty": float,
+        "x_min": list,
+        "x_max": list,
+        "offset_free": bool,
+        "backend": str,
+        "observer_gain": float,
+        "deadline_us": float,
+        "deadline_clock": bool,
+    },
     "supervisor": {"jump_bound": list, "max_consecutive": int},
     "stability": {"settle_time": float, "settle_bound": float, "diverge_bound": float, "abort_bound": float},
-    "arm": {"m1": float, "m2": float, "l1": float, "l2": float, "lc1": float, "lc2": float,
-            "I1": float, "I2": float, "g": float, "dt": float, "substeps": int, "plant_substeps": int},
-    "plant": {"engine": str, "payload_kg": float, "payload_offset": float, "viscous": list, "coulomb": list,
-              "m1_scale": float, "m2_scale": float, "noise_std": list, "noise_seed": int, "delay_periods": int},
+    "arm": {
+        "m1": float,
+        "m2": float,
+        "l1": float,
+        "l2": float,
+        "lc1": float,
+        "lc2": float,
+        "I1": float,
+        "I2": float,
+        "g": float,
+        "dt": float,
+        "substeps": int,
+        "plant_substeps": int,
+    },
+    "plant": {
+        "engine": str,
+        "payload_kg": float,
+        "payload_offset": float,
+        "viscous": list,
+        "coulomb": list,
+        "m1_scale": float,
+        "m2_scale": float,
+        "noise_std": list,
+        "noise_seed": int,
+        "delay_periods": int,
+    },
 }
-_REQUIRED = {"scenario": ("name", "controller", "duration"), "trajectory": ("q_start", "q_end", "duration"),
-             "disturbance": ("channel",)}
+_REQUIRED = {
+    "scenario": ("name", "controller", "duration"),
+    "trajectory": ("q_start", "q_end", "duration"),
+    "disturbance": ("channel",),
+}
 
 
 def _check_types(data: dict, where: str) -> None:
@@ -110,8 +148,13 @@ def _check_types(data: dict, where: str) -> None:
                 raise ScenarioError(f"{where}: [{section}] needs {key!r}")
         for key, value in table.items():
             want = keys[key]
-            ok = (isinstance(value, (int, float)) and not isinstance(value, bool)) if want is float else \
-                (isinstance(value, int) and not isinstance(value, bool)) if want is int else isinstance(value, want)
+            ok = (
+                (isinstance(value, (int, float)) and not isinstance(value, bool))
+                if want is float
+                else (isinstance(value, int) and not isinstance(value, bool))
+                if want is int
+                else isinstance(value, want)
+            )
             if not ok:
                 raise ScenarioError(f"{where}: [{section}] {key} must be {want.__name__}, got {value!r}")
             if want is float and not math.isfinite(value):
@@ -120,6 +163,11 @@ def _check_types(data: dict, where: str) -> None:
 
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario file.
+
+    Parameters
+    ----------
+    path : path
+        A TOML scenario file.
 
     Raises
     ------
@@ -141,7 +189,9 @@ def scenario_from_dict(data: dict, where: str = "<scenario>") -> Scenario:
     _check_types(data, where)
     sc, tr, di = data["scenario"], data["trajectory"], data["disturbance"]
     if sc["controller"] not in CONTROLLER_NAMES:
-        raise ScenarioError(f"{where}: [scenario] controller must be one of {CONTROLLER_NAMES}, got {sc['controller']!r}")
+        raise ScenarioError(
+            f"{where}: [scenario] controller must be one of {CONTROLLER_NAMES}, got {sc['controller']!r}"
+        )
     duration = float(sc["duration"])
     if not 0 < duration <= MAX_DURATION:
         raise ScenarioError(f"{where}: [scenario] duration must be in (0, {MAX_DURATION}] s, got {duration}")
@@ -152,16 +202,22 @@ def scenario_from_dict(data: dict, where: str = "<scenario>") -> Scenario:
         if len(q) != 2 or not all(isinstance(a, (int, float)) and not isinstance(a, bool) for a in q):
             raise ScenarioError(f"{where}: [trajectory] {key} must be two angles [rad], got {q!r}")
         if any(abs(a) > 2 * math.pi for a in q):
-            raise ScenarioError(f"{where}: [trajectory] {key} = {q} is outside [-2 pi, 2 pi]: angles are in rad, not degrees")
+            raise ScenarioError(
+                f"{where}: [trajectory] {key} = {q} is outside [-2 pi, 2 pi]: angles are in rad, not degrees"
+            )
     try:
-        trajectory = QuinticTrajectory(tuple(tr["q_start"]), tuple(tr["q_end"]), float(tr.get("t_start", 0.0)),
-                                       float(tr["duration"]))
-        disturbance = Disturbance(di["channel"], float(di.get("t_on", 0.0)), float(di.get("t_off", 0.0)),
-                                  tuple(di.get("amplitude", ())))
+        trajectory = QuinticTrajectory(
+            tuple(tr["q_start"]), tuple(tr["q_end"]), float(tr.get("t_start", 0.0)), float(tr["duration"])
+        )
+        disturbance = Disturbance(
+            di["channel"], float(di.get("t_on", 0.0)), float(di.get("t_off", 0.0)), tuple(di.get("amplitude", ()))
+        )
     except (ValueError, TypeError) as exc:
         raise ScenarioError(f"{where}: {exc}") from None
     if disturbance.channel != "none" and disturbance.t_off > duration:
-        raise ScenarioError(f"{where}: [disturbance] window ends at {disturbance.t_off} s, after the run ({duration} s)")
+        raise ScenarioError(
+            f"{where}: [disturbance] window ends at {disturbance.t_off} s, after the run ({duration} s)"
+        )
     ctrl_table = dict(data.get("controller", {}))
     backend = ctrl_table.pop("backend", "c")
     if backend not in BACKENDS:
@@ -176,8 +232,10 @@ def scenario_from_dict(data: dict, where: str = "<scenario>") -> Scenario:
         raise ScenarioError(f"{where}: [stability] {exc}") from None
     settle_from = stability.settle_from(disturbance.end)
     if settle_from >= duration:
-        raise ScenarioError(f"{where}: the stability check starts at {settle_from:g} s (t_off + settle_time), "
-                            f"not before the run ends ({duration:g} s): lengthen [scenario] duration")
+        raise ScenarioError(
+            f"{where}: the stability check starts at {settle_from:g} s (t_off + settle_time), "
+            f"not before the run ends ({duration:g} s): lengthen [scenario] duration"
+        )
     try:
         arm = ArmParams(**data.get("arm", {}))
     except (ValueError, TypeError) as exc:
@@ -187,15 +245,27 @@ def scenario_from_dict(data: dict, where: str = "<scenario>") -> Scenario:
     except (ValueError, TypeError) as exc:
         raise ScenarioError(f"{where}: [plant] {exc}") from None
     try:
-        supervisor = SupervisorConfig(**{k: tuple(v) if isinstance(v, list) else v
-                                         for k, v in data.get("supervisor", {}).items()})
+        supervisor = SupervisorConfig(
+            **{k: tuple(v) if isinstance(v, list) else v for k, v in data.get("supervisor", {}).items()}
+        )
     except (ValueError, TypeError) as exc:
         raise ScenarioError(f"{where}: [supervisor] {exc}") from None
-    return Scenario(name=sc["name"], controller=sc["controller"], duration=duration, trajectory=trajectory,
-                    disturbance=disturbance, controller_config=config, stability=stability, arm=arm, plant=plant,
-                    supervisor=supervisor,
-                    figure=sc.get("figure", "-"), description=sc.get("description", ""), source=where,
-                    backend=backend)
+    return Scenario(
+        name=sc["name"],
+        controller=sc["controller"],
+        duration=duration,
+        trajectory=trajectory,
+        disturbance=disturbance,
+        controller_config=config,
+        stability=stability,
+        arm=arm,
+        plant=plant,
+        supervisor=supervisor,
+        figure=sc.get("figure", "-"),
+        description=sc.get("description", ""),
+        source=where,
+        backend=backend,
+    )
 
 
 def paper_scenarios() -> list[Scenario]:

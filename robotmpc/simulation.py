@@ -59,7 +59,19 @@ _LOOP_ERRORS = (ValueError, ArithmeticError, CycleError)
 
 @dataclass(frozen=True)
 class StabilityCriterion:
-    """When a run counts as stable (see module docstring). Units: rad, s."""
+    """When a run counts as stable (see module docstring). Units: rad, s.
+
+    Parameters
+    ----------
+    settle_time : float
+        [s] after the disturbance ends from which the error must stay below ``settle_bound``.
+    settle_bound : float
+        [rad] the settled tracking error.
+    diverge_bound : float
+        [rad] an error past it is an excursion (the run goes on).
+    abort_bound : float
+        [rad] an error past it stops the run (diverged).
+    """
 
     settle_time: float = 1.0
     settle_bound: float = 0.02
@@ -77,7 +89,13 @@ class StabilityCriterion:
 
     def settle_from(self, disturbance_end: float) -> float:
         """Start of the settle check [s]: ``settle_time`` after the
-        disturbance ends (after t = 0 without one)."""
+        disturbance ends (after t = 0 without one).
+
+        Parameters
+        ----------
+        disturbance_end : float
+            [s] the end of the disturbance window (0 without one).
+        """
         return disturbance_end + self.settle_time
 
     def verdict(self, t, error, disturbance_end: float, *, stopped: bool = False, complete: bool = True) -> str:
@@ -88,7 +106,7 @@ class StabilityCriterion:
         t : array_like (K,)
             Times of the error samples [s].
         error : array_like (K,)
-            Tracking error max(|q1 - q1_N|, |q2 - q2_N|) at those times [rad].
+            Tracking error ``max(|q1 - q1_N|, |q2 - q2_N|)`` at those times [rad].
         disturbance_end : float
             When the disturbance ended [s] (0 without one).
         stopped : bool
@@ -116,9 +134,14 @@ class StabilityCriterion:
         return "stable"
 
     def to_dict(self) -> dict:
-        return {"settle_time": self.settle_time, "settle_bound": self.settle_bound,
-                "diverge_bound": self.diverge_bound, "abort_bound": self.abort_bound,
-                "error": "max(|q1 - q1_N|, |q2 - q2_N|) [rad]", "verdicts": VERDICTS}
+        return {
+            "settle_time": self.settle_time,
+            "settle_bound": self.settle_bound,
+            "diverge_bound": self.diverge_bound,
+            "abort_bound": self.abort_bound,
+            "error": "max(|q1 - q1_N|, |q2 - q2_N|) [rad]",
+            "verdicts": VERDICTS,
+        }
 
 
 @dataclass
@@ -199,9 +222,17 @@ class ClosedLoop:
     Parameters are those of `simulate`.
     """
 
-    def __init__(self, arm: Arm, controller: Controller, trajectory: QuinticTrajectory, disturbance: Disturbance,
-                 duration: float, stability: StabilityCriterion | None = None, plant: Plant | None = None,
-                 supervisor: SupervisorConfig | None = None):
+    def __init__(
+        self,
+        arm: Arm,
+        controller: Controller,
+        trajectory: QuinticTrajectory,
+        disturbance: Disturbance,
+        duration: float,
+        stability: StabilityCriterion | None = None,
+        plant: Plant | None = None,
+        supervisor: SupervisorConfig | None = None,
+    ):
         self.stability = stability or StabilityCriterion()
         self.arm, self.controller, self.disturbance = arm, controller, disturbance
         self.plant = plant if plant is not None else ModelPlant(PlantSpec(), arm.params, arm=arm)
@@ -259,8 +290,13 @@ class ClosedLoop:
         t0 = _clock()
         if fault is None:
             try:
-                res = self.controller.compute(x_meas - nom.x[k], nom.u[k:k + self.N], x=x_meas, u_prev=self.u_prev,
-                                              x_nominal=nom.x[k + 1:k + 1 + self.N])
+                res = self.controller.compute(
+                    x_meas - nom.x[k],
+                    nom.u[k : k + self.N],
+                    x=x_meas,
+                    u_prev=self.u_prev,
+                    x_nominal=nom.x[k + 1 : k + 1 + self.N],
+                )
             except _LOOP_ERRORS as exc:
                 return self._stop(k, f"the controller could not go on at t = {k * self.arm.dt:.2f} s: {exc}")
             self.cycle_ns[k] = _clock() - t0
@@ -270,8 +306,11 @@ class ClosedLoop:
             du, status = res.du, res.status.value
         else:
             if self.supervisor.reject():
-                return self._stop(k, f"measurement supervisor: {self.supervisor.consecutive} consecutive faults, "
-                                     f"the last at t = {k * self.arm.dt:.2f} s: {fault}")
+                return self._stop(
+                    k,
+                    f"measurement supervisor: {self.supervisor.consecutive} consecutive faults, "
+                    f"the last at t = {k * self.arm.dt:.2f} s: {fault}",
+                )
             res, du, status = None, 0.0, MEASUREMENT_FAULT  # hold the nominal torque
         u_c = nom.u[k] + du
         u = np.clip(u_c, -self._u_max, self._u_max)
@@ -308,43 +347,75 @@ class ClosedLoop:
         over = np.abs(x) > contract.STATE_BOUND
         if over.any():
             i = int(np.flatnonzero(over)[0])
-            return self._stop(k + 1, f"the state left the model's range at t = {t_next:.2f} s: |x[{i}]| = "
-                                     f"{abs(x[i]):.6g} > {contract.STATE_BOUND[i]:g} (robotmpc.contract)")
+            return self._stop(
+                k + 1,
+                f"the state left the model's range at t = {t_next:.2f} s: |x[{i}]| = "
+                f"{abs(x[i]):.6g} > {contract.STATE_BOUND[i]:g} (robotmpc.contract)",
+            )
         err = max(abs(x[0] - nom.x[k + 1, 0]), abs(x[2] - nom.x[k + 1, 2]))
         if err > self.stability.abort_bound:
-            self._stop(k + 1, f"the tracking error passed abort_bound at t = {t_next:.2f} s: {err:.6g} > "
-                              f"{self.stability.abort_bound:g} rad")
+            self._stop(
+                k + 1,
+                f"the tracking error passed abort_bound at t = {t_next:.2f} s: {err:.6g} > "
+                f"{self.stability.abort_bound:g} rad",
+            )
 
     def result(self) -> RunResult:
         """Trace and summary of the steps run so far."""
         n = self.k
         sl = slice(0, n)
         nom = self.nom
-        trace = Trace(nom.t[sl], self.xs[sl], nom.x[sl], self.us[sl], nom.u[sl], self.ucmd[sl], self.alpha[sl],
-                      self.beta[sl], list(self.status), self.cycle_ns[sl], {p: v[sl] for p, v in self.phase_ns.items()},
-                      None if self.offset is None else self.offset[sl])
+        trace = Trace(
+            nom.t[sl],
+            self.xs[sl],
+            nom.x[sl],
+            self.us[sl],
+            nom.u[sl],
+            self.ucmd[sl],
+            self.alpha[sl],
+            self.beta[sl],
+            list(self.status),
+            self.cycle_ns[sl],
+            {p: v[sl] for p, v in self.phase_ns.items()},
+            None if self.offset is None else self.offset[sl],
+        )
         # A run stopped in its first period has no full period: judge the state it had.
         m = max(n, 1)
         err = tracking_error(self.xs[:m], nom.x[:m])
         cfg = self.controller.config
         J = measured_cost(trace.x, trace.x_nominal, trace.u, trace.u_nominal, cfg.Q, cfg.R)
-        verdict = self.stability.verdict(trace.t, err, self.disturbance.end, stopped=self.diverged_at is not None,
-                                         complete=n >= self.K)
+        verdict = self.stability.verdict(
+            trace.t, err, self.disturbance.end, stopped=self.diverged_at is not None, complete=n >= self.K
+        )
         stable = verdict == "stable"
         summary = Summary(
-            J=J, stable=bool(stable), max_abs_u=np.abs(trace.u).max(axis=0).tolist() if n else [0.0, 0.0],
-            saturated_steps=self.saturated, infeasible_steps=self.infeasible,
-            max_tracking_error=float(err.max()), final_tracking_error=float(err[-1]),
-            diverged_at=self.diverged_at, steps=n, verdict=verdict, stop_reason=self.stop_reason,
+            J=J,
+            stable=bool(stable),
+            max_abs_u=np.abs(trace.u).max(axis=0).tolist() if n else [0.0, 0.0],
+            saturated_steps=self.saturated,
+            infeasible_steps=self.infeasible,
+            max_tracking_error=float(err.max()),
+            final_tracking_error=float(err[-1]),
+            diverged_at=self.diverged_at,
+            steps=n,
+            verdict=verdict,
+            stop_reason=self.stop_reason,
             measurement_faults=self.supervisor.faults,
         )
         inner = getattr(self.controller, "inner", self.controller)  # through an OffsetFree wrapper
         return RunResult(trace, summary, self.plant.to_dict(), getattr(inner, "backend", None))
 
 
-def simulate(arm: Arm, controller: Controller, trajectory: QuinticTrajectory, disturbance: Disturbance,
-             duration: float, stability: StabilityCriterion | None = None, plant: Plant | None = None,
-             supervisor: SupervisorConfig | None = None) -> RunResult:
+def simulate(
+    arm: Arm,
+    controller: Controller,
+    trajectory: QuinticTrajectory,
+    disturbance: Disturbance,
+    duration: float,
+    stability: StabilityCriterion | None = None,
+    plant: Plant | None = None,
+    supervisor: SupervisorConfig | None = None,
+) -> RunResult:
     """Run the closed loop for ``duration`` seconds from the plan's start.
 
     Parameters

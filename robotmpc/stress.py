@@ -47,7 +47,7 @@ import numpy as np
 from . import contract
 from .arm import Arm
 from .contract import InputError
-from .controllers import PHASES, CONTROLLERS, ControllerConfig, ControlStatus, CycleLinearAlgebra, OSQPSettings
+from .controllers import CONTROLLERS, PHASES, ControllerConfig, ControlStatus, CycleLinearAlgebra, OSQPSettings
 from .disturbance import Disturbance
 from .plants import ModelPlant, PlantSpec
 from .runs import run_record, write_json
@@ -120,10 +120,16 @@ class _Watched:
         worst = c["worst"].get(self.config.policy.value)
         if worst is None or ns > worst["us"] * 1e3:
             c["worst"][self.config.policy.value] = {
-                "us": ns / 1e3, "controller": self.name, "backend": self.backend, "horizon": self.config.horizon,
-                "state_bounds": self.config.has_state_bounds, "status": res.status.value,
-                "solver_status": res.solver_status, "qp_iterations": res.qp_iterations,
-                "phases_us": {p: getattr(res.times, p) / 1e3 for p in PHASES}}
+                "us": ns / 1e3,
+                "controller": self.name,
+                "backend": self.backend,
+                "horizon": self.config.horizon,
+                "state_bounds": self.config.has_state_bounds,
+                "status": res.status.value,
+                "solver_status": res.solver_status,
+                "qp_iterations": res.qp_iterations,
+                "phases_us": {p: getattr(res.times, p) / 1e3 for p in PHASES},
+            }
         ref = self.twin.compute(dx, u_nominal, **kw)
         c["cycles"] += 1
         if not np.isfinite(res.du).all():
@@ -149,9 +155,13 @@ def _log_uniform(rng, lo, hi):
 def random_case(rng: np.random.Generator) -> dict:
     """One run's plain-data description (what `run_case` flies)."""
     paper = rng.random() < 0.6
-    case = {"controller": str(rng.choice(["lq", "lm", "lmt"])), "policy": str(rng.choice(["saturate", "soft"])),
-            "horizon": 50 if paper else int(rng.choice([1, 2, 5, 10, 20, 50, 100, 200])), "state_bounds": None,
-            "solver_failure": bool(rng.random() < 0.05)}
+    case = {
+        "controller": str(rng.choice(["lq", "lm", "lmt"])),
+        "policy": str(rng.choice(["saturate", "soft"])),
+        "horizon": 50 if paper else int(rng.choice([1, 2, 5, 10, 20, 50, 100, 200])),
+        "state_bounds": None,
+        "solver_failure": bool(rng.random() < 0.05),
+    }
     if not paper and rng.random() < 0.5:
         v = [float(rng.uniform(2.0, 6.0)), float(rng.uniform(2.0, 6.0))]
         case["state_bounds"] = ([-math.inf, -v[0], -math.inf, -v[1]], [math.inf, v[0], math.inf, v[1]])
@@ -168,24 +178,46 @@ def random_case(rng: np.random.Generator) -> dict:
     case["disturbance"] = {"channel": channel, "t_on": window[0], "t_off": window[1], "amplitude": amp}
     K = int(round(RUN_SECONDS / 0.01))
     pick = lambda p, n: sorted(int(k) for k in rng.choice(K, size=n, replace=False)) if rng.random() < p else []  # noqa: E731
-    case["faults"] = {"nan_measurement": pick(0.2, 2), "spike_measurement": pick(0.2, 2),
-                      "absurd_deviation": pick(0.2, 3), "reset": pick(0.1, 1)}
+    case["faults"] = {
+        "nan_measurement": pick(0.2, 2),
+        "spike_measurement": pick(0.2, 2),
+        "absurd_deviation": pick(0.2, 3),
+        "reset": pick(0.1, 1),
+    }
     return case
 
 
 def _config(case: dict) -> ControllerConfig:
     sb = case["state_bounds"]
     osqp = OSQPSettings(max_iter=1) if case["solver_failure"] else OSQPSettings()
-    return ControllerConfig(horizon=case["horizon"], policy=case["policy"], osqp=osqp,
-                            x_min=None if sb is None else sb[0], x_max=None if sb is None else sb[1])
+    return ControllerConfig(
+        horizon=case["horizon"],
+        policy=case["policy"],
+        osqp=osqp,
+        x_min=None if sb is None else sb[0],
+        x_max=None if sb is None else sb[1],
+    )
 
 
 def _empty_counts() -> dict:
-    return {"cycles": 0, "runs": 0, "faults": {f: {"injected": 0, "handled": 0} for f in FAULTS},
-            "non_finite_commands": 0, "exceptions_escaped": 0, "poisoned_controllers": 0, "poisoned_cycles": 0,
-            "infeasible_claimed_feasible": 0, "lost_records": 0, "deadline_fallbacks": 0, "deadline_fallbacks_by_policy": {},
-            "python_pipeline_runs": 0,
-            "stopped_runs": 0, "verdicts": {}, "escaped": [], "worst": {}}
+    return {
+        "cycles": 0,
+        "runs": 0,
+        "faults": {f: {"injected": 0, "handled": 0} for f in FAULTS},
+        "non_finite_commands": 0,
+        "exceptions_escaped": 0,
+        "poisoned_controllers": 0,
+        "poisoned_cycles": 0,
+        "infeasible_claimed_feasible": 0,
+        "lost_records": 0,
+        "deadline_fallbacks": 0,
+        "deadline_fallbacks_by_policy": {},
+        "python_pipeline_runs": 0,
+        "stopped_runs": 0,
+        "verdicts": {},
+        "escaped": [],
+        "worst": {},
+    }
 
 
 def run_case(case: dict, arm: Arm, la, counts: dict, times: dict, out_dir: Path, scenario) -> None:
@@ -201,12 +233,26 @@ def run_case(case: dict, arm: Arm, la, counts: dict, times: dict, out_dir: Path,
     sensor = {k: "nan_measurement" for k in f["nan_measurement"]}
     sensor.update({k: "spike_measurement" for k in f["spike_measurement"]})
     plant = _FaultyPlant(arm, sensor)
-    watched = _Watched(main, twin, set(f["absurd_deviation"]), set(f["reset"]), counts,
-                       times.setdefault(case["policy"], []), times.setdefault(f"{case['policy']}/{main.backend}", []))
+    watched = _Watched(
+        main,
+        twin,
+        set(f["absurd_deviation"]),
+        set(f["reset"]),
+        counts,
+        times.setdefault(case["policy"], []),
+        times.setdefault(f"{case['policy']}/{main.backend}", []),
+    )
     d = case["disturbance"]
     dist = Disturbance(d["channel"], d["t_on"], d["t_off"], tuple(d["amplitude"]))
-    sc = dataclasses.replace(scenario, name="stress", controller=case["controller"], duration=RUN_SECONDS,
-                             disturbance=dist, controller_config=cfg, description="a robotmpc stress case")
+    sc = dataclasses.replace(
+        scenario,
+        name="stress",
+        controller=case["controller"],
+        duration=RUN_SECONDS,
+        disturbance=dist,
+        controller_config=cfg,
+        description="a robotmpc stress case",
+    )
     before = counts["non_finite_commands"]
     try:
         res = simulate(arm, watched, sc.trajectory, dist, RUN_SECONDS, sc.stability, plant)
@@ -245,8 +291,12 @@ def _percentiles(ns: list) -> dict:
     if not ns:
         return {"calls": 0, "p50": None, "p99": None, "max": None}
     v = np.asarray(ns, dtype=float) / 1e3
-    return {"calls": int(v.size), "p50": round(float(np.percentile(v, 50)), 2),
-            "p99": round(float(np.percentile(v, 99)), 2), "max": round(float(v.max()), 2)}
+    return {
+        "calls": int(v.size),
+        "p50": round(float(np.percentile(v, 50)), 2),
+        "p99": round(float(np.percentile(v, 99)), 2),
+        "max": round(float(v.max()), 2),
+    }
 
 
 def stress(cycles: int = 100_000, seed: int = 0, progress=None) -> dict:
@@ -263,44 +313,69 @@ def stress(cycles: int = 100_000, seed: int = 0, progress=None) -> dict:
             run_case(random_case(rng), arm, la, counts, times, Path(tmp), scenario)
             if progress is not None:
                 progress(counts["cycles"], cycles)
-    report = {"schema": SCHEMA, "seed": seed, "cycles_asked": cycles, **counts,
-              "cycle_us": {p: _percentiles(times.get(p, [])) for p in ("saturate", "soft")},
-              "cycle_us_by_backend": {k: _percentiles(v) for k, v in sorted(times.items()) if "/" in k},
-              "deadline_us": ControllerConfig().deadline_us, "seconds": round(time.perf_counter() - t0, 1),
-              "bounds": {"state": contract.STATE_BOUND.tolist(), "torque": contract.TORQUE_BOUND}}
+    report = {
+        "schema": SCHEMA,
+        "seed": seed,
+        "cycles_asked": cycles,
+        **counts,
+        "cycle_us": {p: _percentiles(times.get(p, [])) for p in ("saturate", "soft")},
+        "cycle_us_by_backend": {k: _percentiles(v) for k, v in sorted(times.items()) if "/" in k},
+        "deadline_us": ControllerConfig().deadline_us,
+        "seconds": round(time.perf_counter() - t0, 1),
+        "bounds": {"state": contract.STATE_BOUND.tolist(), "torque": contract.TORQUE_BOUND},
+    }
     return report
 
 
 def format_report(r: dict) -> str:
-    lines = [f"robotmpc stress: {r['cycles']} cycles in {r['runs']} runs (seed {r['seed']}, {r['seconds']} s; "
-             f"{r['python_pipeline_runs']} runs on the Python pipeline, the rest in C)"]
-    lines.append("faults injected / handled: " + ", ".join(f"{k} {v['injected']}/{v['handled']}"
-                                                         for k, v in r["faults"].items()))
-    for key in ("non_finite_commands", "exceptions_escaped", "poisoned_controllers", "infeasible_claimed_feasible",
-                "lost_records", "deadline_fallbacks", "stopped_runs"):
+    lines = [
+        f"robotmpc stress: {r['cycles']} cycles in {r['runs']} runs (seed {r['seed']}, {r['seconds']} s; "
+        f"{r['python_pipeline_runs']} runs on the Python pipeline, the rest in C)"
+    ]
+    lines.append(
+        "faults injected / handled: " + ", ".join(f"{k} {v['injected']}/{v['handled']}" for k, v in r["faults"].items())
+    )
+    for key in (
+        "non_finite_commands",
+        "exceptions_escaped",
+        "poisoned_controllers",
+        "infeasible_claimed_feasible",
+        "lost_records",
+        "deadline_fallbacks",
+        "stopped_runs",
+    ):
         lines.append(f"{key}: {r[key]}")
     by = r["deadline_fallbacks_by_policy"]
-    lines.append("deadline fallbacks by policy: " + ", ".join(
-        f"{p} {by.get(p, 0)} of {r['cycle_us'][p]['calls']}" for p in ("saturate", "soft")))
+    lines.append(
+        "deadline fallbacks by policy: "
+        + ", ".join(f"{p} {by.get(p, 0)} of {r['cycle_us'][p]['calls']}" for p in ("saturate", "soft"))
+    )
     lines.append("verdicts: " + ", ".join(f"{k} {v}" for k, v in sorted(r["verdicts"].items())))
     for p, c in r["cycle_us"].items():
-        lines.append(f"cycle_us {p}: {c['calls']} calls, p50 {c['p50']}, p99 {c['p99']}, max {c['max']} "
-                     f"(deadline {r['deadline_us']:g} us)")
+        lines.append(
+            f"cycle_us {p}: {c['calls']} calls, p50 {c['p50']}, p99 {c['p99']}, max {c['max']} "
+            f"(deadline {r['deadline_us']:g} us)"
+        )
     for k, c in r["cycle_us_by_backend"].items():
         lines.append(f"  {k}: {c['calls']} calls, p50 {c['p50']}, p99 {c['p99']}, max {c['max']}")
     for p, w in sorted(r["worst"].items()):
-        lines.append(f"slowest {p} cycle: {w['us']:.0f} us, {w['controller']} on {w['backend']}, N = {w['horizon']}"
-                     f"{', state bounds' if w['state_bounds'] else ''}, {w['status']} ({w['solver_status']}, "
-                     f"{w['qp_iterations']} iterations); phases [us] "
-                     + ", ".join(f"{k} {v:.0f}" for k, v in w["phases_us"].items()))
+        lines.append(
+            f"slowest {p} cycle: {w['us']:.0f} us, {w['controller']} on {w['backend']}, N = {w['horizon']}"
+            f"{', state bounds' if w['state_bounds'] else ''}, {w['status']} ({w['solver_status']}, "
+            f"{w['qp_iterations']} iterations); phases [us] "
+            + ", ".join(f"{k} {v:.0f}" for k, v in w["phases_us"].items())
+        )
     for e in r["escaped"][:5]:
         lines.append(f"escaped: {e}")
     return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="robotmpc stress", description=__doc__.splitlines()[0],
-                                 epilog="example: robotmpc stress --cycles 100000 --seed 0 --json stress.json")
+    ap = argparse.ArgumentParser(
+        prog="robotmpc stress",
+        description=__doc__.splitlines()[0],
+        epilog="example: robotmpc stress --cycles 100000 --seed 0 --json stress.json",
+    )
     ap.add_argument("--cycles", type=int, default=100_000, help="controller cycles to run (default 100000)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the random cases (default 0)")
     ap.add_argument("--json", type=Path, dest="json_out", help="write the report (schema robotmpc.stress/1)")
@@ -313,8 +388,16 @@ def main(argv: list[str] | None = None) -> int:
     print(format_report(report))
     if args.json_out is not None:
         write_json(args.json_out, report)
-    bad = sum(report[k] for k in ("non_finite_commands", "exceptions_escaped", "poisoned_controllers",
-                                  "lost_records", "infeasible_claimed_feasible"))
+    bad = sum(
+        report[k]
+        for k in (
+            "non_finite_commands",
+            "exceptions_escaped",
+            "poisoned_controllers",
+            "lost_records",
+            "infeasible_claimed_feasible",
+        )
+    )
     return 1 if bad else 0
 
 

@@ -27,8 +27,8 @@ from . import files
 from .console import progress
 from .runs import write_json
 from .study_file import Study, draw_sample
-from .taskstore import TaskStore
 from .tasks import CHANNEL_UNITS, channel_shape, run_task
+from .taskstore import TaskStore
 
 STUDY_SCHEMA = "robotmpc.study/1"
 Z95 = 1.959963984540054  # the standard normal's 97.5% quantile
@@ -50,7 +50,12 @@ def _stable(r: dict, c: str) -> bool:
 
 
 def _both_stable(r: dict) -> bool:
-    return _stable(r, "lm") and _stable(r, "lmt") and r["runs"]["lm"]["J"] is not None and r["runs"]["lmt"]["J"] is not None
+    return (
+        _stable(r, "lm")
+        and _stable(r, "lmt")
+        and r["runs"]["lm"]["J"] is not None
+        and r["runs"]["lmt"]["J"] is not None
+    )
 
 
 def claim_table(controllers) -> dict:
@@ -58,22 +63,39 @@ def claim_table(controllers) -> dict:
     a claim's ``n`` when ``counts`` is true."""
     every = lambda r: True  # noqa: E731
     claims = {
-        "lm-fails-lmt-holds": ("LM is not stable and LMT is",
-                               lambda r: not _stable(r, "lm") and _stable(r, "lmt"), every),
-        "lmt-fails-lm-holds": ("LMT is not stable and LM is",
-                               lambda r: not _stable(r, "lmt") and _stable(r, "lm"), every),
-        "lmt-cheaper-than-lm": ("J_LMT < J_LM, among samples where both are stable",
-                                lambda r: r["runs"]["lmt"]["J"] < r["runs"]["lm"]["J"], _both_stable),
-        "lq-fails-lmt-holds": ("LQ is not stable and LMT is",
-                               lambda r: not _stable(r, "lq") and _stable(r, "lmt"), every),
-        "lq-fails-lm-holds": ("LQ is not stable and LM is",
-                              lambda r: not _stable(r, "lq") and _stable(r, "lm"), every),
+        "lm-fails-lmt-holds": (
+            "LM is not stable and LMT is",
+            lambda r: not _stable(r, "lm") and _stable(r, "lmt"),
+            every,
+        ),
+        "lmt-fails-lm-holds": (
+            "LMT is not stable and LM is",
+            lambda r: not _stable(r, "lmt") and _stable(r, "lm"),
+            every,
+        ),
+        "lmt-cheaper-than-lm": (
+            "J_LMT < J_LM, among samples where both are stable",
+            lambda r: r["runs"]["lmt"]["J"] < r["runs"]["lm"]["J"],
+            _both_stable,
+        ),
+        "lq-fails-lmt-holds": (
+            "LQ is not stable and LMT is",
+            lambda r: not _stable(r, "lq") and _stable(r, "lmt"),
+            every,
+        ),
+        "lq-fails-lm-holds": ("LQ is not stable and LM is", lambda r: not _stable(r, "lq") and _stable(r, "lm"), every),
     }
     if "mpc" in controllers:
-        claims["mpc-fails-lmt-holds"] = ("the full MPC is not stable and LMT is",
-                                         lambda r: not _stable(r, "mpc") and _stable(r, "lmt"), every)
-        claims["lmt-fails-mpc-holds"] = ("LMT is not stable and the full MPC is",
-                                         lambda r: not _stable(r, "lmt") and _stable(r, "mpc"), every)
+        claims["mpc-fails-lmt-holds"] = (
+            "the full MPC is not stable and LMT is",
+            lambda r: not _stable(r, "mpc") and _stable(r, "lmt"),
+            every,
+        )
+        claims["lmt-fails-mpc-holds"] = (
+            "LMT is not stable and the full MPC is",
+            lambda r: not _stable(r, "lmt") and _stable(r, "mpc"),
+            every,
+        )
     return claims
 
 
@@ -83,8 +105,14 @@ def _fractions(samples: list[dict], claims: dict) -> dict:
         among = [s for s in samples if counts(s["result"])]
         k = sum(bool(holds(s["result"])) for s in among)
         lo, hi = wilson(k, len(among))
-        out[cid] = {"text": text, "holds": k / len(among) if among else None, "k": k, "n": len(among),
-                    "ci_low": lo, "ci_high": hi}
+        out[cid] = {
+            "text": text,
+            "holds": k / len(among) if among else None,
+            "k": k,
+            "n": len(among),
+            "ci_low": lo,
+            "ci_high": hi,
+        }
     return out
 
 
@@ -93,9 +121,18 @@ def _quantiles(v: list[float]) -> dict:
         return {"n": 0}
     a = np.asarray(v)
     q = np.quantile(a, [0.05, 0.25, 0.5, 0.75, 0.95])
-    return {"n": int(a.size), "mean": float(a.mean()), "min": float(a.min()), "p5": float(q[0]),
-            "p25": float(q[1]), "median": float(q[2]), "p75": float(q[3]), "p95": float(q[4]),
-            "max": float(a.max()), "negative": int((a < 0).sum())}
+    return {
+        "n": int(a.size),
+        "mean": float(a.mean()),
+        "min": float(a.min()),
+        "p5": float(q[0]),
+        "p25": float(q[1]),
+        "median": float(q[2]),
+        "p75": float(q[3]),
+        "p95": float(q[4]),
+        "max": float(a.max()),
+        "negative": int((a < 0).sum()),
+    }
 
 
 def _bins(name: str, values: list) -> list[tuple[str, object]]:
@@ -105,8 +142,11 @@ def _bins(name: str, values: list) -> list[tuple[str, object]]:
     if not numeric or len(distinct) <= 6:
         return [(str(v), (lambda x, v=v: x == v)) for v in distinct]
     lo, hi = np.quantile(np.asarray(values, float), [1 / 3, 2 / 3])
-    return [(f"<= {lo:.3g}", lambda x: x <= lo), (f"({lo:.3g}, {hi:.3g}]", lambda x: lo < x <= hi),
-            (f"> {hi:.3g}", lambda x: x > hi)]
+    return [
+        (f"<= {lo:.3g}", lambda x: x <= lo),
+        (f"({lo:.3g}, {hi:.3g}]", lambda x: lo < x <= hi),
+        (f"> {hi:.3g}", lambda x: x > hi),
+    ]
 
 
 DEPENDENCE_CLAIMS = ("lm-fails-lmt-holds", "lmt-fails-lm-holds", "lmt-cheaper-than-lm")
@@ -138,10 +178,20 @@ def study_tasks(study: Study, arm) -> list[dict]:
     for i in range(study.samples):
         s = draw_sample(study, i, arm)
         ch = s["free"]["channel"]
-        tasks.append({"id": f"sample-{i:05d}", "kind": "sample", "index": i, "free": s["free"], "tries": s["tries"],
-                      "scenario": s["scenario"], "shape": list(channel_shape(ch, u_max)),
-                      "amplitude_factor": s["free"]["amplitude_factor"], "controllers": list(study.controllers),
-                      "margin": dict(study.margin)})
+        tasks.append(
+            {
+                "id": f"sample-{i:05d}",
+                "kind": "sample",
+                "index": i,
+                "free": s["free"],
+                "tries": s["tries"],
+                "scenario": s["scenario"],
+                "shape": list(channel_shape(ch, u_max)),
+                "amplitude_factor": s["free"]["amplitude_factor"],
+                "controllers": list(study.controllers),
+                "margin": dict(study.margin),
+            }
+        )
     return tasks
 
 
@@ -151,29 +201,58 @@ def summarise(study: Study, tasks: list[dict], results: list[dict]) -> dict:
     valid = [s for s in samples if s["result"]["runs"]]
     claims = claim_table(study.controllers)
     early = [s for s in valid if s["free"]["onset"] < study.early_onset_fraction]
-    ratio = [s["result"]["runs"]["lmt"]["J"] / s["result"]["runs"]["lm"]["J"] - 1.0 for s in valid
-             if _both_stable(s["result"]) and s["result"]["runs"]["lm"]["J"] > 0]
+    ratio = [
+        s["result"]["runs"]["lmt"]["J"] / s["result"]["runs"]["lm"]["J"] - 1.0
+        for s in valid
+        if _both_stable(s["result"]) and s["result"]["runs"]["lm"]["J"] > 0
+    ]
     frac = _fractions(valid, claims)
     early_frac = _fractions(early, {c: claims[c] for c in DEPENDENCE_CLAIMS})
     for cid, v in early_frac.items():
-        frac[f"{cid}-early"] = dict(v, text=v["text"] + f", in windows starting in the first "
-                                    f"{100 * study.early_onset_fraction:g}% of the motion"
-                                    + (" (the paper's early-window claim)" if cid == "lm-fails-lmt-holds" else ""))
+        frac[f"{cid}-early"] = dict(
+            v,
+            text=v["text"] + f", in windows starting in the first "
+            f"{100 * study.early_onset_fraction:g}% of the motion"
+            + (" (the paper's early-window claim)" if cid == "lm-fails-lmt-holds" else ""),
+        )
     return {
-        "schema": STUDY_SCHEMA, "study": study.name, "file": study.source, "description": study.description,
-        "samples": study.samples, "seed": study.seed, "controllers": list(study.controllers),
-        "valid_samples": len(valid), "void_samples": len(samples) - len(valid),
+        "schema": STUDY_SCHEMA,
+        "study": study.name,
+        "file": study.source,
+        "description": study.description,
+        "samples": study.samples,
+        "seed": study.seed,
+        "controllers": list(study.controllers),
+        "valid_samples": len(valid),
+        "void_samples": len(samples) - len(valid),
         "void_reason": "LQ does not keep the sample's plan stable undisturbed (LQ margin 0)",
-        "units": CHANNEL_UNITS, "early_onset_fraction": study.early_onset_fraction,
-        "claims": frac, "j_lmt_over_lm_minus_1": _quantiles(ratio),
+        "units": CHANNEL_UNITS,
+        "early_onset_fraction": study.early_onset_fraction,
+        "claims": frac,
+        "j_lmt_over_lm_minus_1": _quantiles(ratio),
         "dependence": dependence(valid, claims),
         "runs": sum(r["lq_margin"]["runs"] + len(r["runs"]) for r in results),
     }
 
 
-def run_study(study: Study, out_dir: str | Path, executor, arm=None, resume: bool = False,
-              show_progress: bool = True) -> dict:
-    """Draw, run (or resume) and summarise ``study``; writes its files."""
+def run_study(
+    study: Study, out_dir: str | Path, executor, arm=None, resume: bool = False, show_progress: bool = True
+) -> dict:
+    """Draw, run (or resume) and summarise ``study``; writes its files.
+
+    Parameters
+    ----------
+    study : robotmpc.study_file.Study
+    out_dir : path
+        Gets ``study.json``, ``study.md`` and ``samples/``.
+    executor : robotmpc.executors.Executor
+    arm : robotmpc.Arm, optional
+        The base scenario's arm (for the plans' nominal torques); loaded if omitted.
+    resume : bool
+        Keep the samples already recorded in ``out_dir/samples``.
+    show_progress : bool
+        Draw a progress bar on a terminal.
+    """
     from .arm import Arm
     from .scenarios import scenario_from_dict
 
@@ -190,8 +269,12 @@ def run_study(study: Study, out_dir: str | Path, executor, arm=None, resume: boo
             advance()
     report = summarise(study, tasks, store.results(tasks))
     seconds = time.perf_counter() - t0
-    report["run_info"] = {**executor.describe(), "samples_run_now": len(todo), "seconds": round(seconds, 1),
-                          "samples_per_second": round(len(todo) / seconds, 3) if todo and seconds > 0 else None}
+    report["run_info"] = {
+        **executor.describe(),
+        "samples_run_now": len(todo),
+        "seconds": round(seconds, 1),
+        "samples_per_second": round(len(todo) / seconds, 3) if todo and seconds > 0 else None,
+    }
     write_json(out_dir / "study.json", report)
     files.write_text(out_dir / "study.md", study_markdown(report) + "\n")
     return report
@@ -210,25 +293,40 @@ def _file_arg(source: str) -> str:
 
 
 def study_markdown(r: dict) -> str:
-    lines = [f"# Study `{r['study']}`: {r['samples']} samples, seed {r['seed']}", "", r["description"], "",
-             f"{r['valid_samples']} valid samples ({r['void_samples']} void: {r['void_reason']}).", "",
-             "| claim | holds in [95% Wilson interval] | what it says |", "|---|---|---|"]
+    lines = [
+        f"# Study `{r['study']}`: {r['samples']} samples, seed {r['seed']}",
+        "",
+        r["description"],
+        "",
+        f"{r['valid_samples']} valid samples ({r['void_samples']} void: {r['void_reason']}).",
+        "",
+        "| claim | holds in [95% Wilson interval] | what it says |",
+        "|---|---|---|",
+    ]
     for cid, v in r["claims"].items():
         lines.append(f"| `{cid}` | {_pct(v)} | {v['text']} |")
     q = r["j_lmt_over_lm_minus_1"]
     lines.append("")
     if q["n"]:
-        lines.append(f"J_LMT / J_LM - 1 where both are stable (n = {q['n']}): median {q['median']:+.2e}, "
-                     f"p5 {q['p5']:+.2e}, p95 {q['p95']:+.2e}, min {q['min']:+.2e}, max {q['max']:+.2e}; "
-                     f"LMT cheaper in {q['negative']} of {q['n']}.")
+        lines.append(
+            f"J_LMT / J_LM - 1 where both are stable (n = {q['n']}): median {q['median']:+.2e}, "
+            f"p5 {q['p5']:+.2e}, p95 {q['p95']:+.2e}, min {q['min']:+.2e}, max {q['max']:+.2e}; "
+            f"LMT cheaper in {q['negative']} of {q['n']}."
+        )
     lines += ["", "## How the headline claims depend on the free choices", ""]
     lines.append("| choice | bin | samples | " + " | ".join(f"`{c}`" for c in DEPENDENCE_CLAIMS) + " |")
     lines.append("|---|---|---|" + "---|" * len(DEPENDENCE_CLAIMS))
     for name, rows in r["dependence"].items():
         for row in rows:
-            lines.append(f"| {name} | {row['bin']} | {row['samples']} | "
-                         + " | ".join(_pct(row["claims"][c]) for c in DEPENDENCE_CLAIMS) + " |")
-    lines += ["", f"onset is the window's start as a fraction of the motion; amplitude_factor the amplitude in "
-              f"units of the sample's LQ margin. Command: `robotmpc study {_file_arg(r['file'])}--samples {r['samples']} "
-              f"--seed {r['seed']} --out DIR`."]
+            lines.append(
+                f"| {name} | {row['bin']} | {row['samples']} | "
+                + " | ".join(_pct(row["claims"][c]) for c in DEPENDENCE_CLAIMS)
+                + " |"
+            )
+    lines += [
+        "",
+        f"onset is the window's start as a fraction of the motion; amplitude_factor the amplitude in "
+        f"units of the sample's LQ margin. Command: `robotmpc study {_file_arg(r['file'])}--samples {r['samples']} "
+        f"--seed {r['seed']} --out DIR`.",
+    ]
     return "\n".join(lines)

@@ -45,18 +45,30 @@ from .tasks import CHANNELS
 STUDY_DIR = Path(__file__).resolve().parent / "study_files"
 DEFAULT_STUDY = STUDY_DIR / "free-choices.toml"
 DISTRIBUTIONS = ("uniform", "log_uniform", "choice")
-_STUDY_KEYS = {"name": str, "description": str, "samples": int, "seed": int, "base": str, "controllers": list,
-               "early_onset_fraction": float}
+_STUDY_KEYS = {
+    "name": str,
+    "description": str,
+    "samples": int,
+    "seed": int,
+    "base": str,
+    "controllers": list,
+    "early_onset_fraction": float,
+}
 _MARGIN_KEYS = {"bisection_steps": int, "start": float, "cap": float}
 _TRAJ_SAMPLED = ("q1_start", "q2_start", "q1_end", "q2_end", "duration", "t_start")
 _TRAJ_FIXED = {"torque_margin": float, "max_tries": int}
 _DIST_SAMPLED = ("channel", "onset", "window", "amplitude_factor")
-_SAMPLED = {"trajectory": _TRAJ_SAMPLED, "disturbance": _DIST_SAMPLED,
-            "controller": tuple(k for k in SCENARIO_KEYS["controller"] if k != "backend"),
-            "plant": tuple(SCENARIO_KEYS["plant"])}
+_SAMPLED = {
+    "trajectory": _TRAJ_SAMPLED,
+    "disturbance": _DIST_SAMPLED,
+    "controller": tuple(k for k in SCENARIO_KEYS["controller"] if k != "backend"),
+    "plant": tuple(SCENARIO_KEYS["plant"]),
+}
 _DEFAULTS = {"trajectory": {"t_start": 0.5}, "disturbance": {"window": 0.2}}
-_REQUIRED = {"trajectory": ("q1_start", "q2_start", "q1_end", "q2_end", "duration"),
-             "disturbance": ("channel", "onset", "amplitude_factor")}
+_REQUIRED = {
+    "trajectory": ("q1_start", "q2_start", "q1_end", "q2_end", "duration"),
+    "disturbance": ("channel", "onset", "amplitude_factor"),
+}
 
 
 class StudyError(ValueError):
@@ -81,7 +93,7 @@ class Study:
     description: str = ""
     base_data: dict = field(default_factory=dict, repr=False)
 
-    def with_counts(self, samples: int | None = None, seed: int | None = None) -> "Study":
+    def with_counts(self, samples: int | None = None, seed: int | None = None) -> Study:
         import dataclasses
 
         where = f"{self.source} (command line)"
@@ -105,13 +117,15 @@ def _check_dist(spec, where: str, key: str):
     if not isinstance(spec, dict):
         return spec
     if len(spec) != 1 or next(iter(spec)) not in DISTRIBUTIONS:
-        raise StudyError(f"{where}: {key} must be a constant or one of {{{' | '.join(DISTRIBUTIONS)} = ...}}, "
-                         f"got {spec!r}")
+        raise StudyError(
+            f"{where}: {key} must be a constant or one of {{{' | '.join(DISTRIBUTIONS)} = ...}}, got {spec!r}"
+        )
     kind, arg = next(iter(spec.items()))
     if kind == "choice":
         if not isinstance(arg, list) or not arg:
-            raise StudyError(f"{where}: {key} = {{choice = ...}} needs a non-empty list (an empty distribution), "
-                             f"got {arg!r}")
+            raise StudyError(
+                f"{where}: {key} = {{choice = ...}} needs a non-empty list (an empty distribution), got {arg!r}"
+            )
         return spec
     if not (isinstance(arg, list) and len(arg) == 2 and all(_number(a) for a in arg)):
         raise StudyError(f"{where}: {key} = {{{kind} = [lo, hi]}} needs two finite numbers, got {arg!r}")
@@ -137,6 +151,11 @@ def _draw(spec, rng: np.random.Generator):
 
 def load_study(path: str | Path | None = None) -> Study:
     """Read and validate a study file (the bundled one by default).
+
+    Parameters
+    ----------
+    path : path, optional
+        A TOML study file (default: the bundled ``free-choices.toml``).
 
     Raises
     ------
@@ -184,11 +203,15 @@ def study_from_dict(data: dict, where: str = "<study>") -> Study:
     mg = data.get("margin", {})
     for key in sorted(set(mg) - set(_MARGIN_KEYS)):
         raise StudyError(f"{where}: unknown key {key!r} in [margin] (known: {sorted(_MARGIN_KEYS)})")
-    margin = {"steps": _count(mg.get("bisection_steps", 6), where, "[margin] bisection_steps", minimum=0),
-              "start": mg.get("start", 0.1), "cap": mg.get("cap", 12.8)}
+    margin = {
+        "steps": _count(mg.get("bisection_steps", 6), where, "[margin] bisection_steps", minimum=0),
+        "start": mg.get("start", 0.1),
+        "cap": mg.get("cap", 12.8),
+    }
     if not (_number(margin["start"]) and _number(margin["cap"]) and 0 < margin["start"] <= margin["cap"]):
-        raise StudyError(f"{where}: [margin] needs 0 < start <= cap, got start = {margin['start']!r}, "
-                         f"cap = {margin['cap']!r}")
+        raise StudyError(
+            f"{where}: [margin] needs 0 < start <= cap, got start = {margin['start']!r}, cap = {margin['cap']!r}"
+        )
     dists: dict[str, dict] = {}
     fixed = dict(torque_margin=0.8, max_tries=200)
     for section, allowed in _SAMPLED.items():
@@ -226,10 +249,21 @@ def study_from_dict(data: dict, where: str = "<study>") -> Study:
         base_data = scenario_data(base)
     except ScenarioError as exc:
         raise StudyError(f"{where}: [study] base: {exc}") from None
-    study = Study(name=st["name"], source=where, samples=st["samples"], seed=st.get("seed", 0), base=base,
-                  controllers=controllers, early_onset_fraction=early, margin=margin,
-                  torque_margin=fixed["torque_margin"], max_tries=fixed["max_tries"], distributions=dists,
-                  description=st.get("description", ""), base_data=base_data)
+    study = Study(
+        name=st["name"],
+        source=where,
+        samples=st["samples"],
+        seed=st.get("seed", 0),
+        base=base,
+        controllers=controllers,
+        early_onset_fraction=early,
+        margin=margin,
+        torque_margin=fixed["torque_margin"],
+        max_tries=fixed["max_tries"],
+        distributions=dists,
+        description=st.get("description", ""),
+        base_data=base_data,
+    )
     _check_extremes(study)
     return study
 
@@ -266,8 +300,13 @@ def _scenario(study: Study, v: dict) -> dict:
     data = copy.deepcopy(study.base_data)
     tr, di = v["trajectory"], v["disturbance"]
     t0, T = float(tr["t_start"]), float(tr["duration"])
-    data["trajectory"] = {"kind": "quintic", "q_start": [tr["q1_start"], tr["q2_start"]],
-                          "q_end": [tr["q1_end"], tr["q2_end"]], "t_start": t0, "duration": T}
+    data["trajectory"] = {
+        "kind": "quintic",
+        "q_start": [tr["q1_start"], tr["q2_start"]],
+        "q_end": [tr["q1_end"], tr["q2_end"]],
+        "t_start": t0,
+        "duration": T,
+    }
     t_on = round(t0 + di["onset"] * T, 9)
     t_off = round(t_on + di["window"], 9)
     n = 4 if di["channel"] == "state" else 2
@@ -300,21 +339,34 @@ def draw_sample(study: Study, i: int, arm) -> dict:
     rng = np.random.default_rng([study.seed, i])
     d = study.distributions
     u_max = np.asarray(study.base_data.get("controller", {}).get("u_max", [90.0, 15.0]), float)
-    for tries in range(1, study.max_tries + 1):
+    for tries in range(1, study.max_tries + 1):  # noqa: B007 (the count is returned)
         traj = {k: _draw(spec, rng) for k, spec in d["trajectory"].items()}
-        probe = _scenario(study, {"trajectory": traj, "disturbance": {"channel": "state", "onset": 0.0,
-                                                                       "window": 0.2},
-                                  "controller": {}, "plant": {}})
+        probe = _scenario(
+            study,
+            {
+                "trajectory": traj,
+                "disturbance": {"channel": "state", "onset": 0.0, "window": 0.2},
+                "controller": {},
+                "plant": {},
+            },
+        )
         sc = build(probe, study.source)
         steps = int(round((traj["t_start"] + traj["duration"]) / arm.dt)) + 1
         u = nominal(arm, sc.trajectory, steps).u
         if np.all(np.abs(u) <= study.torque_margin * u_max):
             break
     else:
-        raise StudyError(f"{study.source}: sample {i}: no plan within {study.torque_margin:g} of the torque limits "
-                         f"in {study.max_tries} draws ([trajectory] max_tries, torque_margin)")
+        raise StudyError(
+            f"{study.source}: sample {i}: no plan within {study.torque_margin:g} of the torque limits "
+            f"in {study.max_tries} draws ([trajectory] max_tries, torque_margin)"
+        )
     values = {"trajectory": traj}
     for section in ("disturbance", "controller", "plant"):
         values[section] = {k: _draw(spec, rng) for k, spec in d[section].items()}
-    free = {**traj, **values["disturbance"], **values["controller"], **{f"plant.{k}": x for k, x in values["plant"].items()}}
+    free = {
+        **traj,
+        **values["disturbance"],
+        **values["controller"],
+        **{f"plant.{k}": x for k, x in values["plant"].items()},
+    }
     return {"free": free, "tries": tries, "scenario": _scenario(study, values)}

@@ -58,13 +58,18 @@ class SupervisorConfig:
         if np.any(jb <= 0):
             raise contract.InputError("supervisor.jump_bound", f"must be positive, got {jb.tolist()}", bound=0.0)
         object.__setattr__(self, "jump_bound", tuple(jb.tolist()))
-        object.__setattr__(self, "max_consecutive",
-                           real_number("supervisor.max_consecutive", self.max_consecutive, low=1, high=1000,
-                                       integer=True))
+        object.__setattr__(
+            self,
+            "max_consecutive",
+            real_number("supervisor.max_consecutive", self.max_consecutive, low=1, high=1000, integer=True),
+        )
 
     def to_dict(self) -> dict:
-        return {"jump_bound": list(self.jump_bound), "max_consecutive": self.max_consecutive,
-                "safe_command": "the nominal torque U_N,k (du = 0), clipped"}
+        return {
+            "jump_bound": list(self.jump_bound),
+            "max_consecutive": self.max_consecutive,
+            "safe_command": "the nominal torque U_N,k (du = 0), clipped",
+        }
 
 
 class MeasurementSupervisor:
@@ -102,8 +107,10 @@ class MeasurementSupervisor:
             jump = np.abs(x_meas - self._believed) > self._jump
             if jump.any():
                 i = int(np.flatnonzero(jump)[0])
-                return (f"the measurement jumps from the model's prediction (|x[{i}] - predicted| = "
-                        f"{abs(x_meas[i] - self._believed[i]):.6g} > {self._jump[i]:g})")
+                return (
+                    f"the measurement jumps from the model's prediction (|x[{i}] - predicted| = "
+                    f"{abs(x_meas[i] - self._believed[i]):.6g} > {self._jump[i]:g})"
+                )
         return None
 
     def accept(self, x_meas: np.ndarray) -> None:

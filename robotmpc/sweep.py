@@ -20,12 +20,22 @@ def _stable_at(scenario: Scenario, controller: str, amp: float, arm, linalg) -> 
     base = scenario.disturbance
     d = base.scaled(amp / max(abs(a) for a in base.amplitude))
     res = run_scenario(scenario.with_disturbance(d), arm, linalg, controller)
-    return {"stable": res.summary.stable, "max_tracking_error": res.summary.max_tracking_error,
-            "verdict": res.summary.verdict}
+    return {
+        "stable": res.summary.stable,
+        "max_tracking_error": res.summary.max_tracking_error,
+        "verdict": res.summary.verdict,
+    }
 
 
-def sweep(scenarios: dict[str, Scenario], arm, linalg, controllers=("lq", "lm", "lmt"), grid=None,
-          bisection_steps: int = 10, progress: bool = True) -> dict:
+def sweep(
+    scenarios: dict[str, Scenario],
+    arm,
+    linalg,
+    controllers=("lq", "lm", "lmt"),
+    grid=None,
+    bisection_steps: int = 10,
+    progress: bool = True,
+) -> dict:
     """Largest disturbance amplitude each controller rejects, per window.
 
     For each window (the late and early scenarios), the amplitude ``a`` of
@@ -86,8 +96,10 @@ def _first(rows: dict, verdicts: tuple[str, ...]) -> str:
 
 def sweep_markdown(sw: dict) -> str:
     ctrls = list(next(iter(sw["windows"].values()))["limits"])
-    lines = ["| window | " + " | ".join(f"{c.upper()} rejects up to a =" for c in ctrls) + " |",
-             "|---|" + "---|" * len(ctrls)]
+    lines = [
+        "| window | " + " | ".join(f"{c.upper()} rejects up to a =" for c in ctrls) + " |",
+        "|---|" + "---|" * len(ctrls),
+    ]
     for wname, w in sw["windows"].items():
         cells = []
         for c in ctrls:
@@ -98,16 +110,22 @@ def sweep_markdown(sw: dict) -> str:
     lines.append("")
     lines.append("How the unstable runs fail, on the grid (first amplitude of each kind):")
     lines.append("")
-    lines.append("| window | controller | first not settled in time | first excursion past the bound | first divergence (run stopped) |")
+    lines.append(
+        "| window | controller | first not settled in time | first excursion past the bound | first divergence (run stopped) |"
+    )
     lines.append("|---|---|---|---|---|")
     for wname, w in sw["windows"].items():
         for c in ctrls:
             g = w["grid"][c]
-            lines.append(f"| {wname} | {c.upper()} | {_first(g, ('not-settled',))} | {_first(g, ('excursion',))} | "
-                         f"{_first(g, ('diverged',))} |")
+            lines.append(
+                f"| {wname} | {c.upper()} | {_first(g, ('not-settled',))} | {_first(g, ('excursion',))} | "
+                f"{_first(g, ('diverged',))} |"
+            )
     lines.append("")
-    lines.append(f"a in rad/s per period on both joints' velocities (d = [0, a, 0, a]); scenario amplitude "
-                 f"{sw['scenario_amplitude']:g}; {sw['bisection_steps']} bisection steps from the grid's first unstable point.")
+    lines.append(
+        f"a in rad/s per period on both joints' velocities (d = [0, a, 0, a]); scenario amplitude "
+        f"{sw['scenario_amplitude']:g}; {sw['bisection_steps']} bisection steps from the grid's first unstable point."
+    )
     return "\n".join(lines)
 
 

@@ -143,8 +143,8 @@ def newton_euler(p: ArmParams, q, dq, ddq):
         omega = omega + dq[i] * z
         alpha = alpha + ddq[i] * z
         axis = ca.vertcat(ca.cos(theta), ca.sin(theta), 0)
-        r_c = centres[i] * axis        # joint i -> CoM i
-        r_next = lengths[i] * axis     # joint i -> joint i+1
+        r_c = centres[i] * axis  # joint i -> CoM i
+        r_next = lengths[i] * axis  # joint i -> joint i+1
         acc_com = acc_joint + _cross(alpha, r_c) + _cross(omega, _cross(omega, r_c))
         per_link.append((omega, alpha, r_c, r_next, acc_com))
         acc_joint = acc_joint + _cross(alpha, r_next) + _cross(omega, _cross(omega, r_next))
@@ -230,7 +230,9 @@ def build_functions(p: ArmParams, prefix: str = "arm") -> dict[str, ca.Function]
         "step": fn("step", [x, u], [step], ["x", "u"], ["x_next"]),
         "plant_step": fn("plant_step", [x, u], [rk4_step_expr(p, x, u, p.plant_substeps)], ["x", "u"], ["x_next"]),
         "linearize": fn("linearize", [x, u], [A.T, B.T], ["x", "u"], ["A", "B"]),
-        "inverse_dynamics": fn("inverse_dynamics", [q, dq, ddq], [newton_euler(p, q, dq, ddq)], ["q", "dq", "ddq"], ["tau"]),
+        "inverse_dynamics": fn(
+            "inverse_dynamics", [q, dq, ddq], [newton_euler(p, q, dq, ddq)], ["q", "dq", "ddq"], ["tau"]
+        ),
         "lagrange": fn("lagrange", [q, dq], [D.T, h, c], ["q", "dq"], ["D", "h", "c"]),
         "lagrange_from_energy": fn("lagrange_from_energy", [q, dq], [De.T, he, ce], ["q", "dq"], ["D", "h", "c"]),
         "energy": fn("energy", [q, dq], [kinetic + potential], ["q", "dq"], ["E"]),

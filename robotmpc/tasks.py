@@ -157,9 +157,15 @@ def _with_amplitude(data: dict, amplitude: list[float]) -> dict:
 def run_summary(result) -> dict:
     """What a study keeps of a run (plain data; non-finite numbers as None)."""
     s = result.summary
-    return {"verdict": s.verdict, "stable": bool(s.stable), "J": _finite(s.J),
-            "max_tracking_error": _finite(s.max_tracking_error), "saturated_steps": s.saturated_steps,
-            "infeasible_steps": s.infeasible_steps, "backend": result.backend or "python"}
+    return {
+        "verdict": s.verdict,
+        "stable": bool(s.stable),
+        "J": _finite(s.J),
+        "max_tracking_error": _finite(s.max_tracking_error),
+        "saturated_steps": s.saturated_steps,
+        "infeasible_steps": s.infeasible_steps,
+        "backend": result.backend or "python",
+    }
 
 
 def _margin(task: dict, data: dict, controller: str) -> dict:
@@ -202,5 +208,7 @@ def run_task(task: dict) -> dict:
     try:
         runner = _RUNNERS[task["kind"]]
     except KeyError:
-        raise ValueError(f"task {task.get('id')}: unknown kind {task.get('kind')!r} (known: {sorted(_RUNNERS)})") from None
+        raise ValueError(
+            f"task {task.get('id')}: unknown kind {task.get('kind')!r} (known: {sorted(_RUNNERS)})"
+        ) from None
     return runner(task)

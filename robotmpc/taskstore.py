@@ -58,8 +58,10 @@ class TaskStore:
         self._records: dict[str, dict] = {}
         present = sorted(self.directory.glob("*.json"))
         if present and not resume:
-            raise StoreError(f"{self.directory} already holds {len(present)} task record(s) of an earlier run: "
-                             f"pass --resume to continue it, or choose another output directory")
+            raise StoreError(
+                f"{self.directory} already holds {len(present)} task record(s) of an earlier run: "
+                f"pass --resume to continue it, or choose another output directory"
+            )
         for path in present:
             try:
                 rec = json.loads(path.read_text())
@@ -74,6 +76,11 @@ class TaskStore:
     def pending(self, tasks: list[dict]) -> list[dict]:
         """The tasks not yet recorded; a recorded task must equal the one given.
 
+        Parameters
+        ----------
+        tasks : list of dict
+            Every task of the run.
+
         Raises
         ------
         StoreError
@@ -83,19 +90,31 @@ class TaskStore:
         asked = {t["id"]: t for t in tasks}
         for tid, rec in self._records.items():
             if tid not in asked:
-                raise StoreError(f"{self.directory / (tid + '.json')} is not a task of this run: "
-                                 f"the directory holds another run's records")
+                raise StoreError(
+                    f"{self.directory / (tid + '.json')} is not a task of this run: "
+                    f"the directory holds another run's records"
+                )
             if _canonical(rec["task"]) != _canonical(asked[tid]):
-                raise StoreError(f"{self.directory / (tid + '.json')} was recorded for a different task "
-                                 f"(another study file, seed or option): resume only the same run")
+                raise StoreError(
+                    f"{self.directory / (tid + '.json')} was recorded for a different task "
+                    f"(another study file, seed or option): resume only the same run"
+                )
             if rec.get("code") != code_fingerprint():
-                raise StoreError(f"{self.directory / (tid + '.json')} was computed by another version of robotmpc "
-                                 f"(code {rec.get('code')}, now {code_fingerprint()}): remove {self.directory} "
-                                 f"or choose another output directory")
+                raise StoreError(
+                    f"{self.directory / (tid + '.json')} was computed by another version of robotmpc "
+                    f"(code {rec.get('code')}, now {code_fingerprint()}): remove {self.directory} "
+                    f"or choose another output directory"
+                )
         return [t for t in tasks if t["id"] not in self._records]
 
     def put(self, task: dict, result: dict) -> Path:
-        """Record ``task``'s result (atomically)."""
+        """Record ``task``'s result (atomically).
+
+        Parameters
+        ----------
+        task, result : dict
+            Plain data.
+        """
         path = self.directory / f"{task['id']}.json"
         rec = {"task": task, "result": result, "code": code_fingerprint()}
         files.write_text(path, json.dumps(rec, indent=1, allow_nan=False) + "\n")
@@ -103,7 +122,12 @@ class TaskStore:
         return path
 
     def results(self, tasks: list[dict]) -> list[dict]:
-        """The results of ``tasks``, in their order (all must be recorded)."""
+        """The results of ``tasks``, in their order (all must be recorded).
+
+        Parameters
+        ----------
+        tasks : list of dict
+        """
         missing = [t["id"] for t in tasks if t["id"] not in self._records]
         if missing:
             raise StoreError(f"{len(missing)} task(s) have no record yet, e.g. {missing[0]}")

@@ -16,7 +16,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import contract
-
 from .arm import Arm
 
 
@@ -46,16 +45,18 @@ class QuinticTrajectory:
         if T <= 0:
             raise contract.InputError("trajectory.duration", f"must be positive [s], got {self.duration!r}", bound=0.0)
         object.__setattr__(self, "duration", T)
-        object.__setattr__(self, "t_start", contract.real_number("trajectory.t_start", self.t_start, low=0.0,
-                                                                 high=1e4))
+        object.__setattr__(self, "t_start", contract.real_number("trajectory.t_start", self.t_start, low=0.0, high=1e4))
         # The quintic's peak rate and acceleration (15/8 and 10/sqrt(3) times |dq| / T, |dq| / T^2) must be
         # states and accelerations of the input contract, or every cycle along it would be refused.
         dq = max(abs(a - b) for a, b in zip(self.q_end, self.q_start))
-        if 1.875 * dq / T > contract.RATE_BOUND or 10.0 / math.sqrt(3.0) * dq / T ** 2 > contract.ACCEL_BOUND:
-            raise contract.InputError("trajectory.duration", f"is too short for the motion: its peak rate "
-                                      f"{1.875 * dq / T:.4g} rad/s must stay within {contract.RATE_BOUND:g} rad/s "
-                                      f"and its peak acceleration {10.0 / math.sqrt(3.0) * dq / T ** 2:.4g} within "
-                                      f"{contract.ACCEL_BOUND:g} rad/s^2 (robotmpc.contract)")
+        if 1.875 * dq / T > contract.RATE_BOUND or 10.0 / math.sqrt(3.0) * dq / T**2 > contract.ACCEL_BOUND:
+            raise contract.InputError(
+                "trajectory.duration",
+                f"is too short for the motion: its peak rate "
+                f"{1.875 * dq / T:.4g} rad/s must stay within {contract.RATE_BOUND:g} rad/s "
+                f"and its peak acceleration {10.0 / math.sqrt(3.0) * dq / T**2:.4g} within "
+                f"{contract.ACCEL_BOUND:g} rad/s^2 (robotmpc.contract)",
+            )
 
     def sample(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Angles, rates and accelerations at times ``t``.
@@ -83,8 +84,13 @@ class QuinticTrajectory:
         return q0 + dq_total * pos, dq_total * vel * inside, dq_total * acc * inside
 
     def to_dict(self) -> dict:
-        return {"kind": "quintic", "q_start": list(self.q_start), "q_end": list(self.q_end),
-                "t_start": self.t_start, "duration": self.duration}
+        return {
+            "kind": "quintic",
+            "q_start": list(self.q_start),
+            "q_end": list(self.q_end),
+            "t_start": self.t_start,
+            "duration": self.duration,
+        }
 
 
 @dataclass(frozen=True)

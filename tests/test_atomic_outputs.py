@@ -44,8 +44,11 @@ def _complete(path):
 @pytest.mark.parametrize("when", ["first-record", "later"])
 def test_a_killed_reproduce_leaves_only_complete_files(tmp_path, when):
     out = tmp_path / "results"
-    proc = subprocess.Popen([sys.executable, "-m", "robotmpc.cli", "reproduce", "--no-sweep", "--no-robustness",
-                             "--out", str(out)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "robotmpc.cli", "reproduce", "--no-sweep", "--no-robustness", "--out", str(out)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     try:
         deadline = time.monotonic() + 120
         target = 1 if when == "first-record" else 4
@@ -69,8 +72,15 @@ def test_a_killed_reproduce_leaves_only_complete_files(tmp_path, when):
 
 
 # Modules that write generated sources or build inputs (rebuilt on demand, guarded by the manifest's hashes).
-_GENERATORS = {"codegen.py", "qp_codegen.py", "cycle_codegen.py", "qp_tracing.py", "manifest.py", "bench_floor.py",
-               "files.py"}
+_GENERATORS = {
+    "codegen.py",
+    "qp_codegen.py",
+    "cycle_codegen.py",
+    "qp_tracing.py",
+    "manifest.py",
+    "bench_floor.py",
+    "files.py",
+}
 
 
 def test_every_output_goes_through_the_atomic_writer():
@@ -94,7 +104,9 @@ def test_every_output_goes_through_the_atomic_writer():
                 into_tmp = any(isinstance(a, ast.Name) and a.id == "tmp" for a in node.args)  # inside atomic_path
                 if not (isinstance(f.value, ast.Name) and f.value.id in ("files", "tmp")) and not into_tmp:
                     offenders.append(f"{path.name}:{node.lineno} {name}")
-            if name == "open" and any(isinstance(a, ast.Constant) and isinstance(a.value, str) and "w" in a.value
-                                      for a in node.args[1:] + [k.value for k in node.keywords]):
+            if name == "open" and any(
+                isinstance(a, ast.Constant) and isinstance(a.value, str) and "w" in a.value
+                for a in node.args[1:] + [k.value for k in node.keywords]
+            ):
                 offenders.append(f"{path.name}:{node.lineno} open")
     assert not offenders, offenders

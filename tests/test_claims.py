@@ -7,8 +7,8 @@ import copy
 
 import numpy as np
 import pytest
-
 from pinned.extract import compare, load_pinned
+
 from robotmpc.reproduce import evaluate_claims
 
 # What this reproduction finds (README, "Reproducing the paper"). A change of
@@ -19,7 +19,7 @@ EXPECTED = {
     "lmt-stable-late": True,
     "lmt-cheaper-than-lm-late": True,
     "alpha-returns-to-zero": True,
-    "lm-fails-early": False,   # the refuted claim: LM is stable in the early window
+    "lm-fails-early": False,  # the refuted claim: LM is stable in the early window
     "lmt-stable-early": True,
 }
 
@@ -59,15 +59,26 @@ T = np.round(np.arange(600) * DT, 10)
 
 
 def _record(verdict="stable", J=1000.0, saturated=0, infeasible=0, alpha=None, t_on=3.2, t_off=3.4):
-    summary = {"J": J, "stable": verdict == "stable", "verdict": verdict, "saturated_steps": saturated,
-               "infeasible_steps": infeasible, "max_tracking_error": 0.5, "final_tracking_error": 1e-7,
-               "diverged_at": None}
+    summary = {
+        "J": J,
+        "stable": verdict == "stable",
+        "verdict": verdict,
+        "saturated_steps": saturated,
+        "infeasible_steps": infeasible,
+        "max_tracking_error": 0.5,
+        "final_tracking_error": 1e-7,
+        "diverged_at": None,
+    }
     alpha = np.zeros(600) if alpha is None else alpha
-    return {"summary": summary,
-            "config": {"dt": DT, "disturbance": {"t_on": t_on, "t_off": t_off},
-                       "stability": {"settle_time": 1.0, "settle_bound": 0.02, "diverge_bound": 1.0,
-                                     "abort_bound": 3.0}},
-            "trace": {"t": T.tolist(), "alpha": alpha.tolist()}}
+    return {
+        "summary": summary,
+        "config": {
+            "dt": DT,
+            "disturbance": {"t_on": t_on, "t_off": t_off},
+            "stability": {"settle_time": 1.0, "settle_bound": 0.02, "diverge_bound": 1.0, "abort_bound": 3.0},
+        },
+        "trace": {"t": T.tolist(), "alpha": alpha.tolist()},
+    }
 
 
 def _paper_like():
@@ -103,18 +114,21 @@ def _edit(name, **summary):
 LATE_PAIR = {"lm-stable-late", "lmt-cheaper-than-lm-late"}
 
 
-@pytest.mark.parametrize("records, failing", [
-    (_edit("lq-late", verdict="stable"), {"lq-unstable-late"}),
-    (_edit("lq-late", saturated_steps=0), {"lq-unstable-late"}),   # unstable, but not through saturation
-    (_edit("lm-late", verdict="not-settled"), LATE_PAIR),          # the cost comparison is void unless both stable
-    (_edit("lmt-late", verdict="excursion"), {"lmt-stable-late", "lmt-cheaper-than-lm-late"}),
-    (_edit("lmt-late", J=4000.0), {"lmt-cheaper-than-lm-late"}),   # equal cost is not cheaper
-    (_edit("lmt-late", J=4100.0), {"lmt-cheaper-than-lm-late"}),
-    (_edit("lm-early", verdict="stable"), {"lm-fails-early"}),
-    (_edit("lm-early", infeasible_steps=0), {"lm-fails-early"}),
-    (_edit("lm-early", saturated_steps=0), {"lm-fails-early"}),
-    (_edit("lmt-early", verdict="not-settled"), {"lmt-stable-early"}),
-])
+@pytest.mark.parametrize(
+    "records, failing",
+    [
+        (_edit("lq-late", verdict="stable"), {"lq-unstable-late"}),
+        (_edit("lq-late", saturated_steps=0), {"lq-unstable-late"}),  # unstable, but not through saturation
+        (_edit("lm-late", verdict="not-settled"), LATE_PAIR),  # the cost comparison is void unless both stable
+        (_edit("lmt-late", verdict="excursion"), {"lmt-stable-late", "lmt-cheaper-than-lm-late"}),
+        (_edit("lmt-late", J=4000.0), {"lmt-cheaper-than-lm-late"}),  # equal cost is not cheaper
+        (_edit("lmt-late", J=4100.0), {"lmt-cheaper-than-lm-late"}),
+        (_edit("lm-early", verdict="stable"), {"lm-fails-early"}),
+        (_edit("lm-early", infeasible_steps=0), {"lm-fails-early"}),
+        (_edit("lm-early", saturated_steps=0), {"lm-fails-early"}),
+        (_edit("lmt-early", verdict="not-settled"), {"lmt-stable-early"}),
+    ],
+)
 def test_a_claim_flips_when_its_evidence_does(records, failing):
     h = _holds(records)
     assert {k for k, v in h.items() if not v} == failing
@@ -128,20 +142,20 @@ def _alpha_case(alpha):
 
 def test_alpha_claim_boundaries():
     a = np.zeros(600)
-    assert _alpha_case(a) is False                       # never rises
+    assert _alpha_case(a) is False  # never rises
     a[319] = 0.1
-    assert _alpha_case(a) is False                       # non-zero before t_on = 3.2 s (k = 320)
+    assert _alpha_case(a) is False  # non-zero before t_on = 3.2 s (k = 320)
     a = np.zeros(600)
-    a[340] = 0.1                                         # the first period after t_off counts as "during"
+    a[340] = 0.1  # the first period after t_off counts as "during"
     assert _alpha_case(a) is True
     a = np.zeros(600)
-    a[341] = 0.1                                         # two periods after: not during the window
+    a[341] = 0.1  # two periods after: not during the window
     assert _alpha_case(a) is False
     a = np.zeros(600)
     a[330] = 1.0
-    a[439] = 0.1                                         # still non-zero at 4.39 s, zero from 4.4 s: holds
+    a[439] = 0.1  # still non-zero at 4.39 s, zero from 4.4 s: holds
     assert _alpha_case(a) is True
-    a[440] = 0.1                                         # non-zero at t_off + settle_time = 4.4 s
+    a[440] = 0.1  # non-zero at t_off + settle_time = 4.4 s
     assert _alpha_case(a) is False
 
 

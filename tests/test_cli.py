@@ -3,25 +3,42 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 import tomllib
+from pathlib import Path
 
 import pytest
 
 from robotmpc.cli import main
 from robotmpc.controllers import CycleLinearAlgebra
 from robotmpc.reproduce import REPRODUCE_SCHEMA
-from robotmpc.sweep import sweep
 from robotmpc.scenarios import PAPER_SCENARIO_DIR, paper_scenarios
+from robotmpc.sweep import sweep
 
-CLAIM_IDS = ["lq-unstable-late", "lm-stable-late", "lmt-stable-late", "lmt-cheaper-than-lm-late",
-             "alpha-returns-to-zero", "lm-fails-early", "lmt-stable-early"]
+CLAIM_IDS = [
+    "lq-unstable-late",
+    "lm-stable-late",
+    "lmt-stable-late",
+    "lmt-cheaper-than-lm-late",
+    "alpha-returns-to-zero",
+    "lm-fails-early",
+    "lmt-stable-early",
+]
 
 
 def test_simulate_writes_run_and_plot(tmp_path, capsys):
     out, png = tmp_path / "run.json", tmp_path / "run.png"
-    rc = main(["simulate", str(PAPER_SCENARIO_DIR / "lm-early.toml"), "--controller", "lmt", "--out", str(out),
-               "--plot", str(png)])
+    rc = main(
+        [
+            "simulate",
+            str(PAPER_SCENARIO_DIR / "lm-early.toml"),
+            "--controller",
+            "lmt",
+            "--out",
+            str(out),
+            "--plot",
+            str(png),
+        ]
+    )
     assert rc == 0
     rec = json.loads(out.read_text())
     assert rec["schema"] == "robotmpc.run/1" and rec["config"]["controller"] == "lmt"
@@ -35,16 +52,25 @@ def test_simulate_takes_the_backend_and_both_give_the_same_run(tmp_path, capsys)
     recs = {}
     for backend in ("python", "c"):
         out = tmp_path / f"{backend}.json"
-        assert main(["simulate", str(PAPER_SCENARIO_DIR / "lmt-late.toml"), "--backend", backend,
-                     "--out", str(out)]) == 0
+        assert (
+            main(["simulate", str(PAPER_SCENARIO_DIR / "lmt-late.toml"), "--backend", backend, "--out", str(out)]) == 0
+        )
         recs[backend] = json.loads(out.read_text())
         assert recs[backend]["config"]["backend"] == backend
         assert f"lmt-late: LMT on the {backend} backend" in capsys.readouterr().out
     assert recs["c"]["summary"]["J"] == pytest.approx(recs["python"]["summary"]["J"], rel=1e-8)
     assert recs["c"]["trace"]["status"] == recs["python"]["trace"]["status"]
     with pytest.raises(SystemExit):
-        main(["simulate", str(PAPER_SCENARIO_DIR / "lmt-late.toml"), "--backend", "fortran", "--out",
-              str(tmp_path / "x.json")])
+        main(
+            [
+                "simulate",
+                str(PAPER_SCENARIO_DIR / "lmt-late.toml"),
+                "--backend",
+                "fortran",
+                "--out",
+                str(tmp_path / "x.json"),
+            ]
+        )
 
 
 def test_a_scenario_file_names_its_backend(tmp_path):
@@ -107,11 +133,14 @@ def test_sweep_brackets_the_limit(arm):
         assert run_scenario(sc.with_disturbance(d), arm, la).summary.stable is expected
 
 
-@pytest.mark.parametrize("problem, message", [
-    ("missing", "nowhere.toml: no such scenario file"),
-    ("unwritable", "Is a directory"),
-    ("out-of-contract", "disturbance.amplitude is outside its bound"),
-])
+@pytest.mark.parametrize(
+    "problem, message",
+    [
+        ("missing", "nowhere.toml: no such scenario file"),
+        ("unwritable", "Is a directory"),
+        ("out-of-contract", "disturbance.amplitude is outside its bound"),
+    ],
+)
 def test_every_user_facing_error_is_one_line_and_exit_code_2(tmp_path, capsys, problem, message):
     from robotmpc.scenarios import PAPER_SCENARIO_DIR
 
@@ -156,7 +185,7 @@ def test_simulate_by_name_without_out_prints_the_summary_and_writes_nothing(tmp_
     assert main(["simulate", "lq-late"]) == 0
     out = capsys.readouterr().out
     pinned = tomllib.loads((Path(__file__).parent / "pinned" / "paper.toml").read_text())["scenarios"]["lq-late"]
-    assert "lq-late: LQ on the c backend" in out and f"| verdict " in out and pinned["verdict"] in out
+    assert "lq-late: LQ on the c backend" in out and "| verdict " in out and pinned["verdict"] in out
     assert f"{pinned['J']:.1f}" in out and "max tracking error [rad]" in out
     assert list(tmp_path.iterdir()) == []
 

@@ -7,10 +7,19 @@ import dataclasses
 
 import numpy as np
 import pytest
-
 from conftest import random_arm_point
 from oracles.lq import dare_gain
-from robotmpc.controllers import (LM, LMT, LQ, ControllerConfig, ControlStatus, InfeasibilityPolicy, OSQPSettings, PhaseTimes)
+
+from robotmpc.controllers import (
+    LM,
+    LMT,
+    LQ,
+    ControllerConfig,
+    ControlStatus,
+    InfeasibilityPolicy,
+    OSQPSettings,
+    PhaseTimes,
+)
 from robotmpc.controllers.config import MAX_HORIZON
 
 N = 50
@@ -19,7 +28,9 @@ OPT = (ControlStatus.OPTIMAL_UNCONSTRAINED, ControlStatus.OPTIMAL_CONSTRAINED)
 
 def random_dx(rng, ang=(0.05, 0.5), rate=1.0):
     s = rng.choice([-1.0, 1.0], size=2)
-    return np.array([s[0] * rng.uniform(*ang), rng.uniform(-rate, rate), s[1] * rng.uniform(*ang), rng.uniform(-rate, rate)])
+    return np.array(
+        [s[0] * rng.uniform(*ang), rng.uniform(-rate, rate), s[1] * rng.uniform(*ang), rng.uniform(-rate, rate)]
+    )
 
 
 def random_U(rng, u_max, n=N, frac=0.8):
@@ -206,8 +217,11 @@ def model(arm):
 
 
 @pytest.mark.parametrize("C", [LQ, LM, LMT], ids=["lq", "lm", "lmt"])
-@pytest.mark.parametrize("dx", [[np.nan, 0, 0, 0], [0, np.inf, 0, 0], np.zeros(3), np.zeros(5), np.zeros((4, 1))],
-                         ids=["nan", "inf", "len3", "len5", "col"])
+@pytest.mark.parametrize(
+    "dx",
+    [[np.nan, 0, 0, 0], [0, np.inf, 0, 0], np.zeros(3), np.zeros(5), np.zeros((4, 1))],
+    ids=["nan", "inf", "len3", "len5", "col"],
+)
 def test_bad_dx_raises(la, model, C, dx):
     c = C(ControllerConfig(horizon=N), linalg=la)
     with pytest.raises(ValueError, match="dx"):
@@ -215,8 +229,11 @@ def test_bad_dx_raises(la, model, C, dx):
 
 
 @pytest.mark.parametrize("C", [LM, LMT], ids=["lm", "lmt"])
-@pytest.mark.parametrize("U", [np.zeros((N - 1, 2)), np.zeros((N + 1, 2)), np.zeros((N, 3)), np.zeros(2), None,
-                               np.full((N, 2), np.nan)], ids=["short", "long", "cols", "vector", "none", "nan"])
+@pytest.mark.parametrize(
+    "U",
+    [np.zeros((N - 1, 2)), np.zeros((N + 1, 2)), np.zeros((N, 3)), np.zeros(2), None, np.full((N, 2), np.nan)],
+    ids=["short", "long", "cols", "vector", "none", "nan"],
+)
 def test_bad_u_nominal_raises(la, model, C, U):
     c = C(ControllerConfig(horizon=N), linalg=la)
     with pytest.raises(ValueError, match="u_nominal"):
@@ -255,43 +272,54 @@ def test_controller_state_unchanged_by_rejected_input(la, model):
 Q0 = np.diag([1500.0, 20.0, 500.0, 5.0])
 
 
-@pytest.mark.parametrize("kwargs, field", [
-    (dict(Q=Q0 + np.triu(np.ones((4, 4)), 1)), "Q"),
-    (dict(Q=np.diag([1500.0, -20.0, 500.0, 5.0])), "Q"),
-    (dict(Q=np.eye(3)), "Q"),
-    (dict(Q=np.full((4, 4), np.nan)), "Q"),
-    (dict(R=np.zeros((2, 2))), "R"),
-    (dict(R=np.diag([0.1, -0.1])), "R"),
-    (dict(R=np.array([[0.1, 0.05], [0.0, 0.1]])), "R"),
-    (dict(R=np.eye(3)), "R"),
-    (dict(horizon=0), "horizon"),
-    (dict(horizon=MAX_HORIZON + 1), "horizon"),
-    (dict(horizon=-5), "horizon"),
-    (dict(horizon=10.5), "horizon"),
-    (dict(horizon=True), "horizon"),
-    (dict(u_max=[90.0, 0.0]), "u_max"),
-    (dict(u_max=[-90.0, 15.0]), "u_max"),
-    (dict(u_max=[90.0]), "u_max"),
-    (dict(ml_factor=0.0), "ml_factor"),
-    (dict(ml_factor=-1000.0), "ml_factor"),
-    (dict(ml_factor=np.nan), "ml_factor"),
-    (dict(policy="clip"), "policy"),
-    (dict(policy=None), "policy"),
-    (dict(soft_penalty=0.0), "soft_penalty"),
-    (dict(riccati_tol=-1.0), "riccati_tol"),
-    (dict(x_min=[-1, -1, -1, -1]), "x_m"),
-    (dict(x_min=[1, 1, 1, 1], x_max=[-1, -1, -1, -1]), "x_min"),
-    (dict(x_min=[-1, -1, -1], x_max=[1, 1, 1]), "x_min"),
-], ids=lambda v: v if isinstance(v, str) else None)
+@pytest.mark.parametrize(
+    "kwargs, field",
+    [
+        (dict(Q=Q0 + np.triu(np.ones((4, 4)), 1)), "Q"),
+        (dict(Q=np.diag([1500.0, -20.0, 500.0, 5.0])), "Q"),
+        (dict(Q=np.eye(3)), "Q"),
+        (dict(Q=np.full((4, 4), np.nan)), "Q"),
+        (dict(R=np.zeros((2, 2))), "R"),
+        (dict(R=np.diag([0.1, -0.1])), "R"),
+        (dict(R=np.array([[0.1, 0.05], [0.0, 0.1]])), "R"),
+        (dict(R=np.eye(3)), "R"),
+        (dict(horizon=0), "horizon"),
+        (dict(horizon=MAX_HORIZON + 1), "horizon"),
+        (dict(horizon=-5), "horizon"),
+        (dict(horizon=10.5), "horizon"),
+        (dict(horizon=True), "horizon"),
+        (dict(u_max=[90.0, 0.0]), "u_max"),
+        (dict(u_max=[-90.0, 15.0]), "u_max"),
+        (dict(u_max=[90.0]), "u_max"),
+        (dict(ml_factor=0.0), "ml_factor"),
+        (dict(ml_factor=-1000.0), "ml_factor"),
+        (dict(ml_factor=np.nan), "ml_factor"),
+        (dict(policy="clip"), "policy"),
+        (dict(policy=None), "policy"),
+        (dict(soft_penalty=0.0), "soft_penalty"),
+        (dict(riccati_tol=-1.0), "riccati_tol"),
+        (dict(x_min=[-1, -1, -1, -1]), "x_m"),
+        (dict(x_min=[1, 1, 1, 1], x_max=[-1, -1, -1, -1]), "x_min"),
+        (dict(x_min=[-1, -1, -1], x_max=[1, 1, 1]), "x_min"),
+    ],
+    ids=lambda v: v if isinstance(v, str) else None,
+)
 def test_invalid_config_raises_naming_the_field(kwargs, field):
     with pytest.raises(ValueError, match=field):
         ControllerConfig(**kwargs)
 
 
-@pytest.mark.parametrize("kwargs, field", [
-    (dict(max_iter=0), "max_iter"), (dict(max_iter=2.5), "max_iter"), (dict(eps_abs=0.0), "eps_abs"),
-    (dict(eps_rel=-1e-9), "eps_rel"), (dict(polish=1), "polish"), (dict(constraint_tol=0.0), "constraint_tol"),
-])
+@pytest.mark.parametrize(
+    "kwargs, field",
+    [
+        (dict(max_iter=0), "max_iter"),
+        (dict(max_iter=2.5), "max_iter"),
+        (dict(eps_abs=0.0), "eps_abs"),
+        (dict(eps_rel=-1e-9), "eps_rel"),
+        (dict(polish=1), "polish"),
+        (dict(constraint_tol=0.0), "constraint_tol"),
+    ],
+)
 def test_invalid_osqp_settings_raise_naming_the_field(kwargs, field):
     with pytest.raises(ValueError, match=field):
         OSQPSettings(**kwargs)
@@ -325,8 +353,11 @@ def test_warm_up_reaches_the_qp_and_leaves_no_trace(arm, la, backend):
     from robotmpc.controllers.mpc import MPC
 
     A, B = arm.linearize([0.3, 0.0, -0.4, 0.0], [35.0, 9.0])
-    configs = [ControllerConfig(), ControllerConfig(policy="soft"),
-               ControllerConfig(x_min=[-np.inf, -3.0, -np.inf, -3.0], x_max=[np.inf, 3.0, np.inf, 3.0])]
+    configs = [
+        ControllerConfig(),
+        ControllerConfig(policy="soft"),
+        ControllerConfig(x_min=[-np.inf, -3.0, -np.inf, -3.0], x_max=[np.inf, 3.0, np.inf, 3.0]),
+    ]
     if backend == "c":
         configs = configs[:2]  # the layouts make codegen builds
     for cfg in configs:

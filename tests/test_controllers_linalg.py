@@ -13,9 +13,9 @@ import math
 
 import numpy as np
 import pytest
-
 from conftest import random_arm_point
 from oracles.lq import dare_gain, stein_kron
+
 from robotmpc.controllers import ControllerConfig, CycleLinearAlgebra
 
 CFG = ControllerConfig()
@@ -48,8 +48,11 @@ def random_systems(seed, n):
         A = rng.normal(size=(4, 4))
         A *= rng.uniform(0.5, 1.2) / spectral_radius(A)
         B = rng.normal(size=(4, 2))
-        ok = all(np.linalg.matrix_rank(np.hstack([A - lam * np.eye(4), B]), tol=1e-6) == 4
-                 for lam in np.linalg.eigvals(A) if abs(lam) >= 1.0)
+        ok = all(
+            np.linalg.matrix_rank(np.hstack([A - lam * np.eye(4), B]), tol=1e-6) == 4
+            for lam in np.linalg.eigvals(A)
+            if abs(lam) >= 1.0
+        )
         if ok:
             out.append((A, B))
     return out
@@ -72,7 +75,8 @@ def _check_riccati(la, models, R_used):
     assert not bad and fell_back == 0, (
         f"{len(bad)} of {len(models)} gains/P differ from scipy's DARE by more than 1e-8 relative "
         f"(index, rel K, rel P): {bad}; {fell_back} of {len(models)} solves fell back to scipy "
-        "(the generated doubling missed its residual tolerance)")
+        "(the generated doubling missed its residual tolerance)"
+    )
 
 
 @pytest.mark.parametrize("factor", [1.0, ML], ids=["R", "R_ml"])
@@ -89,7 +93,7 @@ def test_riccati_fallback_is_counted_and_correct(arm):
     """With an impossible residual tolerance every solve falls back, is counted,
     and still returns the DARE solution."""
     strict = CycleLinearAlgebra(tol=1e-300)
-    (A, B), = arm_models(arm, 13, 1)
+    ((A, B),) = arm_models(arm, 13, 1)
     K, P = strict.riccati(A, B, Q, R)
     assert strict.fallbacks == 1
     K_ref, P_ref = dare_gain(A, B, Q, R)
@@ -207,5 +211,5 @@ def test_prediction_equals_matrix_power_formulas(la, arm, horizon):
             x = M1 @ W + M2 @ Z
             tol_u = 1e-10 * (np.abs(K1).max() + np.abs(K2).max()) * np.abs(V).max()
             tol_x = 1e-10 * np.abs(V).max()
-            np.testing.assert_allclose(DU[2 * i:2 * i + 2], du, rtol=0, atol=tol_u, err_msg=f"du row {i}")
-            np.testing.assert_allclose(DX[4 * i:4 * i + 4], x, rtol=0, atol=tol_x, err_msg=f"x row {i}")
+            np.testing.assert_allclose(DU[2 * i : 2 * i + 2], du, rtol=0, atol=tol_u, err_msg=f"du row {i}")
+            np.testing.assert_allclose(DX[4 * i : 4 * i + 4], x, rtol=0, atol=tol_x, err_msg=f"x row {i}")

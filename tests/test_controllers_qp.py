@@ -14,9 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
-
 from conftest import random_arm_point
 from oracles.interpolation import Model, OracleQP, build_qp, next_tail, theta_of
+
 from robotmpc.controllers import LM, LMT, ControllerConfig, ControlStatus, OSQPSettings
 
 OPT = (ControlStatus.OPTIMAL_UNCONSTRAINED, ControlStatus.OPTIMAL_CONSTRAINED)
@@ -26,7 +26,9 @@ N = 50
 # --------------------------------------------------------------- instances
 def random_dx(rng, ang=(0.05, 0.5), rate=1.0):
     s = rng.choice([-1.0, 1.0], size=2)
-    return np.array([s[0] * rng.uniform(*ang), rng.uniform(-rate, rate), s[1] * rng.uniform(*ang), rng.uniform(-rate, rate)])
+    return np.array(
+        [s[0] * rng.uniform(*ang), rng.uniform(-rate, rate), s[1] * rng.uniform(*ang), rng.uniform(-rate, rate)]
+    )
 
 
 def random_U(rng, cfg, n=N, frac=0.8):
@@ -95,8 +97,10 @@ def compare_to_oracle(rec: Record, problems: list, counts: dict):
     if o.feasible and (margin is None or margin < 1e-7):
         counts["feasible"] += 1
         if r.status not in OPT:
-            problems.append(f"{tag}: feasible QP (LP margin {margin:.3g}) but status {r.status.value} "
-                            f"({r.solver_status}); cost {r.cost:.8g} vs optimum {q.J0 + o.objective:.8g}")
+            problems.append(
+                f"{tag}: feasible QP (LP margin {margin:.3g}) but status {r.status.value} "
+                f"({r.solver_status}); cost {r.cost:.8g} vs optimum {q.J0 + o.objective:.8g}"
+            )
             return
         counts[r.status.value] += 1
         J_star = q.J0 + o.objective
@@ -114,17 +118,27 @@ def compare_to_oracle(rec: Record, problems: list, counts: dict):
     elif not o.feasible and q.min_violation() > 1e-6:
         counts["infeasible"] += 1
         if r.status is not ControlStatus.INFEASIBLE_RECOVERED:
-            problems.append(f"{tag}: infeasible QP (least worst violation {q.min_violation():.4g}) "
-                            f"but status {r.status.value} ({r.solver_status})")
+            problems.append(
+                f"{tag}: infeasible QP (least worst violation {q.min_violation():.4g}) "
+                f"but status {r.status.value} ({r.solver_status})"
+            )
     else:
         counts["borderline"] += 1
 
 
 @pytest.mark.parametrize("kind", ["lm", "lmt"])
 def test_qp_solution_equals_exact_oracle(records, kind):
-    problems, counts = [], {"feasible": 0, "infeasible": 0, "borderline": 0, "theta_compared": 0,
-                            ControlStatus.OPTIMAL_CONSTRAINED.value: 0,
-                            ControlStatus.OPTIMAL_UNCONSTRAINED.value: 0}
+    problems, counts = (
+        [],
+        {
+            "feasible": 0,
+            "infeasible": 0,
+            "borderline": 0,
+            "theta_compared": 0,
+            ControlStatus.OPTIMAL_CONSTRAINED.value: 0,
+            ControlStatus.OPTIMAL_UNCONSTRAINED.value: 0,
+        },
+    )
     recs = [r for r in records if r.kind == kind]
     assert len(recs) == 2 * N_INSTANCES
     for rec in recs:
@@ -166,7 +180,8 @@ def test_lmt_cost_not_above_lm_cost(records):
         lmt = by_key[("lmt", k, cyc)]
         assert lmt.result.cost <= lm.result.cost * (1 + 1e-9), (
             f"instance {k} cycle {cyc}: LMT cost {lmt.result.cost!r} ({lmt.result.status.value}, "
-            f"{lmt.result.solver_status}) > LM cost {lm.result.cost!r} ({lm.result.status.value})")
+            f"{lmt.result.solver_status}) > LM cost {lm.result.cost!r} ({lm.result.status.value})"
+        )
         compared += 1
         strict += lmt.result.cost < lm.result.cost * (1 - 1e-6)
     assert compared >= 250
@@ -176,10 +191,20 @@ def test_lmt_cost_not_above_lm_cost(records):
 # ------------------------------------------------- known hard instances
 # Found with a seeded search; round numbers so they can be quoted. Both cycles
 # on the same arm linearisation, constant nominal torques.
-SLOW_FEASIBLE = dict(x=[-0.13, 1.57, 0.26, -1.02], u=[71.4, -10.6], dx1=[-0.38, -0.83, 0.32, 0.92],
-                     dx2=[-0.43, -0.86, 0.48, -0.44], U=[-10.3, 8.9])
-CLEARLY_INFEASIBLE = dict(x=[1.19, 1.6, 0.6, -0.95], u=[65.1, -12.6], dx1=[0.46, -0.74, -0.1, -0.83],
-                          dx2=[0.35, -0.58, 0.26, 0.3], U=[54.7, 1.4])
+SLOW_FEASIBLE = dict(
+    x=[-0.13, 1.57, 0.26, -1.02],
+    u=[71.4, -10.6],
+    dx1=[-0.38, -0.83, 0.32, 0.92],
+    dx2=[-0.43, -0.86, 0.48, -0.44],
+    U=[-10.3, 8.9],
+)
+CLEARLY_INFEASIBLE = dict(
+    x=[1.19, 1.6, 0.6, -0.95],
+    u=[65.1, -12.6],
+    dx1=[0.46, -0.74, -0.1, -0.83],
+    dx2=[0.35, -0.58, 0.26, 0.3],
+    U=[54.7, 1.4],
+)
 
 
 def _two_cycles(arm, la, case, cfg=None):
@@ -202,8 +227,10 @@ def test_lmt_feasible_qp_is_solved_to_optimality_known_instance(arm, la):
     o = q.solve()
     assert o.feasible and q.min_violation() < -1e-3
     J_star = q.J0 + o.objective
-    assert r2.status in OPT, (f"status {r2.status.value} ({r2.solver_status}, {r2.qp_iterations} iterations): "
-                              f"cost {r2.cost:.6g} vs optimum {J_star:.6g} at theta {o.x}")
+    assert r2.status in OPT, (
+        f"status {r2.status.value} ({r2.solver_status}, {r2.qp_iterations} iterations): "
+        f"cost {r2.cost:.6g} vs optimum {J_star:.6g} at theta {o.x}"
+    )
     assert abs(r2.cost - J_star) <= 1e-6 * J_star
 
 
@@ -219,7 +246,10 @@ def _policy_runs(arm, la, cfg_variant, n_inst, seed):
     the same inputs; each with the oracle QP of its own tail."""
     base = ControllerConfig(horizon=N, deadline_us=NO_DEADLINE)
     out = []
-    ctl = {kind: (C(base, linalg=la, backend="python"), C(cfg_variant, linalg=la, backend="python")) for kind, C in (("lm", LM), ("lmt", LMT))}
+    ctl = {
+        kind: (C(base, linalg=la, backend="python"), C(cfg_variant, linalg=la, backend="python"))
+        for kind, C in (("lm", LM), ("lmt", LMT))
+    }
     rng = np.random.default_rng(seed)
     for k in range(n_inst):
         (A1, B1), (A2, B2), dx1, dx2, U1, U2 = random_instance(rng, arm, base)
@@ -271,7 +301,7 @@ def test_a_loosely_solved_answer_is_rechecked_before_it_is_called_optimal(arm, l
     variant = ControllerConfig(horizon=N, osqp=OSQPSettings(eps_abs=0.1, eps_rel=0.1, polish=False))
     tol = variant.osqp.constraint_tol
     optimal = 0
-    for kind, k, M, _, (q, r) in _policy_runs(arm, la, variant, 60, 91):
+    for kind, k, _M, _, (q, r) in _policy_runs(arm, la, variant, 60, 91):
         if r.status is ControlStatus.OPTIMAL_UNCONSTRAINED:
             continue
         theta = theta_of(kind, r)
@@ -287,7 +317,7 @@ def test_a_loosely_solved_answer_is_rechecked_before_it_is_called_optimal(arm, l
 def test_soft_policy_on_infeasible_instances(arm, la):
     variant = ControllerConfig(horizon=N, policy="soft", deadline_us=NO_DEADLINE)
     infeasible = same = 0
-    for kind, k, M, (q0, sat), (q, soft) in _policy_runs(arm, la, variant, 80, 78):
+    for kind, k, _M, (q0, sat), (q, soft) in _policy_runs(arm, la, variant, 80, 78):
         if soft.status in OPT:
             # The hard QP is solved first: with a feasible QP the policy plays no part.
             o = q.solve()

@@ -12,10 +12,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import random_arm_point
+
 from robotmpc import GeneratedCodeError, manifest
-from robotmpc.controllers import LM, LMT, LQ, ControllerConfig, ControlStatus
+from robotmpc.controllers import LMT, LQ, ControllerConfig, ControlStatus
 from robotmpc.controllers.cycle_c import CCycle
 from robotmpc.cycle_codegen import cycle_prefix
 from robotmpc.runs import run_scenario
@@ -54,8 +54,9 @@ def test_paper_runs_equal_on_both_backends(arm, la, name):
     py = run_scenario(sc, arm, la)
     from robotmpc.simulation import simulate
 
-    c = simulate(arm, LQ(sc.controller_config, arm=arm, backend="c"), sc.trajectory, sc.disturbance, sc.duration,
-                 sc.stability)
+    c = simulate(
+        arm, LQ(sc.controller_config, arm=arm, backend="c"), sc.trajectory, sc.disturbance, sc.duration, sc.stability
+    )
     assert c.trace.status == py.trace.status
     np.testing.assert_allclose(c.trace.u_command, py.trace.u_command, rtol=0, atol=1e-7)
     assert c.summary.J == pytest.approx(py.summary.J, rel=1e-8)
@@ -101,11 +102,14 @@ def test_an_overflowing_model_is_an_error_not_a_command(arm, monkeypatch):
         wide.compute(np.zeros(4), x=np.array([0.0, 1e200, 0.0, 1e200]), u_prev=np.zeros(2))
 
 
-@pytest.mark.parametrize("change, message", [
-    ({"R": np.array([[0.1, 0.0], [0.0, -0.1]])}, "R must be finite, symmetric and positive definite"),
-    ({"R": np.array([[0.1, 0.05], [0.0, 0.1]])}, "R must be finite, symmetric"),
-    ({"Q": np.diag([1.0, 2.0, 3.0, 4.0]) + np.triu(np.ones((4, 4)), 1)}, "Q must be finite and symmetric"),
-])
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({"R": np.array([[0.1, 0.0], [0.0, -0.1]])}, "R must be finite, symmetric and positive definite"),
+        ({"R": np.array([[0.1, 0.05], [0.0, 0.1]])}, "R must be finite, symmetric"),
+        ({"Q": np.diag([1.0, 2.0, 3.0, 4.0]) + np.triu(np.ones((4, 4)), 1)}, "Q must be finite and symmetric"),
+    ],
+)
 def test_the_c_side_refuses_bad_settings(arm, change, message):
     """Settings the Python config would catch too are refused again in C
     (a C user has no Python config): built past the config's own checks."""
@@ -171,8 +175,11 @@ def test_a_pure_c_replay_gives_the_python_calls_outputs_bit_for_bit(arm, tmp_pat
     with gcc, replays them in C (resetting where each run started) and
     compares du, alpha, beta, status and every tail with the Python calls of
     the same C cycle."""
-    proc = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "cycle_floor.py"), "--passes", "2",
-                           "--out-dir", str(tmp_path)], capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "cycle_floor.py"), "--passes", "2", "--out-dir", str(tmp_path)],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 0, proc.stderr + proc.stdout
     out = json.loads(proc.stdout)
     assert out["schema"] == "robotmpc.bench-c/2" and out["failures"] == 0

@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from conftest import random_arm_point
+
 from robotmpc.controllers import LM, LMT, LQ, ControllerConfig, ControlStatus, OSQPSettings
 from robotmpc.controllers.cycle_c import CCycle
 from robotmpc.controllers.interpolation import CONTROLLERS
@@ -70,8 +70,9 @@ def test_the_mpc_peer_in_c_gives_the_python_peers_runs(arm, la, name):
 @pytest.fixture(scope="module")
 def bounded_soft(tmp_path_factory, arm):
     """A second layout, built here (~20 s): horizon 12, state bounds, soft policy."""
-    cfg = ControllerConfig(horizon=12, policy="soft", x_min=[-np.inf, -2.0, -np.inf, -2.5],
-                           x_max=[np.inf, 2.0, np.inf, 2.5])
+    cfg = ControllerConfig(
+        horizon=12, policy="soft", x_min=[-np.inf, -2.0, -np.inf, -2.5], x_max=[np.inf, 2.0, np.inf, 2.5]
+    )
     d = tmp_path_factory.mktemp("cycle_bounded_soft")
     build_cycle(arm.params, cfg, directory=d)
     return cfg, d
@@ -91,8 +92,11 @@ def test_state_bounds_and_soft_policy_agree_on_random_cycles(arm, la, bounded_so
             x, u = random_arm_point(rng)
             for _ in range(2):
                 dx = rng.normal(scale=[0.3, 2.0, 0.3, 2.0])
-                U = np.clip(rng.uniform(-1, 1, 2) * cfg.u_max + rng.normal(scale=3.0, size=(12, 2)),
-                            -0.98 * cfg.u_max, 0.98 * cfg.u_max)
+                U = np.clip(
+                    rng.uniform(-1, 1, 2) * cfg.u_max + rng.normal(scale=3.0, size=(12, 2)),
+                    -0.98 * cfg.u_max,
+                    0.98 * cfg.u_max,
+                )
                 X = x + rng.normal(scale=0.2, size=(12, 4))
                 a = py.compute(dx, U, x=x, u_prev=u, x_nominal=X)
                 b = c.compute(dx, U, x=x, u_prev=u, x_nominal=X)
@@ -103,8 +107,11 @@ def test_state_bounds_and_soft_policy_agree_on_random_cycles(arm, la, bounded_so
                 assert (b.alpha, b.beta) == pytest.approx((a.alpha, a.beta), abs=1e-6)
                 assert b.max_violation == pytest.approx(a.max_violation, abs=1e-7)
         assert c.c_fallbacks == 0
-    assert {ControlStatus.OPTIMAL_UNCONSTRAINED, ControlStatus.OPTIMAL_CONSTRAINED,
-            ControlStatus.INFEASIBLE_RECOVERED} <= seen
+    assert {
+        ControlStatus.OPTIMAL_UNCONSTRAINED,
+        ControlStatus.OPTIMAL_CONSTRAINED,
+        ControlStatus.INFEASIBLE_RECOVERED,
+    } <= seen
 
 
 def test_a_state_bounded_library_has_no_mpc_peer(arm, bounded_soft):
@@ -202,8 +209,17 @@ def test_contexts_sharing_a_library_are_independent(arm, la):
     from robotmpc.simulation import ClosedLoop
 
     other = LMT(ControllerConfig(Q=np.diag([3000.0, 40.0, 1000.0, 10.0])), arm=arm, backend="c")
-    loops = [ClosedLoop(arm, LMT(sc.controller_config, arm=arm, backend="c"), sc.trajectory, sc.disturbance,
-                        sc.duration, sc.stability) for sc in (late, early)]
+    loops = [
+        ClosedLoop(
+            arm,
+            LMT(sc.controller_config, arm=arm, backend="c"),
+            sc.trajectory,
+            sc.disturbance,
+            sc.duration,
+            sc.stability,
+        )
+        for sc in (late, early)
+    ]
     k = 0
     while not all(lp.done for lp in loops):
         for lp in loops:
@@ -225,8 +241,9 @@ def test_reset_equals_a_fresh_controller_bit_for_bit(arm):
     used.reset()
     assert used._cycle.tail is None
     again = simulate(arm, used, sc.trajectory, sc.disturbance, sc.duration, sc.stability)
-    fresh = simulate(arm, LMT(sc.controller_config, arm=arm, backend="c"), sc.trajectory, sc.disturbance,
-                     sc.duration, sc.stability)
+    fresh = simulate(
+        arm, LMT(sc.controller_config, arm=arm, backend="c"), sc.trajectory, sc.disturbance, sc.duration, sc.stability
+    )
     np.testing.assert_array_equal(again.trace.u_command, fresh.trace.u_command)
     assert again.trace.status == fresh.trace.status and again.summary.J == fresh.summary.J
 

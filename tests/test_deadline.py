@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from oracles.interpolation import Model, build_qp, next_tail, theta_of
-from robotmpc.controllers import LMT, ControllerConfig, ControlStatus
 from test_controllers_qp import random_instance
+
+from robotmpc.controllers import LMT, ControllerConfig, ControlStatus
 
 N = 50
 # deadline 400 us: budget 300000 ns; full: 300000 // 2160 = 138 iterations; compact: 300000 // 400 = 750.
@@ -113,7 +113,7 @@ def test_the_deadline_changes_only_the_cycles_it_cuts(arm, la):
     a = _second_cycles(LMT(free, arm=arm, linalg=la, backend="c"), free, inst, a1)
     b = _second_cycles(LMT(tight, arm=arm, linalg=la, backend="c"), tight, inst, b1)
     cut = same = 0
-    for (ra, _, ia), (rb, _, _), fa, fb in zip(a, b, a1, b1):
+    for (ra, _, ia), (rb, _, _), _fa, fb in zip(a, b, a1, b1):
         if fb.status is D:
             continue  # the second cycle continues another plan
         cap = FULL_CAP if ia == 2 else COMPACT_CAP
@@ -150,8 +150,10 @@ def test_the_clock_guard_skips_a_solve_once_the_cycle_is_late(arm, la, monkeypat
     assert ControllerConfig().deadline_clock is False  # off by default: results reproduce
 
 
-@pytest.mark.parametrize("value, message", [(100.0, r"deadline_us must be >= 150"), (True, "real number"),
-                                            (2e7, r"deadline_us must be <= 1e\+07")])
+@pytest.mark.parametrize(
+    "value, message",
+    [(100.0, r"deadline_us must be >= 150"), (True, "real number"), (2e7, r"deadline_us must be <= 1e\+07")],
+)
 def test_the_deadline_is_checked(value, message):
     with pytest.raises(ValueError, match=message):
         ControllerConfig(deadline_us=value)

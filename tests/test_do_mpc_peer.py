@@ -51,8 +51,13 @@ def _cycle(ctrl, nom, k, dx, shift=0):
     shifted back by ``shift`` periods to model a misaligned window)."""
     N = ctrl.config.horizon
     dx = np.asarray(dx, dtype=float)
-    return ctrl.compute(dx, nom.u[k:k + N], x=nom.x[k] + dx, u_prev=nom.u[max(k - 1, 0)],
-                        x_nominal=nom.x[k + 1 - shift:k + 1 + N - shift])
+    return ctrl.compute(
+        dx,
+        nom.u[k : k + N],
+        x=nom.x[k] + dx,
+        u_prev=nom.u[max(k - 1, 0)],
+        x_nominal=nom.x[k + 1 - shift : k + 1 + N - shift],
+    )
 
 
 def test_at_rest_on_the_plan_the_command_is_the_nominal_torque(peer, nom):
@@ -60,7 +65,7 @@ def test_at_rest_on_the_plan_the_command_is_the_nominal_torque(peer, nom):
     constant and U_N the gravity torque (Newton-Euler). Zero cost is reached
     at u = U_N, so du = 0 to IPOPT's tolerance (stated bound 1e-6 N m; seen
     ~2e-11)."""
-    assert np.all(nom.x[10:10 + HORIZON + 1, [1, 3]] == 0.0)  # at rest over the whole window
+    assert np.all(nom.x[10 : 10 + HORIZON + 1, [1, 3]] == 0.0)  # at rest over the whole window
     peer.reset()
     r = _cycle(peer, nom, 10, np.zeros(4))
     assert r.status is ControlStatus.OPTIMAL_CONSTRAINED
@@ -112,7 +117,7 @@ def test_a_large_deviation_puts_the_torque_exactly_on_the_limit(arm, peer, nom):
     limits (1e-6 N m) and on the limit of joint 2, on LQ's side."""
     k, dx = 200, np.array([0.3, 2.0, 0.3, 2.0])
     cfg = peer.config
-    lq = LQ(cfg, arm=arm).compute(dx, nom.u[k:k + cfg.horizon], x=nom.x[k] + dx, u_prev=nom.u[k])
+    lq = LQ(cfg, arm=arm).compute(dx, nom.u[k : k + cfg.horizon], x=nom.x[k] + dx, u_prev=nom.u[k])
     u_lq = nom.u[k] + lq.du
     assert abs(u_lq[1]) > 1.5 * cfg.u_max[1]
     peer.reset()
@@ -151,8 +156,8 @@ def test_a_short_closed_loop_tracks_as_well_as_lq(arm, scenario):
 
 def test_bad_inputs_are_refused(arm, peer, nom):
     N = peer.config.horizon
-    args = (np.zeros(4), nom.u[10:10 + N])
-    kw = dict(x=nom.x[10], x_nominal=nom.x[11:11 + N])
+    args = (np.zeros(4), nom.u[10 : 10 + N])
+    kw = dict(x=nom.x[10], x_nominal=nom.x[11 : 11 + N])
     with pytest.raises(ValueError, match="model="):
         peer.compute(*args, model=(np.eye(4), np.zeros((4, 2))), **kw)
     with pytest.raises(ValueError, match="state bounds"):
@@ -162,9 +167,9 @@ def test_bad_inputs_are_refused(arm, peer, nom):
     with pytest.raises(ValueError, match="x_nominal"):
         peer.compute(*args, x=kw["x"])
     with pytest.raises(ValueError, match="u_nominal"):
-        peer.compute(np.zeros(4), nom.u[10:10 + HORIZON - 1], **kw)
+        peer.compute(np.zeros(4), nom.u[10 : 10 + HORIZON - 1], **kw)
     with pytest.raises(ValueError, match="NaN"):
-        peer.compute([np.nan, 0, 0, 0], nom.u[10:10 + N], **kw)
+        peer.compute([np.nan, 0, 0, 0], nom.u[10 : 10 + N], **kw)
     with pytest.raises(ValueError, match="config.horizon"):
         DoMPC(ControllerConfig(horizon=HORIZON - 1), arm=arm)
 
@@ -177,7 +182,7 @@ def test_a_failed_solve_returns_the_nominal_torque_clipped_into_the_limits(arm, 
     N = ctrl.config.horizon
     U = np.tile([100.0, -20.0], (N, 1))
     dx = np.array([0.3, 2.0, 0.3, 2.0])
-    r = ctrl.compute(dx, U, x=nom.x[200] + dx, x_nominal=nom.x[201:201 + N])
+    r = ctrl.compute(dx, U, x=nom.x[200] + dx, x_nominal=nom.x[201 : 201 + N])
     assert r.status is ControlStatus.SOLVER_FAILED_RECOVERED
     assert r.solver_status == "Maximum_Iterations_Exceeded"
     np.testing.assert_allclose(r.du, [-10.0, 5.0])
@@ -202,8 +207,10 @@ def test_reset_makes_a_cycle_repeat_and_nothing_is_printed(peer, nom, capfd):
 def test_robotmpc_imports_without_do_mpc_and_the_peer_names_the_extra(monkeypatch):
     """robotmpc (and the peer's module) import without do-mpc; constructing
     the peer then raises ImportError with the install command."""
-    code = ("import sys, robotmpc, robotmpc.controllers, robotmpc.controllers.do_mpc_peer, robotmpc.simulation\n"
-            "assert 'do_mpc' not in sys.modules, 'do_mpc imported eagerly'\n")
+    code = (
+        "import sys, robotmpc, robotmpc.controllers, robotmpc.controllers.do_mpc_peer, robotmpc.simulation\n"
+        "assert 'do_mpc' not in sys.modules, 'do_mpc imported eagerly'\n"
+    )
     subprocess.run([sys.executable, "-c", code], check=True)
     monkeypatch.setitem(sys.modules, "do_mpc", None)  # makes `import do_mpc` fail
     with pytest.raises(ImportError, match=r"pip install robotmpc\[peers\]"):

@@ -115,8 +115,12 @@ print(arm.inverse_dynamics([0.3, -0.2], [0.0, 0.0], [0.0, 0.0]).tolist())
 def test_two_processes_racing_build_once_and_both_load(tmp_path):
     d = tmp_path / "race"
     env = {k: v for k, v in os.environ.items() if k != "ROBOTMPC_GENERATED_DIR"}
-    procs = [subprocess.Popen([sys.executable, "-c", RACER, str(d)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                              text=True, env=env) for _ in range(2)]
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", RACER, str(d)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env
+        )
+        for _ in range(2)
+    ]
     outs = [p.communicate(timeout=300) for p in procs]
     assert [p.returncode for p in procs] == [0, 0], outs
     assert outs[0][0] == outs[1][0]  # the same model in both

@@ -9,8 +9,7 @@ import shutil
 import numpy as np
 import pytest
 
-from robotmpc import Arm, ArmParams, GeneratedCodeError
-from robotmpc import codegen, manifest
+from robotmpc import Arm, ArmParams, GeneratedCodeError, codegen, manifest
 from robotmpc.controllers import CycleLinearAlgebra
 from robotmpc.controllers.linalg import riccati_scipy
 
@@ -152,8 +151,9 @@ def test_manifest_of_other_schema_is_refused(other_dir, tmp_path):
 
 def test_parameters_without_build_are_refused(other_dir):
     p = ArmParams(m1=5.5)
-    with pytest.raises(GeneratedCodeError,
-                       match=rf"no generated arm library {codegen.arm_prefix(p)} for these parameters"):
+    with pytest.raises(
+        GeneratedCodeError, match=rf"no generated arm library {codegen.arm_prefix(p)} for these parameters"
+    ):
         Arm(p, directory=other_dir, build="never")
 
 
@@ -308,12 +308,16 @@ def _tamper_linalg_shapes(d, prefix, entry):
     _write_manifest(d, m)
 
 
-@pytest.mark.parametrize("tamper, message", [
-    (_tamper_linalg_library, r"does not match the manifest \(rebuilt by hand\?\)"),
-    (_tamper_linalg_source, r"generated source \S*_riccati\.c is missing or edited"),
-    (_tamper_linalg_parameters, "was generated from another description or parameters"),
-    (_tamper_linalg_shapes, r"the function shapes in \S*manifest\.json were edited since"),
-], ids=["library", "source", "parameters", "shapes"])
+@pytest.mark.parametrize(
+    "tamper, message",
+    [
+        (_tamper_linalg_library, r"does not match the manifest \(rebuilt by hand\?\)"),
+        (_tamper_linalg_source, r"generated source \S*_riccati\.c is missing or edited"),
+        (_tamper_linalg_parameters, "was generated from another description or parameters"),
+        (_tamper_linalg_shapes, r"the function shapes in \S*manifest\.json were edited since"),
+    ],
+    ids=["library", "source", "parameters", "shapes"],
+)
 def test_tampered_linalg_is_refused(linalg_dir, tmp_path, tamper, message):
     d = _copy(linalg_dir, tmp_path / "linalg")
     prefix = codegen.linalg_prefix()

@@ -64,8 +64,10 @@ def test_a_sensor_that_stays_wrong_stops_the_run_after_five_faults(arm, la):
     # Faults at k = 100 .. 104; the fifth stops the run before period 104 runs.
     assert s.verdict == "diverged" and s.measurement_faults == 5 and s.steps == 104
     assert s.diverged_at == pytest.approx(1.04)
-    assert s.stop_reason.startswith("measurement supervisor: 5 consecutive faults, the last at t = 1.04 s: the "
-                                    "measurement jumps from the model's prediction (|x[1] - predicted| = ")
+    assert s.stop_reason.startswith(
+        "measurement supervisor: 5 consecutive faults, the last at t = 1.04 s: the "
+        "measurement jumps from the model's prediction (|x[1] - predicted| = "
+    )
     assert res.trace.status[100:104] == [MEASUREMENT_FAULT] * 4
 
 
@@ -86,8 +88,13 @@ class _GlitchyPlant(ModelPlant):
         return y
 
 
-@pytest.mark.parametrize("value, reason", [(np.nan, "the measurement is not finite"),
-                                           (1e4, "the measurement is outside the state bounds (|x[1]| = 10000 > 50)")])
+@pytest.mark.parametrize(
+    "value, reason",
+    [
+        (np.nan, "the measurement is not finite"),
+        (1e4, "the measurement is outside the state bounds (|x[1]| = 10000 > 50)"),
+    ],
+)
 def test_nan_and_out_of_range_measurements_are_faults_not_errors(arm, la, value, reason):
     plant = _GlitchyPlant(arm, {k: value for k in range(60, 66)})
     res = _run(arm, la, Disturbance(), plant=plant)
@@ -136,8 +143,9 @@ def test_the_cli_reports_a_diverged_run_and_writes_its_record(tmp_path):
     path = tmp_path / "kick.toml"
     path.write_text(text.replace("amplitude = [0.0, 0.32, 0.0, 0.32]", "amplitude = [0.0, 40.0, 0.0, 40.0]"))
     out = tmp_path / "run.json"
-    proc = subprocess.run([sys.executable, "-m", "robotmpc.cli", "simulate", str(path), "--out", str(out)],
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "robotmpc.cli", "simulate", str(path), "--out", str(out)], capture_output=True, text=True
+    )
     assert proc.returncode == 0, proc.stderr
     assert "Traceback" not in proc.stderr
     rec = json.loads(out.read_text())
@@ -155,7 +163,7 @@ def test_a_scenario_file_sets_the_supervisor_and_the_deadline(arm, tmp_path):
     assert 'channel = "measurement"' in text
     text = text.replace("amplitude = [0.0, 0.32, 0.0, 0.32]", "amplitude = [0.0, 30.0, 0.0, 0.0]")
     f = tmp_path / "s.toml"
-    f.write_text(text + '\n[supervisor]\nmax_consecutive = 2\njump_bound = [0.25, 20.0, 0.25, 20.0]\n')
+    f.write_text(text + "\n[supervisor]\nmax_consecutive = 2\njump_bound = [0.25, 20.0, 0.25, 20.0]\n")
     sc = load_scenario(f)
     assert sc.supervisor.max_consecutive == 2
     res = run_scenario(sc, arm)
@@ -164,7 +172,7 @@ def test_a_scenario_file_sets_the_supervisor_and_the_deadline(arm, tmp_path):
     assert res.summary.stop_reason.startswith("measurement supervisor: 2 consecutive faults")
     rec = run_record(sc, res)
     assert rec["config"]["supervisor"]["max_consecutive"] == 2 and rec["config"]["deadline_us"] == 1000.0
-    f.write_text(text + '\n[supervisor]\nmax_consecutive = 0\n')
+    f.write_text(text + "\n[supervisor]\nmax_consecutive = 0\n")
     with pytest.raises(ScenarioError, match=r"\[supervisor\] supervisor.max_consecutive must be >= 1"):
         load_scenario(f)
     f.write_text(text.replace('policy = "saturate"', 'policy = "saturate"\ndeadline_us = 50.0'))

@@ -77,11 +77,28 @@ class RecordingController:
 
     def compute(self, dx, u_nominal=None, *, x=None, u_prev=None, model=None, x_nominal=None):
         k = len(self.calls)
-        self.calls.append({"dx": np.array(dx), "u_nominal": np.array(u_nominal), "x": np.array(x),
-                           "u_prev": np.array(u_prev), "x_nominal": np.array(x_nominal), "model": model})
+        self.calls.append(
+            {
+                "dx": np.array(dx),
+                "u_nominal": np.array(u_nominal),
+                "x": np.array(x),
+                "u_prev": np.array(u_prev),
+                "x_nominal": np.array(x_nominal),
+                "model": model,
+            }
+        )
         status = ControlStatus.OPTIMAL_UNCONSTRAINED if self.status_script is None else self.status_script[k]
-        return ControlResult(self.du_script[k].copy(), 0.25 * (k % 3), 0.125 * (k % 2), status, 0.0, 0.0,
-                             "not-run", 0, PhaseTimes(1, 2, 3, 4, 5))
+        return ControlResult(
+            self.du_script[k].copy(),
+            0.25 * (k % 3),
+            0.125 * (k % 2),
+            status,
+            0.0,
+            0.0,
+            "not-run",
+            0,
+            PhaseTimes(1, 2, 3, 4, 5),
+        )
 
 
 def scripted_states(arm, K, seed=7):
@@ -110,12 +127,12 @@ def test_the_controller_sees_the_deviation_the_window_and_the_last_applied_torqu
     assert ctrl.resets == 1 and len(ctrl.calls) == K
     x_start, u_start = plan(arm, 0)
     for k, call in enumerate(ctrl.calls):
-        x_k = x_start if k == 0 else states[k]          # the run starts on the plan
+        x_k = x_start if k == 0 else states[k]  # the run starts on the plan
         xN_k, _ = plan(arm, k)
         np.testing.assert_allclose(call["x"], x_k, rtol=0, atol=1e-15)
         np.testing.assert_allclose(call["dx"], x_k - xN_k, rtol=0, atol=1e-15)
-        window_u = np.array([plan(arm, k + i)[1] for i in range(N)])           # U_N,k .. U_N,k+N-1
-        window_x = np.array([plan(arm, k + 1 + i)[0] for i in range(N)])       # x_N,k+1 .. x_N,k+N
+        window_u = np.array([plan(arm, k + i)[1] for i in range(N)])  # U_N,k .. U_N,k+N-1
+        window_x = np.array([plan(arm, k + 1 + i)[0] for i in range(N)])  # x_N,k+1 .. x_N,k+N
         assert call["u_nominal"].shape == (N, 2) and call["x_nominal"].shape == (N, 4)
         np.testing.assert_allclose(call["u_nominal"], window_u, rtol=1e-14, atol=1e-12)
         np.testing.assert_allclose(call["x_nominal"], window_x, rtol=0, atol=1e-15)
@@ -132,8 +149,16 @@ def test_the_plant_gets_the_clipped_command_and_each_clip_is_counted(arm):
     U = [plan(arm, k)[1] for k in range(K)]
     # Total commands to ask for, per period (N m): inside, on, just past the
     # 1e-9 N m counting tolerance, and far past either limit.
-    wanted = [(10.0, 1.0), (90.0, -15.0), (95.0, 2.0), (0.0, -15.5), (-200.0, 40.0),
-              (90.0 + 5e-10, 15.0), (89.0, 15.0 + 2e-9), (-90.0, 14.0)]
+    wanted = [
+        (10.0, 1.0),
+        (90.0, -15.0),
+        (95.0, 2.0),
+        (0.0, -15.5),
+        (-200.0, 40.0),
+        (90.0 + 5e-10, 15.0),
+        (89.0, 15.0 + 2e-9),
+        (-90.0, 14.0),
+    ]
     du = np.array([np.array(w) - U[k] for k, w in enumerate(wanted)])
     res, rarm, ctrl, _ = run(arm, K, du)
     for k in range(K):
@@ -150,8 +175,14 @@ def test_the_plant_gets_the_clipped_command_and_each_clip_is_counted(arm):
 def test_infeasible_statuses_are_counted_and_traced(arm):
     K = 6
     S = ControlStatus
-    statuses = [S.OPTIMAL_UNCONSTRAINED, S.INFEASIBLE_RECOVERED, S.OPTIMAL_CONSTRAINED, S.INFEASIBLE_RECOVERED,
-                S.SOLVER_FAILED_RECOVERED, S.INFEASIBLE_RECOVERED]
+    statuses = [
+        S.OPTIMAL_UNCONSTRAINED,
+        S.INFEASIBLE_RECOVERED,
+        S.OPTIMAL_CONSTRAINED,
+        S.INFEASIBLE_RECOVERED,
+        S.SOLVER_FAILED_RECOVERED,
+        S.INFEASIBLE_RECOVERED,
+    ]
     res, _, _, _ = run(arm, K, np.zeros((K, 2)), statuses=statuses)
     assert res.summary.infeasible_steps == 3
     assert res.trace.status == [s.value for s in statuses]
@@ -162,10 +193,10 @@ def test_infeasible_statuses_are_counted_and_traced(arm):
 # Windows in periods, worked out by hand from t_on <= k T < t_off with T = 10 ms.
 WINDOWS = [
     (0.05, 0.10, range(5, 10)),
-    (0.055, 0.10, range(6, 10)),      # t_on between two periods: the first one after it
-    (0.05, 0.101, range(5, 11)),      # t_off just past a period: that period is in
-    (0.75, 0.95, range(75, 95)),      # the paper's early window
-    (3.2, 3.4, range(320, 340)),      # the paper's late window
+    (0.055, 0.10, range(6, 10)),  # t_on between two periods: the first one after it
+    (0.05, 0.101, range(5, 11)),  # t_off just past a period: that period is in
+    (0.75, 0.95, range(75, 95)),  # the paper's early window
+    (3.2, 3.4, range(320, 340)),  # the paper's late window
 ]
 
 
@@ -228,6 +259,7 @@ def test_a_real_controller_linearises_at_the_state_and_the_last_applied_torque(a
 
 # ------------------------------------------------------------- stopping the run
 
+
 @pytest.mark.parametrize("joint", [0, 2])
 @pytest.mark.parametrize("error, stopped", [(3.0 - 1e-6, False), (3.0 + 1e-6, True)])
 def test_the_run_is_stopped_just_past_the_abort_bound(arm, joint, error, stopped):
@@ -239,8 +271,7 @@ def test_the_run_is_stopped_just_past_the_abort_bound(arm, joint, error, stopped
             x_next[joint] += error
         return x_next
 
-    loop = ClosedLoop(RecordingArm(arm, script), RecordingController(np.zeros((K, 2))), TRAJ, Disturbance(),
-                      K * arm.dt)
+    loop = ClosedLoop(RecordingArm(arm, script), RecordingController(np.zeros((K, 2))), TRAJ, Disturbance(), K * arm.dt)
     while not loop.done:
         loop.step()
     res = loop.result()
@@ -269,17 +300,20 @@ def _err(**at):
 DEFAULT = StabilityCriterion()
 
 
-@pytest.mark.parametrize("error, verdict", [
-    (_err(), "stable"),
-    (_err(k500=0.02), "stable"),                 # on the settle bound: settled
-    (_err(k500=0.02 + 1e-9), "not-settled"),     # just above it
-    (_err(k439=0.5), "stable"),                  # 4.39 s: before t_off + settle_time = 4.4 s
-    (_err(k440=0.021), "not-settled"),           # 4.40 s: the first checked sample
-    (_err(k599=0.021), "not-settled"),           # the last sample counts
-    (_err(k330=1.0), "stable"),                  # on the diverge bound: no excursion
-    (_err(k330=1.0 + 1e-9), "excursion"),        # just past it
-    (_err(k100=2.9, k500=0.5), "excursion"),     # an excursion outranks not settling
-])
+@pytest.mark.parametrize(
+    "error, verdict",
+    [
+        (_err(), "stable"),
+        (_err(k500=0.02), "stable"),  # on the settle bound: settled
+        (_err(k500=0.02 + 1e-9), "not-settled"),  # just above it
+        (_err(k439=0.5), "stable"),  # 4.39 s: before t_off + settle_time = 4.4 s
+        (_err(k440=0.021), "not-settled"),  # 4.40 s: the first checked sample
+        (_err(k599=0.021), "not-settled"),  # the last sample counts
+        (_err(k330=1.0), "stable"),  # on the diverge bound: no excursion
+        (_err(k330=1.0 + 1e-9), "excursion"),  # just past it
+        (_err(k100=2.9, k500=0.5), "excursion"),  # an excursion outranks not settling
+    ],
+)
 def test_verdicts_at_the_boundaries_of_the_default_criterion(error, verdict):
     assert DEFAULT.verdict(T, error, disturbance_end=3.4) == verdict
 
@@ -296,7 +330,7 @@ def test_verdicts_of_stopped_incomplete_and_undisturbed_runs():
 
 def test_other_bounds_move_the_verdicts():
     c = StabilityCriterion(settle_time=0.5, settle_bound=0.05, diverge_bound=0.8, abort_bound=2.0)
-    assert c.verdict(T, _err(k390=0.5), 3.4) == "not-settled"   # 3.9 s is checked now
+    assert c.verdict(T, _err(k390=0.5), 3.4) == "not-settled"  # 3.9 s is checked now
     assert c.verdict(T, _err(k389=0.5), 3.4) == "stable"
     assert c.verdict(T, _err(k500=0.04), 3.4) == "stable"
     assert c.verdict(T, _err(k300=0.81), 3.4) == "excursion"
@@ -325,10 +359,14 @@ def test_the_loop_judges_by_the_scenario_criterion_not_the_default(arm):
         x_next[2] += 0.03
         return x_next
 
-    for crit, verdict in ((None, "not-settled"), (StabilityCriterion(settle_bound=0.05), "stable"),
-                          (StabilityCriterion(diverge_bound=0.025, abort_bound=3.0), "excursion")):
-        res = simulate(RecordingArm(arm, script), RecordingController(np.zeros((K, 2))), TRAJ, Disturbance(),
-                       K * arm.dt, crit)
+    for crit, verdict in (
+        (None, "not-settled"),
+        (StabilityCriterion(settle_bound=0.05), "stable"),
+        (StabilityCriterion(diverge_bound=0.025, abort_bound=3.0), "excursion"),
+    ):
+        res = simulate(
+            RecordingArm(arm, script), RecordingController(np.zeros((K, 2))), TRAJ, Disturbance(), K * arm.dt, crit
+        )
         assert res.summary.verdict == verdict
         assert res.summary.stable is (verdict == "stable")
         assert res.summary.max_tracking_error == pytest.approx(0.03, abs=1e-12)

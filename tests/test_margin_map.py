@@ -26,8 +26,15 @@ PINNED = tomllib.loads((Path(__file__).parent / "pinned" / "paper.toml").read_te
 def small_map(tmp_path_factory):
     out = tmp_path_factory.mktemp("map")
     with LocalExecutor(2) as ex:
-        m = margin_map(out, ex, onsets=[0.75, 3.2], controllers=("lq", "lm", "lmt"), channels=("state",),
-                       bisection_steps=7, show_progress=False)
+        m = margin_map(
+            out,
+            ex,
+            onsets=[0.75, 3.2],
+            controllers=("lq", "lm", "lmt"),
+            channels=("state",),
+            bisection_steps=7,
+            show_progress=False,
+        )
     return out, m
 
 
@@ -58,17 +65,44 @@ def test_the_map_files_and_the_difference(small_map):
 def test_a_resumed_map_reruns_nothing_and_gives_the_same_map(small_map):
     out, m = small_map
     with LocalExecutor(1) as ex:
-        again = margin_map(out, ex, onsets=[0.75, 3.2], controllers=("lq", "lm", "lmt"), channels=("state",),
-                           bisection_steps=7, resume=True, show_progress=False)
+        again = margin_map(
+            out,
+            ex,
+            onsets=[0.75, 3.2],
+            controllers=("lq", "lm", "lmt"),
+            channels=("state",),
+            bisection_steps=7,
+            resume=True,
+            show_progress=False,
+        )
     assert again["run_info"]["tasks_run_now"] == 0
     assert again["channels"] == m["channels"]
 
 
 def test_the_cli_map_runs_the_torque_channel_and_the_mpc(tmp_path):
     out = tmp_path / "m"
-    proc = subprocess.run([sys.executable, "-m", "robotmpc.cli", "map", "--out", str(out), "--onsets", "3.2:3.2:0.1",
-                           "--controllers", "lmt,mpc", "--channels", "torque", "--bisection-steps", "2",
-                           "--workers", "2"], capture_output=True, text=True)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "robotmpc.cli",
+            "map",
+            "--out",
+            str(out),
+            "--onsets",
+            "3.2:3.2:0.1",
+            "--controllers",
+            "lmt,mpc",
+            "--channels",
+            "torque",
+            "--bisection-steps",
+            "2",
+            "--workers",
+            "2",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 0, proc.stderr
     m = json.loads((out / "map.json").read_text())
     e = m["channels"]["torque"]
@@ -87,6 +121,7 @@ def test_the_onset_grid_and_bad_options():
         map_tasks([1.0], controllers=("pid",))
     with pytest.raises(ValueError, match="before the motion starts"):
         map_tasks([0.1])
-    proc = subprocess.run([sys.executable, "-m", "robotmpc.cli", "map", "--out", "x", "--onsets", "1:2"],
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "robotmpc.cli", "map", "--out", "x", "--onsets", "1:2"], capture_output=True, text=True
+    )
     assert proc.returncode == 2 and "START:STOP:STEP" in proc.stderr

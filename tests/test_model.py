@@ -10,9 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
-
 from conftest import random_states
+from scipy.integrate import solve_ivp
 
 RNG_SEED = 20261212
 
@@ -131,11 +130,27 @@ def test_step_accuracy_against_adaptive_integrator(arm, sym):
     X = random_states(rng, n)
     U = rng.uniform([-90, -15], [90, 15], size=(n, 2))
     F = sym["forward_dynamics"].map(n)
-    ref = solve_ivp(lambda t, s: np.asarray(F(s.reshape(n, 4).T, U.T)).T.ravel(), (0.0, arm.dt), X.ravel(),
-                    method="DOP853", rtol=1e-13, atol=1e-13).y[:, -1].reshape(n, 4)
+    ref = (
+        solve_ivp(
+            lambda t, s: np.asarray(F(s.reshape(n, 4).T, U.T)).T.ravel(),
+            (0.0, arm.dt),
+            X.ravel(),
+            method="DOP853",
+            rtol=1e-13,
+            atol=1e-13,
+        )
+        .y[:, -1]
+        .reshape(n, 4)
+    )
     for i in (0, n // 2, n - 1):
-        alone = solve_ivp(lambda t, s, u=U[i]: arm.forward_dynamics(s, u), (0.0, arm.dt), X[i], method="DOP853",
-                          rtol=1e-13, atol=1e-13).y[:, -1]
+        alone = solve_ivp(
+            lambda t, s, u=U[i]: arm.forward_dynamics(s, u),
+            (0.0, arm.dt),
+            X[i],
+            method="DOP853",
+            rtol=1e-13,
+            atol=1e-13,
+        ).y[:, -1]
         np.testing.assert_allclose(ref[i], alone, rtol=0, atol=1e-12)
     model = np.array([np.abs(arm.step(X[i], U[i]) - ref[i]).max() for i in range(n)])
     plant = np.array([np.abs(arm.plant_step(X[i], U[i]) - ref[i]).max() for i in range(n)])

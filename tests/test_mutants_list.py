@@ -12,7 +12,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-
 from mutants import run, suite
 
 GOOD_FILE = "pkg/mod.py"
@@ -20,8 +19,13 @@ GOOD_TEXT = "def f(x):\n    if x > 0:\n        return 1\n    return 0  # zero\n 
 
 
 def _entry(**overrides) -> dict:
-    entry = {"name": "positive-check-off", "file": GOOD_FILE, "find": "if x > 0:", "replace": "if True:",
-             "why": "the sign test disabled"}
+    entry = {
+        "name": "positive-check-off",
+        "file": GOOD_FILE,
+        "find": "if x > 0:",
+        "replace": "if True:",
+        "why": "the sign test disabled",
+    }
     entry.update(overrides)
     return {k: v for k, v in entry.items() if v is not None}
 
@@ -65,29 +69,33 @@ def test_runner_paths_point_at_this_repository():
 
 
 def test_validator_accepts_a_good_list(tmp_path):
-    path, root = _write_list(tmp_path, _entry(), _entry(name="zero-return-changed", find="return 0  # zero",
-                                                        replace="return 2", count=2))
+    path, root = _write_list(
+        tmp_path, _entry(), _entry(name="zero-return-changed", find="return 0  # zero", replace="return 2", count=2)
+    )
     mutants, problems = run.check_mutants(path, root)
     assert problems == []
     assert [m.name for m in mutants] == ["positive-check-off", "zero-return-changed"]
     assert mutants[1].count == 2
 
 
-@pytest.mark.parametrize("entries, expected", [
-    pytest.param([_entry(find="if x >= 0:")], "occurs 0 times", id="stale-find"),
-    pytest.param([_entry(find="return 0  # zero")], "occurs 2 times", id="find-not-unique"),
-    pytest.param([_entry(find="if x > 0:", count=2)], "occurs 1 times", id="wrong-count"),
-    pytest.param([_entry(), _entry(find="return 0  # zero", count=2)], "duplicate name", id="duplicate-name"),
-    pytest.param([_entry(file="pkg/gone.py")], "does not exist", id="missing-file"),
-    pytest.param([_entry(file="../outside.py")], "inside it", id="file-outside-repo"),
-    pytest.param([_entry(replace="if x > 0:")], "changes nothing", id="replace-equals-find"),
-    pytest.param([_entry(why=None)], "missing key(s) why", id="missing-key"),
-    pytest.param([_entry(fnd="typo")], "unknown key(s) fnd", id="unknown-key"),
-    pytest.param([_entry(name="Positive_Check")], "kebab-case", id="bad-name"),
-    pytest.param([_entry(count=0)], "integer >= 1", id="zero-count"),
-    pytest.param([_entry(count=True)], "integer >= 1", id="bool-count"),
-    pytest.param([_entry(find="")], "`find` is empty", id="empty-find"),
-])
+@pytest.mark.parametrize(
+    "entries, expected",
+    [
+        pytest.param([_entry(find="if x >= 0:")], "occurs 0 times", id="stale-find"),
+        pytest.param([_entry(find="return 0  # zero")], "occurs 2 times", id="find-not-unique"),
+        pytest.param([_entry(find="if x > 0:", count=2)], "occurs 1 times", id="wrong-count"),
+        pytest.param([_entry(), _entry(find="return 0  # zero", count=2)], "duplicate name", id="duplicate-name"),
+        pytest.param([_entry(file="pkg/gone.py")], "does not exist", id="missing-file"),
+        pytest.param([_entry(file="../outside.py")], "inside it", id="file-outside-repo"),
+        pytest.param([_entry(replace="if x > 0:")], "changes nothing", id="replace-equals-find"),
+        pytest.param([_entry(why=None)], "missing key(s) why", id="missing-key"),
+        pytest.param([_entry(fnd="typo")], "unknown key(s) fnd", id="unknown-key"),
+        pytest.param([_entry(name="Positive_Check")], "kebab-case", id="bad-name"),
+        pytest.param([_entry(count=0)], "integer >= 1", id="zero-count"),
+        pytest.param([_entry(count=True)], "integer >= 1", id="bool-count"),
+        pytest.param([_entry(find="")], "`find` is empty", id="empty-find"),
+    ],
+)
 def test_validator_rejects(tmp_path, entries, expected):
     path, root = _write_list(tmp_path, *entries)
     _, problems = run.check_mutants(path, root)
@@ -136,7 +144,8 @@ def test_junit_failures_become_node_ids(tmp_path):
         '<testcase classname="tests.test_a.TestK" name="test_err"><error message="fixture"/></testcase>'
         '<testcase classname="tests.test_a" name="test_skip"><skipped message="no"/></testcase>'
         '<testcase classname="" name="tests.test_b"><error message="collection failure"/></testcase>'
-        '</testsuite></testsuites>')
+        "</testsuite></testsuites>"
+    )
     assert suite.failing_tests(junit, tmp_path) == [
         "tests/test_a.py::TestK::test_err",
         "tests/test_a.py::test_bad[1.5-x]",

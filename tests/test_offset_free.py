@@ -96,8 +96,14 @@ def steady_error(result, from_t=5.5) -> float:
 
 # ---------------------------------------------------------------- analytic case: a constant torque offset
 def test_estimation_error_decays_as_one_minus_gain_to_the_k_at_rest(arm, la, hold, scenario):
-    res = simulate(arm, controller("lm", arm, la, offset_free=True, config=scenario.controller_config), hold,
-                   Disturbance(), 1.0, plant=OffsetPlant(arm, D_TRUE))
+    res = simulate(
+        arm,
+        controller("lm", arm, la, offset_free=True, config=scenario.controller_config),
+        hold,
+        Disturbance(),
+        1.0,
+        plant=OffsetPlant(arm, D_TRUE),
+    )
     d = res.trace.torque_offset
     assert np.array_equal(d[0], [0.0, 0.0])  # no update on the first cycle after reset
     e = d - D_TRUE
@@ -113,10 +119,22 @@ def test_estimation_error_decays_as_one_minus_gain_to_the_k_at_rest(arm, la, hol
 @pytest.mark.parametrize("name", ["lq", "lmt"])
 def test_constant_offset_on_the_paper_trajectory_is_estimated_and_removes_the_steady_error(arm, la, scenario, name):
     plant = OffsetPlant(arm, D_TRUE)
-    on = simulate(arm, controller(name, arm, la, offset_free=True, config=scenario.controller_config),
-                  scenario.trajectory, Disturbance(), scenario.duration, plant=plant)
-    off = simulate(arm, controller(name, arm, la, offset_free=False, config=scenario.controller_config),
-                   scenario.trajectory, Disturbance(), scenario.duration, plant=plant)
+    on = simulate(
+        arm,
+        controller(name, arm, la, offset_free=True, config=scenario.controller_config),
+        scenario.trajectory,
+        Disturbance(),
+        scenario.duration,
+        plant=plant,
+    )
+    off = simulate(
+        arm,
+        controller(name, arm, la, offset_free=False, config=scenario.controller_config),
+        scenario.trajectory,
+        Disturbance(),
+        scenario.duration,
+        plant=plant,
+    )
     e = np.abs(on.trace.torque_offset - D_TRUE).max(axis=1)
     # For an exact model the error obeys e_k = (1 - gain)^k e_0 through the whole motion: stay inside
     # that envelope (1 % + 1e-6 N m of slack for the second-order term and the 8 vs 16 substeps).
@@ -147,7 +165,7 @@ def test_one_deadbeat_step_recovers_the_offset_and_the_estimate_is_clamped_to_th
 
     d = np.array([5.0, -2.0])
     residual = np.abs(one_step(d) - d).max()
-    assert residual < 1e-2   # measured 4.8e-3 N m: F's second-order term in the torque over one period ...
+    assert residual < 1e-2  # measured 4.8e-3 N m: F's second-order term in the torque over one period ...
     assert 3.0 < residual / np.abs(one_step(d / 2) - d / 2).max() < 5.0  # ... which halving d quarters
     np.testing.assert_array_equal(one_step([200.0, -40.0]), [90.0, -15.0])  # clamped to |d| <= u_max
     np.testing.assert_array_equal(one_step([-200.0, 10.0])[0], -90.0)
@@ -157,33 +175,66 @@ def test_one_deadbeat_step_recovers_the_offset_and_the_estimate_is_clamped_to_th
 @pytest.mark.parametrize("name", ["lq", "lm", "lmt"])
 def test_payload_steady_error_with_and_without_offset_free(arm, la, scenario, payload_plant, name):
     cfg = scenario.controller_config
-    on = simulate(arm, controller(name, arm, la, offset_free=True, config=cfg), scenario.trajectory, Disturbance(),
-                  scenario.duration, plant=payload_plant)
-    off = simulate(arm, controller(name, arm, la, offset_free=False, config=cfg), scenario.trajectory,
-                   Disturbance(), scenario.duration, plant=payload_plant)
-    assert steady_error(on) <= 0.002        # measured 7e-5 rad
-    assert steady_error(off) > 0.09         # measured 0.0943 rad
+    on = simulate(
+        arm,
+        controller(name, arm, la, offset_free=True, config=cfg),
+        scenario.trajectory,
+        Disturbance(),
+        scenario.duration,
+        plant=payload_plant,
+    )
+    off = simulate(
+        arm,
+        controller(name, arm, la, offset_free=False, config=cfg),
+        scenario.trajectory,
+        Disturbance(),
+        scenario.duration,
+        plant=payload_plant,
+    )
+    assert steady_error(on) <= 0.002  # measured 7e-5 rad
+    assert steady_error(off) > 0.09  # measured 0.0943 rad
     assert on.summary.verdict == "stable" and off.summary.verdict == "not-settled"
     # The estimate at rest is the payload's gravity torque the model lacks (the plan ends held at q_end).
     q1, q2 = scenario.trajectory.q_end
-    g_payload = 1.0 * arm.params.g * np.array([arm.params.l1 * np.cos(q1) + arm.params.l2 * np.cos(q1 + q2),
-                                               arm.params.l2 * np.cos(q1 + q2)])
+    g_payload = (
+        1.0
+        * arm.params.g
+        * np.array([arm.params.l1 * np.cos(q1) + arm.params.l2 * np.cos(q1 + q2), arm.params.l2 * np.cos(q1 + q2)])
+    )
     np.testing.assert_allclose(on.trace.torque_offset[-1], -g_payload, rtol=1e-3, atol=1e-3)
 
 
 def test_payload_with_the_mpc_peer(arm, la, scenario, payload_plant):
-    on = simulate(arm, controller("mpc", arm, la, offset_free=True, config=scenario.controller_config),
-                  scenario.trajectory, Disturbance(), scenario.duration, plant=payload_plant)
+    on = simulate(
+        arm,
+        controller("mpc", arm, la, offset_free=True, config=scenario.controller_config),
+        scenario.trajectory,
+        Disturbance(),
+        scenario.duration,
+        plant=payload_plant,
+    )
     assert steady_error(on) <= 0.002
 
 
 def test_heavier_link_2_settles_below_the_stability_bound_only_with_offset_free(arm, la, scenario, params):
     plant = TwinPlant(PlantSpec(m2_scale=1.2), params)
-    on = simulate(arm, controller("lmt", arm, la, offset_free=True, config=scenario.controller_config),
-                  scenario.trajectory, Disturbance(), scenario.duration, plant=plant)
-    off = simulate(arm, controller("lmt", arm, la, offset_free=False, config=scenario.controller_config),
-                   scenario.trajectory, Disturbance(), scenario.duration, plant=plant)
-    assert steady_error(on) < 0.02 and on.summary.verdict == "stable"    # 4e-5 rad; 0.014 rad at most over the run
+    on = simulate(
+        arm,
+        controller("lmt", arm, la, offset_free=True, config=scenario.controller_config),
+        scenario.trajectory,
+        Disturbance(),
+        scenario.duration,
+        plant=plant,
+    )
+    off = simulate(
+        arm,
+        controller("lmt", arm, la, offset_free=False, config=scenario.controller_config),
+        scenario.trajectory,
+        Disturbance(),
+        scenario.duration,
+        plant=plant,
+    )
+    assert steady_error(on) < 0.02 and on.summary.verdict == "stable"  # 4e-5 rad; 0.014 rad at most over the run
     assert steady_error(off) > 0.02 and off.summary.verdict == "not-settled"  # 0.0447 rad
 
 
@@ -192,9 +243,17 @@ def test_default_gain_keeps_the_paper_late_scenarios_stable(arm, la, name):
     # Why the default is 0.07 and not 0.1: the paper's state kicks look like a torque to the observer,
     # and a faster observer turns these stable runs into an excursion (measured 0.798 vs 1.035 rad).
     sc = {s.name: s for s in paper_scenarios()}[name]
-    runs = {g: simulate(arm, controller(sc.controller, arm, la, offset_free=True, config=sc.controller_config,
-                                        observer_gain=g), sc.trajectory, sc.disturbance, sc.duration, sc.stability)
-            for g in (GAIN, 0.1)}
+    runs = {
+        g: simulate(
+            arm,
+            controller(sc.controller, arm, la, offset_free=True, config=sc.controller_config, observer_gain=g),
+            sc.trajectory,
+            sc.disturbance,
+            sc.duration,
+            sc.stability,
+        )
+        for g in (GAIN, 0.1)
+    }
     assert GAIN == 0.07
     assert runs[GAIN].summary.verdict == "stable" and runs[GAIN].summary.max_tracking_error < 0.85
     assert runs[0.1].summary.verdict == "excursion"
@@ -203,8 +262,14 @@ def test_default_gain_keeps_the_paper_late_scenarios_stable(arm, la, name):
 # ---------------------------------------------------------------- measurement noise
 def test_estimate_noise_at_rest_matches_the_stationary_covariance(arm, la, hold, scenario):
     spec = PlantSpec(noise_std=(0.0, 0.01, 0.0, 0.01), noise_seed=1)
-    res = simulate(arm, controller("lq", arm, la, offset_free=True, config=scenario.controller_config), hold,
-                   Disturbance(), 20.0, plant=ModelPlant(spec, arm.params, arm=arm))
+    res = simulate(
+        arm,
+        controller("lq", arm, la, offset_free=True, config=scenario.controller_config),
+        hold,
+        Disturbance(),
+        20.0,
+        plant=ModelPlant(spec, arm.params, arm=arm),
+    )
     assert res.summary.verdict == "stable" and res.summary.max_tracking_error < 0.005
     measured = res.trace.torque_offset[100:].std(axis=0)
     # e_k = a e_{k-1} + g B^+ (n_k - A n_{k-1}), a = 1 - g (the noise enters both ends of the innovation):
@@ -218,8 +283,8 @@ def test_estimate_noise_at_rest_matches_the_stationary_covariance(arm, la, hold,
     analytic = np.sqrt(np.diag(g * g * (Bp @ S @ Bp.T + Bp @ M @ S @ M.T @ Bp.T / (1.0 - a * a))))
     white = np.sqrt(np.diag(g / (2.0 - g) * Bp @ S @ Bp.T))  # as if the innovation's noise were white
     np.testing.assert_allclose(measured, analytic, rtol=0.25)  # measured 0.158 / 0.049 N m, analytic 0.156 / 0.048
-    assert np.all(measured < 0.5 * white)                      # the white-noise figure: 0.418 / 0.130 N m
-    assert np.all(measured < 0.02 * arm_limits())               # negligible against the torque limits
+    assert np.all(measured < 0.5 * white)  # the white-noise figure: 0.418 / 0.130 N m
+    assert np.all(measured < 0.02 * arm_limits())  # negligible against the torque limits
 
 
 def arm_limits():
@@ -254,7 +319,7 @@ def test_estimate_does_not_wind_up_while_the_torque_saturates(arm, la, hold, sce
     saturated = np.any(np.abs(tr.u_command) > arm_limits() + 1e-9, axis=1)
     assert runs[OffsetFree].summary.saturated_steps >= 550 and saturated[100:].all()
     err = np.abs(tr.torque_offset - d_true).max(axis=1)
-    assert err[100:].max() < 0.01    # converged ((1 - g)^100 * 8 = 0.006 N m) and stays while saturated
+    assert err[100:].max() < 0.01  # converged ((1 - g)^100 * 8 = 0.006 N m) and stays while saturated
     assert np.all(np.abs(tr.torque_offset) <= arm_limits())
     # Fed the command, the same observer reads the clipped torque as a deficit and winds up to the clamp.
     wound = np.abs(runs[CommandFed].trace.torque_offset[-1] - d_true).max()
@@ -266,8 +331,14 @@ def test_reset_gives_the_same_commands_as_a_fresh_controller(arm, la, scenario):
     cfg = dataclasses.replace(scenario.controller_config, offset_free=True)
     plant = OffsetPlant(arm, D_TRUE)
     # A recorded run with the paper's late state disturbance (the QP, the tail and the estimate all work).
-    rec = simulate(arm, controller("lmt", arm, la, offset_free=True, config=cfg), scenario.trajectory,
-                   scenario.disturbance, 3.6, plant=plant)
+    rec = simulate(
+        arm,
+        controller("lmt", arm, la, offset_free=True, config=cfg),
+        scenario.trajectory,
+        scenario.disturbance,
+        3.6,
+        plant=plant,
+    )
     used = controller("lmt", arm, la, offset_free=True, config=cfg)
     simulate(arm, used, scenario.trajectory, Disturbance(), 1.0, plant=OffsetPlant(arm, [3.0, 1.0]))
     assert np.abs(used.torque_offset).max() > 1.0
@@ -279,8 +350,8 @@ def test_reset_gives_the_same_commands_as_a_fresh_controller(arm, la, scenario):
     constrained = 0
     for k in range(rec.summary.steps):
         u_prev = nom.u[0] if k == 0 else tr.u[k - 1]
-        args = (tr.x[k] - nom.x[k], nom.u[k:k + N])
-        kw = dict(x=tr.x[k], u_prev=u_prev, x_nominal=nom.x[k + 1:k + 1 + N])
+        args = (tr.x[k] - nom.x[k], nom.u[k : k + N])
+        kw = dict(x=tr.x[k], u_prev=u_prev, x_nominal=nom.x[k + 1 : k + 1 + N])
         a, b = used.compute(*args, **kw), fresh.compute(*args, **kw)
         assert np.array_equal(a.du, b.du) and np.array_equal(a.torque_offset, b.torque_offset), k
         assert (a.alpha, a.beta, a.status) == (b.alpha, b.beta, b.status), k
@@ -356,8 +427,9 @@ def test_config_validates_and_records_the_offset_free_settings():
 def test_make_controller_wraps_only_when_asked(arm, la, scenario, name, cls):
     plain = make_controller(name, scenario, arm, la)
     assert type(plain) is cls and not scenario.controller_config.offset_free
-    on = dataclasses.replace(scenario, controller_config=dataclasses.replace(scenario.controller_config,
-                                                                           offset_free=True, observer_gain=0.2))
+    on = dataclasses.replace(
+        scenario, controller_config=dataclasses.replace(scenario.controller_config, offset_free=True, observer_gain=0.2)
+    )
     wrapped = make_controller(name, on, arm, la)
     assert isinstance(wrapped, OffsetFree) and type(wrapped.inner) is cls
     assert wrapped.gain == 0.2 and wrapped.arm is arm and wrapped.config is on.controller_config

@@ -19,9 +19,22 @@ def test_frozen():
 
 @pytest.mark.parametrize(
     "field, value",
-    [("m1", 0.0), ("m2", -1.0), ("l1", 0.0), ("l2", -0.1), ("I1", 0.0), ("I2", -1e-3),
-     ("lc1", -0.1), ("dt", 0.0), ("g", -9.81), ("m1", float("nan")), ("dt", float("inf")),
-     ("substeps", 0), ("plant_substeps", 2.5), ("m1", "5")],
+    [
+        ("m1", 0.0),
+        ("m2", -1.0),
+        ("l1", 0.0),
+        ("l2", -0.1),
+        ("I1", 0.0),
+        ("I2", -1e-3),
+        ("lc1", -0.1),
+        ("dt", 0.0),
+        ("g", -9.81),
+        ("m1", float("nan")),
+        ("dt", float("inf")),
+        ("substeps", 0),
+        ("plant_substeps", 2.5),
+        ("m1", "5"),
+    ],
 )
 def test_invalid_field_is_named(field, value):
     with pytest.raises(ValueError, match=field):

@@ -11,7 +11,8 @@ import json
 import numpy as np
 import pytest
 
-from robotmpc.bench import BENCH_SCHEMA, main as bench_main
+from robotmpc.bench import BENCH_SCHEMA
+from robotmpc.bench import main as bench_main
 from robotmpc.controllers import LMT, ControllerConfig, CycleLinearAlgebra
 from robotmpc.controllers.mpc import MPC
 from robotmpc.controllers.naive import CasadiModel, NaiveLinearAlgebra
@@ -26,10 +27,22 @@ def late():
 
 def test_naive_lmt_is_the_same_algorithm(arm, late):
     """scipy + CasADi-call LMT and the generated pipeline give the same closed loop."""
-    fast = simulate(arm, LMT(late.controller_config, arm=arm, linalg=CycleLinearAlgebra()), late.trajectory,
-                    late.disturbance, late.duration, late.stability)
-    naive = simulate(arm, LMT(late.controller_config, arm=CasadiModel(arm), linalg=NaiveLinearAlgebra()),
-                     late.trajectory, late.disturbance, late.duration, late.stability)
+    fast = simulate(
+        arm,
+        LMT(late.controller_config, arm=arm, linalg=CycleLinearAlgebra()),
+        late.trajectory,
+        late.disturbance,
+        late.duration,
+        late.stability,
+    )
+    naive = simulate(
+        arm,
+        LMT(late.controller_config, arm=CasadiModel(arm), linalg=NaiveLinearAlgebra()),
+        late.trajectory,
+        late.disturbance,
+        late.duration,
+        late.stability,
+    )
     assert fast.trace.status == naive.trace.status
     np.testing.assert_allclose(naive.trace.x, fast.trace.x, atol=1e-6)
     assert naive.summary.J == pytest.approx(fast.summary.J, rel=1e-6)
@@ -69,8 +82,18 @@ def test_brief_benchmark_record_has_the_fields(tmp_path, capsys):
     assert data["schema"] == BENCH_SCHEMA
     for key in ("cpu", "cores", "python", "packages"):
         assert key in data["machine"]
-    assert set(data["controllers"]) == {"lq", "lm", "lmt", "mpc", "lq-python", "lm-python", "lmt-python",
-                                        "mpc-python", "naive", "do-mpc"}
+    assert set(data["controllers"]) == {
+        "lq",
+        "lm",
+        "lmt",
+        "mpc",
+        "lq-python",
+        "lm-python",
+        "lmt-python",
+        "mpc-python",
+        "naive",
+        "do-mpc",
+    }
     for name, c in data["controllers"].items():
         assert data["cycles"][name] >= (30 if name == "do-mpc" else 300)
         assert set(c["total_us"]) == {"min", "p50", "p99", "p999", "max"}
@@ -79,9 +102,15 @@ def test_brief_benchmark_record_has_the_fields(tmp_path, capsys):
         assert set(c["phases_us"]) == {"model", "gains", "cost_matrix", "constraints", "qp"}
         for key in ("misses_10ms", "misses_1ms", "J"):
             assert key in c
-    for key in ("lmt_c_speedup_over_python_p50", "lq_c_speedup_over_python_p99", "mpc_c_speedup_over_python_p50",
-                "lmt_speedup_over_mpc_p50", "lmt_speedup_over_mpc_python_p50", "lmt_speedup_over_do_mpc_p50",
-                "J_lmt_over_J_mpc"):
+    for key in (
+        "lmt_c_speedup_over_python_p50",
+        "lq_c_speedup_over_python_p99",
+        "mpc_c_speedup_over_python_p50",
+        "lmt_speedup_over_mpc_p50",
+        "lmt_speedup_over_mpc_python_p50",
+        "lmt_speedup_over_do_mpc_p50",
+        "J_lmt_over_J_mpc",
+    ):
         assert key in data["ratios"], key
     # The same runs on both backends: the same J (partial runs of 50 cycles each here).
     for c in ("lq", "lm", "lmt", "mpc"):

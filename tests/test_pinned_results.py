@@ -12,8 +12,8 @@ import re
 from pathlib import Path
 
 import pytest
-
 from pinned.extract import TOLERANCES, compare, load_pinned, pinned_view
+
 from robotmpc.scenarios import paper_scenarios
 
 README = Path(__file__).resolve().parents[1] / "README.md"
@@ -33,32 +33,43 @@ def fresh(reproduced):
 
 def test_fresh_reproduction_matches_the_pinned_results(fresh, pinned):
     differences = compare(fresh, pinned)
-    assert not differences, ("the published results moved (if intended: `make pin`, review and commit "
-                             "tests/pinned/paper.toml):\n" + "\n".join(differences))
+    assert not differences, (
+        "the published results moved (if intended: `make pin`, review and commit "
+        "tests/pinned/paper.toml):\n" + "\n".join(differences)
+    )
 
 
 def test_the_pinned_file_covers_every_paper_scenario_claim_and_window(pinned):
     assert set(pinned["scenarios"]) == {s.name for s in paper_scenarios()}
-    assert set(pinned["claims"]) == {"lq-unstable-late", "lm-stable-late", "lmt-stable-late",
-                                     "lmt-cheaper-than-lm-late", "alpha-returns-to-zero", "lm-fails-early",
-                                     "lmt-stable-early"}
+    assert set(pinned["claims"]) == {
+        "lq-unstable-late",
+        "lm-stable-late",
+        "lmt-stable-late",
+        "lmt-cheaper-than-lm-late",
+        "alpha-returns-to-zero",
+        "lm-fails-early",
+        "lmt-stable-early",
+    }
     assert set(pinned["sweep"]) == {"late", "early"}
     for w in pinned["sweep"].values():
         assert {"lq", "lm", "lmt"} <= set(w)
 
 
 # The comparison itself must be able to fail, at its stated tolerances.
-@pytest.mark.parametrize("path, value, caught", [
-    (("scenarios", "lm-late", "J"), 39980.05105119254 * (1 + 2e-6), True),
-    (("scenarios", "lm-late", "J"), 39980.05105119254 * (1 + 2e-7), False),
-    (("scenarios", "lm-late", "max_tracking_error"), 0.5348160181144397 + 2e-6, True),
-    (("scenarios", "lm-late", "max_tracking_error"), 0.5348160181144397 + 2e-7, False),
-    (("scenarios", "lm-late", "saturated_steps"), 17, True),
-    (("scenarios", "lm-late", "verdict"), "not-settled", True),
-    (("claims", "lm-fails-early", "holds"), True, True),
-    (("sweep", "late", "lmt", "limit"), 0.34113281250000005 + 2e-5, True),
-    (("sweep", "late", "lmt", "grid"), "0.00-0.36 stable; 0.38 excursion; 0.40-0.60 diverged", True),
-])
+@pytest.mark.parametrize(
+    "path, value, caught",
+    [
+        (("scenarios", "lm-late", "J"), 39980.05105119254 * (1 + 2e-6), True),
+        (("scenarios", "lm-late", "J"), 39980.05105119254 * (1 + 2e-7), False),
+        (("scenarios", "lm-late", "max_tracking_error"), 0.5348160181144397 + 2e-6, True),
+        (("scenarios", "lm-late", "max_tracking_error"), 0.5348160181144397 + 2e-7, False),
+        (("scenarios", "lm-late", "saturated_steps"), 17, True),
+        (("scenarios", "lm-late", "verdict"), "not-settled", True),
+        (("claims", "lm-fails-early", "holds"), True, True),
+        (("sweep", "late", "lmt", "limit"), 0.34113281250000005 + 2e-5, True),
+        (("sweep", "late", "lmt", "grid"), "0.00-0.36 stable; 0.38 excursion; 0.40-0.60 diverged", True),
+    ],
+)
 def test_compare_catches_a_change_beyond_tolerance(pinned, path, value, caught):
     import copy
 
@@ -87,6 +98,7 @@ def test_tolerances_are_the_documented_ones():
 
 # ------------------------------------------------------------- README quotes them
 
+
 def _first_of_each(grid: str) -> dict[str, str]:
     """First grid amplitude of each verdict, from the pinned run string."""
     first = {}
@@ -100,8 +112,10 @@ def test_readme_quotes_the_pinned_numbers(pinned):
     text = README.read_text()
     figures = {s.name: s.figure for s in paper_scenarios()}
     for name, s in pinned["scenarios"].items():
-        row = (f"| {name} | {s['controller'].upper()} | {figures[name]} | {s['verdict']} | {s['J']:.0f} | "
-               f"{s['max_tracking_error']:.3f} | {s['saturated_steps']} | {s['infeasible_steps']} |")
+        row = (
+            f"| {name} | {s['controller'].upper()} | {figures[name]} | {s['verdict']} | {s['J']:.0f} | "
+            f"{s['max_tracking_error']:.3f} | {s['saturated_steps']} | {s['infeasible_steps']} |"
+        )
         assert row in text, f"README's run table should have the row {row}"
     for cid, c in pinned["claims"].items():
         m = re.search(rf"^\| `{re.escape(cid)}` \| ([^|]*)\|", text, re.M)
@@ -110,8 +124,11 @@ def test_readme_quotes_the_pinned_numbers(pinned):
     change = pinned["claims"]["lmt-cheaper-than-lm-late"]["numbers"]["change_percent"]
     assert f"{change:+.2f}%" in text
     for wname, w in pinned["sweep"].items():
-        row = f"| {wname} {w['t_on']:g}-{w['t_off']:g} s | " + " | ".join(
-            f"{w[c]['limit']:.4f}" for c in ("lq", "lm", "lmt")) + " |"
+        row = (
+            f"| {wname} {w['t_on']:g}-{w['t_off']:g} s | "
+            + " | ".join(f"{w[c]['limit']:.4f}" for c in ("lq", "lm", "lmt"))
+            + " |"
+        )
         assert row in text, f"README's sweep table should have the row {row}"
         for c in ("lq", "lm", "lmt"):
             first = _first_of_each(w[c]["grid"])

@@ -24,9 +24,9 @@ import pytest
 
 mujoco = pytest.importorskip("mujoco")
 
+from conftest import random_states  # noqa: E402
 from scipy.integrate import solve_ivp  # noqa: E402
 
-from conftest import random_states  # noqa: E402
 from robotmpc.plants import PlantSpec, lumped_payload, make_plant, plant_params  # noqa: E402
 from robotmpc.plants import mujoco as mj_engine  # noqa: E402
 from robotmpc.plants.mujoco import DEFAULT_SUBSTEPS, MujocoPlant  # noqa: E402
@@ -64,6 +64,7 @@ def nominal(params) -> MujocoPlant:
 
 
 # --- the nominal arm ---------------------------------------------------------------------------
+
 
 def test_accelerations_equal_forward_dynamics(arm, nominal):
     xs, us = _points(RNG_SEED, 300)
@@ -113,6 +114,7 @@ def test_make_plant_builds_the_mujoco_engine(params):
 
 
 # --- a mismatched plant ------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("mp", [0.5, 1.0, 2.0])
 @pytest.mark.parametrize("offset", [0.0, -0.1, 0.03])
@@ -170,8 +172,9 @@ def test_viscous_damping_is_torque_minus_b_dq(params, sym):
     assert worst < 1e-10
     # and over a period (explicit in MuJoCo's RK4): the adaptive solution of the damped arm
     for x, u in zip(xs[:5], us[:5]):
-        ref = solve_ivp(lambda t, s: f(s, u - b * s[[1, 3]]), (0.0, params.dt), x, method="DOP853",
-                        rtol=1e-12, atol=1e-12).y[:, -1]
+        ref = solve_ivp(
+            lambda t, s: f(s, u - b * s[[1, 3]]), (0.0, params.dt), x, method="DOP853", rtol=1e-12, atol=1e-12
+        ).y[:, -1]
         np.testing.assert_allclose(plant.step(x, u), ref, rtol=0, atol=1e-8)
 
 
@@ -213,8 +216,9 @@ def test_coulomb_above_the_breakaway_is_ideal(arm, sym, coulomb, params):
         u = arm.lagrange(x[[0, 2]], x[[1, 3]])[2] + 3.0 * C * s
         if np.any(np.sign(f(x, u)[[1, 3]]) != s):
             continue  # the inertial coupling moves a joint against its imbalance: not this case
-        ref = solve_ivp(lambda t, z: f(z, u - C * s), (0.0, params.dt), x, method="DOP853",
-                        rtol=1e-12, atol=1e-12).y[:, -1]
+        ref = solve_ivp(lambda t, z: f(z, u - C * s), (0.0, params.dt), x, method="DOP853", rtol=1e-12, atol=1e-12).y[
+            :, -1
+        ]
         np.testing.assert_allclose(coulomb.step(x, u), ref, rtol=0, atol=1e-8)
         checked += 1
 
@@ -230,14 +234,21 @@ def test_coulomb_decelerates_a_moving_joint_by_c(arm, sym, nominal, coulomb, par
     rng = np.random.default_rng(RNG_SEED + 22)
     worst = 0.0
     for _ in range(20):
-        x = np.array([rng.uniform(-np.pi, np.pi), rng.choice([-1, 1]) * rng.uniform(0.5, 3.0),
-                      rng.uniform(-np.pi, np.pi), rng.choice([-1, 1]) * rng.uniform(0.5, 3.0)])
+        x = np.array(
+            [
+                rng.uniform(-np.pi, np.pi),
+                rng.choice([-1, 1]) * rng.uniform(0.5, 3.0),
+                rng.uniform(-np.pi, np.pi),
+                rng.choice([-1, 1]) * rng.uniform(0.5, 3.0),
+            ]
+        )
         D, h, c = arm.lagrange(x[[0, 2]], x[[1, 3]])
         u = c + h + rng.uniform(-1.0, 1.0, 2)
         s = np.sign(x[[1, 3]])
         assert _rel_err(coulomb.accelerations(x, u), f(x, u - C * s)[[1, 3]]) < 1e-10
-        ref = solve_ivp(lambda t, z: f(z, u - C * s), (0.0, params.dt), x, method="DOP853",
-                        rtol=1e-12, atol=1e-12).y[:, -1]
+        ref = solve_ivp(lambda t, z: f(z, u - C * s), (0.0, params.dt), x, method="DOP853", rtol=1e-12, atol=1e-12).y[
+            :, -1
+        ]
         after = coulomb.step(x, u)
         np.testing.assert_allclose(after, ref, rtol=0, atol=1e-8)
         slowed = (after - nominal.step(x, u))[[1, 3]]
@@ -247,6 +258,7 @@ def test_coulomb_decelerates_a_moving_joint_by_c(arm, sym, nominal, coulomb, par
 
 
 # --- the model written ------------------------------------------------------------------------
+
 
 def test_mjcf_has_no_limits_contacts_or_clipping(params):
     plant = MujocoPlant(_mj(payload_kg=1.0, coulomb=(1.0, 0.5), viscous=(0.2, 0.1)), params)
@@ -304,6 +316,7 @@ def test_missing_mujoco_says_how_to_install(monkeypatch):
 
 # --- the closed loop ---------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("name", ["lq-late", "lm-late", "lmt-late", "lq-early", "lm-early", "lmt-early"])
 def test_closed_loop_reproduces_the_model_plant(arm, name):
     """Every paper scenario, its [plant] engine set to MuJoCo through the
@@ -317,6 +330,9 @@ def test_closed_loop_reproduces_the_model_plant(arm, name):
     assert result.plant["engine"] == "mujoco"
     s = result.summary
     assert s.J == pytest.approx(pinned["J"], rel=1e-6)  # seen: 6e-15 relative on lmt-late
-    assert (s.verdict, s.saturated_steps, s.infeasible_steps) == \
-        (pinned["verdict"], pinned["saturated_steps"], pinned["infeasible_steps"])
+    assert (s.verdict, s.saturated_steps, s.infeasible_steps) == (
+        pinned["verdict"],
+        pinned["saturated_steps"],
+        pinned["infeasible_steps"],
+    )
     assert s.max_tracking_error == pytest.approx(pinned["max_tracking_error"], abs=1e-6)

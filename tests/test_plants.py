@@ -57,8 +57,8 @@ def test_measurement_noise_is_seeded_gaussian_and_absent_by_default():
     a = np.array([p.measure(x) for _ in range(20000)]) - x
     p.reset()
     b = np.array([p.measure(x) for _ in range(20000)]) - x
-    np.testing.assert_array_equal(a, b)                      # reset restarts the same sequence
-    np.testing.assert_array_equal(a[:, [0, 2]], 0.0)          # only the noisy states move
+    np.testing.assert_array_equal(a, b)  # reset restarts the same sequence
+    np.testing.assert_array_equal(a[:, [0, 2]], 0.0)  # only the noisy states move
     np.testing.assert_allclose(a.std(axis=0)[[1, 3]], [0.01, 0.02], rtol=0.03)
     np.testing.assert_allclose(a.mean(axis=0)[[1, 3]], 0.0, atol=5e-4)
     other = Echo(PlantSpec(noise_std=std, noise_seed=6))
@@ -88,7 +88,7 @@ def test_a_payload_lumped_into_link_2_matches_statics_and_the_rod_inertia():
         assert tau[1] == pytest.approx(p.g * (p.m2 * p.l2 / 2 + mp * r), rel=1e-12)
         # a unit acceleration of joint 2 alone, at rest: tau2 - gravity = D22, the inertia about joint 2
         tau_acc = np.array(f(zero, zero, np.array([0.0, 1.0]))).ravel() - tau
-        assert tau_acc[1] == pytest.approx(p.m2 * p.l2 ** 2 / 3 + mp * r ** 2, rel=1e-12)
+        assert tau_acc[1] == pytest.approx(p.m2 * p.l2**2 / 3 + mp * r**2, rel=1e-12)
     assert lumped_payload(p, 0.0) is p
 
 
@@ -100,20 +100,23 @@ def test_mass_scales_scale_mass_and_inertia_of_each_link():
     assert plant_params(PlantSpec(), p) is p
 
 
-@pytest.mark.parametrize("kwargs, message", [
-    ({"engine": "bullet"}, "plant.engine must be one of"),
-    ({"payload_kg": -1.0}, "plant.payload_kg"),
-    ({"payload_kg": float("nan")}, "plant.payload_kg"),
-    ({"m2_scale": 0.0}, "plant.m2_scale"),
-    ({"viscous": (0.1,)}, "plant.viscous must be a list of 2"),
-    ({"coulomb": (0.1, -0.1), "engine": "mujoco"}, "plant.coulomb entries"),
-    ({"noise_std": (0, 0, 0)}, "plant.noise_std must be a list of 4"),
-    ({"noise_seed": 1.5}, "plant.noise_seed"),
-    ({"delay_periods": -1}, "plant.delay_periods"),
-    ({"delay_periods": True}, "plant.delay_periods"),
-    ({"viscous": (0.5, 0.5)}, "need engine = \"mujoco\""),
-    ({"payload_offset": "far"}, "plant.payload_offset"),
-])
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"engine": "bullet"}, "plant.engine must be one of"),
+        ({"payload_kg": -1.0}, "plant.payload_kg"),
+        ({"payload_kg": float("nan")}, "plant.payload_kg"),
+        ({"m2_scale": 0.0}, "plant.m2_scale"),
+        ({"viscous": (0.1,)}, "plant.viscous must be a list of 2"),
+        ({"coulomb": (0.1, -0.1), "engine": "mujoco"}, "plant.coulomb entries"),
+        ({"noise_std": (0, 0, 0)}, "plant.noise_std must be a list of 4"),
+        ({"noise_seed": 1.5}, "plant.noise_seed"),
+        ({"delay_periods": -1}, "plant.delay_periods"),
+        ({"delay_periods": True}, "plant.delay_periods"),
+        ({"viscous": (0.5, 0.5)}, 'need engine = "mujoco"'),
+        ({"payload_offset": "far"}, "plant.payload_offset"),
+    ],
+)
 def test_bad_plant_specs_fail_naming_the_key(kwargs, message):
     with pytest.raises(ValueError, match=message):
         PlantSpec(**kwargs)
@@ -141,23 +144,31 @@ def _with_plant(tmp_path, section: str):
 
 
 def test_a_plant_section_is_read_key_by_key(tmp_path):
-    sc = load_scenario(_with_plant(tmp_path, 'engine = "mujoco"\npayload_kg = 1\npayload_offset = -0.05\n'
-                                   'viscous = [0.5, 0.25]\ncoulomb = [0.1, 0.0]\nm1_scale = 1.1\nm2_scale = 0.8\n'
-                                   'noise_std = [0.0, 0.01, 0.0, 0.01]\nnoise_seed = 3\ndelay_periods = 1'))
+    sc = load_scenario(
+        _with_plant(
+            tmp_path,
+            'engine = "mujoco"\npayload_kg = 1\npayload_offset = -0.05\n'
+            "viscous = [0.5, 0.25]\ncoulomb = [0.1, 0.0]\nm1_scale = 1.1\nm2_scale = 0.8\n"
+            "noise_std = [0.0, 0.01, 0.0, 0.01]\nnoise_seed = 3\ndelay_periods = 1",
+        )
+    )
     assert sc.plant == PlantSpec("mujoco", 1.0, -0.05, (0.5, 0.25), (0.1, 0.0), 1.1, 0.8, (0.0, 0.01, 0.0, 0.01), 3, 1)
     # The controller's model and the nominal torques keep the [arm] model.
     assert sc.arm == ArmParams()
     assert load_scenario(PAPER_SCENARIO_DIR / "lmt-late.toml").plant == PlantSpec()
 
 
-@pytest.mark.parametrize("section, message", [
-    ("payload = 1.0", "unknown key 'payload' in \\[plant\\]"),
-    ('payload_kg = "1"', "\\[plant\\] payload_kg must be float"),
-    ("delay_periods = 0.5", "\\[plant\\] delay_periods must be int"),
-    ("viscous = [0.5, 0.5]", "\\[plant\\] plant.viscous and plant.coulomb need engine"),
-    ('engine = "mujoco"\nnoise_std = [0.1, 0.1]', "\\[plant\\] plant.noise_std must be a list of 4"),
-    ("m2_scale = -0.2", "\\[plant\\] plant.m2_scale"),
-])
+@pytest.mark.parametrize(
+    "section, message",
+    [
+        ("payload = 1.0", "unknown key 'payload' in \\[plant\\]"),
+        ('payload_kg = "1"', "\\[plant\\] payload_kg must be float"),
+        ("delay_periods = 0.5", "\\[plant\\] delay_periods must be int"),
+        ("viscous = [0.5, 0.5]", "\\[plant\\] plant.viscous and plant.coulomb need engine"),
+        ('engine = "mujoco"\nnoise_std = [0.1, 0.1]', "\\[plant\\] plant.noise_std must be a list of 4"),
+        ("m2_scale = -0.2", "\\[plant\\] plant.m2_scale"),
+    ],
+)
 def test_bad_plant_sections_fail_naming_the_file_section_and_key(tmp_path, section, message):
     path = _with_plant(tmp_path, section)
     with pytest.raises(ScenarioError, match=message) as exc:
@@ -169,8 +180,9 @@ def test_a_run_record_holds_both_models(arm, tmp_path):
     from robotmpc.runs import run_record, run_scenario
 
     sc = load_scenario(_with_plant(tmp_path, "delay_periods = 1\nnoise_std = [0.0, 0.001, 0.0, 0.001]"))
-    sc = dataclasses.replace(sc, duration=2.0, disturbance=dataclasses.replace(sc.disturbance, channel="none",
-                                                                                 amplitude=()))
+    sc = dataclasses.replace(
+        sc, duration=2.0, disturbance=dataclasses.replace(sc.disturbance, channel="none", amplitude=())
+    )
     rec = run_record(sc, run_scenario(sc, arm))
     assert rec["config"]["arm"] == ArmParams().to_dict()
     plant = rec["config"]["plant"]

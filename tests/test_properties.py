@@ -20,8 +20,12 @@ from robotmpc.contract import InputError
 from robotmpc.controllers import LM, LMT, LQ, ControllerConfig, ControlStatus
 
 N = 50
-SETTINGS = settings(derandomize=True, max_examples=150, deadline=None,
-                    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+SETTINGS = settings(
+    derandomize=True,
+    max_examples=150,
+    deadline=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
+)
 ANGLE, RATE = 3 * math.pi, 50.0
 
 
@@ -46,10 +50,18 @@ def controllers(arm, la):
 
 
 @SETTINGS
-@given(x=states, dx=deviations, u_prev=torques, u_nom=torques, name=st.sampled_from(["lq", "lm", "lmt"]),
-       policy=st.sampled_from(["saturate", "soft"]), backend=st.sampled_from(["c", "python"]))
-def test_every_input_inside_the_contract_gives_a_finite_checked_command(controllers, x, dx, u_prev, u_nom, name,
-                                                                        policy, backend):
+@given(
+    x=states,
+    dx=deviations,
+    u_prev=torques,
+    u_nom=torques,
+    name=st.sampled_from(["lq", "lm", "lmt"]),
+    policy=st.sampled_from(["saturate", "soft"]),
+    backend=st.sampled_from(["c", "python"]),
+)
+def test_every_input_inside_the_contract_gives_a_finite_checked_command(
+    controllers, x, dx, u_prev, u_nom, name, policy, backend
+):
     ctrl = controllers[(name, policy, backend)]
     U = np.tile(u_nom, (N, 1))
     r = ctrl.compute(dx, U, x=x, u_prev=u_prev)
@@ -63,13 +75,18 @@ def test_every_input_inside_the_contract_gives_a_finite_checked_command(controll
         assert r.max_violation <= ctrl.config.osqp.constraint_tol
 
 
-bad_entries = st.one_of(st.just(math.nan), st.just(math.inf), st.just(-math.inf),
-                        st.floats(101.0, 1e300), st.floats(-1e300, -101.0))
+bad_entries = st.one_of(
+    st.just(math.nan), st.just(math.inf), st.just(-math.inf), st.floats(101.0, 1e300), st.floats(-1e300, -101.0)
+)
 
 
 @SETTINGS
-@given(index=st.integers(0, 3), value=bad_entries, backend=st.sampled_from(["c", "python"]),
-       name=st.sampled_from(["lq", "lmt"]))
+@given(
+    index=st.integers(0, 3),
+    value=bad_entries,
+    backend=st.sampled_from(["c", "python"]),
+    name=st.sampled_from(["lq", "lmt"]),
+)
 def test_every_deviation_outside_the_contract_is_one_named_input_error(controllers, index, value, backend, name):
     ctrl = controllers[(name, "saturate", backend)]
     dx = np.zeros(4)
@@ -80,9 +97,11 @@ def test_every_deviation_outside_the_contract_is_one_named_input_error(controlle
 
 
 @SETTINGS
-@given(q=st.lists(st.floats(0.0, 1e6), min_size=4, max_size=4), r=st.lists(st.floats(1e-3, 1e3), min_size=2,
-                                                                            max_size=2),
-       ml=st.floats(1.0, 1e6))
+@given(
+    q=st.lists(st.floats(0.0, 1e6), min_size=4, max_size=4),
+    r=st.lists(st.floats(1e-3, 1e3), min_size=2, max_size=2),
+    ml=st.floats(1.0, 1e6),
+)
 def test_configs_inside_the_contract_are_accepted_and_kept_exactly(q, r, ml):
     cfg = ControllerConfig(Q=np.diag(q), R=np.diag(r), ml_factor=ml)
     np.testing.assert_array_equal(np.diag(cfg.Q), q)
@@ -91,8 +110,15 @@ def test_configs_inside_the_contract_are_accepted_and_kept_exactly(q, r, ml):
 
 
 @SETTINGS
-@given(value=st.one_of(st.text(max_size=3), st.booleans(), st.none(), st.complex_numbers(allow_nan=False),
-                       st.dictionaries(st.text(max_size=2), st.integers(), max_size=2)))
+@given(
+    value=st.one_of(
+        st.text(max_size=3),
+        st.booleans(),
+        st.none(),
+        st.complex_numbers(allow_nan=False),
+        st.dictionaries(st.text(max_size=2), st.integers(), max_size=2),
+    )
+)
 def test_no_non_number_is_taken_for_a_number(value):
     with pytest.raises(InputError):
         ControllerConfig(ml_factor=value)

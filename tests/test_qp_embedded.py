@@ -130,9 +130,16 @@ def assert_same(a, b, what=""):
 
 
 # ------------------------------------------------------------- describe
-@pytest.mark.parametrize("config", [HARD, SOFT, ControllerConfig(horizon=4, policy="soft"),
-                                    ControllerConfig(x_min=[-3, -9, -3, -9], x_max=[3, 9, 3, 9])],
-                         ids=["default", "soft", "short-soft", "state-bounds"])
+@pytest.mark.parametrize(
+    "config",
+    [
+        HARD,
+        SOFT,
+        ControllerConfig(horizon=4, policy="soft"),
+        ControllerConfig(x_min=[-3, -9, -3, -9], x_max=[3, 9, 3, 9]),
+    ],
+    ids=["default", "soft", "short-soft", "state-bounds"],
+)
 @pytest.mark.parametrize("cls", [LM, LMT])
 def test_instances_are_the_controllers(la, config, cls):
     """qp_instances lists exactly the SimplexQPs Controller.__init__ builds."""
@@ -321,8 +328,12 @@ def test_controller_qps_match(la, libs):
             self.emb.cold_start()
 
     twins = {}
-    for attr, role in (("_qp_small", "compact"), ("_qp", "full"), ("_soft", "soft_full"),
-                       ("_soft_small", "soft_compact")):
+    for attr, role in (
+        ("_qp_small", "compact"),
+        ("_qp", "full"),
+        ("_soft", "soft_full"),
+        ("_soft_small", "soft_compact"),
+    ):
         twins[role] = Twin(getattr(ctrl, attr), lib.qp(role))
         setattr(ctrl, attr, twins[role])
     try:

@@ -10,13 +10,13 @@ import shutil
 
 import numpy as np
 import pytest
+from test_qp_embedded import assert_same, random_qp  # the agreement checks of the main QP tests
 
 from robotmpc import GeneratedCodeError
 from robotmpc.controllers import ControllerConfig
 from robotmpc.controllers.qp_embedded import QPLibrary
 from robotmpc.manifest import read_manifest
 from robotmpc.qp_codegen import build_qp, qp_prefix
-from test_qp_embedded import assert_same, random_qp  # the agreement checks of the main QP tests
 
 SMALL = ControllerConfig(horizon=3)
 
@@ -84,14 +84,18 @@ def _tamper_description(d, prefix, entry):
     _edit_manifest(d, prefix, lambda e: e.__setitem__("description_hash", "0" * 64))
 
 
-@pytest.mark.parametrize("tamper, message", [
-    (_tamper_workspace, r"generated source \S*_full_workspace\.c is missing or edited"),
-    (_tamper_osqp_source, r"generated source \S*_osqp/src/auxil\.c is missing or edited"),
-    (_tamper_library, r"does not match the manifest \(rebuilt by hand\?\)"),
-    (_tamper_parameters, "was generated from another description or parameters"),
-    (_tamper_shapes, r"the function shapes in \S*manifest\.json were edited since"),
-    (_tamper_description, "was generated from another description or parameters"),
-], ids=["workspace", "osqp-source", "library", "parameters", "shapes", "description"])
+@pytest.mark.parametrize(
+    "tamper, message",
+    [
+        (_tamper_workspace, r"generated source \S*_full_workspace\.c is missing or edited"),
+        (_tamper_osqp_source, r"generated source \S*_osqp/src/auxil\.c is missing or edited"),
+        (_tamper_library, r"does not match the manifest \(rebuilt by hand\?\)"),
+        (_tamper_parameters, "was generated from another description or parameters"),
+        (_tamper_shapes, r"the function shapes in \S*manifest\.json were edited since"),
+        (_tamper_description, "was generated from another description or parameters"),
+    ],
+    ids=["workspace", "osqp-source", "library", "parameters", "shapes", "description"],
+)
 def test_tampered_build_is_refused(small_build, tmp_path, tamper, message):
     d, prefix, entry = _copy(small_build, tmp_path)
     tamper(d, prefix, entry)

@@ -1,6 +1,5 @@
 """Tests for the exact tiny-QP oracle ``tests.oracles.qp_exact``."""
 
-
 import numpy as np
 import pytest
 from scipy.optimize import minimize
@@ -130,9 +129,7 @@ def test_optimum_at_vertex():
     assert res.objective == pytest.approx(-1.5, abs=1e-12)
 
 
-@pytest.mark.parametrize(
-    "f, x_star, obj", [([1.0, 2.0], [0.0, 0.0], 0.0), ([-1.0, -2.0], [0.0, 1.0], -2.0)]
-)
+@pytest.mark.parametrize("f, x_star, obj", [([1.0, 2.0], [0.0, 0.0], 0.0), ([-1.0, -2.0], [0.0, 1.0], -2.0)])
 def test_zero_hessian_lp(f, x_star, obj):
     res = _simplex_case(np.zeros((2, 2)), f)
     np.testing.assert_allclose(res.x, x_star, atol=1e-12)
@@ -160,9 +157,7 @@ def test_degenerate_feasible_segment():
     np.testing.assert_allclose(res.x, [0.5, 0.5], atol=1e-12)
 
 
-@pytest.mark.parametrize(
-    "extra_g, extra_h", [([-1.0, -1.0], -2.0), ([0.0, 0.0], -1.0), ([1.0, 0.0], -0.1)]
-)
+@pytest.mark.parametrize("extra_g, extra_h", [([-1.0, -1.0], -2.0), ([0.0, 0.0], -1.0), ([1.0, 0.0], -0.1)])
 def test_infeasible(extra_g, extra_h):
     G = np.vstack([SIMPLEX_G, [extra_g]])
     h = np.concatenate([SIMPLEX_H, [extra_h]])
@@ -216,5 +211,3 @@ I2, Z2 = np.eye(2), np.zeros(2)
 def test_bad_input_raises(H, f, G, h, tol):
     with pytest.raises(ValueError):
         solve_qp_exact(H, f, G, h, tol=tol)
-
-

@@ -19,13 +19,22 @@ def scenarios():
 
 @pytest.fixture(scope="module")
 def payload_study(arm, la, scenarios):
-    return rb.study({"late": scenarios["lmt-late"], "early": scenarios["lmt-early"]}, arm, la,
-                    controllers=("lmt",), cases=["payload-1kg", "m2+20%"], progress=False)
+    return rb.study(
+        {"late": scenarios["lmt-late"], "early": scenarios["lmt-early"]},
+        arm,
+        la,
+        controllers=("lmt",),
+        cases=["payload-1kg", "m2+20%"],
+        progress=False,
+    )
 
 
 def _row(study, case, dist, ctrl, on):
-    rows = [r for r in study["rows"] if (r["case"], r["disturbance"], r["controller"], r["offset_free"])
-            == (case, dist, ctrl, on)]
+    rows = [
+        r
+        for r in study["rows"]
+        if (r["case"], r["disturbance"], r["controller"], r["offset_free"]) == (case, dist, ctrl, on)
+    ]
     assert len(rows) == 1
     return rows[0]
 
@@ -71,8 +80,16 @@ def test_largest_tracked_payload_brackets_by_bisection(arm, la, scenarios):
 def test_payload_rejection_against_the_ideal(arm, la, scenarios, payload_arm_dir):
     """1 kg payload, late window, a = 0.15: stable when the payload is known
     exactly (the ideal), not with the estimator (a finding, README)."""
-    out = rb.payload_rejection(scenarios["lmt-late"], arm, la, controllers=("lmt",), grid=[0.0, 0.15],
-                               bisection_steps=0, progress=False, directory=payload_arm_dir)
+    out = rb.payload_rejection(
+        scenarios["lmt-late"],
+        arm,
+        la,
+        controllers=("lmt",),
+        grid=[0.0, 0.15],
+        bisection_steps=0,
+        progress=False,
+        directory=payload_arm_dir,
+    )
     grid = {m: dict(zip(v["grid"]["lmt"]["amplitude"], v["grid"]["lmt"]["verdict"])) for m, v in out["modes"].items()}
     assert grid["ideal"][0.15] == "stable"
     assert grid["with"][0.0] == "stable" and grid["with"][0.15] != "stable"
@@ -84,8 +101,7 @@ def test_unknown_case_is_refused():
         rb.case_spec("payload-9kg")
 
 
-def test_a_controller_of_an_arm_built_elsewhere_finds_its_cycle_there_and_the_linear_algebra_as_usual(
-        params, tmp_path):
+def test_a_controller_of_an_arm_built_elsewhere_finds_its_cycle_there_and_the_linear_algebra_as_usual(params, tmp_path):
     """The C cycle is looked up in the arm's build directory; the linear
     algebra (which that directory need not hold) in the default one."""
     import numpy as np

@@ -66,8 +66,9 @@ def test_paper_scenarios_share_trajectory_and_disturbance(scenarios):
 @pytest.mark.parametrize("cls", [LQ, LM, LMT])
 def test_without_disturbance_all_controllers_track(arm, linalg, scenarios, cls):
     sc = scenarios["lm-late"]
-    res = simulate(arm, cls(sc.controller_config, arm=arm, linalg=linalg), sc.trajectory, Disturbance(),
-                   sc.duration, sc.stability)
+    res = simulate(
+        arm, cls(sc.controller_config, arm=arm, linalg=linalg), sc.trajectory, Disturbance(), sc.duration, sc.stability
+    )
     assert res.summary.stable
     assert res.summary.max_tracking_error < 1e-3
     assert res.summary.saturated_steps == 0 and res.summary.infeasible_steps == 0
@@ -158,6 +159,7 @@ def test_run_record_has_the_schema_fields(runs, scenarios, tmp_path):
 
 # ---------------------------------------------------------------- scenario files
 
+
 def _write(tmp_path, text):
     p = tmp_path / "s.toml"
     p.write_text(text)
@@ -167,25 +169,28 @@ def _write(tmp_path, text):
 BASE = (PAPER_SCENARIO_DIR / "lm-late.toml").read_text()
 
 
-@pytest.mark.parametrize("edit, message", [
-    (("duration = 6.0", "duraton = 6.0"), "unknown key 'duraton' in \\[scenario\\]"),
-    (("duration = 6.0", 'duration = "6"'), "duration must be float"),
-    (('controller = "lm"', 'controller = "pid"'), "controller must be one of"),
-    (("q_end = [0.9, -0.9]", "q_end = [50.0, -50.0]"), "rad, not degrees"),
-    (("q_end = [0.9, -0.9]", "q_end = [0.9]"), "two angles"),
-    (('channel = "state"', 'channel = "wind"'), "channel must be one of"),
-    (("amplitude = [0.0, 0.32, 0.0, 0.32]", "amplitude = [0.32, 0.32]"), "must have 4 entries"),
-    (("t_off = 3.4", "t_off = 3.1"), "must be before t_off"),
-    (("t_off = 3.4", "t_off = 7.0"), "after the run"),
-    (("horizon = 50", "horizon = 0"), "horizon must be in"),
-    (("ml_factor = 1000.0", "ml_factor = -1.0"), "ml_factor must be >= 1"),
-    (('policy = "saturate"', 'policy = "pray"'), "policy must be one of"),
-    (("settle_bound = 0.02", "settle_bound = 2.0"), "stability bounds"),
-    (("[stability]", "[stabilty]"), "unknown section"),
-    (("settle_time = 1.0", "settle_time = 2.7"), "stability check starts at 6.1 s"),
-    (("amplitude = [0.0, 0.32, 0.0, 0.32]", "amplitude = [false, true, false, true]"), "must be real numbers"),
-    (("ml_factor = 1000.0", "ml_factor = 0.5"), "ml_factor must be >= 1"),
-])
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (("duration = 6.0", "duraton = 6.0"), "unknown key 'duraton' in \\[scenario\\]"),
+        (("duration = 6.0", 'duration = "6"'), "duration must be float"),
+        (('controller = "lm"', 'controller = "pid"'), "controller must be one of"),
+        (("q_end = [0.9, -0.9]", "q_end = [50.0, -50.0]"), "rad, not degrees"),
+        (("q_end = [0.9, -0.9]", "q_end = [0.9]"), "two angles"),
+        (('channel = "state"', 'channel = "wind"'), "channel must be one of"),
+        (("amplitude = [0.0, 0.32, 0.0, 0.32]", "amplitude = [0.32, 0.32]"), "must have 4 entries"),
+        (("t_off = 3.4", "t_off = 3.1"), "must be before t_off"),
+        (("t_off = 3.4", "t_off = 7.0"), "after the run"),
+        (("horizon = 50", "horizon = 0"), "horizon must be in"),
+        (("ml_factor = 1000.0", "ml_factor = -1.0"), "ml_factor must be >= 1"),
+        (('policy = "saturate"', 'policy = "pray"'), "policy must be one of"),
+        (("settle_bound = 0.02", "settle_bound = 2.0"), "stability bounds"),
+        (("[stability]", "[stabilty]"), "unknown section"),
+        (("settle_time = 1.0", "settle_time = 2.7"), "stability check starts at 6.1 s"),
+        (("amplitude = [0.0, 0.32, 0.0, 0.32]", "amplitude = [false, true, false, true]"), "must be real numbers"),
+        (("ml_factor = 1000.0", "ml_factor = 0.5"), "ml_factor must be >= 1"),
+    ],
+)
 def test_bad_scenario_files_fail_clearly(tmp_path, edit, message):
     old, new = edit
     assert old in BASE
@@ -208,13 +213,15 @@ def test_state_bounds_run_in_the_closed_loop(arm, linalg, scenarios):
     import dataclasses
 
     sc = scenarios["lmt-late"].with_backend("python")  # one pipeline for all three (no C build of these layouts)
-    loose = dataclasses.replace(sc.controller_config, x_min=[-np.inf, -50.0, -np.inf, -50.0],
-                                x_max=[np.inf, 50.0, np.inf, 50.0])
+    loose = dataclasses.replace(
+        sc.controller_config, x_min=[-np.inf, -50.0, -np.inf, -50.0], x_max=[np.inf, 50.0, np.inf, 50.0]
+    )
     plain = run_scenario(sc, arm, linalg)
     bounded = run_scenario(dataclasses.replace(sc, controller_config=loose), arm, linalg)
     np.testing.assert_array_equal(bounded.trace.x, plain.trace.x)
-    tight = dataclasses.replace(sc.controller_config, x_min=[-np.inf, -1.5, -np.inf, -1.5],
-                                x_max=[np.inf, 1.5, np.inf, 1.5])
+    tight = dataclasses.replace(
+        sc.controller_config, x_min=[-np.inf, -1.5, -np.inf, -1.5], x_max=[np.inf, 1.5, np.inf, 1.5]
+    )
     res = run_scenario(dataclasses.replace(sc, controller_config=tight), arm, linalg)
     assert res.summary.steps == 600
     assert res.trace.status != plain.trace.status  # the bounds did bind somewhere

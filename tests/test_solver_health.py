@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from conftest import random_arm_point
 from oracles.qp_exact import solve_qp_exact
+
 from robotmpc.controllers import LM, LMT, ControllerConfig, OSQPSettings
 from robotmpc.controllers.qp import DATA_REJECTED, SimplexQP, Status
 
@@ -111,8 +111,13 @@ def test_reset_is_a_fresh_controller_bit_for_bit(arm, la, backend, policy, cls):
     for dx, U, model in _cycles(rng, arm, 150):
         a, b = used.compute(dx, U, model=model), fresh.compute(dx, U, model=model)
         np.testing.assert_array_equal(a.du, b.du)
-        assert (a.alpha, a.beta, a.status, a.qp_iterations, a.solver_status) == \
-               (b.alpha, b.beta, b.status, b.qp_iterations, b.solver_status)
+        assert (a.alpha, a.beta, a.status, a.qp_iterations, a.solver_status) == (
+            b.alpha,
+            b.beta,
+            b.status,
+            b.qp_iterations,
+            b.solver_status,
+        )
 
 
 @pytest.mark.parametrize("backend", ["python", "c"])

@@ -20,8 +20,11 @@ from robotmpc import stress
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
     out = tmp_path_factory.mktemp("stress") / "stress.json"
-    proc = subprocess.run([sys.executable, "-m", "robotmpc.cli", "stress", "--cycles", "6000", "--seed", "3",
-                           "--json", str(out)], capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "robotmpc.cli", "stress", "--cycles", "6000", "--seed", "3", "--json", str(out)],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "non_finite_commands: 0" in proc.stdout
     # OSQP printed nothing into the loop (it prints "ERROR in ..." and "... not quasidefinite" when fed bad data).
@@ -33,8 +36,14 @@ def report(tmp_path_factory):
 def test_the_report_has_the_schema_and_its_keys(report):
     assert report["schema"] == "robotmpc.stress/1" and report["seed"] == 3 and report["cycles"] >= 6000
     assert set(report["faults"]) == set(stress.FAULTS)
-    for key in ("non_finite_commands", "exceptions_escaped", "poisoned_controllers", "infeasible_claimed_feasible",
-                "lost_records", "deadline_fallbacks"):
+    for key in (
+        "non_finite_commands",
+        "exceptions_escaped",
+        "poisoned_controllers",
+        "infeasible_claimed_feasible",
+        "lost_records",
+        "deadline_fallbacks",
+    ):
         assert isinstance(report[key], int)
     for policy in ("saturate", "soft"):
         c = report["cycle_us"][policy]

@@ -24,8 +24,8 @@ from robotmpc.arm import Arm
 from robotmpc.executors import DaskExecutor, LocalExecutor
 from robotmpc.study import claim_table, run_study, summarise, wilson
 from robotmpc.study_file import DEFAULT_STUDY, StudyError, draw_sample, load_study
-from robotmpc.taskstore import StoreError
 from robotmpc.tasks import largest_rejected
+from robotmpc.taskstore import StoreError
 
 SMALL = """
 [study]
@@ -88,14 +88,20 @@ def test_the_wilson_interval_is_scipys(k, n):
 
 def _sample(lq, lm, lmt, j_lm=100.0, j_lmt=99.0, onset=0.5):
     run = lambda s, j: {"stable": s, "J": j, "verdict": "stable" if s else "excursion"}  # noqa: E731
-    return {"free": {"onset": onset, "channel": "state"},
-            "result": {"runs": {"lq": run(lq, 1.0), "lm": run(lm, j_lm), "lmt": run(lmt, j_lmt)},
-                       "lq_margin": {"runs": 1}}}
+    return {
+        "free": {"onset": onset, "channel": "state"},
+        "result": {"runs": {"lq": run(lq, 1.0), "lm": run(lm, j_lm), "lmt": run(lmt, j_lmt)}, "lq_margin": {"runs": 1}},
+    }
 
 
 def test_the_claims_count_what_they_say():
-    samples = [_sample(False, False, True), _sample(False, True, False), _sample(True, True, True, 100, 101),
-               _sample(False, True, True, 100, 90), _sample(False, False, False)]
+    samples = [
+        _sample(False, False, True),
+        _sample(False, True, False),
+        _sample(True, True, True, 100, 101),
+        _sample(False, True, True, 100, 90),
+        _sample(False, False, False),
+    ]
     claims = claim_table(("lq", "lm", "lmt"))
     from robotmpc.study import _fractions
 
@@ -119,13 +125,18 @@ def test_the_bisection_brackets_a_known_threshold(threshold):
     r = largest_rejected(stable_at, start=0.1, cap=12.8, steps=8)
     lo, hi = r["bracket"]
     assert lo <= threshold < hi and r["margin"] == lo and not r["censored"]
-    assert hi - lo <= max(0.1, threshold) / 2 ** 8 * 2 + 1e-15
+    assert hi - lo <= max(0.1, threshold) / 2**8 * 2 + 1e-15
     assert r["runs"] == len(calls) and calls[0] == 0.0
 
 
 def test_the_bisection_says_censored_and_void():
     assert largest_rejected(lambda a: True, 0.1, 0.8, 5) == {
-        "margin": 0.8, "bracket": [0.8, None], "censored": True, "stable_at_zero": True, "runs": 5}
+        "margin": 0.8,
+        "bracket": [0.8, None],
+        "censored": True,
+        "stable_at_zero": True,
+        "runs": 5,
+    }
     r = largest_rejected(lambda a: False, 0.1, 0.8, 5)
     assert r["margin"] == 0.0 and not r["stable_at_zero"] and r["runs"] == 1
 
@@ -167,8 +178,14 @@ def test_the_bundled_study_loads():
 BAD = [
     ("[study]\nname='x'\nsamples=3\nbogus=1\n", r"unknown key 'bogus' in \[study\]"),
     ("[study]\nname='x'\nsamples=-3\n", r"\[study\] samples must be an integer >= 1"),
-    ("[disturbance]\nchannel = {choice = []}\n", r"\[disturbance\] channel = \{choice = \.\.\.\} needs a non-empty list"),
-    ("[controller]\nml_factor = {uniform = [10.0, 1.0]}\n", r"\[controller\] ml_factor = \{uniform = \[10.0, 1.0\]\} is empty"),
+    (
+        "[disturbance]\nchannel = {choice = []}\n",
+        r"\[disturbance\] channel = \{choice = \.\.\.\} needs a non-empty list",
+    ),
+    (
+        "[controller]\nml_factor = {uniform = [10.0, 1.0]}\n",
+        r"\[controller\] ml_factor = \{uniform = \[10.0, 1.0\]\} is empty",
+    ),
     ("[controller]\nml_factor = {gaussian = [10.0, 1.0]}\n", r"\[controller\] ml_factor must be a constant or one of"),
     ("[controller]\nwarp = 9\n", r"unknown key 'warp' in \[controller\]"),
     ("[controller]\nhorizon = {choice = [0, 5]}\n", r"a sampled scenario is not valid"),
@@ -196,8 +213,11 @@ def test_a_bad_study_file_names_the_file_and_the_key(tmp_path, patch, message):
 def test_the_cli_turns_a_bad_study_file_into_one_line(tmp_path):
     p = tmp_path / "bad.toml"
     p.write_text(SMALL.replace("samples = 6", "samples = -6"))
-    proc = subprocess.run([sys.executable, "-m", "robotmpc.cli", "study", str(p), "--out", str(tmp_path / "o")],
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "robotmpc.cli", "study", str(p), "--out", str(tmp_path / "o")],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1, proc.stderr
     assert str(p) in proc.stderr and "samples" in proc.stderr
 
@@ -221,7 +241,8 @@ def test_the_study_report_has_the_schema_and_one_record_per_sample(serial):
     early = [x for x in recs if x["result"]["runs"] and x["task"]["free"]["onset"] < r["early_onset_fraction"]]
     assert r["claims"]["lm-fails-lmt-holds-early"]["n"] == len(early) < len(valid)
     assert r["claims"]["lm-fails-lmt-holds-early"]["k"] == sum(
-        1 for x in early if not x["result"]["runs"]["lm"]["stable"] and x["result"]["runs"]["lmt"]["stable"])
+        1 for x in early if not x["result"]["runs"]["lm"]["stable"] and x["result"]["runs"]["lmt"]["stable"]
+    )
     assert "| `lm-fails-lmt-holds` |" in (out / "study.md").read_text()
 
 
@@ -297,8 +318,14 @@ def test_resuming_with_another_seed_is_refused(serial, small_file, tmp_path, arm
 
     shutil.copytree(out, tmp_path / "copy")
     with LocalExecutor(1) as ex, pytest.raises(StoreError, match="recorded for a different task"):
-        run_study(load_study(small_file).with_counts(seed=12), tmp_path / "copy", ex, arm=arm, resume=True,
-                  show_progress=False)
+        run_study(
+            load_study(small_file).with_counts(seed=12),
+            tmp_path / "copy",
+            ex,
+            arm=arm,
+            resume=True,
+            show_progress=False,
+        )
 
 
 def test_summarise_does_not_depend_on_the_order_of_finishing(serial, small_file, arm):
@@ -320,15 +347,27 @@ def test_reproduce_cites_the_map_and_the_study_when_they_are_there(serial, tmp_p
     assert "No study here" in "\n".join(beyond_markdown({}))
     shutil.copytree(out, tmp_path / "study")
     with LocalExecutor(1) as ex:
-        m = margin_map(tmp_path / "map", ex, onsets=[3.2], controllers=("lm", "lmt"), channels=("state",),
-                       bisection_steps=2, show_progress=False)
+        m = margin_map(
+            tmp_path / "map",
+            ex,
+            onsets=[3.2],
+            controllers=("lm", "lmt"),
+            channels=("state",),
+            bisection_steps=2,
+            show_progress=False,
+        )
     b = beyond(tmp_path)
     assert b["study"]["claims"]["lm-fails-lmt-holds"] == json.loads(json.dumps(ref["claims"]["lm-fails-lmt-holds"]))
     d = m["channels"]["state"]["lmt_minus_lm"][0]
     assert b["map"]["channels"]["state"]["lmt_vs_lm"]["above"] == int(d > 0)
-    assert b["map"]["channels"]["state"]["at_paper_windows"]["late"]["lmt"] == m["channels"]["state"]["margins"]["lmt"][0]
-    proc = subprocess.run([sys.executable, "-m", "robotmpc.cli", "reproduce", "--no-sweep", "--no-robustness",
-                           "--out", str(tmp_path)], capture_output=True, text=True)
+    assert (
+        b["map"]["channels"]["state"]["at_paper_windows"]["late"]["lmt"] == m["channels"]["state"]["margins"]["lmt"][0]
+    )
+    proc = subprocess.run(
+        [sys.executable, "-m", "robotmpc.cli", "reproduce", "--no-sweep", "--no-robustness", "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 0, proc.stderr
     md = (tmp_path / "results.md").read_text()
     c = ref["claims"]["lm-fails-lmt-holds"]

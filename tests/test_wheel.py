@@ -27,8 +27,11 @@ PINNED = tomllib.loads((ROOT / "tests" / "pinned" / "paper.toml").read_text())
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("wheel")
-    proc = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--quiet", "-w", str(out), str(ROOT)],
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--quiet", "-w", str(out), str(ROOT)],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 0, proc.stdout + proc.stderr
     (path,) = out.glob("robotmpc-*.whl")
     return path
@@ -55,14 +58,29 @@ def test_the_installed_wheel_reproduces_the_paper_from_an_empty_directory(wheel,
     work.mkdir()
     env = {k: v for k, v in os.environ.items() if k not in ("ROBOTMPC_GENERATED_DIR", "PYTHONPATH", "VIRTUAL_ENV")}
     env["XDG_CACHE_HOME"] = str(tmp_path / "cache")
-    where = subprocess.run([str(py), "-c", "import robotmpc, robotmpc.locate as l; print(robotmpc.__file__); "
-                            "print(l.checkout_root()); print(l.generated_directory()[1])"],
-                           capture_output=True, text=True, cwd=work, env=env)
+    where = subprocess.run(
+        [
+            str(py),
+            "-c",
+            "import robotmpc, robotmpc.locate as l; print(robotmpc.__file__); "
+            "print(l.checkout_root()); print(l.generated_directory()[1])",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=work,
+        env=env,
+    )
     assert where.returncode == 0, where.stderr
     file, root, origin = where.stdout.splitlines()
     assert str(env_dir) in file and root == "None" and origin == "user cache"
-    proc = subprocess.run([str(env_dir / "bin" / "robotmpc"), "reproduce", "--no-sweep", "--no-robustness",
-                           "--out", "results"], capture_output=True, text=True, cwd=work, env=env, timeout=900)
+    proc = subprocess.run(
+        [str(env_dir / "bin" / "robotmpc"), "reproduce", "--no-sweep", "--no-robustness", "--out", "results"],
+        capture_output=True,
+        text=True,
+        cwd=work,
+        env=env,
+        timeout=900,
+    )
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "built the arm's model into" in proc.stderr and "(user cache)" in proc.stderr  # first use, logged
     results = json.loads((work / "results" / "results.json").read_text())

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ..arm import Arm
-from ..contract import DEVIATION_BOUND, InputError, MODEL_BOUND, STATE_BOUND, TORQUE_BOUND, real_array
+from ..contract import DEVIATION_BOUND, MODEL_BOUND, STATE_BOUND, TORQUE_BOUND, InputError, real_array
 from ..manifest import NotBuiltError
 from ..params import ArmParams
 from .config import ControllerConfig, InfeasibilityPolicy
@@ -92,9 +92,14 @@ class Controller:
     name = "base"
     n_params = 0  # interpolation parameters
 
-    def __init__(self, config: ControllerConfig | None = None, arm: Arm | None = None,
-                 linalg: CycleLinearAlgebra | None = None, directory: str | Path | None = None,
-                 backend: str | None = None):
+    def __init__(
+        self,
+        config: ControllerConfig | None = None,
+        arm: Arm | None = None,
+        linalg: CycleLinearAlgebra | None = None,
+        directory: str | Path | None = None,
+        backend: str | None = None,
+    ):
         self.config = config if config is not None else ControllerConfig()
         if not isinstance(self.config, ControllerConfig):
             raise TypeError("config must be a ControllerConfig")
@@ -112,8 +117,10 @@ class Controller:
             if self.name not in CONTROLLER_IDS:
                 raise ValueError(f"backend 'c': {self.name} has no C cycle")
             if own_model:
-                raise ValueError(f"backend 'c' linearises the arm in C from its parameters: give a robotmpc.Arm, not "
-                                 f"a {type(arm).__name__} (or backend='python', which calls its linearize)")
+                raise ValueError(
+                    f"backend 'c' linearises the arm in C from its parameters: give a robotmpc.Arm, not "
+                    f"a {type(arm).__name__} (or backend='python', which calls its linearize)"
+                )
             params = arm.params if arm is not None else ArmParams()
             # The arm's build directory holds its cycles too (the linear algebra stays where directory says).
             cycle_dir = directory if directory is not None or arm is None else getattr(arm, "directory", None)
@@ -121,14 +128,21 @@ class Controller:
                 self._cycle = CCycle(params, self.name, self.config, cycle_dir, getattr(arm, "build", "auto"))
             except NotBuiltError:
                 # Same answers (tests/test_cycle_c_equivalence.py), only slower: say so.
-                warnings.warn(f"{self.name}: no C cycle is built for this arm and controller layout (horizon "
-                              f"{self.config.horizon}, policy {self.config.policy.value}, state bounds "
-                              f"{'on' if self.config.has_state_bounds else 'off'}); running the Python pipeline, "
-                              f"which gives the same answers. Build it with robotmpc.cycle_codegen.build_cycle("
-                              f"arm.params, config, directory)", RuntimeWarning, stacklevel=_caller_level())
+                warnings.warn(
+                    f"{self.name}: no C cycle is built for this arm and controller layout (horizon "
+                    f"{self.config.horizon}, policy {self.config.policy.value}, state bounds "
+                    f"{'on' if self.config.has_state_bounds else 'off'}); running the Python pipeline, "
+                    f"which gives the same answers. Build it with robotmpc.cycle_codegen.build_cycle("
+                    f"arm.params, config, directory)",
+                    RuntimeWarning,
+                    stacklevel=_caller_level(),
+                )
                 self.backend = "python"
-        self.linalg = linalg if linalg is not None else CycleLinearAlgebra(directory, tol=self.config.riccati_tol,
-                                                                           build=getattr(arm, "build", "auto"))
+        self.linalg = (
+            linalg
+            if linalg is not None
+            else CycleLinearAlgebra(directory, tol=self.config.riccati_tol, build=getattr(arm, "build", "auto"))
+        )
         c = self.config
         self._R_ml = c.R * c.ml_factor
         self._u_max = c.u_max.tolist()
@@ -149,8 +163,9 @@ class Controller:
             self._active_qp = self._qp
             soft = c.policy is InfeasibilityPolicy.SOFT
             self._soft = SimplexQP(self.n_params, self._rows, c.osqp, soft_penalty=c.soft_penalty) if soft else None
-            self._soft_small = (SimplexQP(self.n_params, self._slots, c.osqp, soft_penalty=c.soft_penalty)
-                                if soft else None)
+            self._soft_small = (
+                SimplexQP(self.n_params, self._slots, c.osqp, soft_penalty=c.soft_penalty) if soft else None
+            )
         # Workspace reused every cycle.
         self._V = np.zeros((2 * NX, 3))
         self._lo = np.empty(self._rows)
@@ -158,8 +173,11 @@ class Controller:
         self._c = np.empty(self._rows)
         self._G = np.empty((self._rows, max(self.n_params, 1)))
         # The pure candidates: LQ, ML (LM); LQ, tail, ML (LMT).
-        self._vertices = {0: np.zeros((1, 0)), 1: np.array([[0.0], [1.0]]),
-                          2: np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])}[self.n_params]
+        self._vertices = {
+            0: np.zeros((1, 0)),
+            1: np.array([[0.0], [1.0]]),
+            2: np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]),
+        }[self.n_params]
         self.reset()
 
     def reset(self) -> None:
@@ -221,7 +239,9 @@ class Controller:
             A, B = _model_pair(model)
             return _vector("A", A, (NX, NX), MODEL_BOUND), _vector("B", B, (NX, NU), MODEL_BOUND)
         if self.arm is None:
-            raise InputError("model", "=(A, B) is needed, or construct the controller with an arm and give x and u_prev")
+            raise InputError(
+                "model", "=(A, B) is needed, or construct the controller with an arm and give x and u_prev"
+            )
         if x is None or u_prev is None:
             raise InputError("x", "and u_prev are needed to linearise (or give model=(A, B))")
         return self.arm.linearize(_vector("x", x, (NX,), STATE_BOUND), _vector("u_prev", u_prev, (NU,), TORQUE_BOUND))
@@ -243,8 +263,8 @@ class Controller:
             # beta) can change, so a bound it already violates must not make
             # every plan infeasible.
             X = _vector("x_nominal", x_nominal, (N, NX), STATE_BOUND)
-            np.subtract(c.x_min, X, out=lo[2 * N:].reshape(N, NX))
-            np.subtract(c.x_max, X, out=hi[2 * N:].reshape(N, NX))
+            np.subtract(c.x_min, X, out=lo[2 * N :].reshape(N, NX))
+            np.subtract(c.x_max, X, out=hi[2 * N :].reshape(N, NX))
 
     # ----------------------------------------------------------------- runtime
     def _compute_c(self, dx, u_nominal, x, u_prev, model, x_nominal) -> ControlResult | None:
@@ -252,7 +272,9 @@ class Controller:
         try:
             if model is None:
                 if self.arm is None:
-                    raise InputError("model", "=(A, B) is needed, or construct the controller with an arm and give x and u_prev")
+                    raise InputError(
+                        "model", "=(A, B) is needed, or construct the controller with an arm and give x and u_prev"
+                    )
                 if x is None or u_prev is None:
                     raise InputError("x", "and u_prev are needed to linearise (or give model=(A, B))")
                 return self._cycle.cycle(dx, x, u_prev, u_nominal, x_nominal)

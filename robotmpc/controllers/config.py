@@ -11,8 +11,18 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..contract import (ML_FACTOR_MAX, Q_OVER_R_MAX, R_CONDITION_MAX, STATE_BOUND, TORQUE_BOUND, WEIGHT_MAX,
-                        WEIGHT_MIN, InputError, real_array, real_number)
+from ..contract import (
+    ML_FACTOR_MAX,
+    Q_OVER_R_MAX,
+    R_CONDITION_MAX,
+    STATE_BOUND,
+    TORQUE_BOUND,
+    WEIGHT_MAX,
+    WEIGHT_MIN,
+    InputError,
+    real_array,
+    real_number,
+)
 
 NX = 4
 NU = 2
@@ -67,23 +77,37 @@ def _weights(Q: np.ndarray, R: np.ndarray) -> None:
     if q.min() < -1e-12 * scale(Q):
         raise InputError("Q", f"must be positive semidefinite (smallest eigenvalue {q.min():.3g})")
     if q.max() > WEIGHT_MAX:
-        raise InputError("Q", f"is outside its bound: largest eigenvalue {q.max():.3g} > {WEIGHT_MAX:g} "
-                              f"(robotmpc.contract)", bound=WEIGHT_MAX)
+        raise InputError(
+            "Q",
+            f"is outside its bound: largest eigenvalue {q.max():.3g} > {WEIGHT_MAX:g} (robotmpc.contract)",
+            bound=WEIGHT_MAX,
+        )
     if not np.allclose(R, R.T, rtol=0, atol=1e-12 * scale(R)):
         raise InputError("R", "must be symmetric")
     r = np.linalg.eigvalsh(R)
     if r.min() <= 0:
         raise InputError("R", f"must be positive definite (smallest eigenvalue {r.min():.3g})")
     if r.min() < WEIGHT_MIN or r.max() > WEIGHT_MAX:
-        raise InputError("R", f"is outside its bound: eigenvalues {r.min():.3g} .. {r.max():.3g}, allowed "
-                              f"{WEIGHT_MIN:g} .. {WEIGHT_MAX:g} (robotmpc.contract)",
-                         bound=WEIGHT_MIN if r.min() < WEIGHT_MIN else WEIGHT_MAX)
+        raise InputError(
+            "R",
+            f"is outside its bound: eigenvalues {r.min():.3g} .. {r.max():.3g}, allowed "
+            f"{WEIGHT_MIN:g} .. {WEIGHT_MAX:g} (robotmpc.contract)",
+            bound=WEIGHT_MIN if r.min() < WEIGHT_MIN else WEIGHT_MAX,
+        )
     if r.max() / r.min() > R_CONDITION_MAX:
-        raise InputError("R", f"is too ill-conditioned: condition number {r.max() / r.min():.3g} > "
-                              f"{R_CONDITION_MAX:g} (robotmpc.contract)", bound=R_CONDITION_MAX)
+        raise InputError(
+            "R",
+            f"is too ill-conditioned: condition number {r.max() / r.min():.3g} > "
+            f"{R_CONDITION_MAX:g} (robotmpc.contract)",
+            bound=R_CONDITION_MAX,
+        )
     if q.max() / r.min() > Q_OVER_R_MAX:
-        raise InputError("Q", f"is too heavy for R: largest eigenvalue of Q over smallest of R {q.max() / r.min():.3g}"
-                              f" > {Q_OVER_R_MAX:g} (robotmpc.contract)", bound=Q_OVER_R_MAX)
+        raise InputError(
+            "Q",
+            f"is too heavy for R: largest eigenvalue of Q over smallest of R {q.max() / r.min():.3g}"
+            f" > {Q_OVER_R_MAX:g} (robotmpc.contract)",
+            bound=Q_OVER_R_MAX,
+        )
 
 
 def _with_inf(name: str, value) -> np.ndarray:
@@ -103,15 +127,29 @@ class OSQPSettings:
     ``polish`` step then solves the identified active set exactly, so the
     constraints hold to ~1e-9, which the post-solve checks rely on. On the
     paper scenarios' QPs, eps = 1e-5 with polishing matches an exact solver
-    to 1e-15 in the objective in about half the iterations of eps = 1e-7."""
+    to 1e-15 in the objective in about half the iterations of eps = 1e-7.
+
+    Parameters
+    ----------
+    eps_abs, eps_rel : float
+        OSQP's absolute and relative tolerances.
+    max_iter : int
+        OSQP's iteration cap (the deadline may cap lower).
+    polish : bool
+        OSQP's solution polishing.
+    simplex_tol : float
+        How far outside the simplex a returned point may be before it is a failure.
+    constraint_tol : float
+        Accepted violation of a horizon row [N m; rad, rad/s for state rows].
+    """
 
     eps_abs: float = 1e-5
     eps_rel: float = 1e-5
     max_iter: int = 20000
     polish: bool = True
     # Tolerances of robotmpc's own checks on the returned solution.
-    simplex_tol: float = 1e-6       # how far outside the simplex before it is a failure
-    constraint_tol: float = 1e-6    # N m (rad, rad/s for state rows) of accepted violation
+    simplex_tol: float = 1e-6  # how far outside the simplex before it is a failure
+    constraint_tol: float = 1e-6  # N m (rad, rad/s for state rows) of accepted violation
 
     def __post_init__(self):
         for name in ("eps_abs", "eps_rel", "simplex_tol", "constraint_tol"):
@@ -146,7 +184,7 @@ class ControllerConfig:
         Input weight, symmetric positive definite (eq. 20: 0.1 I),
         eigenvalues in [1e-6, 1e8], condition number <= 1e8.
     u_max : array_like (2,)
-        Torque limits |u_i| <= u_max_i on the total torque [N m] (eq. 19:
+        Torque limits ``|u_i| <= u_max_i`` on the total torque [N m] (eq. 19:
         90, 15), positive and <= 1e4.
     horizon : int
         Number N of predicted steps on which the constraints are imposed,
@@ -157,7 +195,7 @@ class ControllerConfig:
     x_min, x_max : array_like (4,) or None
         Optional state bounds (eq. 8) on the total state, off by default;
         entries may be +-inf, finite ones within the input contract's state
-        bounds (|q| <= 3 pi rad, |dq| <= 50 rad/s).
+        bounds (``|q| <= 3 pi`` rad, ``|dq| <= 50`` rad/s).
     policy : InfeasibilityPolicy
         What to do when the horizon constraints admit no (alpha, beta).
     soft_penalty : float
@@ -230,8 +268,9 @@ class ControllerConfig:
         set_("horizon", int(self.horizon))
         ml = real_number("ml_factor", self.ml_factor, high=ML_FACTOR_MAX)
         if ml < 1.0:
-            raise InputError("ml_factor", f"must be >= 1 (ML weighs R more than LQ does), got {self.ml_factor!r}",
-                             bound=1.0)
+            raise InputError(
+                "ml_factor", f"must be >= 1 (ML weighs R more than LQ does), got {self.ml_factor!r}", bound=1.0
+            )
         set_("ml_factor", ml)
         _weights(Q, R)
         set_("soft_penalty", _positive("soft_penalty", self.soft_penalty, high=1e12))
@@ -249,7 +288,9 @@ class ControllerConfig:
         try:
             set_("policy", InfeasibilityPolicy(self.policy))
         except ValueError:
-            raise ValueError(f"policy must be one of {[p.value for p in InfeasibilityPolicy]}, got {self.policy!r}") from None
+            raise ValueError(
+                f"policy must be one of {[p.value for p in InfeasibilityPolicy]}, got {self.policy!r}"
+            ) from None
         if not isinstance(self.osqp, OSQPSettings):
             raise ValueError("osqp must be an OSQPSettings")
         if not isinstance(self.offset_free, (bool, np.bool_)):
@@ -257,8 +298,12 @@ class ControllerConfig:
         set_("offset_free", bool(self.offset_free))
         g = real_number("observer_gain", self.observer_gain, high=1.0)
         if not g > 0.0:
-            raise InputError("observer_gain", f"must be in (0, 1] (the estimate's error decays as (1 - gain)^k per "
-                                              f"period), got {self.observer_gain!r}", bound=0.0)
+            raise InputError(
+                "observer_gain",
+                f"must be in (0, 1] (the estimate's error decays as (1 - gain)^k per "
+                f"period), got {self.observer_gain!r}",
+                bound=0.0,
+            )
         set_("observer_gain", g)
         set_("deadline_us", real_number("deadline_us", self.deadline_us, low=DEADLINE_MIN_US, high=1e7))
         if not isinstance(self.deadline_clock, (bool, np.bool_)):

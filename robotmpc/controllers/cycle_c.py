@@ -27,21 +27,43 @@ from .result import ControlResult, ControlStatus, fast_result, fast_times
 
 # rmpc_code, rmpc_arg, rmpc_error, rmpc_status (the C header's enums)
 OK, BAD_INPUT, RECOVERED, INTERNAL_ERROR = 0, 1, 2, 3
-ARGUMENTS = {1: "context", 2: "settings", 3: "dx", 4: "x", 5: "u_prev", 6: "u_nominal", 7: "x_nominal", 8: "A",
-             9: "B", 10: "tail"}
-ERRORS = {1: "the linearisation is not finite (state far outside the model's range?)",
-          2: "the Riccati solver did not converge", 3: "the computed command is not finite",
-          4: "the cost matrix's Stein solver did not converge", 5: "the horizon prediction is not finite",
-          10: "Q must be finite and symmetric", 11: "R must be finite, symmetric and positive definite",
-          12: "u_max must be finite and positive",
-          13: "a controller this library does not run (the MPC peer has no state bounds)",
-          14: "riccati_tol, simplex_tol and constraint_tol must be finite and positive",
-          15: "ml_factor must be finite and >= 1", 16: "x_min, x_max must be free of NaN with x_min < x_max",
-          17: "the input bounds must be finite and positive", 18: "deadline_us must be finite and >= 150, deadline_clock 0 or 1",
-          20: "out of memory"}
+ARGUMENTS = {
+    1: "context",
+    2: "settings",
+    3: "dx",
+    4: "x",
+    5: "u_prev",
+    6: "u_nominal",
+    7: "x_nominal",
+    8: "A",
+    9: "B",
+    10: "tail",
+}
+ERRORS = {
+    1: "the linearisation is not finite (state far outside the model's range?)",
+    2: "the Riccati solver did not converge",
+    3: "the computed command is not finite",
+    4: "the cost matrix's Stein solver did not converge",
+    5: "the horizon prediction is not finite",
+    10: "Q must be finite and symmetric",
+    11: "R must be finite, symmetric and positive definite",
+    12: "u_max must be finite and positive",
+    13: "a controller this library does not run (the MPC peer has no state bounds)",
+    14: "riccati_tol, simplex_tol and constraint_tol must be finite and positive",
+    15: "ml_factor must be finite and >= 1",
+    16: "x_min, x_max must be free of NaN with x_min < x_max",
+    17: "the input bounds must be finite and positive",
+    18: "deadline_us must be finite and >= 150, deadline_clock 0 or 1",
+    20: "out of memory",
+}
 BAD_NOT_FINITE, BAD_OUT_OF_BOUNDS = 1, 2  # rmpc_bad_reason
-STATUSES = [ControlStatus.OPTIMAL_UNCONSTRAINED, ControlStatus.OPTIMAL_CONSTRAINED,
-            ControlStatus.INFEASIBLE_RECOVERED, ControlStatus.SOLVER_FAILED_RECOVERED, ControlStatus.DEADLINE_FALLBACK]
+STATUSES = [
+    ControlStatus.OPTIMAL_UNCONSTRAINED,
+    ControlStatus.OPTIMAL_CONSTRAINED,
+    ControlStatus.INFEASIBLE_RECOVERED,
+    ControlStatus.SOLVER_FAILED_RECOVERED,
+    ControlStatus.DEADLINE_FALLBACK,
+]
 CONTROLLER_IDS = {"lq": 0, "lm": 1, "lmt": 2, "mpc": 3}
 SOLVER_NOT_RUN, SOLVER_ERROR = -1, -2
 # The errors on which the Python pipeline, which has scipy to fall back on,
@@ -62,8 +84,7 @@ class CycleError(RuntimeError):
 
 
 def _ctypes_fields(fields):
-    return [(name, _CTYPES[ctype] * count if name in ARRAYS else _CTYPES[ctype])
-            for name, ctype, count, _ in fields]
+    return [(name, _CTYPES[ctype] * count if name in ARRAYS else _CTYPES[ctype]) for name, ctype, count, _ in fields]
 
 
 def _structs(nx: int, nu: int):
@@ -106,8 +127,9 @@ class CCycle:
         If the C side refuses the settings (the message names the field).
     """
 
-    def __init__(self, params: ArmParams, controller: str, config, directory: str | Path | None = None,
-                 build: str = "auto"):
+    def __init__(
+        self, params: ArmParams, controller: str, config, directory: str | Path | None = None, build: str = "auto"
+    ):
         from ..cycle_codegen import build_cycle, cycle_parameters, cycle_prefix, layout, layout_config
 
         if controller not in CONTROLLER_IDS:
@@ -119,8 +141,15 @@ class CCycle:
         lay = parameters["layout"]
         built_by_default = lay in [layout(type(config)(policy=p), controller) for p in ("saturate", "soft")]
         builder = (lambda d, cc: build_cycle(params, layout_config(lay), d, cc)) if built_by_default else None
-        lib, entry = load_or_build(prefix, "cycle", parameters, Path(directory) if directory is not None else None,
-                                   build, builder, f"the control cycle in C ({controller}, {lay['policy']} policy)")
+        lib, entry = load_or_build(
+            prefix,
+            "cycle",
+            parameters,
+            Path(directory) if directory is not None else None,
+            build,
+            builder,
+            f"the control cycle in C ({controller}, {lay['policy']} policy)",
+        )
         self._lib = lib
         self.prefix = prefix
         self.library = Path(lib._name)
@@ -129,10 +158,15 @@ class CCycle:
         self.controller = controller
         Settings, Result = _structs(nx, nu)
         v = ctypes.c_void_p
-        fns = {"create": ([ctypes.POINTER(Settings), ctypes.POINTER(v), ctypes.POINTER(ctypes.c_int32)], ctypes.c_int),
-               "destroy": ([v], None), "reset": ([v], None), "cycle": ([v] * 7, ctypes.c_int),
-               "cycle_model": ([v] * 7, ctypes.c_int), "tail": ([v, v], ctypes.c_int),
-               "set_tail": ([v, v], ctypes.c_int)}
+        fns = {
+            "create": ([ctypes.POINTER(Settings), ctypes.POINTER(v), ctypes.POINTER(ctypes.c_int32)], ctypes.c_int),
+            "destroy": ([v], None),
+            "reset": ([v], None),
+            "cycle": ([v] * 7, ctypes.c_int),
+            "cycle_model": ([v] * 7, ctypes.c_int),
+            "tail": ([v, v], ctypes.c_int),
+            "set_tail": ([v, v], ctypes.c_int),
+        }
         for name, (argtypes, restype) in fns.items():
             f = getattr(lib, f"{prefix}_{name}")
             f.argtypes, f.restype = argtypes, restype
@@ -156,9 +190,15 @@ class CCycle:
         s.model_bound = contract.MODEL_BOUND
         s.deadline_us = float(config.deadline_us)
         s.deadline_clock = 1 if config.deadline_clock else 0
-        self._bounds = {"dx": contract.DEVIATION_BOUND, "x": contract.STATE_BOUND, "x_nominal": contract.STATE_BOUND,
-                        "u_prev": contract.TORQUE_BOUND, "u_nominal": contract.TORQUE_BOUND,
-                        "A": contract.MODEL_BOUND, "B": contract.MODEL_BOUND}
+        self._bounds = {
+            "dx": contract.DEVIATION_BOUND,
+            "x": contract.STATE_BOUND,
+            "x_nominal": contract.STATE_BOUND,
+            "u_prev": contract.TORQUE_BOUND,
+            "u_nominal": contract.TORQUE_BOUND,
+            "A": contract.MODEL_BOUND,
+            "B": contract.MODEL_BOUND,
+        }
         ctx, err = ctypes.c_void_p(), ctypes.c_int32(0)
         code = self._create(ctypes.byref(s), ctypes.byref(ctx), ctypes.byref(err))
         if code != OK:
@@ -174,10 +214,24 @@ class CCycle:
         self._du = np.ctypeslib.as_array(self._result.du)  # a view of the result's du
         self._u = np.ctypeslib.as_array(self._result.u)  # and of the clipped torque it implies
         r = ctypes.addressof(self._result)
-        self._args = [ctx.value, self._dx.ctypes.data, self._x.ctypes.data, self._u_prev.ctypes.data,
-                      self._U.ctypes.data, self._X.ctypes.data, r]
-        self._model_args = [ctx.value, self._dx.ctypes.data, self._A.ctypes.data, self._B.ctypes.data,
-                            self._U.ctypes.data, self._X.ctypes.data, r]
+        self._args = [
+            ctx.value,
+            self._dx.ctypes.data,
+            self._x.ctypes.data,
+            self._u_prev.ctypes.data,
+            self._U.ctypes.data,
+            self._X.ctypes.data,
+            r,
+        ]
+        self._model_args = [
+            ctx.value,
+            self._dx.ctypes.data,
+            self._A.ctypes.data,
+            self._B.ctypes.data,
+            self._U.ctypes.data,
+            self._X.ctypes.data,
+            r,
+        ]
         self._solver_names: dict[tuple, str] = {}
         self._uses_window = controller != "lq"
         self._uses_states = controller != "lq" and config.has_state_bounds
@@ -222,8 +276,12 @@ class CCycle:
             # total torque (result.u, checked by the C: NaN when not valid).
             if u_nominal is None:
                 self._U[0] = np.nan
-            elif type(u_nominal) is np.ndarray and u_nominal.dtype is _F64 and u_nominal.ndim == 2 \
-                    and u_nominal.shape[1] == self.nu:
+            elif (
+                type(u_nominal) is np.ndarray
+                and u_nominal.dtype is _F64
+                and u_nominal.ndim == 2
+                and u_nominal.shape[1] == self.nu
+            ):
                 self._U[0] = u_nominal[0]
             else:
                 self._U[0] = np.nan  # the Python side checks it (Controller._with_command)
@@ -268,16 +326,32 @@ class CCycle:
         u = self._u.copy()
         if self.controller == "lq" and not all(v == v for v in u.tolist()):
             u = None  # no valid first row given: the Python side says why, if one was given
-        return fast_result(self._du.copy(), r.alpha, r.beta, STATUSES[r.status], r.cost, r.max_violation,
-                           solver, r.qp_iterations, fast_times(ns[0], ns[1], ns[2], ns[3], ns[4]),
-                           u)
+        return fast_result(
+            self._du.copy(),
+            r.alpha,
+            r.beta,
+            STATUSES[r.status],
+            r.cost,
+            r.max_violation,
+            solver,
+            r.qp_iterations,
+            fast_times(ns[0], ns[1], ns[2], ns[3], ns[4]),
+            u,
+        )
 
     def _refused(self, r) -> None:
         """The InputError the C's refusal stands for, worded as the contract's."""
         name = ARGUMENTS.get(r.bad_argument, str(r.bad_argument))
         if r.bad_reason == BAD_OUT_OF_BOUNDS:
-            buf = {"dx": self._dx, "x": self._x, "u_prev": self._u_prev, "u_nominal": self._U, "x_nominal": self._X,
-                   "A": self._A, "B": self._B}[name]
+            buf = {
+                "dx": self._dx,
+                "x": self._x,
+                "u_prev": self._u_prev,
+                "u_nominal": self._U,
+                "x_nominal": self._X,
+                "A": self._A,
+                "B": self._B,
+            }[name]
             contract.real_array(name, buf, buf.shape, self._bounds[name])  # raises, naming the element and bound
         if r.bad_reason == BAD_NOT_FINITE:
             raise InputError(name, "contains NaN or inf")
@@ -286,8 +360,11 @@ class CCycle:
     def _solver_name(self, solver_status: int, soft_status: int, kept: int, unconstrained: bool) -> str:
         """The result's ``solver_status`` text (cached per combination by `_answer`)."""
         if solver_status == SOLVER_NOT_RUN:
-            solver = ("not-run" if unconstrained or self.controller == "lq"
-                      else "not-run (a row is infeasible on the whole simplex)")
+            solver = (
+                "not-run"
+                if unconstrained or self.controller == "lq"
+                else "not-run (a row is infeasible on the whole simplex)"
+            )
         else:
             solver = _status_name(solver_status)
         if soft_status != SOLVER_NOT_RUN:

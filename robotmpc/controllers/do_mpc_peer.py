@@ -35,7 +35,7 @@ import warnings
 import numpy as np
 
 from ..params import ArmParams
-from .base import NX, NU, _vector
+from .base import NU, NX, _vector
 from .config import ControllerConfig
 from .result import ControlResult, ControlStatus, PhaseTimes
 
@@ -52,11 +52,14 @@ def _import_do_mpc():
             warnings.simplefilter("ignore")
             import do_mpc
     except ImportError as exc:
-        raise ImportError(f"the do-mpc peer needs the do-mpc package, which is not installed "
-                          f"({exc}); install it with `{INSTALL_HINT}`") from None
+        raise ImportError(
+            f"the do-mpc peer needs the do-mpc package, which is not installed "
+            f"({exc}); install it with `{INSTALL_HINT}`"
+        ) from None
     except AttributeError as exc:  # do-mpc < 5.1.2 with CasADi 3.8: casadi.tools no longer re-exports casadi
-        raise ImportError(f"this do-mpc does not work with CasADi 3.8 ({exc}); do-mpc >= 5.1.2 is needed: "
-                          f"`{INSTALL_HINT}`") from None
+        raise ImportError(
+            f"this do-mpc does not work with CasADi 3.8 ({exc}); do-mpc >= 5.1.2 is needed: `{INSTALL_HINT}`"
+        ) from None
     return do_mpc
 
 
@@ -83,20 +86,29 @@ class DoMPC:
     name = "do-mpc"
     n_params = 0
 
-    def __init__(self, config: ControllerConfig | None = None, arm=None, *, horizon: int = HORIZON,
-                 ipopt_options: dict | None = None):
+    def __init__(
+        self,
+        config: ControllerConfig | None = None,
+        arm=None,
+        *,
+        horizon: int = HORIZON,
+        ipopt_options: dict | None = None,
+    ):
         self.config = config if config is not None else ControllerConfig()
         if not isinstance(self.config, ControllerConfig):
             raise TypeError("config must be a ControllerConfig")
         c = self.config
         if c.has_state_bounds:
-            raise ValueError("do-mpc peer: state bounds are not supported (input limits only); "
-                             "use a config without x_min/x_max")
+            raise ValueError(
+                "do-mpc peer: state bounds are not supported (input limits only); use a config without x_min/x_max"
+            )
         if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1:
             raise ValueError(f"horizon must be a positive integer, got {horizon!r}")
         if c.horizon < horizon:
-            raise ValueError(f"config.horizon ({c.horizon}) must be at least the NMPC horizon ({horizon}): "
-                             "the loop passes config.horizon rows of the nominal window")
+            raise ValueError(
+                f"config.horizon ({c.horizon}) must be at least the NMPC horizon ({horizon}): "
+                "the loop passes config.horizon rows of the nominal window"
+            )
         self.arm = arm
         self.params = arm.params if arm is not None else ArmParams()
         if not isinstance(self.params, ArmParams):
@@ -228,8 +240,10 @@ class DoMPC:
         """
         t0 = _clock()
         if model is not None:
-            raise ValueError("do-mpc peer: model= is not accepted; the NMPC predicts with the nonlinear arm "
-                             "(give x, the measured state, instead)")
+            raise ValueError(
+                "do-mpc peer: model= is not accepted; the NMPC predicts with the nonlinear arm "
+                "(give x, the measured state, instead)"
+            )
         dx = _vector("dx", dx, (NX,))
         if x is None:
             raise ValueError("x (the measured state) is needed: the NMPC predicts from the absolute state")
@@ -272,5 +286,14 @@ class DoMPC:
             cstatus = ControlStatus.SOLVER_FAILED_RECOVERED
             self.reset()  # do not warm-start from a failed iterate
         t3 = _clock()
-        return ControlResult(du, 0.0, 0.0, cstatus, cost, violation, status, int(stats.get("iter_count", -1)),
-                             PhaseTimes(model=t1 - t0, constraints=t2 - t1, qp=t3 - t2))
+        return ControlResult(
+            du,
+            0.0,
+            0.0,
+            cstatus,
+            cost,
+            violation,
+            status,
+            int(stats.get("iter_count", -1)),
+            PhaseTimes(model=t1 - t0, constraints=t2 - t1, qp=t3 - t2),
+        )

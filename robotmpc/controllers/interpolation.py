@@ -44,7 +44,13 @@ _FINISHED = (Status.OSQP_SOLVED, Status.OSQP_PRIMAL_INFEASIBLE, Status.OSQP_DUAL
 
 class LQ(Controller):
     """Unconstrained LQ: ``du = -K_LQ dx`` (eq. 9). Ignores the limits (the
-    actuator clips); its status is always optimal-unconstrained."""
+    actuator clips); its status is always optimal-unconstrained.
+
+    Parameters
+    ----------
+    config, arm, linalg, directory, backend
+        As `robotmpc.controllers.Controller`.
+    """
 
     name = "lq"
     n_params = 0
@@ -53,8 +59,17 @@ class LQ(Controller):
         du = -K_lq @ dx
         t3 = _clock()
         t0, t1, t2 = ts
-        return ControlResult(du, 0.0, 0.0, ControlStatus.OPTIMAL_UNCONSTRAINED, float(dx @ P_lq @ dx),
-                             float("nan"), "not-run", 0, PhaseTimes(t1 - t0, t3 - t1, 0, 0, 0))
+        return ControlResult(
+            du,
+            0.0,
+            0.0,
+            ControlStatus.OPTIMAL_UNCONSTRAINED,
+            float(dx @ P_lq @ dx),
+            float("nan"),
+            "not-run",
+            0,
+            PhaseTimes(t1 - t0, t3 - t1, 0, 0, 0),
+        )
 
 
 class _Interpolating(Controller):
@@ -82,14 +97,23 @@ class _Interpolating(Controller):
         du_lq, dx_lq = la.lq_prediction(A, B, K_lq, dx, n_pred)
         # (ndarray methods rather than np.all/np.max: the wrappers cost ~1 us
         # each, and this path runs every cycle)
-        feasible = bool((du_lq[:2 * N] >= lo_raw[:2 * N]).all() and (du_lq[:2 * N] <= hi_raw[:2 * N]).all())
+        feasible = bool((du_lq[: 2 * N] >= lo_raw[: 2 * N]).all() and (du_lq[: 2 * N] <= hi_raw[: 2 * N]).all())
         if feasible and sb:
-            feasible = bool((dx_lq[NX:] >= lo_raw[2 * N:]).all() and (dx_lq[NX:] <= hi_raw[2 * N:]).all())
+            feasible = bool((dx_lq[NX:] >= lo_raw[2 * N :]).all() and (dx_lq[NX:] <= hi_raw[2 * N :]).all())
         if feasible:
             t3 = _clock()
             self._after(A, B, K_lq, dx)
-            return ControlResult(-K_lq @ dx, 0.0, 0.0, ControlStatus.OPTIMAL_UNCONSTRAINED, float(dx @ P_lq @ dx),
-                                 0.0, "not-run", 0, PhaseTimes(t1 - t0, t2 - t1, 0, t3 - t2, 0))
+            return ControlResult(
+                -K_lq @ dx,
+                0.0,
+                0.0,
+                ControlStatus.OPTIMAL_UNCONSTRAINED,
+                float(dx @ P_lq @ dx),
+                0.0,
+                "not-run",
+                0,
+                PhaseTimes(t1 - t0, t2 - t1, 0, t3 - t2, 0),
+            )
         t_check = _clock()
         # The deadline's budget for this cycle's QP solves (see _solve).
         self._budget_ns = int(cfg.deadline_us * 1e3) - DEADLINE_RESERVE_NS
@@ -106,16 +130,16 @@ class _Interpolating(Controller):
         rows_u = 2 * N
         off, G = self._c, self._G
         off[:rows_u] = DU[:rows_u, 0]
-        G[:rows_u] = DU[:rows_u, 1:1 + n]
+        G[:rows_u] = DU[:rows_u, 1 : 1 + n]
         if sb:
             off[rows_u:] = DX[NX:, 0]
-            G[rows_u:] = DX[NX:, 1:1 + n]
+            G[rows_u:] = DX[NX:, 1 : 1 + n]
         lo = lo_raw - off
         hi = hi_raw - off
         t4 = _clock()
 
         s0 = V[:, 0]
-        S = V[:, 1:1 + n]
+        S = V[:, 1 : 1 + n]
         PS = P @ S
         H = 2.0 * (S.T @ PS)
         f = 2.0 * (PS.T @ s0)
@@ -171,17 +195,30 @@ class _Interpolating(Controller):
             theta, status = self._accept(sol, violation, cost, toward)
         if self._deadline_hit and status is not ControlStatus.OPTIMAL_CONSTRAINED:
             status = ControlStatus.DEADLINE_FALLBACK
-        du = DU[0:2, 0] + DU[0:2, 1:1 + n] @ theta
-        w0 = V[:NX, 0] + V[:NX, 1:1 + n] @ theta
+        du = DU[0:2, 0] + DU[0:2, 1 : 1 + n] @ theta
+        w0 = V[:NX, 0] + V[:NX, 1 : 1 + n] @ theta
         self._after(A, B, K_lq, w0)
         alpha, beta = self._letters(theta)
         J, viol = cost(theta), violation(theta)
         t5 = _clock()  # the result's bookkeeping counts as QP time, so the phases sum to the cycle
         solver_status = "not-run (a row is infeasible on the whole simplex)" if sol is None else sol.status.name
-        return ControlResult(du, alpha, beta, status, J, viol, solver_status + self._soft_note,
-                             0 if sol is None else sol.iterations,
-                             PhaseTimes(model=t1 - t0, gains=(t2 - t1) + (t_ml - t_check), cost_matrix=t3 - t_ml,
-                                        constraints=(t_check - t2) + (t4 - t3), qp=t5 - t4))
+        return ControlResult(
+            du,
+            alpha,
+            beta,
+            status,
+            J,
+            viol,
+            solver_status + self._soft_note,
+            0 if sol is None else sol.iterations,
+            PhaseTimes(
+                model=t1 - t0,
+                gains=(t2 - t1) + (t_ml - t_check),
+                cost_matrix=t3 - t_ml,
+                constraints=(t_check - t2) + (t4 - t3),
+                qp=t5 - t4,
+            ),
+        )
 
     def _letters(self, theta) -> tuple[float, float]:
         raise NotImplementedError
@@ -299,7 +336,13 @@ class _Interpolating(Controller):
 
 class LM(_Interpolating):
     """LQ interpolated with the mean-level solution (eq. 10-13):
-    ``w = (1 - alpha) dx``, ``z = alpha dx``, 0 <= alpha <= 1."""
+    ``w = (1 - alpha) dx``, ``z = alpha dx``, 0 <= alpha <= 1.
+
+    Parameters
+    ----------
+    config, arm, linalg, directory, backend
+        As `robotmpc.controllers.Controller`.
+    """
 
     name = "lm"
     n_params = 1
@@ -321,7 +364,13 @@ class LMT(_Interpolating):
     ``w = (1 - alpha - beta) dx + alpha t``, ``z = dx - w``, with
     ``t = Phi_LQ,k-1 w_{k-1}``; alpha, beta >= 0, alpha + beta <= 1.
     On the first cycle (or after `reset`) there is no plan and the tail
-    equals the LQ candidate, ``t = dx``."""
+    equals the LQ candidate, ``t = dx``.
+
+    Parameters
+    ----------
+    config, arm, linalg, directory, backend
+        As `robotmpc.controllers.Controller`.
+    """
 
     name = "lmt"
     n_params = 2
@@ -331,9 +380,9 @@ class LMT(_Interpolating):
         V = self._V
         V[:NX, 0] = dx
         V[NX:, 0] = 0.0
-        V[:NX, 1] = t - dx        # alpha: towards the tail
+        V[:NX, 1] = t - dx  # alpha: towards the tail
         V[NX:, 1] = dx - t
-        V[:NX, 2] = -dx           # beta: towards mean level
+        V[:NX, 2] = -dx  # beta: towards mean level
         V[NX:, 2] = dx
 
     def _after(self, A, B, K_lq, w0):

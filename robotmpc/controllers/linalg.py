@@ -46,8 +46,15 @@ class CycleLinearAlgebra:
     def __init__(self, directory: str | Path | None = None, tol: float = 1e-8, build: str = "auto"):
         prefix = linalg_prefix()
         params = linalg_parameters()
-        lib, entry = load_or_build(prefix, "linalg", params, Path(directory) if directory is not None else None, build,
-                                   lambda d, cc: build_linalg(directory=d, cc=cc), "the controllers' linear algebra")
+        lib, entry = load_or_build(
+            prefix,
+            "linalg",
+            params,
+            Path(directory) if directory is not None else None,
+            build,
+            lambda d, cc: build_linalg(directory=d, cc=cc),
+            "the controllers' linear algebra",
+        )
         self._lib = lib  # keep the shared object alive
         self.block = params["prediction_block"]
         specs = entry["functions"]
@@ -61,6 +68,15 @@ class CycleLinearAlgebra:
 
     def riccati(self, A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray):
         """Stabilising DARE solution and gain for ``x+ = A x + B u``.
+
+        Parameters
+        ----------
+        A : ndarray (4, 4)
+        B : ndarray (4, 2)
+            The discrete model.
+        Q : ndarray (4, 4)
+        R : ndarray (2, 2)
+            Stage cost ``x'Qx + u'Ru``.
 
         Returns
         -------
@@ -91,7 +107,19 @@ class CycleLinearAlgebra:
     def cost_matrix(self, A, B, K_lq, K_ml, P_lq, Q, R) -> np.ndarray:
         """8x8 ``P`` with ``J = [w; z]' P [w; z]`` for the two-mode prediction
         ``w+ = Phi_LQ w``, ``z+ = Phi_ML z``, ``du = -K_LQ w - K_ML z``, stage
-        cost ``x'Qx + du'R du`` with ``x = w + z``."""
+        cost ``x'Qx + du'R du`` with ``x = w + z``.
+
+        Parameters
+        ----------
+        A, B : ndarray (4, 4), (4, 2)
+            The discrete model.
+        K_lq, K_ml : ndarray (2, 4)
+            The two modes' gains.
+        P_lq : ndarray (4, 4)
+            LQ's cost-to-go (the (w, w) block).
+        Q, R : ndarray (4, 4), (2, 2)
+            Stage cost weights.
+        """
         e = self._cost
         for i, v in enumerate((A, B, K_lq, K_ml, P_lq, Q, R)):
             e.ins[i][...] = v
@@ -111,6 +139,10 @@ class CycleLinearAlgebra:
 
         Parameters
         ----------
+        A, B : ndarray (4, 4), (4, 2)
+            The discrete model.
+        K_lq, K_ml : ndarray (2, 4)
+            The two modes' gains.
         V : ndarray (8, 3)
             Columns ``[w; z]``.
         horizon : int
@@ -129,7 +161,19 @@ class CycleLinearAlgebra:
 
     def lq_prediction(self, A, B, K_lq, w, horizon: int):
         """Predicted inputs ``-K_LQ Phi_LQ^i w`` (2N,) and states
-        ``Phi_LQ^i w`` (4N,) of the LQ plan; views valid until the next call."""
+        ``Phi_LQ^i w`` (4N,) of the LQ plan; views valid until the next call.
+
+        Parameters
+        ----------
+        A, B : ndarray (4, 4), (4, 2)
+            The discrete model.
+        K_lq : ndarray (2, 4)
+            LQ's gain.
+        w : ndarray (4,)
+            The initial state deviation.
+        horizon : int
+            Steps N.
+        """
         return self._chain(self._lq_pred, (A, B, K_lq, w), horizon)
 
     def _chain(self, e: NativeFunction, inputs, horizon: int):
@@ -147,8 +191,8 @@ class CycleLinearAlgebra:
             e.ins[i][...] = v
         for b in range(n_blocks):
             e.call()
-            DU[2 * L * b:2 * L * (b + 1)] = e.outs[0]
-            DX[4 * L * b:4 * L * (b + 1)] = e.outs[1]
+            DU[2 * L * b : 2 * L * (b + 1)] = e.outs[0]
+            DX[4 * L * b : 4 * L * (b + 1)] = e.outs[1]
             e.ins[-1][...] = e.outs[2]
         return DU[: 2 * horizon], DX[: 4 * horizon]
 

@@ -21,9 +21,9 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
-from .config import ControllerConfig
 from ..contract import TORQUE_BOUND
-from .base import NX, NU, Controller, _vector
+from .base import NU, NX, Controller, _vector
+from .config import ControllerConfig
 from .qp import RHO0, Status
 from .result import ControlResult, ControlStatus, PhaseTimes
 
@@ -81,20 +81,20 @@ def sparse_mpc(N: int) -> SparseMPC:
     nxv = NX * (N + 1)
     nv = nxv + NU * N
     rows, cols, tags = [], [], []
-    for k in range(N + 1):                   # Q blocks, the terminal block last
+    for k in range(N + 1):  # Q blocks, the terminal block last
         kind = "T" if k == N else "Q"
         for j in range(NX):
             for i in range(j + 1):
                 rows.append(NX * k + i), cols.append(NX * k + j), tags.append((kind, i, j))
-    for k in range(N):                       # R blocks
+    for k in range(N):  # R blocks
         for j in range(NU):
             for i in range(j + 1):
                 rows.append(nxv + NU * k + i), cols.append(nxv + NU * k + j), tags.append(("R", i, j))
     P, P_tags = _csc(rows, cols, tags, (nv, nv))
     rows, cols, tags = [], [], []
-    for i in range(NX):                      # x0 = dx
+    for i in range(NX):  # x0 = dx
         rows.append(i), cols.append(i), tags.append(("I", 0, 0))
-    for k in range(N):                       # x_{k+1} - A x_k - B u_k = 0
+    for k in range(N):  # x_{k+1} - A x_k - B u_k = 0
         r0 = NX * (k + 1)
         for i in range(NX):
             rows.append(r0 + i), cols.append(NX * (k + 1) + i), tags.append(("I", 0, 0))
@@ -103,7 +103,7 @@ def sparse_mpc(N: int) -> SparseMPC:
             for j in range(NU):
                 rows.append(r0 + i), cols.append(nxv + NU * k + j), tags.append(("B", i, j))
     n_eq = NX * (N + 1)
-    for k in range(N):                       # input boxes
+    for k in range(N):  # input boxes
         for j in range(NU):
             rows.append(n_eq + NU * k + j), cols.append(nxv + NU * k + j), tags.append(("I", 0, 0))
     m = n_eq + NU * N
@@ -118,8 +118,20 @@ def setup_solver(qp: SparseMPC, config: ControllerConfig) -> osqp.OSQP:
     A = qp.A.copy()
     A.data[:] = 1.0
     solver = osqp.OSQP()
-    solver.setup(P, np.zeros(qp.nv), A, np.zeros(qp.m), np.zeros(qp.m), verbose=False, eps_abs=1e-6,
-                 eps_rel=1e-6, max_iter=config.osqp.max_iter, polishing=False, warm_starting=True, rho=RHO0)
+    solver.setup(
+        P,
+        np.zeros(qp.nv),
+        A,
+        np.zeros(qp.m),
+        np.zeros(qp.m),
+        verbose=False,
+        eps_abs=1e-6,
+        eps_rel=1e-6,
+        max_iter=config.osqp.max_iter,
+        polishing=False,
+        warm_starting=True,
+        rho=RHO0,
+    )
     return solver
 
 
@@ -137,8 +149,9 @@ class MPC(Controller):
     name = "mpc"
     n_params = 0
 
-    def __init__(self, config: ControllerConfig | None = None, arm=None, linalg=None, directory=None,
-                 backend: str | None = None):
+    def __init__(
+        self, config: ControllerConfig | None = None, arm=None, linalg=None, directory=None, backend: str | None = None
+    ):
         if config is not None and config.has_state_bounds:
             raise ValueError("MPC peer: state bounds are not supported (input limits only)")
         super().__init__(config, arm, linalg, directory, backend=backend)
@@ -179,8 +192,8 @@ class MPC(Controller):
         l, u = self._l, self._u
         l[:NX] = dx
         u[:NX] = dx
-        l[self._n_eq:] = (-c.u_max - U).ravel()
-        u[self._n_eq:] = (c.u_max - U).ravel()
+        l[self._n_eq :] = (-c.u_max - U).ravel()
+        u[self._n_eq :] = (c.u_max - U).ravel()
         t4 = _clock()
         self._solver.update(Px=Px, Ax=Ax, l=l, u=u)
         res = self._solver.solve(raise_error=False)
@@ -191,13 +204,24 @@ class MPC(Controller):
         t5 = _clock()
         ok = status is Status.OSQP_SOLVED and z is not None and np.all(np.isfinite(z))
         if ok:
-            du = np.clip(z[self._nxv:self._nxv + NU], l[self._n_eq:self._n_eq + NU], u[self._n_eq:self._n_eq + NU])
+            du = np.clip(
+                z[self._nxv : self._nxv + NU], l[self._n_eq : self._n_eq + NU], u[self._n_eq : self._n_eq + NU]
+            )
             cstatus = ControlStatus.OPTIMAL_CONSTRAINED
             cost = float(res.info.obj_val)
         else:
             # Recovery: the LQ command clipped to the limits (always finite).
-            du = np.clip(-K_lq @ dx, l[self._n_eq:self._n_eq + NU], u[self._n_eq:self._n_eq + NU])
+            du = np.clip(-K_lq @ dx, l[self._n_eq : self._n_eq + NU], u[self._n_eq : self._n_eq + NU])
             cstatus = ControlStatus.SOLVER_FAILED_RECOVERED
             cost = float("nan")
-        return ControlResult(np.array(du), 0.0, 0.0, cstatus, cost, 0.0, status.name, int(res.info.iter),
-                             PhaseTimes(t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4))
+        return ControlResult(
+            np.array(du),
+            0.0,
+            0.0,
+            cstatus,
+            cost,
+            0.0,
+            status.name,
+            int(res.info.iter),
+            PhaseTimes(t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4),
+        )

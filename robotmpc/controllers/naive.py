@@ -35,8 +35,8 @@ class NaiveLinearAlgebra:
         DU = np.empty((2 * horizon, 3))
         DX = np.empty((4 * horizon, 3))
         for i in range(horizon):
-            DU[2 * i:2 * i + 2] = -K_lq @ W - K_ml @ Z
-            DX[4 * i:4 * i + 4] = W + Z
+            DU[2 * i : 2 * i + 2] = -K_lq @ W - K_ml @ Z
+            DX[4 * i : 4 * i + 4] = W + Z
             W = Phi_lq @ W
             Z = Phi_ml @ Z
         return DU, DX

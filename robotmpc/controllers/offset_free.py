@@ -175,7 +175,13 @@ class OffsetFree:
 
     def warm_up(self, attempts: int = 40) -> list[ControlStatus]:
         """The inner controller's `Controller.warm_up` (which resets it);
-        the observer is reset too."""
+        the observer is reset too.
+
+        Parameters
+        ----------
+        attempts : int
+            As `Controller.warm_up`.
+        """
         seen = self.inner.warm_up(attempts)
         self.reset()
         return seen
@@ -202,7 +208,14 @@ class OffsetFree:
     def compute(self, dx, u_nominal=None, *, x=None, u_prev=None, model=None, x_nominal=None) -> ControlResult:
         """One control cycle with the offset fed forward.
 
-        Parameters are those of `Controller.compute`; ``u_prev`` must be the
+        Parameters
+        ----------
+        dx, u_nominal, x, u_prev, model, x_nominal
+            As `Controller.compute`.
+
+        Notes
+        -----
+        ``u_prev`` must be the
         torque actually applied over the last period (after clipping). The
         estimate is updated from (previous ``x``, ``u_prev``, ``x``) when both
         ``x`` and ``u_prev`` are given (a cycle without them, e.g. with only

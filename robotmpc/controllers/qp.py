@@ -95,8 +95,14 @@ class SimplexQP:
         strongly convex in s.
     """
 
-    def __init__(self, n: int, rows: int, settings: OSQPSettings, soft_penalty: float | None = None,
-                 soft_quadratic: float | None = None):
+    def __init__(
+        self,
+        n: int,
+        rows: int,
+        settings: OSQPSettings,
+        soft_penalty: float | None = None,
+        soft_quadratic: float | None = None,
+    ):
         if n not in (1, 2):
             raise ValueError("n must be 1 or 2")
         self.n = n
@@ -118,20 +124,20 @@ class SimplexQP:
         self.m = n_hor + simplex.shape[0] + (1 if self.soft else 0)
         A = _csc_dense(self.m, nv)
         self._A_data = A.data.reshape(nv, self.m)  # column-major view: [col, row]
-        self._A_data[:n, n_hor:n_hor + simplex.shape[0]] = simplex.T
+        self._A_data[:n, n_hor : n_hor + simplex.shape[0]] = simplex.T
         if self.soft:
             self._A_data[:n, -1] = 0.0
-            self._A_data[n, :rows] = -1.0          # G th - s <= hi
-            self._A_data[n, rows:n_hor] = 1.0      # G th + s >= lo
+            self._A_data[n, :rows] = -1.0  # G th - s <= hi
+            self._A_data[n, rows:n_hor] = 1.0  # G th + s >= lo
             self._A_data[n, n_hor:-1] = 0.0
-            self._A_data[n, -1] = 1.0              # s >= 0
+            self._A_data[n, -1] = 1.0  # s >= 0
         self._l = np.full(self.m, -_INF)
         self._u = np.full(self.m, _INF)
         if n == 1:
             self._l[n_hor], self._u[n_hor] = 0.0, 1.0
         else:
-            self._l[n_hor:n_hor + 3] = [0.0, 0.0, -_INF]
-            self._u[n_hor:n_hor + 3] = [_INF, _INF, 1.0]
+            self._l[n_hor : n_hor + 3] = [0.0, 0.0, -_INF]
+            self._u[n_hor : n_hor + 3] = [_INF, _INF, 1.0]
         if self.soft:
             self._l[-1] = 0.0
         self._q = np.zeros(nv)
@@ -164,9 +170,18 @@ class SimplexQP:
         self._cap = settings.max_iter
         self.solver = osqp.OSQP()
         self.solver.setup(
-            self._P, self._q, self._A, self._l, self._u,
-            verbose=False, eps_abs=settings.eps_abs, eps_rel=settings.eps_rel,
-            max_iter=settings.max_iter, polishing=settings.polish, warm_starting=True, rho=RHO0,
+            self._P,
+            self._q,
+            self._A,
+            self._l,
+            self._u,
+            verbose=False,
+            eps_abs=settings.eps_abs,
+            eps_rel=settings.eps_rel,
+            max_iter=settings.max_iter,
+            polishing=settings.polish,
+            warm_starting=True,
+            rho=RHO0,
         )
 
     def _acceptable(self, H, f, G, lo, hi) -> bool:
@@ -188,8 +203,9 @@ class SimplexQP:
             self.solver.update_settings(max_iter=cap)
             self._cap = cap
 
-    def solve(self, H: np.ndarray, f: np.ndarray, G: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-              max_iter: int | None = None) -> QPSolution:
+    def solve(
+        self, H: np.ndarray, f: np.ndarray, G: np.ndarray, lo: np.ndarray, hi: np.ndarray, max_iter: int | None = None
+    ) -> QPSolution:
         """Update the data and solve (warm-started).
 
         Parameters
@@ -212,9 +228,9 @@ class SimplexQP:
         data = self._A_data
         if self.soft:
             data[:n, :r] = G.T
-            data[:n, r:2 * r] = G.T
+            data[:n, r : 2 * r] = G.T
             self._u[:r] = hi
-            self._l[r:2 * r] = lo
+            self._l[r : 2 * r] = lo
         else:
             data[:n, :r] = G.T
             self._l[:r] = lo
@@ -251,7 +267,7 @@ class SimplexQP:
         x = res.x
         theta = None
         slack = 0.0
-        values = None if x is None else x[:self.nv].tolist()
+        values = None if x is None else x[: self.nv].tolist()
         if values is not None and all(math.isfinite(v) for v in values):
             theta = np.array(values[:n])
             if self.soft:

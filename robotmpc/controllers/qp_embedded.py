@@ -52,13 +52,13 @@ class QPLibrary:
         Generated-code directory (default as `robotmpc.Arm`).
     """
 
-    def __init__(self, config: ControllerConfig | None = None, n_params: int = 2,
-                 directory: str | Path | None = None):
+    def __init__(self, config: ControllerConfig | None = None, n_params: int = 2, directory: str | Path | None = None):
         self.config = config if config is not None else ControllerConfig()
         self.n_params = n_params
         self.prefix = qp_prefix(self.config, n_params)
-        self.lib, self.entry = load_library(self.prefix, KIND, qp_parameters(self.config, n_params),
-                                            Path(directory) if directory is not None else None)
+        self.lib, self.entry = load_library(
+            self.prefix, KIND, qp_parameters(self.config, n_params), Path(directory) if directory is not None else None
+        )
         self.path = str(Path(self.lib._name).resolve())
         self.instances = {inst.role: inst for inst in qp_instances(self.config, n_params)}
 
@@ -93,8 +93,10 @@ class EmbeddedSimplexQP:
         key = (library.path, spec["prefix"])
         owner = _OWNERS.get(key)
         if owner is not None and owner() is not None:
-            raise RuntimeError(f"QP instance {spec['prefix']} of {library.path} is already owned by another "
-                               "EmbeddedSimplexQP (an OSQP workspace is a C global); drop that one first")
+            raise RuntimeError(
+                f"QP instance {spec['prefix']} of {library.path} is already owned by another "
+                "EmbeddedSimplexQP (an OSQP workspace is a C global); drop that one first"
+            )
         d = spec["dims"]
         self.n, self.rows, self.soft = inst.n, inst.rows, inst.soft
         self.nv, self.m = d["nv"], d["m"]
@@ -110,8 +112,10 @@ class EmbeddedSimplexQP:
         getattr(lib, sym["dims"])(dims)
         compiled = list(dims)
         if compiled != [self.nv, self.m, d["nnz_P"], d["nnz_A"], self.n, self.rows]:
-            raise GeneratedCodeError(f"{library.path}: instance {role} was compiled with dimensions {compiled}, "
-                                     f"the manifest says {d}: run `make codegen`")
+            raise GeneratedCodeError(
+                f"{library.path}: instance {role} was compiled with dimensions {compiled}, "
+                f"the manifest says {d}: run `make codegen`"
+            )
         self._solve_c = getattr(lib, sym["solve"])
         self._solve_c.argtypes = [_v] * 9
         self._solve_c.restype = ctypes.c_int
@@ -146,7 +150,11 @@ class EmbeddedSimplexQP:
         self._dstat = (ctypes.c_double * len(DSTAT))()
         addr = ctypes.addressof
         self._args = tuple(a.ctypes.data for a in (self._H, self._f, self._G, self._lo, self._hi)) + (
-            addr(self._x), addr(self._y), addr(self._istat), addr(self._dstat))
+            addr(self._x),
+            addr(self._y),
+            addr(self._istat),
+            addr(self._dstat),
+        )
         self._resolve_args = (None,) * 5 + self._args[5:]
         self._eps = self.tolerances
         _OWNERS[key] = weakref.ref(self)
@@ -156,8 +164,9 @@ class EmbeddedSimplexQP:
         cap = self.max_iter if max_iter is None else min(int(max_iter), self.max_iter)
         self._set_max_iter_c(cap)
 
-    def solve(self, H: np.ndarray, f: np.ndarray, G: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-              max_iter: int | None = None) -> QPSolution:
+    def solve(
+        self, H: np.ndarray, f: np.ndarray, G: np.ndarray, lo: np.ndarray, hi: np.ndarray, max_iter: int | None = None
+    ) -> QPSolution:
         """Update the data and solve (warm-started), as `SimplexQP.solve`
         (``max_iter``: an iteration cap below the settings').
 
@@ -253,8 +262,11 @@ class EmbeddedSimplexQP:
     def _raise(self, rc: int):
         if rc == 1:
             raise ValueError("QP data must be finite (H, f, G) and free of NaN (lo, hi)")
-        stage = {1: "the bounds update (is lo <= hi?)", 2: "the matrix update (is H positive semidefinite?)",
-                 3: "the solve"}.get(rc // 10, "?")
+        stage = {
+            1: "the bounds update (is lo <= hi?)",
+            2: "the matrix update (is H positive semidefinite?)",
+            3: "the solve",
+        }.get(rc // 10, "?")
         raise ValueError(f"OSQP rejected the QP data in {stage}: error code {rc % 10}")
 
     def _result(self) -> QPSolution:
@@ -263,7 +275,7 @@ class EmbeddedSimplexQP:
         theta = None
         slack = 0.0
         if all(math.isfinite(v) for v in values):
-            theta = np.array(values[:self.n])
+            theta = np.array(values[: self.n])
             if self.soft:
                 slack = values[self.n]
         st = self._istat

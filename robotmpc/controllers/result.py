@@ -99,17 +99,28 @@ class ControlResult:
 _new = object.__new__
 
 
-def fast_result(du, alpha, beta, status, cost, max_violation, solver_status, qp_iterations,
-                times: PhaseTimes, u=None) -> ControlResult:
+def fast_result(
+    du, alpha, beta, status, cost, max_violation, solver_status, qp_iterations, times: PhaseTimes, u=None
+) -> ControlResult:
     """A `ControlResult` equal to ``ControlResult(du, ..., times)``, made
     without the frozen dataclass's per-field ``object.__setattr__``: the C
     backend's cycle returns one every call, and the dataclass constructor
     alone was 1.3 us of a 15 us cycle (`benchmarks/call_overhead.py`). The
     object is the same class, as frozen and as comparable."""
     r = _new(ControlResult)
-    r.__dict__.update(du=du, alpha=alpha, beta=beta, status=status, cost=cost, max_violation=max_violation,
-                      solver_status=solver_status, qp_iterations=qp_iterations, times=times, torque_offset=None,
-                      u=u)
+    r.__dict__.update(
+        du=du,
+        alpha=alpha,
+        beta=beta,
+        status=status,
+        cost=cost,
+        max_violation=max_violation,
+        solver_status=solver_status,
+        qp_iterations=qp_iterations,
+        times=times,
+        torque_offset=None,
+        u=u,
+    )
     return r
 
 

@@ -82,8 +82,12 @@ class PlantSpec:
             raise ValueError(f"plant.engine must be one of {list(ENGINES)}, got {self.engine!r}")
         for name, low, strict in (("payload_kg", 0.0, False), ("m1_scale", 0.0, True), ("m2_scale", 0.0, True)):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
-                    or (v <= low if strict else v < low):
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, (int, float))
+                or not math.isfinite(v)
+                or (v <= low if strict else v < low)
+            ):
                 raise ValueError(f"plant.{name} must be a finite number {'>' if strict else '>='} {low:g}, got {v!r}")
             object.__setattr__(self, name, float(v))
         v = self.payload_offset
@@ -98,8 +102,10 @@ class PlantSpec:
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
                 raise ValueError(f"plant.{name} must be an integer >= 0, got {v!r}")
         if self.engine == "model" and (any(self.viscous) or any(self.coulomb)):
-            raise ValueError("plant.viscous and plant.coulomb need engine = \"mujoco\" (the model engine is the "
-                             "arm's own friction-free equations)")
+            raise ValueError(
+                'plant.viscous and plant.coulomb need engine = "mujoco" (the model engine is the '
+                "arm's own friction-free equations)"
+            )
 
     @property
     def nominal(self) -> bool:
@@ -131,8 +137,9 @@ def lumped_payload(params: ArmParams, payload_kg: float, offset: float = 0.0) ->
     # equations only need lc2 <= the link's reach, so lengthen nothing and
     # record the true lc2 (ArmParams accepts lc2 <= l2 only).
     if lc2 > params.l2:
-        raise ValueError(f"the lumped centre of mass ({lc2:g} m) lies beyond the tip: payload_offset too large "
-                         "for the model engine")
+        raise ValueError(
+            f"the lumped centre of mass ({lc2:g} m) lies beyond the tip: payload_offset too large for the model engine"
+        )
     return dataclasses.replace(params, m2=m2, lc2=lc2, I2=I2)
 
 
@@ -141,8 +148,13 @@ def plant_params(spec: PlantSpec, params: ArmParams) -> ArmParams:
     arm with its links' masses and inertias scaled."""
     if spec.m1_scale == 1.0 and spec.m2_scale == 1.0:
         return params
-    return dataclasses.replace(params, m1=params.m1 * spec.m1_scale, I1=params.I1 * spec.m1_scale,
-                               m2=params.m2 * spec.m2_scale, I2=params.I2 * spec.m2_scale)
+    return dataclasses.replace(
+        params,
+        m1=params.m1 * spec.m1_scale,
+        I1=params.I1 * spec.m1_scale,
+        m2=params.m2 * spec.m2_scale,
+        I2=params.I2 * spec.m2_scale,
+    )
 
 
 class Plant:

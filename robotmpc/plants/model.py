@@ -43,11 +43,12 @@ class ModelPlant(Plant):
                 raise GeneratedCodeError(
                     f"the model plant with this [plant] section is another rigid body ({self.params}); it needs "
                     f"its own compiled arm: robotmpc.codegen.build_arm(robotmpc.plants.ModelPlant.params_for(spec, "
-                    f"params), directory) -- or set engine = \"mujoco\", which needs no build. ({exc})") from None
+                    f'params), directory) -- or set engine = "mujoco", which needs no build. ({exc})'
+                ) from None
         super().__init__(spec, self.arm.dt)
 
     @staticmethod
-    def params_for(spec: PlantSpec, params) -> "ArmParams":
+    def params_for(spec: PlantSpec, params) -> ArmParams:
         """The rigid-body parameters of the plant ``spec`` makes of ``params``."""
         return lumped_payload(plant_params(spec, params), spec.payload_kg, spec.payload_offset)
 
@@ -55,5 +56,9 @@ class ModelPlant(Plant):
         return self.arm.plant_step(x, u)
 
     def to_dict(self) -> dict:
-        return {"engine": "model", "spec": self.spec.to_dict(), "arm": self.params.to_dict(),
-                "integrator": f"RK4, {self.params.plant_substeps} substeps per period"}
+        return {
+            "engine": "model",
+            "spec": self.spec.to_dict(),
+            "arm": self.params.to_dict(),
+            "integrator": f"RK4, {self.params.plant_substeps} substeps per period",
+        }

@@ -115,8 +115,10 @@ from .base import Plant, PlantSpec, plant_params
 try:
     import mujoco
 except ImportError as exc:  # pragma: no cover - exercised only without mujoco
-    raise ImportError("the mujoco plant engine needs MuJoCo: pip install robotmpc[mujoco] "
-                      f"(or pip install 'mujoco>=3.2'); import failed: {exc}") from exc
+    raise ImportError(
+        "the mujoco plant engine needs MuJoCo: pip install robotmpc[mujoco] "
+        f"(or pip install 'mujoco>=3.2'); import failed: {exc}"
+    ) from exc
 
 DEFAULT_SUBSTEPS = 16
 INTEGRATOR = "RK4"
@@ -158,42 +160,50 @@ def mjcf(spec: PlantSpec, params, timestep: float) -> str:
     p = plant_params(spec, params)
     r = p.l2 + spec.payload_offset
     if spec.payload_kg > 0.0 and r < 0.0:
-        raise ValueError(f"plant.payload_offset = {spec.payload_offset:g} m puts the payload {r:g} m from joint 2, "
-                         f"behind the joint (it must be >= -l2 = {-p.l2:g} m)")
+        raise ValueError(
+            f"plant.payload_offset = {spec.payload_offset:g} m puts the payload {r:g} m from joint 2, "
+            f"behind the joint (it must be >= -l2 = {-p.l2:g} m)"
+        )
     if not (timestep > 0.0 and np.isfinite(timestep)):
         raise ValueError(f"timestep must be positive and finite, got {timestep!r}")
     b, c = spec.viscous, spec.coulomb
 
     def link(i, m, l, lc, inertia, pos, inner):
-        return (f'<body name="link{i}" pos="{_f(pos)} 0 0">\n'
-                f'  <joint name="j{i}" type="hinge" axis="0 0 1" limited="false" damping="{_f(b[i - 1])}" '
-                f'frictionloss="{_f(c[i - 1])}" solreffriction="{_v(FRICTION_SOLREF)}" '
-                f'solimpfriction="{_v(FRICTION_SOLIMP)}"/>\n'
-                f'  <inertial pos="{_f(lc)} 0 0" mass="{_f(m)}" '
-                f'diaginertia="{_f(_TINY_INERTIA)} {_f(inertia)} {_f(inertia)}"/>\n'
-                f'  <geom type="capsule" fromto="0 0 0 {_f(l)} 0 0" size="0.02" contype="0" conaffinity="0"/>\n'
-                f'{inner}</body>\n')
+        return (
+            f'<body name="link{i}" pos="{_f(pos)} 0 0">\n'
+            f'  <joint name="j{i}" type="hinge" axis="0 0 1" limited="false" damping="{_f(b[i - 1])}" '
+            f'frictionloss="{_f(c[i - 1])}" solreffriction="{_v(FRICTION_SOLREF)}" '
+            f'solimpfriction="{_v(FRICTION_SOLIMP)}"/>\n'
+            f'  <inertial pos="{_f(lc)} 0 0" mass="{_f(m)}" '
+            f'diaginertia="{_f(_TINY_INERTIA)} {_f(inertia)} {_f(inertia)}"/>\n'
+            f'  <geom type="capsule" fromto="0 0 0 {_f(l)} 0 0" size="0.02" contype="0" conaffinity="0"/>\n'
+            f"{inner}</body>\n"
+        )
 
     payload = ""
     if spec.payload_kg > 0.0:
-        payload = (f'<body name="payload" pos="{_f(r)} 0 0">\n'
-                   f'  <inertial pos="0 0 0" mass="{_f(spec.payload_kg)}" '
-                   f'diaginertia="{_f(_TINY_INERTIA)} {_f(_TINY_INERTIA)} {_f(_TINY_INERTIA)}"/>\n'
-                   f'  <geom type="sphere" size="0.03" contype="0" conaffinity="0"/>\n'
-                   f'</body>\n')
+        payload = (
+            f'<body name="payload" pos="{_f(r)} 0 0">\n'
+            f'  <inertial pos="0 0 0" mass="{_f(spec.payload_kg)}" '
+            f'diaginertia="{_f(_TINY_INERTIA)} {_f(_TINY_INERTIA)} {_f(_TINY_INERTIA)}"/>\n'
+            f'  <geom type="sphere" size="0.03" contype="0" conaffinity="0"/>\n'
+            f"</body>\n"
+        )
     link2 = link(2, p.m2, p.l2, p.lc2, p.I2, p.l1, payload)
     link1 = link(1, p.m1, p.l1, p.lc1, p.I1, 0.0, link2)
-    return ('<mujoco model="robotmpc-two-link">\n'
-            '<compiler angle="radian" inertiafromgeom="false"/>\n'
-            f'<option timestep="{_f(timestep)}" gravity="0 {_f(-p.g)} 0" integrator="{INTEGRATOR}">\n'
-            '  <flag contact="disable"/>\n'
-            '</option>\n'
-            f'<worldbody>\n{link1}</worldbody>\n'
-            '<actuator>\n'
-            '  <motor name="u1" joint="j1" gear="1" ctrllimited="false"/>\n'
-            '  <motor name="u2" joint="j2" gear="1" ctrllimited="false"/>\n'
-            '</actuator>\n'
-            '</mujoco>\n')
+    return (
+        '<mujoco model="robotmpc-two-link">\n'
+        '<compiler angle="radian" inertiafromgeom="false"/>\n'
+        f'<option timestep="{_f(timestep)}" gravity="0 {_f(-p.g)} 0" integrator="{INTEGRATOR}">\n'
+        '  <flag contact="disable"/>\n'
+        "</option>\n"
+        f"<worldbody>\n{link1}</worldbody>\n"
+        "<actuator>\n"
+        '  <motor name="u1" joint="j1" gear="1" ctrllimited="false"/>\n'
+        '  <motor name="u2" joint="j2" gear="1" ctrllimited="false"/>\n'
+        "</actuator>\n"
+        "</mujoco>\n"
+    )
 
 
 class MujocoPlant(Plant):
@@ -211,8 +221,10 @@ class MujocoPlant(Plant):
 
     def __init__(self, spec: PlantSpec, params, substeps: int | None = None):
         if spec.engine != "mujoco":
-            raise ValueError(f"plant.engine is {spec.engine!r}: MujocoPlant simulates engine = \"mujoco\" "
-                             "(use robotmpc.plants.make_plant)")
+            raise ValueError(
+                f'plant.engine is {spec.engine!r}: MujocoPlant simulates engine = "mujoco" '
+                "(use robotmpc.plants.make_plant)"
+            )
         substeps = DEFAULT_SUBSTEPS if substeps is None else substeps
         if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
             raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
@@ -254,13 +266,22 @@ class MujocoPlant(Plant):
 
     def to_dict(self) -> dict:
         m = self.model
-        return {"engine": "mujoco", "spec": self.spec.to_dict(), "arm": self.params.to_dict(),
-                "timestep": self.timestep, "substeps": self.substeps, "mujoco": mujoco.__version__,
-                "integrator": f"MuJoCo {INTEGRATOR}, {self.substeps} steps of {self.timestep:g} s per period",
-                "friction": {"model": "MuJoCo frictionloss (soft constraint)",
-                             "solreffriction": m.dof_solref[0].tolist(), "solimpfriction": m.dof_solimp[0].tolist(),
-                             # MuJoCo keeps the time constant >= 2 timesteps
-                             "time_constant": max(float(m.dof_solref[0, 0]), 2.0 * self.timestep)}}
+        return {
+            "engine": "mujoco",
+            "spec": self.spec.to_dict(),
+            "arm": self.params.to_dict(),
+            "timestep": self.timestep,
+            "substeps": self.substeps,
+            "mujoco": mujoco.__version__,
+            "integrator": f"MuJoCo {INTEGRATOR}, {self.substeps} steps of {self.timestep:g} s per period",
+            "friction": {
+                "model": "MuJoCo frictionloss (soft constraint)",
+                "solreffriction": m.dof_solref[0].tolist(),
+                "solimpfriction": m.dof_solimp[0].tolist(),
+                # MuJoCo keeps the time constant >= 2 timesteps
+                "time_constant": max(float(m.dof_solref[0, 0]), 2.0 * self.timestep),
+            },
+        }
 
 
 def _measure(counts=(8, 10, 12, 16, 32, 100), n: int = 1000, seed: int = 20260517) -> None:
@@ -279,8 +300,19 @@ def _measure(counts=(8, 10, 12, 16, 32, 100), n: int = 1000, seed: int = 2026051
     xs[:, [0, 2]] = rng.uniform(-np.pi, np.pi, size=(n, 2))
     xs[:, [1, 3]] = rng.uniform(-3.0, 3.0, size=(n, 2))
     us = rng.uniform([-90, -15], [90, 15], size=(n, 2))
-    refs = np.array([solve_ivp(lambda t, s, u=u: np.asarray(fd(s, u)).ravel(), (0.0, params.dt), x,
-                               method="DOP853", rtol=1e-12, atol=1e-12).y[:, -1] for x, u in zip(xs, us)])
+    refs = np.array(
+        [
+            solve_ivp(
+                lambda t, s, u=u: np.asarray(fd(s, u)).ravel(),
+                (0.0, params.dt),
+                x,
+                method="DOP853",
+                rtol=1e-12,
+                atol=1e-12,
+            ).y[:, -1]
+            for x, u in zip(xs, us)
+        ]
+    )
     print(f"mujoco {mujoco.__version__}; {n} points; one period T = {params.dt} s")
     print("substeps  max error   median error  us/period")
     for k in counts:

@@ -50,12 +50,14 @@ class Mutant:
         text = path.read_text(encoding="utf-8")
         found = text.count(self.find)
         if found != self.count:
-            raise RunnerError(f"mutant {self.name}: `find` occurs {found} times in the copy of {self.file}, "
-                              f"expected {self.count}")
+            raise RunnerError(
+                f"mutant {self.name}: `find` occurs {found} times in the copy of {self.file}, expected {self.count}"
+            )
         path.write_text(text.replace(self.find, self.replace), encoding="utf-8")
 
 
 # ----------------------------------------------------------------- validation
+
 
 def _check_entry(index: int, entry, root: Path) -> tuple[Mutant | None, list[str]]:
     """One entry of the list: the mutant, or None and what is wrong with it."""

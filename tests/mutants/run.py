@@ -129,6 +129,7 @@ def _describe(record: dict) -> str:
 
 # --------------------------------------------------------------------- main
 
+
 def _positive_int(text: str) -> int:
     try:
         value = int(text)
@@ -160,8 +161,9 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def _run_all(snapshot: Path, mutants: list[Mutant], jobs: int, timeout: float,
-             pytest_args: list[str]) -> int | tuple[SuiteRun, dict[str, dict]]:
+def _run_all(
+    snapshot: Path, mutants: list[Mutant], jobs: int, timeout: float, pytest_args: list[str]
+) -> int | tuple[SuiteRun, dict[str, dict]]:
     """Snapshot the working tree, run the baseline, then the mutants.
 
     Returns an exit status if the run must stop (the list no longer matches
@@ -181,8 +183,11 @@ def _run_all(snapshot: Path, mutants: list[Mutant], jobs: int, timeout: float,
     if not baseline.passed:
         what = "timed out" if baseline.timeout else f"failed (exit {baseline.returncode})"
         print(baseline.log_tail, file=sys.stderr)
-        print(f"baseline {what} after {baseline.seconds:.1f} s; failing: {list(baseline.failing_tests)}\n"
-              "the unmutated suite must pass, or every mutant looks killed: aborting", file=sys.stderr)
+        print(
+            f"baseline {what} after {baseline.seconds:.1f} s; failing: {list(baseline.failing_tests)}\n"
+            "the unmutated suite must pass, or every mutant looks killed: aborting",
+            file=sys.stderr,
+        )
         return EXIT_BASELINE_FAILED
     print(f"baseline passed in {baseline.seconds:.1f} s; {len(mutants)} mutant(s), {jobs} at a time", flush=True)
     records: dict[str, dict] = {}
@@ -260,8 +265,11 @@ def main(argv: list[str] | None = None) -> int:
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=1) + "\n", encoding="utf-8")
-    print(f"mutation score: {result['killed']}/{result['total']} killed"
-          + (f"; survivors: {', '.join(survivors)}" if survivors else "") + f" (results in {args.out})")
+    print(
+        f"mutation score: {result['killed']}/{result['total']} killed"
+        + (f"; survivors: {', '.join(survivors)}" if survivors else "")
+        + f" (results in {args.out})"
+    )
     return EXIT_ALL_KILLED if not survivors else EXIT_SURVIVORS
 
 

@@ -25,9 +25,10 @@ from mutants.listing import Mutant, RunnerError
 
 # The list's own test would fail on every mutated copy (see the Notes of run.py).
 LIST_TEST = "tests/test_mutants_list.py"
-ISOLATION_CHECK = ("import robotmpc, robotmpc.manifest as c; print(robotmpc.__file__); print(c.REPO_ROOT); "
-                   "print(c.default_directory())")
-
+ISOLATION_CHECK = (
+    "import robotmpc, robotmpc.manifest as c; print(robotmpc.__file__); print(c.REPO_ROOT); "
+    "print(c.default_directory())"
+)
 
 
 @dataclass(frozen=True)
@@ -46,6 +47,7 @@ class SuiteRun:
 
 
 # ------------------------------------------------------------------ running
+
 
 class _Children:
     """The suite processes currently running, so they can be killed (by their
@@ -101,14 +103,15 @@ def _check_isolation(copy: Path, env: dict[str, str]) -> None:
     """Refuse unless the copy imports its own ``robotmpc`` (not the editable
     install of the working tree) and finds its own ``generated/``."""
     try:
-        proc = subprocess.run([sys.executable, "-c", ISOLATION_CHECK], cwd=copy, env=env, capture_output=True,
-                              text=True, timeout=300)
+        proc = subprocess.run(
+            [sys.executable, "-c", ISOLATION_CHECK], cwd=copy, env=env, capture_output=True, text=True, timeout=300
+        )
     except subprocess.TimeoutExpired:
         raise RunnerError(f"importing robotmpc in the copy {copy} took over 300 s") from None
     if proc.returncode != 0:
         raise RunnerError(f"cannot import robotmpc in the copy {copy}:\n{proc.stderr.strip()}")
     labels = ("robotmpc.__file__", "robotmpc.manifest.REPO_ROOT", "the generated directory")
-    lines = proc.stdout.strip().splitlines()[-len(labels):]
+    lines = proc.stdout.strip().splitlines()[-len(labels) :]
     if len(lines) != len(labels):
         raise RunnerError(f"the isolation check printed {proc.stdout!r}, expected {len(labels)} paths")
     base = copy.resolve()
@@ -126,7 +129,7 @@ def _node_id(classname: str, name: str, root: Path) -> str:
         return module.with_name(module.name + ".py").as_posix() if name else "<unknown>"
     parts = classname.split(".")
     for i in range(len(parts), 0, -1):
-        candidate = Path(*parts[:i - 1], parts[i - 1] + ".py")
+        candidate = Path(*parts[: i - 1], parts[i - 1] + ".py")
         if (root / candidate).is_file():
             return "::".join([candidate.as_posix(), *parts[i:], name])
     return f"{classname}::{name}"
@@ -139,9 +142,11 @@ def failing_tests(junit: Path, root: Path) -> list[str]:
         tree = ET.parse(junit)
     except (OSError, ET.ParseError):
         return []
-    failed = {_node_id(case.get("classname", ""), case.get("name", ""), root)
-              for case in tree.iter("testcase")
-              if case.find("failure") is not None or case.find("error") is not None}
+    failed = {
+        _node_id(case.get("classname", ""), case.get("name", ""), root)
+        for case in tree.iter("testcase")
+        if case.find("failure") is not None or case.find("error") is not None
+    }
     return sorted(failed)
 
 
@@ -169,12 +174,23 @@ def run_suite(snapshot: Path, mutant: Mutant | None, timeout: float, pytest_args
         junit = tmp / "junit.xml"
         log = tmp / "pytest.log"
         # Its own --basetemp: parallel sessions must not share /tmp/pytest-of-<user>.
-        cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", f"--junitxml={junit}",
-               f"--basetemp={tmp / 'pytest-tmp'}", f"--ignore={LIST_TEST}", *pytest_args]
+        cmd = [
+            sys.executable,
+            "-m",
+            "pytest",
+            "-q",
+            "-p",
+            "no:cacheprovider",
+            f"--junitxml={junit}",
+            f"--basetemp={tmp / 'pytest-tmp'}",
+            f"--ignore={LIST_TEST}",
+            *pytest_args,
+        ]
         start = time.monotonic()
         with open(log, "wb") as out:
-            proc = CHILDREN.start(cmd, cwd=copy, env=env, stdout=out, stderr=subprocess.STDOUT,
-                                  stdin=subprocess.DEVNULL)
+            proc = CHILDREN.start(
+                cmd, cwd=copy, env=env, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL
+            )
             try:
                 returncode, timed_out = proc.wait(timeout=timeout), False
             except subprocess.TimeoutExpired:

@@ -57,12 +57,12 @@ class Model:
 
 @dataclass
 class OracleQP:
-    s0: np.ndarray          # [w; z] = s0 + S theta
+    s0: np.ndarray  # [w; z] = s0 + S theta
     S: np.ndarray
-    H: np.ndarray           # J(theta) = J0 + f'theta + 0.5 theta'H theta
+    H: np.ndarray  # J(theta) = J0 + f'theta + 0.5 theta'H theta
     f: np.ndarray
     J0: float
-    rows: np.ndarray        # horizon rows: lo <= off + rows theta <= hi
+    rows: np.ndarray  # horizon rows: lo <= off + rows theta <= hi
     off: np.ndarray
     lo: np.ndarray
     hi: np.ndarray
@@ -97,12 +97,17 @@ class OracleQP:
         means strictly feasible with that margin."""
         fu, fl = np.isfinite(self.hi), np.isfinite(self.lo)
         n = self.n
-        A_ub = np.vstack([np.c_[self.rows[fu], -np.ones(fu.sum())],
-                          np.c_[-self.rows[fl], -np.ones(fl.sum())],
-                          np.c_[np.ones((1, n)), 0.0]])
+        A_ub = np.vstack(
+            [
+                np.c_[self.rows[fu], -np.ones(fu.sum())],
+                np.c_[-self.rows[fl], -np.ones(fl.sum())],
+                np.c_[np.ones((1, n)), 0.0],
+            ]
+        )
         b_ub = np.r_[self.hi[fu] - self.off[fu], self.off[fl] - self.lo[fl], 1.0]
-        res = linprog(np.r_[np.zeros(n), 1.0], A_ub=A_ub, b_ub=b_ub,
-                      bounds=[(0, None)] * n + [(None, None)], method="highs")
+        res = linprog(
+            np.r_[np.zeros(n), 1.0], A_ub=A_ub, b_ub=b_ub, bounds=[(0, None)] * n + [(None, None)], method="highs"
+        )
         assert res.status == 0
         return float(res.fun)
 
@@ -120,7 +125,7 @@ def build_qp(model: Model, kind, dx, U, tail=None, X_nom=None) -> OracleQP:
         t = dx if tail is None else tail
         S = np.column_stack([np.r_[t - dx, dx - t], np.r_[-dx, dx]])
     # Inputs du_0..du_{N-1}; states x_1..x_N (x_0 = dx cannot be changed by theta).
-    du, xs = model.predict(np.column_stack([s0, S]), n_h + 1)   # (n_h+1, 2, 1+n), (n_h+1, 4, 1+n)
+    du, xs = model.predict(np.column_stack([s0, S]), n_h + 1)  # (n_h+1, 2, 1+n), (n_h+1, 4, 1+n)
     du = du[:n_h].reshape(2 * n_h, -1)
     xs = xs[1:].reshape(4 * n_h, -1)
     off = [du[:, 0]]
@@ -133,8 +138,18 @@ def build_qp(model: Model, kind, dx, U, tail=None, X_nom=None) -> OracleQP:
         lo.append((cfg.x_min - X_nom).ravel())
         hi.append((cfg.x_max - X_nom).ravel())
     P = model.P
-    return OracleQP(s0, S, 2 * S.T @ P @ S, 2 * S.T @ P @ s0, float(s0 @ P @ s0),
-                    np.vstack(rows), np.concatenate(off), np.concatenate(lo), np.concatenate(hi), P)
+    return OracleQP(
+        s0,
+        S,
+        2 * S.T @ P @ S,
+        2 * S.T @ P @ s0,
+        float(s0 @ P @ s0),
+        np.vstack(rows),
+        np.concatenate(off),
+        np.concatenate(lo),
+        np.concatenate(hi),
+        P,
+    )
 
 
 def theta_of(kind, r):

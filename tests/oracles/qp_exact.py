@@ -97,11 +97,7 @@ def _candidates_2d(H, f, G, h):
     det = gi[:, 0] * gj[:, 1] - gi[:, 1] * gj[:, 0]
     ok = np.abs(det) > 1e-14 * np.sqrt(nn[i] * nn[j])
     gi, gj, hi, hj, det = gi[ok], gj[ok], hn[i][ok], hn[j][ok], det[ok]
-    cands.append(
-        np.column_stack(
-            [(hi * gj[:, 1] - hj * gi[:, 1]) / det, (gi[:, 0] * hj - gj[:, 0] * hi) / det]
-        )
-    )
+    cands.append(np.column_stack([(hi * gj[:, 1] - hj * gi[:, 1]) / det, (gi[:, 0] * hj - gj[:, 0] * hi) / det]))
     return np.concatenate(cands, axis=0)
 
 

@@ -22,12 +22,19 @@ SCHEMA = "robotmpc.pinned/1"
 # behaviour: a one-period difference in any run moves J by more than 1e-4
 # relative, and the sweep's bisection resolves 2e-5 in amplitude.
 TOLERANCES = {
-    "J_rel": 1e-6,          # J and every other cost, relative
-    "error_abs": 1e-6,      # tracking errors [rad]
-    "value_abs": 1e-6,      # any other float (times [s], alpha, percentages, amplitudes [rad/s per period])
+    "J_rel": 1e-6,  # J and every other cost, relative
+    "error_abs": 1e-6,  # tracking errors [rad]
+    "value_abs": 1e-6,  # any other float (times [s], alpha, percentages, amplitudes [rad/s per period])
 }
-RUN_KEYS = ("controller", "verdict", "saturated_steps", "infeasible_steps", "max_tracking_error",
-            "final_tracking_error", "J")
+RUN_KEYS = (
+    "controller",
+    "verdict",
+    "saturated_steps",
+    "infeasible_steps",
+    "max_tracking_error",
+    "final_tracking_error",
+    "J",
+)
 
 
 def pinned_view(results: dict) -> dict:
