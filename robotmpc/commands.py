@@ -158,7 +158,10 @@ def scenarios(args) -> int:
         d = sc.disturbance
         rows.append([path.stem, sc.controller.upper(), f"{d.channel} {d.t_on:g}-{d.t_off:g} s", sc.description])
     print_table(
-        f"bundled scenario files ({PAPER_SCENARIO_DIR})", ["name", "controller", "disturbance", "what it is"], rows
+        f"bundled scenario files ({PAPER_SCENARIO_DIR})",
+        ["name", "controller", "disturbance", "what it is"],
+        rows,
+        one_line=True,
     )
     print("run one: robotmpc simulate NAME (e.g. robotmpc simulate lmt-late); to vary one, copy its file and edit it")
     return 0

@@ -53,15 +53,35 @@ def progress(total: int, description: str, enabled: bool = True):
         yield _Bar(p, p.add_task(description, total=max(1, total)), description)
 
 
-def print_table(title: str, columns: list[str], rows: list[list[str]]) -> None:
-    """A table on stdout (boxed on a terminal, plain text otherwise); cells
-    are plain text (no rich markup: ``[rad]`` stays ``[rad]``)."""
+def print_table(title: str, columns: list[str], rows: list[list[str]], one_line: bool = False) -> None:
+    """A table on stdout (boxed on a terminal, plain text otherwise).
+
+    Parameters
+    ----------
+    title : str
+    columns : list of str
+        Headers (all empty: no header row).
+    rows : list of list
+        Cells, shown as plain text (no rich markup: ``[rad]`` stays ``[rad]``).
+    one_line : bool
+        Keep each row on one line: the last column is cut with an ellipsis
+        to the terminal's width (80 columns when not a terminal) instead of
+        wrapped.
+    """
     console = Console()
     table = Table(
         title=Text(title), box=box.SIMPLE_HEAVY if console.is_terminal else box.ASCII, show_header=any(columns)
     )
-    for c in columns:
-        table.add_column(Text(c))
+    widths = [max([len(c)] + [len(str(r[i])) for r in rows]) for i, c in enumerate(columns)]
+    for i, c in enumerate(columns):
+        last = i == len(columns) - 1
+        if one_line:
+            # One line per row: every column but the last keeps its width; the last gets the rest, cut.
+            rest = console.width - sum(widths[:-1]) - 3 * len(columns) - 1
+            w = max(8, rest) if last else widths[i]
+            table.add_column(Text(c), no_wrap=True, min_width=None if last else w, max_width=w, overflow="ellipsis")
+        else:
+            table.add_column(Text(c))
     for r in rows:
         table.add_row(*(Text(str(v)) for v in r))
     console.print(table)

@@ -178,6 +178,8 @@ def test_scenarios_lists_every_bundled_file(capsys):
     names = sorted(p.stem for p in PAPER_SCENARIO_DIR.glob("*.toml"))
     assert len(names) == 6 and all(f"| {n} " in out for n in names)
     assert "state 3.2-3.4 s" in out and "state 0.75-0.95 s" in out
+    rows = [line for line in out.splitlines() if line.startswith("| ") and " state " in line]
+    assert len(rows) == 6  # one line each (the description cut to the width, not wrapped)
 
 
 def test_simulate_by_name_without_out_prints_the_summary_and_writes_nothing(tmp_path, capsys, monkeypatch):

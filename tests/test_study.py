@@ -375,3 +375,20 @@ def test_reproduce_cites_the_map_and_the_study_when_they_are_there(serial, tmp_p
     assert f"`lm-fails-lmt-holds`: {100 * c['holds']:.1f}% [{100 * c['ci_low']:.1f}, {100 * c['ci_high']:.1f}]" in md
     (tmp_path / "study" / "study.json").write_text('{"schema": "robotmpc.study/0"}')
     assert "expected 'robotmpc.study/1'" in beyond(tmp_path)["study"]["error"]
+
+
+def test_a_study_can_sample_the_plant_mismatch(tmp_path, arm):
+    pytest.importorskip("mujoco")
+    text = SMALL.replace("samples = 6", "samples = 2")
+    text = text.replace("bisection_steps = 3", "bisection_steps = 1")
+    text += '\n[plant]\nengine = "mujoco"\npayload_kg = {uniform = [0.05, 0.3]}\n'
+    p = tmp_path / "plant.toml"
+    p.write_text(text)
+    st = load_study(p)
+    with LocalExecutor(1) as ex:
+        r = run_study(st, tmp_path / "out", ex, arm=arm, show_progress=False)
+    recs = [json.loads(f.read_text()) for f in sorted((tmp_path / "out" / "samples").glob("*.json"))]
+    payloads = [rec["task"]["scenario"]["plant"]["payload_kg"] for rec in recs]
+    assert all(0.05 <= m <= 0.3 for m in payloads) and payloads[0] != payloads[1]
+    assert all(rec["task"]["scenario"]["plant"]["engine"] == "mujoco" for rec in recs)
+    assert "plant.payload_kg" in r["dependence"] and r["valid_samples"] + r["void_samples"] == 2
