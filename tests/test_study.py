@@ -101,16 +101,17 @@ def test_the_claims_count_what_they_say():
         _sample(True, True, True, 100, 101),
         _sample(False, True, True, 100, 90),
         _sample(False, False, False),
+        _sample(True, False, True),  # the headline case once more: the claim and its reverse differ
     ]
     claims = claim_table(("lq", "lm", "lmt"))
     from robotmpc.study import _fractions
 
     f = _fractions(samples, claims)
-    assert (f["lm-fails-lmt-holds"]["k"], f["lm-fails-lmt-holds"]["n"]) == (1, 5)
-    assert (f["lmt-fails-lm-holds"]["k"], f["lmt-fails-lm-holds"]["n"]) == (1, 5)
+    assert (f["lm-fails-lmt-holds"]["k"], f["lm-fails-lmt-holds"]["n"]) == (2, 6)
+    assert (f["lmt-fails-lm-holds"]["k"], f["lmt-fails-lm-holds"]["n"]) == (1, 6)
     assert (f["lq-fails-lmt-holds"]["k"], f["lq-fails-lm-holds"]["k"]) == (2, 2)
     assert (f["lmt-cheaper-than-lm"]["k"], f["lmt-cheaper-than-lm"]["n"]) == (1, 2)  # among the both-stable two
-    assert f["lm-fails-lmt-holds"]["holds"] == pytest.approx(0.2)
+    assert f["lm-fails-lmt-holds"]["holds"] == pytest.approx(2 / 6)
 
 
 # ------------------------------------------------------------------ bisection
