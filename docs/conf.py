@@ -19,4 +19,4 @@ numpydoc_class_members_toctree = False
 numpydoc_validation_checks = {"PR01", "PR02"}
 numpydoc_xref_param_type = False
 # Returned, not constructed: their fields are Attributes, not parameters.
-numpydoc_validation_exclude = {r"\.ControlResult$", r"\.ControlStatus$", r"\.Path$"}
+numpydoc_validation_exclude = {r"\.ControlResult$", r"\.ControlStatus$", r"\.Summary$", r"\.Path$"}

@@ -29,10 +29,10 @@ from .arm import Arm
 from .console import progress as progress_bar
 from .disturbance import Disturbance
 from .manifest import GeneratedCodeError
+from .outcome import tracking_error
 from .plants import PlantSpec, lumped_payload, make_plant
 from .runs import run_scenario
 from .scenarios import Scenario
-from .simulation import tracking_error
 from .sweep import sweep
 
 SCHEMA = "robotmpc.robustness/1"

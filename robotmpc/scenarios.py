@@ -22,9 +22,9 @@ from pathlib import Path
 from .controllers import ControllerConfig
 from .controllers.base import BACKENDS  # scenario files run on the generated C by default
 from .disturbance import Disturbance
+from .outcome import StabilityCriterion
 from .params import ArmParams
 from .plants import PlantSpec
-from .simulation import StabilityCriterion
 from .supervisor import SupervisorConfig
 from .trajectory import QuinticTrajectory
 

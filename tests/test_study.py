@@ -340,8 +340,8 @@ def test_summarise_does_not_depend_on_the_order_of_finishing(serial, small_file,
 def test_reproduce_cites_the_map_and_the_study_when_they_are_there(serial, tmp_path):
     import shutil
 
+    from robotmpc.beyond import beyond, beyond_markdown
     from robotmpc.margin_map import margin_map
-    from robotmpc.reproduce import beyond, beyond_markdown
 
     out, ref = serial
     assert beyond(tmp_path) == {}
