@@ -218,7 +218,8 @@ def summarise(study: Study, tasks: list[dict], results: list[dict]) -> dict:
     return {
         "schema": STUDY_SCHEMA,
         "study": study.name,
-        "file": study.source,
+        "file": _file_label(study.source),
+        "file_sha256": _sha256(study.source),
         "description": study.description,
         "samples": study.samples,
         "seed": study.seed,
@@ -286,10 +287,32 @@ def _pct(v: dict) -> str:
     return f"{100 * v['holds']:.1f}% [{100 * v['ci_low']:.1f}, {100 * v['ci_high']:.1f}] (n = {v['n']})"
 
 
-def _file_arg(source: str) -> str:
+BUNDLED = "(bundled)"
+
+
+def _file_label(source: str) -> str:
+    """The study file as the report names it: a bundled file by its name
+    (the same on every machine), another by the path it was given as."""
+    from .study_file import STUDY_DIR
+
+    path = Path(source)
+    return f"{path.name} {BUNDLED}" if path.parent == STUDY_DIR else source
+
+
+def _sha256(source: str) -> str | None:
+    import hashlib
+
+    path = Path(source)
+    return hashlib.sha256(path.read_bytes()).hexdigest() if path.is_file() else None
+
+
+def _file_arg(label: str) -> str:
+    """The command-line argument that names the study file (none for the default)."""
     from .study_file import DEFAULT_STUDY
 
-    return "" if Path(source) == DEFAULT_STUDY else f"{source} "
+    if label == f"{DEFAULT_STUDY.name} {BUNDLED}":
+        return ""
+    return f"{label.removesuffix(' ' + BUNDLED)} "
 
 
 def study_markdown(r: dict) -> str:

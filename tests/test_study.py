@@ -176,6 +176,16 @@ def test_the_bundled_study_loads():
     assert st.source == str(DEFAULT_STUDY) and st.samples >= 100 and "mpc" in st.controllers
 
 
+def test_the_report_names_its_study_file_the_same_everywhere(serial, small_file):
+    import hashlib
+
+    from robotmpc.study import _file_label
+
+    _, r = serial
+    assert r["file"] == str(small_file) and r["file_sha256"] == hashlib.sha256(small_file.read_bytes()).hexdigest()
+    assert _file_label(str(DEFAULT_STUDY)) == "free-choices.toml (bundled)"  # not this checkout's path
+
+
 BAD = [
     ("[study]\nname='x'\nsamples=3\nbogus=1\n", r"unknown key 'bogus' in \[study\]"),
     ("[study]\nname='x'\nsamples=-3\n", r"\[study\] samples must be an integer >= 1"),
