@@ -25,6 +25,7 @@ it is refused with the guard's error. A failed build names the compiler.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import logging
 import os
@@ -45,6 +46,7 @@ def checkout_root() -> Path | None:
     return None
 
 
+@functools.cache
 def cache_key() -> str:
     """16 hex digits naming a cache subdirectory: every describing module's
     text, the generated API's format, the CasADi and OSQP versions."""

@@ -173,7 +173,7 @@ def margin_map(
     for ch in channels:
         entry = {
             "units": CHANNEL_UNITS[ch],
-            "shape": tasks[[t["channel"] for t in tasks].index(ch)]["shape"],
+            "shape": next(t["shape"] for t in tasks if t["channel"] == ch),
             "margins": {},
             "brackets": {},
             "censored": {},

@@ -175,14 +175,19 @@ def load_scenario(path: str | Path) -> Scenario:
         With the file, section and key at fault.
     """
     path = Path(path)
-    where = str(path)
+    return scenario_from_dict(read_toml(path, "scenario file", ScenarioError), str(path))
+
+
+def read_toml(path: Path, what: str, error: type[ValueError]) -> dict:
+    """The parsed TOML of ``path``; a missing or malformed file raises
+    ``error`` naming the file (scenario files here, study files in
+    `robotmpc.study_file`)."""
     try:
-        data = tomllib.loads(path.read_text())
+        return tomllib.loads(Path(path).read_text())
     except FileNotFoundError:
-        raise ScenarioError(f"{where}: no such scenario file") from None
+        raise error(f"{path}: no such {what}") from None
     except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{where}: not valid TOML: {exc}") from None
-    return scenario_from_dict(data, where)
+        raise error(f"{path}: not valid TOML: {exc}") from None
 
 
 def scenario_from_dict(data: dict, where: str = "<scenario>") -> Scenario:

@@ -158,6 +158,7 @@ def dependence(samples: list[dict], claims: dict) -> dict:
         return {}
     out = {}
     names = list(samples[0]["free"])
+    sub = {c: claims[c] for c in DEPENDENCE_CLAIMS}
     for name in names:
         values = [s["free"][name] for s in samples]
         if len(set(map(str, values))) < 2:
@@ -165,7 +166,6 @@ def dependence(samples: list[dict], claims: dict) -> dict:
         rows = []
         for label, pred in _bins(name, values):
             inside = [s for s in samples if pred(s["free"][name])]
-            sub = {c: claims[c] for c in DEPENDENCE_CLAIMS}
             rows.append({"bin": label, "samples": len(inside), "claims": _fractions(inside, sub)})
         out[name] = rows
     return out

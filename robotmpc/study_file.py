@@ -32,14 +32,13 @@ from __future__ import annotations
 
 import copy
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from .scenarios import _SCHEMA as SCENARIO_KEYS
-from .scenarios import ScenarioError, scenario_data, scenario_from_dict
+from .scenarios import ScenarioError, read_toml, scenario_data, scenario_from_dict
 from .tasks import CHANNELS
 
 STUDY_DIR = Path(__file__).resolve().parent / "study_files"
@@ -163,14 +162,7 @@ def load_study(path: str | Path | None = None) -> Study:
         With the file and key at fault.
     """
     path = Path(path) if path is not None else DEFAULT_STUDY
-    where = str(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise StudyError(f"{where}: no such study file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise StudyError(f"{where}: not valid TOML: {exc}") from None
-    return study_from_dict(data, where)
+    return study_from_dict(read_toml(path, "study file", StudyError), str(path))
 
 
 def study_from_dict(data: dict, where: str = "<study>") -> Study:

@@ -69,3 +69,47 @@ def payload_arm_dir(params, tmp_path_factory):
     directory = tmp_path_factory.mktemp("payload_arm")
     build_arm(lumped_payload(params, 1.0), directory=directory)
     return directory
+
+
+# A small study (robotmpc/study_file.py): six samples, short plans, three bisection steps.
+SMALL_STUDY = """
+[study]
+name = "small"
+description = "a small study for the tests"
+samples = 6
+seed = 11
+controllers = ["lq", "lm", "lmt"]
+
+[margin]
+bisection_steps = 3
+
+[trajectory]
+q1_start = {uniform = [-1.0, -0.5]}
+q2_start = {uniform = [0.3, 0.8]}
+q1_end = {uniform = [0.5, 1.0]}
+q2_end = {uniform = [-1.0, -0.5]}
+duration = {uniform = [2.0, 3.0]}
+
+[disturbance]
+channel = {choice = ["state", "torque"]}
+onset = {uniform = [0.0, 0.9]}
+amplitude_factor = {uniform = [0.9, 1.6]}
+
+[controller]
+ml_factor = {log_uniform = [300.0, 3000.0]}
+horizon = {choice = [2, 50]}
+"""
+
+
+@pytest.fixture(scope="session")
+def small_study() -> str:
+    """The text of a small study file (tests/test_study.py, tests/test_study_file.py)."""
+    return SMALL_STUDY
+
+
+@pytest.fixture(scope="session")
+def small_file(tmp_path_factory, small_study):
+    """`small_study` written to a file."""
+    p = tmp_path_factory.mktemp("study") / "small.toml"
+    p.write_text(small_study)
+    return p

@@ -20,21 +20,15 @@ from robotmpc.executors import LocalExecutor
 from robotmpc.margin_map import map_tasks, margin_map, onset_grid
 
 PINNED = tomllib.loads((Path(__file__).parent / "pinned" / "paper.toml").read_text())
+# The small map every test here reads: the paper's two onsets, the state channel.
+SMALL_MAP = {"onsets": [0.75, 3.2], "controllers": ("lq", "lm", "lmt"), "channels": ("state",), "bisection_steps": 7}
 
 
 @pytest.fixture(scope="module")
 def small_map(tmp_path_factory):
     out = tmp_path_factory.mktemp("map")
     with LocalExecutor(2) as ex:
-        m = margin_map(
-            out,
-            ex,
-            onsets=[0.75, 3.2],
-            controllers=("lq", "lm", "lmt"),
-            channels=("state",),
-            bisection_steps=7,
-            show_progress=False,
-        )
+        m = margin_map(out, ex, **SMALL_MAP, show_progress=False)
     return out, m
 
 
@@ -65,16 +59,7 @@ def test_the_map_files_and_the_difference(small_map):
 def test_a_resumed_map_reruns_nothing_and_gives_the_same_map(small_map):
     out, m = small_map
     with LocalExecutor(1) as ex:
-        again = margin_map(
-            out,
-            ex,
-            onsets=[0.75, 3.2],
-            controllers=("lq", "lm", "lmt"),
-            channels=("state",),
-            bisection_steps=7,
-            resume=True,
-            show_progress=False,
-        )
+        again = margin_map(out, ex, **SMALL_MAP, resume=True, show_progress=False)
     assert again["run_info"]["tasks_run_now"] == 0
     assert again["channels"] == m["channels"]
 
