@@ -32,7 +32,7 @@ import osqp
 
 from .controllers.base import QP_ROW_SLOTS
 from .controllers.config import DEADLINE_MIN_US, ControllerConfig, InfeasibilityPolicy
-from .controllers.interpolation import DEADLINE_RESERVE_NS
+from .controllers.interpolation import DEADLINE_RESERVE_NS, TIE_REL, TIE_VIOL
 from .controllers.qp import MIN_ITER, iteration_ns
 from .cycle_header import public_header
 from .params import ArmParams
@@ -170,6 +170,8 @@ def _layout_header(prefix: str, lay: dict, c: ControllerConfig, sizes: dict, rol
         f"#define RMPC_MIN_ITER {MIN_ITER}",
         f"#define RMPC_DEADLINE_RESERVE_NS {DEADLINE_RESERVE_NS}",
         f"#define RMPC_DEADLINE_MIN_US {DEADLINE_MIN_US!r}",
+        f"#define RMPC_TIE_REL {TIE_REL!r}",
+        f"#define RMPC_TIE_VIOL {TIE_VIOL!r}",
         *[f"#define RMPC_{name} {value}" for name, value in st.items()],
         "",
     ]

@@ -150,6 +150,53 @@ def test_an_osqp_capped_at_one_iteration_takes_the_same_recovery_path(arm, la, o
     _assert_same_run(py, c)
 
 
+# A model whose LQ plan breaks u1's limit under a kick (see the tie tests below).
+_TIE_A = np.eye(4) + np.array([[0, 0.01, 0, 0], [0.4, 0, 0, 0], [0, 0, 0, 0.01], [0, 0, 0.4, 0]])
+_TIE_B = np.array([[0.0, 0.0], [0.01, -0.02], [0.0, 0.0], [-0.02, 0.07]])
+
+
+@pytest.mark.parametrize("eps", [0.0, 1e-10, -1e-10])
+def test_a_recovery_tie_between_mirrored_points_goes_to_the_tail_on_both_backends(arm, la, one_iteration, eps):
+    """Issue 19: a plan of dx = 0 leaves a zero tail, so alpha and beta are
+    one direction and the segments from the tail and from the ML vertex end
+    at mirrored points of one cost (cycle 333 of lmt-late, where Intel and
+    AMD rounded the tie apart). The rule both backends share: costs within
+    TIE_REL are equal and the earlier candidate (the tail's segment) wins,
+    so alpha is the weight and beta is 0. eps = -1e-10 leaves a tail of
+    1e-10 that makes the ML mirror cheaper by ~1e-11 relative: a strict
+    comparison takes it there on any CPU."""
+    cfg, d = one_iteration
+    U = np.tile([80.0, 13.0], (50, 1))
+    kick = 1.47 * np.array([0.1, 1.0, 0.1, 0.5])
+    for backend, directory in (("python", None), ("c", d)):
+        ctrl = LMT(cfg, arm=arm, linalg=la, backend=backend, directory=directory)
+        first = ctrl.compute(eps * np.array([1.0, 2.0, -1.0, 3.0]), U, model=(_TIE_A, _TIE_B))
+        assert first.status is ControlStatus.OPTIMAL_UNCONSTRAINED
+        r = ctrl.compute(kick, U, model=(_TIE_A, _TIE_B))
+        assert r.status is ControlStatus.SOLVER_FAILED_RECOVERED, backend
+        assert r.alpha == pytest.approx(0.32888235, abs=1e-6), backend
+        assert r.beta == pytest.approx(0.0, abs=1e-6), backend
+        assert r.max_violation <= cfg.osqp.constraint_tol
+
+
+@pytest.mark.parametrize("eps", [0.0, 1e-12, -1e-12])
+def test_a_saturate_tie_between_the_tail_and_ml_vertices_goes_to_the_tail_on_both_backends(arm, la, one_iteration, eps):
+    """The saturate policy's least-violating vertex under the same zero (or
+    1e-12) tail: violations within TIE_VIOL and costs within TIE_REL are
+    ties, won by the earlier vertex, the tail. With eps = -1e-12 the ML
+    vertex violates less by ~1e-11 and costs less by ~1e-13 relative: a
+    strict comparison of either takes it."""
+    cfg, d = one_iteration
+    U = np.tile([80.0, 13.0], (50, 1))
+    kick = 1.6 * np.array([0.1, 1.0, 0.1, 0.5])
+    for backend, directory in (("python", None), ("c", d)):
+        ctrl = LMT(cfg, arm=arm, linalg=la, backend=backend, directory=directory)
+        ctrl.compute(eps * np.array([1.0, 2.0, -1.0, 3.0]), U, model=(_TIE_A, _TIE_B))
+        r = ctrl.compute(kick, U, model=(_TIE_A, _TIE_B))
+        assert r.status is ControlStatus.INFEASIBLE_RECOVERED, backend
+        assert (r.alpha, r.beta) == (1.0, 0.0), backend
+
+
 @pytest.mark.parametrize("which", ["A", "B"])
 @pytest.mark.parametrize("bad", [np.nan, np.inf])
 def test_a_non_finite_model_is_refused_by_both_backends_naming_it(arm, which, bad):

@@ -40,6 +40,37 @@ from .result import ControlResult, ControlStatus, PhaseTimes
 DEADLINE_RESERVE_NS = 100_000
 # Statuses of a solve that ended by itself (not cut by its iteration cap).
 _FINISHED = (Status.OSQP_SOLVED, Status.OSQP_PRIMAL_INFEASIBLE, Status.OSQP_DUAL_INFEASIBLE)
+# Ties when a candidate is chosen (recovery and the saturate policy): costs
+# within TIE_REL of the cheapest (relative), violations within TIE_VIOL of the
+# smallest (absolute), are equal, and the earlier candidate in the fixed order
+# wins. Equal costs are structural, not rare: when the tail is the zero state
+# (the plan before was the LQ one at dx = 0), alpha and beta are the same
+# direction and every point has a mirror of the same cost, whose rounding
+# differs between numpy's BLAS kernels (Intel, AMD) and the C cycle.
+TIE_REL = 1e-9
+TIE_VIOL = 1e-9
+
+
+def cheapest(candidates, cost):
+    """The first of `candidates` whose cost is within `TIE_REL` of the least.
+
+    Parameters
+    ----------
+    candidates : list of ndarray, shape (n,)
+        Points of the simplex, in the fixed order of the recovery: the pure
+        candidates, OSQP's point, then the segments from each pure one.
+    cost : callable
+        theta -> J.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        The chosen point (one of `candidates`).
+    """
+    J = [cost(th) for th in candidates]
+    bar = min(J)
+    bar += TIE_REL * abs(bar)
+    return candidates[next(i for i, j in enumerate(J) if j <= bar)]
 
 
 class LQ(Controller):
@@ -291,7 +322,7 @@ class _Interpolating(Controller):
                     if violation(q) <= tol:
                         feasible.append(q)
             # Feasible after all (whatever OSQP said): the cheapest certified point.
-            return min(feasible, key=cost), ControlStatus.SOLVER_FAILED_RECOVERED
+            return cheapest(feasible, cost), ControlStatus.SOLVER_FAILED_RECOVERED
         chosen = self._infeasible(violation, cost)
         status = ControlStatus.INFEASIBLE_RECOVERED if claimed_infeasible else ControlStatus.SOLVER_FAILED_RECOVERED
         return chosen, status
@@ -316,12 +347,14 @@ class _Interpolating(Controller):
         """The configured policy's choice when no candidate is feasible.
 
         SATURATE: the least-bad pure candidate (smallest worst predicted
-        violation, ties to the cheaper). SOFT: the slack QP's point, kept
+        violation, ties within `TIE_VIOL` to the cheaper, as `cheapest`). SOFT: the slack QP's point, kept
         whenever it is finite, in the simplex and violates less than that
         candidate (also when OSQP stopped early); otherwise the candidate.
         Either way `solver_status` says what the soft solve returned.
         """
-        vertex = min(self._vertices, key=lambda th: (round(violation(th), 9), cost(th)))
+        viol = [violation(th) for th in self._vertices]
+        least = min(viol) + TIE_VIOL
+        vertex = cheapest([th for th, v in zip(self._vertices, viol) if v <= least], cost)
         if self._soft is None:
             return vertex
         H, f, compact, G_q, lo_q, hi_q = self._qp_data

@@ -147,22 +147,38 @@ int RMPC_FN(qp_solve)(RMPC_CONTEXT* c, int q, int* status) {
     return c->qx_fresh = all_finite(c->qx, rmpc_qp[q].nv);
 }
 
+/* The first of the k candidates whose cost is within RMPC_TIE_REL of the least
+   (Python: cheapest in interpolation.py; a tie goes to the earlier candidate,
+   so both backends choose the same point of a mirrored pair). */
+static int cheapest(const double* J, int k) {
+    double bar = J[0];
+    for (int i = 1; i < k; ++i)
+        if (J[i] < bar) bar = J[i];
+    bar += RMPC_TIE_REL * fabs(bar);
+    int i = 0;
+    while (J[i] > bar) ++i;
+    return i;
+}
+
 /* The policy's choice when no candidate is feasible (Python: _infeasible). */
 void RMPC_FN(infeasible)(RMPC_CONTEXT* c, int compact, double* th, rmpc_result* r) {
     const int n = c->n;
-    double best[2] = {0.0, 0.0}, v, best_v = 0.0, best_c = 0.0, cand[2];
-    for (int k = 0; k <= n; ++k) {
-        vertex(k, cand);
-        /* as Python's key (round(violation, 9), cost) */
-        v = round(RMPC_FN(violation)(c, cand) * 1e9) / 1e9;
-        double J = RMPC_FN(cost)(c, cand);
-        if (k == 0 || v < best_v || (v == best_v && J < best_c)) {
-            best_v = v;
-            best_c = J;
-            best[0] = cand[0];
-            best[1] = cand[1];
-        }
+    double best[2] = {0.0, 0.0}, viol[3] = {0.0, 0.0, 0.0}, J[3] = {0.0, 0.0, 0.0}, cand[2], least = 0.0;
+    int idx[3] = {0, 0, 0}, k = 0;
+    /* the least-violating pure candidate, violations within RMPC_TIE_VIOL tied */
+    for (int i = 0; i <= n; ++i) {
+        vertex(i, cand);
+        viol[i] = RMPC_FN(violation)(c, cand);
+        if (i == 0 || viol[i] < least) least = viol[i];
     }
+    least += RMPC_TIE_VIOL;
+    for (int i = 0; i <= n; ++i) {
+        if (viol[i] > least) continue;
+        vertex(i, cand);
+        J[k] = RMPC_FN(cost)(c, cand);
+        idx[k++] = i;
+    }
+    vertex(idx[cheapest(J, k)], best);
     th[0] = best[0];
     th[1] = best[1];
     if (!RMPC_SOFT) return;
@@ -223,9 +239,10 @@ int RMPC_FN(accept)(RMPC_CONTEXT* c, int q, int compact, int finite, int status,
             return RMPC_STATUS_OPTIMAL_CONSTRAINED;
         }
     }
-    /* The feasible candidates we can certify: the pure ones, and OSQP's point. */
+    /* The feasible candidates we can certify, in Python's order: the pure
+       ones, OSQP's point, then the segments from each feasible pure one. */
     int found = 0, ok[4] = {0, 0, 0, 0}; /* ok[k]: candidate k (the vertices, then OSQP's point) is feasible */
-    double best_c = 0.0, cand[2];
+    double kept[7][2] = {{0.0, 0.0}}, J[7] = {0.0}, cand[2];
     for (int k = 0; k <= n + (have ? 1 : 0); ++k) {
         if (k <= n) vertex(k, cand);
         else {
@@ -233,13 +250,9 @@ int RMPC_FN(accept)(RMPC_CONTEXT* c, int q, int compact, int finite, int status,
             cand[1] = p[1];
         }
         if ((ok[k] = RMPC_FN(violation)(c, cand) <= tol)) {
-            double J = RMPC_FN(cost)(c, cand);
-            if (!found || J < best_c) {
-                found = 1;
-                best_c = J;
-                th[0] = cand[0];
-                th[1] = cand[1];
-            }
+            J[found] = RMPC_FN(cost)(c, cand);
+            kept[found][0] = cand[0];
+            kept[found++][1] = cand[1];
         }
     }
     if (found && c->qx_fresh && !(have && ok[n + 1])) {
@@ -258,14 +271,16 @@ int RMPC_FN(accept)(RMPC_CONTEXT* c, int q, int compact, int finite, int status,
             vertex(k, cand);
             toward(c, cand, pc, q);
             if (RMPC_FN(violation)(c, q) <= tol) {
-                double J = RMPC_FN(cost)(c, q);
-                if (J < best_c) {
-                    best_c = J;
-                    th[0] = q[0];
-                    th[1] = q[1];
-                }
+                J[found] = RMPC_FN(cost)(c, q);
+                kept[found][0] = q[0];
+                kept[found++][1] = q[1];
             }
         }
+    }
+    if (found) {
+        const int i = cheapest(J, found);
+        th[0] = kept[i][0];
+        th[1] = kept[i][1];
     }
     if (found) return RMPC_STATUS_SOLVER_FAILED_RECOVERED;
     int claimed = status == RMPC_OSQP_PRIMAL_INFEASIBLE || status == RMPC_OSQP_PRIMAL_INFEASIBLE_INACCURATE;
