@@ -103,7 +103,8 @@ def real_array(argument: str, value, shape: tuple | None = None, bound=None) -> 
         Name used in the error.
     value : array_like
         Real numbers: floats, ints, numpy real arrays, nested lists of them.
-        Refused: strings, bools, None, objects, complex numbers.
+        Refused: strings, bools, None, objects, complex numbers, masked
+        arrays (their mask would be ignored).
     shape : tuple, optional
         The required shape (not broadcast: a scalar is no vector).
     bound : float or array_like, optional
@@ -124,6 +125,8 @@ def real_array(argument: str, value, shape: tuple | None = None, bound=None) -> 
     else:
         if isinstance(value, (str, bytes, bool, np.bool_)) or value is None:
             raise _kind_error(argument, value, shape)
+        if isinstance(value, np.ma.MaskedArray):  # np.asarray would drop the mask and use the masked values
+            raise InputError(argument, "is a masked array: pass the values to use (numpy.ma.filled)")
         try:
             raw = np.asarray(value)
         except (TypeError, ValueError):

@@ -295,8 +295,9 @@ class Controller:
             State deviation ``x_k - x_N,k`` [rad, rad/s].
         u_nominal : array_like (N, 2)
             Nominal torques ``U_N,k .. U_N,k+N-1`` [N m] (N = config.horizon);
-            the horizon constraints are ``|U_N,k+i + du_i| <= u_max``. Not
-            used by LQ (may be None).
+            the horizon constraints are ``|U_N,k+i + du_i| <= u_max``. LQ
+            reads only its first row (for ``result.u``) and may be given None;
+            a window given is checked whole.
         x, u_prev : array_like (4,), (2,), optional
             Current state and last applied torque: the model is linearised
             there (needs ``arm``).
@@ -319,6 +320,14 @@ class Controller:
             |q| <= 3 pi rad, |dq| <= 50 rad/s per state entry, twice that
             for ``dx``, torques <= 1e4 N m, model entries <= 1e6).
         """
+        c = self.config
+        if u_nominal is not None and self.name == "lq":
+            # LQ reads only the first row, but a window it is handed is checked
+            # whole, as LM, LMT and the MPC check theirs.
+            u_nominal = _vector("u_nominal", u_nominal, (c.horizon, NU), TORQUE_BOUND)
+        if x_nominal is not None and not c.has_state_bounds:
+            # Not read without state bounds, but an input given is an input checked.
+            x_nominal = _vector("x_nominal", x_nominal, (c.horizon, NX), STATE_BOUND)
         if self._cycle is not None:
             res = self._compute_c(dx, u_nominal, x, u_prev, model, x_nominal)
             if res is None:
@@ -339,10 +348,7 @@ class Controller:
         first row here."""
         if u_nominal is None or res.u is not None:  # None, or the C cycle clipped it already
             return res
-        if self.name == "lq":
-            row = real_array("u_nominal[0]", u_nominal[0], (NU,), TORQUE_BOUND).tolist()
-        else:
-            row = u_nominal[0].tolist() if type(u_nominal) is np.ndarray else [float(v) for v in u_nominal[0]]
+        row = u_nominal[0].tolist() if type(u_nominal) is np.ndarray else [float(v) for v in u_nominal[0]]
         d0, d1 = res.du.tolist()
         m0, m1 = self._u_max
         u = np.array([min(max(row[0] + d0, -m0), m0), min(max(row[1] + d1, -m1), m1)])

@@ -156,7 +156,7 @@ class OSQPSettings:
             object.__setattr__(self, name, _positive(f"osqp.{name}", getattr(self, name)))
         object.__setattr__(self, "max_iter", _positive("osqp.max_iter", self.max_iter, integer=True))
         if not isinstance(self.polish, bool):
-            raise ValueError(f"osqp.polish must be a bool, got {self.polish!r}")
+            raise InputError("osqp.polish", f"must be a bool, got {self.polish!r}")
 
 
 def _default_q():
@@ -262,9 +262,9 @@ class ControllerConfig:
         set_("R", R)
         set_("u_max", u_max)
         if isinstance(self.horizon, bool) or not isinstance(self.horizon, numbers.Integral):
-            raise ValueError(f"horizon must be an integer, got {self.horizon!r}")
+            raise InputError("horizon", f"must be an integer, got {self.horizon!r}")
         if not 1 <= self.horizon <= MAX_HORIZON:
-            raise ValueError(f"horizon must be in [1, {MAX_HORIZON}], got {self.horizon}")
+            raise InputError("horizon", f"must be in [1, {MAX_HORIZON}], got {self.horizon}", bound=float(MAX_HORIZON))
         set_("horizon", int(self.horizon))
         ml = real_number("ml_factor", self.ml_factor, high=ML_FACTOR_MAX)
         if ml < 1.0:
@@ -276,7 +276,7 @@ class ControllerConfig:
         set_("soft_penalty", _positive("soft_penalty", self.soft_penalty, high=1e12))
         set_("riccati_tol", _positive("riccati_tol", self.riccati_tol, high=1e-2))
         if (self.x_min is None) != (self.x_max is None):
-            raise ValueError("x_min and x_max must be given together (use +-inf for unbounded entries)")
+            raise InputError("x_min", "and x_max must be given together (use +-inf for unbounded entries)")
         if self.x_min is not None:
             lo, hi = (_with_inf(name, v) for name, v in (("x_min", self.x_min), ("x_max", self.x_max)))
             if np.any(lo >= hi):
@@ -288,13 +288,13 @@ class ControllerConfig:
         try:
             set_("policy", InfeasibilityPolicy(self.policy))
         except ValueError:
-            raise ValueError(
-                f"policy must be one of {[p.value for p in InfeasibilityPolicy]}, got {self.policy!r}"
+            raise InputError(
+                "policy", f"must be one of {[p.value for p in InfeasibilityPolicy]}, got {self.policy!r}"
             ) from None
         if not isinstance(self.osqp, OSQPSettings):
-            raise ValueError("osqp must be an OSQPSettings")
+            raise InputError("osqp", f"must be an OSQPSettings, got {type(self.osqp).__name__}")
         if not isinstance(self.offset_free, (bool, np.bool_)):
-            raise ValueError(f"offset_free must be a bool, got {self.offset_free!r}")
+            raise InputError("offset_free", f"must be a bool, got {self.offset_free!r}")
         set_("offset_free", bool(self.offset_free))
         g = real_number("observer_gain", self.observer_gain, high=1.0)
         if not g > 0.0:

@@ -16,6 +16,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from ..codegen import build_linalg, linalg_parameters, linalg_prefix
+from ..contract import InputError
 from ..locate import load_or_build
 from ..native import NativeFunction
 
@@ -198,10 +199,43 @@ class CycleLinearAlgebra:
 
 
 def riccati_scipy(A, B, Q, R):
-    """scipy's DARE solution and gain (the oracle, and the slow fallback)."""
-    P = sla.solve_discrete_are(A, B, Q, R)
-    K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
+    """scipy's DARE solution and gain (the oracle, and the slow fallback).
+
+    Parameters
+    ----------
+    A, B : ndarray (4, 4), (4, 2)
+        The discrete model.
+    Q, R : ndarray (4, 4), (2, 2)
+        Stage cost weights.
+
+    Returns
+    -------
+    K : ndarray (2, 4)
+    P : ndarray (4, 4)
+
+    Raises
+    ------
+    robotmpc.contract.InputError
+        Naming ``model``: the pair has no finite stabilising solution (it is
+        not stabilisable, or too ill-conditioned for these weights). scipy's
+        own LinAlgError or ValueError names no argument.
+    """
+    try:
+        P = sla.solve_discrete_are(A, B, Q, R)
+        K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise _unsolvable(exc) from None
+    if not (np.isfinite(P).all() and np.isfinite(K).all()):
+        raise _unsolvable("a non-finite solution")
     return K, P
+
+
+def _unsolvable(why) -> InputError:
+    return InputError(
+        "model",
+        f"(A, B) has no finite stabilising Riccati solution for the configured weights "
+        f"(is the pair stabilisable?): {why}",
+    )
 
 
 def cost_matrix_scipy(A, B, K_lq, K_ml, Q, R):
@@ -211,5 +245,10 @@ def cost_matrix_scipy(A, B, K_lq, K_ml, Q, R):
     Cx = np.hstack([np.eye(4), np.eye(4)])
     Cu = np.hstack([-K_lq, -K_ml])
     stage = Cx.T @ Q @ Cx + Cu.T @ R @ Cu
-    P = sla.solve_discrete_lyapunov(Phi.T, stage)
+    try:
+        P = sla.solve_discrete_lyapunov(Phi.T, stage)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise _unsolvable(exc) from None
+    if not np.isfinite(P).all():
+        raise _unsolvable("a non-finite cost matrix")
     return 0.5 * (P + P.T)

@@ -115,6 +115,7 @@ import dataclasses
 import numpy as np
 
 from ..arm import Arm
+from ..contract import STATE_BOUND, TORQUE_BOUND
 from .base import NU, NX, Controller, _clock, _vector
 from .result import ControlResult, ControlStatus
 
@@ -186,8 +187,8 @@ class OffsetFree:
         self.reset()
         return seen
 
-    def _update(self, x_prev: np.ndarray, u_applied: np.ndarray, x: np.ndarray) -> None:
-        """One observer step: ``d <- clip(d + gain B^+ (x - F(x_prev, u + d)))``."""
+    def _estimate(self, x_prev: np.ndarray, u_applied: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """One observer step, not stored: ``clip(d + gain B^+ (x - F(x_prev, u + d)))``."""
         v = u_applied + self._d
         pred = self.arm.step(x_prev, v, out=self._pred)
         B = self.arm.linearize(x_prev, v, out=(self._A, self._B))[1]
@@ -202,8 +203,7 @@ class OffsetFree:
         (m0, m1), (d0, d1) = self._u_max.tolist(), self._d.tolist()
         d0 += k * (g11 * b0 - g01 * b1)
         d1 += k * (g00 * b1 - g01 * b0)
-        self._d[0] = min(max(d0, -m0), m0)
-        self._d[1] = min(max(d1, -m1), m1)
+        return np.array([min(max(d0, -m0), m0), min(max(d1, -m1), m1)])
 
     def compute(self, dx, u_nominal=None, *, x=None, u_prev=None, model=None, x_nominal=None) -> ControlResult:
         """One control cycle with the offset fed forward.
@@ -227,22 +227,36 @@ class OffsetFree:
         ControlResult
             The inner controller's, with ``du`` (against the unshifted U_N)
             containing ``-d`` and ``torque_offset = d``.
+
+        Raises
+        ------
+        robotmpc.contract.InputError
+            As `Controller.compute`; ``x`` and ``u_prev`` are checked against
+            the contract before the observer reads them. A refused call
+            changes nothing: neither the estimate, nor the stored
+            measurement, nor the inner controller.
         """
         t0 = _clock()
-        if x is not None and u_prev is not None:
-            x = _vector("x", x, (NX,))
-            u_prev = _vector("u_prev", u_prev, (NU,))
+        # A call that raises changes no state: every input is checked, and the
+        # new estimate computed, before anything is stored; the estimate and
+        # the measurement are stored only once the inner controller has
+        # accepted the cycle.
+        chained = x is not None and u_prev is not None
+        d = self._d
+        if chained:
+            x = _vector("x", x, (NX,), STATE_BOUND)
+            u_prev = _vector("u_prev", u_prev, (NU,), TORQUE_BOUND)
             if self._x_last is not None:
-                self._update(self._x_last, u_prev, x)
-            self._x_last = x.copy()
-            u_lin = u_prev + self._d
+                d = self._estimate(self._x_last, u_prev, x)
+            u_lin = u_prev + d
         else:
-            self._x_last = None
             u_lin = u_prev
-        d = self._d.copy()
+        d = d.copy()
         if u_nominal is not None:
-            u_nominal = _vector("u_nominal", u_nominal, (self.config.horizon, NU)) - d
+            u_nominal = _vector("u_nominal", u_nominal, (self.config.horizon, NU), TORQUE_BOUND) - d
         t1 = _clock()
         res = self.inner.compute(dx, u_nominal, x=x, u_prev=u_lin, model=model, x_nominal=x_nominal)
+        self._d = d
+        self._x_last = x.copy() if chained else None
         times = dataclasses.replace(res.times, model=res.times.model + (t1 - t0))
-        return dataclasses.replace(res, du=res.du - d, torque_offset=d, times=times)
+        return dataclasses.replace(res, du=res.du - d, torque_offset=d.copy(), times=times)
