@@ -349,7 +349,8 @@ class _Interpolating(Controller):
         SATURATE: the least-bad pure candidate (smallest worst predicted
         violation, ties within `TIE_VIOL` to the cheaper, as `cheapest`). SOFT: the slack QP's point, kept
         whenever it is finite, in the simplex and violates less than that
-        candidate (also when OSQP stopped early); otherwise the candidate.
+        candidate by more than `TIE_VIOL` (also when OSQP stopped early);
+        otherwise the candidate.
         Either way `solver_status` says what the soft solve returned.
         """
         viol = [violation(th) for th in self._vertices]
@@ -360,7 +361,9 @@ class _Interpolating(Controller):
         H, f, compact, G_q, lo_q, hi_q = self._qp_data
         sol = self._solve(self._soft_small if compact else self._soft, H, f, G_q, lo_q, hi_q)
         theta = self._project(sol.theta)
-        if theta is not None and violation(theta) < violation(vertex):
+        # (by more than TIE_VIOL: a soft point at the vertex, as OSQP rounds
+        # it, is the vertex, and the backends round it differently)
+        if theta is not None and violation(theta) < violation(vertex) - TIE_VIOL:
             self._soft_note = f"; soft: {sol.status.name}"
             return theta
         self._soft_note = f"; soft: {sol.status.name}, pure candidate kept"

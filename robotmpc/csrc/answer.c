@@ -188,7 +188,7 @@ void RMPC_FN(infeasible)(RMPC_CONTEXT* c, int compact, double* th, rmpc_result* 
     r->soft_status = status;
     double p[2] = {0.0, 0.0};
     if (finite && status != RMPC_SOLVER_ERROR && project(c->qx, n, c->s.simplex_tol, p)
-        && RMPC_FN(violation)(c, p) < RMPC_FN(violation)(c, best)) {
+        && RMPC_FN(violation)(c, p) < RMPC_FN(violation)(c, best) - RMPC_TIE_VIOL) {
         th[0] = p[0];
         th[1] = p[1];
         r->soft_kept_candidate = 0;
