@@ -28,7 +28,6 @@ pass). ``c_floor`` is the same six runs replayed in pure C
 
 from __future__ import annotations
 
-import argparse
 import gc
 import json
 import math
@@ -51,6 +50,7 @@ from .simulation import ClosedLoop
 BENCH_SCHEMA = "robotmpc.bench/1"
 ALL = ("lq", "lm", "lmt", "mpc", "lq-python", "lm-python", "lmt-python", "mpc-python", "naive", "do-mpc")
 DEFAULT = tuple(c for c in ALL if c != "do-mpc")  # do-mpc joins when installed (see `available`)
+PEERS_MISSING = "its package is not installed (pip install 'robotmpc[peers]')"
 
 
 def available(names=ALL) -> tuple:
@@ -124,7 +124,29 @@ def run(
     do_mpc_cycles: int = 600,
     floor_passes: int | None = 10,
 ) -> dict:
-    """Run the benchmark and return the ``robotmpc.bench/1`` record."""
+    """Run the benchmark.
+
+    Parameters
+    ----------
+    controllers : tuple of str, optional
+        Names from `ALL` (default: all but do-mpc).
+    cycles : int, optional
+        Timed cycles per controller; passes repeat until each has as many.
+    progress : bool, optional
+    do_mpc_cycles : int, optional
+        The first of each run, first pass only.
+    floor_passes : int or None, optional
+        Of the pure-C replay (`robotmpc.bench_floor`); 0 or None skips it.
+
+    Returns
+    -------
+    dict
+        The ``robotmpc.bench/1`` record. A controller's ``J`` is the cost of
+        its whole runs (first pass): with fewer ``cycles`` than one pass, or
+        for do-mpc's cut runs, it is None and ``J_not_measured`` says why
+        (``J_partial_by_scenario`` keeps the cut runs' cost so far, which
+        both backends must agree on); ``J_lmt_over_J_mpc`` is then left out.
+    """
     scenarios = paper_scenarios()
     arm = Arm(scenarios[0].arm)
     linalg = CycleLinearAlgebra()
@@ -138,6 +160,7 @@ def run(
         out = {c: {"total": [], **{p: [] for p in PHASES}} for c in controllers}
         J = {c: {} for c in controllers}
         stable = {c: {} for c in controllers}
+        whole = {c: {} for c in controllers}
         for sc in scenarios:
             # Interleave by run: each controller flies this scenario in turn
             # (rotating the order), so slow drifts of the machine's load hit
@@ -172,23 +195,25 @@ def run(
                     res = lp.result()
                     J[c][sc.name] = res.summary.J
                     stable[c][sc.name] = res.summary.stable
-        return out, J, stable
+                    whole[c][sc.name] = lp.done  # run to its end (or stopped by its stability criterion)
+        return out, J, stable, whole
 
     one_pass(False, limit=20, first=True)  # warm-up: caches, OSQP workspaces, branch predictors
     samples = {c: {"total": [], **{p: [] for p in PHASES}} for c in controllers}
-    J = stable = None
+    J = stable = whole = None
     gc.collect()
     gc_was = gc.isenabled()
     gc.disable()
     t0 = time.perf_counter()
     try:
         # A brief run (fewer cycles than one pass, as in CI) runs the start of
-        # every scenario; its J then covers only those steps ("partial").
+        # every scenario: no run is whole, so there is no J to report (the
+        # cost of a run's first steps, before its disturbance, is ~0 for all).
         limit = None if cycles >= per_pass else max(1, math.ceil(cycles / len(scenarios)))
         for i in range(passes):
-            got, j, st = one_pass(i == 0, limit=limit, first=i == 0)
+            got, j, st, wh = one_pass(i == 0, limit=limit, first=i == 0)
             if i == 0:
-                J, stable = j, st
+                J, stable, whole = j, st, wh
             for c in controllers:
                 for key in samples[c]:
                     samples[c][key].extend(got[c][key])
@@ -212,6 +237,16 @@ def run(
     }
     for c in controllers:
         tot = np.concatenate(samples[c]["total"]) / 1e3
+        cut = [s for s, w in whole[c].items() if not w]
+        if not cut:
+            not_measured = None
+        elif c == "do-mpc":
+            not_measured = f"the first {slow_limit} cycles of each run only"
+        else:
+            not_measured = (
+                f"--cycles {cycles} is fewer than one pass of {per_pass}, every scenario run whole; "
+                f"each run stopped after {limit} of its cycles"
+            )
         result["cycles"][c] = int(tot.size)
         phases = {p: np.concatenate(samples[c][p]) / 1e3 for p in PHASES}
         result["controllers"][c] = {
@@ -221,14 +256,15 @@ def run(
             },
             "misses_10ms": int(np.sum(tot > 10_000)),
             "misses_1ms": int(np.sum(tot > 1_000)),
-            "J": float(sum(J[c].values())),
-            "J_by_scenario": J[c],
-            "stable_by_scenario": stable[c],
+            # J is the cost of a whole run: only runs flown to their end count.
+            "J": None if cut else float(sum(J[c].values())),
+            "J_by_scenario": {s: v for s, v in J[c].items() if whole[c][s]},
+            "J_not_measured": not_measured,
+            "J_partial_by_scenario": {s: J[c][s] for s in cut},  # the cut runs' cost so far (backends agree)
+            "stable_by_scenario": {s: v for s, v in stable[c].items() if whole[c][s]},
         }
     if "do-mpc" in controllers:
-        result["notes"].append(
-            f"do-mpc: the first {slow_limit} cycles of each run, first pass only (its J covers those cycles)"
-        )
+        result["notes"].append(f"do-mpc: the first {slow_limit} cycles of each run, first pass only (no J)")
     C = result["controllers"]
     ratios = {}
     for c in ("lq", "lm", "lmt", "mpc"):
@@ -242,13 +278,14 @@ def run(
                 ratios[f"lmt_speedup_over_{key}_p50"] = C[peer]["total_us"]["p50"] / C["lmt"]["total_us"]["p50"]
                 ratios[f"lmt_speedup_over_{key}_p99"] = C[peer]["total_us"]["p99"] / C["lmt"]["total_us"]["p99"]
         mpc = "mpc" if "mpc" in C else "mpc-python" if "mpc-python" in C else None  # the same runs on either backend
-        if mpc:
+        if mpc and C["lmt"]["J"] is not None and C[mpc]["J"] is not None:
             M = C[mpc]
             ratios["J_lmt_over_J_mpc"] = C["lmt"]["J"] / M["J"]
             both = [s for s, ok in C["lmt"]["stable_by_scenario"].items() if ok and M["stable_by_scenario"].get(s)]
-            ratios["J_lmt_over_J_mpc_by_scenario"] = {
-                s: C["lmt"]["J_by_scenario"][s] / M["J_by_scenario"][s] for s in both
-            }
+            if both:
+                ratios["J_lmt_over_J_mpc_by_scenario"] = {
+                    s: C["lmt"]["J_by_scenario"][s] / M["J_by_scenario"][s] for s in both
+                }
     result["ratios"] = ratios
     if floor_passes:
         from .bench_floor import floor  # compiles the C replay with gcc
@@ -258,6 +295,12 @@ def run(
 
 
 def table(result: dict) -> str:
+    """The printed report of ``result``, a ``robotmpc.bench/1`` record (`run`).
+
+    Parameters
+    ----------
+    result : dict
+    """
     lines = [
         f"robotmpc bench: {result['machine']['cpu']}, {result['machine']['cores']} cores, "
         f"Python {result['machine']['python']}"
@@ -272,8 +315,16 @@ def table(result: dict) -> str:
         t = d["total_us"]
         lines.append(
             f"{c:<10} {result['cycles'][c]:>7} {t['min']:>8.1f} {t['p50']:>8.1f} {t['p99']:>8.1f} "
-            f"{t['p999']:>8.1f} {t['max']:>9.1f} {d['misses_10ms']:>6} {d['misses_1ms']:>6} {d['J']:>10.0f}"
+            f"{t['p999']:>8.1f} {t['max']:>9.1f} {d['misses_10ms']:>6} {d['misses_1ms']:>6} "
+            + ("         -" if d["J"] is None else f"{d['J']:>10.0f}")
         )
+    reasons = {}
+    for c, d in result["controllers"].items():
+        if d["J"] is None:
+            reasons.setdefault(d.get("J_not_measured") or "no whole runs", []).append(c)
+    for why, names in reasons.items():
+        every = len(names) == len(result["controllers"])
+        lines.append(f"J: not measured{'' if every else ' for ' + ', '.join(names)} ({why})")
     lines += ["", "phases p50 / p99 [us]:", f"{'controller':<10} " + " ".join(f"{p:>17}" for p in PHASES)]
     for c, d in result["controllers"].items():
         lines.append(
@@ -303,7 +354,15 @@ def table(result: dict) -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(
+    """``robotmpc bench``; the exit code (2: a user-facing error, one line on stderr).
+
+    Parameters
+    ----------
+    argv : list of str, optional
+    """
+    from .cli import Parser  # one-line usage errors
+
+    ap = Parser(
         prog="robotmpc bench",
         description="per-cycle latency of LQ, LM, LMT and peers",
         epilog="example: robotmpc bench --cycles 10000 --controllers lq,lmt,lmt-python --json bench.json",
@@ -311,24 +370,34 @@ def main(argv=None) -> int:
     ap.add_argument("--cycles", type=int, default=10000, help="timed cycles per controller (default 10000)")
     ap.add_argument(
         "--controllers",
-        default=",".join(available()),
         help=f"comma-separated subset of {','.join(ALL)} (default: all installed)",
     )
     ap.add_argument("--do-mpc-cycles", type=int, default=600, help="cycles of the do-mpc peer (default 600)")
     ap.add_argument("--floor-passes", type=int, default=10, help="passes of the pure-C replay (0: skip it; needs gcc)")
     ap.add_argument("--json", dest="json_out", help="write the robotmpc.bench/1 record here")
     args = ap.parse_args(argv)
-    ctrls = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
+    if args.controllers is None:
+        ctrls = available()
+        if "do-mpc" not in ctrls:
+            print(f"robotmpc bench: do-mpc skipped: {PEERS_MISSING}", file=sys.stderr)
+    else:
+        ctrls = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
     bad = [c for c in ctrls if c not in ALL]
     if bad or not ctrls:
         ap.error(f"unknown controllers {bad}; choose from {ALL}")
     if args.cycles < 1:
         ap.error("--cycles must be positive")
     if "do-mpc" in ctrls and "do-mpc" not in available():
-        ap.error("do-mpc is not installed: pip install 'robotmpc[peers]'")
-    result = run(ctrls, args.cycles, do_mpc_cycles=args.do_mpc_cycles, floor_passes=args.floor_passes)
-    if args.json_out:
-        files.write_text(args.json_out, json.dumps(result, indent=1) + "\n")
-        print(f"wrote {args.json_out}", file=sys.stderr)
-    print(table(result))
+        ap.error(f"do-mpc: {PEERS_MISSING}")
+    try:
+        if args.json_out:
+            files.check_target(args.json_out)  # before the run, not after it
+        result = run(ctrls, args.cycles, do_mpc_cycles=args.do_mpc_cycles, floor_passes=args.floor_passes)
+        print(table(result))
+        if args.json_out:
+            files.write_text(args.json_out, json.dumps(result, indent=1) + "\n")
+            print(f"wrote {args.json_out}", file=sys.stderr)
+    except (OSError, ValueError, RuntimeError) as exc:  # an output, a missing build or compiler
+        print(f"robotmpc bench: error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 2
     return 0

@@ -14,6 +14,27 @@ from pathlib import Path
 from . import __version__, commands
 
 
+class Parser(argparse.ArgumentParser):
+    """An `argparse.ArgumentParser` whose usage errors are one line.
+
+    argparse prints the usage and then the error, two lines or more; this
+    parser prints ``<prog>: error: <message> (see <prog> --help)`` on stderr
+    and exits with code 2, as every other user-facing error of robotmpc.
+    Its subcommands' parsers are of this class too.
+    """
+
+    def error(self, message: str):
+        """Print ``message`` as one line on stderr and exit with code 2.
+
+        Parameters
+        ----------
+        message : str
+            What argparse found wrong.
+        """
+        one_line = " ".join(message.split())
+        self.exit(2, f"{self.prog}: error: {one_line} (see {self.prog} --help)\n")
+
+
 def _executor_options(p) -> None:
     p.add_argument(
         "--executor",
@@ -66,7 +87,7 @@ def _command(sub, name: str, help: str, examples: list[str]):
 
 def parser() -> argparse.ArgumentParser:
     """The command line (`main` runs it)."""
-    ap = argparse.ArgumentParser(
+    ap = Parser(
         prog="robotmpc",
         description="Fast constrained predictive control for robot arms, on generated C.",
         epilog="example:\n  robotmpc scenarios\n  robotmpc simulate lmt-late\n\n`robotmpc COMMAND --help` for each command.",
@@ -189,7 +210,45 @@ def parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _stress(argv: list[str]) -> int:
+    """``robotmpc stress``: its own options (shared with benchmarks/stress.py),
+    the ``--json`` target checked before the run, errors one line."""
+    from . import files
+    from .stress import main as stress_main
+
+    class Lenient(argparse.ArgumentParser):
+        def error(self, message):
+            raise LookupError(message)  # stress's own parser will say what is wrong
+
+    pre = Lenient(add_help=False)  # only --json, as stress's parser reads it
+    pre.add_argument("--json", type=Path, dest="json_out")
+    try:
+        json_out = pre.parse_known_args(argv)[0].json_out
+    except LookupError:
+        json_out = None
+    try:
+        if json_out is not None:
+            files.check_target(json_out)
+        return stress_main(argv)
+    except (ValueError, OSError) as exc:
+        print(f"robotmpc stress: error: {exc}", file=sys.stderr)
+        return 2
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run the command line.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments after ``robotmpc`` (default: ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        The exit code: 0, 1 for a benchmark that counted failures, 2 for a
+        user-facing error (one line on stderr), 130 for an interrupt.
+    """
     ap = parser()
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv[:1] == ["bench"]:
@@ -198,16 +257,14 @@ def main(argv: list[str] | None = None) -> int:
 
         return bench_main(argv[1:])
     if argv[:1] == ["stress"]:
-        from .stress import main as stress_main  # its options are shared with benchmarks/stress.py
-
-        return stress_main(argv[1:])
+        return _stress(argv[1:])
     args = ap.parse_args(argv)
     try:
         return args.func(args)
     except (ValueError, RuntimeError, ArithmeticError, OSError) as exc:
         # Bad input (robotmpc.contract.InputError is a ValueError), a missing
         # build, a file that cannot be read or written: one line, exit code 2.
-        print(f"robotmpc {args.command}: error: {exc}", file=sys.stderr)
+        print(f"robotmpc {args.command}: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         kept = (

@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
+from . import files
+
 
 def simulate(args) -> int:
     from .arm import Arm
@@ -15,6 +17,9 @@ def simulate(args) -> int:
     from .runs import run_record, run_scenario, write_json
     from .scenarios import load_scenario
 
+    for path in (args.out, args.plot):
+        if path is not None:
+            files.check_target(path)  # before the run, not after it
     sc = load_scenario(bundled_or_path(args.scenario))
     if args.controller:
         sc = sc.with_controller(args.controller)
@@ -171,15 +176,16 @@ def plot(args) -> int:
     import json
 
     from .figures import plot_run
+    from .runs import check_run_record
 
+    files.check_target(args.out)
     try:
         record = json.loads(Path(args.run).read_text())
     except FileNotFoundError:
         raise ValueError(f"{args.run}: no such run record") from None
     except json.JSONDecodeError as exc:
         raise ValueError(f"{args.run}: not a run record (invalid JSON: {exc})") from None
-    if not isinstance(record, dict) or record.get("schema") != "robotmpc.run/1":
-        raise ValueError(f"{args.run}: not a run record (schema robotmpc.run/1, from robotmpc simulate --out)")
+    check_run_record(record, args.run)
     plot_run(record, args.out)
     print(f"wrote {args.out}")
     return 0

@@ -16,8 +16,11 @@ from . import files  # noqa: E402
 def _save(fig, path, **kw) -> None:
     """The figure written whole or not at all (robotmpc.files)."""
     path = Path(path)
-    with files.atomic_path(path) as tmp:
-        fig.savefig(tmp, format=path.suffix.lstrip(".") or "png", **kw)
+    try:
+        with files.atomic_path(path) as tmp:
+            fig.savefig(tmp, format=path.suffix.lstrip(".") or "png", **kw)
+    finally:
+        plt.close(fig)  # also when the write fails
 
 
 def _shade(ax, disturbance: dict) -> None:
@@ -35,7 +38,21 @@ def plot_run(record: dict, path: str | Path) -> Path:
         A ``robotmpc.run/1`` record (see `robotmpc.runs.run_record`).
     path : path
         PNG to write.
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    ValueError
+        When ``record`` is not a run record that can be drawn (a missing
+        key, a wrong type, trace arrays of different lengths).
     """
+    from .runs import check_run_record
+
+    check_run_record(record)
     tr, cfg, summ = record["trace"], record["config"], record["summary"]
     t = np.asarray(tr["t"])
     x, xn = np.asarray(tr["x"]), np.asarray(tr["x_nominal"])
@@ -91,7 +108,6 @@ def plot_run(record: dict, path: str | Path) -> Path:
         a.set_xlabel("time [s]")
     fig.tight_layout()
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     _save(fig, path, dpi=110)
     plt.close(fig)
     return path

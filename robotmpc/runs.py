@@ -136,7 +136,116 @@ def run_record(scenario: Scenario, result: RunResult, controller: str | None = N
     }
 
 
+def _number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _array(what: str, v, shape: tuple) -> str | None:
+    """What is wrong with ``v`` as a numeric array of ``shape`` (None: any length), or None."""
+    try:
+        a = np.asarray(v)
+    except ValueError:  # ragged
+        return f"{what} has rows of different lengths"
+    if a.dtype.kind not in "iuf":
+        return f"{what} must hold only numbers" if isinstance(v, list) else f"{what} must be numbers, got {v!r:.40}"
+    if a.ndim != len(shape) or any(n is not None and a.shape[i] != n for i, n in enumerate(shape)):
+        want = " x ".join("n" if n is None else str(n) for n in shape)
+        return f"{what} has shape {' x '.join(map(str, a.shape)) or 'scalar'}, expected {want}"
+    return None
+
+
+def _record_problem(record) -> str | None:
+    """The first thing wrong with ``record`` as a run record for `robotmpc.figures.plot_run`, or None."""
+    if not isinstance(record, dict) or record.get("schema") != RUN_SCHEMA:
+        return f"not a run record (schema {RUN_SCHEMA}, from robotmpc simulate --out)"
+    for key in ("scenario", "config", "summary", "trace"):
+        if key not in record:
+            return f"the key {key!r} is missing"
+    for key in ("config", "summary", "trace"):
+        if not isinstance(record[key], dict):
+            return f"{key} must be an object, got {type(record[key]).__name__}"
+    cfg, summ, tr = record["config"], record["summary"], record["trace"]
+    for sect, keys in (
+        ("config", ("controller", "u_max", "disturbance")),
+        ("summary", ("stable", "J", "saturated_steps")),
+        ("trace", ("t", "x", "x_nominal", "u", "u_nominal", "alpha", "beta")),
+    ):
+        for key in keys:
+            if key not in record[sect]:
+                return f"the key {sect}.{key} is missing"
+    if not isinstance(cfg["controller"], str):
+        return f"config.controller must be a string, got {type(cfg['controller']).__name__}"
+    d = cfg["disturbance"]
+    if not isinstance(d, dict):
+        return f"config.disturbance must be an object, got {type(d).__name__}"
+    for key in ("channel", "t_on", "t_off"):
+        if key not in d:
+            return f"the key config.disturbance.{key} is missing"
+    if not _number(d["t_on"]) or not _number(d["t_off"]):
+        return "config.disturbance.t_on and t_off must be numbers"
+    if not isinstance(summ["stable"], bool):
+        return f"summary.stable must be true or false, got {summ['stable']!r}"
+    for key in ("J", "saturated_steps"):
+        if not _number(summ[key]):
+            return f"summary.{key} must be a number, got {summ[key]!r}"
+    problem = _array("config.u_max", cfg["u_max"], (2,))
+    if problem:
+        return problem
+    n = None
+    for key, cols in (
+        ("t", ()),
+        ("x", (4,)),
+        ("x_nominal", (4,)),
+        ("u", (2,)),
+        ("u_nominal", (2,)),
+        ("alpha", ()),
+        ("beta", ()),
+    ):
+        problem = _array(f"trace.{key}", tr[key], (n,) + cols)
+        if problem:
+            return problem + ("" if n is None else f" (trace.t has {n} samples)")
+        n = len(tr["t"]) if n is None else n
+    if n == 0:
+        return "the trace is empty"
+    return None
+
+
+def check_run_record(record, source: str | Path = "run record") -> None:
+    """Check that ``record`` is a ``robotmpc.run/1`` record that can be drawn.
+
+    Parameters
+    ----------
+    record : object
+        The parsed JSON (see `run_record`).
+    source : str or path, optional
+        The file it came from, named in the error.
+
+    Raises
+    ------
+    ValueError
+        Naming ``source`` and the first thing wrong (a missing key, a wrong
+        type, a trace whose arrays disagree in length or width).
+    """
+    problem = _record_problem(record)
+    if problem is not None:
+        raise ValueError(f"{source}: {problem}")
+
+
 def write_json(path: str | Path, data: dict) -> Path:
+    """Write ``data`` as indented JSON (no NaN), whole or not at all.
+
+    Parameters
+    ----------
+    path : str or path
+        The output file (`robotmpc.files.write_text`'s rules).
+    data : dict
+        JSON-ready, numpy scalars and arrays allowed.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     return files.write_text(path, json.dumps(data, indent=1, allow_nan=False, default=_json_default) + "\n")
 
 

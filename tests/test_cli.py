@@ -137,7 +137,7 @@ def test_sweep_brackets_the_limit(arm):
     "problem, message",
     [
         ("missing", "nowhere.toml: no such scenario file"),
-        ("unwritable", "Is a directory"),
+        ("unwritable", "r.json: it is a directory; name a file to write"),
         ("out-of-contract", "disturbance.amplitude is outside its bound"),
     ],
 )

@@ -109,13 +109,16 @@ def test_brief_benchmark_record_has_the_fields(tmp_path, capsys):
         "lmt_speedup_over_mpc_p50",
         "lmt_speedup_over_mpc_python_p50",
         "lmt_speedup_over_do_mpc_p50",
-        "J_lmt_over_J_mpc",
     ):
         assert key in data["ratios"], key
-    # The same runs on both backends: the same J (partial runs of 50 cycles each here).
+    # Partial runs of 50 cycles each: no J, and no ratio of J (issue 19).
+    assert "J_lmt_over_J_mpc" not in data["ratios"] and all(c["J"] is None for c in data["controllers"].values())
+    # The same runs on both backends: the same cost so far.
     for c in ("lq", "lm", "lmt", "mpc"):
-        for sc, J in data["controllers"][c]["J_by_scenario"].items():
-            assert J == pytest.approx(data["controllers"][f"{c}-python"]["J_by_scenario"][sc], rel=1e-8)
+        partial = data["controllers"][c]["J_partial_by_scenario"]
+        assert len(partial) == 6
+        for sc, J in partial.items():
+            assert J == pytest.approx(data["controllers"][f"{c}-python"]["J_partial_by_scenario"][sc], rel=1e-8)
     floor = data["c_floor"]
     assert floor["bit_identical_to_python_call"] is True and floor["failures"] == 0
     assert set(floor["controllers"]) == {"lq", "lm", "lmt"}
@@ -126,3 +129,69 @@ def test_brief_benchmark_record_has_the_fields(tmp_path, capsys):
 def test_benchmark_rejects_unknown_controllers():
     with pytest.raises(SystemExit):
         bench_main(["--controllers", "lqr"])
+
+
+# ------------------------------------------------------------------ issue 19, item 6
+def test_a_brief_benchmark_says_J_is_not_measured(tmp_path, capsys):
+    """Six cycles (one per scenario, before any disturbance): the J column
+    used to read 0 for every controller and J_lmt_over_J_mpc 1.00."""
+    out = tmp_path / "bench.json"
+    argv = ["--cycles", "6", "--controllers", "lmt,mpc", "--floor-passes", "0", "--json", str(out)]
+    assert bench_main(argv) == 0
+    data = json.loads(out.read_text())
+    for c in ("lmt", "mpc"):
+        d = data["controllers"][c]
+        assert d["J"] is None and d["J_by_scenario"] == {} and d["stable_by_scenario"] == {}
+        assert "fewer than one pass of 3600" in d["J_not_measured"] and len(d["J_partial_by_scenario"]) == 6
+    assert not any(k.startswith("J_") for k in data["ratios"])
+    printed = capsys.readouterr().out
+    rows = [line.split() for line in printed.splitlines() if line.split()[:1] in (["lmt"], ["mpc"])][:2]
+    assert [r[-1] for r in rows] == ["-", "-"]  # the J column
+    assert "J: not measured (--cycles 6 is fewer than one pass of 3600, every scenario run whole;" in printed
+    assert "J_lmt_over_J_mpc" not in printed
+
+
+def test_a_full_pass_measures_J_of_whole_runs(tmp_path, arm, late):
+    """One pass (3600 cycles): J is the six whole runs' cost, the same as a
+    plain run of each scenario; the ratio of J is there."""
+    from robotmpc.runs import run_scenario
+
+    out = tmp_path / "bench.json"
+    assert bench_main(["--cycles", "3600", "--controllers", "lmt,mpc", "--floor-passes", "0", "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    lmt, mpc = data["controllers"]["lmt"], data["controllers"]["mpc"]
+    assert lmt["J_not_measured"] is None and lmt["J_partial_by_scenario"] == {} and len(lmt["J_by_scenario"]) == 6
+    assert lmt["J_by_scenario"]["lmt-late"] == pytest.approx(run_scenario(late, arm).summary.J, rel=1e-9)
+    assert lmt["J"] == pytest.approx(sum(lmt["J_by_scenario"].values()), rel=1e-12)
+    assert data["ratios"]["J_lmt_over_J_mpc"] == pytest.approx(lmt["J"] / mpc["J"], rel=1e-12)
+    assert data["ratios"]["J_lmt_over_J_mpc_by_scenario"]
+
+
+def test_a_missing_do_mpc_is_said(monkeypatch, capsys):
+    """Without the peers extra, the default run says it leaves do-mpc out and how to get it."""
+    import tomllib
+    from pathlib import Path
+
+    import robotmpc.bench as bench
+
+    class Started(Exception):
+        pass
+
+    ran = {}
+
+    def run(ctrls, *a, **k):
+        ran["controllers"] = ctrls
+        raise Started
+
+    monkeypatch.setattr(bench, "available", lambda names=bench.ALL: tuple(n for n in names if n != "do-mpc"))
+    monkeypatch.setattr(bench, "run", run)
+    with pytest.raises(Started):
+        bench_main(["--cycles", "6"])
+    assert "do-mpc" not in ran["controllers"] and "lmt" in ran["controllers"]
+    err = capsys.readouterr().err
+    assert err == "robotmpc bench: do-mpc skipped: its package is not installed (pip install 'robotmpc[peers]')\n"
+    pyproject = tomllib.loads((Path(__file__).parents[1] / "pyproject.toml").read_text())
+    assert any(d.startswith("do-mpc") for d in pyproject["project"]["optional-dependencies"]["peers"])
+    with pytest.raises(SystemExit) as e:
+        bench_main(["--controllers", "lmt,do-mpc"])
+    assert e.value.code == 2 and "pip install 'robotmpc[peers]'" in capsys.readouterr().err
