@@ -21,6 +21,14 @@ object, and logs one line saying what it built and how long it took. A stale
 or foreign object is never used: under ``"auto"`` it is rebuilt (logged),
 under ``"never"`` (for real-time deployments that must not compile at start)
 it is refused with the guard's error. A failed build names the compiler.
+
+Damage, under ``"auto"``: a missing, truncated, empty, edited, foreign or
+another machine's object, a missing or edited source, an entry lacking a
+field is rebuilt; a damaged manifest (invalid JSON, another schema) is set
+aside as ``manifest.json.damaged`` and rebuilt; a directory or an unreadable
+file where a file of the build belongs (`robotmpc.manifest.UnusableFileError`)
+is refused, since no build could replace it. A build also removes the
+leftovers of builds killed in that directory (`remove_leftovers`).
 """
 
 from __future__ import annotations
@@ -35,6 +43,8 @@ from collections.abc import Callable
 from pathlib import Path
 
 BUILD_POLICIES = ("auto", "never")
+# A build's temporary files older than this are leftovers of a killed build.
+LEFTOVER_AGE_S = 3600.0
 REPO_ROOT = Path(__file__).resolve().parents[1]
 _log = logging.getLogger("robotmpc")
 
@@ -94,6 +104,7 @@ def generated_directory(directory: str | Path | None = None) -> tuple[Path, str]
 
 
 def check_build_policy(build: str) -> str:
+    """``build`` if it is one of `BUILD_POLICIES`, else a ValueError."""
     if build not in BUILD_POLICIES:
         raise ValueError(f"build must be one of {BUILD_POLICIES}, got {build!r}")
     return build
@@ -144,12 +155,14 @@ def load_or_build(
     """
     from filelock import FileLock
 
-    from .manifest import GeneratedCodeError, load_library
+    from .manifest import GeneratedCodeError, UnusableFileError, load_library
 
     check_build_policy(build)
     d, origin = generated_directory(directory)
     try:
         return load_library(prefix, kind, parameters, d)
+    except UnusableFileError:
+        raise  # no build could replace it: a person must
     except GeneratedCodeError as exc:
         if build == "never" or builder is None:
             raise
@@ -158,10 +171,13 @@ def load_or_build(
     with FileLock(str(d / ".robotmpc-build.lock")):
         try:
             return load_library(prefix, kind, parameters, d)  # another process built it while we waited
+        except UnusableFileError:
+            raise
         except GeneratedCodeError:
             pass
         cc = os.environ.get("CC", "gcc")
         _compiler_check(cc)
+        _prepare(d)
         t0 = time.perf_counter()
         try:
             builder(d, cc)
@@ -179,6 +195,76 @@ def load_or_build(
             reason,
         )
     return load_library(prefix, kind, parameters, d)
+
+
+def set_aside_damaged(directory: Path) -> Path | None:
+    """Rename a damaged manifest.json to manifest.json.damaged (replacing an
+    older one) so that a build can write a new one; the libraries it listed
+    are then unlisted and rebuilt when asked for. Call it under the build lock.
+
+    Returns
+    -------
+    Path or None
+        Where it went, or None when the manifest is readable (or absent).
+    """
+    from .manifest import DamagedManifestError, read_manifest
+
+    try:
+        read_manifest(directory)
+    except DamagedManifestError:
+        aside = Path(directory) / "manifest.json.damaged"
+        os.replace(Path(directory) / "manifest.json", aside)
+        return aside
+    return None
+
+
+def remove_leftovers(directory: Path, age_s: float = LEFTOVER_AGE_S) -> list[Path]:
+    """Remove what builds killed in ``directory`` left behind: the compile's
+    temporary directories (``tmp*`` holding only objects and a half-linked
+    library, `robotmpc.codegen.compile_library`) and the manifest's temporary
+    files (``.manifest.*``), untouched for ``age_s`` seconds (so a build still
+    running, even one not under the lock, keeps its own). Call it under the
+    build lock. Nothing else is touched; they are never loaded either way.
+
+    Returns
+    -------
+    list of Path
+        What was removed.
+    """
+    removed = []
+    cutoff = time.time() - age_s
+    for path in sorted(Path(directory).glob("tmp*")) + sorted(Path(directory).glob(".manifest.*")):
+        try:
+            if path.is_symlink() or path.lstat().st_mtime > cutoff:
+                continue
+            if path.is_dir():
+                inside = list(path.iterdir())
+                if not all(p.is_file() and not p.is_symlink() and p.suffix in (".o", ".so") for p in inside):
+                    continue
+                if any(p.lstat().st_mtime > cutoff for p in inside):
+                    continue
+                for p in inside:
+                    p.unlink()
+                path.rmdir()
+            elif path.name.startswith(".manifest.") and path.is_file():
+                path.unlink()
+            else:
+                continue
+        except OSError:
+            continue  # removed meanwhile, or not ours to remove
+        removed.append(path)
+    return removed
+
+
+def _prepare(d: Path) -> None:
+    """Under the build lock, before a build: a damaged manifest set aside, a
+    killed build's leftovers removed, each logged."""
+    aside = set_aside_damaged(d)
+    if aside is not None:
+        _log.warning("robotmpc: set the damaged manifest of %s aside as %s; rebuilding what is asked for", d, aside)
+    removed = remove_leftovers(d)
+    if removed:
+        _log.warning("robotmpc: removed %d leftovers of killed builds from %s", len(removed), d)
 
 
 def build_all(
@@ -205,6 +291,7 @@ def build_all(
     d.mkdir(parents=True, exist_ok=True)
     _compiler_check(cc)
     with FileLock(str(d / ".robotmpc-build.lock")):
+        _prepare(d)
         for label, build in {**codegen.BUILDERS, **qp_codegen.BUILDERS, **cycle_codegen.BUILDERS}.items():
             t0 = time.perf_counter()
             entry = build(directory=d, cc=cc)
