@@ -10,6 +10,7 @@ When ``DIR/map/map.json`` (``robotmpc map --out DIR/map``) or
 
 from __future__ import annotations
 
+import logging
 import platform
 from pathlib import Path
 
@@ -24,6 +25,8 @@ from .figures import plot_robustness, plot_run, plot_sweep
 from .runs import run_record, run_scenario, write_json
 from .scenarios import paper_scenarios
 from .sweep import sweep, sweep_markdown
+
+_log = logging.getLogger("robotmpc")
 
 REPRODUCE_SCHEMA = "robotmpc.reproduce/1"
 PAPER_J = {"lm-late": 36442.0, "lmt-late": 35757.0}
@@ -182,6 +185,8 @@ def results_markdown(results: dict) -> str:
         lines.append(f"| `{c['id']}` | {c['text']} | {'yes' if c['holds'] else '**no**'} | {c['evidence']} |")
     if "sweep" in results:
         lines += ["", "## Disturbance sweep", "", sweep_markdown(results["sweep"]), "", "![sweep](sweep.png)"]
+    if "robustness_skipped" in results:
+        lines += ["", "## Robustness: mismatched plants", "", f"Not run: {results['robustness_skipped']}."]
     if "robustness" in results:
         lines += [
             "",
@@ -223,7 +228,8 @@ def reproduce(out: str | Path, with_sweep: bool = True, progress: bool = True, w
         Show progress bars.
     with_robustness : bool
         Also run the robustness study on mismatched plants (``robustness.*``,
-        `robotmpc.robustness`; needs MuJoCo: ``pip install robotmpc[mujoco]``).
+        `robotmpc.robustness`, on MuJoCo; where MuJoCo is missing it is
+        skipped with one logged warning and ``robustness_skipped`` says why).
     """
     out = Path(out)
     (out / "runs").mkdir(parents=True, exist_ok=True)
@@ -266,7 +272,12 @@ def reproduce(out: str | Path, with_sweep: bool = True, progress: bool = True, w
         files.write_text(out / "sweep.md", sweep_markdown(sw) + "\n")
         plot_sweep(sw, out / "sweep.png")
         results["sweep"] = sw
-    if with_robustness:
+    if with_robustness and not _have_mujoco():
+        # A dependency, but a platform without its wheel (or --no-deps) may lack it.
+        why = "the robustness study needs MuJoCo, which is not installed (pip install mujoco)"
+        _log.warning("reproduce: skipped %s", why)
+        results["robustness_skipped"] = why
+    elif with_robustness:
         results["robustness"] = _robustness(out, scenarios, arm, linalg, progress)
     found = beyond(out)
     if found:
@@ -274,6 +285,14 @@ def reproduce(out: str | Path, with_sweep: bool = True, progress: bool = True, w
     write_json(out / "results.json", results)
     files.write_text(out / "results.md", results_markdown(results))
     return results
+
+
+def _have_mujoco() -> bool:
+    try:
+        import mujoco  # noqa: F401
+    except ImportError:
+        return False
+    return True
 
 
 def _robustness(out: Path, scenarios, arm, linalg, progress: bool) -> dict:

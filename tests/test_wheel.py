@@ -1,9 +1,11 @@
 """A real wheel, installed into a fresh virtual environment, run outside the checkout.
 
 `pip wheel` builds it from this tree; a new venv installs it (and its
-dependencies); from an empty directory, with no checkout on sys.path and a
-temporary user cache, `robotmpc reproduce --no-sweep --no-robustness`
-builds the generated C on first use and reproduces the pinned paper runs.
+dependencies, MuJoCo among them, and no extra); from an empty directory,
+with no checkout on sys.path and a temporary user cache, `robotmpc
+reproduce --no-sweep` builds the generated C on first use, reproduces the
+pinned paper runs and runs the robustness study on MuJoCo (issue 19: the
+plain install could not).
 A package-data entry missing from pyproject.toml fails here.
 """
 
@@ -74,7 +76,7 @@ def test_the_installed_wheel_reproduces_the_paper_from_an_empty_directory(wheel,
     file, root, origin = where.stdout.splitlines()
     assert str(env_dir) in file and root == "None" and origin == "user cache"
     proc = subprocess.run(
-        [str(env_dir / "bin" / "robotmpc"), "reproduce", "--no-sweep", "--no-robustness", "--out", "results"],
+        [str(env_dir / "bin" / "robotmpc"), "reproduce", "--no-sweep", "--out", "results"],
         capture_output=True,
         text=True,
         cwd=work,
@@ -89,4 +91,8 @@ def test_the_installed_wheel_reproduces_the_paper_from_an_empty_directory(wheel,
         assert run["summary"]["verdict"] == pinned["verdict"]
         assert run["summary"]["J"] == pytest.approx(pinned["J"], rel=1e-6)
     assert (work / "results" / "results.md").is_file()
+    assert "robustness_skipped" not in results and results["robustness"]["file"] == "robustness.json"
+    study = json.loads((work / "results" / "robustness.json").read_text())["study"]
+    assert study and "Robustness: mismatched plants" in (work / "results" / "results.md").read_text()
+    assert not list(work.rglob("MUJOCO_LOG.TXT"))
     assert list((tmp_path / "cache" / "robotmpc").glob("*/lib*.so"))
