@@ -351,7 +351,8 @@ class _Interpolating(Controller):
         whenever it is finite, in the simplex and violates less than that
         candidate by more than `TIE_VIOL` (also when OSQP stopped early);
         otherwise the candidate.
-        Either way `solver_status` says what the soft solve returned.
+        Either way `solver_status` says what the soft solve returned. The
+        soft solve starts cold every time (see `SimplexQP.cold_start`).
         """
         viol = [violation(th) for th in self._vertices]
         least = min(viol) + TIE_VIOL
@@ -359,7 +360,12 @@ class _Interpolating(Controller):
         if self._soft is None:
             return vertex
         H, f, compact, G_q, lo_q, hi_q = self._qp_data
-        sol = self._solve(self._soft_small if compact else self._soft, H, f, G_q, lo_q, hi_q)
+        soft = self._soft_small if compact else self._soft
+        # From a defined point (zero, OSQP's first rho), not from the last soft
+        # solve, which may be any earlier cycle: a solve the deadline cuts
+        # then depends on this cycle's data alone (benchmarks/soft_history.py).
+        soft.cold_start()
+        sol = self._solve(soft, H, f, G_q, lo_q, hi_q)
         theta = self._project(sol.theta)
         # (by more than TIE_VIOL: a soft point at the vertex, as OSQP rounds
         # it, is the vertex, and the backends round it differently)
