@@ -360,7 +360,7 @@ def main(argv=None) -> int:
     ----------
     argv : list of str, optional
     """
-    from .cli import Parser  # one-line usage errors
+    from .console import Parser  # one-line usage errors
 
     ap = Parser(
         prog="robotmpc bench",

@@ -12,27 +12,7 @@ import sys
 from pathlib import Path
 
 from . import __version__, commands
-
-
-class Parser(argparse.ArgumentParser):
-    """An `argparse.ArgumentParser` whose usage errors are one line.
-
-    argparse prints the usage and then the error, two lines or more; this
-    parser prints ``<prog>: error: <message> (see <prog> --help)`` on stderr
-    and exits with code 2, as every other user-facing error of robotmpc.
-    Its subcommands' parsers are of this class too.
-    """
-
-    def error(self, message: str):
-        """Print ``message`` as one line on stderr and exit with code 2.
-
-        Parameters
-        ----------
-        message : str
-            What argparse found wrong.
-        """
-        one_line = " ".join(message.split())
-        self.exit(2, f"{self.prog}: error: {one_line} (see {self.prog} --help)\n")
+from .console import Parser
 
 
 def _executor_options(p) -> None:

@@ -7,6 +7,7 @@ readable.
 
 from __future__ import annotations
 
+import argparse
 from contextlib import contextmanager
 
 from rich import box
@@ -14,6 +15,27 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 from rich.text import Text
+
+
+class Parser(argparse.ArgumentParser):
+    """An `argparse.ArgumentParser` whose usage errors are one line.
+
+    argparse prints the usage and then the error, two lines or more; this
+    parser prints ``<prog>: error: <message> (see <prog> --help)`` on stderr
+    and exits with code 2, as every other user-facing error of robotmpc.
+    Its subcommands' parsers are of this class too.
+    """
+
+    def error(self, message: str):
+        """Print ``message`` as one line on stderr and exit with code 2.
+
+        Parameters
+        ----------
+        message : str
+            What argparse found wrong.
+        """
+        one_line = " ".join(message.split())
+        self.exit(2, f"{self.prog}: error: {one_line} (see {self.prog} --help)\n")
 
 
 class _Bar:

@@ -32,7 +32,6 @@ The JSON (``--json``) has schema ``robotmpc.stress/1``.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import math
@@ -44,8 +43,9 @@ from pathlib import Path
 
 import numpy as np
 
-from . import contract
+from . import contract, files
 from .arm import Arm
+from .console import Parser
 from .contract import InputError
 from .controllers import CONTROLLERS, PHASES, ControllerConfig, ControlStatus, CycleLinearAlgebra, OSQPSettings
 from .disturbance import Disturbance
@@ -371,7 +371,7 @@ def format_report(r: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(
+    ap = Parser(
         prog="robotmpc stress",
         description=__doc__.splitlines()[0],
         epilog="example: robotmpc stress --cycles 100000 --seed 0 --json stress.json",
@@ -381,13 +381,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", type=Path, dest="json_out", help="write the report (schema robotmpc.stress/1)")
     args = ap.parse_args(argv)
     try:
+        if args.json_out is not None:
+            files.check_target(args.json_out)  # before the run, not after it
         report = stress(args.cycles, args.seed)
-    except ValueError as exc:
+    except (ValueError, OSError) as exc:
         print(f"robotmpc stress: error: {exc}", file=sys.stderr)
         return 2
     print(format_report(report))
     if args.json_out is not None:
-        write_json(args.json_out, report)
+        try:
+            write_json(args.json_out, report)
+        except OSError as exc:
+            print(f"robotmpc stress: error: {exc}", file=sys.stderr)
+            return 2
     bad = sum(
         report[k]
         for k in (

@@ -282,3 +282,23 @@ def test_every_usage_error_is_one_line_and_exit_code_2(capsys, argv, prog, messa
     out, err = capsys.readouterr()
     _one_error_line(err, prog)
     assert message in err and f"(see {prog} --help)" in err and out == ""
+
+
+def test_the_stress_script_refuses_a_directory_before_running_and_its_usage_errors_are_one_line(
+    tmp_path, capsys, monkeypatch
+):
+    """benchmarks/stress.py (= python -m robotmpc.stress) has its own parser."""
+    import robotmpc.stress
+
+    def never(*a, **k):
+        raise AssertionError("the run started")
+
+    monkeypatch.setattr(robotmpc.stress, "stress", never)
+    assert robotmpc.stress.main(["--cycles", "5", "--json", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    _one_error_line(err, "robotmpc stress")
+    assert f"cannot write {tmp_path}: it is a directory" in err
+    with pytest.raises(SystemExit) as e:
+        robotmpc.stress.main(["--cycles", "many"])
+    assert e.value.code == 2
+    _one_error_line(capsys.readouterr().err, "robotmpc stress")
