@@ -18,6 +18,7 @@ exactly the sweep's (`robotmpc.sweep`) and the two agree.
 from __future__ import annotations
 
 import copy
+import math
 import time
 from pathlib import Path
 
@@ -25,9 +26,10 @@ import numpy as np
 
 from . import files
 from .console import progress
+from .contract import InputError
 from .runs import write_json
 from .scenarios import ScenarioError, scenario_data
-from .tasks import CHANNEL_UNITS, CHANNELS, channel_shape, run_task
+from .tasks import CHANNEL_UNITS, CHANNELS, MAX_BISECTION_STEPS, channel_shape, check_result, run_task
 from .taskstore import TaskStore
 
 MAP_SCHEMA = "robotmpc.map/1"
@@ -36,15 +38,49 @@ PAPER_WINDOWS = {"early": (0.75, 0.95), "late": (3.2, 3.4)}
 # Bisection per channel: the first amplitude after 0, the largest tried.
 START = {"state": 0.1, "torque": 0.1}
 CAP = {"state": 12.8, "torque": 12.8}
+# Onsets of one map, bounded before any task is built: each costs a bisection
+# per controller and channel (the default grid's 46 onsets took 257 s on two
+# workers), so 10_000 onsets (a 10 ms grid, one control period, over 100 s;
+# a finer grid repeats windows) are ~15 hours on two cores; a grid of 4.5e9
+# onsets (step 1e-9 s) was being built in memory before the first run.
+MAX_ONSETS = 10_000
 
 
 def onset_grid(start: float = 0.5, stop: float = 5.0, step: float = 0.1, paper: bool = True) -> list[float]:
     """Onsets ``start, start + step, ..., stop`` [s] (rounded to 1e-9 s),
     with the paper's two onsets (0.75 and 3.2 s) added where they fall inside
-    ``[start, stop]`` and ``paper`` is set, so the map always shows them."""
+    ``[start, stop]`` and ``paper`` is set, so the map always shows them.
+
+    Parameters
+    ----------
+    start, stop, step : float
+        [s] ``0 <= start <= stop``, ``step > 0``.
+    paper : bool
+        Add the paper's onsets.
+
+    Returns
+    -------
+    list of float
+        Sorted, at most `MAX_ONSETS` (+ 2) of them.
+
+    Raises
+    ------
+    robotmpc.contract.InputError
+        A grid of more than `MAX_ONSETS` onsets (counted before it is built).
+    ValueError
+        An empty or backward range.
+    """
     if not (step > 0 and stop >= start >= 0):
         raise ValueError(f"onsets need 0 <= start <= stop and step > 0, got {start}:{stop}:{step}")
-    n = int(np.floor((stop - start) / step + 1e-9)) + 1
+    span = (stop - start) / step  # inf for an infinite stop or a subnormal step
+    if not span + 1 <= MAX_ONSETS:
+        raise InputError(
+            "onsets",
+            f"{start:g}:{stop:g}:{step:g} has {span + 1:.6g} onsets, more than MAX_ONSETS = {MAX_ONSETS} "
+            f"(robotmpc.margin_map): use a coarser step",
+            bound=MAX_ONSETS,
+        )
+    n = math.floor(span + 1e-9) + 1
     grid = {round(start + i * step, 9) for i in range(n)}
     if paper:
         grid |= {a for a, _ in PAPER_WINDOWS.values() if start - 1e-9 <= a <= stop + 1e-9}
@@ -73,7 +109,31 @@ def map_tasks(
     bisection_steps: int = 7,
     base: str = "lmt-late",
 ) -> list[dict]:
-    """The map's tasks (plain data; see `robotmpc.tasks.run_task`)."""
+    """The map's tasks (plain data; see `robotmpc.tasks.run_task`).
+
+    Parameters
+    ----------
+    onsets : sequence of float
+        [s] at most `MAX_ONSETS`.
+    controllers, channels : tuple of str
+    window : float
+        [s] > 0.
+    bisection_steps : int
+        In [0, `robotmpc.tasks.MAX_BISECTION_STEPS`].
+    base : str
+        Bundled scenario name or scenario file.
+
+    Returns
+    -------
+    list of dict
+
+    Raises
+    ------
+    robotmpc.contract.InputError
+        Too many onsets or bisection steps.
+    ValueError
+        An unknown controller or channel, a bad window or base.
+    """
     for c in controllers:
         if c not in CONTROLLERS:
             raise ValueError(f"unknown controller {c!r} (known: {list(CONTROLLERS)})")
@@ -84,6 +144,19 @@ def map_tasks(
         raise ValueError(f"window must be > 0 s, got {window}")
     if isinstance(bisection_steps, bool) or not isinstance(bisection_steps, int) or bisection_steps < 0:
         raise ValueError(f"bisection_steps must be a non-negative integer, got {bisection_steps!r}")
+    if bisection_steps > MAX_BISECTION_STEPS:
+        raise InputError(
+            "bisection_steps",
+            f"must be <= MAX_BISECTION_STEPS = {MAX_BISECTION_STEPS} (robotmpc.tasks), got {bisection_steps}",
+            bound=MAX_BISECTION_STEPS,
+        )
+    onsets = list(onsets)
+    if len(onsets) > MAX_ONSETS:
+        raise InputError(
+            "onsets",
+            f"has {len(onsets)} onsets, more than MAX_ONSETS = {MAX_ONSETS} (robotmpc.margin_map)",
+            bound=MAX_ONSETS,
+        )
     data = scenario_data(base)
     u_max = data.get("controller", {}).get("u_max", [90.0, 15.0])
     tasks = []
@@ -146,7 +219,7 @@ def margin_map(
     onsets = onset_grid() if onsets is None else [float(t) for t in onsets]
     tasks = map_tasks(onsets, controllers, channels, window, bisection_steps, base)
     out_dir = Path(out_dir)
-    store = TaskStore(out_dir / "tasks", resume=resume)
+    store = TaskStore(out_dir / "tasks", resume=resume, check=check_result)
     todo = store.pending(tasks)
     t0 = time.perf_counter()
     with progress(len(tasks), "margin map", show_progress) as advance:

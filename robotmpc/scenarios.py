@@ -19,6 +19,7 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .contract import InputError
 from .controllers import ControllerConfig
 from .controllers.base import BACKENDS  # scenario files run on the generated C by default
 from .disturbance import Disturbance
@@ -31,10 +32,79 @@ from .trajectory import QuinticTrajectory
 PAPER_SCENARIO_DIR = Path(__file__).resolve().parent / "scenario_files"
 CONTROLLER_NAMES = ("lq", "lm", "lmt", "mpc")
 MAX_DURATION = 120.0  # s
+# The arm's discretisation, bounded where a scenario (and so a map or a study)
+# reads it, because everything downstream grows without limit in it:
+# - MIN_DT: a run keeps arrays of duration / dt periods (the plan, the trace:
+#   ~200 bytes a period) and steps a controller each one, so dt = 1e-9 asked
+#   for 6e9 periods on lmt-late (the plan's time grid alone, 48 GB: the
+#   MemoryError, after the new arm's build). 1e-4 s (a 10 kHz controller,
+#   100x the paper's rate, 10x a typical 1 kHz robot controller's) keeps the
+#   longest run, MAX_DURATION / MIN_DT = 1.2e6 periods, under ~0.3 GB.
+# - MAX_SUBSTEPS: the generated C unrolls every RK4 substep (measured at the
+#   paper's arm: ~27 kB of linearisation a model substep, 3.6 kB a plant
+#   substep; gcc -O2 needs 3 s for the 8 substeps' 215 kB), so 1e5 substeps
+#   asked for gigabytes of C. 64 is 8x the model's default and 4x the
+#   plant's: RK4's error falls as substeps^-4, ~3e-11 per period at the
+#   paper's dt, and a 0.1 s period at 64 has the paper's substep length.
+MIN_DT = 1e-4  # s
+MAX_SUBSTEPS = 64
 
 
 class ScenarioError(ValueError):
     """A scenario file that cannot be used, with the reason."""
+
+
+class BoundError(InputError):
+    """An `robotmpc.contract.InputError` (``argument``, ``bound``) whose
+    message is given whole: it names the file, section and key as well.
+
+    Parameters
+    ----------
+    message : str
+        The whole message.
+    argument : str
+        The argument's name (``"arm.dt"``, ``"plant.delay_periods"``).
+    bound : float
+        The bound it broke.
+    """
+
+    def __init__(self, message: str, argument: str, bound: float):
+        ValueError.__init__(self, message)
+        self.argument, self.bound = argument, bound
+
+
+class ScenarioInputError(ScenarioError, BoundError):
+    """A scenario value outside its bound: a `ScenarioError` and a `BoundError`."""
+
+
+def _check_arm_bounds(table: dict, where: str) -> None:
+    """``[arm] dt`` >= `MIN_DT`, ``substeps`` and ``plant_substeps`` <= `MAX_SUBSTEPS`."""
+    dt = table.get("dt")
+    if dt is not None and dt < MIN_DT:
+        raise ScenarioInputError(
+            f"{where}: [arm] dt must be >= MIN_DT = {MIN_DT:g} s (robotmpc.scenarios: a run has duration / dt "
+            f"periods), got {dt:g}",
+            "arm.dt",
+            MIN_DT,
+        )
+    for key in ("substeps", "plant_substeps"):
+        n = table.get(key)
+        if n is not None and n > MAX_SUBSTEPS:
+            raise ScenarioInputError(
+                f"{where}: [arm] {key} must be <= MAX_SUBSTEPS = {MAX_SUBSTEPS} (robotmpc.scenarios: the "
+                f"generated C unrolls every substep), got {n}",
+                f"arm.{key}",
+                MAX_SUBSTEPS,
+            )
+
+
+def _section_error(where: str, section: str, exc: ValueError | TypeError) -> ScenarioError:
+    """``exc`` of a section's constructor as the file's error (an
+    `InputError`'s argument and bound kept)."""
+    message = f"{where}: [{section}] {exc}"
+    if isinstance(exc, InputError):
+        return ScenarioInputError(message, exc.argument, exc.bound)
+    return ScenarioError(message)
 
 
 @dataclass(frozen=True)
@@ -191,6 +261,27 @@ def read_toml(path: Path, what: str, error: type[ValueError]) -> dict:
 
 
 def scenario_from_dict(data: dict, where: str = "<scenario>") -> Scenario:
+    """Validate a scenario's plain data (a scenario file's parsed TOML).
+
+    Parameters
+    ----------
+    data : dict
+        The sections of a scenario file (see the module docstring).
+    where : str
+        What the errors call it (the file's path).
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    ScenarioError
+        With ``where``, the section and the key at fault; a
+        `ScenarioInputError` (also an `robotmpc.contract.InputError`) for a
+        value past a bound (`MIN_DT`, `MAX_SUBSTEPS`,
+        `robotmpc.plants.base.MAX_DELAY_PERIODS`).
+    """
     _check_types(data, where)
     sc, tr, di = data["scenario"], data["trajectory"], data["disturbance"]
     if sc["controller"] not in CONTROLLER_NAMES:
@@ -241,6 +332,7 @@ def scenario_from_dict(data: dict, where: str = "<scenario>") -> Scenario:
             f"{where}: the stability check starts at {settle_from:g} s (t_off + settle_time), "
             f"not before the run ends ({duration:g} s): lengthen [scenario] duration"
         )
+    _check_arm_bounds(data.get("arm", {}), where)
     try:
         arm = ArmParams(**data.get("arm", {}))
     except (ValueError, TypeError) as exc:
@@ -248,7 +340,7 @@ def scenario_from_dict(data: dict, where: str = "<scenario>") -> Scenario:
     try:
         plant = PlantSpec(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.get("plant", {}).items()})
     except (ValueError, TypeError) as exc:
-        raise ScenarioError(f"{where}: [plant] {exc}") from None
+        raise _section_error(where, "plant", exc) from None
     try:
         supervisor = SupervisorConfig(
             **{k: tuple(v) if isinstance(v, list) else v for k, v in data.get("supervisor", {}).items()}

@@ -56,6 +56,12 @@ SATURATION_TOL = 1e-9  # N m
 MEASUREMENT_FAULT = "measurement-fault"  # Trace.status of a period whose measurement the supervisor rejected
 # What the plant or the controller may raise when it cannot go on (the run then stops, "diverged").
 _LOOP_ERRORS = (ValueError, ArithmeticError, CycleError)
+# The most periods one run may have: a run keeps ~200 bytes a period (the
+# plan, the trace, the timings) and steps the controller each one. The longest
+# scenario run at the finest period a scenario accepts (robotmpc.scenarios:
+# MAX_DURATION / MIN_DT = 120 s / 1e-4 s), ~0.3 GB; a duration / dt of 1e11
+# (dt = 1e-9) was a MemoryError after the arm's build.
+MAX_PERIODS = 1_200_000
 
 
 class ClosedLoop:
@@ -84,6 +90,13 @@ class ClosedLoop:
         if abs(self.plant.dt - arm.dt) > 1e-15:
             raise ValueError(f"the plant's period ({self.plant.dt} s) differs from the controller's ({arm.dt} s)")
         dt = arm.dt
+        if not duration / dt <= MAX_PERIODS:  # also NaN
+            raise contract.InputError(
+                "duration",
+                f"/ T = {duration / dt:.6g} periods (duration {duration!r} s, T {dt:g} s) is more than "
+                f"MAX_PERIODS = {MAX_PERIODS} (robotmpc.simulation)",
+                bound=MAX_PERIODS,
+            )
         K = int(round(duration / dt))
         if K < 1:
             raise ValueError(f"duration must cover at least one period, got {duration}")
@@ -272,7 +285,7 @@ def simulate(
         Reset before the run.
     trajectory, disturbance : see their modules.
     duration : float
-        [s]; K = round(duration / T) steps.
+        [s]; K = round(duration / T) steps, at most `MAX_PERIODS`.
     stability : StabilityCriterion, optional
     plant : Plant, optional
         What is controlled (`robotmpc.plants`); by default the arm's own
@@ -284,6 +297,11 @@ def simulate(
     Returns
     -------
     RunResult
+
+    Raises
+    ------
+    robotmpc.contract.InputError
+        A run of more than `MAX_PERIODS` periods (before any is run).
     """
     loop = ClosedLoop(arm, controller, trajectory, disturbance, duration, stability, plant, supervisor)
     while not loop.done:

@@ -27,7 +27,7 @@ from . import files
 from .console import progress
 from .runs import write_json
 from .study_file import Study, draw_sample
-from .tasks import CHANNEL_UNITS, channel_shape, run_task
+from .tasks import CHANNEL_UNITS, channel_shape, check_result, run_task
 from .taskstore import TaskStore
 
 STUDY_SCHEMA = "robotmpc.study/1"
@@ -260,7 +260,7 @@ def run_study(
     arm = arm if arm is not None else Arm(scenario_from_dict(study.base_data, study.source).arm)
     tasks = study_tasks(study, arm)
     out_dir = Path(out_dir)
-    store = TaskStore(out_dir / "samples", resume=resume)
+    store = TaskStore(out_dir / "samples", resume=resume, check=check_result)
     todo = store.pending(tasks)
     t0 = time.perf_counter()
     with progress(len(tasks), f"study {study.name}", show_progress) as advance:

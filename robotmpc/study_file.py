@@ -25,7 +25,8 @@ A value is a constant or a one-key table naming a distribution:
 ``numpy.random.default_rng([seed, i])``, so a sample does not depend on the
 others, on their order or on the executor. Loading validates everything: an
 unknown key, an empty distribution or a bad count fails with a message
-naming the file and the key.
+naming the file and the key (a count past its bound, `MAX_SAMPLES`,
+`MAX_TRIES`, also as an `robotmpc.contract.InputError`).
 """
 
 from __future__ import annotations
@@ -37,9 +38,10 @@ from pathlib import Path
 
 import numpy as np
 
+from .contract import InputError
 from .scenarios import _SCHEMA as SCENARIO_KEYS
-from .scenarios import ScenarioError, read_toml, scenario_data, scenario_from_dict
-from .tasks import CHANNELS
+from .scenarios import BoundError, ScenarioError, read_toml, scenario_data, scenario_from_dict
+from .tasks import CHANNELS, MAX_BISECTION_STEPS
 
 STUDY_DIR = Path(__file__).resolve().parent / "study_files"
 DEFAULT_STUDY = STUDY_DIR / "free-choices.toml"
@@ -70,8 +72,23 @@ _REQUIRED = {
 }
 
 
+# Counts that set how much work a study is, bounded before any is done:
+# - MAX_SAMPLES: every sample's task is drawn before the first run (~2 kB and
+#   a plan's nominal torques each) and costs a bisection (300 samples took 94 s
+#   on two workers): 1e5 are ~9 hours on two cores, 1e9 would never end.
+# - MAX_TRIES: each try computes a plan's nominal torques (~1 ms); 10_000
+#   tries (50x the default 200) are ~10 s for one sample.
+# (and robotmpc.tasks.MAX_BISECTION_STEPS for [margin] bisection_steps).
+MAX_SAMPLES = 100_000
+MAX_TRIES = 10_000
+
+
 class StudyError(ValueError):
     """A study file that cannot be used, naming the file and the key."""
+
+
+class StudyInputError(StudyError, BoundError):
+    """A study value past its bound: a `StudyError` and a `robotmpc.scenarios.BoundError`."""
 
 
 @dataclass(frozen=True)
@@ -93,17 +110,31 @@ class Study:
     base_data: dict = field(default_factory=dict, repr=False)
 
     def with_counts(self, samples: int | None = None, seed: int | None = None) -> Study:
+        """This study with another sample count or seed (the command line's).
+
+        Parameters
+        ----------
+        samples : int, optional
+            In [1, `MAX_SAMPLES`].
+        seed : int, optional
+            >= 0.
+        """
         import dataclasses
 
         where = f"{self.source} (command line)"
-        samples = self.samples if samples is None else _count(samples, where, "--samples", minimum=1)
+        samples = self.samples if samples is None else _count(samples, where, "--samples", 1, MAX_SAMPLES)
         seed = self.seed if seed is None else _count(seed, where, "--seed", minimum=0)
         return dataclasses.replace(self, samples=samples, seed=seed)
 
 
-def _count(v, where: str, key: str, minimum: int) -> int:
+def _count(v, where: str, key: str, minimum: int, maximum: int | None = None) -> int:
     if isinstance(v, bool) or not isinstance(v, int) or v < minimum:
         raise StudyError(f"{where}: {key} must be an integer >= {minimum}, got {v!r}")
+    if maximum is not None and v > maximum:
+        name = key.split()[-1].lstrip("-")
+        raise StudyInputError(
+            f"{where}: {key} must be <= {maximum} (a bound of robotmpc.study_file), got {v}", name, maximum
+        )
     return v
 
 
@@ -178,7 +209,7 @@ def study_from_dict(data: dict, where: str = "<study>") -> Study:
     for key, v in st.items():
         want = _STUDY_KEYS[key]
         if want is int:
-            _count(v, where, f"[study] {key}", minimum=1 if key == "samples" else 0)
+            _count(v, where, f"[study] {key}", *((1, MAX_SAMPLES) if key == "samples" else (0,)))
         elif want is float and not _number(v):
             raise StudyError(f"{where}: [study] {key} must be a finite number, got {v!r}")
         elif want not in (int, float) and not isinstance(v, want):
@@ -196,7 +227,7 @@ def study_from_dict(data: dict, where: str = "<study>") -> Study:
     for key in sorted(set(mg) - set(_MARGIN_KEYS)):
         raise StudyError(f"{where}: unknown key {key!r} in [margin] (known: {sorted(_MARGIN_KEYS)})")
     margin = {
-        "steps": _count(mg.get("bisection_steps", 6), where, "[margin] bisection_steps", minimum=0),
+        "steps": _count(mg.get("bisection_steps", 6), where, "[margin] bisection_steps", 0, MAX_BISECTION_STEPS),
         "start": mg.get("start", 0.1),
         "cap": mg.get("cap", 12.8),
     }
@@ -213,7 +244,7 @@ def study_from_dict(data: dict, where: str = "<study>") -> Study:
                 if key in table:
                     v = table.pop(key)
                     if want is int:
-                        fixed[key] = _count(v, where, f"[trajectory] {key}", minimum=1)
+                        fixed[key] = _count(v, where, f"[trajectory] {key}", 1, MAX_TRIES)
                     elif not (_number(v) and 0 < v <= 1):
                         raise StudyError(f"{where}: [trajectory] {key} must be in (0, 1], got {v!r}")
                     else:
@@ -240,6 +271,8 @@ def study_from_dict(data: dict, where: str = "<study>") -> Study:
     try:
         base_data = scenario_data(base)
     except ScenarioError as exc:
+        if isinstance(exc, InputError):
+            raise StudyInputError(f"{where}: [study] base: {exc}", exc.argument, exc.bound) from None
         raise StudyError(f"{where}: [study] base: {exc}") from None
     study = Study(
         name=st["name"],
@@ -284,7 +317,10 @@ def _check_extremes(study: Study) -> None:
         try:
             scenario_from_dict(_scenario(study, values), study.source)
         except (ScenarioError, ValueError, TypeError) as exc:
-            raise StudyError(f"{study.source}: a sampled scenario is not valid: {exc}") from None
+            message = f"{study.source}: a sampled scenario is not valid: {exc}"
+            if isinstance(exc, InputError):
+                raise StudyInputError(message, exc.argument, exc.bound) from None
+            raise StudyError(message) from None
 
 
 def _scenario(study: Study, v: dict) -> dict:

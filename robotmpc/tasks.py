@@ -4,7 +4,9 @@
 call; a task is plain data (its ``kind`` says which runner takes it) and so
 is its result. A scenario travels as the dict a scenario file's TOML parses
 to (`robotmpc.scenarios.scenario_from_dict` reads it in the worker), so a
-task is readable, storable and the same on every executor.
+task is readable, storable and the same on every executor. `check_result`
+says what a result can hold; a resumed run (`robotmpc.taskstore`) checks
+every stored result with it.
 
 Each worker process builds its compiled arm, linear algebra, plants and
 controllers once, on first use, and reuses them across tasks (a controller
@@ -27,9 +29,14 @@ import math
 import warnings
 from collections.abc import Callable
 
+from .outcome import VERDICTS
 from .scenarios import scenario_from_dict
 
 CHANNELS = ("state", "torque")
+# Bisection steps of a margin (a closed-loop run each), bounded where a map or
+# a study reads them: after 40 steps the bracket is 1e-12 of the first one,
+# far finer than any run resolves.
+MAX_BISECTION_STEPS = 40
 CHANNEL_UNITS = {
     "state": "rad/s per period on both joints' velocities: d = a [0, 1, 0, 1]",
     "torque": "fraction of the torque limits: d = a u_max [N m]",
@@ -204,7 +211,18 @@ _RUNNERS = {"margin": _margin_task, "sample": _sample_task}
 
 
 def run_task(task: dict) -> dict:
-    """The task function of the executors: ``task["kind"]`` picks the runner."""
+    """The task function of the executors: ``task["kind"]`` picks the runner.
+
+    Parameters
+    ----------
+    task : dict
+        A margin or sample task (`robotmpc.margin_map`, `robotmpc.study`).
+
+    Returns
+    -------
+    dict
+        Its result (plain data; `check_result` says what it holds).
+    """
     try:
         runner = _RUNNERS[task["kind"]]
     except KeyError:
@@ -212,3 +230,108 @@ def run_task(task: dict) -> dict:
             f"task {task.get('id')}: unknown kind {task.get('kind')!r} (known: {sorted(_RUNNERS)})"
         ) from None
     return runner(task)
+
+
+# ------------------------------------------------------------------ stored results
+# A result read back from disk (robotmpc.taskstore) is checked against what
+# its runner can return: the keys, the types and how the values hang together.
+_MARGIN_KEYS = ("bracket", "censored", "margin", "runs", "stable_at_zero")
+_RUN_KEYS = ("J", "backend", "infeasible_steps", "max_tracking_error", "saturated_steps", "stable", "verdict")
+
+
+class ResultError(ValueError):
+    """A stored result its task cannot have (see `check_result`)."""
+
+
+def _real(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _count(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool) and v >= 0
+
+
+def _keys(what: str, d, keys) -> None:
+    if not isinstance(d, dict) or tuple(sorted(d)) != keys:
+        got = sorted(d) if isinstance(d, dict) else type(d).__name__
+        raise ResultError(f"{what} has keys {got}, expected {list(keys)}")
+
+
+def _check_margin(what: str, r, m: dict) -> None:
+    """``r`` is a result of `largest_rejected` with ``m``'s start, cap and steps."""
+    _keys(what, r, _MARGIN_KEYS)
+    margin, bracket, censored, at_zero, runs = (
+        r[k] for k in ("margin", "bracket", "censored", "stable_at_zero", "runs")
+    )
+    if not (isinstance(bracket, list) and len(bracket) == 2 and _real(bracket[0])):
+        raise ResultError(f"{what}: bracket must be [stable, unstable], got {bracket!r}")
+    if not (isinstance(censored, bool) and isinstance(at_zero, bool) and _count(runs) and runs >= 1):
+        raise ResultError(f"{what}: censored and stable_at_zero must be booleans, runs a count >= 1")
+    lo, hi = bracket
+    if not (_real(margin) and margin == lo and 0.0 <= lo <= m["cap"]):
+        raise ResultError(f"{what}: margin {margin!r} is not the bracket's stable end in [0, cap]")
+    if not at_zero:
+        if (margin, hi, censored, runs) != (0.0, 0.0, False, 1):
+            raise ResultError(f"{what}: a run unstable at 0 has margin 0, bracket [0, 0], one run")
+    elif censored:
+        if hi is not None or margin != m["cap"]:
+            raise ResultError(f"{what}: a censored margin is the cap with no unstable end")
+    elif not (_real(hi) and lo <= hi <= m["cap"] and runs >= 2 + m["steps"]):
+        raise ResultError(f"{what}: bracket {bracket!r} with {runs} runs is not a bisected one")
+
+
+def _check_run(what: str, s) -> None:
+    """``s`` is a `run_summary`."""
+    _keys(what, s, _RUN_KEYS)
+    if s["verdict"] not in VERDICTS or s["stable"] is not (s["verdict"] == "stable"):
+        raise ResultError(f"{what}: verdict {s['verdict']!r} and stable {s['stable']!r} disagree")
+    for key in ("J", "max_tracking_error"):
+        if s[key] is not None and not (_real(s[key]) and s[key] >= 0):
+            raise ResultError(f"{what}: {key} must be a number >= 0 or null, got {s[key]!r}")
+    if not (_count(s["saturated_steps"]) and _count(s["infeasible_steps"]) and isinstance(s["backend"], str)):
+        raise ResultError(f"{what}: step counts must be counts >= 0 and the backend a name")
+
+
+def _check_sample(task: dict, r) -> None:
+    _keys("the sample", r, ("amplitude", "lq_margin", "runs"))
+    _check_margin("lq_margin", r["lq_margin"], task["margin"])
+    margin = r["lq_margin"]["margin"]
+    if margin <= 0.0:
+        if r["amplitude"] is not None or r["runs"] != {}:
+            raise ResultError("a void sample (LQ margin 0) has no amplitude and no runs")
+        return
+    if r["amplitude"] != task["amplitude_factor"] * margin:
+        raise ResultError(f"amplitude {r['amplitude']!r} is not amplitude_factor x the LQ margin")
+    if not isinstance(r["runs"], dict) or sorted(r["runs"]) != sorted(task["controllers"]):
+        raise ResultError(f"the runs must be those of {task['controllers']}")
+    for name, s in r["runs"].items():
+        _check_run(f"runs.{name}", s)
+
+
+def check_result(task: dict, result) -> None:
+    """Raise `ResultError` unless ``result`` is one ``task``'s runner can return.
+
+    The check a resumed run applies to every stored record
+    (`robotmpc.taskstore.TaskStore`): the result's keys and types, and that
+    its values agree with each other and with the task (a margin is its
+    bracket's stable end within the cap; a verdict and ``stable`` say the
+    same; a sample ran every controller at its factor of LQ's margin).
+
+    Parameters
+    ----------
+    task : dict
+        A margin or sample task (as asked for now).
+    result : object
+        What a record holds as its result.
+
+    Raises
+    ------
+    ResultError
+        Naming what is wrong.
+    """
+    if task.get("kind") == "margin":
+        _check_margin("the margin", result, task["margin"])
+    elif task.get("kind") == "sample":
+        _check_sample(task, result)
+    else:
+        raise ResultError(f"unknown task kind {task.get('kind')!r} (known: {sorted(_RUNNERS)})")

@@ -123,23 +123,28 @@ def test_the_store_records_and_resumes_only_the_same_tasks(tmp_path):
         again.results(tasks)
 
 
-def test_a_truncated_record_is_refused(tmp_path):
+def test_a_truncated_record_is_run_again_with_a_warning(tmp_path, caplog):
+    import logging
+
     d = tmp_path / "s"
     d.mkdir()
     (d / "t000.json").write_text('{"task": {"id": "t000"}, "res')
-    with pytest.raises(StoreError, match="not a task record"):
-        TaskStore(d, resume=True)
+    with caplog.at_level(logging.WARNING, logger="robotmpc"):
+        store = TaskStore(d, resume=True)
+    assert [t["id"] for t in store.pending(_tasks(2))] == ["t000", "t001"]
+    assert len(caplog.records) == 1 and "t000.json is not a task record" in caplog.records[0].getMessage()
 
 
-def test_records_of_other_code_are_not_resumed(tmp_path):
+def test_records_of_other_code_are_not_resumed(tmp_path, monkeypatch):
     import json
 
+    import robotmpc.taskstore as taskstore
+
     tasks = _tasks(2)
-    TaskStore(tmp_path / "s").put(tasks[0], {"square": 0})
-    path = tmp_path / "s" / "t000.json"
-    rec = json.loads(path.read_text())
-    assert len(rec["code"]) == 16
-    rec["code"] = "0" * 16  # as if an older robotmpc had computed it
-    path.write_text(json.dumps(rec))
+    with monkeypatch.context() as m:
+        m.setattr(taskstore, "code_fingerprint", lambda: "0" * 16)  # as if an older robotmpc had computed it
+        TaskStore(tmp_path / "s").put(tasks[0], {"square": 0})
+    rec = json.loads((tmp_path / "s" / "t000.json").read_text())
+    assert rec["code"] == "0" * 16 and len(taskstore.code_fingerprint()) == 16
     with pytest.raises(StoreError, match="computed by another version of robotmpc"):
         TaskStore(tmp_path / "s", resume=True).pending(tasks)

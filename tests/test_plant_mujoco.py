@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import importlib.util
 import json
+import logging
 import sys
 import tomllib
 from pathlib import Path
@@ -29,7 +30,7 @@ from scipy.integrate import solve_ivp  # noqa: E402
 
 from robotmpc.plants import PlantSpec, lumped_payload, make_plant, plant_params  # noqa: E402
 from robotmpc.plants import mujoco as mj_engine  # noqa: E402
-from robotmpc.plants.mujoco import DEFAULT_SUBSTEPS, MujocoPlant  # noqa: E402
+from robotmpc.plants.mujoco import DEFAULT_SUBSTEPS, MujocoError, MujocoPlant  # noqa: E402
 from robotmpc.symbolic import build_functions  # noqa: E402
 
 RNG_SEED = 20260517
@@ -296,6 +297,59 @@ def test_bad_spec_names_the_key(params):
     for bad in (0, -1, 2.5, True):
         with pytest.raises(ValueError, match="substeps"):
             MujocoPlant(_mj(), params, substeps=bad)
+
+
+# --- what MuJoCo refuses or reports: one line, nothing printed, no MUJOCO_LOG.TXT (issue 19) ----
+
+
+def test_a_model_mujoco_cannot_compile_is_a_one_line_error(params):
+    with pytest.raises(MujocoError) as e:  # link 1's inertia below the rod's tiny axial one
+        MujocoPlant(_mj(m1_scale=1e-20), params)
+    msg = str(e.value)
+    assert "\n" not in msg and "inertia must satisfy" in msg and "link1" in msg and "m1_scale = 1e-20" in msg
+
+
+def test_an_unstable_step_is_a_one_line_error_not_a_reset_state(params, nominal, capfd):
+    plant = MujocoPlant(_mj(), params)
+    x_bad, x, u = np.array([0.3, 1e11, -0.2, 0.0]), np.array([0.3, 0.5, -0.2, 0.1]), np.array([20.0, 3.0])
+    for _ in range(2):  # each time, not only the first (MuJoCo warns once per counter)
+        with pytest.raises(MujocoError) as e:
+            plant.step(x_bad, u)
+        assert "\n" not in str(e.value) and "unstable" in str(e.value) and "QVEL" in str(e.value)
+        np.testing.assert_array_equal(plant.step(x, u), nominal.step(x, u))  # the plant goes on from any state
+    assert capfd.readouterr().out == ""  # MuJoCo printed nothing
+
+
+def test_an_unstable_run_stops_in_one_line_and_leaves_no_log_file(arm, tmp_path, monkeypatch, caplog, capfd):
+    from robotmpc.runs import run_scenario
+    from robotmpc.scenarios import paper_scenarios
+
+    monkeypatch.chdir(tmp_path)
+    # Link 2 at 1e-9 of its mass: the nominal torque accelerates it past MuJoCo's bound in the first period.
+    sc = next(s for s in paper_scenarios() if s.name == "lmt-late").with_plant(_mj(m2_scale=1e-9))
+    with caplog.at_level(logging.WARNING, logger="robotmpc"):
+        s = run_scenario(sc, arm).summary
+    assert s.verdict == "diverged" and s.steps == 1
+    assert "\n" not in s.stop_reason and "MuJoCo found the plant unstable" in s.stop_reason, s.stop_reason
+    assert list(tmp_path.iterdir()) == []  # no MUJOCO_LOG.TXT
+    logged = [r.getMessage() for r in caplog.records if r.name == "robotmpc"]
+    assert logged == ["MuJoCo: Nan, Inf or huge value in QACC at DOF 1. The simulation is unstable. Time = 0.0000."]
+    assert capfd.readouterr().out == ""
+
+
+def test_a_programs_own_mujoco_warning_handler_is_kept(params):
+    ours = mujoco.get_mju_user_warning()
+    seen = []
+    mujoco.set_mju_user_warning(seen.append)
+    try:
+        mj_engine.route_messages()
+        model = mujoco.MjModel.from_xml_string(mj_engine.mjcf(_mj(), params, 0.001))
+        data = mujoco.MjData(model)
+        data.qvel[0] = 1e11
+        mujoco.mj_step(model, data)
+        assert len(seen) == 1 and "QVEL" in seen[0]
+    finally:
+        mujoco.set_mju_user_warning(ours)
 
 
 def test_delay_and_noise_come_from_the_base_class(params, nominal):

@@ -14,7 +14,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 
 import pytest
 from scipy.stats import binomtest
@@ -149,25 +148,45 @@ def test_a_study_on_dask_survives_a_killed_worker(serial, small_file, tmp_path, 
     assert len(list((tmp_path / "k" / "samples").glob("*.json"))) == 6
 
 
+# The study command, stopped after its second record: the wrapper blocks the
+# submitting process right after that record is written and says so on stdout,
+# so the interrupt lands at a known point however slow the machine is.
+_STOP_AFTER_TWO = """
+import signal, sys
+from robotmpc import cli, taskstore
+signal.signal(signal.SIGINT, signal.default_int_handler)  # even if the test runner ignores SIGINT
+put = taskstore.TaskStore.put
+def put_then_wait(self, task, result):
+    path = put(self, task, result)
+    if len(self) == 2:
+        print("two records", flush=True)
+        signal.pause()  # until the test's SIGINT (KeyboardInterrupt here, as for a user's Ctrl-C)
+    return path
+taskstore.TaskStore.put = put_then_wait
+sys.exit(cli.main(sys.argv[1:]))
+"""
+
+
 def test_an_interrupted_study_resumes_to_the_uninterrupted_result(serial, small_file, tmp_path):
     _, ref = serial
     out = tmp_path / "int"
-    cmd = [sys.executable, "-m", "robotmpc.cli", "study", str(small_file), "--out", str(out), "--workers", "1"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.time() + 120
-    while len(list((out / "samples").glob("*.json"))) < 2 and time.time() < deadline and proc.poll() is None:
-        time.sleep(0.05)
+    args = ["study", str(small_file), "--out", str(out), "--workers", "1"]
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _STOP_AFTER_TWO, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    line = proc.stdout.readline()  # the event: the second record is on disk (or the process ended)
+    assert line == "two records\n", (line, proc.stderr.read() if proc.poll() is not None else "")
     proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=120)
+    _, err = proc.communicate()
     assert proc.returncode == 130 and "kept in" in err and "--resume" in err, err
-    done = len(list((out / "samples").glob("sample-*.json")))
-    assert 2 <= done < 6 and not (out / "study.json").exists()
+    assert len(list((out / "samples").glob("sample-*.json"))) == 2 and not (out / "study.json").exists()
+    cmd = [sys.executable, "-m", "robotmpc.cli", *args]
     again = subprocess.run(cmd, capture_output=True, text=True)
     assert again.returncode == 2 and "--resume" in again.stderr  # not overwritten silently
     resumed = subprocess.run(cmd + ["--resume"], capture_output=True, text=True)
     assert resumed.returncode == 0, resumed.stderr
     r = json.loads((out / "study.json").read_text())
-    assert r["run_info"]["samples_run_now"] == 6 - done
+    assert r["run_info"]["samples_run_now"] == 4
     assert _comparable(r) == _comparable(json.loads(json.dumps(ref)))
 
 

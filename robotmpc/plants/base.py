@@ -16,9 +16,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..contract import InputError
 from ..params import ArmParams
 
 ENGINES = ("model", "mujoco")
+# The actuation delay line holds one torque per period of delay (filled at
+# every reset), so delay_periods = 1e12 asked for terabytes before the first
+# step. 10_000 periods is 100 s at the paper's T (10 ms), most of the longest
+# run a scenario may have (robotmpc.scenarios.MAX_DURATION = 120 s); real
+# actuation delays are a few periods.
+MAX_DELAY_PERIODS = 10_000
 
 
 def _nonneg_vector(name: str, value, n: int) -> tuple[float, ...]:
@@ -61,9 +68,15 @@ class PlantSpec:
     noise_seed : int
         Seed of the noise (the same seed gives the same noise).
     delay_periods : int
-        Actuation delay in control periods, >= 0: the torque commanded at k
-        reaches the joints at k + delay_periods (the nominal torque U_N,0
-        before that).
+        Actuation delay in control periods, in [0, `MAX_DELAY_PERIODS`]: the
+        torque commanded at k reaches the joints at k + delay_periods (the
+        nominal torque U_N,0 before that).
+
+    Raises
+    ------
+    ValueError
+        A field of the wrong type or range, naming it
+        (`robotmpc.contract.InputError` for ``delay_periods`` past its bound).
     """
 
     engine: str = "model"
@@ -101,6 +114,12 @@ class PlantSpec:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
                 raise ValueError(f"plant.{name} must be an integer >= 0, got {v!r}")
+        if self.delay_periods > MAX_DELAY_PERIODS:
+            raise InputError(
+                "plant.delay_periods",
+                f"must be <= MAX_DELAY_PERIODS = {MAX_DELAY_PERIODS} (robotmpc.plants.base), got {self.delay_periods}",
+                bound=MAX_DELAY_PERIODS,
+            )
         if self.engine == "model" and (any(self.viscous) or any(self.coulomb)):
             raise ValueError(
                 'plant.viscous and plant.coulomb need engine = "mujoco" (the model engine is the '

@@ -108,6 +108,8 @@ time matters more than that identity.
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 
 from .base import Plant, PlantSpec, plant_params
@@ -131,6 +133,43 @@ _TINY_INERTIA = 1e-12
 # to 2 timesteps) and impedance 0.99, for MuJoCo's default 0.02 s and 0.9-0.95.
 FRICTION_SOLREF = (0.002, 1.0)
 FRICTION_SOLIMP = (0.99, 0.99, 0.001, 0.5, 2.0)
+# MuJoCo's warnings that mean the simulation blew up: it then resets the state
+# (qpos = 0, qvel = 0) and goes on, so a step past one returns a state that is
+# not the plant's: `MujocoPlant` raises instead.
+_UNSTABLE = tuple(int(getattr(mujoco.mjtWarning, f"mjWARN_BAD{what}")) for what in ("QPOS", "QVEL", "QACC", "CTRL"))
+_log = logging.getLogger("robotmpc")
+
+
+class MujocoError(ValueError):
+    """What MuJoCo refused (a model it cannot compile) or reported (an
+    unstable simulation), in one line. A `ValueError`: the closed loop stops
+    the run (verdict ``diverged``) with it as the reason."""
+
+
+def _one_line(text: str) -> str:
+    return "; ".join(line.strip() for line in str(text).splitlines() if line.strip())
+
+
+def _log_warning(message: str) -> None:
+    """MuJoCo's warning handler while robotmpc's is installed: one line on the ``robotmpc`` logger."""
+    _log.warning("MuJoCo: %s", " ".join(str(message).split()))
+
+
+def route_messages() -> None:
+    """Send MuJoCo's warnings to the ``robotmpc`` logger, unless the
+    program has its own handler (`mujoco.set_mju_user_warning`).
+
+    Without a handler MuJoCo prints each warning (two lines on stdout) and
+    appends it to ``MUJOCO_LOG.TXT`` in the current directory; a library
+    must leave neither. MuJoCo's errors need nothing: the Python bindings
+    raise them (`mujoco.FatalError`, `ValueError` from the compiler), and
+    `MujocoPlant` turns them into one-line `MujocoError`.
+    """
+    if mujoco.get_mju_user_warning() is None:
+        mujoco.set_mju_user_warning(_log_warning)
+
+
+route_messages()
 
 
 def _f(v: float) -> str:
@@ -233,7 +272,14 @@ class MujocoPlant(Plant):
         self.substeps = substeps
         self.timestep = params.dt / substeps
         self.xml = mjcf(spec, params, self.timestep)
-        self.model = mujoco.MjModel.from_xml_string(self.xml)
+        try:
+            self.model = mujoco.MjModel.from_xml_string(self.xml)
+        except ValueError as exc:  # the compiler's message spans lines
+            default = PlantSpec().to_dict()
+            changed = ", ".join(f"{k} = {v}" for k, v in spec.to_dict().items() if v != default[k])
+            raise MujocoError(
+                f"MuJoCo cannot compile the plant's model ([plant] {changed}): {_one_line(exc)}"
+            ) from None
         self.data = mujoco.MjData(self.model)
         # With friction the constraint solver warm-starts from the last
         # solution; clearing it each period makes a step a function of (x, u)
@@ -253,15 +299,31 @@ class MujocoPlant(Plant):
     def _advance(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         self._load(x, u)
         d = self.data
-        mujoco.mj_step(self.model, d, nstep=self.substeps)
+        try:
+            mujoco.mj_step(self.model, d, nstep=self.substeps)
+        except mujoco.FatalError as exc:
+            raise MujocoError(f"MuJoCo could not step the plant: {_one_line(exc)}") from None
+        self._check_stable()
         qp, qv = d.qpos, d.qvel
         return np.array((qp[0], qv[0], qp[1], qv[1]))
+
+    def _check_stable(self) -> None:
+        """Raise `MujocoError` if MuJoCo found the last step unstable (and
+        so reset its state); its warning counters start again from zero."""
+        w = self.data.warning
+        bad = [i for i in _UNSTABLE if w[i].number]
+        if bad:
+            text = mujoco.mju_warningText(bad[0], w[bad[0]].lastinfo)
+            for i in bad:
+                w[i].number = 0
+            raise MujocoError(f"MuJoCo found the plant unstable within one period of {self.dt:g} s: {text}")
 
     def accelerations(self, x, u) -> np.ndarray:
         """MuJoCo's joint accelerations ``qacc`` at ``(x, u)`` (`mj_forward`)
         [rad/s^2]; comparable with ``forward_dynamics(x, u)[[1, 3]]``."""
         self._load(np.asarray(x, dtype=float), np.asarray(u, dtype=float))
         mujoco.mj_forward(self.model, self.data)
+        self._check_stable()
         return self.data.qacc.copy()
 
     def to_dict(self) -> dict:
