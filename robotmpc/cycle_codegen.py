@@ -220,6 +220,7 @@ def _layout_header(prefix: str, lay: dict, c: ControllerConfig, sizes: dict, rol
             f"size_t {p}state_bytes(void);",
             f"void {p}state_save(unsigned char*);",
             f"void {p}state_load(const unsigned char*);",
+            f"int {p}cold_start(void);",
         ]
     lines += [
         "typedef struct {",
@@ -230,6 +231,7 @@ def _layout_header(prefix: str, lay: dict, c: ControllerConfig, sizes: dict, rol
         "  size_t (*state_bytes)(void);",
         "  void (*save)(unsigned char*);",
         "  void (*load)(const unsigned char*);",
+        "  int (*cold_start)(void); /* SimplexQP.cold_start: zero warm start, rho back to RHO0 */",
         "  int n, rows, nv, m, soft;",
         "  int64_t iter_ns; /* the deadline's budgeted ns per ADMM iteration (qp.iteration_ns) */",
         "} rmpc_qp_instance;",
@@ -242,7 +244,7 @@ def _layout_header(prefix: str, lay: dict, c: ControllerConfig, sizes: dict, rol
         solve = f"{p}solve" if "solve" in specs[inst.role]["symbols"] else "NULL"
         entries.append(
             f"  {{{solve}, {p}update_solve, {p}set_eps, {p}set_max_iter, {p}state_bytes, {p}state_save, "
-            f"{p}state_load, {inst.n}, {inst.rows}, {d['nv']}, {d['m']}, {1 if inst.soft else 0}, "
+            f"{p}state_load, {p}cold_start, {inst.n}, {inst.rows}, {d['nv']}, {d['m']}, {1 if inst.soft else 0}, "
             f"{iteration_ns(d['m'])}}}  /* {inst.role} */"
         )
     lines += ["static const rmpc_qp_instance rmpc_qp[RMPC_N_QP] = {", ",\n".join(entries), "};"]

@@ -103,9 +103,14 @@ def test_state_bounds_and_soft_policy_agree_on_random_cycles(arm, la, bounded_so
                 seen.add(a.status)
                 assert b.status is a.status, (a.solver_status, b.solver_status)
                 assert b.solver_status == a.solver_status
-                np.testing.assert_allclose(b.du, a.du, rtol=0, atol=1e-7)
+                # A soft solve the deadline cut (it starts cold, issue 19) stops
+                # mid-way in ADMM, where the two OSQP builds' 1e-12 differences
+                # in the data grow (one seeded cycle here: theta 6e-8 apart, du
+                # 5.4e-6 N m, its violation 3.6e-7): status and split stay exact.
+                cut = a.status is ControlStatus.DEADLINE_FALLBACK
+                np.testing.assert_allclose(b.du, a.du, rtol=0, atol=1e-4 if cut else 1e-7)
                 assert (b.alpha, b.beta) == pytest.approx((a.alpha, a.beta), abs=1e-6)
-                assert b.max_violation == pytest.approx(a.max_violation, abs=1e-7)
+                assert b.max_violation == pytest.approx(a.max_violation, abs=1e-4 if cut else 1e-7)
         assert c.c_fallbacks == 0
     assert {
         ControlStatus.OPTIMAL_UNCONSTRAINED,

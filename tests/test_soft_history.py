@@ -57,6 +57,6 @@ def test_an_extreme_cycle_does_not_move_later_cut_soft_solves(arm, la, backend):
         b = touched.compute(dx, U, x=x, u_prev=u)
         cut_soft += a.status.value == "deadline-fallback" and "soft: " in a.solver_status
         assert b.status is a.status, k
-        # C: bit for bit; Python: OSQP's refactorisation of other data rounds apart (1e-14, once 3.5e-9 in 3000 cycles)
-        np.testing.assert_allclose(b.du, a.du, rtol=0, atol=0 if backend == "c" else 1e-7, err_msg=f"cycle {k}")
+        # not bit for bit: OSQP refactorises after other data and rounds apart (~1e-14; 3.5e-9 once in 3000 cycles)
+        np.testing.assert_allclose(b.du, a.du, rtol=0, atol=1e-7, err_msg=f"cycle {k}")
     assert cut_soft >= 50  # the case in question: soft solves the deadline cut

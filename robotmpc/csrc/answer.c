@@ -184,10 +184,11 @@ void RMPC_FN(infeasible)(RMPC_CONTEXT* c, int compact, double* th, rmpc_result* 
     if (!RMPC_SOFT) return;
     int q = rmpc_qp_index[n][compact ? 2 : 3];
     int status;
-    /* From the instance's initial state, not from the last soft solve (which
-       may be any earlier cycle): a cut solve depends on this cycle's data
-       alone (Python: soft.cold_start() in _infeasible). */
-    RMPC_FN(qp_restore_pristine)(c, q);
+    /* From a defined point (zero, OSQP's first rho), not from the last soft
+       solve, which may be any earlier cycle: a cut solve depends on this
+       cycle's data alone (Python: soft.cold_start() in _infeasible). */
+    RMPC_FN(qp_acquire)(c, q);
+    if (rmpc_qp[q].cold_start()) RMPC_FN(qp_restore_pristine)(c, q);
     int finite = RMPC_FN(qp_solve)(c, q, &status);
     r->soft_status = status;
     double p[2] = {0.0, 0.0};
