@@ -39,14 +39,14 @@ bench: install codegen
 bench-c: install codegen
 	$(PY) benchmarks/cycle_floor.py --out-dir build
 
-# 100,000 seeded closed-loop cycles with injected faults (robotmpc/stress.py).
+# 100,000 seeded closed-loop cycles with injected faults (robotmpc/bench/stress.py).
 stress: install codegen
 	$(PY) benchmarks/stress.py --cycles 100000 --seed 0 --json results/stress.json
 
 reproduce: install codegen
 	$(VENV)/bin/robotmpc reproduce --out results
 
-# Beyond one configuration (robotmpc/margin_map.py, robotmpc/study.py): run before
+# Beyond one configuration (robotmpc/experiments/margin_map.py, robotmpc/experiments/study.py): run before
 # `make reproduce` and results/results.md cites them.
 map: install codegen
 	$(VENV)/bin/robotmpc map --out results/map --resume

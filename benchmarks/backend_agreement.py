@@ -16,11 +16,11 @@ import sys
 import numpy as np
 
 from robotmpc import Arm
-from robotmpc.controllers import CycleLinearAlgebra
-from robotmpc.controllers.interpolation import CONTROLLERS
-from robotmpc.controllers.mpc import MPC
-from robotmpc.scenarios import paper_scenarios
-from robotmpc.simulation import simulate
+from robotmpc.control import CycleLinearAlgebra
+from robotmpc.control.interpolation import CONTROLLERS
+from robotmpc.control.mpc import MPC
+from robotmpc.experiments.scenarios import paper_scenarios
+from robotmpc.sim.simulation import simulate
 
 
 def main() -> int:

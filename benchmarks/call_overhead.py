@@ -18,8 +18,8 @@ import timeit
 import numpy as np
 
 from robotmpc import Arm
-from robotmpc.controllers import LMT
-from robotmpc.controllers.result import ControlResult, ControlStatus, PhaseTimes, fast_result, fast_times
+from robotmpc.control import LMT
+from robotmpc.control.result import ControlResult, ControlStatus, PhaseTimes, fast_result, fast_times
 
 
 def main(argv: list[str] | None = None) -> int:

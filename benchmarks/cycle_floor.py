@@ -2,7 +2,7 @@
 
 Usage: python benchmarks/cycle_floor.py [--passes 20] [--out-dir build] [--directory generated]
 
-Prints the ``robotmpc.bench-c/2`` record of `robotmpc.bench_floor.floor`
+Prints the ``robotmpc.bench.latency-c/2`` record of `robotmpc.bench.floor.floor`
 (JSON); exits 1 unless the C replay equals the Python calls bit for bit.
 """
 
@@ -13,8 +13,8 @@ import json
 import sys
 from pathlib import Path
 
-from robotmpc.bench_floor import floor
-from robotmpc.manifest import REPO_ROOT, default_directory
+from robotmpc.bench.floor import floor
+from robotmpc.build.manifest import REPO_ROOT, default_directory
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -18,7 +18,7 @@ import sys
 import numpy as np
 
 from robotmpc import Arm
-from robotmpc.controllers import LM, LMT, ControllerConfig, ControlStatus
+from robotmpc.control import LM, LMT, ControllerConfig, ControlStatus
 
 
 def _case(rng):

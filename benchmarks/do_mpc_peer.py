@@ -1,4 +1,4 @@
-"""Time the do-mpc peer (`robotmpc.controllers.do_mpc_peer.DoMPC`) in the closed loop.
+"""Time the do-mpc peer (`robotmpc.control.do_mpc_peer.DoMPC`) in the closed loop.
 
 Usage: python benchmarks/do_mpc_peer.py [--cycles 200] [--start 0] [--scenario lmt-late] [--compare lmt]
 
@@ -22,10 +22,10 @@ from collections import Counter
 import numpy as np
 
 from robotmpc import Arm
-from robotmpc.controllers.do_mpc_peer import DoMPC, _import_do_mpc
-from robotmpc.runs import make_controller
-from robotmpc.scenarios import paper_scenarios
-from robotmpc.simulation import ClosedLoop, tracking_error
+from robotmpc.control.do_mpc_peer import DoMPC, _import_do_mpc
+from robotmpc.experiments.runs import make_controller
+from robotmpc.experiments.scenarios import paper_scenarios
+from robotmpc.sim.simulation import ClosedLoop, tracking_error
 
 
 def _fly(ctrl, sc, arm, start: int, cycles: int):

@@ -1,12 +1,12 @@
 """Per-cycle latency of LQ, LM, LMT and the mpc/naive peers against the 10 ms budget.
 
 Usage: python benchmarks/latency.py [--cycles N] [--controllers lq,lm,lmt,mpc,naive] [--json OUT.json]
-(the same as `robotmpc bench` and `make bench`; see robotmpc/bench.py for the method).
+(the same as `robotmpc bench` and `make bench`; see robotmpc/bench/latency.py for the method).
 """
 
 import sys
 
-from robotmpc.bench import main
+from robotmpc.bench.latency import main
 
 if __name__ == "__main__":
     sys.exit(main())

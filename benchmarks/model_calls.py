@@ -20,7 +20,7 @@ import time
 import numpy as np
 
 from robotmpc import Arm
-from robotmpc.symbolic import build_functions
+from robotmpc.model.symbolic import build_functions
 
 
 def _time_interleaved(fns, calls: int, warmup: int = 500):

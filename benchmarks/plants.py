@@ -4,7 +4,7 @@ Usage: python benchmarks/plants.py [--repeats 5] [--substeps 16 [32 ...]] [--sce
 
 The paper scenario (lmt-late by default: 600 control periods) is run with
 the ``model`` plant (the generated RK4, 16 substeps) and with the nominal
-``mujoco`` plant (`robotmpc.plants.mujoco.MujocoPlant`, the given substeps
+``mujoco`` plant (`robotmpc.sim.plants.mujoco.MujocoPlant`, the given substeps
 per period), interleaved (model, mujoco, model, mujoco, ...) so that machine
 noise hits both alike; each run gets a fresh controller built outside the
 timed region. Prints per engine the median wall time of a run, its spread
@@ -25,11 +25,11 @@ import time
 import numpy as np
 
 from robotmpc import Arm
-from robotmpc.plants import ModelPlant, PlantSpec
-from robotmpc.plants.mujoco import DEFAULT_SUBSTEPS, MujocoPlant, mujoco
-from robotmpc.runs import make_controller
-from robotmpc.scenarios import paper_scenarios
-from robotmpc.simulation import simulate
+from robotmpc.experiments.runs import make_controller
+from robotmpc.experiments.scenarios import paper_scenarios
+from robotmpc.sim.plants import ModelPlant, PlantSpec
+from robotmpc.sim.plants.mujoco import DEFAULT_SUBSTEPS, MujocoPlant, mujoco
+from robotmpc.sim.simulation import simulate
 
 
 def _run(sc, arm, plant):

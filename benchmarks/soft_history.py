@@ -19,8 +19,8 @@ import argparse
 
 import numpy as np
 
-from robotmpc.arm import Arm
-from robotmpc.controllers import LMT, ControllerConfig
+from robotmpc.build.arm import Arm
+from robotmpc.control import LMT, ControllerConfig
 
 U_MAX = np.array([90.0, 15.0])
 
@@ -41,7 +41,7 @@ def main(argv=None) -> int:
     ap.add_argument("--warm", action="store_true", help="the soft solve warm-started (Python pipeline only)")
     args = ap.parse_args(argv)
     if args.warm:
-        from robotmpc.controllers.qp import SimplexQP
+        from robotmpc.problem.qp import SimplexQP
 
         SimplexQP.cold_start = lambda self: None  # the old behaviour, for this process only
     arm = Arm()

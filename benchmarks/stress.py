@@ -1,12 +1,12 @@
 """Seeded closed loops with injected faults, counted: the controller's reliability figures.
 
 Usage: python benchmarks/stress.py [--cycles N] [--seed S] [--json OUT.json]
-(the same as `robotmpc stress` and `make stress`; see robotmpc/stress.py for what it injects and counts).
+(the same as `robotmpc stress` and `make stress`; see robotmpc/bench/stress.py for what it injects and counts).
 """
 
 import sys
 
-from robotmpc.stress import main
+from robotmpc.bench.stress import main
 
 if __name__ == "__main__":
     sys.exit(main())

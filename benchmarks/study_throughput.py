@@ -23,11 +23,11 @@ import tempfile
 import time
 from pathlib import Path
 
-from robotmpc.arm import Arm
-from robotmpc.executors import DaskExecutor, LocalExecutor
-from robotmpc.files import write_text
-from robotmpc.study import run_study
-from robotmpc.study_file import load_study
+from robotmpc.build.arm import Arm
+from robotmpc.experiments.study import run_study
+from robotmpc.experiments.study_file import load_study
+from robotmpc.runtime.executors import DaskExecutor, LocalExecutor
+from robotmpc.runtime.files import write_text
 
 CONFIGS = {
     "local-1": lambda: LocalExecutor(1),

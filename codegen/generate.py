@@ -13,8 +13,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from robotmpc import codegen
-from robotmpc.locate import build_all
+from robotmpc.build import codegen
+from robotmpc.build.catalogue import build_all
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -22,8 +22,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=codegen.default_directory(), help="generated-code directory")
     ap.add_argument("--cc", default="gcc", help="C compiler")
     args = ap.parse_args(argv)
-    # The CasADi libraries, the embedded-OSQP QP libraries (robotmpc.qp_codegen)
-    # and the control cycles in C (robotmpc.cycle_codegen): robotmpc.locate.build_all,
+    # The CasADi libraries, the embedded-OSQP QP libraries (robotmpc.build.qp_codegen)
+    # and the control cycles in C (robotmpc.build.cycle_codegen): robotmpc.build.catalogue.build_all,
     # which `robotmpc codegen` runs too.
     build_all(args.out, args.cc, report=print)
     return 0

@@ -4,7 +4,7 @@ import robotmpc
 
 project = "robotmpc"
 author = "the robotmpc developers"
-release = version = robotmpc.__version__
+release = version = robotmpc._version.__version__
 extensions = ["sphinx.ext.autodoc", "numpydoc", "myst_parser"]
 source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
 exclude_patterns = ["_build"]

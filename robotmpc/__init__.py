@@ -1,8 +1,50 @@
-"""robotmpc: fast constrained predictive control for robot arms on generated C."""
+"""robotmpc: fast constrained predictive control for robot arms on generated C.
 
-from .arm import Arm
-from .manifest import GeneratedCodeError
-from .params import ArmParams
+The stages are subpackages, each importing only the ones below it:
 
-__all__ = ["Arm", "ArmParams", "GeneratedCodeError"]
-__version__ = "0.1.0"
+``runtime``      atomic files, console, executors, task store
+``model``        describe: the arm's parameters and symbols, the input contract
+``problem``      the controllers' configuration, layout and QPs (read by build and control)
+``build``        generate -> build -> load the C; the compiled `Arm`
+``control``      LQ, LM, LMT, the MPC peer, offset-free tracking, the C backend
+``sim``          trajectory, disturbances, plants, the closed loop
+``experiments``  scenarios, the reproduction, sweeps, maps, studies
+``bench``        latency, the pure-C floor, the stress run
+
+with `robotmpc.cli` and `robotmpc.commands` on top. The names a user calls
+are re-exported here.
+"""
+
+from ._version import __version__
+from .build.arm import Arm
+from .build.errors import GeneratedCodeError
+from .control import LM, LMT, LQ, ControllerConfig, ControlResult, ControlStatus, OffsetFree, OSQPSettings
+from .control.mpc import MPC
+from .experiments.scenarios import load_scenario, paper_scenarios
+from .model.contract import InputError
+from .model.params import ArmParams
+from .sim.plants import ModelPlant, PlantSpec, make_plant
+from .sim.simulation import simulate
+
+__all__ = [
+    "LM",
+    "LMT",
+    "LQ",
+    "MPC",
+    "Arm",
+    "ArmParams",
+    "ControlResult",
+    "ControlStatus",
+    "ControllerConfig",
+    "GeneratedCodeError",
+    "InputError",
+    "ModelPlant",
+    "OSQPSettings",
+    "OffsetFree",
+    "PlantSpec",
+    "__version__",
+    "load_scenario",
+    "make_plant",
+    "paper_scenarios",
+    "simulate",
+]

@@ -11,8 +11,9 @@ import argparse
 import sys
 from pathlib import Path
 
-from . import __version__, commands
-from .console import Parser
+from . import commands
+from ._version import __version__
+from .runtime.console import Parser
 
 
 def _executor_options(p) -> None:
@@ -193,8 +194,8 @@ def parser() -> argparse.ArgumentParser:
 def _stress(argv: list[str]) -> int:
     """``robotmpc stress``: its own options (shared with benchmarks/stress.py),
     the ``--json`` target checked before the run, errors one line."""
-    from . import files
-    from .stress import main as stress_main
+    from .bench.stress import main as stress_main
+    from .runtime import files
 
     class Lenient(argparse.ArgumentParser):
         def error(self, message):
@@ -233,7 +234,7 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv[:1] == ["bench"]:
         # The benchmark owns its options (shared with benchmarks/latency.py).
-        from .bench import main as bench_main
+        from .bench.latency import main as bench_main
 
         return bench_main(argv[1:])
     if argv[:1] == ["stress"]:
@@ -242,7 +243,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.func(args)
     except (ValueError, RuntimeError, ArithmeticError, OSError) as exc:
-        # Bad input (robotmpc.contract.InputError is a ValueError), a missing
+        # Bad input (robotmpc.model.contract.InputError is a ValueError), a missing
         # build, a file that cannot be read or written: one line, exit code 2.
         print(f"robotmpc {args.command}: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2

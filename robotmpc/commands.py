@@ -7,15 +7,15 @@ from pathlib import Path
 
 import numpy as np
 
-from . import files
+from .runtime import files
 
 
 def simulate(args) -> int:
-    from .arm import Arm
-    from .console import print_table
-    from .figures import plot_run
-    from .runs import run_record, run_scenario, write_json
-    from .scenarios import load_scenario
+    from .build.arm import Arm
+    from .experiments.figures import plot_run
+    from .experiments.runs import run_record, run_scenario, write_json
+    from .experiments.scenarios import load_scenario
+    from .runtime.console import print_table
 
     for path in (args.out, args.plot):
         if path is not None:
@@ -56,7 +56,7 @@ def simulate(args) -> int:
 def bundled_or_path(arg: Path) -> Path:
     """A scenario file's path; a bare name (``lmt-late``) that is no file
     here names a bundled one."""
-    from .scenarios import PAPER_SCENARIO_DIR
+    from .experiments.scenarios import PAPER_SCENARIO_DIR
 
     if not arg.exists() and not arg.suffix and len(arg.parts) == 1 and (PAPER_SCENARIO_DIR / f"{arg}.toml").is_file():
         return PAPER_SCENARIO_DIR / f"{arg}.toml"
@@ -64,7 +64,7 @@ def bundled_or_path(arg: Path) -> Path:
 
 
 def reproduce(args) -> int:
-    from .reproduce import reproduce
+    from .experiments.reproduce import reproduce
 
     res = reproduce(args.out, with_sweep=not args.no_sweep, with_robustness=not args.no_robustness)
     for c in res["claims"]:
@@ -74,14 +74,14 @@ def reproduce(args) -> int:
 
 
 def executor(args):
-    from .executors import make_executor
+    from .runtime.executors import make_executor
 
     return make_executor(args.executor, args.workers, args.scheduler)
 
 
 def margin_map(args) -> int:
-    from .console import print_table
-    from .margin_map import lmt_vs_lm, margin_map, onset_grid
+    from .experiments.margin_map import lmt_vs_lm, margin_map, onset_grid
+    from .runtime.console import print_table
 
     start, stop, step = args.onsets
     onsets = onset_grid(start, stop, step)
@@ -116,9 +116,9 @@ def margin_map(args) -> int:
 
 
 def study(args) -> int:
-    from .console import print_table
-    from .study import run_study
-    from .study_file import load_study
+    from .experiments.study import run_study
+    from .experiments.study_file import load_study
+    from .runtime.console import print_table
 
     st = load_study(args.file).with_counts(args.samples, args.seed)
     with executor(args) as ex:
@@ -144,7 +144,8 @@ def study(args) -> int:
 
 
 def codegen(args) -> int:
-    from .locate import build_all, generated_directory
+    from .build.catalogue import build_all
+    from .build.locate import generated_directory
 
     d, origin = generated_directory(args.dir)
     t0 = time.perf_counter()
@@ -154,8 +155,8 @@ def codegen(args) -> int:
 
 
 def scenarios(args) -> int:
-    from .console import print_table
-    from .scenarios import PAPER_SCENARIO_DIR, load_scenario
+    from .experiments.scenarios import PAPER_SCENARIO_DIR, load_scenario
+    from .runtime.console import print_table
 
     rows = []
     for path in sorted(PAPER_SCENARIO_DIR.glob("*.toml")):
@@ -175,8 +176,8 @@ def scenarios(args) -> int:
 def plot(args) -> int:
     import json
 
-    from .figures import plot_run
-    from .runs import check_run_record
+    from .experiments.figures import plot_run
+    from .experiments.runs import check_run_record
 
     files.check_target(args.out)
     try:

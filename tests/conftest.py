@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from robotmpc import Arm, ArmParams
-from robotmpc.controllers import CycleLinearAlgebra
-from robotmpc.symbolic import build_functions
+from robotmpc.control import CycleLinearAlgebra
+from robotmpc.model.symbolic import build_functions
 
 
 @pytest.fixture(scope="session")
@@ -53,7 +53,7 @@ def random_arm_point(rng: np.random.Generator):
 def reproduced(tmp_path_factory):
     """`robotmpc reproduce` with the sweep (the robustness study has its own
     tests), run once for the session: (output directory, results dict). About 20 s."""
-    from robotmpc.reproduce import reproduce
+    from robotmpc.experiments.reproduce import reproduce
 
     out = tmp_path_factory.mktemp("results")
     return out, reproduce(out, with_sweep=True, progress=False, with_robustness=False)
@@ -63,15 +63,15 @@ def reproduced(tmp_path_factory):
 def payload_arm_dir(params, tmp_path_factory):
     """A directory holding the compiled arm with a 1 kg payload lumped into
     link 2 (one real build, ~4 s, shared by the tests that need it)."""
-    from robotmpc.codegen import build_arm
-    from robotmpc.plants import lumped_payload
+    from robotmpc.build.codegen import build_arm
+    from robotmpc.sim.plants import lumped_payload
 
     directory = tmp_path_factory.mktemp("payload_arm")
     build_arm(lumped_payload(params, 1.0), directory=directory)
     return directory
 
 
-# A small study (robotmpc/study_file.py): six samples, short plans, three bisection steps.
+# A small study (robotmpc/experiments/study_file.py): six samples, short plans, three bisection steps.
 SMALL_STUDY = """
 [study]
 name = "small"

@@ -1,4 +1,4 @@
-"""Every file the project writes is whole or absent (robotmpc/files.py), even under SIGKILL."""
+"""Every file the project writes is whole or absent (robotmpc/runtime/files.py), even under SIGKILL."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import time
 
 import pytest
 
-from robotmpc import files
+from robotmpc.runtime import files
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 PNG_END = b"IEND\xaeB`\x82"
@@ -78,7 +78,7 @@ _GENERATORS = {
     "cycle_codegen.py",
     "qp_tracing.py",
     "manifest.py",
-    "bench_floor.py",
+    "floor.py",
     "files.py",
 }
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from pinned.extract import compare, load_pinned
 
-from robotmpc.reproduce import evaluate_claims
+from robotmpc.experiments.reproduce import evaluate_claims
 
 # What this reproduction finds (README, "Reproducing the paper"). A change of
 # any of these is a change of the project's published conclusion.

@@ -9,10 +9,10 @@ from pathlib import Path
 import pytest
 
 from robotmpc.cli import main
-from robotmpc.controllers import CycleLinearAlgebra
-from robotmpc.reproduce import REPRODUCE_SCHEMA
-from robotmpc.scenarios import PAPER_SCENARIO_DIR, paper_scenarios
-from robotmpc.sweep import sweep
+from robotmpc.control import CycleLinearAlgebra
+from robotmpc.experiments.reproduce import REPRODUCE_SCHEMA
+from robotmpc.experiments.scenarios import PAPER_SCENARIO_DIR, paper_scenarios
+from robotmpc.experiments.sweep import sweep
 
 CLAIM_IDS = [
     "lq-unstable-late",
@@ -74,7 +74,7 @@ def test_simulate_takes_the_backend_and_both_give_the_same_run(tmp_path, capsys)
 
 
 def test_a_scenario_file_names_its_backend(tmp_path):
-    from robotmpc.scenarios import ScenarioError, load_scenario
+    from robotmpc.experiments.scenarios import ScenarioError, load_scenario
 
     text = (PAPER_SCENARIO_DIR / "lmt-late.toml").read_text()
     assert load_scenario(PAPER_SCENARIO_DIR / "lmt-late.toml").backend == "c"  # the default
@@ -125,8 +125,8 @@ def test_sweep_brackets_the_limit(arm):
     assert sw["windows"]["late"]["grid"]["lq"]["verdict"] == ["stable", "stable", "diverged"]
     lo, hi = 0.275, 0.2875
     # Independently: stable at the limit, unstable at the bracket's top.
-    from robotmpc.disturbance import Disturbance
-    from robotmpc.runs import run_scenario
+    from robotmpc.experiments.runs import run_scenario
+    from robotmpc.sim.disturbance import Disturbance
 
     for amp, expected in ((lo, True), (hi, False)):
         d = Disturbance("state", 3.2, 3.4, (0.0, amp, 0.0, amp))
@@ -142,7 +142,7 @@ def test_sweep_brackets_the_limit(arm):
     ],
 )
 def test_every_user_facing_error_is_one_line_and_exit_code_2(tmp_path, capsys, problem, message):
-    from robotmpc.scenarios import PAPER_SCENARIO_DIR
+    from robotmpc.experiments.scenarios import PAPER_SCENARIO_DIR
 
     src = PAPER_SCENARIO_DIR / "lmt-late.toml"
     f, out = src, tmp_path / "r.json"
@@ -160,7 +160,7 @@ def test_every_user_facing_error_is_one_line_and_exit_code_2(tmp_path, capsys, p
 
 # ------------------------------------------------------------------ the CLI that teaches (issue 13)
 def test_version_and_every_help_has_an_example(capsys):
-    from robotmpc import __version__
+    from robotmpc._version import __version__
 
     with pytest.raises(SystemExit) as e:
         main(["--version"])

@@ -14,8 +14,8 @@ from pathlib import Path
 
 import pytest
 
-from robotmpc import files
 from robotmpc.cli import main
+from robotmpc.runtime import files
 
 
 @pytest.fixture(scope="module")
@@ -179,14 +179,14 @@ def test_a_replaced_file_keeps_its_mode(tmp_path, umask):
 
 # ------------------------------------------------------------------ 3. outputs checked before a long run
 def test_stress_and_bench_refuse_a_directory_before_running(tmp_path, capsys, monkeypatch):
-    import robotmpc.bench
-    import robotmpc.stress
+    import robotmpc.bench.latency
+    import robotmpc.bench.stress
 
     def never(*a, **k):
         raise AssertionError("the run started")
 
-    monkeypatch.setattr(robotmpc.stress, "stress", never)
-    monkeypatch.setattr(robotmpc.bench, "run", never)
+    monkeypatch.setattr(robotmpc.bench.stress, "stress", never)
+    monkeypatch.setattr(robotmpc.bench.latency, "run", never)
     for argv, prog in (
         (["stress", "--cycles", "5", "--json", str(tmp_path)], "robotmpc stress"),
         (["stress", f"--json={tmp_path}"], "robotmpc stress"),
@@ -251,7 +251,7 @@ def test_plot_names_what_is_wrong_with_a_malformed_record(tmp_path, record, caps
 
 
 def test_plot_run_raises_a_value_error_for_a_malformed_record(tmp_path, record):
-    from robotmpc.figures import plot_run
+    from robotmpc.experiments.figures import plot_run
 
     bad = copy.deepcopy(record)
     bad["trace"]["t"] = bad["trace"]["t"][:5]
@@ -287,18 +287,18 @@ def test_every_usage_error_is_one_line_and_exit_code_2(capsys, argv, prog, messa
 def test_the_stress_script_refuses_a_directory_before_running_and_its_usage_errors_are_one_line(
     tmp_path, capsys, monkeypatch
 ):
-    """benchmarks/stress.py (= python -m robotmpc.stress) has its own parser."""
-    import robotmpc.stress
+    """benchmarks/stress.py (= python -m robotmpc.bench.stress) has its own parser."""
+    import robotmpc.bench.stress
 
     def never(*a, **k):
         raise AssertionError("the run started")
 
-    monkeypatch.setattr(robotmpc.stress, "stress", never)
-    assert robotmpc.stress.main(["--cycles", "5", "--json", str(tmp_path)]) == 2
+    monkeypatch.setattr(robotmpc.bench.stress, "stress", never)
+    assert robotmpc.bench.stress.main(["--cycles", "5", "--json", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     _one_error_line(err, "robotmpc stress")
     assert f"cannot write {tmp_path}: it is a directory" in err
     with pytest.raises(SystemExit) as e:
-        robotmpc.stress.main(["--cycles", "many"])
+        robotmpc.bench.stress.main(["--cycles", "many"])
     assert e.value.code == 2
     _one_error_line(capsys.readouterr().err, "robotmpc stress")

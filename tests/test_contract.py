@@ -1,4 +1,4 @@
-"""The input contract (robotmpc/contract.py) at the controllers' entry, on both backends.
+"""The input contract (robotmpc/model/contract.py) at the controllers' entry, on both backends.
 
 Expectations are written out by hand from the documented bounds (3 pi rad,
 50 rad/s, twice that for deviations, 1e4 N m, 1e6 for model entries), not
@@ -12,8 +12,8 @@ import math
 import numpy as np
 import pytest
 
-from robotmpc.contract import InputError, real_array, real_number
-from robotmpc.controllers import LMT, LQ, ControllerConfig
+from robotmpc.control import LMT, LQ, ControllerConfig
+from robotmpc.model.contract import InputError, real_array, real_number
 
 N = 50
 X0, U0 = np.array([0.3, 0.1, -0.4, 0.2]), np.array([30.0, 5.0])
@@ -176,7 +176,7 @@ def test_the_paper_config_and_unbounded_state_entries_are_inside_the_contract():
     ],
 )
 def test_a_trajectory_outside_the_contract_is_refused(kwargs, message):
-    from robotmpc.trajectory import QuinticTrajectory
+    from robotmpc.sim.trajectory import QuinticTrajectory
 
     with pytest.raises(InputError, match="^" + message):
         QuinticTrajectory(**kwargs)

@@ -10,17 +10,8 @@ import pytest
 from conftest import random_arm_point
 from oracles.lq import dare_gain
 
-from robotmpc.controllers import (
-    LM,
-    LMT,
-    LQ,
-    ControllerConfig,
-    ControlStatus,
-    InfeasibilityPolicy,
-    OSQPSettings,
-    PhaseTimes,
-)
-from robotmpc.controllers.config import MAX_HORIZON
+from robotmpc.control import LM, LMT, LQ, ControllerConfig, ControlStatus, InfeasibilityPolicy, OSQPSettings, PhaseTimes
+from robotmpc.problem.config import MAX_HORIZON
 
 N = 50
 OPT = (ControlStatus.OPTIMAL_UNCONSTRAINED, ControlStatus.OPTIMAL_CONSTRAINED)
@@ -350,7 +341,7 @@ def test_warm_up_reaches_the_qp_and_leaves_no_trace(arm, la, backend):
     are identical to a fresh controller's (soft policy and state bounds
     included), because reset also cold-starts every OSQP instance (in C:
     restores every instance's initial state)."""
-    from robotmpc.controllers.mpc import MPC
+    from robotmpc.control.mpc import MPC
 
     A, B = arm.linearize([0.3, 0.0, -0.4, 0.0], [35.0, 9.0])
     configs = [

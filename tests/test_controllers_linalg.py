@@ -16,7 +16,7 @@ import pytest
 from conftest import random_arm_point
 from oracles.lq import dare_gain, stein_kron
 
-from robotmpc.controllers import ControllerConfig, CycleLinearAlgebra
+from robotmpc.control import ControllerConfig, CycleLinearAlgebra
 
 CFG = ControllerConfig()
 Q = np.array(CFG.Q)

@@ -17,7 +17,7 @@ import pytest
 from conftest import random_arm_point
 from oracles.interpolation import Model, OracleQP, build_qp, next_tail, theta_of
 
-from robotmpc.controllers import LM, LMT, ControllerConfig, ControlStatus, OSQPSettings
+from robotmpc.control import LM, LMT, ControllerConfig, ControlStatus, OSQPSettings
 
 OPT = (ControlStatus.OPTIMAL_UNCONSTRAINED, ControlStatus.OPTIMAL_CONSTRAINED)
 N = 50
@@ -408,7 +408,7 @@ def test_a_non_finite_osqp_point_is_reported_unusable(bad):
     with NaN/inf must come back as theta None, never as a plan."""
     from types import SimpleNamespace
 
-    from robotmpc.controllers.qp import SimplexQP, Status
+    from robotmpc.problem.qp import SimplexQP, Status
 
     qp = SimplexQP(2, 3, OSQPSettings())
     answer = SimpleNamespace(x=np.array([0.2, bad]), info=SimpleNamespace(status_val=Status.OSQP_SOLVED.value, iter=7))

@@ -14,12 +14,13 @@ import numpy as np
 import pytest
 from conftest import random_arm_point
 
-from robotmpc import GeneratedCodeError, manifest
-from robotmpc.controllers import LMT, LQ, ControllerConfig, ControlStatus
-from robotmpc.controllers.cycle_c import CCycle
-from robotmpc.cycle_codegen import cycle_prefix
-from robotmpc.runs import run_scenario
-from robotmpc.scenarios import paper_scenarios
+from robotmpc import GeneratedCodeError
+from robotmpc.build import manifest
+from robotmpc.build.cycle_codegen import cycle_prefix
+from robotmpc.control import LMT, LQ, ControllerConfig, ControlStatus
+from robotmpc.control.cycle_c import CCycle
+from robotmpc.experiments.runs import run_scenario
+from robotmpc.experiments.scenarios import paper_scenarios
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -52,7 +53,7 @@ def test_paper_runs_equal_on_both_backends(arm, la, name):
     1e-7 N m, J to 1e-8 relative (issue 10's equivalence bounds)."""
     sc = next(s for s in paper_scenarios() if s.name == name)
     py = run_scenario(sc, arm, la)
-    from robotmpc.simulation import simulate
+    from robotmpc.sim.simulation import simulate
 
     c = simulate(
         arm, LQ(sc.controller_config, arm=arm, backend="c"), sc.trajectory, sc.disturbance, sc.duration, sc.stability
@@ -83,7 +84,7 @@ def test_wrong_shapes_and_complex_input_are_refused(c_lq):
 
 
 def test_an_absurd_state_is_refused_in_c_naming_the_bound(c_lq):
-    from robotmpc.contract import InputError
+    from robotmpc.model.contract import InputError
 
     with pytest.raises(InputError, match=r"^x is outside its bound: \|x\[1\]\| = 1e\+200 > 50") as info:
         c_lq.compute(np.zeros(4), x=np.array([0.0, 1e200, 0.0, 1e200]), u_prev=np.zeros(2))
@@ -94,7 +95,7 @@ def test_an_absurd_state_is_refused_in_c_naming_the_bound(c_lq):
 def test_an_overflowing_model_is_an_error_not_a_command(arm, monkeypatch):
     """With bounds widened past the contract (a C user may set any), the
     linearisation overflows and the C says so instead of giving a command."""
-    from robotmpc import contract
+    from robotmpc.model import contract
 
     monkeypatch.setattr(contract, "STATE_BOUND", np.full(4, 1e300))
     wide = LQ(arm=arm, backend="c")
@@ -182,7 +183,7 @@ def test_a_pure_c_replay_gives_the_python_calls_outputs_bit_for_bit(arm, tmp_pat
     )
     assert proc.returncode == 0, proc.stderr + proc.stdout
     out = json.loads(proc.stdout)
-    assert out["schema"] == "robotmpc.bench-c/2" and out["failures"] == 0
+    assert out["schema"] == "robotmpc.bench.latency-c/2" and out["failures"] == 0
     assert out["bit_identical_to_python_call"] is True and out["tail_mismatches"] == 0
     assert out["cycles"] == 3600 and out["passes"] == 2
     assert set(out["controllers"]) == {"lq", "lm", "lmt"}
@@ -196,7 +197,7 @@ def test_the_fast_result_is_the_dataclass_it_stands_for():
     constructor would: same class, same fields, frozen, replaceable."""
     import dataclasses
 
-    from robotmpc.controllers.result import ControlResult, PhaseTimes, fast_result, fast_times
+    from robotmpc.control.result import ControlResult, PhaseTimes, fast_result, fast_times
 
     du = np.array([1.5, -2.0])
     args = (du, 0.25, 0.5, ControlStatus.OPTIMAL_CONSTRAINED, 12.0, 0.0, "solved", 7)
@@ -216,7 +217,7 @@ def test_the_default_backend_is_c_unless_the_arm_or_linalg_is_the_users(arm, la)
     """Omitted, the backend is C for a compiled Arm (or none); a model of the
     user's own, or a linear algebra of another kind, is only called by the
     Python pipeline, which then runs; asking for C with such a model is an error."""
-    from robotmpc.controllers.naive import CasadiModel, NaiveLinearAlgebra
+    from robotmpc.control.naive import CasadiModel, NaiveLinearAlgebra
 
     assert LMT(arm=arm).backend == "c" and LMT().backend == "c" and LQ(arm=arm, linalg=la).backend == "c"
     assert LMT(arm=CasadiModel(arm)).backend == "python"

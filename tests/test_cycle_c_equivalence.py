@@ -1,8 +1,8 @@
 """The generated C cycle of LM and LMT against the Python pipeline (issue 10).
 
-The Python pipeline (robotmpc/controllers/interpolation.py) is the reference
+The Python pipeline (robotmpc/control/interpolation.py) is the reference
 and runs on its own OSQP (the Python interface); the C cycle
-(robotmpc/csrc/cycle.c) runs OSQP's embedded C compiled into the library.
+(robotmpc/build/csrc/cycle.c) runs OSQP's embedded C compiled into the library.
 Checked here: the six paper runs cycle by cycle, other layouts (state bounds
 and the soft policy, built here), injected failures, the fallback to
 Python, and that contexts sharing a library stay independent and that
@@ -16,13 +16,13 @@ import numpy as np
 import pytest
 from conftest import random_arm_point
 
-from robotmpc.controllers import LM, LMT, LQ, ControllerConfig, ControlStatus, OSQPSettings
-from robotmpc.controllers.cycle_c import CCycle
-from robotmpc.controllers.interpolation import CONTROLLERS
-from robotmpc.controllers.mpc import MPC
-from robotmpc.cycle_codegen import build_cycle
-from robotmpc.scenarios import paper_scenarios
-from robotmpc.simulation import simulate
+from robotmpc.build.cycle_codegen import build_cycle
+from robotmpc.control import LM, LMT, LQ, ControllerConfig, ControlStatus, OSQPSettings
+from robotmpc.control.cycle_c import CCycle
+from robotmpc.control.interpolation import CONTROLLERS
+from robotmpc.control.mpc import MPC
+from robotmpc.experiments.scenarios import paper_scenarios
+from robotmpc.sim.simulation import simulate
 
 OPT = (ControlStatus.OPTIMAL_UNCONSTRAINED, ControlStatus.OPTIMAL_CONSTRAINED)
 
@@ -258,7 +258,7 @@ def test_contexts_sharing_a_library_are_independent(arm, la):
     gives flying alone; a third with other weights does not disturb them."""
     late, early = (next(s for s in paper_scenarios() if s.name == n) for n in ("lmt-late", "lmt-early"))
     alone = [_run(arm, la, sc, "c")[0] for sc in (late, early)]
-    from robotmpc.simulation import ClosedLoop
+    from robotmpc.sim.simulation import ClosedLoop
 
     other = LMT(ControllerConfig(Q=np.diag([3000.0, 40.0, 1000.0, 10.0])), arm=arm, backend="c")
     loops = [

@@ -23,8 +23,9 @@ from pathlib import Path
 
 import pytest
 
-from robotmpc import ArmParams, GeneratedCodeError, codegen, manifest
-from robotmpc.native import NativeFunction, SharedObjectError, check_shared_object
+from robotmpc import ArmParams, GeneratedCodeError
+from robotmpc.build import codegen, manifest
+from robotmpc.build.native import NativeFunction, SharedObjectError, check_shared_object
 
 PARAMS = {"m2": 3.7, "l2": 0.47}  # not the paper's, nor another test's: a build of this module's own
 PREFIX = codegen.arm_prefix(ArmParams(**PARAMS))

@@ -14,7 +14,7 @@ import pytest
 from oracles.interpolation import Model, build_qp, next_tail, theta_of
 from test_controllers_qp import random_instance
 
-from robotmpc.controllers import LMT, ControllerConfig, ControlStatus
+from robotmpc.control import LMT, ControllerConfig, ControlStatus
 
 N = 50
 # deadline 400 us: budget 300000 ns; full: 300000 // 2160 = 138 iterations; compact: 300000 // 400 = 750.
@@ -130,8 +130,8 @@ def test_the_deadline_changes_only_the_cycles_it_cuts(arm, la):
 def test_the_clock_guard_skips_a_solve_once_the_cycle_is_late(arm, la, monkeypatch):
     """deadline_clock: a cycle whose clock is past the deadline starts no
     solve (Python pipeline, its clock made to jump 2 ms per reading)."""
-    import robotmpc.controllers.base as base
-    import robotmpc.controllers.interpolation as interp
+    import robotmpc.control.base as base
+    import robotmpc.control.interpolation as interp
 
     cfg = ControllerConfig(horizon=N, deadline_clock=True)
     ctrl = LMT(cfg, arm=arm, linalg=la, backend="python")

@@ -1,4 +1,4 @@
-"""The do-mpc peer (`robotmpc.controllers.do_mpc_peer.DoMPC`): a nonlinear MPC
+"""The do-mpc peer (`robotmpc.control.do_mpc_peer.DoMPC`): a nonlinear MPC
 by do-mpc (collocation, IPOPT) behind the closed loop's controller interface.
 
 Oracles independent of the peer: the static equilibrium of the plan at rest
@@ -23,12 +23,12 @@ with warnings.catch_warnings():  # do-mpc warns on import about its optional ext
     warnings.simplefilter("ignore")
     pytest.importorskip("do_mpc")
 
-from robotmpc.controllers import LQ, ControllerConfig, ControlStatus  # noqa: E402
-from robotmpc.controllers.do_mpc_peer import HORIZON, DoMPC  # noqa: E402
-from robotmpc.disturbance import Disturbance  # noqa: E402
-from robotmpc.scenarios import paper_scenarios  # noqa: E402
-from robotmpc.simulation import simulate, tracking_error  # noqa: E402
-from robotmpc.trajectory import nominal  # noqa: E402
+from robotmpc.control import LQ, ControllerConfig, ControlStatus  # noqa: E402
+from robotmpc.control.do_mpc_peer import HORIZON, DoMPC  # noqa: E402
+from robotmpc.experiments.scenarios import paper_scenarios  # noqa: E402
+from robotmpc.sim.disturbance import Disturbance  # noqa: E402
+from robotmpc.sim.simulation import simulate, tracking_error  # noqa: E402
+from robotmpc.sim.trajectory import nominal  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -208,7 +208,7 @@ def test_robotmpc_imports_without_do_mpc_and_the_peer_names_the_extra(monkeypatc
     """robotmpc (and the peer's module) import without do-mpc; constructing
     the peer then raises ImportError with the install command."""
     code = (
-        "import sys, robotmpc, robotmpc.controllers, robotmpc.controllers.do_mpc_peer, robotmpc.simulation\n"
+        "import sys, robotmpc, robotmpc.control, robotmpc.control.do_mpc_peer, robotmpc.sim.simulation\n"
         "assert 'do_mpc' not in sys.modules, 'do_mpc imported eagerly'\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True)

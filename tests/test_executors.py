@@ -1,4 +1,4 @@
-"""The executors (robotmpc/executors.py) and the task store (robotmpc/taskstore.py).
+"""The executors (robotmpc/runtime/executors.py) and the task store (robotmpc/runtime/taskstore.py).
 
 Real process pools and a real Dask LocalCluster; workers are killed with a
 real SIGKILL. The task functions here are trivial on purpose: what is tested
@@ -15,8 +15,8 @@ import time
 
 import pytest
 
-from robotmpc.executors import DaskExecutor, ExecutorError, LocalExecutor, make_executor
-from robotmpc.taskstore import StoreError, TaskStore
+from robotmpc.runtime.executors import DaskExecutor, ExecutorError, LocalExecutor, make_executor
+from robotmpc.runtime.taskstore import StoreError, TaskStore
 
 
 def square_slowly(task: dict) -> dict:
@@ -138,7 +138,7 @@ def test_a_truncated_record_is_run_again_with_a_warning(tmp_path, caplog):
 def test_records_of_other_code_are_not_resumed(tmp_path, monkeypatch):
     import json
 
-    import robotmpc.taskstore as taskstore
+    import robotmpc.runtime.taskstore as taskstore
 
     tasks = _tasks(2)
     with monkeypatch.context() as m:

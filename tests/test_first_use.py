@@ -1,4 +1,4 @@
-"""Where generated code is found, and its build on first use (robotmpc/locate.py).
+"""Where generated code is found, and its build on first use (robotmpc/build/locate.py).
 
 The builds here are real (gcc, the arm's model: a few seconds each); the
 cache is a temporary directory (XDG_CACHE_HOME), and "not a checkout" is
@@ -18,16 +18,17 @@ from pathlib import Path
 
 import pytest
 
-from robotmpc import Arm, GeneratedCodeError, locate
-from robotmpc.codegen import arm_prefix
-from robotmpc.manifest import NotBuiltError
-from robotmpc.params import ArmParams
+from robotmpc import Arm, GeneratedCodeError
+from robotmpc.build import locate, paths
+from robotmpc.build.codegen import arm_prefix
+from robotmpc.build.manifest import NotBuiltError
+from robotmpc.model.params import ArmParams
 
 
 @pytest.fixture
 def no_checkout(tmp_path, monkeypatch):
     """robotmpc as if installed: no checkout, the user cache in tmp_path."""
-    monkeypatch.setattr(locate, "checkout_root", lambda: None)
+    monkeypatch.setattr(paths, "checkout_root", lambda: None)
     monkeypatch.delenv("ROBOTMPC_GENERATED_DIR", raising=False)
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
     return tmp_path / "cache" / "robotmpc" / locate.cache_key()
@@ -40,7 +41,7 @@ def test_the_resolution_order(tmp_path, monkeypatch, no_checkout):
     assert locate.generated_directory(None) == (tmp_path / "env", "environment")
     assert locate.generated_directory(tmp_path / "a")[1] == "argument"
     monkeypatch.delenv("ROBOTMPC_GENERATED_DIR")
-    monkeypatch.setattr(locate, "checkout_root", lambda: tmp_path / "repo")
+    monkeypatch.setattr(paths, "checkout_root", lambda: tmp_path / "repo")
     assert locate.generated_directory(None) == (tmp_path / "repo" / "generated", "checkout")
 
 
@@ -74,7 +75,7 @@ def test_first_use_builds_into_the_cache_once_and_logs_it(no_checkout, caplog):
 
 
 def test_a_stale_object_is_refused_under_never_and_rebuilt_under_auto(no_checkout, caplog):
-    from robotmpc.codegen import build_arm
+    from robotmpc.build.codegen import build_arm
 
     params = ArmParams(m2=4.8)
     build_arm(params, directory=no_checkout)  # built, not loaded: this process must not map the file we edit

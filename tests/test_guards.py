@@ -9,9 +9,10 @@ import shutil
 import numpy as np
 import pytest
 
-from robotmpc import Arm, ArmParams, GeneratedCodeError, codegen, manifest
-from robotmpc.controllers import CycleLinearAlgebra
-from robotmpc.controllers.linalg import riccati_scipy
+from robotmpc import Arm, ArmParams, GeneratedCodeError
+from robotmpc.build import codegen, manifest
+from robotmpc.control import CycleLinearAlgebra
+from robotmpc.control.linalg import riccati_scipy
 
 X = np.array([0.3, 0.1, 0.2, -0.1])
 U = np.array([1.0, 2.0])
@@ -48,7 +49,7 @@ def test_bad_out_argument(arm):
 
 
 def test_an_absurd_state_is_refused_by_the_contract(arm):
-    from robotmpc.contract import InputError
+    from robotmpc.model.contract import InputError
 
     with pytest.raises(InputError, match=r"^x is outside its bound: \|x\[1\]\| = 1e\+200 > 50"):
         arm.step(np.array([0.0, 1e200, 0.0, 1e200]), U)

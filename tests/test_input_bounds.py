@@ -3,7 +3,7 @@
 bisection steps, a plant's delay, the arm's period and substeps, a run's
 periods.
 
-Each past its bound must raise `robotmpc.contract.InputError` naming the
+Each past its bound must raise `robotmpc.model.contract.InputError` naming the
 argument and the bound, from the loading or task-building function, before
 any model is built or run (the cases here are chosen so that the code before
 this fix, which accepted them, still returns quickly instead of running).
@@ -13,14 +13,14 @@ from __future__ import annotations
 
 import pytest
 
-from robotmpc import scenarios as scenarios_mod
-from robotmpc.contract import InputError
-from robotmpc.margin_map import MAX_ONSETS, map_tasks, onset_grid
-from robotmpc.plants import PlantSpec
-from robotmpc.plants.base import MAX_DELAY_PERIODS
-from robotmpc.scenarios import MAX_SUBSTEPS, MIN_DT, PAPER_SCENARIO_DIR, ScenarioError, load_scenario
-from robotmpc.study_file import MAX_SAMPLES, MAX_TRIES, StudyError, load_study
-from robotmpc.tasks import MAX_BISECTION_STEPS
+from robotmpc.experiments import scenarios as scenarios_mod
+from robotmpc.experiments.margin_map import MAX_ONSETS, map_tasks, onset_grid
+from robotmpc.experiments.scenarios import MAX_SUBSTEPS, MIN_DT, PAPER_SCENARIO_DIR, ScenarioError, load_scenario
+from robotmpc.experiments.study_file import MAX_SAMPLES, MAX_TRIES, StudyError, load_study
+from robotmpc.experiments.tasks import MAX_BISECTION_STEPS
+from robotmpc.model.contract import InputError
+from robotmpc.sim.plants import PlantSpec
+from robotmpc.sim.plants.base import MAX_DELAY_PERIODS
 
 LMT_LATE = (PAPER_SCENARIO_DIR / "lmt-late.toml").read_text()
 
@@ -154,8 +154,8 @@ def test_the_bounds_themselves_are_accepted(tmp_path):
 
 # ------------------------------------------------------------------ one run
 def test_a_run_of_too_many_periods_is_refused_before_it_starts(arm, la):
-    from robotmpc.runs import make_controller
-    from robotmpc.simulation import MAX_PERIODS, ClosedLoop
+    from robotmpc.experiments.runs import make_controller
+    from robotmpc.sim.simulation import MAX_PERIODS, ClosedLoop
 
     assert scenarios_mod.MAX_DURATION / MIN_DT <= MAX_PERIODS  # every scenario's run fits
     sc = load_scenario(PAPER_SCENARIO_DIR / "lmt-late.toml")

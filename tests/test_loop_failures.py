@@ -1,8 +1,8 @@
 """The closed loop fails cleanly: a named stop, never a traceback (issue 11).
 
 The expected periods and reasons are worked out by hand from the documented
-rules (robotmpc/simulation.py, robotmpc/supervisor.py): the state bounds of
-robotmpc/contract.py (50 rad/s), the supervisor's 20 rad/s jump bound and
+rules (robotmpc/sim/simulation.py, robotmpc/sim/supervisor.py): the state bounds of
+robotmpc/model/contract.py (50 rad/s), the supervisor's 20 rad/s jump bound and
 its 5 faults in a row.
 """
 
@@ -15,13 +15,13 @@ import sys
 import numpy as np
 import pytest
 
-from robotmpc.controllers import LMT, LQ
-from robotmpc.disturbance import Disturbance
-from robotmpc.plants import ModelPlant, PlantSpec
-from robotmpc.runs import run_record, write_json
-from robotmpc.scenarios import paper_scenarios
-from robotmpc.simulation import MEASUREMENT_FAULT, simulate
-from robotmpc.supervisor import MeasurementSupervisor, SupervisorConfig
+from robotmpc.control import LMT, LQ
+from robotmpc.experiments.runs import run_record, write_json
+from robotmpc.experiments.scenarios import paper_scenarios
+from robotmpc.sim.disturbance import Disturbance
+from robotmpc.sim.plants import ModelPlant, PlantSpec
+from robotmpc.sim.simulation import MEASUREMENT_FAULT, simulate
+from robotmpc.sim.supervisor import MeasurementSupervisor, SupervisorConfig
 
 LATE = next(s for s in paper_scenarios() if s.name == "lmt-late")
 T = 0.01
@@ -136,7 +136,7 @@ def test_the_supervisor_config_is_checked_and_recorded(arm):
 
 
 def test_the_cli_reports_a_diverged_run_and_writes_its_record(tmp_path):
-    from robotmpc.scenarios import PAPER_SCENARIO_DIR
+    from robotmpc.experiments.scenarios import PAPER_SCENARIO_DIR
 
     text = (PAPER_SCENARIO_DIR / "lmt-late.toml").read_text()
     assert "amplitude = [0.0, 0.32, 0.0, 0.32]" in text
@@ -155,8 +155,8 @@ def test_the_cli_reports_a_diverged_run_and_writes_its_record(tmp_path):
 
 def test_a_scenario_file_sets_the_supervisor_and_the_deadline(arm, tmp_path):
     """[supervisor] and [controller] deadline_us reach the loop and the run record."""
-    from robotmpc.runs import run_record, run_scenario
-    from robotmpc.scenarios import PAPER_SCENARIO_DIR, ScenarioError, load_scenario
+    from robotmpc.experiments.runs import run_record, run_scenario
+    from robotmpc.experiments.scenarios import PAPER_SCENARIO_DIR, ScenarioError, load_scenario
 
     text = (PAPER_SCENARIO_DIR / "lmt-late.toml").read_text()
     text = text.replace('[disturbance]\nchannel = "state"', '[disturbance]\nchannel = "measurement"')

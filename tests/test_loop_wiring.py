@@ -14,11 +14,11 @@ import math
 import numpy as np
 import pytest
 
-from robotmpc.controllers import LMT, LQ, ControllerConfig, ControlResult, ControlStatus, PhaseTimes
-from robotmpc.disturbance import Disturbance
-from robotmpc.scenarios import paper_scenarios
-from robotmpc.simulation import ClosedLoop, StabilityCriterion, simulate
-from robotmpc.trajectory import QuinticTrajectory
+from robotmpc.control import LMT, LQ, ControllerConfig, ControlResult, ControlStatus, PhaseTimes
+from robotmpc.experiments.scenarios import paper_scenarios
+from robotmpc.sim.disturbance import Disturbance
+from robotmpc.sim.simulation import ClosedLoop, StabilityCriterion, simulate
+from robotmpc.sim.trajectory import QuinticTrajectory
 
 TRAJ = QuinticTrajectory((-0.8, 0.6), (0.9, -0.9), 0.02, 0.5)  # moves from the third period on
 N = 5

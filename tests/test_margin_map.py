@@ -1,6 +1,6 @@
-"""The margin map (robotmpc/margin_map.py) against the paper sweep's pinned limits.
+"""The margin map (robotmpc/experiments/margin_map.py) against the paper sweep's pinned limits.
 
-The sweep (robotmpc/sweep.py, pinned in tests/pinned/paper.toml) brackets
+The sweep (robotmpc/experiments/sweep.py, pinned in tests/pinned/paper.toml) brackets
 each controller's stability boundary on the paper's two windows with its own
 grid and bisection; the map, at the same onsets, must bracket the same
 boundary.
@@ -16,8 +16,8 @@ from pathlib import Path
 
 import pytest
 
-from robotmpc.executors import LocalExecutor
-from robotmpc.margin_map import map_tasks, margin_map, onset_grid
+from robotmpc.experiments.margin_map import map_tasks, margin_map, onset_grid
+from robotmpc.runtime.executors import LocalExecutor
 
 PINNED = tomllib.loads((Path(__file__).parent / "pinned" / "paper.toml").read_text())
 # The small map every test here reads: the paper's two onsets, the state channel.

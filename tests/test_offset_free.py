@@ -1,4 +1,4 @@
-"""Offset-free tracking (robotmpc.controllers.offset_free): the torque-offset observer and its wrapper.
+"""Offset-free tracking (robotmpc.control.offset_free): the torque-offset observer and its wrapper.
 
 Oracles, independent of the implementation:
 
@@ -23,15 +23,15 @@ import dataclasses
 import numpy as np
 import pytest
 
-from robotmpc.controllers import CONTROLLERS, LM, LMT, LQ, ControllerConfig, OffsetFree
-from robotmpc.controllers.mpc import MPC
-from robotmpc.disturbance import Disturbance
-from robotmpc.plants import ModelPlant, Plant, PlantSpec, lumped_payload, plant_params
-from robotmpc.runs import make_controller
-from robotmpc.scenarios import paper_scenarios
-from robotmpc.simulation import simulate, tracking_error
-from robotmpc.symbolic import build_functions
-from robotmpc.trajectory import QuinticTrajectory, nominal
+from robotmpc.control import CONTROLLERS, LM, LMT, LQ, ControllerConfig, OffsetFree
+from robotmpc.control.mpc import MPC
+from robotmpc.experiments.runs import make_controller
+from robotmpc.experiments.scenarios import paper_scenarios
+from robotmpc.model.symbolic import build_functions
+from robotmpc.sim.disturbance import Disturbance
+from robotmpc.sim.plants import ModelPlant, Plant, PlantSpec, lumped_payload, plant_params
+from robotmpc.sim.simulation import simulate, tracking_error
+from robotmpc.sim.trajectory import QuinticTrajectory, nominal
 
 GAIN = ControllerConfig().observer_gain
 D_TRUE = np.array([-6.0, 2.0])  # N m: the plant feels u + D_TRUE

@@ -11,13 +11,13 @@ import json
 import numpy as np
 import pytest
 
-from robotmpc.bench import BENCH_SCHEMA
-from robotmpc.bench import main as bench_main
-from robotmpc.controllers import LMT, ControllerConfig, CycleLinearAlgebra
-from robotmpc.controllers.mpc import MPC
-from robotmpc.controllers.naive import CasadiModel, NaiveLinearAlgebra
-from robotmpc.scenarios import paper_scenarios
-from robotmpc.simulation import simulate
+from robotmpc.bench.latency import BENCH_SCHEMA
+from robotmpc.bench.latency import main as bench_main
+from robotmpc.control import LMT, ControllerConfig, CycleLinearAlgebra
+from robotmpc.control.mpc import MPC
+from robotmpc.control.naive import CasadiModel, NaiveLinearAlgebra
+from robotmpc.experiments.scenarios import paper_scenarios
+from robotmpc.sim.simulation import simulate
 
 
 @pytest.fixture(scope="module")
@@ -154,7 +154,7 @@ def test_a_brief_benchmark_says_J_is_not_measured(tmp_path, capsys):
 def test_a_full_pass_measures_J_of_whole_runs(tmp_path, arm, late):
     """One pass (3600 cycles): J is the six whole runs' cost, the same as a
     plain run of each scenario; the ratio of J is there."""
-    from robotmpc.runs import run_scenario
+    from robotmpc.experiments.runs import run_scenario
 
     out = tmp_path / "bench.json"
     assert bench_main(["--cycles", "3600", "--controllers", "lmt,mpc", "--floor-passes", "0", "--json", str(out)]) == 0
@@ -172,7 +172,7 @@ def test_a_missing_do_mpc_is_said(monkeypatch, capsys):
     import tomllib
     from pathlib import Path
 
-    import robotmpc.bench as bench
+    import robotmpc.bench.latency as bench
 
     class Started(Exception):
         pass

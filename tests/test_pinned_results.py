@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 from pinned.extract import TOLERANCES, compare, load_pinned, pinned_view
 
-from robotmpc.scenarios import paper_scenarios
+from robotmpc.experiments.scenarios import paper_scenarios
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 

@@ -1,4 +1,4 @@
-"""The ``mujoco`` plant engine (robotmpc/plants/mujoco.py) against independent oracles.
+"""The ``mujoco`` plant engine (robotmpc/sim/plants/mujoco.py) against independent oracles.
 
 Each MuJoCo model is written from the plant's parameters; each oracle is the
 project's own rigid-body equations for the same plant: the compiled
@@ -28,10 +28,10 @@ mujoco = pytest.importorskip("mujoco")
 from conftest import random_states  # noqa: E402
 from scipy.integrate import solve_ivp  # noqa: E402
 
-from robotmpc.plants import PlantSpec, lumped_payload, make_plant, plant_params  # noqa: E402
-from robotmpc.plants import mujoco as mj_engine  # noqa: E402
-from robotmpc.plants.mujoco import DEFAULT_SUBSTEPS, MujocoError, MujocoPlant  # noqa: E402
-from robotmpc.symbolic import build_functions  # noqa: E402
+from robotmpc.model.symbolic import build_functions  # noqa: E402
+from robotmpc.sim.plants import PlantSpec, lumped_payload, make_plant, plant_params  # noqa: E402
+from robotmpc.sim.plants import mujoco as mj_engine  # noqa: E402
+from robotmpc.sim.plants.mujoco import DEFAULT_SUBSTEPS, MujocoError, MujocoPlant  # noqa: E402
 
 RNG_SEED = 20260517
 PINNED = Path(__file__).parent / "pinned" / "paper.toml"
@@ -321,8 +321,8 @@ def test_an_unstable_step_is_a_one_line_error_not_a_reset_state(params, nominal,
 
 
 def test_an_unstable_run_stops_in_one_line_and_leaves_no_log_file(arm, tmp_path, monkeypatch, caplog, capfd):
-    from robotmpc.runs import run_scenario
-    from robotmpc.scenarios import paper_scenarios
+    from robotmpc.experiments.runs import run_scenario
+    from robotmpc.experiments.scenarios import paper_scenarios
 
     monkeypatch.chdir(tmp_path)
     # Link 2 at 1e-9 of its mass: the nominal torque accelerates it past MuJoCo's bound in the first period.
@@ -362,7 +362,7 @@ def test_delay_and_noise_come_from_the_base_class(params, nominal):
 
 def test_missing_mujoco_says_how_to_install(monkeypatch):
     monkeypatch.setitem(sys.modules, "mujoco", None)  # `import mujoco` now raises ImportError
-    spec = importlib.util.spec_from_file_location("robotmpc.plants._mujoco_unavailable", mj_engine.__file__)
+    spec = importlib.util.spec_from_file_location("robotmpc.sim.plants._mujoco_unavailable", mj_engine.__file__)
     module = importlib.util.module_from_spec(spec)
     with pytest.raises(ImportError, match=r"pip install robotmpc\[mujoco\]"):
         spec.loader.exec_module(module)
@@ -375,8 +375,8 @@ def test_missing_mujoco_says_how_to_install(monkeypatch):
 def test_closed_loop_reproduces_the_model_plant(arm, name):
     """Every paper scenario, its [plant] engine set to MuJoCo through the
     scenario itself: the pinned model-plant result (J to 1e-6 relative)."""
-    from robotmpc.runs import run_scenario
-    from robotmpc.scenarios import paper_scenarios
+    from robotmpc.experiments.runs import run_scenario
+    from robotmpc.experiments.scenarios import paper_scenarios
 
     sc = next(s for s in paper_scenarios() if s.name == name).with_plant(PlantSpec(engine="mujoco"))
     pinned = tomllib.loads(PINNED.read_text())["scenarios"][name]

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from robotmpc import ArmParams
-from robotmpc.plants import ModelPlant, Plant, PlantSpec, lumped_payload, plant_params
-from robotmpc.scenarios import PAPER_SCENARIO_DIR, ScenarioError, load_scenario
-from robotmpc.symbolic import build_functions
+from robotmpc.experiments.scenarios import PAPER_SCENARIO_DIR, ScenarioError, load_scenario
+from robotmpc.model.symbolic import build_functions
+from robotmpc.sim.plants import ModelPlant, Plant, PlantSpec, lumped_payload, plant_params
 
 
 class Echo(Plant):
@@ -177,7 +177,7 @@ def test_bad_plant_sections_fail_naming_the_file_section_and_key(tmp_path, secti
 
 
 def test_a_run_record_holds_both_models(arm, tmp_path):
-    from robotmpc.runs import run_record, run_scenario
+    from robotmpc.experiments.runs import run_record, run_scenario
 
     sc = load_scenario(_with_plant(tmp_path, "delay_periods = 1\nnoise_std = [0.0, 0.001, 0.0, 0.001]"))
     sc = dataclasses.replace(

@@ -16,8 +16,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from robotmpc.contract import InputError
-from robotmpc.controllers import LM, LMT, LQ, ControllerConfig, ControlStatus
+from robotmpc.control import LM, LMT, LQ, ControllerConfig, ControlStatus
+from robotmpc.model.contract import InputError
 
 N = 50
 SETTINGS = settings(

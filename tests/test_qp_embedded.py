@@ -1,6 +1,6 @@
 """The interpolation QP on OSQP's embedded C against the Python OSQP it came from.
 
-`robotmpc.qp_codegen` turns the controllers' `SimplexQP` instances into
+`robotmpc.build.qp_codegen` turns the controllers' `SimplexQP` instances into
 OSQP's embedded C (plus a polish step, which embedded OSQP lacks, redone as
 OSQP does it); `EmbeddedSimplexQP` runs it. Here both solvers get the same
 seeded random LM and LMT problems in the same warm-started sequence (cold
@@ -23,11 +23,11 @@ import numpy as np
 import osqp
 import pytest
 
-from robotmpc.controllers import LM, LMT, ControllerConfig, InfeasibilityPolicy
-from robotmpc.controllers.qp import RHO0
-from robotmpc.controllers.qp_embedded import QPLibrary
-from robotmpc.manifest import default_directory, read_manifest
-from robotmpc.qp_codegen import qp_instances, qp_prefix
+from robotmpc.build.manifest import default_directory, read_manifest
+from robotmpc.build.qp_codegen import qp_instances, qp_prefix
+from robotmpc.control import LM, LMT, ControllerConfig, InfeasibilityPolicy
+from robotmpc.control.qp_embedded import QPLibrary
+from robotmpc.problem.qp import RHO0
 
 try:
     from tests.oracles.qp_exact import solve_qp_exact

@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 from conftest import random_arm_point
 
-from robotmpc.contract import InputError, real_array
-from robotmpc.controllers import LM, LMT, LQ, ControllerConfig, OffsetFree
-from robotmpc.controllers.mpc import MPC
+from robotmpc.control import LM, LMT, LQ, ControllerConfig, OffsetFree
+from robotmpc.control.mpc import MPC
+from robotmpc.model.contract import InputError, real_array
 
 N = ControllerConfig().horizon
 U_MAX = np.array([90.0, 15.0])

@@ -10,7 +10,7 @@ from __future__ import annotations
 import logging
 import sys
 
-from robotmpc.reproduce import reproduce
+from robotmpc.experiments.reproduce import reproduce
 
 
 def test_reproduce_without_mujoco_runs_the_paper_and_says_what_it_skipped(tmp_path, monkeypatch, caplog):

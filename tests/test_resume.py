@@ -1,5 +1,5 @@
-"""Resuming a study or a map trusts no record it cannot check (robotmpc/taskstore.py,
-robotmpc/tasks.py ``check_result``; issue 19, item 1).
+"""Resuming a study or a map trusts no record it cannot check (robotmpc/runtime/taskstore.py,
+robotmpc/experiments/tasks.py ``check_result``; issue 19, item 1).
 
 On a real small study (tests/conftest.py) and a real small map: a record whose
 verdict was edited by hand, a record whose result was emptied, one whose
@@ -17,12 +17,12 @@ import shutil
 
 import pytest
 
-from robotmpc.executors import LocalExecutor
-from robotmpc.margin_map import margin_map
-from robotmpc.study import run_study
-from robotmpc.study_file import load_study
-from robotmpc.tasks import ResultError, check_result
-from robotmpc.taskstore import TaskStore, record_digest
+from robotmpc.experiments.margin_map import margin_map
+from robotmpc.experiments.study import run_study
+from robotmpc.experiments.study_file import load_study
+from robotmpc.experiments.tasks import ResultError, check_result
+from robotmpc.runtime.executors import LocalExecutor
+from robotmpc.runtime.taskstore import TaskStore, record_digest
 
 SMALL_MAP = {"onsets": [3.2], "controllers": ("lm", "lmt"), "channels": ("state",), "bisection_steps": 2}
 

@@ -8,8 +8,8 @@ import pytest
 
 pytest.importorskip("mujoco")
 
-from robotmpc import robustness as rb  # noqa: E402
-from robotmpc.scenarios import paper_scenarios  # noqa: E402
+from robotmpc.experiments import robustness as rb  # noqa: E402
+from robotmpc.experiments.scenarios import paper_scenarios  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -107,9 +107,9 @@ def test_a_controller_of_an_arm_built_elsewhere_finds_its_cycle_there_and_the_li
     import numpy as np
 
     from robotmpc import Arm
-    from robotmpc.codegen import build_arm
-    from robotmpc.controllers import LMT
-    from robotmpc.plants import lumped_payload
+    from robotmpc.build.codegen import build_arm
+    from robotmpc.control import LMT
+    from robotmpc.sim.plants import lumped_payload
 
     lumped = lumped_payload(params, 0.5)
     build_arm(lumped, directory=tmp_path)  # the arm only: no cycle, no linear algebra there

@@ -7,12 +7,12 @@ import json
 import numpy as np
 import pytest
 
-from robotmpc.controllers import LM, LMT, LQ, CycleLinearAlgebra
-from robotmpc.disturbance import Disturbance
-from robotmpc.runs import RUN_SCHEMA, run_record, run_scenario
-from robotmpc.scenarios import PAPER_SCENARIO_DIR, ScenarioError, load_scenario, paper_scenarios
-from robotmpc.simulation import measured_cost, simulate
-from robotmpc.trajectory import QuinticTrajectory, nominal
+from robotmpc.control import LM, LMT, LQ, CycleLinearAlgebra
+from robotmpc.experiments.runs import RUN_SCHEMA, run_record, run_scenario
+from robotmpc.experiments.scenarios import PAPER_SCENARIO_DIR, ScenarioError, load_scenario, paper_scenarios
+from robotmpc.sim.disturbance import Disturbance
+from robotmpc.sim.simulation import measured_cost, simulate
+from robotmpc.sim.trajectory import QuinticTrajectory, nominal
 
 
 @pytest.fixture(scope="module")

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from robotmpc.controllers import LMT, ControllerConfig
+from robotmpc.control import LMT, ControllerConfig
 
 U_MAX = np.array([90.0, 15.0])
 EXTREME_X = np.array([3 * np.pi, 50.0, -3 * np.pi, -50.0])  # inside the contract, at its edge

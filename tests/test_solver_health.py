@@ -12,8 +12,8 @@ import pytest
 from conftest import random_arm_point
 from oracles.qp_exact import solve_qp_exact
 
-from robotmpc.controllers import LM, LMT, ControllerConfig, OSQPSettings
-from robotmpc.controllers.qp import DATA_REJECTED, SimplexQP, Status
+from robotmpc.control import LM, LMT, ControllerConfig, OSQPSettings
+from robotmpc.problem.qp import DATA_REJECTED, SimplexQP, Status
 
 N = 50
 

@@ -1,4 +1,4 @@
-"""The stress benchmark (robotmpc/stress.py), a short run: its JSON and its zeros.
+"""The stress benchmark (robotmpc/bench/stress.py), a short run: its JSON and its zeros.
 
 The counts are checked against what the injected cases must give (every
 fault handled, no escaped exception, no poisoned twin); a real bug in the
@@ -14,7 +14,7 @@ import sys
 import numpy as np
 import pytest
 
-from robotmpc import stress
+from robotmpc.bench import stress
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""The Monte-Carlo study run (robotmpc/study.py, robotmpc/tasks.py); study files
+"""The Monte-Carlo study run (robotmpc/experiments/study.py, robotmpc/experiments/tasks.py); study files
 and sampling are tests/test_study_file.py.
 
 Oracles: scipy's Wilson interval, hand-counted claims on hand-built
@@ -18,10 +18,10 @@ import sys
 import pytest
 from scipy.stats import binomtest
 
-from robotmpc.executors import DaskExecutor, LocalExecutor
-from robotmpc.study import claim_table, run_study, summarise, wilson
-from robotmpc.study_file import DEFAULT_STUDY, load_study
-from robotmpc.taskstore import StoreError
+from robotmpc.experiments.study import claim_table, run_study, summarise, wilson
+from robotmpc.experiments.study_file import DEFAULT_STUDY, load_study
+from robotmpc.runtime.executors import DaskExecutor, LocalExecutor
+from robotmpc.runtime.taskstore import StoreError
 
 
 def _comparable(report: dict) -> dict:
@@ -60,7 +60,7 @@ def test_the_claims_count_what_they_say():
         _sample(True, False, True),  # the headline case once more: the claim and its reverse differ
     ]
     claims = claim_table(("lq", "lm", "lmt"))
-    from robotmpc.study import _fractions
+    from robotmpc.experiments.study import _fractions
 
     f = _fractions(samples, claims)
     assert (f["lm-fails-lmt-holds"]["k"], f["lm-fails-lmt-holds"]["n"]) == (2, 6)
@@ -74,7 +74,7 @@ def test_the_claims_count_what_they_say():
 def test_the_report_names_its_study_file_the_same_everywhere(serial, small_file):
     import hashlib
 
-    from robotmpc.study import _file_label
+    from robotmpc.experiments.study import _file_label
 
     _, r = serial
     assert r["file"] == str(small_file) and r["file_sha256"] == hashlib.sha256(small_file.read_bytes()).hexdigest()
@@ -132,7 +132,7 @@ def test_a_study_on_dask_survives_a_killed_worker(serial, small_file, tmp_path, 
     _, ref = serial
     st = load_study(small_file)
     with DaskExecutor(workers=2) as ex:
-        import robotmpc.study as study_mod
+        import robotmpc.experiments.study as study_mod
 
         original = ex.run
 
@@ -153,7 +153,8 @@ def test_a_study_on_dask_survives_a_killed_worker(serial, small_file, tmp_path, 
 # so the interrupt lands at a known point however slow the machine is.
 _STOP_AFTER_TWO = """
 import signal, sys
-from robotmpc import cli, taskstore
+from robotmpc import cli
+from robotmpc.runtime import taskstore
 signal.signal(signal.SIGINT, signal.default_int_handler)  # even if the test runner ignores SIGINT
 put = taskstore.TaskStore.put
 def put_then_wait(self, task, result):
@@ -217,8 +218,8 @@ def test_summarise_does_not_depend_on_the_order_of_finishing(serial, small_file,
 def test_reproduce_cites_the_map_and_the_study_when_they_are_there(serial, tmp_path):
     import shutil
 
-    from robotmpc.beyond import beyond, beyond_markdown
-    from robotmpc.margin_map import margin_map
+    from robotmpc.experiments.beyond import beyond, beyond_markdown
+    from robotmpc.experiments.margin_map import margin_map
 
     out, ref = serial
     assert beyond(tmp_path) == {}

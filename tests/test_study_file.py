@@ -1,4 +1,4 @@
-"""Study files and what a study samples (robotmpc/study_file.py), and the margin bisection (robotmpc/tasks.py).
+"""Study files and what a study samples (robotmpc/experiments/study_file.py), and the margin bisection (robotmpc/experiments/tasks.py).
 
 Oracles: a synthetic threshold for the bisection, the quintic's own formula
 and the arm's inverse dynamics for the sampled plans, and hand-written bad
@@ -13,8 +13,8 @@ import sys
 import numpy as np
 import pytest
 
-from robotmpc.study_file import DEFAULT_STUDY, StudyError, draw_sample, load_study
-from robotmpc.tasks import largest_rejected
+from robotmpc.experiments.study_file import DEFAULT_STUDY, StudyError, draw_sample, load_study
+from robotmpc.experiments.tasks import largest_rejected
 
 
 # ------------------------------------------------------------------ bisection
@@ -64,7 +64,7 @@ def test_every_sampled_plan_keeps_its_torques_inside_the_margin(small_file, arm)
         sc = draw_sample(st, i, arm)["scenario"]
         q0, q1 = np.array(sc["trajectory"]["q_start"]), np.array(sc["trajectory"]["q_end"])
         t0, T = sc["trajectory"]["t_start"], sc["trajectory"]["duration"]
-        # The quintic's own formula, worked here (not robotmpc.trajectory's).
+        # The quintic's own formula, worked here (not robotmpc.sim.trajectory's).
         for t in np.arange(t0, t0 + T, 0.01):
             s = (t - t0) / T
             pos = q0 + (q1 - q0) * (10 * s**3 - 15 * s**4 + 6 * s**5)

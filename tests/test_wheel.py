@@ -42,11 +42,11 @@ def wheel(tmp_path_factory) -> Path:
 def test_the_wheel_carries_the_data_and_the_generator_but_no_objects(wheel):
     names = zipfile.ZipFile(wheel).namelist()
     for stem in ("lq-late", "lmt-early"):
-        assert f"robotmpc/scenario_files/{stem}.toml" in names
-    assert "robotmpc/study_files/free-choices.toml" in names
+        assert f"robotmpc/experiments/scenario_files/{stem}.toml" in names
+    assert "robotmpc/experiments/study_files/free-choices.toml" in names
     for src in ("cycle.c", "entry.c", "cycle_internal.h", "qp_polish.c"):
-        assert f"robotmpc/csrc/{src}" in names
-    assert "robotmpc/codegen.py" in names and "robotmpc/locate.py" in names
+        assert f"robotmpc/build/csrc/{src}" in names
+    assert "robotmpc/build/codegen.py" in names and "robotmpc/build/locate.py" in names
     assert not [n for n in names if n.endswith(".so") or n.startswith("generated/")]
 
 
@@ -64,7 +64,7 @@ def test_the_installed_wheel_reproduces_the_paper_from_an_empty_directory(wheel,
         [
             str(py),
             "-c",
-            "import robotmpc, robotmpc.locate as l; print(robotmpc.__file__); "
+            "import robotmpc, robotmpc.build.locate as l; print(robotmpc.__file__); "
             "print(l.checkout_root()); print(l.generated_directory()[1])",
         ],
         capture_output=True,

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import linprog
 
-from robotmpc.controllers import ControllerConfig
+from robotmpc.control import ControllerConfig
 
 from .lq import dare_gain, stein_kron
 from .qp_exact import solve_qp_exact

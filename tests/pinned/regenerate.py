@@ -23,7 +23,7 @@ import tomli_w
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests/, for `pinned`
 
 from pinned.extract import PINNED_FILE, TOLERANCES, compare, load_pinned, pinned_view  # noqa: E402
-from robotmpc.reproduce import reproduce  # noqa: E402
+from robotmpc.experiments.reproduce import reproduce  # noqa: E402
 
 HEADER = """\
 # The published results of the paper reproduction, pinned (schema robotmpc.pinned/1).

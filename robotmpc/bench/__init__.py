@@ -1,0 +1,8 @@
+"""Measurements of the controllers: latency, the pure-C floor, the stress run.
+
+Holds the latency benchmark (`latency`: ``robotmpc bench``), the pure-C
+replay of the paper's cycles (`floor`) and the seeded stress run with
+injected faults (`stress`: ``robotmpc stress``).
+
+May import: `robotmpc.experiments` and everything below it.
+"""

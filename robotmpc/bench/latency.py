@@ -1,0 +1,404 @@
+"""Real-time latency benchmark of the controllers in the paper's closed loop.
+
+``robotmpc bench`` / ``make bench`` / ``python benchmarks/latency.py``.
+
+Every paper scenario is run for every controller, the runs interleaved
+(each scenario flown by every controller in turn, in rotating order) so that
+the slow load drifts of a shared machine hit all of them alike; passes repeat
+until each controller has ``--cycles`` timed cycles. (Interleaving single
+cycles instead would make every controller run with caches cold from the
+others' work, which no deployed loop sees.) Each cycle is timed
+around the controller call with perf_counter_ns; the phases come from the
+controller's own timestamps. A warm-up pass is run first and not recorded,
+every controller runs `warm_up()` (all code paths once) before its run, and
+the garbage collector is paused while timing (as a real-time loop would),
+which the output states.
+
+Controllers: ``lq``, ``lm``, ``lmt`` (the C backend: one call into the
+generated cycle), ``mpc`` (full constrained linear MPC, the optimality
+reference, generated the same way: its sparse QP on OSQP's embedded C),
+``lq-python``, ``lm-python``, ``lmt-python``, ``mpc-python`` (the same on
+the Python backend: the reference pipeline, OSQP's Python interface), ``naive`` (LMT the plain way: scipy Riccati/Lyapunov, CasADi
+Function calls) and ``do-mpc`` (the nonlinear MPC a user might pick instead,
+`robotmpc.control.do_mpc_peer`, when ``robotmpc[peers]`` is installed; at
+~10 ms a cycle it runs only the first ``--do-mpc-cycles`` cycles of the first
+pass). ``c_floor`` is the same six runs replayed in pure C
+(`robotmpc.bench.floor`), no Python.
+"""
+
+from __future__ import annotations
+
+import gc
+import json
+import math
+import os
+import platform
+import sys
+import time
+
+import numpy as np
+
+from .._version import __version__
+from ..build.arm import Arm
+from ..control import PHASES, CycleLinearAlgebra
+from ..control.interpolation import LMT
+from ..control.naive import CasadiModel, NaiveLinearAlgebra
+from ..experiments.runs import make_controller
+from ..experiments.scenarios import paper_scenarios
+from ..runtime import files
+from ..sim.simulation import ClosedLoop
+
+BENCH_SCHEMA = "robotmpc.bench/1"
+ALL = ("lq", "lm", "lmt", "mpc", "lq-python", "lm-python", "lmt-python", "mpc-python", "naive", "do-mpc")
+DEFAULT = tuple(c for c in ALL if c != "do-mpc")  # do-mpc joins when installed (see `available`)
+PEERS_MISSING = "its package is not installed (pip install 'robotmpc[peers]')"
+
+
+def available(names=ALL) -> tuple:
+    """``names`` without do-mpc when the peer's package is missing."""
+    import importlib.util
+
+    have = importlib.util.find_spec("do_mpc") is not None
+    return tuple(n for n in names if n != "do-mpc" or have)
+
+
+def _cpu_model() -> str:
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def machine() -> dict:
+    import casadi
+    import osqp
+    import scipy
+
+    return {
+        "cpu": _cpu_model(),
+        "cores": os.cpu_count(),
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "packages": {
+            "robotmpc": __version__,
+            "numpy": np.__version__,
+            "scipy": scipy.__version__,
+            "osqp": osqp.__version__,
+            "casadi": casadi.__version__,
+        },
+    }
+
+
+def _controller(name, scenario, arm, linalg, casadi_model):
+    if name == "naive":
+        ctrl = LMT(scenario.controller_config, arm=casadi_model, linalg=NaiveLinearAlgebra(), backend="python")
+    elif name == "do-mpc":
+        from ..control.do_mpc_peer import DoMPC
+
+        ctrl = DoMPC(scenario.controller_config, arm=arm)
+    elif name.endswith("-python"):
+        ctrl = make_controller(name[: -len("-python")], scenario, arm, linalg, backend="python")
+    else:
+        ctrl = make_controller(name, scenario, arm, linalg, backend="c")
+    ctrl.warm_up()  # as a real-time loop would before going live
+    return ctrl
+
+
+def _stats(us: np.ndarray) -> dict:
+    return {
+        "min": float(us.min()),
+        "p50": float(np.percentile(us, 50)),
+        "p99": float(np.percentile(us, 99)),
+        "p999": float(np.percentile(us, 99.9)),
+        "max": float(us.max()),
+    }
+
+
+def run(
+    controllers=DEFAULT,
+    cycles: int = 10000,
+    progress: bool = True,
+    do_mpc_cycles: int = 600,
+    floor_passes: int | None = 10,
+) -> dict:
+    """Run the benchmark.
+
+    Parameters
+    ----------
+    controllers : tuple of str, optional
+        Names from `ALL` (default: all but do-mpc).
+    cycles : int, optional
+        Timed cycles per controller; passes repeat until each has as many.
+    progress : bool, optional
+    do_mpc_cycles : int, optional
+        The first of each run, first pass only.
+    floor_passes : int or None, optional
+        Of the pure-C replay (`robotmpc.bench.floor`); 0 or None skips it.
+
+    Returns
+    -------
+    dict
+        The ``robotmpc.bench/1`` record. A controller's ``J`` is the cost of
+        its whole runs (first pass): with fewer ``cycles`` than one pass, or
+        for do-mpc's cut runs, it is None and ``J_not_measured`` says why
+        (``J_partial_by_scenario`` keeps the cut runs' cost so far, which
+        both backends must agree on); ``J_lmt_over_J_mpc`` is then left out.
+    """
+    scenarios = paper_scenarios()
+    arm = Arm(scenarios[0].arm)
+    linalg = CycleLinearAlgebra()
+    casadi_model = CasadiModel(arm)
+    per_pass = sum(int(round(s.duration / arm.dt)) for s in scenarios)
+    passes = max(1, math.ceil(cycles / per_pass))
+
+    slow_limit = max(1, math.ceil(do_mpc_cycles / len(scenarios)))
+
+    def one_pass(record: bool, limit: int | None = None, first: bool = False):
+        out = {c: {"total": [], **{p: [] for p in PHASES}} for c in controllers}
+        J = {c: {} for c in controllers}
+        stable = {c: {} for c in controllers}
+        whole = {c: {} for c in controllers}
+        for sc in scenarios:
+            # Interleave by run: each controller flies this scenario in turn
+            # (rotating the order), so slow drifts of the machine's load hit
+            # all alike while each loop keeps its own caches warm, as a
+            # deployed controller would.
+            loops = {}
+            order = list(controllers)
+            shift = scenarios.index(sc) % len(order)
+            for c in order[shift:] + order[:shift]:
+                cap = limit
+                if c == "do-mpc":
+                    if not first:
+                        continue
+                    cap = slow_limit if limit is None else min(limit, slow_limit)
+                lp = ClosedLoop(
+                    arm,
+                    _controller(c, sc, arm, linalg, casadi_model),
+                    sc.trajectory,
+                    sc.disturbance,
+                    sc.duration,
+                    sc.stability,
+                )
+                while not lp.done and (cap is None or lp.k < cap):
+                    lp.step()
+                loops[c] = lp
+            for c, lp in loops.items():
+                n = lp.k
+                out[c]["total"].append(lp.cycle_ns[:n])
+                for p in PHASES:
+                    out[c][p].append(lp.phase_ns[p][:n])
+                if record:
+                    res = lp.result()
+                    J[c][sc.name] = res.summary.J
+                    stable[c][sc.name] = res.summary.stable
+                    whole[c][sc.name] = lp.done  # run to its end (or stopped by its stability criterion)
+        return out, J, stable, whole
+
+    one_pass(False, limit=20, first=True)  # warm-up: caches, OSQP workspaces, branch predictors
+    samples = {c: {"total": [], **{p: [] for p in PHASES}} for c in controllers}
+    J = stable = whole = None
+    gc.collect()
+    gc_was = gc.isenabled()
+    gc.disable()
+    t0 = time.perf_counter()
+    try:
+        # A brief run (fewer cycles than one pass, as in CI) runs the start of
+        # every scenario: no run is whole, so there is no J to report (the
+        # cost of a run's first steps, before its disturbance, is ~0 for all).
+        limit = None if cycles >= per_pass else max(1, math.ceil(cycles / len(scenarios)))
+        for i in range(passes):
+            got, j, st, wh = one_pass(i == 0, limit=limit, first=i == 0)
+            if i == 0:
+                J, stable, whole = j, st, wh
+            for c in controllers:
+                for key in samples[c]:
+                    samples[c][key].extend(got[c][key])
+            if progress:
+                print(f"  pass {i + 1}/{passes} done ({time.perf_counter() - t0:.1f} s)", file=sys.stderr)
+    finally:
+        if gc_was:
+            gc.enable()
+    result = {
+        "schema": BENCH_SCHEMA,
+        "machine": machine(),
+        "cycles": {},
+        "controllers": {},
+        "partial_runs": limit is not None,
+        "notes": [
+            "shared machine: absolute times are noisy; compare the ratios, measured side by side "
+            "in one run with the controllers interleaved",
+            "garbage collector paused while timing; each controller warmed up (Controller.warm_up) before its run",
+            "total = wall time of the controller call; phases from the controller's own timestamps",
+        ],
+    }
+    for c in controllers:
+        tot = np.concatenate(samples[c]["total"]) / 1e3
+        cut = [s for s, w in whole[c].items() if not w]
+        if not cut:
+            not_measured = None
+        elif c == "do-mpc":
+            not_measured = f"the first {slow_limit} cycles of each run only"
+        else:
+            not_measured = (
+                f"--cycles {cycles} is fewer than one pass of {per_pass}, every scenario run whole; "
+                f"each run stopped after {limit} of its cycles"
+            )
+        result["cycles"][c] = int(tot.size)
+        phases = {p: np.concatenate(samples[c][p]) / 1e3 for p in PHASES}
+        result["controllers"][c] = {
+            "total_us": _stats(tot),
+            "phases_us": {
+                p: {"p50": float(np.percentile(v, 50)), "p99": float(np.percentile(v, 99))} for p, v in phases.items()
+            },
+            "misses_10ms": int(np.sum(tot > 10_000)),
+            "misses_1ms": int(np.sum(tot > 1_000)),
+            # J is the cost of a whole run: only runs flown to their end count.
+            "J": None if cut else float(sum(J[c].values())),
+            "J_by_scenario": {s: v for s, v in J[c].items() if whole[c][s]},
+            "J_not_measured": not_measured,
+            "J_partial_by_scenario": {s: J[c][s] for s in cut},  # the cut runs' cost so far (backends agree)
+            "stable_by_scenario": {s: v for s, v in stable[c].items() if whole[c][s]},
+        }
+    if "do-mpc" in controllers:
+        result["notes"].append(f"do-mpc: the first {slow_limit} cycles of each run, first pass only (no J)")
+    C = result["controllers"]
+    ratios = {}
+    for c in ("lq", "lm", "lmt", "mpc"):
+        if c in C and f"{c}-python" in C:
+            for q in ("p50", "p99"):
+                ratios[f"{c}_c_speedup_over_python_{q}"] = C[f"{c}-python"]["total_us"][q] / C[c]["total_us"][q]
+    if "lmt" in C:
+        for peer in ("mpc", "mpc-python", "naive", "do-mpc"):
+            if peer in C:
+                key = peer.replace("-", "_")
+                ratios[f"lmt_speedup_over_{key}_p50"] = C[peer]["total_us"]["p50"] / C["lmt"]["total_us"]["p50"]
+                ratios[f"lmt_speedup_over_{key}_p99"] = C[peer]["total_us"]["p99"] / C["lmt"]["total_us"]["p99"]
+        mpc = "mpc" if "mpc" in C else "mpc-python" if "mpc-python" in C else None  # the same runs on either backend
+        if mpc and C["lmt"]["J"] is not None and C[mpc]["J"] is not None:
+            M = C[mpc]
+            ratios["J_lmt_over_J_mpc"] = C["lmt"]["J"] / M["J"]
+            both = [s for s, ok in C["lmt"]["stable_by_scenario"].items() if ok and M["stable_by_scenario"].get(s)]
+            if both:
+                ratios["J_lmt_over_J_mpc_by_scenario"] = {
+                    s: C["lmt"]["J_by_scenario"][s] / M["J_by_scenario"][s] for s in both
+                }
+    result["ratios"] = ratios
+    if floor_passes:
+        from .floor import floor  # compiles the C replay with gcc
+
+        result["c_floor"] = floor(passes=floor_passes)
+    return result
+
+
+def table(result: dict) -> str:
+    """The printed report of ``result``, a ``robotmpc.bench/1`` record (`run`).
+
+    Parameters
+    ----------
+    result : dict
+    """
+    lines = [
+        f"robotmpc bench: {result['machine']['cpu']}, {result['machine']['cores']} cores, "
+        f"Python {result['machine']['python']}"
+    ]
+    lines += [f"  ({n})" for n in result["notes"]]
+    head = (
+        f"{'controller':<10} {'cycles':>7} {'min':>8} {'p50':>8} {'p99':>8} {'p99.9':>8} {'max':>9} "
+        f"{'>10ms':>6} {'>1ms':>6} {'J':>10}   [us]"
+    )
+    lines += ["", head, "-" * len(head)]
+    for c, d in result["controllers"].items():
+        t = d["total_us"]
+        lines.append(
+            f"{c:<10} {result['cycles'][c]:>7} {t['min']:>8.1f} {t['p50']:>8.1f} {t['p99']:>8.1f} "
+            f"{t['p999']:>8.1f} {t['max']:>9.1f} {d['misses_10ms']:>6} {d['misses_1ms']:>6} "
+            + ("         -" if d["J"] is None else f"{d['J']:>10.0f}")
+        )
+    reasons = {}
+    for c, d in result["controllers"].items():
+        if d["J"] is None:
+            reasons.setdefault(d.get("J_not_measured") or "no whole runs", []).append(c)
+    for why, names in reasons.items():
+        every = len(names) == len(result["controllers"])
+        lines.append(f"J: not measured{'' if every else ' for ' + ', '.join(names)} ({why})")
+    lines += ["", "phases p50 / p99 [us]:", f"{'controller':<10} " + " ".join(f"{p:>17}" for p in PHASES)]
+    for c, d in result["controllers"].items():
+        lines.append(
+            f"{c:<10} " + " ".join(f"{d['phases_us'][p]['p50']:>8.1f}/{d['phases_us'][p]['p99']:<8.1f}" for p in PHASES)
+        )
+    if result["ratios"]:
+        lines.append("")
+        for k, v in result["ratios"].items():
+            if isinstance(v, dict):
+                lines.append(f"{k}: " + ", ".join(f"{s} {r:.3f}" for s, r in v.items()))
+            else:
+                lines.append(f"{k}: {v:.2f}")
+    fl = result.get("c_floor")
+    if fl:
+        lines += [
+            "",
+            f"pure C floor (the six runs replayed in C, {fl['passes']} passes, no Python; "
+            f"bit-identical to the Python calls: {fl['bit_identical_to_python_call']}) [us]:",
+        ]
+        for c, d in fl["controllers"].items():
+            lines.append(
+                f"{c + ' (C)':<10} {d['calls']:>7} {d['min_us']:>8.1f} {d['p50_us']:>8.1f} {d['p99_us']:>8.1f} "
+                f"{d['p99.9_us']:>8.1f} {d['max_us']:>9.1f}"
+            )
+    lines.append("budget: the paper's T = 10 ms; a 1 kHz loop leaves 1 ms")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    """``robotmpc bench``; the exit code (2: a user-facing error, one line on stderr).
+
+    Parameters
+    ----------
+    argv : list of str, optional
+    """
+    from ..runtime.console import Parser  # one-line usage errors
+
+    ap = Parser(
+        prog="robotmpc bench",
+        description="per-cycle latency of LQ, LM, LMT and peers",
+        epilog="example: robotmpc bench --cycles 10000 --controllers lq,lmt,lmt-python --json bench.json",
+    )
+    ap.add_argument("--cycles", type=int, default=10000, help="timed cycles per controller (default 10000)")
+    ap.add_argument(
+        "--controllers",
+        help=f"comma-separated subset of {','.join(ALL)} (default: all installed)",
+    )
+    ap.add_argument("--do-mpc-cycles", type=int, default=600, help="cycles of the do-mpc peer (default 600)")
+    ap.add_argument("--floor-passes", type=int, default=10, help="passes of the pure-C replay (0: skip it; needs gcc)")
+    ap.add_argument("--json", dest="json_out", help="write the robotmpc.bench/1 record here")
+    args = ap.parse_args(argv)
+    if args.controllers is None:
+        ctrls = available()
+        if "do-mpc" not in ctrls:
+            print(f"robotmpc bench: do-mpc skipped: {PEERS_MISSING}", file=sys.stderr)
+    else:
+        ctrls = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
+    bad = [c for c in ctrls if c not in ALL]
+    if bad or not ctrls:
+        ap.error(f"unknown controllers {bad}; choose from {ALL}")
+    if args.cycles < 1:
+        ap.error("--cycles must be positive")
+    if "do-mpc" in ctrls and "do-mpc" not in available():
+        ap.error(f"do-mpc: {PEERS_MISSING}")
+    try:
+        if args.json_out:
+            files.check_target(args.json_out)  # before the run, not after it
+        result = run(ctrls, args.cycles, do_mpc_cycles=args.do_mpc_cycles, floor_passes=args.floor_passes)
+        print(table(result))
+        if args.json_out:
+            files.write_text(args.json_out, json.dumps(result, indent=1) + "\n")
+            print(f"wrote {args.json_out}", file=sys.stderr)
+    except (OSError, ValueError, RuntimeError) as exc:  # an output, a missing build or compiler
+        print(f"robotmpc bench: error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 2
+    return 0

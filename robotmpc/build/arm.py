@@ -1,0 +1,219 @@
+"""The compiled two-link arm, called from Python in microseconds.
+
+`Arm` loads the shared object generated for its `ArmParams` (see
+`robotmpc.build.codegen`) and calls the flat C entry points through ctypes with
+preallocated buffers: inputs are copied into fixed arrays whose addresses are
+computed once, so a call costs one copy, one foreign call and (unless
+``out=`` is given) one array copy for the result.
+
+Finiteness of inputs and outputs is checked in C (see the generated
+``*_api.c``); shapes are checked here.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .codegen import EXPOSED_ARM_FUNCTIONS, arm_prefix
+from .locate import check_build_policy, load_or_build
+from .native import NativeFunction, deliver
+from ..model.params import ArmParams
+
+
+class Arm:
+    """The two-link arm of the paper as compiled C.
+
+    Parameters
+    ----------
+    params : ArmParams, optional
+        Physical parameters; the paper's by default.
+    directory : path, optional
+        Generated-code directory (default: $ROBOTMPC_GENERATED_DIR, the
+        checkout's ``generated/``, or the per-user cache; see
+        `robotmpc.build.locate`).
+    build : {"auto", "never"}
+        With ``"auto"`` a missing or stale shared object is built there on
+        first use (logged, a few seconds); ``"never"`` refuses instead, for
+        deployments that must not compile at start-up. Controllers built on
+        this arm follow the same policy for their compiled cycles.
+
+    Raises
+    ------
+    robotmpc.build.manifest.GeneratedCodeError
+        If no up-to-date shared object for ``params`` exists there and
+        ``build="never"``. The message says to run ``robotmpc codegen`` (or
+        ``codegen.build_arm``).
+    robotmpc.build.locate.BuildError
+        If the first-use build cannot run (no C compiler: it names the one it
+        looked for).
+
+    Notes
+    -----
+    State ``x = [q1, dq1, q2, dq2]`` (rad, rad/s), input ``u = [u1, u2]``
+    (N m). q1 is measured from the horizontal, q2 relative to link 1. An
+    `Arm` holds preallocated buffers and is not thread-safe; make one per
+    thread.
+    """
+
+    def __init__(self, params: ArmParams | None = None, directory: str | Path | None = None, build: str = "auto"):
+        from .codegen import build_arm
+
+        self.params = params if params is not None else ArmParams()
+        if not isinstance(self.params, ArmParams):
+            raise TypeError(f"params must be an ArmParams, got {type(self.params).__name__}")
+        self.prefix = arm_prefix(self.params)
+        self.directory = Path(directory) if directory is not None else None  # None: the default directory
+        self.build = check_build_policy(build)
+        params = self.params
+        self._lib, self.manifest_entry = load_or_build(
+            self.prefix,
+            "arm",
+            self.params.to_dict(),
+            self.directory,
+            build,
+            lambda d, cc: build_arm(params, directory=d, cc=cc),
+            "the arm's model",
+        )
+        specs = self.manifest_entry["functions"]
+        missing = [n for n in EXPOSED_ARM_FUNCTIONS if n not in specs]
+        if missing:
+            raise RuntimeError(f"manifest lacks functions {missing}; run `make codegen`")
+        self._fd = NativeFunction(self._lib, specs["forward_dynamics"], "forward_dynamics")
+        self._step = NativeFunction(self._lib, specs["step"], "step")
+        self._plant = NativeFunction(self._lib, specs["plant_step"], "plant_step")
+        self._lin = NativeFunction(self._lib, specs["linearize"], "linearize")
+        self._id = NativeFunction(self._lib, specs["inverse_dynamics"], "inverse_dynamics")
+        self._lag = NativeFunction(self._lib, specs["lagrange"], "lagrange")
+
+    @property
+    def dt(self) -> float:
+        """Sampling period T of the discrete model [s]."""
+        return self.params.dt
+
+    def _run2(self, e: NativeFunction, a, b) -> None:
+        e.load(0, a)
+        e.load(1, b)
+        e.call()
+
+    def forward_dynamics(self, x, u, out: np.ndarray | None = None) -> np.ndarray:
+        """Continuous dynamics ``xdot = f(x, u)``.
+
+        Parameters
+        ----------
+        x : array_like, shape (4,)
+            State [q1, dq1, q2, dq2] [rad, rad/s].
+        u : array_like, shape (2,)
+            Joint torques [N m].
+        out : ndarray, shape (4,), optional
+            Written in place and returned (no allocation).
+
+        Returns
+        -------
+        xdot : ndarray, shape (4,)
+        """
+        self._run2(self._fd, x, u)
+        return deliver(self._fd.outs[0], out)
+
+    def step(self, x, u, out: np.ndarray | None = None) -> np.ndarray:
+        """Discrete map ``x_{k+1} = F(x_k, u_k)`` over `dt`.
+
+        Classical RK4 with ``params.substeps`` substeps, ``u`` held constant
+        (zero-order hold). Shapes as `forward_dynamics`.
+
+        Parameters
+        ----------
+        x : array_like (4,)
+            State [rad, rad/s].
+        u : array_like (2,)
+            Torque [N m], held over the period.
+        out : ndarray (4,), optional
+            Written in place and returned (no allocation).
+        """
+        self._run2(self._step, x, u)
+        return deliver(self._step.outs[0], out)
+
+    def plant_step(self, x, u, out: np.ndarray | None = None) -> np.ndarray:
+        """The finer map used as the simulated plant: RK4 with
+        ``params.plant_substeps`` substeps over `dt`, ``u`` held constant.
+
+        Parameters
+        ----------
+        x : array_like (4,)
+            State [rad, rad/s].
+        u : array_like (2,)
+            Torque [N m], held over the period.
+        out : ndarray (4,), optional
+            Written in place and returned (no allocation).
+        """
+        self._run2(self._plant, x, u)
+        return deliver(self._plant.outs[0], out)
+
+    def linearize(self, x, u, out: tuple[np.ndarray, np.ndarray] | None = None):
+        """Discrete Jacobians of `step` at ``(x, u)``.
+
+        Parameters
+        ----------
+        x : array_like, shape (4,)
+        u : array_like, shape (2,)
+        out : (ndarray (4, 4), ndarray (4, 2)), optional
+            Written in place and returned (no allocation).
+
+        Returns
+        -------
+        A : ndarray, shape (4, 4)
+            ``dF/dx`` [-].
+        B : ndarray, shape (4, 2)
+            ``dF/du`` [per N m].
+        """
+        e = self._lin
+        self._run2(e, x, u)
+        A, B = e.outs
+        if out is None:
+            return A.copy(), B.copy()
+        return deliver(A, out[0]), deliver(B, out[1])
+
+    def inverse_dynamics(self, q, dq, ddq, out: np.ndarray | None = None) -> np.ndarray:
+        """Joint torques realising ``ddq`` at ``(q, dq)`` (Newton-Euler) [N m].
+
+        Parameters
+        ----------
+        q, dq, ddq : array_like, shape (2,)
+            Joint angles [rad], rates [rad/s], accelerations [rad/s^2].
+        out : ndarray, shape (2,), optional
+
+        Returns
+        -------
+        tau : ndarray, shape (2,)
+        """
+        e = self._id
+        e.load(0, q)
+        e.load(1, dq)
+        e.load(2, ddq)
+        e.call()
+        return deliver(e.outs[0], out)
+
+    def lagrange(self, q, dq):
+        """Terms of ``u = D(q) ddq + h(q, dq) + c(q)`` (eq. 1).
+
+        Parameters
+        ----------
+        q, dq : array_like (2,)
+            Joint angles [rad] and rates [rad/s].
+
+        Returns
+        -------
+        D : ndarray, shape (2, 2)
+            Inertia matrix [kg m^2].
+        h : ndarray, shape (2,)
+            Coriolis and centrifugal torques [N m].
+        c : ndarray, shape (2,)
+            Gravity torques [N m].
+        """
+        e = self._lag
+        self._run2(e, q, dq)
+        return e.outs[0].copy(), e.outs[1].copy(), e.outs[2].copy()
+
+    def __repr__(self) -> str:
+        return f"Arm(prefix={self.prefix!r}, params={self.params!r})"

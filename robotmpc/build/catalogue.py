@@ -1,0 +1,49 @@
+"""Every library robotmpc builds, built at once (`robotmpc codegen`, `make codegen`).
+
+The generators each list what they build (``BUILDERS``); this module sits
+above them and `robotmpc.build.locate`, which loads and builds one library
+on first use and imports no generator.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from . import codegen, cycle_codegen, qp_codegen
+from .locate import _compiler_check, _prepare, generated_directory
+
+
+def build_all(
+    directory: str | Path | None = None, cc: str = "gcc", report: Callable[[str], None] | None = None
+) -> Path:
+    """Describe, generate and build every library ``robotmpc codegen`` (``make
+    codegen``) builds into ``directory`` (resolved as `generated_directory`),
+    under the same lock as first-use builds; returns the directory.
+
+    Parameters
+    ----------
+    directory : path, optional
+        Where to build (resolved as `generated_directory`).
+    cc : str
+        The C compiler.
+    report : callable, optional
+        Called with one line per library built.
+    """
+    from filelock import FileLock
+
+    d, _ = generated_directory(directory)
+    d.mkdir(parents=True, exist_ok=True)
+    _compiler_check(cc)
+    with FileLock(str(d / ".robotmpc-build.lock")):
+        _prepare(d)
+        for label, build in {**codegen.BUILDERS, **qp_codegen.BUILDERS, **cycle_codegen.BUILDERS}.items():
+            t0 = time.perf_counter()
+            entry = build(directory=d, cc=cc)
+            if report is not None:
+                report(
+                    f"{label}: {entry['library']} ({len(entry['functions'])} functions) in "
+                    f"{time.perf_counter() - t0:.1f} s"
+                )
+    return d

@@ -1,0 +1,334 @@
+/* cycle.c -- one control cycle of LQ, LM or LMT in C (robotmpc), once its
+ * inputs are checked (entry.c: the public entry points).
+ *
+ * How it is built into each cycle library: cycle_internal.h. The contexts'
+ * life and the solver state they share: context.c. The public API is
+ * <prefix>_cycle.h.
+ *
+ * The readable reference is the Python pipeline, step for step:
+ * robotmpc/control/base.py (Controller.compute) and
+ * robotmpc/control/interpolation.py (_Interpolating._finish, _accept,
+ * _infeasible, LM and LMT). The two are tested to agree
+ * (tests/test_cycle_c_equivalence.py).
+ */
+#define _POSIX_C_SOURCE 200112L
+#include <math.h>
+#include <string.h>
+#include <time.h>
+
+#include "RMPC_INTERNAL_H"
+
+#define all_finite rmpc_all_finite
+
+/* ------------------------------------------------------------ the cycle */
+static double quad(const double* M, const double* v, int n) {
+    double s = 0.0;
+    for (int i = 0; i < n; ++i) {
+        double t = 0.0;
+        for (int j = 0; j < n; ++j) t += M[i * n + j] * v[j];
+        s += v[i] * t;
+    }
+    return s;
+}
+
+/* The stabilising DARE solution P and gain K of (A, B, Q, R): the generated
+   doubling algorithm of robotmpc/model/linalg_symbolic.py (dare_sda) step by step,
+   stopping once converged instead of always running RMPC_DOUBLING_STEPS
+   (the skipped steps would add terms below roundoff), then the Newton step.
+   res = [relative residual, ||A_k|| at the stop]: as dare_sda's. Returns
+   nonzero if a generated step overflowed. */
+static int riccati(const double* A, const double* B, const double* Q, const double* R, double* K, double* P,
+                   double* res) {
+    double Ak[NX * NX], G[NX * NX], H[NX * NX], M[NX * NX], X[NX * NX], next[3][NX * NX], indicator = INFINITY;
+    if (rmpc_sda_start(B, R, G)) return 1;
+    memcpy(Ak, A, sizeof Ak);
+    memcpy(H, Q, sizeof H);
+    for (int k = 0; k < RMPC_DOUBLING_STEPS && !(indicator <= RMPC_CONVERGED); ++k) {
+        if (rmpc_sda_step(Ak, G, H, next[0], next[1], next[2], &indicator)) return 1;
+        memcpy(Ak, next[0], sizeof Ak);
+        memcpy(G, next[1], sizeof G);
+        memcpy(H, next[2], sizeof H);
+    }
+    if (rmpc_newton_start(A, B, Q, R, H, M, X)) return 1;
+    double stein = INFINITY;
+    for (int k = 0; k < RMPC_DOUBLING_STEPS && !(stein <= RMPC_STEIN_EXIT); ++k) {
+        if (rmpc_stein_step(X, M, next[0], next[1], &stein)) return 1;
+        memcpy(X, next[0], sizeof X);
+        memcpy(M, next[1], sizeof M);
+    }
+    if (rmpc_riccati_finish(A, B, Q, R, X, K, P, res)) return 1;
+    res[1] = indicator;
+    return 0;
+}
+
+/* tail = (A - B K) w */
+static void continue_plan(RMPC_CONTEXT* c, const double* w) {
+    double Phi[NX * NX];
+    for (int i = 0; i < NX; ++i)
+        for (int j = 0; j < NX; ++j) {
+            double s = 0.0;
+            for (int k = 0; k < NU; ++k) s += c->B[i * NU + k] * c->K[k * NX + j];
+            Phi[i * NX + j] = c->A[i * NX + j] - s;
+        }
+    rmpc_matvec(Phi, w, NX, NX, c->tail);
+    c->has_tail = 1;
+}
+
+/* The interpolation columns V = [s0, S]: [w; z] = s0 + S theta. */
+static void columns(RMPC_CONTEXT* c, const double* dx) {
+    double* V = c->V;
+    const double* t = (c->n == 2 && c->has_tail) ? c->tail : dx;
+    for (int k = 0; k < NX; ++k) {
+        V[k * 3 + 0] = dx[k];
+        V[(NX + k) * 3 + 0] = 0.0;
+        if (c->n == 1) {
+            V[k * 3 + 1] = -dx[k];
+            V[(NX + k) * 3 + 1] = dx[k];
+            V[k * 3 + 2] = 0.0;
+            V[(NX + k) * 3 + 2] = 0.0;
+        } else {
+            V[k * 3 + 1] = t[k] - dx[k]; /* alpha: towards the tail */
+            V[(NX + k) * 3 + 1] = dx[k] - t[k];
+            V[k * 3 + 2] = -dx[k]; /* beta: towards mean level */
+            V[(NX + k) * 3 + 2] = dx[k];
+        }
+    }
+}
+
+/* The LQ command du = -K_LQ dx and its cost dx' P_LQ dx into r; nonzero (and
+   r->error set, du zeroed) if either is not finite. */
+static int lq_command(const RMPC_CONTEXT* c, const double* dx, rmpc_result* r) {
+    rmpc_matvec(c->K, dx, NU, NX, r->du);
+    for (int i = 0; i < NU; ++i) r->du[i] = -r->du[i];
+    r->cost = quad(c->P, dx, NX);
+    if (!all_finite(r->du, NU) || !isfinite(r->cost)) {
+        memset(r->du, 0, sizeof r->du);
+        r->error = RMPC_ERR_COMMAND_NOT_FINITE;
+        return 1;
+    }
+    return 0;
+}
+
+int RMPC_FN(finish)(RMPC_CONTEXT* c, const double* dx, const double* U, const double* X, rmpc_result* r, int64_t t0,
+                    int64_t t1) {
+    const int n = c->n;
+    c->t_cycle = t0;
+    c->budget_ns = (int64_t)(c->s.deadline_us * 1e3) - RMPC_DEADLINE_RESERVE_NS;
+    c->deadline_hit = 0;
+    /* gains: K_LQ, P_LQ */
+    if (riccati(c->A, c->B, c->s.Q, c->s.R, c->K, c->P, c->res) || !(c->res[0] <= c->s.riccati_tol)
+        || !(c->res[1] <= RMPC_CONVERGED)) {
+        r->error = RMPC_ERR_RICCATI_NOT_CONVERGED;
+        r->ns[RMPC_PHASE_MODEL] = t1 - t0;
+        return RMPC_INTERNAL_ERROR;
+    }
+    int64_t t2 = rmpc_now_ns();
+    if (c->s.controller == RMPC_MPC) return RMPC_FN(finish_mpc)(c, dx, U, r, t0, t1, t2);
+    if (c->s.controller == RMPC_LQ) {
+        if (lq_command(c, dx, r)) return RMPC_INTERNAL_ERROR;
+        r->status = RMPC_STATUS_OPTIMAL_UNCONSTRAINED;
+        r->ns[RMPC_PHASE_MODEL] = t1 - t0;
+        r->ns[RMPC_PHASE_GAINS] = rmpc_now_ns() - t1;
+        return RMPC_OK;
+    }
+    /* constraints: the rows' bounds before the offset */
+    for (int i = 0; i < N; ++i)
+        for (int j = 0; j < NU; ++j) {
+            c->lo_raw[i * NU + j] = -c->s.u_max[j] - U[i * NU + j];
+            c->hi_raw[i * NU + j] = c->s.u_max[j] - U[i * NU + j];
+        }
+#if RMPC_SB
+    for (int i = 0; i < N; ++i)
+        for (int j = 0; j < NX; ++j) {
+            c->lo_raw[2 * N + i * NX + j] = c->s.x_min[j] - X[i * NX + j];
+            c->hi_raw[2 * N + i * NX + j] = c->s.x_max[j] - X[i * NX + j];
+        }
+#else
+    (void)X;
+#endif
+    /* The LQ plan first: the unconstrained optimum, the answer when it meets every row. */
+    memcpy(c->w, dx, sizeof c->w);
+    for (int b = 0; b < NBLOCKS; ++b) {
+        if (rmpc_lq_prediction(c->A, c->B, c->K, c->w, c->du_lq + b * NU * RMPC_BLOCK, c->dx_lq + b * NX * RMPC_BLOCK,
+                               c->wn)) {
+            r->error = RMPC_ERR_PREDICTION_NOT_FINITE;
+            return RMPC_INTERNAL_ERROR;
+        }
+        memcpy(c->w, c->wn, sizeof c->w);
+    }
+    int feasible = 1;
+    for (int k = 0; k < 2 * N && feasible; ++k)
+        if (!(c->du_lq[k] >= c->lo_raw[k] && c->du_lq[k] <= c->hi_raw[k])) feasible = 0;
+#if RMPC_SB
+    for (int k = 0; k < 4 * N && feasible; ++k)
+        if (!(c->dx_lq[NX + k] >= c->lo_raw[2 * N + k] && c->dx_lq[NX + k] <= c->hi_raw[2 * N + k])) feasible = 0;
+#endif
+    if (feasible) {
+        int64_t t3 = rmpc_now_ns();
+        if (lq_command(c, dx, r)) return RMPC_INTERNAL_ERROR;
+        if (n == 2) continue_plan(c, dx);
+        r->status = RMPC_STATUS_OPTIMAL_UNCONSTRAINED;
+        r->max_violation = 0.0;
+        r->ns[RMPC_PHASE_MODEL] = t1 - t0;
+        r->ns[RMPC_PHASE_GAINS] = t2 - t1;
+        r->ns[RMPC_PHASE_CONSTRAINTS] = t3 - t2;
+        return RMPC_OK;
+    }
+    int64_t t_check = rmpc_now_ns();
+    /* gains: K_ML */
+    if (riccati(c->A, c->B, c->s.Q, c->R_ml, c->K_ml, c->P_ml, c->res_ml) || !(c->res_ml[0] <= c->s.riccati_tol)
+        || !(c->res_ml[1] <= RMPC_CONVERGED)) {
+        r->error = RMPC_ERR_RICCATI_NOT_CONVERGED;
+        return RMPC_INTERNAL_ERROR;
+    }
+    int64_t t_ml = rmpc_now_ns();
+    /* cost_matrix: P (8x8) */
+    if (rmpc_cost_matrix(c->A, c->B, c->K, c->K_ml, c->P, c->s.Q, c->s.R, c->Pc, c->res_c)
+        || !(c->res_c[0] <= c->s.riccati_tol && c->res_c[2] <= c->s.riccati_tol)
+        || !(c->res_c[1] <= RMPC_CONVERGED && c->res_c[3] <= RMPC_CONVERGED)) {
+        r->error = RMPC_ERR_STEIN_NOT_CONVERGED;
+        return RMPC_INTERNAL_ERROR;
+    }
+    int64_t t3 = rmpc_now_ns();
+    /* constraints: the rows, linear in theta */
+    columns(c, dx);
+    memcpy(c->Vw, c->V, sizeof c->V);
+    for (int b = 0; b < NBLOCKS; ++b) {
+        if (rmpc_prediction(c->A, c->B, c->K, c->K_ml, c->Vw, c->DU + b * 2 * RMPC_BLOCK * 3,
+                            c->DX + b * NX * RMPC_BLOCK * 3, c->Vn)) {
+            r->error = RMPC_ERR_PREDICTION_NOT_FINITE;
+            return RMPC_INTERNAL_ERROR;
+        }
+        memcpy(c->Vw, c->Vn, sizeof c->Vw);
+    }
+    for (int k = 0; k < 2 * N; ++k) {
+        const double off = c->DU[k * 3];
+        for (int i = 0; i < n; ++i) c->G[k * n + i] = c->DU[k * 3 + 1 + i];
+        c->lo[k] = c->lo_raw[k] - off;
+        c->hi[k] = c->hi_raw[k] - off;
+    }
+#if RMPC_SB
+    for (int k = 0; k < 4 * N; ++k) {
+        const int row = 2 * N + k;
+        const double off = c->DX[(NX + k) * 3];
+        for (int i = 0; i < n; ++i) c->G[row * n + i] = c->DX[(NX + k) * 3 + 1 + i];
+        c->lo[row] = c->lo_raw[row] - off;
+        c->hi[row] = c->hi_raw[row] - off;
+    }
+#endif
+    int64_t t4 = rmpc_now_ns();
+    /* qp: J(theta) = J0 + f' theta + 0.5 theta' H theta */
+    {
+        double PS[NV2 * 2], trace = 0.0;
+        const double* V = c->V;
+        for (int k = 0; k < NV2; ++k)
+            for (int i = 0; i < n; ++i) {
+                double s = 0.0;
+                for (int l = 0; l < NV2; ++l) s += c->Pc[k * NV2 + l] * V[l * 3 + 1 + i];
+                PS[k * n + i] = s;
+            }
+        for (int i = 0; i < n; ++i) {
+            for (int j = 0; j < n; ++j) {
+                double s = 0.0;
+                for (int k = 0; k < NV2; ++k) s += V[k * 3 + 1 + i] * PS[k * n + j];
+                c->H[i * n + j] = 2.0 * s;
+            }
+            double s = 0.0;
+            for (int k = 0; k < NV2; ++k) s += PS[k * n + i] * V[k * 3];
+            c->f[i] = 2.0 * s;
+            trace += c->H[i * n + i];
+        }
+        /* A direction can be void (no tail yet: t = dx): a relative ridge
+           picks the minimum-norm point of the flat valley. */
+        const double ridge = RIDGE * (trace > 1e-300 ? trace : 1e-300);
+        for (int i = 0; i < n; ++i) c->H[i * n + i] += ridge;
+        double s0[NV2];
+        for (int k = 0; k < NV2; ++k) s0[k] = V[k * 3];
+        c->J0 = quad(c->Pc, s0, NV2);
+    }
+    /* A row ranges between its values at the vertices over the simplex: one
+       missing [lo, hi] everywhere makes the QP infeasible; one inside it
+       everywhere can never bind (freed for OSQP). */
+    int n_live = 0, hopeless = 0;
+    for (int k = 0; k < ROWS; ++k) {
+        double vmin = 0.0, vmax = 0.0;
+        for (int i = 0; i < n; ++i) {
+            const double g = c->G[k * n + i];
+            if (g < vmin) vmin = g;
+            if (g > vmax) vmax = g;
+        }
+        c->live[k] = !(vmin >= c->lo[k] && vmax <= c->hi[k]);
+        if (vmax < c->lo[k] || vmin > c->hi[k]) hopeless = 1;
+        if (c->live[k]) {
+            if (n_live < RMPC_SLOTS) {
+                for (int i = 0; i < n; ++i) c->Gq[n_live * n + i] = c->G[k * n + i];
+                c->loq[n_live] = c->lo[k];
+                c->hiq[n_live] = c->hi[k];
+            }
+            ++n_live;
+        }
+    }
+    const int compact = n_live <= RMPC_SLOTS;
+    if (compact) {
+        for (int k = n_live; k < RMPC_SLOTS; ++k) {
+            for (int i = 0; i < n; ++i) c->Gq[k * n + i] = 0.0;
+            c->loq[k] = -INFINITY;
+            c->hiq[k] = INFINITY;
+        }
+    } else {
+        memcpy(c->Gq, c->G, sizeof(double) * ROWS * n);
+        for (int k = 0; k < ROWS; ++k) {
+            c->loq[k] = c->live[k] ? c->lo[k] : -INFINITY;
+            c->hiq[k] = c->live[k] ? c->hi[k] : INFINITY;
+        }
+    }
+    r->live_rows = n_live;
+    r->qp_instance = compact ? 1 : 2;
+    double th[2] = {0.0, 0.0};
+    int status;
+    RMPC_FN(qp_lock)();
+    if (hopeless) {
+        r->qp_instance = 0;
+        RMPC_FN(infeasible)(c, compact, th, r);
+        status = RMPC_STATUS_INFEASIBLE_RECOVERED;
+    } else {
+        const int q = rmpc_qp_index[n][compact ? 0 : 1];
+        int solver;
+        const int finite = RMPC_FN(qp_solve)(c, q, &solver);
+        r->solver_status = solver;
+        r->qp_iterations = solver == RMPC_SOLVER_ERROR ? 0 : c->qi[1];
+        status = RMPC_FN(accept)(c, q, compact, finite, solver, th, r);
+    }
+    RMPC_FN(qp_unlock)();
+    if (c->deadline_hit && status != RMPC_STATUS_OPTIMAL_CONSTRAINED) status = RMPC_STATUS_DEADLINE_FALLBACK;
+    /* the command, checked, and the plan it continues */
+    double w0[NX];
+    for (int j = 0; j < NU; ++j) {
+        double s = c->DU[j * 3];
+        for (int i = 0; i < n; ++i) s += c->DU[j * 3 + 1 + i] * th[i];
+        r->du[j] = s;
+    }
+    for (int k = 0; k < NX; ++k) {
+        double s = c->V[k * 3];
+        for (int i = 0; i < n; ++i) s += c->V[k * 3 + 1 + i] * th[i];
+        w0[k] = s;
+    }
+    r->alpha = th[0];
+    r->beta = n == 2 ? th[1] : 0.0;
+    r->cost = RMPC_FN(cost)(c, th);
+    r->max_violation = RMPC_FN(violation)(c, th);
+    if (!all_finite(r->du, NU) || !isfinite(r->cost) || !isfinite(r->max_violation)) {
+        memset(r->du, 0, sizeof r->du);
+        r->error = RMPC_ERR_COMMAND_NOT_FINITE;
+        return RMPC_INTERNAL_ERROR;
+    }
+    if (n == 2) continue_plan(c, w0);
+    r->status = status;
+    int64_t t5 = rmpc_now_ns();
+    r->ns[RMPC_PHASE_MODEL] = t1 - t0;
+    r->ns[RMPC_PHASE_GAINS] = (t2 - t1) + (t_ml - t_check);
+    r->ns[RMPC_PHASE_COST_MATRIX] = t3 - t_ml;
+    r->ns[RMPC_PHASE_CONSTRAINTS] = (t_check - t2) + (t4 - t3);
+    r->ns[RMPC_PHASE_QP] = t5 - t4;
+    return status == RMPC_STATUS_OPTIMAL_CONSTRAINED ? RMPC_OK : RMPC_RECOVERED;
+}

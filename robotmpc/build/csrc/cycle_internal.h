@@ -1,0 +1,115 @@
+/* cycle_internal.h -- what the two halves of a generated control cycle share (robotmpc).
+ *
+ * robotmpc.build.cycle_codegen copies this header and csrc/context.c, csrc/cycle.c
+ * into each cycle library (as <prefix>_cycle_internal.h, <prefix>_context.c,
+ * <prefix>_cycle.c), pointing the include below at the library's generated
+ * <prefix>_layout.h: the sizes, the layout, the generated functions' names and
+ * the table of the embedded OSQP instances. The public API is <prefix>_cycle.h.
+ *
+ * context.c: a context's life (create, destroy, reset, the tail) and the
+ *            solver state contexts of one library share in turn.
+ * cycle.c:   one cycle, step for step as the Python reference.
+ * answer.c:  the QP's answer checked, re-solved once or recovered.
+ * mpc.c:     the full-MPC peer's QP (the benchmark's reference).
+ * Each .c file defines _POSIX_C_SOURCE before including this header.
+ */
+#ifndef RMPC_CYCLE_INTERNAL_H
+#define RMPC_CYCLE_INTERNAL_H
+#include <math.h>
+#include <time.h>
+
+#include "RMPC_LAYOUT_H"
+
+#define NX RMPC_NX
+#define NU RMPC_NU
+#define N RMPC_N
+#define ROWS RMPC_ROWS
+#define NV2 (2 * NX) /* the split [w; z] */
+/* Steps predicted: x_1 .. x_N need N + 1 with state bounds. */
+#define NPRED (RMPC_SB ? N + 1 : N)
+#define NBLOCKS ((NPRED + RMPC_BLOCK - 1) / RMPC_BLOCK)
+#define PRED (NBLOCKS * RMPC_BLOCK)
+#define RIDGE 1e-10
+#define REFINE_EPS 1e-10
+
+RMPC_CONTEXT {
+    rmpc_settings s;
+    double R_ml[NU * NU];
+    int has_tail;
+    double tail[NX];
+    /* work arrays, reused every cycle */
+    double A[NX * NX], B[NX * NU];
+    double K[NU * NX], P[NX * NX], res[2];
+    double K_ml[NU * NX], P_ml[NX * NX], res_ml[2];
+    double Pc[NV2 * NV2], res_c[4];
+    double V[NV2 * 3], Vw[NV2 * 3], Vn[NV2 * 3];
+    double DU[2 * PRED * 3], DX[NX * PRED * 3];
+    double du_lq[NU * PRED], dx_lq[NX * PRED], w[NX], wn[NX];
+    double lo_raw[ROWS], hi_raw[ROWS], lo[ROWS], hi[ROWS], G[ROWS * 2];
+    double Gq[ROWS * 2], loq[ROWS], hiq[ROWS];
+    unsigned char live[ROWS]; /* 1: the row can bind somewhere on the simplex */
+    double H[4], f[2], J0;
+    double qx[RMPC_MAX_NV], qy[RMPC_MAX_M], qd[4];
+    int qi[4];
+    /* the deadline (Python: _Interpolating._solve): this cycle's QP budget in
+       budgeted iteration-nanoseconds, its start, and whether it cut a solve */
+    int64_t budget_ns, t_cycle;
+    int deadline_hit;
+    int qx_fresh; /* qx is the last solve call's finite point (Python: sol.theta is not None) */
+    int n; /* interpolation parameters: 0 (LQ, MPC), 1 (LM), 2 (LMT) */
+    /* the full-MPC peer's QP data (RMPC_MPC): P with Q and R filled in at
+       creation, A with its identity entries, the bounds */
+    double mpc_P[RMPC_MPC_NNZ_P], mpc_Px[RMPC_MPC_NNZ_P], mpc_Ax[RMPC_MPC_NNZ_A];
+    double mpc_l[RMPC_MPC_M], mpc_u[RMPC_MPC_M];
+    unsigned char* state[RMPC_N_QP]; /* this context's copy of each QP instance's solver state */
+};
+
+/* Internal to the library (hidden), named with its prefix all the same. */
+#define RMPC_HIDDEN __attribute__((visibility("hidden")))
+
+static inline int rmpc_all_finite(const double* v, int n) {
+    if (!v) return 0;
+    for (int i = 0; i < n; ++i)
+        if (!isfinite(v[i])) return 0;
+    return 1;
+}
+
+static inline int64_t rmpc_now_ns(void) {
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    return (int64_t)t.tv_sec * 1000000000LL + t.tv_nsec;
+}
+
+/* y = M v, M (rows x cols) row-major */
+static inline void rmpc_matvec(const double* M, const double* v, int rows, int cols, double* y) {
+    for (int i = 0; i < rows; ++i) {
+        double s = 0.0;
+        for (int j = 0; j < cols; ++j) s += M[i * cols + j] * v[j];
+        y[i] = s;
+    }
+}
+
+/* answer.c: the horizon rows' largest violation and the cost at theta; one
+ * solve of QP instance q (1 if it gave a finite point); the policy's choice
+ * when no candidate is feasible; the checked answer of a solve. */
+RMPC_HIDDEN double RMPC_FN(violation)(const RMPC_CONTEXT* c, const double* th);
+RMPC_HIDDEN double RMPC_FN(cost)(const RMPC_CONTEXT* c, const double* th);
+RMPC_HIDDEN int RMPC_FN(qp_solve)(RMPC_CONTEXT* c, int q, int* status);
+RMPC_HIDDEN void RMPC_FN(infeasible)(RMPC_CONTEXT* c, int compact, double* th, rmpc_result* r);
+RMPC_HIDDEN int RMPC_FN(accept)(RMPC_CONTEXT* c, int q, int compact, int finite, int status, double* th,
+                                rmpc_result* r);
+/* cycle.c: the cycle once its inputs are checked (entry.c) and, from (x, u_prev), linearised. */
+RMPC_HIDDEN int RMPC_FN(finish)(RMPC_CONTEXT* c, const double* dx, const double* U, const double* X, rmpc_result* r,
+                                int64_t t0, int64_t t1);
+/* mpc.c: the MPC peer's cycle once (A, B), K_LQ and P_LQ are in the context. */
+RMPC_HIDDEN int RMPC_FN(finish_mpc)(RMPC_CONTEXT* c, const double* dx, const double* U, rmpc_result* r, int64_t t0,
+                                    int64_t t1, int64_t t2);
+
+/* context.c: the QP instances' state (see there). Hold the lock around any
+ * use of an instance; acquire makes the instance's globals this context's. */
+RMPC_HIDDEN void RMPC_FN(qp_lock)(void);
+RMPC_HIDDEN void RMPC_FN(qp_unlock)(void);
+RMPC_HIDDEN void RMPC_FN(qp_acquire)(RMPC_CONTEXT* c, int q);
+RMPC_HIDDEN void RMPC_FN(qp_restore_pristine)(RMPC_CONTEXT* c, int q);
+
+#endif

@@ -1,0 +1,232 @@
+"""Where the generated code lives, and its build on first use.
+
+Resolution order of the generated-code directory (`generated_directory`):
+
+1. the ``directory=`` argument;
+2. ``$ROBOTMPC_GENERATED_DIR``;
+3. the checkout's ``generated/`` when robotmpc runs from a source tree
+   (a ``pyproject.toml`` and ``codegen/generate.py`` beside the package);
+4. the per-user cache, ``platformdirs.user_cache_dir("robotmpc")/<key>``,
+   one subdirectory per description (`cache_key`: the describing modules,
+   the CasADi and OSQP versions), so two robotmpc versions never share a
+   build.
+
+`load_or_build` is the loader every compiled object goes through: it loads
+the library through the manifest's guard (`robotmpc.build.manifest.load_library`)
+and, when there is no valid build and ``build="auto"`` (the default), builds
+it -- the same describe -> generate -> build -> manifest path as
+``robotmpc codegen`` -- under a file lock in that directory, so that two
+processes starting at once build once and neither reads a half-written
+object, and logs one line saying what it built and how long it took. A stale
+or foreign object is never used: under ``"auto"`` it is rebuilt (logged),
+under ``"never"`` (for real-time deployments that must not compile at start)
+it is refused with the guard's error. A failed build names the compiler.
+
+Damage, under ``"auto"``: a missing, truncated, empty, edited, foreign or
+another machine's object, a missing or edited source, an entry lacking a
+field is rebuilt; a damaged manifest (invalid JSON, another schema) is set
+aside as ``manifest.json.damaged`` and rebuilt; a directory or an unreadable
+file where a file of the build belongs (`robotmpc.build.manifest.UnusableFileError`)
+is refused, since no build could replace it. A build also removes the
+leftovers of builds killed in that directory (`remove_leftovers`).
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import logging
+import os
+import shutil
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from .paths import REPO_ROOT, cache_directory, cache_key, checkout_root, default_directory, generated_directory
+
+BUILD_POLICIES = ("auto", "never")
+# A build's temporary files older than this are leftovers of a killed build.
+LEFTOVER_AGE_S = 3600.0
+_log = logging.getLogger("robotmpc")
+
+
+def check_build_policy(build: str) -> str:
+    """``build`` if it is one of `BUILD_POLICIES`, else a ValueError.
+
+    Parameters
+    ----------
+    build : str
+        ``"auto"`` or ``"never"``.
+    """
+    if build not in BUILD_POLICIES:
+        raise ValueError(f"build must be one of {BUILD_POLICIES}, got {build!r}")
+    return build
+
+
+def _compiler_check(cc: str) -> None:
+    if shutil.which(cc) is None:
+        raise BuildError(
+            f"building the generated C needs a C compiler: looked for {cc!r} on PATH and found none "
+            f"(install gcc, or set $CC to one), or use a directory that holds a build "
+            f"($ROBOTMPC_GENERATED_DIR)"
+        )
+
+
+class BuildError(RuntimeError):
+    """A first-use build that could not run (no compiler, a failed compile)."""
+
+
+def load_or_build(
+    prefix: str,
+    kind: str,
+    parameters: dict,
+    directory: str | Path | None,
+    build: str,
+    builder: Callable[[Path, str], object] | None,
+    what: str,
+):
+    """Load a generated library, building it first when allowed.
+
+    Parameters
+    ----------
+    prefix, kind, parameters
+        As `robotmpc.build.manifest.load_library`.
+    directory : path or None
+        Resolved by `generated_directory`.
+    build : {"auto", "never"}
+    builder : callable or None
+        ``builder(directory, cc)`` builds the library (None: this library is
+        never built on first use, e.g. a controller layout ``robotmpc
+        codegen`` does not build; the guard's error is raised as it is).
+    what : str
+        What is built, for the log line.
+
+    Returns
+    -------
+    (ctypes.CDLL, dict)
+        The library and its manifest entry.
+    """
+    from filelock import FileLock
+
+    from .manifest import GeneratedCodeError, UnusableFileError, load_library
+
+    check_build_policy(build)
+    d, origin = generated_directory(directory)
+    try:
+        return load_library(prefix, kind, parameters, d)
+    except UnusableFileError:
+        raise  # no build could replace it: a person must
+    except GeneratedCodeError as exc:
+        if build == "never" or builder is None:
+            raise
+        first = exc
+    d.mkdir(parents=True, exist_ok=True)
+    with FileLock(str(d / ".robotmpc-build.lock")):
+        try:
+            return load_library(prefix, kind, parameters, d)  # another process built it while we waited
+        except UnusableFileError:
+            raise
+        except GeneratedCodeError:
+            pass
+        cc = os.environ.get("CC", "gcc")
+        _compiler_check(cc)
+        _prepare(d)
+        t0 = time.perf_counter()
+        try:
+            builder(d, cc)
+        except (OSError, RuntimeError) as exc:
+            raise BuildError(f"building {what} into {d} with {cc!r} failed: {exc}") from exc
+        reason = (
+            "no build was there" if type(first).__name__ == "NotBuiltError" else f"the build there was refused: {first}"
+        )
+        _log.warning(
+            "robotmpc: built %s into %s (%s) in %.1f s (first use: %s)",
+            what,
+            d,
+            origin,
+            time.perf_counter() - t0,
+            reason,
+        )
+    return load_library(prefix, kind, parameters, d)
+
+
+def set_aside_damaged(directory: Path) -> Path | None:
+    """Rename a damaged manifest.json to manifest.json.damaged (replacing an
+    older one) so that a build can write a new one; the libraries it listed
+    are then unlisted and rebuilt when asked for. Call it under the build lock.
+
+    Parameters
+    ----------
+    directory : Path
+        The generated-code directory.
+
+    Returns
+    -------
+    Path or None
+        Where it went, or None when the manifest is readable (or absent).
+    """
+    from .manifest import DamagedManifestError, read_manifest
+
+    try:
+        read_manifest(directory)
+    except DamagedManifestError:
+        aside = Path(directory) / "manifest.json.damaged"
+        os.replace(Path(directory) / "manifest.json", aside)
+        return aside
+    return None
+
+
+def remove_leftovers(directory: Path, age_s: float = LEFTOVER_AGE_S) -> list[Path]:
+    """Remove what builds killed in ``directory`` left behind: the compile's
+    temporary directories (``tmp*`` holding only objects and a half-linked
+    library, `robotmpc.build.codegen.compile_library`) and the manifest's temporary
+    files (``.manifest.*``), untouched for ``age_s`` seconds (so a build still
+    running, even one not under the lock, keeps its own). Call it under the
+    build lock. Nothing else is touched; they are never loaded either way.
+
+    Parameters
+    ----------
+    directory : Path
+        The generated-code directory.
+    age_s : float
+        How long a leftover must have been untouched [s].
+
+    Returns
+    -------
+    list of Path
+        What was removed.
+    """
+    removed = []
+    cutoff = time.time() - age_s
+    for path in sorted(Path(directory).glob("tmp*")) + sorted(Path(directory).glob(".manifest.*")):
+        try:
+            if path.is_symlink() or path.lstat().st_mtime > cutoff:
+                continue
+            if path.is_dir():
+                inside = list(path.iterdir())
+                if not all(p.is_file() and not p.is_symlink() and p.suffix in (".o", ".so") for p in inside):
+                    continue
+                if any(p.lstat().st_mtime > cutoff for p in inside):
+                    continue
+                for p in inside:
+                    p.unlink()
+                path.rmdir()
+            elif path.name.startswith(".manifest.") and path.is_file():
+                path.unlink()
+            else:
+                continue
+        except OSError:
+            continue  # removed meanwhile, or not ours to remove
+        removed.append(path)
+    return removed
+
+
+def _prepare(d: Path) -> None:
+    """Under the build lock, before a build: a damaged manifest set aside, a
+    killed build's leftovers removed, each logged."""
+    aside = set_aside_damaged(d)
+    if aside is not None:
+        _log.warning("robotmpc: set the damaged manifest of %s aside as %s; rebuilding what is asked for", d, aside)
+    removed = remove_leftovers(d)
+    if removed:
+        _log.warning("robotmpc: removed %d leftovers of killed builds from %s", len(removed), d)

@@ -1,0 +1,368 @@
+"""The per-cycle pipeline every controller shares: inputs, model, gains.
+
+`Controller` checks a cycle's inputs, linearises the arm at (x_k, u_{k-1})
+(or takes a given model), solves the LQ Riccati equation and hands the rest
+to its subclass's ``_finish`` (`robotmpc.control.interpolation`: LQ, LM,
+LMT; `robotmpc.control.mpc`: the full-MPC peer). It also owns the state
+a controller keeps between cycles (the tail, the QP warm starts) and its
+`reset` and `warm_up`.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from ..build.arm import Arm
+from ..build.manifest import NotBuiltError
+from ..model.contract import DEVIATION_BOUND, MODEL_BOUND, STATE_BOUND, TORQUE_BOUND, InputError, real_array
+from ..model.params import ArmParams
+from ..problem.config import ControllerConfig, InfeasibilityPolicy
+from ..problem.layout import NU, NX, QP_ROW_SLOTS
+from ..problem.qp import SimplexQP
+from .cycle_c import CONTROLLER_IDS, FALLBACK_ERRORS, CCycle, CycleError
+from .linalg import CycleLinearAlgebra
+from .result import ControlResult, ControlStatus
+
+BACKENDS = ("c", "python")  # where a cycle runs: the generated C, or this pipeline
+_clock = time.perf_counter_ns
+
+
+def _caller_level() -> int:
+    """The stack level of the first frame outside robotmpc.control (the
+    user's constructor call, through subclasses' __init__)."""
+    import sys
+
+    frame, level = sys._getframe(1), 1
+    while frame is not None and frame.f_globals.get("__name__", "").startswith("robotmpc.control"):
+        frame, level = frame.f_back, level + 1
+    return level
+
+
+def _vector(name: str, value, shape, bound=None) -> np.ndarray:
+    return real_array(name, value, shape, bound)
+
+
+def _model_pair(model):
+    if not isinstance(model, (tuple, list)) or len(model) != 2:
+        raise InputError("model", f"must be a pair (A (4, 4), B (4, 2)), got {type(model).__name__}")
+    return model
+
+
+class Controller:
+    """Common pipeline of the three controllers (use `LQ`, `LM` or `LMT`).
+
+    Parameters
+    ----------
+    config : ControllerConfig, optional
+        Paper defaults if omitted.
+    arm : Arm, optional
+        Used to linearise when `compute` is given ``x`` and ``u_prev``
+        rather than ``model``.
+    linalg : CycleLinearAlgebra, optional
+        Share one between controllers (its own ``tol`` then applies, not
+        ``config.riccati_tol``); loaded from ``directory`` otherwise.
+    directory : path, optional
+        Generated-code directory.
+    backend : {"c", "python"}, optional
+        ``"c"``: each cycle is one call into the generated C cycle
+        (`robotmpc.control.cycle_c`), linearised at ``x``, ``u_prev``
+        (needs ``arm``, a compiled `robotmpc.Arm`: the C linearises the
+        arm's parameters itself) or on a given ``model``. Its library is
+        built per arm (the paper's when ``arm`` is omitted) and layout
+        (horizon, state bounds, policy, OSQP settings): ``make codegen``
+        builds the paper's, `robotmpc.build.cycle_codegen.build_cycle` any other.
+        When none is built for this arm and layout the controller warns
+        (RuntimeWarning, with how to build it) and runs the Python pipeline,
+        which gives the same answers; ``backend`` then reads ``"python"``.
+        A stale, edited or foreign build is refused (GeneratedCodeError). A
+        cycle whose Riccati or Stein solve the C cannot converge is handed
+        to the Python pipeline, which has scipy to fall back on (counted in
+        ``c_fallbacks``; the plan carries over both ways).
+        ``"python"``: this pipeline, the readable reference.
+        Omitted: ``"c"``, unless ``arm`` is a model of your own (not an
+        `Arm`: its ``linearize`` is what you want called) or ``linalg`` is
+        not a `CycleLinearAlgebra`; only the Python pipeline calls those.
+    """
+
+    name = "base"
+    n_params = 0  # interpolation parameters
+
+    def __init__(
+        self,
+        config: ControllerConfig | None = None,
+        arm: Arm | None = None,
+        linalg: CycleLinearAlgebra | None = None,
+        directory: str | Path | None = None,
+        backend: str | None = None,
+    ):
+        self.config = config if config is not None else ControllerConfig()
+        if not isinstance(self.config, ControllerConfig):
+            raise TypeError("config must be a ControllerConfig")
+        self.arm = arm
+        own_model = arm is not None and not isinstance(arm, Arm)
+        if backend is None:
+            own_linalg = linalg is not None and not isinstance(linalg, CycleLinearAlgebra)
+            backend = "python" if own_model or own_linalg else "c"
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+        self.backend = backend
+        self._cycle = None
+        self.c_fallbacks = 0  # C cycles handed to the Python pipeline (Riccati not converged in C)
+        if backend == "c":
+            if self.name not in CONTROLLER_IDS:
+                raise ValueError(f"backend 'c': {self.name} has no C cycle")
+            if own_model:
+                raise ValueError(
+                    f"backend 'c' linearises the arm in C from its parameters: give a robotmpc.Arm, not "
+                    f"a {type(arm).__name__} (or backend='python', which calls its linearize)"
+                )
+            params = arm.params if arm is not None else ArmParams()
+            # The arm's build directory holds its cycles too (the linear algebra stays where directory says).
+            cycle_dir = directory if directory is not None or arm is None else getattr(arm, "directory", None)
+            try:
+                self._cycle = CCycle(params, self.name, self.config, cycle_dir, getattr(arm, "build", "auto"))
+            except NotBuiltError:
+                # Same answers (tests/test_cycle_c_equivalence.py), only slower: say so.
+                warnings.warn(
+                    f"{self.name}: no C cycle is built for this arm and controller layout (horizon "
+                    f"{self.config.horizon}, policy {self.config.policy.value}, state bounds "
+                    f"{'on' if self.config.has_state_bounds else 'off'}); running the Python pipeline, "
+                    f"which gives the same answers. Build it with robotmpc.build.cycle_codegen.build_cycle("
+                    f"arm.params, config, directory)",
+                    RuntimeWarning,
+                    stacklevel=_caller_level(),
+                )
+                self.backend = "python"
+        self.linalg = (
+            linalg
+            if linalg is not None
+            else CycleLinearAlgebra(directory, tol=self.config.riccati_tol, build=getattr(arm, "build", "auto"))
+        )
+        c = self.config
+        self._R_ml = c.R * c.ml_factor
+        self._u_max = c.u_max.tolist()
+        N = c.horizon
+        self._rows = 2 * N + (4 * N if c.has_state_bounds else 0)
+        if self.n_params:
+            # Two OSQP instances, both set up once: a compact one with a few
+            # row slots, used whenever the rows that can bind (see _finish)
+            # fit in them -- on the paper scenarios at most 7 of 100 can --
+            # and the full one for the rest. Same problem, far less work per
+            # ADMM iteration and factorisation.
+            self._slots = min(QP_ROW_SLOTS, self._rows)
+            self._G_slots = np.zeros((self._slots, self.n_params))
+            self._lo_slots = np.full(self._slots, -np.inf)
+            self._hi_slots = np.full(self._slots, np.inf)
+            self._qp_small = SimplexQP(self.n_params, self._slots, c.osqp)
+            self._qp = SimplexQP(self.n_params, self._rows, c.osqp)
+            self._active_qp = self._qp
+            soft = c.policy is InfeasibilityPolicy.SOFT
+            self._soft = SimplexQP(self.n_params, self._rows, c.osqp, soft_penalty=c.soft_penalty) if soft else None
+            self._soft_small = (
+                SimplexQP(self.n_params, self._slots, c.osqp, soft_penalty=c.soft_penalty) if soft else None
+            )
+        # Workspace reused every cycle.
+        self._V = np.zeros((2 * NX, 3))
+        self._lo = np.empty(self._rows)
+        self._hi = np.empty(self._rows)
+        self._c = np.empty(self._rows)
+        self._G = np.empty((self._rows, max(self.n_params, 1)))
+        # The pure candidates: LQ, ML (LM); LQ, tail, ML (LMT).
+        self._vertices = {
+            0: np.zeros((1, 0)),
+            1: np.array([[0.0], [1.0]]),
+            2: np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]),
+        }[self.n_params]
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the previous plan (tail) and every QP solver's state before
+        a new run (each OSQP instance is set up anew; in C, restored to its
+        initial state), so that a reset controller is a fresh one, bit for
+        bit, and a run does not depend on what came before it."""
+        self._tail = None
+        for qp in self._qp_instances():
+            qp.rebuild()  # set up anew: a reset controller is a fresh one, bit for bit
+        if getattr(self, "_cycle", None) is not None:
+            self._cycle.reset()
+
+    def _qp_instances(self):
+        names = ("_qp_small", "_qp", "_soft_small", "_soft")
+        return [q for q in (getattr(self, n, None) for n in names) if q is not None]
+
+    def warm_up(self, attempts: int = 40) -> list[ControlStatus]:
+        """Run the code paths once on a synthetic problem, then `reset`.
+
+        The first cycle that needs the ML gain, P and the QP otherwise pays
+        for page faults and cold caches in the generated code and OSQP's
+        first solve (0.5-1 ms measured, against ~0.2 ms warm): call this
+        before the loop goes live, as a real-time application would.
+
+        The deviation is scaled up geometrically from tiny (the LQ plan
+        feasible) until a cycle needs the QP and a second one carries a tail,
+        then once more to an infeasible size.
+
+        Returns
+        -------
+        list of ControlStatus
+            The statuses of the warm-up cycles (for inspection).
+        """
+        c = self.config
+        # A stand-in model: two gravity-unstable double integrators over 10 ms.
+        A = np.eye(NX) + np.array([[0, 0.01, 0, 0], [0.4, 0, 0, 0], [0, 0, 0, 0.01], [0, 0, 0.4, 0]])
+        B = np.array([[0.0, 0.0], [0.01, -0.02], [0.0, 0.0], [-0.02, 0.07]])
+        U = np.zeros((c.horizon, NU))
+        X = np.zeros((c.horizon, NX)) if c.has_state_bounds else None
+        seen = []
+        constrained = 0
+        for scale in np.geomspace(1e-3, 1e3, attempts):
+            dx = np.minimum(scale, DEVIATION_BOUND)  # inside the input contract
+            r = self.compute(dx, U, model=(A, B), x_nominal=X)
+            seen.append(r.status)
+            if r.status is ControlStatus.OPTIMAL_CONSTRAINED:
+                constrained += 1
+                self.compute(dx, U, model=(A, B), x_nominal=X)  # again, with a tail
+            if constrained >= 2:
+                break
+        seen.append(self.compute(DEVIATION_BOUND.copy(), U, model=(A, B), x_nominal=X).status)
+        self.reset()
+        return seen
+
+    # ------------------------------------------------------------------ inputs
+    def _model(self, x, u_prev, model):
+        if model is not None:
+            A, B = _model_pair(model)
+            return _vector("A", A, (NX, NX), MODEL_BOUND), _vector("B", B, (NX, NU), MODEL_BOUND)
+        if self.arm is None:
+            raise InputError(
+                "model", "=(A, B) is needed, or construct the controller with an arm and give x and u_prev"
+            )
+        if x is None or u_prev is None:
+            raise InputError("x", "and u_prev are needed to linearise (or give model=(A, B))")
+        return self.arm.linearize(_vector("x", x, (NX,), STATE_BOUND), _vector("u_prev", u_prev, (NU,), TORQUE_BOUND))
+
+    def _bounds(self, u_nominal, x_nominal) -> None:
+        """lo/hi of the horizon rows on du_i (and dx_i), before the offset."""
+        c = self.config
+        N = c.horizon
+        if u_nominal is None:
+            raise InputError("u_nominal", f"({N}, {NU}) is needed by {self.name.upper()}")
+        U = _vector("u_nominal", u_nominal, (N, NU), TORQUE_BOUND)
+        lo, hi = self._lo, self._hi
+        np.subtract(-c.u_max, U, out=lo[: 2 * N].reshape(N, NU))
+        np.subtract(c.u_max, U, out=hi[: 2 * N].reshape(N, NU))
+        if c.has_state_bounds:
+            if x_nominal is None:
+                raise InputError("x_nominal", f"({N}, {NX}) is needed when state bounds are configured")
+            # Rows i = 1..N: x_0 is the measured state, which no (alpha,
+            # beta) can change, so a bound it already violates must not make
+            # every plan infeasible.
+            X = _vector("x_nominal", x_nominal, (N, NX), STATE_BOUND)
+            np.subtract(c.x_min, X, out=lo[2 * N :].reshape(N, NX))
+            np.subtract(c.x_max, X, out=hi[2 * N :].reshape(N, NX))
+
+    # ----------------------------------------------------------------- runtime
+    def _compute_c(self, dx, u_nominal, x, u_prev, model, x_nominal) -> ControlResult | None:
+        """The cycle in C, or None when the Python pipeline must take it over."""
+        try:
+            if model is None:
+                if self.arm is None:
+                    raise InputError(
+                        "model", "=(A, B) is needed, or construct the controller with an arm and give x and u_prev"
+                    )
+                if x is None or u_prev is None:
+                    raise InputError("x", "and u_prev are needed to linearise (or give model=(A, B))")
+                return self._cycle.cycle(dx, x, u_prev, u_nominal, x_nominal)
+            A, B = _model_pair(model)
+            return self._cycle.cycle_model(dx, A, B, u_nominal, x_nominal)
+        except CycleError as exc:
+            if exc.error not in FALLBACK_ERRORS:
+                raise FloatingPointError(str(exc)) from None
+        self.c_fallbacks += 1
+        return None
+
+    def compute(self, dx, u_nominal=None, *, x=None, u_prev=None, model=None, x_nominal=None) -> ControlResult:
+        """One control cycle.
+
+        Parameters
+        ----------
+        dx : array_like (4,)
+            State deviation ``x_k - x_N,k`` [rad, rad/s].
+        u_nominal : array_like (N, 2)
+            Nominal torques ``U_N,k .. U_N,k+N-1`` [N m] (N = config.horizon);
+            the horizon constraints are ``|U_N,k+i + du_i| <= u_max``. LQ
+            reads only its first row (for ``result.u``) and may be given None;
+            a window given is checked whole.
+        x, u_prev : array_like (4,), (2,), optional
+            Current state and last applied torque: the model is linearised
+            there (needs ``arm``).
+        model : (ndarray (4, 4), ndarray (4, 2)), optional
+            The discrete model to use instead (no linearisation).
+        x_nominal : array_like (N, 4), optional
+            Nominal states ``x_N,k+1 .. x_N,k+N`` (needed with state bounds,
+            which apply to the predicted states x_1 .. x_N).
+
+        Returns
+        -------
+        ControlResult
+
+        Raises
+        ------
+        robotmpc.model.contract.InputError
+            A ValueError naming the argument: a wrong shape or kind (strings,
+            bools, complex and object arrays are refused), NaN/inf, or a
+            magnitude outside the contract's bounds (`robotmpc.model.contract`:
+            |q| <= 3 pi rad, |dq| <= 50 rad/s per state entry, twice that
+            for ``dx``, torques <= 1e4 N m, model entries <= 1e6).
+        """
+        c = self.config
+        if u_nominal is not None and self.name == "lq":
+            # LQ reads only the first row, but a window it is handed is checked
+            # whole, as LM, LMT and the MPC check theirs.
+            u_nominal = _vector("u_nominal", u_nominal, (c.horizon, NU), TORQUE_BOUND)
+        if x_nominal is not None and not c.has_state_bounds:
+            # Not read without state bounds, but an input given is an input checked.
+            x_nominal = _vector("x_nominal", x_nominal, (c.horizon, NX), STATE_BOUND)
+        if self._cycle is not None:
+            res = self._compute_c(dx, u_nominal, x, u_prev, model, x_nominal)
+            if res is None:
+                # This cycle in Python, continuing the C context's plan.
+                self._tail = self._cycle.tail
+                try:
+                    res = self._compute_python(dx, u_nominal, x, u_prev, model, x_nominal)
+                finally:
+                    self._cycle.tail = self._tail
+        else:
+            res = self._compute_python(dx, u_nominal, x, u_prev, model, x_nominal)
+        return self._with_command(res, u_nominal)
+
+    def _with_command(self, res: ControlResult, u_nominal) -> ControlResult:
+        """``res`` with ``u``, the clipped total torque (on Python floats:
+        numpy's clip costs microseconds for two numbers). LM, LMT and the MPC
+        checked the whole window already; LQ, which ignores it, checks its
+        first row here."""
+        if u_nominal is None or res.u is not None:  # None, or the C cycle clipped it already
+            return res
+        row = u_nominal[0].tolist() if type(u_nominal) is np.ndarray else [float(v) for v in u_nominal[0]]
+        d0, d1 = res.du.tolist()
+        m0, m1 = self._u_max
+        u = np.array([min(max(row[0] + d0, -m0), m0), min(max(row[1] + d1, -m1), m1)])
+        object.__setattr__(res, "u", u)  # the result was made this call, not yet handed out
+        return res
+
+    def _compute_python(self, dx, u_nominal, x, u_prev, model, x_nominal) -> ControlResult:
+        t0 = _clock()
+        dx = _vector("dx", dx, (NX,), DEVIATION_BOUND)
+        A, B = self._model(x, u_prev, model)
+        t1 = _clock()
+        la, c = self.linalg, self.config
+        K_lq, P_lq = la.riccati(A, B, c.Q, c.R)
+        t2 = _clock()
+        return self._finish(dx, A, B, K_lq, P_lq, u_nominal, x_nominal, (t0, t1, t2))
+
+    def _finish(self, dx, A, B, K_lq, P_lq, u_nominal, x_nominal, ts) -> ControlResult:
+        raise NotImplementedError

@@ -1,0 +1,377 @@
+"""The C backend: one control cycle = one call into the generated cycle library.
+
+`CCycle` loads ``libcycle_<hash>.so`` (`robotmpc.build.cycle_codegen`, built by
+``make codegen`` for the paper's layout, or by
+`robotmpc.build.cycle_codegen.build_cycle` for any other) through the manifest's
+guard, creates one C context (allocated once, by C) and calls
+``<prefix>_cycle`` over preallocated buffers: the per-cycle cost from Python
+is one foreign call plus copying the inputs. The Python pipeline
+(`robotmpc.control.base`, `.interpolation`) stays the readable reference;
+``LQ/LM/LMT(..., backend="c")`` selects this one.
+"""
+
+from __future__ import annotations
+
+import ctypes
+from pathlib import Path
+
+import numpy as np
+import osqp
+
+from ..build.cycle_header import ARRAYS, result_fields, settings_fields
+from ..build.locate import load_or_build
+from ..model import contract
+from ..model.contract import InputError
+from ..model.params import ArmParams
+from .result import ControlResult, ControlStatus, fast_result, fast_times
+
+# rmpc_code, rmpc_arg, rmpc_error, rmpc_status (the C header's enums)
+OK, BAD_INPUT, RECOVERED, INTERNAL_ERROR = 0, 1, 2, 3
+ARGUMENTS = {
+    1: "context",
+    2: "settings",
+    3: "dx",
+    4: "x",
+    5: "u_prev",
+    6: "u_nominal",
+    7: "x_nominal",
+    8: "A",
+    9: "B",
+    10: "tail",
+}
+ERRORS = {
+    1: "the linearisation is not finite (state far outside the model's range?)",
+    2: "the Riccati solver did not converge",
+    3: "the computed command is not finite",
+    4: "the cost matrix's Stein solver did not converge",
+    5: "the horizon prediction is not finite",
+    10: "Q must be finite and symmetric",
+    11: "R must be finite, symmetric and positive definite",
+    12: "u_max must be finite and positive",
+    13: "a controller this library does not run (the MPC peer has no state bounds)",
+    14: "riccati_tol, simplex_tol and constraint_tol must be finite and positive",
+    15: "ml_factor must be finite and >= 1",
+    16: "x_min, x_max must be free of NaN with x_min < x_max",
+    17: "the input bounds must be finite and positive",
+    18: "deadline_us must be finite and >= 150, deadline_clock 0 or 1",
+    20: "out of memory",
+}
+BAD_NOT_FINITE, BAD_OUT_OF_BOUNDS = 1, 2  # rmpc_bad_reason
+STATUSES = [
+    ControlStatus.OPTIMAL_UNCONSTRAINED,
+    ControlStatus.OPTIMAL_CONSTRAINED,
+    ControlStatus.INFEASIBLE_RECOVERED,
+    ControlStatus.SOLVER_FAILED_RECOVERED,
+    ControlStatus.DEADLINE_FALLBACK,
+]
+CONTROLLER_IDS = {"lq": 0, "lm": 1, "lmt": 2, "mpc": 3}
+SOLVER_NOT_RUN, SOLVER_ERROR = -1, -2
+# The errors on which the Python pipeline, which has scipy to fall back on,
+# takes the cycle over (a C loop has no such fallback: it gets the code).
+ERR_MODEL, ERR_RICCATI, ERR_COMMAND, ERR_STEIN, ERR_PREDICTION = 1, 2, 3, 4, 5
+FALLBACK_ERRORS = (ERR_RICCATI, ERR_STEIN)
+_F64 = np.dtype(np.float64)
+_CTYPES = {"int32_t": ctypes.c_int32, "int64_t": ctypes.c_int64, "double": ctypes.c_double}
+
+
+class CycleError(RuntimeError):
+    """The C cycle returned no valid command (``RMPC_INTERNAL_ERROR``);
+    ``error`` is the C side's rmpc_error."""
+
+    def __init__(self, error: int, message: str):
+        super().__init__(message)
+        self.error = error
+
+
+def _ctypes_fields(fields):
+    return [(name, _CTYPES[ctype] * count if name in ARRAYS else _CTYPES[ctype]) for name, ctype, count, _ in fields]
+
+
+def _structs(nx: int, nu: int):
+    class Settings(ctypes.Structure):
+        _fields_ = _ctypes_fields(settings_fields(nx, nu))
+
+    class Result(ctypes.Structure):
+        _fields_ = _ctypes_fields(result_fields(nx, nu))
+
+    return Settings, Result
+
+
+def _status_name(value: int) -> str:
+    if value == SOLVER_ERROR:
+        return "error (OSQP rejected the data; its instance was reset)"
+    return osqp.SolverStatus(value).name
+
+
+class CCycle:
+    """One C context of the generated cycle for an arm, a layout and a controller.
+
+    Parameters
+    ----------
+    params : ArmParams
+        The controller's arm (its cycle library must be built).
+    controller : {"lq", "lm", "lmt", "mpc"}
+        The controller the context runs.
+    config : ControllerConfig
+        Its layout (horizon, state bounds, policy, OSQP settings) selects the
+        library; Q, R, u_max, ml_factor, the state bounds and the tolerances
+        are copied into the context.
+    directory : path, optional
+        Generated-code directory.
+
+    Raises
+    ------
+    GeneratedCodeError
+        If the cycle library is missing, stale or foreign.
+    ValueError
+        If the C side refuses the settings (the message names the field).
+    """
+
+    def __init__(
+        self, params: ArmParams, controller: str, config, directory: str | Path | None = None, build: str = "auto"
+    ):
+        from ..build.cycle_codegen import build_cycle, cycle_parameters, cycle_prefix, layout, layout_config
+
+        if controller not in CONTROLLER_IDS:
+            raise ValueError(f"controller must be one of {sorted(CONTROLLER_IDS)}, got {controller!r}")
+        prefix = cycle_prefix(params, config, controller)
+        parameters = cycle_parameters(params, config, controller)
+        # First-use builds cover the layouts `robotmpc codegen` builds (the paper's, with either
+        # policy), for any arm; another layout is built on request (build_cycle), not at start-up.
+        lay = parameters["layout"]
+        built_by_default = lay in [layout(type(config)(policy=p), controller) for p in ("saturate", "soft")]
+        builder = (lambda d, cc: build_cycle(params, layout_config(lay), d, cc)) if built_by_default else None
+        lib, entry = load_or_build(
+            prefix,
+            "cycle",
+            parameters,
+            Path(directory) if directory is not None else None,
+            build,
+            builder,
+            f"the control cycle in C ({controller}, {lay['policy']} policy)",
+        )
+        self._lib = lib
+        self.prefix = prefix
+        self.library = Path(lib._name)
+        nx, nu = entry["sizes"]["nx"], entry["sizes"]["nu"]
+        self.nx, self.nu, self.horizon = nx, nu, config.horizon
+        self.controller = controller
+        Settings, Result = _structs(nx, nu)
+        v = ctypes.c_void_p
+        fns = {
+            "create": ([ctypes.POINTER(Settings), ctypes.POINTER(v), ctypes.POINTER(ctypes.c_int32)], ctypes.c_int),
+            "destroy": ([v], None),
+            "reset": ([v], None),
+            "cycle": ([v] * 7, ctypes.c_int),
+            "cycle_model": ([v] * 7, ctypes.c_int),
+            "tail": ([v, v], ctypes.c_int),
+            "set_tail": ([v, v], ctypes.c_int),
+        }
+        for name, (argtypes, restype) in fns.items():
+            f = getattr(lib, f"{prefix}_{name}")
+            f.argtypes, f.restype = argtypes, restype
+            setattr(self, f"_{name}", f)
+        s = Settings()
+        s.controller = CONTROLLER_IDS[controller]
+        s.Q[:] = np.ascontiguousarray(config.Q, dtype=float).ravel().tolist()
+        s.R[:] = np.ascontiguousarray(config.R, dtype=float).ravel().tolist()
+        s.u_max[:] = np.asarray(config.u_max, dtype=float).tolist()
+        if config.has_state_bounds:
+            s.x_min[:] = np.asarray(config.x_min, dtype=float).tolist()
+            s.x_max[:] = np.asarray(config.x_max, dtype=float).tolist()
+        s.ml_factor = float(config.ml_factor)
+        s.riccati_tol = float(config.riccati_tol)
+        s.simplex_tol = float(config.osqp.simplex_tol)
+        s.constraint_tol = float(config.osqp.constraint_tol)
+        # The input contract's bounds (robotmpc.model.contract), checked by the C with the finiteness.
+        s.state_bound[:] = contract.STATE_BOUND.tolist()
+        s.deviation_bound[:] = contract.DEVIATION_BOUND.tolist()
+        s.torque_bound = contract.TORQUE_BOUND
+        s.model_bound = contract.MODEL_BOUND
+        s.deadline_us = float(config.deadline_us)
+        s.deadline_clock = 1 if config.deadline_clock else 0
+        self._bounds = {
+            "dx": contract.DEVIATION_BOUND,
+            "x": contract.STATE_BOUND,
+            "x_nominal": contract.STATE_BOUND,
+            "u_prev": contract.TORQUE_BOUND,
+            "u_nominal": contract.TORQUE_BOUND,
+            "A": contract.MODEL_BOUND,
+            "B": contract.MODEL_BOUND,
+        }
+        ctx, err = ctypes.c_void_p(), ctypes.c_int32(0)
+        code = self._create(ctypes.byref(s), ctypes.byref(ctx), ctypes.byref(err))
+        if code != OK:
+            raise ValueError(f"the C cycle refused the {controller} settings: {ERRORS.get(err.value, err.value)}")
+        self._ctx = ctx
+        # Preallocated buffers and their addresses: one copy in, one call.
+        self._dx, self._x, self._u_prev = np.zeros(nx), np.zeros(nx), np.zeros(nu)
+        self._A, self._B = np.zeros((nx, nx)), np.zeros((nx, nu))
+        self._U = np.zeros((config.horizon, nu))
+        self._X = np.zeros((config.horizon, nx))
+        self._tail_buf = np.zeros(nx)
+        self._result = Result()
+        self._du = np.ctypeslib.as_array(self._result.du)  # a view of the result's du
+        self._u = np.ctypeslib.as_array(self._result.u)  # and of the clipped torque it implies
+        r = ctypes.addressof(self._result)
+        self._args = [
+            ctx.value,
+            self._dx.ctypes.data,
+            self._x.ctypes.data,
+            self._u_prev.ctypes.data,
+            self._U.ctypes.data,
+            self._X.ctypes.data,
+            r,
+        ]
+        self._model_args = [
+            ctx.value,
+            self._dx.ctypes.data,
+            self._A.ctypes.data,
+            self._B.ctypes.data,
+            self._U.ctypes.data,
+            self._X.ctypes.data,
+            r,
+        ]
+        self._solver_names: dict[tuple, str] = {}
+        self._uses_window = controller != "lq"
+        self._uses_states = controller != "lq" and config.has_state_bounds
+
+    def __del__(self):
+        ctx = getattr(self, "_ctx", None)
+        if ctx is not None and ctx.value:
+            self._destroy(ctx)
+            self._ctx = None
+
+    def reset(self) -> None:
+        """Forget the plan and the QP solver state: as freshly created."""
+        self._reset(self._ctx)
+
+    @property
+    def tail(self) -> np.ndarray | None:
+        """LMT's tail (4,), or None when there is none."""
+        if self._tail(self._ctx, self._tail_buf.ctypes.data):
+            return self._tail_buf.copy()
+        return None
+
+    @tail.setter
+    def tail(self, value) -> None:
+        if value is None:
+            self._set_tail(self._ctx, None)
+            return
+        buf = self._tail_buf
+        buf[...] = contract.real_array("tail", value, (self.nx,))
+        if self._set_tail(self._ctx, buf.ctypes.data) != OK:
+            raise InputError("tail", "contains NaN or inf")
+
+    def _load(self, name, buf, value) -> None:
+        if type(value) is np.ndarray and value.dtype is _F64 and value.shape == buf.shape:
+            buf[...] = value  # the common case, without the conversions below (they cost microseconds)
+            return
+        # Kinds and shapes by the contract; finiteness and magnitudes by the C.
+        buf[...] = contract.real_array(name, value, buf.shape)
+
+    def _window(self, u_nominal, x_nominal) -> None:
+        if not self._uses_window:
+            # LQ ignores the window, but its first row gives the command's
+            # total torque (result.u, checked by the C: NaN when not valid).
+            if u_nominal is None:
+                self._U[0] = np.nan
+            elif (
+                type(u_nominal) is np.ndarray
+                and u_nominal.dtype is _F64
+                and u_nominal.ndim == 2
+                and u_nominal.shape[1] == self.nu
+            ):
+                self._U[0] = u_nominal[0]
+            else:
+                self._U[0] = np.nan  # the Python side checks it (Controller._with_command)
+            return
+        if self._uses_window:
+            if u_nominal is None:
+                raise InputError("u_nominal", f"({self.horizon}, {self.nu}) is needed by {self.controller.upper()}")
+            self._load("u_nominal", self._U, u_nominal)
+        if self._uses_states:
+            if x_nominal is None:
+                raise InputError("x_nominal", f"({self.horizon}, {self.nx}) is needed when state bounds are configured")
+            self._load("x_nominal", self._X, x_nominal)
+
+    def cycle(self, dx, x, u_prev, u_nominal=None, x_nominal=None) -> ControlResult:
+        """One C cycle linearised at (x, u_prev) (shapes as `Controller.compute`);
+        NaN/inf are refused by the C with the argument named (ValueError)."""
+        self._load("dx", self._dx, dx)
+        self._load("x", self._x, x)
+        self._load("u_prev", self._u_prev, u_prev)
+        self._window(u_nominal, x_nominal)
+        return self._answer(self._cycle(*self._args))
+
+    def cycle_model(self, dx, A, B, u_nominal=None, x_nominal=None) -> ControlResult:
+        """One C cycle on the given discrete model (A (4, 4), B (4, 2))."""
+        self._load("dx", self._dx, dx)
+        self._load("A", self._A, A)
+        self._load("B", self._B, B)
+        self._window(u_nominal, x_nominal)
+        return self._answer(self._cycle_model(*self._model_args))
+
+    def _answer(self, code: int) -> ControlResult:
+        r = self._result
+        if code == BAD_INPUT:
+            self._refused(r)
+        if code == INTERNAL_ERROR:
+            raise CycleError(r.error, f"C cycle: {ERRORS.get(r.error, r.error)}")
+        key = (r.solver_status, r.soft_status, r.soft_kept_candidate, r.status == 0)
+        solver = self._solver_names.get(key)
+        if solver is None:
+            solver = self._solver_names[key] = self._solver_name(*key)
+        ns = r.ns
+        u = self._u.copy()
+        if self.controller == "lq" and not all(v == v for v in u.tolist()):
+            u = None  # no valid first row given: the Python side says why, if one was given
+        return fast_result(
+            self._du.copy(),
+            r.alpha,
+            r.beta,
+            STATUSES[r.status],
+            r.cost,
+            r.max_violation,
+            solver,
+            r.qp_iterations,
+            fast_times(ns[0], ns[1], ns[2], ns[3], ns[4]),
+            u,
+        )
+
+    def _refused(self, r) -> None:
+        """The InputError the C's refusal stands for, worded as the contract's."""
+        name = ARGUMENTS.get(r.bad_argument, str(r.bad_argument))
+        if r.bad_reason == BAD_OUT_OF_BOUNDS:
+            buf = {
+                "dx": self._dx,
+                "x": self._x,
+                "u_prev": self._u_prev,
+                "u_nominal": self._U,
+                "x_nominal": self._X,
+                "A": self._A,
+                "B": self._B,
+            }[name]
+            contract.real_array(name, buf, buf.shape, self._bounds[name])  # raises, naming the element and bound
+        if r.bad_reason == BAD_NOT_FINITE:
+            raise InputError(name, "contains NaN or inf")
+        raise InputError(name, "was refused by the C cycle")
+
+    def _solver_name(self, solver_status: int, soft_status: int, kept: int, unconstrained: bool) -> str:
+        """The result's ``solver_status`` text (cached per combination by `_answer`)."""
+        if solver_status == SOLVER_NOT_RUN:
+            solver = (
+                "not-run"
+                if unconstrained or self.controller == "lq"
+                else "not-run (a row is infeasible on the whole simplex)"
+            )
+        else:
+            solver = _status_name(solver_status)
+        if soft_status != SOLVER_NOT_RUN:
+            solver += f"; soft: {_status_name(soft_status)}" + (", pure candidate kept" if kept else "")
+        return solver
+
+    @property
+    def last(self):
+        """The raw C result of the last cycle (live_rows, qp_instance, ...)."""
+        return self._result

@@ -1,0 +1,426 @@
+"""LQ, LM and LMT (paper section 5) on the shared pipeline of `.base`.
+
+All three work on deviations from the nominal trajectory, ``dx = x - x_N``,
+``du = u - U_N``. Each cycle (phases timed in `PhaseTimes`):
+
+model        (A, B) of the discrete arm at (x_k, u_{k-1}) (or given)
+gains        K_LQ and K_ML from two discrete Riccati equations (R and
+             R * ml_factor), by generated doubling iterations
+cost_matrix  P (8x8) of the two-mode prediction, ``J = [w; z]' P [w; z]``
+constraints  predicted du_i (and x_i) over the horizon for the candidate
+             splits, as rows linear in the interpolation parameters
+qp           the (alpha, beta) QP by OSQP, checked, with named recovery
+
+The LQ plan is checked first: when it meets every horizon constraint it is
+the optimum (see below), and the cycle ends there without K_ML, P or a QP.
+
+Interpolation (reading notes; one convention everywhere):
+
+* LM (eq. 10-13): ``w = (1 - alpha) dx``, ``z = alpha dx``; alpha is the ML
+  weight.
+* LMT (eq. 15): weights (1 - alpha - beta) on LQ, alpha on the tail, beta on
+  ML. The tail continues the previous plan, ``t = Phi_LQ,k-1 w_{k-1}`` (the
+  previous cycle's Phi: what that plan predicted for now), so
+  ``w = (1 - alpha - beta) dx + alpha t`` and ``z = dx - w``.
+
+The LQ plan (alpha = beta = 0) is the unconstrained optimum of J, so whenever
+it meets every horizon constraint it is returned as is, without a QP.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..problem.layout import DEADLINE_RESERVE_NS, TIE_REL, TIE_VIOL
+from ..problem.qp import MIN_ITER, QPSolution, Status
+from .base import NX, Controller, _clock
+from .result import ControlResult, ControlStatus, PhaseTimes
+
+# Statuses of a solve that ended by itself (not cut by its iteration cap).
+_FINISHED = (Status.OSQP_SOLVED, Status.OSQP_PRIMAL_INFEASIBLE, Status.OSQP_DUAL_INFEASIBLE)
+
+
+def cheapest(candidates, cost):
+    """The first of `candidates` whose cost is within `TIE_REL` of the least.
+
+    Parameters
+    ----------
+    candidates : list of ndarray, shape (n,)
+        Points of the simplex, in the fixed order of the recovery: the pure
+        candidates, OSQP's point, then the segments from each pure one.
+    cost : callable
+        theta -> J.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        The chosen point (one of `candidates`).
+    """
+    J = [cost(th) for th in candidates]
+    bar = min(J)
+    bar += TIE_REL * abs(bar)
+    return candidates[next(i for i, j in enumerate(J) if j <= bar)]
+
+
+class LQ(Controller):
+    """Unconstrained LQ: ``du = -K_LQ dx`` (eq. 9). Ignores the limits (the
+    actuator clips); its status is always optimal-unconstrained.
+
+    Parameters
+    ----------
+    config, arm, linalg, directory, backend
+        As `robotmpc.control.Controller`.
+    """
+
+    name = "lq"
+    n_params = 0
+
+    def _finish(self, dx, A, B, K_lq, P_lq, u_nominal, x_nominal, ts):
+        du = -K_lq @ dx
+        t3 = _clock()
+        t0, t1, t2 = ts
+        return ControlResult(
+            du,
+            0.0,
+            0.0,
+            ControlStatus.OPTIMAL_UNCONSTRAINED,
+            float(dx @ P_lq @ dx),
+            float("nan"),
+            "not-run",
+            0,
+            PhaseTimes(t1 - t0, t3 - t1, 0, 0, 0),
+        )
+
+
+class _Interpolating(Controller):
+    """LM and LMT: the (alpha, beta) QP over the horizon constraints."""
+
+    def _columns(self, dx) -> None:
+        """Fill V = [s0, S] with [w; z] = s0 + S th."""
+        raise NotImplementedError
+
+    def _after(self, A, B, K_lq, w0) -> None:
+        """Hook run with the chosen split (LMT stores its tail)."""
+
+    def _finish(self, dx, A, B, K_lq, P_lq, u_nominal, x_nominal, ts):
+        t0, t1, t2 = ts
+        self._t_cycle = t0
+        cfg, la, n = self.config, self.linalg, self.n_params
+        N = cfg.horizon
+        self._bounds(u_nominal, x_nominal)
+        lo_raw, hi_raw = self._lo, self._hi
+        # The LQ plan (alpha = beta = 0) first: it is the unconstrained
+        # optimum, so if it meets every horizon constraint it is the answer
+        # and neither the ML gain nor P is needed this cycle.
+        sb = cfg.has_state_bounds
+        n_pred = N + 1 if sb else N  # state rows need x_1 .. x_N
+        du_lq, dx_lq = la.lq_prediction(A, B, K_lq, dx, n_pred)
+        # (ndarray methods rather than np.all/np.max: the wrappers cost ~1 us
+        # each, and this path runs every cycle)
+        feasible = bool((du_lq[: 2 * N] >= lo_raw[: 2 * N]).all() and (du_lq[: 2 * N] <= hi_raw[: 2 * N]).all())
+        if feasible and sb:
+            feasible = bool((dx_lq[NX:] >= lo_raw[2 * N :]).all() and (dx_lq[NX:] <= hi_raw[2 * N :]).all())
+        if feasible:
+            t3 = _clock()
+            self._after(A, B, K_lq, dx)
+            return ControlResult(
+                -K_lq @ dx,
+                0.0,
+                0.0,
+                ControlStatus.OPTIMAL_UNCONSTRAINED,
+                float(dx @ P_lq @ dx),
+                0.0,
+                "not-run",
+                0,
+                PhaseTimes(t1 - t0, t2 - t1, 0, t3 - t2, 0),
+            )
+        t_check = _clock()
+        # The deadline's budget for this cycle's QP solves (see _solve).
+        self._budget_ns = int(cfg.deadline_us * 1e3) - DEADLINE_RESERVE_NS
+        self._deadline_hit = False
+
+        K_ml = la.riccati(A, B, cfg.Q, self._R_ml)[0]
+        t_ml = _clock()
+        P = la.cost_matrix(A, B, K_lq, K_ml, P_lq, cfg.Q, cfg.R)
+        t3 = _clock()
+
+        self._columns(dx)
+        V = self._V
+        DU, DX = la.prediction(A, B, K_lq, K_ml, V, n_pred)
+        rows_u = 2 * N
+        off, G = self._c, self._G
+        off[:rows_u] = DU[:rows_u, 0]
+        G[:rows_u] = DU[:rows_u, 1 : 1 + n]
+        if sb:
+            off[rows_u:] = DX[NX:, 0]
+            G[rows_u:] = DX[NX:, 1 : 1 + n]
+        lo = lo_raw - off
+        hi = hi_raw - off
+        t4 = _clock()
+
+        s0 = V[:, 0]
+        S = V[:, 1 : 1 + n]
+        PS = P @ S
+        H = 2.0 * (S.T @ PS)
+        f = 2.0 * (PS.T @ s0)
+        # A direction can be void (no tail yet: t = dx), leaving a flat
+        # valley. A relative 1e-10 ridge picks its minimum-norm point (alpha
+        # = 0 there) and changes nothing measurable elsewhere.
+        ridge = 1e-10 * max(float(H.trace()), 1e-300)
+        for i in range(n):
+            H[i, i] += ridge
+        J0 = float(s0 @ P @ s0)
+
+        def violation(th):
+            r = G @ th
+            return float(max(0.0, (lo - r).max(), (r - hi).max()))
+
+        def cost(th):
+            return J0 + float(f @ th) + 0.5 * float(th @ H @ th)
+
+        def toward(v, p):
+            """The cheapest point of the segment from the feasible v towards p
+            that keeps every row inside its bounds (the rows are linear in
+            theta: a ratio test, against the bounds themselves, so the point
+            is feasible with the tolerance to spare; the cost is a parabola
+            along it)."""
+            d = p - v
+            gv, gd = G @ v, G @ d
+            with np.errstate(divide="ignore", invalid="ignore"):
+                up = np.where(gd > 0, (hi - gv) / gd, np.inf)
+                down = np.where(gd < 0, (lo - gv) / gd, np.inf)
+            s = max(min(1.0, float(up.min()), float(down.min())), 0.0)
+            slope, curv = float((f + H @ v) @ d), float(d @ H @ d)
+            t = min(max(-slope / curv, 0.0), s) if curv > 0 else s
+            return v + t * d
+
+        # A row is linear in theta, so over the simplex it ranges between its
+        # values at the vertices (the pure candidates). That settles two
+        # things exactly and cheaply: a row whose range misses [lo, hi] makes
+        # the problem infeasible (no QP needed), and a row whose range lies
+        # inside [lo, hi] can never bind (its bounds go to +-inf for OSQP,
+        # which then converges on the few rows that matter).
+        at_vertices = G @ self._vertices.T
+        vmin, vmax = at_vertices.min(axis=1), at_vertices.max(axis=1)
+        live = ~((vmin >= lo) & (vmax <= hi))
+        self._qp_data = (H, f) + self._live_rows(G, lo, hi, live)
+        self._soft_note = ""
+        if (vmax < lo).any() or (vmin > hi).any():
+            sol = None
+            theta, status = self._infeasible(violation, cost), ControlStatus.INFEASIBLE_RECOVERED
+        else:
+            compact, G_q, lo_q, hi_q = self._qp_data[2:]
+            self._active_qp = self._qp_small if compact else self._qp
+            sol = self._solve(self._active_qp, H, f, G_q, lo_q, hi_q)
+            theta, status = self._accept(sol, violation, cost, toward)
+        if self._deadline_hit and status is not ControlStatus.OPTIMAL_CONSTRAINED:
+            status = ControlStatus.DEADLINE_FALLBACK
+        du = DU[0:2, 0] + DU[0:2, 1 : 1 + n] @ theta
+        w0 = V[:NX, 0] + V[:NX, 1 : 1 + n] @ theta
+        self._after(A, B, K_lq, w0)
+        alpha, beta = self._letters(theta)
+        J, viol = cost(theta), violation(theta)
+        t5 = _clock()  # the result's bookkeeping counts as QP time, so the phases sum to the cycle
+        solver_status = "not-run (a row is infeasible on the whole simplex)" if sol is None else sol.status.name
+        return ControlResult(
+            du,
+            alpha,
+            beta,
+            status,
+            J,
+            viol,
+            solver_status + self._soft_note,
+            0 if sol is None else sol.iterations,
+            PhaseTimes(
+                model=t1 - t0,
+                gains=(t2 - t1) + (t_ml - t_check),
+                cost_matrix=t3 - t_ml,
+                constraints=(t_check - t2) + (t4 - t3),
+                qp=t5 - t4,
+            ),
+        )
+
+    def _letters(self, theta) -> tuple[float, float]:
+        raise NotImplementedError
+
+    def _solve(self, qp, *data, refine: bool = False):
+        """One OSQP call within the deadline: capped at the iterations the
+        cycle's budget still pays for (`robotmpc.problem.qp.iteration_ns`),
+        or not made when fewer than MIN_ITER remain or (``deadline_clock``)
+        the cycle's clock has passed ``deadline_us``; either way the cycle is
+        marked, and ends in DEADLINE_FALLBACK unless an answer was accepted."""
+        cap = int(self._budget_ns // qp.iter_ns)
+        c = self.config
+        if cap < MIN_ITER or (c.deadline_clock and _clock() - self._t_cycle > c.deadline_us * 1e3):
+            self._deadline_hit = True
+            return QPSolution(None, 0.0, Status.OSQP_TIME_LIMIT_REACHED, 0)
+        sol = qp.refine(max_iter=cap) if refine else qp.solve(*data, max_iter=cap)
+        self._budget_ns -= sol.iterations * qp.iter_ns
+        if cap < qp.max_iter and sol.iterations >= cap and sol.status not in _FINISHED:
+            self._deadline_hit = True
+        return sol
+
+    # ------------------------------------------------------------ QP checking
+    def _project(self, theta):
+        """Nearest simplex point if theta is within tolerance of it, else None.
+
+        (On Python floats: for one or two numbers numpy's per-call overhead
+        is most of the cost, and this runs on every QP cycle.)
+        """
+        if theta is None:
+            return None
+        tol = self.config.osqp.simplex_tol
+        t = theta.tolist()
+        total = sum(t)
+        if min(t) < -tol or max(t) > 1.0 + tol or total > 1.0 + tol:
+            return None
+        p = [min(max(v, 0.0), 1.0) for v in t]
+        total = sum(p)
+        if total > 1.0:
+            p = [v / total for v in p]
+        return np.array(p)
+
+    def _accept(self, sol, violation, cost, toward):
+        tol = self.config.osqp.constraint_tol
+        theta = self._project(sol.theta)
+        if sol.status is Status.OSQP_SOLVED and theta is not None and violation(theta) <= tol:
+            return theta, ControlStatus.OPTIMAL_CONSTRAINED
+        if sol.status in (Status.OSQP_SOLVED, Status.OSQP_SOLVED_INACCURATE):
+            # Polishing failed and plain ADMM accuracy misses the checks: one
+            # tighter, warm-started OSQP solve usually settles it.
+            sol = self._solve(self._active_qp, refine=True)
+            theta = self._project(sol.theta)
+            if sol.status is Status.OSQP_SOLVED and theta is not None and violation(theta) <= tol:
+                return theta, ControlStatus.OPTIMAL_CONSTRAINED
+        # Anything else: gather the feasible candidates we can certify.
+        vertices = [v for v in self._vertices if violation(v) <= tol]
+        theta_ok = theta is not None and violation(theta) <= tol
+        feasible = vertices + ([theta] if theta_ok else [])
+        claimed_infeasible = sol.status in (Status.OSQP_PRIMAL_INFEASIBLE, Status.OSQP_PRIMAL_INFEASIBLE_INACCURATE)
+        if feasible:
+            if sol.theta is not None and not theta_ok:
+                # OSQP's last iterate (cut short, or not accurate enough) is not
+                # feasible, but points towards where the optimum lies: the best
+                # feasible point on the way there from each feasible vertex.
+                p = np.clip(sol.theta, 0.0, 1.0)
+                total = float(p.sum())
+                if total > 1.0:
+                    p = p / total
+                for v in vertices:
+                    q = toward(v, p)
+                    if violation(q) <= tol:
+                        feasible.append(q)
+            # Feasible after all (whatever OSQP said): the cheapest certified point.
+            return cheapest(feasible, cost), ControlStatus.SOLVER_FAILED_RECOVERED
+        chosen = self._infeasible(violation, cost)
+        status = ControlStatus.INFEASIBLE_RECOVERED if claimed_infeasible else ControlStatus.SOLVER_FAILED_RECOVERED
+        return chosen, status
+
+    def _live_rows(self, G, lo, hi, live):
+        """The rows OSQP must see: the live ones, packed into the compact
+        instance's slots when they fit (then ``compact`` is True), else all
+        rows with the idle ones freed."""
+        idx = np.flatnonzero(live)
+        n_live = idx.size
+        if n_live <= self._slots:
+            # Reused buffers (the soft solve reads them after the hard one).
+            G_q, lo_q, hi_q = self._G_slots, self._lo_slots, self._hi_slots
+            G_q[n_live:] = 0.0
+            lo_q[n_live:] = -np.inf
+            hi_q[n_live:] = np.inf
+            G_q[:n_live], lo_q[:n_live], hi_q[:n_live] = G[idx], lo[idx], hi[idx]
+            return True, G_q, lo_q, hi_q
+        return False, G, np.where(live, lo, -np.inf), np.where(live, hi, np.inf)
+
+    def _infeasible(self, violation, cost):
+        """The configured policy's choice when no candidate is feasible.
+
+        SATURATE: the least-bad pure candidate (smallest worst predicted
+        violation, ties within `TIE_VIOL` to the cheaper, as `cheapest`). SOFT: the slack QP's point, kept
+        whenever it is finite, in the simplex and violates less than that
+        candidate by more than `TIE_VIOL` (also when OSQP stopped early);
+        otherwise the candidate.
+        Either way `solver_status` says what the soft solve returned. The
+        soft solve starts cold every time (see `SimplexQP.cold_start`).
+        """
+        viol = [violation(th) for th in self._vertices]
+        least = min(viol) + TIE_VIOL
+        vertex = cheapest([th for th, v in zip(self._vertices, viol) if v <= least], cost)
+        if self._soft is None:
+            return vertex
+        H, f, compact, G_q, lo_q, hi_q = self._qp_data
+        soft = self._soft_small if compact else self._soft
+        # From a defined point (zero, OSQP's first rho), not from the last soft
+        # solve, which may be any earlier cycle: a solve the deadline cuts
+        # then depends on this cycle's data alone (benchmarks/soft_history.py).
+        soft.cold_start()
+        sol = self._solve(soft, H, f, G_q, lo_q, hi_q)
+        theta = self._project(sol.theta)
+        # (by more than TIE_VIOL: a soft point at the vertex, as OSQP rounds
+        # it, is the vertex, and the backends round it differently)
+        if theta is not None and violation(theta) < violation(vertex) - TIE_VIOL:
+            self._soft_note = f"; soft: {sol.status.name}"
+            return theta
+        self._soft_note = f"; soft: {sol.status.name}, pure candidate kept"
+        return vertex
+
+
+class LM(_Interpolating):
+    """LQ interpolated with the mean-level solution (eq. 10-13):
+    ``w = (1 - alpha) dx``, ``z = alpha dx``, 0 <= alpha <= 1.
+
+    Parameters
+    ----------
+    config, arm, linalg, directory, backend
+        As `robotmpc.control.Controller`.
+    """
+
+    name = "lm"
+    n_params = 1
+
+    def _columns(self, dx):
+        V = self._V
+        V[:NX, 0] = dx
+        V[NX:, 0] = 0.0
+        V[:NX, 1] = -dx
+        V[NX:, 1] = dx
+        V[:, 2] = 0.0
+
+    def _letters(self, theta):
+        return float(theta[0]), 0.0
+
+
+class LMT(_Interpolating):
+    """LQ, the previous plan's tail and mean level (eq. 15-18):
+    ``w = (1 - alpha - beta) dx + alpha t``, ``z = dx - w``, with
+    ``t = Phi_LQ,k-1 w_{k-1}``; alpha, beta >= 0, alpha + beta <= 1.
+    On the first cycle (or after `reset`) there is no plan and the tail
+    equals the LQ candidate, ``t = dx``.
+
+    Parameters
+    ----------
+    config, arm, linalg, directory, backend
+        As `robotmpc.control.Controller`.
+    """
+
+    name = "lmt"
+    n_params = 2
+
+    def _columns(self, dx):
+        t = dx if self._tail is None else self._tail
+        V = self._V
+        V[:NX, 0] = dx
+        V[NX:, 0] = 0.0
+        V[:NX, 1] = t - dx  # alpha: towards the tail
+        V[NX:, 1] = dx - t
+        V[:NX, 2] = -dx  # beta: towards mean level
+        V[NX:, 2] = dx
+
+    def _after(self, A, B, K_lq, w0):
+        self._tail = (A - B @ K_lq) @ w0
+
+    def _letters(self, theta):
+        return float(theta[0]), float(theta[1])
+
+
+CONTROLLERS = {"lq": LQ, "lm": LM, "lmt": LMT}

@@ -1,0 +1,254 @@
+"""The controllers' per-cycle linear algebra, through the generated C.
+
+`CycleLinearAlgebra` loads the ``linalg`` library built by ``make codegen``
+(see `robotmpc.model.linalg_symbolic`) and exposes its three functions over
+preallocated buffers. Each answer is checked: a relative residual above the
+configured tolerance (an unconverged doubling, e.g. a mode with a time
+constant of minutes) or a non-finite value makes the cycle fall back to scipy
+for that solve, and the fallback is counted, never hidden.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import scipy.linalg as sla
+
+from ..build.codegen import build_linalg, linalg_parameters, linalg_prefix
+from ..build.locate import load_or_build
+from ..build.native import NativeFunction
+from ..model.contract import InputError
+
+
+class CycleLinearAlgebra:
+    """Riccati gains, two-mode cost matrix and horizon prediction.
+
+    Parameters
+    ----------
+    directory : path, optional
+        Generated-code directory (default as `robotmpc.Arm`).
+    tol : float
+        Largest accepted relative residual of a generated solution (its
+        convergence indicator must also be below `CONVERGED`).
+    build : {"auto", "never"}
+        Build the library on first use when it is missing or stale (see
+        `robotmpc.build.locate`), or refuse.
+
+    Attributes
+    ----------
+    fallbacks : int
+        Number of solves that fell back to scipy.
+    """
+
+    # Largest accepted convergence indicator (norm of the last doubled matrix).
+    CONVERGED = 1e-12
+
+    def __init__(self, directory: str | Path | None = None, tol: float = 1e-8, build: str = "auto"):
+        prefix = linalg_prefix()
+        params = linalg_parameters()
+        lib, entry = load_or_build(
+            prefix,
+            "linalg",
+            params,
+            Path(directory) if directory is not None else None,
+            build,
+            lambda d, cc: build_linalg(directory=d, cc=cc),
+            "the controllers' linear algebra",
+        )
+        self._lib = lib  # keep the shared object alive
+        self.block = params["prediction_block"]
+        specs = entry["functions"]
+        self._riccati = NativeFunction(lib, specs["riccati"], "riccati")
+        self._cost = NativeFunction(lib, specs["cost_matrix"], "cost_matrix")
+        self._pred = NativeFunction(lib, specs["prediction"], "prediction")
+        self._lq_pred = NativeFunction(lib, specs["lq_prediction"], "lq_prediction")
+        self._buffers: dict[str, tuple[np.ndarray, np.ndarray]] = {}  # per chained function
+        self.tol = tol
+        self.fallbacks = 0
+
+    def riccati(self, A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray):
+        """Stabilising DARE solution and gain for ``x+ = A x + B u``.
+
+        Parameters
+        ----------
+        A : ndarray (4, 4)
+        B : ndarray (4, 2)
+            The discrete model.
+        Q : ndarray (4, 4)
+        R : ndarray (2, 2)
+            Stage cost ``x'Qx + u'Ru``.
+
+        Returns
+        -------
+        K : ndarray (2, 4)
+            ``u = -K x``.
+        P : ndarray (4, 4)
+            Cost-to-go ``x' P x``.
+
+        Both are fresh arrays (the caller keeps them across the cycle).
+        """
+        e = self._riccati
+        ins = e.ins
+        ins[0][...] = A
+        ins[1][...] = B
+        ins[2][...] = Q
+        ins[3][...] = R
+        try:
+            e.call()
+            res = e.outs[2]
+            ok = res[0] <= self.tol and res[1] <= self.CONVERGED
+        except FloatingPointError:
+            ok = False
+        if ok:
+            return e.outs[0].copy(), e.outs[1].copy()
+        self.fallbacks += 1
+        return riccati_scipy(A, B, Q, R)
+
+    def cost_matrix(self, A, B, K_lq, K_ml, P_lq, Q, R) -> np.ndarray:
+        """8x8 ``P`` with ``J = [w; z]' P [w; z]`` for the two-mode prediction
+        ``w+ = Phi_LQ w``, ``z+ = Phi_ML z``, ``du = -K_LQ w - K_ML z``, stage
+        cost ``x'Qx + du'R du`` with ``x = w + z``.
+
+        Parameters
+        ----------
+        A, B : ndarray (4, 4), (4, 2)
+            The discrete model.
+        K_lq, K_ml : ndarray (2, 4)
+            The two modes' gains.
+        P_lq : ndarray (4, 4)
+            LQ's cost-to-go (the (w, w) block).
+        Q, R : ndarray (4, 4), (2, 2)
+            Stage cost weights.
+        """
+        e = self._cost
+        for i, v in enumerate((A, B, K_lq, K_ml, P_lq, Q, R)):
+            e.ins[i][...] = v
+        try:
+            e.call()
+            res = e.outs[1]  # rows: P12, P22; columns: residual, indicator
+            ok = res[:, 0].max() <= self.tol and res[:, 1].max() <= self.CONVERGED
+        except FloatingPointError:
+            ok = False
+        if ok:
+            return e.outs[0].copy()
+        self.fallbacks += 1
+        return cost_matrix_scipy(A, B, K_lq, K_ml, Q, R)
+
+    def prediction(self, A, B, K_lq, K_ml, V: np.ndarray, horizon: int):
+        """Predicted inputs and states of the splits in the columns of V.
+
+        Parameters
+        ----------
+        A, B : ndarray (4, 4), (4, 2)
+            The discrete model.
+        K_lq, K_ml : ndarray (2, 4)
+            The two modes' gains.
+        V : ndarray (8, 3)
+            Columns ``[w; z]``.
+        horizon : int
+            Steps N to predict (any N >= 1: blocks are chained).
+
+        Returns
+        -------
+        DU : ndarray (2N, 3)
+            Rows ``2i, 2i+1``: ``du_i`` of each column.
+        DX : ndarray (4N, 3)
+            Rows ``4i..4i+3``: ``x_i`` (deviation) of each column.
+
+        Views of internal buffers, valid until the next call.
+        """
+        return self._chain(self._pred, (A, B, K_lq, K_ml, V), horizon)
+
+    def lq_prediction(self, A, B, K_lq, w, horizon: int):
+        """Predicted inputs ``-K_LQ Phi_LQ^i w`` (2N,) and states
+        ``Phi_LQ^i w`` (4N,) of the LQ plan; views valid until the next call.
+
+        Parameters
+        ----------
+        A, B : ndarray (4, 4), (4, 2)
+            The discrete model.
+        K_lq : ndarray (2, 4)
+            LQ's gain.
+        w : ndarray (4,)
+            The initial state deviation.
+        horizon : int
+            Steps N.
+        """
+        return self._chain(self._lq_pred, (A, B, K_lq, w), horizon)
+
+    def _chain(self, e: NativeFunction, inputs, horizon: int):
+        """Run a block prediction ``ceil(horizon / block)`` times, feeding its
+        end state (third output) back as its last input, and return the first
+        ``horizon`` steps of the stacked inputs (2 rows a step) and states (4)."""
+        L = self.block
+        n_blocks = -(-horizon // L)
+        DU, DX = self._buffers.get(e.name, (None, None))
+        if DU is None or DU.shape[0] < 2 * L * n_blocks:
+            DU = np.empty((2 * L * n_blocks,) + e.outs[0].shape[1:])
+            DX = np.empty((4 * L * n_blocks,) + e.outs[1].shape[1:])
+            self._buffers[e.name] = (DU, DX)
+        for i, v in enumerate(inputs):
+            e.ins[i][...] = v
+        for b in range(n_blocks):
+            e.call()
+            DU[2 * L * b : 2 * L * (b + 1)] = e.outs[0]
+            DX[4 * L * b : 4 * L * (b + 1)] = e.outs[1]
+            e.ins[-1][...] = e.outs[2]
+        return DU[: 2 * horizon], DX[: 4 * horizon]
+
+
+def riccati_scipy(A, B, Q, R):
+    """scipy's DARE solution and gain (the oracle, and the slow fallback).
+
+    Parameters
+    ----------
+    A, B : ndarray (4, 4), (4, 2)
+        The discrete model.
+    Q, R : ndarray (4, 4), (2, 2)
+        Stage cost weights.
+
+    Returns
+    -------
+    K : ndarray (2, 4)
+    P : ndarray (4, 4)
+
+    Raises
+    ------
+    robotmpc.model.contract.InputError
+        Naming ``model``: the pair has no finite stabilising solution (it is
+        not stabilisable, or too ill-conditioned for these weights). scipy's
+        own LinAlgError or ValueError names no argument.
+    """
+    try:
+        P = sla.solve_discrete_are(A, B, Q, R)
+        K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise _unsolvable(exc) from None
+    if not (np.isfinite(P).all() and np.isfinite(K).all()):
+        raise _unsolvable("a non-finite solution")
+    return K, P
+
+
+def _unsolvable(why) -> InputError:
+    return InputError(
+        "model",
+        f"(A, B) has no finite stabilising Riccati solution for the configured weights "
+        f"(is the pair stabilisable?): {why}",
+    )
+
+
+def cost_matrix_scipy(A, B, K_lq, K_ml, Q, R):
+    """The two-mode cost matrix by scipy's discrete Lyapunov solver on the
+    8-state block system (the oracle, and the slow fallback)."""
+    Phi = np.block([[A - B @ K_lq, np.zeros((4, 4))], [np.zeros((4, 4)), A - B @ K_ml]])
+    Cx = np.hstack([np.eye(4), np.eye(4)])
+    Cu = np.hstack([-K_lq, -K_ml])
+    stage = Cx.T @ Q @ Cx + Cu.T @ R @ Cu
+    try:
+        P = sla.solve_discrete_lyapunov(Phi.T, stage)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise _unsolvable(exc) from None
+    if not np.isfinite(P).all():
+        raise _unsolvable("a non-finite cost matrix")
+    return 0.5 * (P + P.T)

@@ -1,0 +1,132 @@
+"""What every controller returns each cycle."""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+import numpy as np
+
+PHASES = ("model", "gains", "cost_matrix", "constraints", "qp")
+
+
+class ControlStatus(str, enum.Enum):
+    """How the cycle's command was obtained."""
+
+    OPTIMAL_UNCONSTRAINED = "optimal-unconstrained"
+    """The LQ prediction meets every horizon constraint (or the controller
+    is plain LQ): alpha = beta = 0, du = -K_LQ dx."""
+    OPTIMAL_CONSTRAINED = "optimal-constrained"
+    """OSQP solved the (alpha, beta) QP and the solution passed the checks."""
+    INFEASIBLE_RECOVERED = "infeasible-recovered"
+    """No (alpha, beta) meets the horizon constraints; the configured
+    infeasibility policy chose the command."""
+    SOLVER_FAILED_RECOVERED = "solver-failed-recovered"
+    """OSQP did not return a usable answer (max iterations, inaccurate,
+    non-finite, or a solution failing the checks, also after one tighter
+    re-solve) and did not prove infeasibility: the cheapest candidate
+    certified feasible was used (OSQP's point, or a pure candidate), or, if
+    none could be certified, the infeasibility policy's choice."""
+    DEADLINE_FALLBACK = "deadline-fallback"
+    """The cycle's deadline (`ControllerConfig.deadline_us`) cut or skipped a
+    QP solve before it gave a usable answer: the command is the best checked
+    one at hand, as for SOLVER_FAILED_RECOVERED (the cheapest certified
+    feasible candidate, else the infeasibility policy's choice from what
+    could still run)."""
+
+
+@dataclass(frozen=True)
+class PhaseTimes:
+    """Wall time of each phase of the cycle [ns] (perf_counter_ns)."""
+
+    model: int = 0
+    gains: int = 0
+    cost_matrix: int = 0
+    constraints: int = 0
+    qp: int = 0
+
+    @property
+    def total(self) -> int:
+        return self.model + self.gains + self.cost_matrix + self.constraints + self.qp
+
+
+@dataclass(frozen=True)
+class ControlResult:
+    """One controller cycle.
+
+    Attributes
+    ----------
+    du : ndarray (2,)
+        Feedback torque deviation [N m]; the command is ``U_N + du``.
+    alpha, beta : float
+        Interpolation weights. LM: alpha weighs ML (eq. 10), beta = 0.
+        LMT: alpha weighs the tail, beta weighs ML (eq. 15). LQ: both 0.
+    status : ControlStatus
+    cost : float
+        Predicted cost ``J`` of the chosen plan (eq. 6 on deviations).
+    max_violation : float
+        Largest predicted violation of a horizon constraint by the chosen
+        plan [N m, or state units]; 0 when it is feasible. LQ: not computed
+        (nan).
+    solver_status : str
+        OSQP's status name, or "not-run".
+    qp_iterations : int
+    times : PhaseTimes
+    torque_offset : ndarray (2,) or None
+        Offset-free tracking only (`robotmpc.control.offset_free`): the
+        estimated torque offset ``d`` [N m] this cycle fed forward, i.e. the
+        model's belief that the joints feel ``u + d`` when ``u`` is applied;
+        ``du`` then already contains ``-d``. None without offset-free.
+    u : ndarray (2,) or None
+        The total torque the command implies, ``clip(U_N,k + du, -u_max,
+        u_max)`` [N m] (finite, inside the limits), when ``u_nominal`` was
+        given; what the actuator applies.
+    """
+
+    du: np.ndarray
+    alpha: float
+    beta: float
+    status: ControlStatus
+    cost: float
+    max_violation: float
+    solver_status: str
+    qp_iterations: int
+    times: PhaseTimes
+    torque_offset: np.ndarray | None = None
+    u: np.ndarray | None = None
+
+
+_new = object.__new__
+
+
+def fast_result(
+    du, alpha, beta, status, cost, max_violation, solver_status, qp_iterations, times: PhaseTimes, u=None
+) -> ControlResult:
+    """A `ControlResult` equal to ``ControlResult(du, ..., times)``, made
+    without the frozen dataclass's per-field ``object.__setattr__``: the C
+    backend's cycle returns one every call, and the dataclass constructor
+    alone was 1.3 us of a 15 us cycle (`benchmarks/call_overhead.py`). The
+    object is the same class, as frozen and as comparable."""
+    r = _new(ControlResult)
+    r.__dict__.update(
+        du=du,
+        alpha=alpha,
+        beta=beta,
+        status=status,
+        cost=cost,
+        max_violation=max_violation,
+        solver_status=solver_status,
+        qp_iterations=qp_iterations,
+        times=times,
+        torque_offset=None,
+        u=u,
+    )
+    return r
+
+
+def fast_times(model: int, gains: int, cost_matrix: int, constraints: int, qp: int) -> PhaseTimes:
+    """``PhaseTimes(model, gains, cost_matrix, constraints, qp)``, made the
+    same way as `fast_result`."""
+    t = _new(PhaseTimes)
+    t.__dict__.update(model=model, gains=gains, cost_matrix=cost_matrix, constraints=constraints, qp=qp)
+    return t

@@ -1,0 +1,386 @@
+"""Scenario files (TOML): one closed-loop experiment each.
+
+A scenario names the controller, the run length, the planned trajectory,
+the disturbance and, optionally, controller settings, the stability
+criterion, the arm parameters (the controller's model, from which the nominal
+torques come too), the plant (``[plant]``: how the simulated arm differs
+from that model; absent keys mean the model itself, see `PlantSpec`) and the
+measurement supervisor (``[supervisor]``: ``jump_bound``, ``max_consecutive``,
+see `robotmpc.sim.supervisor`). The files of the paper's figures ship in
+``robotmpc/experiments/scenario_files/``. Loading validates every section and key: an unknown
+key, a wrong type or a value outside its unit range fails with a message
+naming the file, the section and the key.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ..control import ControllerConfig
+from ..control.base import BACKENDS  # scenario files run on the generated C by default
+from ..model.contract import InputError
+from ..model.params import ArmParams
+from ..sim.disturbance import Disturbance
+from ..sim.outcome import StabilityCriterion
+from ..sim.plants import PlantSpec
+from ..sim.supervisor import SupervisorConfig
+from ..sim.trajectory import QuinticTrajectory
+
+PAPER_SCENARIO_DIR = Path(__file__).resolve().parent / "scenario_files"
+CONTROLLER_NAMES = ("lq", "lm", "lmt", "mpc")
+MAX_DURATION = 120.0  # s
+# The arm's discretisation, bounded where a scenario (and so a map or a study)
+# reads it, because everything downstream grows without limit in it:
+# - MIN_DT: a run keeps arrays of duration / dt periods (the plan, the trace:
+#   ~200 bytes a period) and steps a controller each one, so dt = 1e-9 asked
+#   for 6e9 periods on lmt-late (the plan's time grid alone, 48 GB: the
+#   MemoryError, after the new arm's build). 1e-4 s (a 10 kHz controller,
+#   100x the paper's rate, 10x a typical 1 kHz robot controller's) keeps the
+#   longest run, MAX_DURATION / MIN_DT = 1.2e6 periods, under ~0.3 GB.
+# - MAX_SUBSTEPS: the generated C unrolls every RK4 substep (measured at the
+#   paper's arm: ~27 kB of linearisation a model substep, 3.6 kB a plant
+#   substep; gcc -O2 needs 3 s for the 8 substeps' 215 kB), so 1e5 substeps
+#   asked for gigabytes of C. 64 is 8x the model's default and 4x the
+#   plant's: RK4's error falls as substeps^-4, ~3e-11 per period at the
+#   paper's dt, and a 0.1 s period at 64 has the paper's substep length.
+MIN_DT = 1e-4  # s
+MAX_SUBSTEPS = 64
+
+
+class ScenarioError(ValueError):
+    """A scenario file that cannot be used, with the reason."""
+
+
+class BoundError(InputError):
+    """An `robotmpc.model.contract.InputError` (``argument``, ``bound``) whose
+    message is given whole: it names the file, section and key as well.
+
+    Parameters
+    ----------
+    message : str
+        The whole message.
+    argument : str
+        The argument's name (``"arm.dt"``, ``"plant.delay_periods"``).
+    bound : float
+        The bound it broke.
+    """
+
+    def __init__(self, message: str, argument: str, bound: float):
+        ValueError.__init__(self, message)
+        self.argument, self.bound = argument, bound
+
+
+class ScenarioInputError(ScenarioError, BoundError):
+    """A scenario value outside its bound: a `ScenarioError` and a `BoundError`."""
+
+
+def _check_arm_bounds(table: dict, where: str) -> None:
+    """``[arm] dt`` >= `MIN_DT`, ``substeps`` and ``plant_substeps`` <= `MAX_SUBSTEPS`."""
+    dt = table.get("dt")
+    if dt is not None and dt < MIN_DT:
+        raise ScenarioInputError(
+            f"{where}: [arm] dt must be >= MIN_DT = {MIN_DT:g} s (robotmpc.experiments.scenarios: a run has duration / dt "
+            f"periods), got {dt:g}",
+            "arm.dt",
+            MIN_DT,
+        )
+    for key in ("substeps", "plant_substeps"):
+        n = table.get(key)
+        if n is not None and n > MAX_SUBSTEPS:
+            raise ScenarioInputError(
+                f"{where}: [arm] {key} must be <= MAX_SUBSTEPS = {MAX_SUBSTEPS} (robotmpc.experiments.scenarios: the "
+                f"generated C unrolls every substep), got {n}",
+                f"arm.{key}",
+                MAX_SUBSTEPS,
+            )
+
+
+def _section_error(where: str, section: str, exc: ValueError | TypeError) -> ScenarioError:
+    """``exc`` of a section's constructor as the file's error (an
+    `InputError`'s argument and bound kept)."""
+    message = f"{where}: [{section}] {exc}"
+    if isinstance(exc, InputError):
+        return ScenarioInputError(message, exc.argument, exc.bound)
+    return ScenarioError(message)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    controller: str
+    duration: float
+    trajectory: QuinticTrajectory
+    disturbance: Disturbance
+    controller_config: ControllerConfig = field(default_factory=ControllerConfig)
+    stability: StabilityCriterion = field(default_factory=StabilityCriterion)
+    arm: ArmParams = field(default_factory=ArmParams)
+    plant: PlantSpec = field(default_factory=PlantSpec)
+    supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
+    figure: str = "-"
+    description: str = ""
+    source: str = ""
+    backend: str = "c"
+
+    def with_backend(self, backend: str) -> Scenario:
+        if backend not in BACKENDS:
+            raise ScenarioError(f"backend must be one of {BACKENDS}, got {backend!r}")
+        return _replace(self, backend=backend)
+
+    def with_controller(self, controller: str) -> Scenario:
+        if controller not in CONTROLLER_NAMES:
+            raise ScenarioError(f"controller must be one of {CONTROLLER_NAMES}, got {controller!r}")
+        return _replace(self, controller=controller)
+
+    def with_disturbance(self, disturbance: Disturbance) -> Scenario:
+        return _replace(self, disturbance=disturbance)
+
+    def with_plant(self, plant: PlantSpec) -> Scenario:
+        return _replace(self, plant=plant)
+
+
+def _replace(s: Scenario, **changes) -> Scenario:
+    import dataclasses
+
+    return dataclasses.replace(s, **changes)
+
+
+_SCHEMA = {
+    "scenario": {"name": str, "figure": str, "description": str, "controller": str, "duration": float},
+    "trajectory": {"kind": str, "q_start": list, "q_end": list, "t_start": float, "duration": float},
+    "disturbance": {"channel": str, "t_on": float, "t_off": float, "amplitude": list},
+    "controller": {
+        "horizon": int,
+        "ml_factor": float,
+        "policy": str,
+        "Q": list,
+        "R": list,
+        "u_max": list,
+        "soft_penalty": float,
+        "x_min": list,
+        "x_max": list,
+        "offset_free": bool,
+        "backend": str,
+        "observer_gain": float,
+        "deadline_us": float,
+        "deadline_clock": bool,
+    },
+    "supervisor": {"jump_bound": list, "max_consecutive": int},
+    "stability": {"settle_time": float, "settle_bound": float, "diverge_bound": float, "abort_bound": float},
+    "arm": {
+        "m1": float,
+        "m2": float,
+        "l1": float,
+        "l2": float,
+        "lc1": float,
+        "lc2": float,
+        "I1": float,
+        "I2": float,
+        "g": float,
+        "dt": float,
+        "substeps": int,
+        "plant_substeps": int,
+    },
+    "plant": {
+        "engine": str,
+        "payload_kg": float,
+        "payload_offset": float,
+        "viscous": list,
+        "coulomb": list,
+        "m1_scale": float,
+        "m2_scale": float,
+        "noise_std": list,
+        "noise_seed": int,
+        "delay_periods": int,
+    },
+}
+_REQUIRED = {
+    "scenario": ("name", "controller", "duration"),
+    "trajectory": ("q_start", "q_end", "duration"),
+    "disturbance": ("channel",),
+}
+
+
+def _check_types(data: dict, where: str) -> None:
+    unknown = sorted(set(data) - set(_SCHEMA))
+    if unknown:
+        raise ScenarioError(f"{where}: unknown section(s) {unknown} (known: {sorted(_SCHEMA)})")
+    for section, keys in _SCHEMA.items():
+        table = data.get(section, {})
+        if not isinstance(table, dict):
+            raise ScenarioError(f"{where}: [{section}] must be a table")
+        for key in sorted(set(table) - set(keys)):
+            raise ScenarioError(f"{where}: unknown key {key!r} in [{section}] (known: {sorted(keys)})")
+        for key in _REQUIRED.get(section, ()):
+            if key not in table:
+                raise ScenarioError(f"{where}: [{section}] needs {key!r}")
+        for key, value in table.items():
+            want = keys[key]
+            ok = (
+                (isinstance(value, (int, float)) and not isinstance(value, bool))
+                if want is float
+                else (isinstance(value, int) and not isinstance(value, bool))
+                if want is int
+                else isinstance(value, want)
+            )
+            if not ok:
+                raise ScenarioError(f"{where}: [{section}] {key} must be {want.__name__}, got {value!r}")
+            if want is float and not math.isfinite(value):
+                raise ScenarioError(f"{where}: [{section}] {key} must be finite, got {value!r}")
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario file.
+
+    Parameters
+    ----------
+    path : path
+        A TOML scenario file.
+
+    Raises
+    ------
+    ScenarioError
+        With the file, section and key at fault.
+    """
+    path = Path(path)
+    return scenario_from_dict(read_toml(path, "scenario file", ScenarioError), str(path))
+
+
+def read_toml(path: Path, what: str, error: type[ValueError]) -> dict:
+    """The parsed TOML of ``path``; a missing or malformed file raises
+    ``error`` naming the file (scenario files here, study files in
+    `robotmpc.experiments.study_file`)."""
+    try:
+        return tomllib.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise error(f"{path}: no such {what}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{path}: not valid TOML: {exc}") from None
+
+
+def scenario_from_dict(data: dict, where: str = "<scenario>") -> Scenario:
+    """Validate a scenario's plain data (a scenario file's parsed TOML).
+
+    Parameters
+    ----------
+    data : dict
+        The sections of a scenario file (see the module docstring).
+    where : str
+        What the errors call it (the file's path).
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    ScenarioError
+        With ``where``, the section and the key at fault; a
+        `ScenarioInputError` (also an `robotmpc.model.contract.InputError`) for a
+        value past a bound (`MIN_DT`, `MAX_SUBSTEPS`,
+        `robotmpc.sim.plants.base.MAX_DELAY_PERIODS`).
+    """
+    _check_types(data, where)
+    sc, tr, di = data["scenario"], data["trajectory"], data["disturbance"]
+    if sc["controller"] not in CONTROLLER_NAMES:
+        raise ScenarioError(
+            f"{where}: [scenario] controller must be one of {CONTROLLER_NAMES}, got {sc['controller']!r}"
+        )
+    duration = float(sc["duration"])
+    if not 0 < duration <= MAX_DURATION:
+        raise ScenarioError(f"{where}: [scenario] duration must be in (0, {MAX_DURATION}] s, got {duration}")
+    if tr.get("kind", "quintic") != "quintic":
+        raise ScenarioError(f"{where}: [trajectory] kind must be 'quintic', got {tr['kind']!r}")
+    for key in ("q_start", "q_end"):
+        q = tr[key]
+        if len(q) != 2 or not all(isinstance(a, (int, float)) and not isinstance(a, bool) for a in q):
+            raise ScenarioError(f"{where}: [trajectory] {key} must be two angles [rad], got {q!r}")
+        if any(abs(a) > 2 * math.pi for a in q):
+            raise ScenarioError(
+                f"{where}: [trajectory] {key} = {q} is outside [-2 pi, 2 pi]: angles are in rad, not degrees"
+            )
+    try:
+        trajectory = QuinticTrajectory(
+            tuple(tr["q_start"]), tuple(tr["q_end"]), float(tr.get("t_start", 0.0)), float(tr["duration"])
+        )
+        disturbance = Disturbance(
+            di["channel"], float(di.get("t_on", 0.0)), float(di.get("t_off", 0.0)), tuple(di.get("amplitude", ()))
+        )
+    except (ValueError, TypeError) as exc:
+        raise ScenarioError(f"{where}: {exc}") from None
+    if disturbance.channel != "none" and disturbance.t_off > duration:
+        raise ScenarioError(
+            f"{where}: [disturbance] window ends at {disturbance.t_off} s, after the run ({duration} s)"
+        )
+    ctrl_table = dict(data.get("controller", {}))
+    backend = ctrl_table.pop("backend", "c")
+    if backend not in BACKENDS:
+        raise ScenarioError(f"{where}: [controller] backend must be one of {BACKENDS}, got {backend!r}")
+    try:
+        config = ControllerConfig(**ctrl_table)
+    except (ValueError, TypeError) as exc:
+        raise ScenarioError(f"{where}: [controller] {exc}") from None
+    try:
+        stability = StabilityCriterion(**data.get("stability", {}))
+    except (ValueError, TypeError) as exc:
+        raise ScenarioError(f"{where}: [stability] {exc}") from None
+    settle_from = stability.settle_from(disturbance.end)
+    if settle_from >= duration:
+        raise ScenarioError(
+            f"{where}: the stability check starts at {settle_from:g} s (t_off + settle_time), "
+            f"not before the run ends ({duration:g} s): lengthen [scenario] duration"
+        )
+    _check_arm_bounds(data.get("arm", {}), where)
+    try:
+        arm = ArmParams(**data.get("arm", {}))
+    except (ValueError, TypeError) as exc:
+        raise ScenarioError(f"{where}: [arm] {exc}") from None
+    try:
+        plant = PlantSpec(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.get("plant", {}).items()})
+    except (ValueError, TypeError) as exc:
+        raise _section_error(where, "plant", exc) from None
+    try:
+        supervisor = SupervisorConfig(
+            **{k: tuple(v) if isinstance(v, list) else v for k, v in data.get("supervisor", {}).items()}
+        )
+    except (ValueError, TypeError) as exc:
+        raise ScenarioError(f"{where}: [supervisor] {exc}") from None
+    return Scenario(
+        name=sc["name"],
+        controller=sc["controller"],
+        duration=duration,
+        trajectory=trajectory,
+        disturbance=disturbance,
+        controller_config=config,
+        stability=stability,
+        arm=arm,
+        plant=plant,
+        supervisor=supervisor,
+        figure=sc.get("figure", "-"),
+        description=sc.get("description", ""),
+        source=where,
+        backend=backend,
+    )
+
+
+def paper_scenarios() -> list[Scenario]:
+    """The shipped scenario files of the paper's figures, in a fixed order."""
+    order = ["lq-late", "lm-late", "lmt-late", "lq-early", "lm-early", "lmt-early"]
+    return [load_scenario(PAPER_SCENARIO_DIR / f"{name}.toml") for name in order]
+
+
+def scenario_data(name_or_path: str | Path) -> dict:
+    """The plain data (the parsed TOML) of a bundled scenario (by name, e.g.
+    ``"lmt-late"``) or of a scenario file; validated, so a task built from it
+    fails here, not in a worker. Tasks carry scenarios in this form
+    (`robotmpc.experiments.tasks`)."""
+    path = Path(name_or_path)
+    if not path.suffix:
+        path = PAPER_SCENARIO_DIR / f"{name_or_path}.toml"
+        if not path.is_file():
+            known = sorted(p.stem for p in PAPER_SCENARIO_DIR.glob("*.toml"))
+            raise ScenarioError(f"no bundled scenario {str(name_or_path)!r} (bundled: {known})")
+    load_scenario(path)
+    return tomllib.loads(path.read_text())

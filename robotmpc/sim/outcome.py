@@ -1,0 +1,178 @@
+"""What a closed-loop run produces and how it is judged.
+
+Stability (`StabilityCriterion`): the run is stable if the tracking error
+(largest joint-angle deviation from the plan) never exceeds
+``diverge_bound`` and, from ``settle_time`` after the disturbance ends to the
+end of the run, stays below ``settle_bound``. A run whose error passes
+``abort_bound`` is stopped early (it has diverged; integrating further only
+produces numbers without meaning). Each run also gets a verdict saying how
+it ended (`VERDICTS`): stable, not-settled (slow recovery), excursion (past
+diverge_bound) or diverged (stopped).
+
+`robotmpc.sim.simulation` runs the loop; this module holds its records (`Trace`,
+`Summary`, `RunResult`), the verdicts and the two measures every run gets
+(`tracking_error`, `measured_cost`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class StabilityCriterion:
+    """When a run counts as stable (see module docstring). Units: rad, s.
+
+    Parameters
+    ----------
+    settle_time : float
+        [s] after the disturbance ends from which the error must stay below ``settle_bound``.
+    settle_bound : float
+        [rad] the settled tracking error.
+    diverge_bound : float
+        [rad] an error past it is an excursion (the run goes on).
+    abort_bound : float
+        [rad] an error past it stops the run (diverged).
+    """
+
+    settle_time: float = 1.0
+    settle_bound: float = 0.02
+    diverge_bound: float = 1.0
+    abort_bound: float = 3.0
+
+    def __post_init__(self):
+        for name in ("settle_time", "settle_bound", "diverge_bound", "abort_bound"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                raise ValueError(f"stability.{name} must be positive, got {v!r}")
+            object.__setattr__(self, name, float(v))
+        if not self.settle_bound < self.diverge_bound <= self.abort_bound:
+            raise ValueError("stability bounds must satisfy settle_bound < diverge_bound <= abort_bound")
+
+    def settle_from(self, disturbance_end: float) -> float:
+        """Start of the settle check [s]: ``settle_time`` after the
+        disturbance ends (after t = 0 without one).
+
+        Parameters
+        ----------
+        disturbance_end : float
+            [s] the end of the disturbance window (0 without one).
+        """
+        return disturbance_end + self.settle_time
+
+    def verdict(self, t, error, disturbance_end: float, *, stopped: bool = False, complete: bool = True) -> str:
+        """How a run ended (one of `VERDICTS`), from its tracking error.
+
+        Parameters
+        ----------
+        t : array_like (K,)
+            Times of the error samples [s].
+        error : array_like (K,)
+            Tracking error ``max(|q1 - q1_N|, |q2 - q2_N|)`` at those times [rad].
+        disturbance_end : float
+            When the disturbance ended [s] (0 without one).
+        stopped : bool
+            The loop stopped the run because the error passed ``abort_bound``.
+        complete : bool
+            The run reached its last period.
+
+        Notes
+        -----
+        Bounds are inclusive on the good side: an error equal to
+        ``diverge_bound`` is no excursion, one equal to ``settle_bound`` is
+        settled; the settle check includes the sample at exactly
+        ``settle_from``.
+        """
+        if stopped:
+            return "diverged"
+        if not complete:
+            return "incomplete"
+        t, error = np.asarray(t, dtype=float), np.asarray(error, dtype=float)
+        if float(error.max()) > self.diverge_bound:
+            return "excursion"
+        after = t >= self.settle_from(disturbance_end) - 1e-9
+        if not after.any() or float(error[after].max()) > self.settle_bound:
+            return "not-settled"
+        return "stable"
+
+    def to_dict(self) -> dict:
+        return {
+            "settle_time": self.settle_time,
+            "settle_bound": self.settle_bound,
+            "diverge_bound": self.diverge_bound,
+            "abort_bound": self.abort_bound,
+            "error": "max(|q1 - q1_N|, |q2 - q2_N|) [rad]",
+            "verdicts": VERDICTS,
+        }
+
+
+@dataclass
+class Trace:
+    """Per-step record of a run (K steps; arrays over k)."""
+
+    t: np.ndarray
+    x: np.ndarray
+    x_nominal: np.ndarray
+    u: np.ndarray
+    u_nominal: np.ndarray
+    u_command: np.ndarray
+    alpha: np.ndarray
+    beta: np.ndarray
+    status: list
+    cycle_ns: np.ndarray  # wall time of each controller call, as the loop saw it
+    phase_ns: dict = field(default_factory=dict)
+    torque_offset: np.ndarray | None = None  # (K, 2) the offset-free estimate fed forward [N m], if any
+
+
+@dataclass
+class Summary:
+    J: float
+    stable: bool
+    max_abs_u: list
+    saturated_steps: int
+    infeasible_steps: int
+    max_tracking_error: float
+    final_tracking_error: float
+    diverged_at: float | None
+    steps: int
+    verdict: str  # see VERDICTS
+    stop_reason: str | None = None  # why the loop stopped the run early (None: it ran to its end)
+    measurement_faults: int = 0  # measurements the supervisor rejected
+
+    def to_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+# How a run ends, from best to worst (`StabilityCriterion`):
+VERDICTS = {
+    "stable": "never past diverge_bound, and below settle_bound from settle_time after the disturbance",
+    "not-settled": "never past diverge_bound, but still above settle_bound after settle_time (slow recovery)",
+    "excursion": "passed diverge_bound but never abort_bound (the run went to its end)",
+    "diverged": "stopped: passed abort_bound, or the loop could not go on (see the summary's stop_reason)",
+    "incomplete": "the loop has not reached its last period yet (a result taken mid-run)",
+}
+
+
+@dataclass
+class RunResult:
+    trace: Trace
+    summary: Summary
+    plant: dict | None = None  # what stepped the run (`Plant.to_dict`)
+    backend: str | None = None  # where the controller's cycles ran ("c" or "python")
+
+
+def tracking_error(x: np.ndarray, x_nominal: np.ndarray) -> np.ndarray:
+    """max(|q1 - q1_N|, |q2 - q2_N|) per step [rad]."""
+    d = x - x_nominal
+    return np.maximum(np.abs(d[..., 0]), np.abs(d[..., 2]))
+
+
+def measured_cost(x, x_nominal, u, u_nominal, Q, R) -> float:
+    """The paper's measured cost: sum_k dx_k' Q dx_k + du_k' R du_k with the
+    applied (clipped) du."""
+    dx = x - x_nominal
+    du = u - u_nominal
+    return float(np.einsum("ki,ij,kj->", dx, Q, dx) + np.einsum("ki,ij,kj->", du, R, du))

@@ -1,0 +1,128 @@
+"""Planned (nominal) trajectories and their inverse-dynamics torques.
+
+The paper does not give its trajectory; the reading notes ask for a smooth one
+that moves both links and keeps the nominal torques inside the limits with a
+margin. `QuinticTrajectory` is the classical rest-to-rest quintic (zero
+velocity and acceleration at both ends) per joint, held at the end pose
+afterwards. `nominal` samples it on the controller grid and computes
+``U_N`` by Newton-Euler through the compiled arm.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..build.arm import Arm
+from ..model import contract
+
+
+@dataclass(frozen=True)
+class QuinticTrajectory:
+    """Rest-to-rest quintic from ``q_start`` (at ``t_start``) to ``q_end``
+    (at ``t_start + duration``), holding still before and after.
+
+    Parameters
+    ----------
+    q_start, q_end : tuple of 2 floats
+        Joint angles [rad] (q1 from the horizontal, q2 relative to link 1).
+    t_start, duration : float
+        Start time and length of the motion [s].
+    """
+
+    q_start: tuple[float, float]
+    q_end: tuple[float, float]
+    t_start: float = 0.0
+    duration: float = 5.0
+
+    def __post_init__(self):
+        for name in ("q_start", "q_end"):
+            q = contract.real_array(f"trajectory.{name}", getattr(self, name), (2,), contract.ANGLE_BOUND)
+            object.__setattr__(self, name, tuple(q.tolist()))
+        T = contract.real_number("trajectory.duration", self.duration, high=1e4)
+        if T <= 0:
+            raise contract.InputError("trajectory.duration", f"must be positive [s], got {self.duration!r}", bound=0.0)
+        object.__setattr__(self, "duration", T)
+        object.__setattr__(self, "t_start", contract.real_number("trajectory.t_start", self.t_start, low=0.0, high=1e4))
+        # The quintic's peak rate and acceleration (15/8 and 10/sqrt(3) times |dq| / T, |dq| / T^2) must be
+        # states and accelerations of the input contract, or every cycle along it would be refused.
+        dq = max(abs(a - b) for a, b in zip(self.q_end, self.q_start))
+        if 1.875 * dq / T > contract.RATE_BOUND or 10.0 / math.sqrt(3.0) * dq / T**2 > contract.ACCEL_BOUND:
+            raise contract.InputError(
+                "trajectory.duration",
+                f"is too short for the motion: its peak rate "
+                f"{1.875 * dq / T:.4g} rad/s must stay within {contract.RATE_BOUND:g} rad/s "
+                f"and its peak acceleration {10.0 / math.sqrt(3.0) * dq / T**2:.4g} within "
+                f"{contract.ACCEL_BOUND:g} rad/s^2 (robotmpc.model.contract)",
+            )
+
+    def sample(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Angles, rates and accelerations at times ``t``.
+
+        Parameters
+        ----------
+        t : array_like (K,)
+            Times [s].
+
+        Returns
+        -------
+        q, dq, ddq : ndarray (K, 2)
+            [rad], [rad/s], [rad/s^2].
+        """
+        t = np.asarray(t, dtype=float)
+        s = np.clip((t - self.t_start) / self.duration, 0.0, 1.0)[:, None]
+        inside = ((t > self.t_start) & (t < self.t_start + self.duration))[:, None]
+        q0 = np.array(self.q_start)
+        dq_total = np.array(self.q_end) - q0
+        T = self.duration
+        # s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5 and its derivatives.
+        pos = 10 * s**3 - 15 * s**4 + 6 * s**5
+        vel = (30 * s**2 - 60 * s**3 + 30 * s**4) / T
+        acc = (60 * s - 180 * s**2 + 120 * s**3) / T**2
+        return q0 + dq_total * pos, dq_total * vel * inside, dq_total * acc * inside
+
+    def to_dict(self) -> dict:
+        return {
+            "kind": "quintic",
+            "q_start": list(self.q_start),
+            "q_end": list(self.q_end),
+            "t_start": self.t_start,
+            "duration": self.duration,
+        }
+
+
+@dataclass(frozen=True)
+class Nominal:
+    """The nominal trajectory on the controller grid.
+
+    Attributes
+    ----------
+    t : ndarray (K,)
+        Times k T [s].
+    x : ndarray (K, 4)
+        Nominal states [q1, dq1, q2, dq2].
+    u : ndarray (K, 2)
+        Nominal torques U_N (Newton-Euler inverse dynamics) [N m].
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+
+
+def nominal(arm: Arm, trajectory: QuinticTrajectory, steps: int) -> Nominal:
+    """Sample ``trajectory`` at ``k T`` for ``k < steps`` and compute U_N.
+
+    ``U_N,k`` is the inverse dynamics at the planned (q, dq, ddq) of instant
+    k: the torque that realises the plan's acceleration there (paper eq. 5's
+    direct contribution).
+    """
+    t = np.arange(steps) * arm.dt
+    q, dq, ddq = trajectory.sample(t)
+    x = np.column_stack([q[:, 0], dq[:, 0], q[:, 1], dq[:, 1]])
+    u = np.empty((steps, 2))
+    for k in range(steps):
+        arm.inverse_dynamics(q[k], dq[k], ddq[k], out=u[k])
+    return Nominal(t, x, u)

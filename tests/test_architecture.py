@@ -1,0 +1,143 @@
+"""The package's architecture, read from its source (issue 20).
+
+The import graph of ``robotmpc`` is built with `ast` from every module,
+imports inside functions included, and checked against the layering each
+subpackage's ``__init__`` states: dependencies run one way, from the top
+(the command line) down to the runtime helpers, and no import circle exists
+anywhere. An upward import, or a new module in the package root, fails here.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+PACKAGE = Path(__file__).resolve().parents[1] / "robotmpc"
+
+# Lowest first: a module may import its own layer and the layers below it.
+LAYERS = ("_version", "runtime", "model", "problem", "build", "control", "sim", "experiments", "bench", "top")
+ROOT_MODULES = {"__init__": "top", "cli": "top", "commands": "top", "_version": "_version"}
+
+
+def _modules() -> dict[str, Path]:
+    out = {}
+    for path in sorted(PACKAGE.rglob("*.py")):
+        parts = path.relative_to(PACKAGE.parent).with_suffix("").parts
+        name = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+        out[name] = path
+    return out
+
+
+MODULES = _modules()
+
+
+def _target(name: str) -> str:
+    """The module of the graph that ``name`` (a module or a module's attribute) lives in."""
+    while name not in MODULES:
+        name = name.rsplit(".", 1)[0]
+    return name
+
+
+def _imports(module: str) -> set[str]:
+    path = MODULES[module]
+    package = module if path.name == "__init__.py" else module.rsplit(".", 1)[0]
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")[: len(package.split(".")) - (node.level - 1)]
+                mod = ".".join(base + ([node.module] if node.module else []))
+            else:
+                mod = node.module or ""
+            names = [f"{mod}.{a.name}" if f"{mod}.{a.name}" in MODULES else mod for a in node.names]
+        else:
+            continue
+        found |= {_target(n) for n in names if n == "robotmpc" or n.startswith("robotmpc.")}
+    found.discard(module)
+    return found
+
+
+GRAPH = {m: _imports(m) for m in MODULES}
+
+
+def layer(module: str) -> str:
+    parts = module.split(".")
+    if len(parts) == 1:
+        return "top"
+    if len(parts) == 2 and parts[1] in ROOT_MODULES:
+        return ROOT_MODULES[parts[1]]
+    return parts[1]
+
+
+def test_every_module_belongs_to_a_known_layer():
+    unknown = sorted(m for m in MODULES if layer(m) not in LAYERS)
+    assert unknown == [], f"modules outside the layers {LAYERS}: {unknown}"
+
+
+def test_at_most_a_few_modules_remain_in_the_package_root():
+    root = sorted(p.stem for p in PACKAGE.glob("*.py"))
+    assert set(root) <= set(ROOT_MODULES), f"new root modules: {sorted(set(root) - set(ROOT_MODULES))}"
+
+
+def test_no_import_runs_against_the_layering():
+    rank = {name: i for i, name in enumerate(LAYERS)}
+    upward = sorted(
+        f"{m} ({layer(m)}) imports {d} ({layer(d)})"
+        for m, deps in GRAPH.items()
+        for d in deps
+        if rank[layer(d)] > rank[layer(m)]
+    )
+    assert upward == []
+
+
+def test_the_import_graph_has_no_circle():
+    """Tarjan's strongly connected components: any with two or more modules is a circle."""
+    index, low, stack, on, circles = {}, {}, [], set(), []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in sorted(GRAPH[v]):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                circles.append(sorted(comp))
+
+    for v in sorted(GRAPH):
+        if v not in index:
+            visit(v)
+    assert circles == []
+
+
+@pytest.mark.parametrize("package", sorted(p.parent.name for p in PACKAGE.glob("*/__init__.py")))
+def test_each_subpackage_says_what_it_holds_and_what_it_may_import(package):
+    doc = ast.get_docstring(ast.parse((PACKAGE / package / "__init__.py").read_text(encoding="utf-8")))
+    assert doc, f"robotmpc/{package}/__init__.py has no docstring"
+    assert "May import" in doc, f"robotmpc/{package}/__init__.py does not say what it may import"
+
+
+def test_the_graph_reader_sees_function_level_imports():
+    """The checks above are only as good as the reader: an import inside a
+    function is an edge (reproduce imports the robustness study, and
+    MuJoCo with it, only when it runs it), and a relative import resolves
+    to its module, not to its package."""
+    src = MODULES["robotmpc.experiments.reproduce"].read_text(encoding="utf-8")
+    assert "\n    from . import robustness as rb\n" in src  # inside _robustness, not at the top
+    assert "robotmpc.experiments.robustness" in GRAPH["robotmpc.experiments.reproduce"]
+    assert "robotmpc.build.manifest" in GRAPH["robotmpc.build.locate"]
