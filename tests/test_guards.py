@@ -246,6 +246,9 @@ def test_library_embedding_other_description_hash_is_refused(other_dir, tmp_path
     assert manifest.spec_hash(edited["functions"]).encode() in data
     with pytest.raises(GeneratedCodeError, match=rf"lib{prefix}\.so embeds another description hash"):
         Arm(OTHER, directory=d, build="never")
+    # Refused from its bytes, before it was mapped: it never ran (ctypes never unmaps what it loaded).
+    with open("/proc/self/maps") as fh:
+        assert str(library.resolve()) not in fh.read()
 
 
 def test_manifest_with_edited_shapes_is_refused(other_dir, tmp_path):

@@ -207,3 +207,17 @@ def test_controller_config_errors_are_input_errors_naming_the_argument(kwargs, a
         ControllerConfig(**kwargs)
     assert info.value.argument == argument
     assert str(info.value).startswith(argument + " ")
+
+
+@pytest.mark.parametrize("backend", ["python", "c"])
+def test_offset_free_checks_the_measurement_itself_when_the_model_is_given(arm, la, backend):
+    """With model=(A, B) the inner controller never reads x, so only the
+    wrapper's own check stands between a measurement outside the contract
+    and the observer's memory (the next cycle's F(x_prev, ...) would refuse it)."""
+    ctrl = OffsetFree(LMT(arm=arm, linalg=la, backend=backend))
+    fast = np.array([0.3, 50.5, -0.2, 0.0])
+    U = np.tile([20.0, 3.0], (N, 1))
+    with pytest.raises(InputError, match=r"^x is outside its bound"):
+        ctrl.compute(np.full(4, 0.1), U, x=fast, u_prev=np.zeros(2), model=(A_OK, B_OK))
+    ok = ctrl.compute(np.full(4, 0.1), U, x=np.array([0.3, 0.5, -0.2, 0.0]), u_prev=np.zeros(2), model=(A_OK, B_OK))
+    assert ok.status.value.startswith("optimal")
