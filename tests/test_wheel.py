@@ -3,9 +3,12 @@
 `pip wheel` builds it from this tree; a new venv installs it (and its
 dependencies, MuJoCo among them, and no extra); from an empty directory,
 with no checkout on sys.path and a temporary user cache, `robotmpc
-reproduce --no-sweep` builds the generated C on first use, reproduces the
-pinned paper runs and runs the robustness study on MuJoCo (issue 19: the
-plain install could not).
+reproduce --no-sweep --no-robustness` builds the generated C on first use
+and reproduces the pinned paper runs, and a scenario on the MuJoCo plant
+runs from the same plain install (issue 19: the robustness study of
+`reproduce` stopped there with an ImportError; the study itself is tested
+in-process, tests/test_robustness.py, and its C builds would double this
+test's 5 minutes).
 A package-data entry missing from pyproject.toml fails here.
 """
 
@@ -76,7 +79,7 @@ def test_the_installed_wheel_reproduces_the_paper_from_an_empty_directory(wheel,
     file, root, origin = where.stdout.splitlines()
     assert str(env_dir) in file and root == "None" and origin == "user cache"
     proc = subprocess.run(
-        [str(env_dir / "bin" / "robotmpc"), "reproduce", "--no-sweep", "--out", "results"],
+        [str(env_dir / "bin" / "robotmpc"), "reproduce", "--no-sweep", "--no-robustness", "--out", "results"],
         capture_output=True,
         text=True,
         cwd=work,
@@ -91,8 +94,19 @@ def test_the_installed_wheel_reproduces_the_paper_from_an_empty_directory(wheel,
         assert run["summary"]["verdict"] == pinned["verdict"]
         assert run["summary"]["J"] == pytest.approx(pinned["J"], rel=1e-6)
     assert (work / "results" / "results.md").is_file()
-    assert "robustness_skipped" not in results and results["robustness"]["file"] == "robustness.json"
-    study = json.loads((work / "results" / "robustness.json").read_text())["study"]
-    assert study and "Robustness: mismatched plants" in (work / "results" / "results.md").read_text()
+    # The MuJoCo plant, from the plain install: lmt-late with [plant] engine = "mujoco".
+    late = (ROOT / "robotmpc" / "experiments" / "scenario_files" / "lmt-late.toml").read_text()
+    (work / "mujoco.toml").write_text(late.replace("[controller]", '[plant]\nengine = "mujoco"\n\n[controller]', 1))
+    proc = subprocess.run(
+        [str(env_dir / "bin" / "robotmpc"), "simulate", "mujoco.toml", "--out", "mujoco.json"],
+        capture_output=True,
+        text=True,
+        cwd=work,
+        env=env,
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    record = json.loads((work / "mujoco.json").read_text())
+    assert record["config"]["plant"]["engine"] == "mujoco" and record["summary"]["verdict"] == "stable"
     assert not list(work.rglob("MUJOCO_LOG.TXT"))
     assert list((tmp_path / "cache" / "robotmpc").glob("*/lib*.so"))
