@@ -15,6 +15,7 @@ from pathlib import Path
 
 from robotmpc.build import codegen
 from robotmpc.build.catalogue import build_all
+from robotmpc.robots import describe, names
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -25,7 +26,8 @@ def main(argv: list[str] | None = None) -> int:
     # The CasADi libraries, the embedded-OSQP QP libraries (robotmpc.build.qp_codegen)
     # and the control cycles in C (robotmpc.build.cycle_codegen): robotmpc.build.catalogue.build_all,
     # which `robotmpc codegen` runs too.
-    build_all(args.out, args.cc, report=print)
+    # The bundled robots' models too (robotmpc.robots).
+    build_all(args.out, args.cc, report=print, robots=[describe(n) for n in names()])
     return 0
 
 

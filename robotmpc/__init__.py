@@ -3,9 +3,10 @@
 The stages are subpackages, each importing only the ones below it:
 
 ``runtime``      atomic files, console, executors, task store
-``model``        describe: the arm's parameters and symbols, the input contract
+``model``        describe: the arm's parameters and symbols, a robot from its URDF, the input contract
 ``problem``      the controllers' configuration, layout and QPs (read by build and control)
 ``build``        generate -> build -> load the C; the compiled `Arm`
+``robots``       the bundled robots (paper, panda, ur5)
 ``control``      LQ, LM, LMT, the MPC peer, offset-free tracking, the C backend
 ``sim``          trajectory, disturbances, plants, the closed loop
 ``experiments``  scenarios, the reproduction, sweeps, maps, studies
@@ -15,6 +16,7 @@ with `robotmpc.cli` and `robotmpc.commands` on top. The names a user calls
 are re-exported here.
 """
 
+from . import robots
 from ._version import __version__
 from .build.arm import Arm
 from .build.errors import GeneratedCodeError
@@ -23,6 +25,8 @@ from .control.mpc import MPC
 from .experiments.scenarios import load_scenario, paper_scenarios
 from .model.contract import InputError
 from .model.params import ArmParams
+from .model.robot import Robot
+from .model.urdf import URDFError
 from .sim.plants import ModelPlant, PlantSpec, make_plant
 from .sim.simulation import simulate
 
@@ -42,9 +46,12 @@ __all__ = [
     "OSQPSettings",
     "OffsetFree",
     "PlantSpec",
+    "Robot",
+    "URDFError",
     "__version__",
     "load_scenario",
     "make_plant",
     "paper_scenarios",
+    "robots",
     "simulate",
 ]

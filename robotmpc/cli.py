@@ -1,4 +1,4 @@
-"""Command line: ``robotmpc simulate | scenarios | plot | reproduce | map | study | codegen | bench | stress``.
+"""Command line: ``robotmpc simulate | scenarios | robots | plot | reproduce | map | study | codegen | bench | stress``.
 
 This module parses; `robotmpc.commands` does. Every command's ``--help``
 ends with an example; every user-facing error is one line on stderr and exit
@@ -101,6 +101,11 @@ def parser() -> argparse.ArgumentParser:
     p.set_defaults(func=commands.simulate)
     p = _command(sub, "scenarios", "list the bundled scenario files", ["robotmpc scenarios"])
     p.set_defaults(func=commands.scenarios)
+    p = _command(sub, "robots", "list the bundled robots", ["robotmpc robots", "robotmpc robots --json"])
+    p.add_argument(
+        "--json", action="store_true", help="print JSON (schema robotmpc.robots/1): name, dof, urdf, joints, limits"
+    )
+    p.set_defaults(func=commands.robots)
     p = _command(sub, "plot", "redraw a saved run record", ["robotmpc plot run.json --out run.png"])
     p.add_argument("run", type=Path, help="run record (from robotmpc simulate --out)")
     p.add_argument("--out", type=Path, required=True, help="figure (PNG)")

@@ -146,10 +146,11 @@ def study(args) -> int:
 def codegen(args) -> int:
     from .build.catalogue import build_all
     from .build.locate import generated_directory
+    from .robots import describe, names
 
     d, origin = generated_directory(args.dir)
     t0 = time.perf_counter()
-    build_all(d, args.cc, report=print)
+    build_all(d, args.cc, report=print, robots=[describe(n) for n in names()])
     print(f"built every library into {d} ({origin}) in {time.perf_counter() - t0:.1f} s")
     return 0
 
@@ -170,6 +171,32 @@ def scenarios(args) -> int:
         one_line=True,
     )
     print("run one: robotmpc simulate NAME (e.g. robotmpc simulate lmt-late); to vary one, copy its file and edit it")
+    return 0
+
+
+def robots(args) -> int:
+    import json
+
+    from .robots import catalogue
+    from .runtime.console import print_table
+
+    entries = catalogue()
+    if args.json:
+        print(json.dumps({"schema": "robotmpc.robots/1", "robots": entries}, indent=2))
+        return 0
+    rows = [
+        [
+            e["name"],
+            str(e["dof"]),
+            ", ".join(f"{v:g}" for v in e["effort_limits"]),
+            ", ".join(e["joints"]),
+        ]
+        for e in entries
+    ]
+    print_table("bundled robots", ["name", "DoF", "effort limits [N m]", "joints"], rows)
+    for e in entries:
+        print(f"{e['name']}: {e['urdf']} ({e['summary']})")
+    print("a robot of your own: robotmpc.Arm.from_urdf(path, joints=[...]) (see README, 'Your own robot')")
     return 0
 
 

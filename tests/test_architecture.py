@@ -17,7 +17,7 @@ import pytest
 PACKAGE = Path(__file__).resolve().parents[1] / "robotmpc"
 
 # Lowest first: a module may import its own layer and the layers below it.
-LAYERS = ("_version", "runtime", "model", "problem", "build", "control", "sim", "experiments", "bench", "top")
+LAYERS = ("_version", "runtime", "model", "problem", "build", "robots", "control", "sim", "experiments", "bench", "top")
 ROOT_MODULES = {"__init__": "top", "cli": "top", "commands": "top", "_version": "_version"}
 
 

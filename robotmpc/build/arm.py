@@ -1,6 +1,7 @@
-"""The compiled two-link arm, called from Python in microseconds.
+"""The compiled arm, called from Python in microseconds.
 
-`Arm` loads the shared object generated for its `ArmParams` (see
+`Arm` loads the shared object generated for its `ArmParams` (the paper's
+two-link arm) or its `Robot` (any serial arm, read from a URDF: `Arm.from_urdf`; see
 `robotmpc.build.codegen`) and calls the flat C entry points through ctypes with
 preallocated buffers: inputs are copied into fixed arrays whose addresses are
 computed once, so a call costs one copy, one foreign call and (unless
@@ -16,19 +17,22 @@ from pathlib import Path
 
 import numpy as np
 
-from .codegen import EXPOSED_ARM_FUNCTIONS, arm_prefix
+from .codegen import EXPOSED_ARM_FUNCTIONS, arm_kind, arm_prefix
 from .locate import check_build_policy, load_or_build
 from .native import NativeFunction, deliver
 from ..model.params import ArmParams
+from ..model.robot import Robot
 
 
 class Arm:
-    """The two-link arm of the paper as compiled C.
+    """An arm's model as compiled C: the paper's two-link arm, or any serial arm.
 
     Parameters
     ----------
-    params : ArmParams, optional
-        Physical parameters; the paper's by default.
+    params : ArmParams or Robot, optional
+        The paper arm's physical parameters (its hand-written model; the
+        paper's values by default), or a `Robot` read from a description
+        (`from_urdf`, `robotmpc.robots.load`).
     directory : path, optional
         Generated-code directory (default: $ROBOTMPC_GENERATED_DIR, the
         checkout's ``generated/``, or the per-user cache; see
@@ -51,30 +55,34 @@ class Arm:
 
     Notes
     -----
-    State ``x = [q1, dq1, q2, dq2]`` (rad, rad/s), input ``u = [u1, u2]``
-    (N m). q1 is measured from the horizontal, q2 relative to link 1. An
-    `Arm` holds preallocated buffers and is not thread-safe; make one per
+    State ``x = [q1, dq1, ..., qn, dqn]`` (rad, rad/s; m, m/s for a
+    prismatic joint), input ``u = [u1, ..., un]`` (N m; N). For the paper's
+    arm n = 2, q1 is measured from the horizontal and q2 relative to link 1.
+    An `Arm` holds preallocated buffers and is not thread-safe; make one per
     thread.
     """
 
-    def __init__(self, params: ArmParams | None = None, directory: str | Path | None = None, build: str = "auto"):
+    def __init__(
+        self, params: ArmParams | Robot | None = None, directory: str | Path | None = None, build: str = "auto"
+    ):
         from .codegen import build_arm
 
         self.params = params if params is not None else ArmParams()
-        if not isinstance(self.params, ArmParams):
-            raise TypeError(f"params must be an ArmParams, got {type(self.params).__name__}")
+        if not isinstance(self.params, ArmParams | Robot):
+            raise TypeError(f"params must be an ArmParams or a Robot, got {type(self.params).__name__}")
         self.prefix = arm_prefix(self.params)
         self.directory = Path(directory) if directory is not None else None  # None: the default directory
         self.build = check_build_policy(build)
         params = self.params
+        what = f"the model of robot {params.name!r}" if isinstance(params, Robot) else "the arm's model"
         self._lib, self.manifest_entry = load_or_build(
             self.prefix,
-            "arm",
+            arm_kind(self.params),
             self.params.to_dict(),
             self.directory,
             build,
             lambda d, cc: build_arm(params, directory=d, cc=cc),
-            "the arm's model",
+            what,
         )
         specs = self.manifest_entry["functions"]
         missing = [n for n in EXPOSED_ARM_FUNCTIONS if n not in specs]
@@ -86,6 +94,83 @@ class Arm:
         self._lin = NativeFunction(self._lib, specs["linearize"], "linearize")
         self._id = NativeFunction(self._lib, specs["inverse_dynamics"], "inverse_dynamics")
         self._lag = NativeFunction(self._lib, specs["lagrange"], "lagrange")
+
+    @classmethod
+    def from_urdf(
+        cls,
+        path,
+        joints=None,
+        *,
+        locked: dict[str, float] | None = None,
+        build: str = "auto",
+        directory: str | Path | None = None,
+        gravity=(0.0, 0.0, -9.81),
+        dt: float = 0.01,
+        substeps: int = 8,
+        plant_substeps: int = 16,
+    ) -> Arm:
+        """The compiled model of a serial arm described by a URDF.
+
+        Reads the chain (`robotmpc.model.urdf.read_urdf`), then loads its
+        shared object, building it on first use: the manifest records the
+        file's SHA-256 and the chosen joints, so an edited file is a new build.
+
+        Parameters
+        ----------
+        path : path
+            The URDF file.
+        joints : sequence of str, optional
+            The chain, base to tip (default: every movable joint, on one path).
+        locked : dict of str to float, optional
+            Positions of the other movable joints [rad or m] (default 0, or the
+            nearest limit).
+        build : {"auto", "never"}
+            As for `Arm`.
+        directory : path, optional
+            As for `Arm`.
+        gravity : sequence of 3 float
+            In the base frame [m/s^2].
+        dt : float
+            Sampling period of the controller's model [s].
+        substeps, plant_substeps : int
+            RK4 substeps over `dt` of the controller's model and of the plant.
+
+        Returns
+        -------
+        Arm
+
+        Raises
+        ------
+        robotmpc.model.urdf.URDFError
+            If the file does not describe a fixed-base serial arm; nothing is
+            built then.
+        """
+        from ..model.urdf import read_urdf
+
+        robot = read_urdf(
+            path, joints, locked=locked, gravity=gravity, dt=dt, substeps=substeps, plant_substeps=plant_substeps
+        )
+        return cls(robot, directory=directory, build=build)
+
+    @property
+    def robot(self) -> Robot | None:
+        """The `Robot` this model was built from, or None for the paper arm's hand-written model."""
+        return self.params if isinstance(self.params, Robot) else None
+
+    @property
+    def nq(self) -> int:
+        """Number of joints."""
+        return self.params.nq if isinstance(self.params, Robot) else 2
+
+    @property
+    def nx(self) -> int:
+        """State size, ``2 * nq``."""
+        return 2 * self.nq
+
+    @property
+    def nu(self) -> int:
+        """Input size, ``nq``."""
+        return self.nq
 
     @property
     def dt(self) -> float:
@@ -102,16 +187,16 @@ class Arm:
 
         Parameters
         ----------
-        x : array_like, shape (4,)
-            State [q1, dq1, q2, dq2] [rad, rad/s].
-        u : array_like, shape (2,)
+        x : array_like, shape (nx,)
+            State [q1, dq1, ..., qn, dqn] [rad, rad/s].
+        u : array_like, shape (nu,)
             Joint torques [N m].
-        out : ndarray, shape (4,), optional
+        out : ndarray, shape (nx,), optional
             Written in place and returned (no allocation).
 
         Returns
         -------
-        xdot : ndarray, shape (4,)
+        xdot : ndarray, shape (nx,)
         """
         self._run2(self._fd, x, u)
         return deliver(self._fd.outs[0], out)
@@ -124,11 +209,11 @@ class Arm:
 
         Parameters
         ----------
-        x : array_like (4,)
+        x : array_like (nx,)
             State [rad, rad/s].
-        u : array_like (2,)
+        u : array_like (nu,)
             Torque [N m], held over the period.
-        out : ndarray (4,), optional
+        out : ndarray (nx,), optional
             Written in place and returned (no allocation).
         """
         self._run2(self._step, x, u)
@@ -140,11 +225,11 @@ class Arm:
 
         Parameters
         ----------
-        x : array_like (4,)
+        x : array_like (nx,)
             State [rad, rad/s].
-        u : array_like (2,)
+        u : array_like (nu,)
             Torque [N m], held over the period.
-        out : ndarray (4,), optional
+        out : ndarray (nx,), optional
             Written in place and returned (no allocation).
         """
         self._run2(self._plant, x, u)
@@ -155,16 +240,16 @@ class Arm:
 
         Parameters
         ----------
-        x : array_like, shape (4,)
-        u : array_like, shape (2,)
-        out : (ndarray (4, 4), ndarray (4, 2)), optional
+        x : array_like, shape (nx,)
+        u : array_like, shape (nu,)
+        out : (ndarray (nx, nx), ndarray (nx, nu)), optional
             Written in place and returned (no allocation).
 
         Returns
         -------
-        A : ndarray, shape (4, 4)
+        A : ndarray, shape (nx, nx)
             ``dF/dx`` [-].
-        B : ndarray, shape (4, 2)
+        B : ndarray, shape (nx, nu)
             ``dF/du`` [per N m].
         """
         e = self._lin
@@ -179,13 +264,13 @@ class Arm:
 
         Parameters
         ----------
-        q, dq, ddq : array_like, shape (2,)
+        q, dq, ddq : array_like, shape (nq,)
             Joint angles [rad], rates [rad/s], accelerations [rad/s^2].
-        out : ndarray, shape (2,), optional
+        out : ndarray, shape (nq,), optional
 
         Returns
         -------
-        tau : ndarray, shape (2,)
+        tau : ndarray, shape (nq,)
         """
         e = self._id
         e.load(0, q)
@@ -199,16 +284,16 @@ class Arm:
 
         Parameters
         ----------
-        q, dq : array_like (2,)
+        q, dq : array_like (nq,)
             Joint angles [rad] and rates [rad/s].
 
         Returns
         -------
-        D : ndarray, shape (2, 2)
+        D : ndarray, shape (nq, nq)
             Inertia matrix [kg m^2].
-        h : ndarray, shape (2,)
+        h : ndarray, shape (nq,)
             Coriolis and centrifugal torques [N m].
-        c : ndarray, shape (2,)
+        c : ndarray, shape (nq,)
             Gravity torques [N m].
         """
         e = self._lag

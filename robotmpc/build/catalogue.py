@@ -7,16 +7,21 @@ on first use and imports no generator.
 
 from __future__ import annotations
 
+import functools
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
 from . import codegen, cycle_codegen, qp_codegen
 from .locate import _compiler_check, _prepare, generated_directory
+from ..model.robot import Robot
 
 
 def build_all(
-    directory: str | Path | None = None, cc: str = "gcc", report: Callable[[str], None] | None = None
+    directory: str | Path | None = None,
+    cc: str = "gcc",
+    report: Callable[[str], None] | None = None,
+    robots: Iterable[Robot] = (),
 ) -> Path:
     """Describe, generate and build every library ``robotmpc codegen`` (``make
     codegen``) builds into ``directory`` (resolved as `generated_directory`),
@@ -30,6 +35,9 @@ def build_all(
         The C compiler.
     report : callable, optional
         Called with one line per library built.
+    robots : iterable of Robot
+        Robots whose models to build too (`robotmpc codegen` passes the
+        bundled ones, `robotmpc.robots`).
     """
     from filelock import FileLock
 
@@ -38,7 +46,10 @@ def build_all(
     _compiler_check(cc)
     with FileLock(str(d / ".robotmpc-build.lock")):
         _prepare(d)
-        for label, build in {**codegen.BUILDERS, **qp_codegen.BUILDERS, **cycle_codegen.BUILDERS}.items():
+        builders = {**codegen.BUILDERS, **qp_codegen.BUILDERS, **cycle_codegen.BUILDERS}
+        for robot in robots:
+            builders[f"robot {robot.name!r} ({robot.nq} joints)"] = functools.partial(codegen.build_arm, robot)
+        for label, build in builders.items():
             t0 = time.perf_counter()
             entry = build(directory=d, cc=cc)
             if report is not None:

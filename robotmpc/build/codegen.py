@@ -30,13 +30,21 @@ import casadi as ca
 
 from .manifest import GeneratedCodeError, default_directory, description_hash, prune_stale, read_manifest, sha256_file, spec_hash, write_manifest
 from ..model.params import ArmParams
+from ..model.robot import Robot
 
 CFLAGS = ("-O2", "-fPIC", "-std=c99", "-Wall", "-Wextra", "-Wno-unused-parameter")
 
 
-def arm_prefix(params: ArmParams) -> str:
-    """C symbol prefix of the model for ``params``: ``arm_<12 hex>``."""
-    return "arm_" + description_hash("arm", params.to_dict())[:12]
+def arm_kind(params: ArmParams | Robot) -> str:
+    """The manifest's kind of a model: ``"arm"`` for the paper arm's hand-written
+    model (`ArmParams`), ``"robot"`` for one built from a description (`Robot`)."""
+    return "robot" if isinstance(params, Robot) else "arm"
+
+
+def arm_prefix(params: ArmParams | Robot) -> str:
+    """C symbol prefix of the model for ``params``: ``arm_<12 hex>`` or ``robot_<12 hex>``."""
+    kind = arm_kind(params)
+    return f"{kind}_" + description_hash(kind, params.to_dict())[:12]
 
 
 @dataclass(frozen=True)
@@ -249,19 +257,22 @@ def generate_library(
     return entry
 
 
-def build_arm(params: ArmParams | None = None, directory: Path | None = None, cc: str = "gcc") -> dict:
+def build_arm(params: ArmParams | Robot | None = None, directory: Path | None = None, cc: str = "gcc") -> dict:
     """Describe, generate and build the arm model for ``params``.
 
     This is what ``make codegen`` runs for the paper's parameters; call it for
-    other parameters, then ``Arm(params, directory=...)`` loads the result.
+    other parameters, or for a `Robot` read from a URDF, then
+    ``Arm(params, directory=...)`` loads the result.
     """
-    from ..model.symbolic import build_functions
-
     params = params or ArmParams()
     prefix = arm_prefix(params)
+    if isinstance(params, Robot):
+        from ..model.robot_functions import build_functions
+    else:
+        from ..model.symbolic import build_functions
     functions = build_functions(params, prefix)
     exposed = {k: functions[k] for k in EXPOSED_ARM_FUNCTIONS}
-    return generate_library(prefix, "arm", params.to_dict(), exposed, directory, cc)
+    return generate_library(prefix, arm_kind(params), params.to_dict(), exposed, directory, cc)
 
 
 # The functions compiled into an arm library (energy and the energy-based

@@ -56,6 +56,7 @@ _QP_SOURCES = (
     "problem/layout.py",
 )
 _EXTRA_MODULES: dict[str, tuple[str, ...]] = {
+    "robot": ("model/robot.py", "model/rigid_body.py", "model/robot_functions.py"),
     "linalg": ("model/linalg_symbolic.py",),
     "cycle": (
         "model/linalg_symbolic.py",

@@ -174,6 +174,8 @@ def _hint(kind: str, parameters: dict) -> str:
         if kind != "arm" or parameters == ArmParams().to_dict()
         else " or robotmpc.build.codegen.build_arm(params, directory)"
     )
+    if kind == "robot":
+        hint += " (it builds the bundled robots; a URDF of your own: robotmpc.build.codegen.build_arm(robot, directory))"
     if kind == "cycle":
         hint += (
             " (it builds the paper arm's cycle in the paper's layout and with the soft policy), or for "

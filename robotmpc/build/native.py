@@ -180,7 +180,8 @@ class GuardedLibrary(ctypes.CDLL):
             raise self._missing(name) from None
 
 
-# The input contract's bound per input name of the arm's functions (robotmpc.model.contract).
+# The input contract's bound per input name of the arm's functions (robotmpc.model.contract);
+# the state's is per component, [angle, rate] repeated per joint (`_bound_for`).
 BOUNDS = {
     "x": contract.STATE_BOUND,
     "u": contract.TORQUE_BOUND,
@@ -188,6 +189,15 @@ BOUNDS = {
     "dq": contract.RATE_BOUND,
     "ddq": contract.ACCEL_BOUND,
 }
+
+def _bound_for(name: str, shape: tuple) -> np.ndarray | None:
+    """The contract's bound of input ``name`` at ``shape``, elementwise (None: unbounded)."""
+    if name not in BOUNDS:
+        return None
+    if name == "x" and len(shape) == 1 and shape[0] % 2 == 0:
+        return contract.state_bound(shape[0] // 2)
+    return np.broadcast_to(BOUNDS[name], shape)
+
 
 _ERRORS = {
     1: (ValueError, "input contains NaN or inf"),
@@ -199,7 +209,7 @@ _ERRORS = {
 class NativeFunction:
     """One flat C entry point with its preallocated input/output buffers."""
 
-    __slots__ = ("name", "fn", "ins", "outs", "in_names", "addresses", "bounds")
+    __slots__ = ("name", "fn", "ins", "outs", "in_names", "addresses", "bounds", "bound_arrays")
 
     def __init__(self, lib, spec: dict, name: str):
         from .errors import GeneratedCodeError
@@ -229,10 +239,8 @@ class NativeFunction:
         self.addresses = [a.ctypes.data for a in self.ins + self.outs]
         # Per input, its bound repeated per element (a plain list: checked in
         # Python at ~0.1 us per element, cheaper than numpy's reductions).
-        self.bounds = [
-            np.broadcast_to(BOUNDS[n], buf.shape).ravel().tolist() if n in BOUNDS else None
-            for n, buf in zip(self.in_names, self.ins)
-        ]
+        self.bound_arrays = [_bound_for(n, buf.shape) for n, buf in zip(self.in_names, self.ins)]
+        self.bounds = [None if b is None else b.ravel().tolist() for b in self.bound_arrays]
 
     def load(self, index: int, value) -> None:
         """Copy input ``index`` into its buffer after the input contract's
@@ -247,7 +255,7 @@ class NativeFunction:
         if bounds is not None:
             for v, b in zip(value.tolist() if value.ndim == 1 else value.ravel().tolist(), bounds):
                 if not -b <= v <= b:  # also NaN
-                    contract.real_array(self.in_names[index], value, buf.shape, BOUNDS[self.in_names[index]])
+                    contract.real_array(self.in_names[index], value, buf.shape, self.bound_arrays[index])
         buf[...] = value
 
     def call(self) -> None:

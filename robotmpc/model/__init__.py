@@ -1,7 +1,10 @@
 """Describe: the arm and what every entry accepts, as data and symbols.
 
 Holds the arm's parameters (`params.ArmParams`), its symbolic model in
-CasADi (`symbolic`: forward dynamics, Newton-Euler, the discrete step), the
+CasADi (`symbolic`: forward dynamics, Newton-Euler, the discrete step), any
+serial arm as data read from its URDF (`robot.Robot`, `urdf.read_urdf`) and
+its rigid-body model (`rigid_body`: RNEA, the mass matrix, forward dynamics
+and their Jacobians; `robot_functions`: the compiled function set), the
 controllers' linear algebra as CasADi functions (`linalg_symbolic`) and the
 input contract (`contract`: the bounds and `InputError`).
 

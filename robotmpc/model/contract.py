@@ -37,6 +37,7 @@ failed later with a LinAlgError that named no input).
 
 from __future__ import annotations
 
+import functools
 import math
 import numbers
 
@@ -53,13 +54,29 @@ R_CONDITION_MAX = 1e8
 ML_FACTOR_MAX = 1e6
 Q_OVER_R_MAX = 1e12
 
-# Per state component [q1, dq1, q2, dq2].
+# Per state component [q1, dq1, q2, dq2] of the paper's arm (`state_bound` for n joints).
 STATE_BOUND = np.array([ANGLE_BOUND, RATE_BOUND, ANGLE_BOUND, RATE_BOUND])
 DEVIATION_BOUND = 2.0 * STATE_BOUND
 STATE_BOUND.setflags(write=False)
 DEVIATION_BOUND.setflags(write=False)
 
 _F64 = np.dtype(np.float64)
+
+
+@functools.lru_cache(maxsize=32)
+def state_bound(nq: int) -> np.ndarray:
+    """`STATE_BOUND` for an arm of ``nq`` joints: ``[ANGLE, RATE] * nq``, read-only, shape (2 nq,)."""
+    out = np.tile([ANGLE_BOUND, RATE_BOUND], int(nq))
+    out.setflags(write=False)
+    return out
+
+
+@functools.lru_cache(maxsize=32)
+def deviation_bound(nq: int) -> np.ndarray:
+    """`DEVIATION_BOUND` for an arm of ``nq`` joints, read-only, shape (2 nq,)."""
+    out = 2.0 * state_bound(nq)
+    out.setflags(write=False)
+    return out
 
 
 class InputError(ValueError):
