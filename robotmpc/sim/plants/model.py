@@ -2,9 +2,13 @@
 
 The generated RK4 map ``Arm.plant_step`` (``plant_substeps`` substeps, twice
 as fine as the controller's model). A payload or scaled link masses make a
-different rigid body: its parameters (the payload lumped into link 2, see
-`lumped_payload`) need their own compiled arm, built with
-``robotmpc.build.codegen.build_arm(params, directory)``.
+different rigid body: its parameters need their own compiled arm. For the
+paper arm (`ArmParams`) the payload is lumped into link 2 (`lumped_payload`)
+and the arm built with ``robotmpc.build.codegen.build_arm(params, directory)``;
+for a `Robot` the payload is lumped into the tip link's body
+(`lumped_tip_payload`, a new `Robot`) and that robot is built on first use
+like any other (`Arm`; a Panda takes ~15 s once). A `Robot`'s plant takes no
+mass scales (`plant_robot`).
 """
 
 from __future__ import annotations
@@ -14,7 +18,8 @@ import numpy as np
 from ...build.arm import Arm
 from ...build.manifest import GeneratedCodeError
 from ...model.params import ArmParams
-from .base import Plant, PlantSpec, lumped_payload, plant_params
+from ...model.robot import Robot
+from .base import Plant, PlantSpec, lumped_payload, lumped_tip_payload, plant_params, plant_robot
 
 
 class ModelPlant(Plant):
@@ -24,15 +29,23 @@ class ModelPlant(Plant):
     ----------
     spec : PlantSpec
         ``engine = "model"``; friction is refused by `PlantSpec`.
-    params : ArmParams
+    params : ArmParams or Robot
         The controller's (nominal) arm.
     arm : Arm, optional
         The compiled nominal arm, reused when the plant has its masses.
     directory : path, optional
         Generated-code directory for a mismatched plant's arm.
+
+    Raises
+    ------
+    ValueError
+        For a `Robot`: mass scales, or per-joint fields that do not fit its
+        joints.
     """
 
     def __init__(self, spec: PlantSpec, params, arm: Arm | None = None, directory=None):
+        if isinstance(params, Robot):
+            spec.per_joint(params.nq, f"robot {params.name!r}")  # before any build
         self.params = self.params_for(spec, params)
         if arm is not None and arm.params == self.params:
             self.arm = arm
@@ -40,25 +53,44 @@ class ModelPlant(Plant):
             try:
                 self.arm = Arm(self.params, directory=directory)
             except GeneratedCodeError as exc:
+                what = self.params.name if isinstance(self.params, Robot) else self.params
                 raise GeneratedCodeError(
-                    f"the model plant with this [plant] section is another rigid body ({self.params}); it needs "
+                    f"the model plant with this [plant] section is another rigid body ({what}); it needs "
                     f"its own compiled arm: robotmpc.build.codegen.build_arm(robotmpc.sim.plants.ModelPlant.params_for(spec, "
                     f'params), directory) -- or set engine = "mujoco", which needs no build. ({exc})'
                 ) from None
-        super().__init__(spec, self.arm.dt)
+        if isinstance(self.params, Robot):
+            super().__init__(spec, self.arm.dt, n=self.params.nq, what=f"robot {self.params.name!r}")
+        else:
+            super().__init__(spec, self.arm.dt)
 
     @staticmethod
-    def params_for(spec: PlantSpec, params) -> ArmParams:
-        """The rigid-body parameters of the plant ``spec`` makes of ``params``."""
+    def params_for(spec: PlantSpec, params) -> ArmParams | Robot:
+        """The rigid-body parameters of the plant ``spec`` makes of ``params``.
+
+        Parameters
+        ----------
+        spec : PlantSpec
+        params : ArmParams or Robot
+
+        Returns
+        -------
+        ArmParams or Robot
+            ``params`` itself for a nominal plant; else a new one, the
+            payload lumped into link 2 (paper arm) or the tip body (`Robot`).
+        """
+        if isinstance(params, Robot):
+            return lumped_tip_payload(plant_robot(spec, params), spec.payload_kg, spec.payload_offset)
         return lumped_payload(plant_params(spec, params), spec.payload_kg, spec.payload_offset)
 
     def _advance(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         return self.arm.plant_step(x, u)
 
     def to_dict(self) -> dict:
+        p = self.params
         return {
             "engine": "model",
             "spec": self.spec.to_dict(),
-            "arm": self.params.to_dict(),
-            "integrator": f"RK4, {self.params.plant_substeps} substeps per period",
+            "arm": p.to_dict(),
+            "integrator": f"RK4, {p.plant_substeps} substeps per period",
         }

@@ -1,0 +1,562 @@
+"""The ``mujoco`` engine for any serial arm: MuJoCo compiles the robot's own URDF.
+
+`urdf_mjcf_spec` turns the URDF a `Robot` was read from into a MuJoCo model
+and `MujocoURDFPlant` steps it; MuJoCo is imported here and in
+`robotmpc.sim.plants.mujoco` only (``pip install robotmpc[mujoco]``).
+
+The model
+---------
+The file is the one the `Robot` was read from (its SHA-256 must equal
+``Robot.source_sha256``), compiled by MuJoCo's own URDF importer
+(`mujoco.MjSpec.from_string`): MuJoCo parses the origins, axes and
+inertials itself, so the plant is an independent reading of the file. Before
+compiling, the XML is edited with lxml:
+
+* every ``<visual>`` and ``<collision>`` is removed (meshes are not needed
+  and may be missing), as are ``<transmission>``, ``<gazebo>`` and
+  ``<mujoco>`` extension elements: the model is what URDF itself says;
+* each of the robot's locked joints (``Robot.locked``) becomes a ``fixed``
+  joint whose ``<origin>`` includes its locked motion (``T_origin *
+  motion(axis, q_locked)``, written back as xyz/rpy; the rpy round trip is
+  checked to 1e-12), its axis, limits, dynamics and mimic removed;
+* a principal inertia below `_TINY_INERTIA` (1e-12 kg m^2; the paper URDF's
+  rods have none along themselves) is raised to it, along that principal
+  axis only: MuJoCo wants positive principal inertias. About a rod's own
+  axis this changes nothing the planar arm feels; in general the relative
+  change of an acceleration is at most ~1e-12 kg m^2 over the smallest
+  inertia a joint sees. A massless ``<inertial>`` is dropped (a massless
+  frame).
+
+Then, on MuJoCo's spec: gravity ``Robot.gravity``, RK4 with timestep
+``dt / substeps``, contacts disabled; joints unlimited (no limit constraint,
+no actuator force limit: the closed loop clips and counts), no armature,
+stiffness or spring; ``damping`` = ``viscous`` and ``frictionloss`` =
+``coulomb`` of the `PlantSpec` (the URDF's own ``<dynamics>`` values are
+*not* used: the nominal plant is the controller's friction-free model; a
+scenario that wants them writes them, ``Robot.joints[i].damping`` and
+``.friction``), with the soft-constraint settings of
+`robotmpc.sim.plants.mujoco` (see its docstring: ``FRICTION_SOLREF``,
+``FRICTION_SOLIMP``); one ``<motor>`` per chain joint, gear 1, no control
+range. MuJoCo fuses bodies welded together (its URDF default, fusestatic),
+which leaves the dynamics unchanged.
+
+The compiled model must have exactly the chain's joints, in the order of
+``Robot.joint_names`` and of their kinds (hinge for revolute, slide for
+prismatic), one position and one rate each, and no equality constraint;
+otherwise it is refused (`MujocoError`). The state maps as
+``qpos = x[0::2]``, ``qvel = x[1::2]`` (robotmpc's interleaved order).
+
+Payload
+-------
+``payload_kg`` is a point mass (zero inertia of its own) on its own body
+welded to the tip link (``Robot.tip``, the last chain joint's child link,
+whose frame is that joint's frame; MuJoCo fuses the two) at
+``(0, 0, payload_offset)`` in the tip frame: the offset is
+along the tip frame's z axis from its origin (for the Panda's
+``panda_link7`` that origin is the wrist centre on joint 7's axis, +z
+pointing out of the flange; for the UR5's ``wrist_3_link``, the wrist-3
+frame of the URDF). The ``model`` engine lumps the same point into the tip
+body (`robotmpc.sim.plants.base.lumped_tip_payload`), so both engines carry
+the same rigid body.
+
+Accuracy and cost of the default substeps (chosen: ``Robot.plant_substeps``)
+----------------------------------------------------------------------------
+One period (T = 10 ms) of MuJoCo's RK4 with ``substeps`` steps, against a
+tight adaptive solution (scipy ``solve_ivp`` DOP853, rtol = atol = 1e-12, on
+the compiled ``Arm.forward_dynamics``) at 200 seeded points inside the joint
+limits (rates up to min(velocity limit, 3) rad/s, torques up to half the
+effort limits): max and median over the points of the max-norm state error;
+and the median wall time of one `MujocoURDFPlant.step` (MuJoCo 4.1.0, CPython
+3.11, two shared cores; ``_measure(robotmpc.robots.load(name),
+robotmpc.robots.path(name))``):
+
+======  ========  =========  ============  ===============
+robot   substeps  max error  median error  cost per period
+======  ========  =========  ============  ===============
+paper   8         1.1e-08    2.5e-11          75 us
+paper   16        7.1e-10    1.6e-12         126 us
+paper   32        4.4e-11    9.7e-14         475 us
+panda   8         2.8e-06    1.1e-08         208 us
+panda   12        5.6e-07    2.2e-09         294 us
+panda   16        1.8e-07    7.1e-10         381 us
+panda   32        1.1e-08    4.5e-11         442 us
+ur5     8         6.8e-08    5.5e-10         122 us
+ur5     12        1.4e-08    1.1e-10         157 us
+ur5     16        4.3e-09    3.5e-11         210 us
+ur5     32        2.7e-10    2.2e-12         411 us
+======  ========  =========  ============  ===============
+
+(The cost is noisy: another process shared the two cores.) The error falls
+as substeps^-4 (classical RK4); the Panda's light wrist makes it the stiffest
+of the three (its 8-substep error, the controller's own model ``Arm.step``,
+is 2.8e-6). ``Arm.plant_step`` has exactly the 16-substep errors above.
+
+The default is the robot's ``plant_substeps`` (16 for every bundled robot):
+the same scheme and step as the ``model`` engine's ``Arm.plant_step``, so the
+nominal MuJoCo plant equals the model plant to rounding (one period, 200
+seeded points: paper 8e-15, UR5 5e-14, Panda 2e-13 in the max norm) and a difference
+between the engines in a run is the mismatch the scenario describes, not the
+integrator; and it keeps the plant 16x more accurate than the controller's
+own 8-substep model. ``MujocoURDFPlant(..., substeps=k)`` changes it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ...model.robot import PRISMATIC, REVOLUTE, Robot
+from .base import Plant, PlantSpec, plant_robot
+from .mujoco import (
+    _TINY_INERTIA,
+    _UNSTABLE,
+    FRICTION_SOLIMP,
+    FRICTION_SOLREF,
+    INTEGRATOR,
+    MujocoError,
+    _one_line,
+    mujoco,
+)
+
+# The payload's body name: not a URDF link name anyone uses.
+PAYLOAD_BODY = "robotmpc_payload"
+# The largest error of a locked joint's origin written back as xyz/rpy.
+_RPY_TOL = 1e-12
+_REMOVED = ("visual", "collision", "transmission", "gazebo", "mujoco")
+_JOINT_CHILDREN = ("axis", "limit", "dynamics", "mimic", "calibration", "safety_controller")
+
+
+def _f(v: float) -> str:
+    return repr(float(v))
+
+
+def _rpy_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """URDF's ``R = Rz(yaw) Ry(pitch) Rx(roll)``."""
+    cr, sr, cp, sp, cy, sy = (
+        math.cos(roll),
+        math.sin(roll),
+        math.cos(pitch),
+        math.sin(pitch),
+        math.cos(yaw),
+        math.sin(yaw),
+    )
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
+
+
+def _matrix_rpy(r: np.ndarray) -> tuple[float, float, float]:
+    """URDF roll, pitch, yaw of a rotation matrix, the best of the regular and the gimbal-lock solutions."""
+    candidates = [
+        (math.atan2(r[2, 1], r[2, 2]), math.atan2(-r[2, 0], math.hypot(r[0, 0], r[1, 0])), math.atan2(r[1, 0], r[0, 0]))
+    ]
+    if abs(r[2, 0]) > 0.5:  # near pitch = +-pi/2: yaw 0, roll from the first row
+        s = -math.copysign(1.0, r[2, 0])
+        candidates.append((math.atan2(s * r[0, 1], s * r[0, 2]), s * math.pi / 2, 0.0))
+    return min(candidates, key=lambda c: float(np.max(np.abs(_rpy_matrix(*c) - r))))
+
+
+def _origin_matrix(origin) -> np.ndarray:
+    t = np.eye(4)
+    if origin is None:
+        return t
+    xyz = [float(v) for v in (origin.get("xyz") or "0 0 0").split()]
+    rpy = [float(v) for v in (origin.get("rpy") or "0 0 0").split()]
+    t[:3, :3] = _rpy_matrix(*rpy)
+    t[:3, 3] = xyz
+    return t
+
+
+def _motion(kind: str, axis: np.ndarray, value: float) -> np.ndarray:
+    """The homogeneous transform of a joint at ``value`` (Rodrigues / a slide)."""
+    t = np.eye(4)
+    if kind == "prismatic":
+        t[:3, 3] = value * axis
+    else:
+        k = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+        t[:3, :3] = np.eye(3) + math.sin(value) * k + (1.0 - math.cos(value)) * (k @ k)
+    return t
+
+
+def _lock(joint, value: float, where: str) -> None:
+    """Turn a movable URDF ``<joint>`` element into a fixed one at ``value``."""
+    from lxml import etree
+
+    kind = joint.get("type")
+    if kind not in ("revolute", "continuous", "prismatic"):
+        raise MujocoError(f"{where}: locked joint {joint.get('name')!r} is {kind}, not movable")
+    axis_el = joint.find("axis")
+    axis = np.array([float(v) for v in axis_el.get("xyz").split()] if axis_el is not None else [1.0, 0.0, 0.0])
+    axis = axis / np.linalg.norm(axis)
+    origin = joint.find("origin")
+    t = _origin_matrix(origin) @ _motion(kind, axis, value)
+    rpy = _matrix_rpy(t[:3, :3])
+    error = float(np.max(np.abs(_rpy_matrix(*rpy) - t[:3, :3])))
+    if error > _RPY_TOL:  # pragma: no cover - the two solutions cover every rotation
+        raise MujocoError(f"{where}: locked joint {joint.get('name')!r}: its origin as rpy is off by {error:.1e}")
+    if origin is None:
+        origin = etree.SubElement(joint, "origin")
+    origin.set("xyz", " ".join(_f(v) for v in t[:3, 3]))
+    origin.set("rpy", " ".join(_f(v) for v in rpy))
+    joint.set("type", "fixed")
+    for tag in _JOINT_CHILDREN:
+        for child in joint.findall(tag):
+            joint.remove(child)
+
+
+def _fix_inertial(link) -> None:
+    """Drop a massless ``<inertial>``; lift principal inertias below `_TINY_INERTIA`."""
+    inertial = link.find("inertial")
+    if inertial is None:
+        return
+    mass = inertial.find("mass")
+    if mass is not None and float(mass.get("value", "0")) == 0.0:
+        link.remove(inertial)
+        return
+    el = inertial.find("inertia")
+    if el is None:
+        return
+    keys = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+    v = {k: float(el.get(k, "0")) for k in keys}
+    m = np.array([[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]], [v["ixz"], v["iyz"], v["izz"]]])
+    values, vectors = np.linalg.eigh(m)
+    lift = _TINY_INERTIA - float(values[0])
+    if lift > 0.0:  # along the smallest principal axis only (a rod's own axis)
+        m = m + lift * np.outer(vectors[:, 0], vectors[:, 0])
+        for k, (i, j) in zip(keys, ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))):
+            el.set(k, _f(m[i, j]))
+
+
+def urdf_xml(robot: Robot, urdf) -> str:
+    """The URDF of ``robot`` edited for MuJoCo (see module docstring), as a string.
+
+    Parameters
+    ----------
+    robot : Robot
+        Read from ``urdf`` (`robotmpc.model.urdf.read_urdf`).
+    urdf : path
+        The file.
+
+    Raises
+    ------
+    MujocoError
+        If the file cannot be read or is not the one ``robot`` was read from
+        (SHA-256), or a locked joint is not a movable joint of it.
+    """
+    from lxml import etree
+
+    path = Path(urdf)
+    where = str(path)
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise MujocoError(f"{where}: cannot read the URDF ({exc.strerror or exc})") from None
+    digest = hashlib.sha256(data).hexdigest()
+    if robot.source_sha256 and digest != robot.source_sha256:
+        raise MujocoError(
+            f"{where} is not the file robot {robot.name!r} was read from (SHA-256 {digest[:12]}..., "
+            f"the robot's {robot.source_sha256[:12]}...): pass the URDF it was read from"
+        )
+    root = etree.fromstring(data)
+    for tag in _REMOVED:
+        for el in list(root.iter(tag)):
+            el.getparent().remove(el)
+    joints = {j.get("name"): j for j in root.findall("joint")}
+    for name, value in robot.locked:
+        if name not in joints:
+            raise MujocoError(f"{where}: locked joint {name!r} is not in the file")
+        _lock(joints[name], float(value), where)
+    for link in root.findall("link"):
+        _fix_inertial(link)
+    return etree.tostring(root, encoding="unicode")
+
+
+def urdf_mjcf_spec(spec: PlantSpec, robot: Robot, urdf, timestep: float):
+    """MuJoCo's spec (`mujoco.MjSpec`) of the plant ``spec`` makes of ``robot``.
+
+    Parameters
+    ----------
+    spec : PlantSpec
+        ``viscous``/``coulomb`` per joint, ``payload_kg`` at ``payload_offset``.
+    robot : Robot
+        The controller's (nominal) arm.
+    urdf : path
+        The URDF ``robot`` was read from.
+    timestep : float
+        MuJoCo's integration step [s].
+
+    Returns
+    -------
+    mujoco.MjSpec
+        Not yet compiled.
+
+    Raises
+    ------
+    ValueError
+        The file is not the robot's (`MujocoError`), MuJoCo cannot parse it,
+        or ``spec`` does not fit the robot.
+    """
+    robot = plant_robot(spec, robot)
+    viscous, coulomb, _ = spec.per_joint(robot.nq, f"robot {robot.name!r}")
+    if not (timestep > 0.0 and np.isfinite(timestep)):
+        raise ValueError(f"timestep must be positive and finite, got {timestep!r}")
+    xml = urdf_xml(robot, urdf)
+    try:
+        mj = mujoco.MjSpec.from_string(xml)
+    except ValueError as exc:
+        raise MujocoError(f"MuJoCo cannot read the URDF of robot {robot.name!r} ({urdf}): {_one_line(exc)}") from None
+    mj.option.timestep = float(timestep)
+    mj.option.gravity = [float(g) for g in robot.gravity]
+    mj.option.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{INTEGRATOR}")
+    mj.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    mj.compiler.fusestatic = True
+    unlimited = mujoco.mjtLimited.mjLIMITED_FALSE
+    by_name = {j.name: j for j in mj.joints}
+    for i, name in enumerate(robot.joint_names):
+        joint = by_name.get(name)
+        if joint is None:
+            raise MujocoError(f"MuJoCo's model of {urdf} has no joint {name!r} (robot {robot.name!r}'s chain)")
+        joint.limited = unlimited
+        joint.actfrclimited = unlimited
+        joint.armature = 0.0
+        joint.stiffness = [0.0, 0.0, 0.0]
+        joint.damping = [float(viscous[i]), 0.0, 0.0]  # linear coefficient first
+        joint.frictionloss = float(coulomb[i])
+        joint.solref_friction = list(FRICTION_SOLREF)
+        joint.solimp_friction = list(FRICTION_SOLIMP)
+        motor = mj.add_actuator(name=f"u_{name}", target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        motor.set_to_motor()
+        motor.gear = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+        motor.ctrllimited = unlimited
+        motor.forcelimited = unlimited
+    if spec.payload_kg > 0.0:
+        tip = mj.body(robot.tip)
+        if tip is None:
+            raise MujocoError(f"MuJoCo's model of {urdf} has no body {robot.tip!r} (robot {robot.name!r}'s tip)")
+        tip.add_body(
+            name=PAYLOAD_BODY,
+            pos=[0.0, 0.0, float(spec.payload_offset)],
+            # the inertial frame at the body's origin, said explicitly: left unset
+            # (NaN), MuJoCo 4.1 puts it at ``pos`` again, or loses it when fusing
+            ipos=[0.0, 0.0, 0.0],
+            iquat=[1.0, 0.0, 0.0, 0.0],
+            mass=float(spec.payload_kg),
+            inertia=[0.0, 0.0, 0.0],  # a point mass: welded, it is fused into the tip body
+            explicitinertial=True,
+        )
+    return mj
+
+
+def _kind(model, i: int) -> str | None:
+    t = int(model.jnt_type[i])
+    if t == int(mujoco.mjtJoint.mjJNT_HINGE):
+        return REVOLUTE
+    if t == int(mujoco.mjtJoint.mjJNT_SLIDE):
+        return PRISMATIC
+    return None
+
+
+def check_model(model, robot: Robot, urdf) -> None:
+    """Refuse a compiled model whose joints are not ``robot``'s chain in its order.
+
+    Raises
+    ------
+    MujocoError
+        Naming the first difference.
+    """
+    names = tuple(model.joint(i).name for i in range(model.njnt))
+    if names != robot.joint_names:
+        raise MujocoError(
+            f"MuJoCo's model of {urdf} has joints {list(names)}, robot {robot.name!r} has {list(robot.joint_names)}: "
+            "the plant needs the chain's joints, in its order, and no other"
+        )
+    for i, joint in enumerate(robot.joints):
+        if _kind(model, i) != joint.kind or model.jnt_qposadr[i] != i or model.jnt_dofadr[i] != i:
+            raise MujocoError(f"MuJoCo's joint {joint.name!r} is not one {joint.kind} coordinate at index {i}")
+    if model.nq != robot.nq or model.nv != robot.nq or model.nu != robot.nq or model.neq:
+        raise MujocoError(
+            f"MuJoCo's model of {urdf} has nq = {model.nq}, nv = {model.nv}, nu = {model.nu}, "
+            f"{model.neq} equality constraints; robot {robot.name!r} needs {robot.nq}, {robot.nq}, {robot.nq}, 0"
+        )
+
+
+class MujocoURDFPlant(Plant):
+    """Any serial arm's plant simulated by MuJoCo from its URDF (see module docstring).
+
+    Parameters
+    ----------
+    spec : PlantSpec
+        ``engine = "mujoco"``; payload, per-joint friction (``dof`` = n),
+        noise and delay. Mass scales are refused.
+    robot : Robot
+        The controller's (nominal) arm; ``robot.dt`` is the period T.
+    urdf : path
+        The URDF ``robot`` was read from (checked by SHA-256).
+    substeps : int, optional
+        MuJoCo RK4 steps per period (default ``robot.plant_substeps``).
+
+    Raises
+    ------
+    ValueError
+        A bad ``spec`` for this robot (wrong-length friction, mass scales),
+        or `MujocoError`: the wrong file, or a model MuJoCo cannot compile or
+        whose joints are not the chain's.
+
+    Notes
+    -----
+    State ``x = [q1, dq1, ..., qn, dqn]`` (rad, rad/s; m, m/s), input
+    ``u = [u1, ..., un]`` (N m; N), as for `robotmpc.build.arm.Arm`.
+    """
+
+    def __init__(self, spec: PlantSpec, robot: Robot, urdf, substeps: int | None = None):
+        if spec.engine != "mujoco":
+            raise ValueError(
+                f'plant.engine is {spec.engine!r}: MujocoURDFPlant simulates engine = "mujoco" '
+                "(use robotmpc.sim.plants.make_plant)"
+            )
+        if not isinstance(robot, Robot):
+            raise TypeError(f"robot must be a Robot, got {type(robot).__name__}")
+        substeps = robot.plant_substeps if substeps is None else substeps
+        if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
+            raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
+        self.robot = robot
+        self.urdf = Path(urdf)
+        self.substeps = substeps
+        self.timestep = robot.dt / substeps
+        self.mjspec = urdf_mjcf_spec(spec, robot, self.urdf, self.timestep)
+        try:
+            self.model = self.mjspec.compile()
+        except ValueError as exc:
+            raise MujocoError(
+                f"MuJoCo cannot compile robot {robot.name!r}'s plant ({self.urdf}): {_one_line(exc)}"
+            ) from None
+        check_model(self.model, robot, self.urdf)
+        self.data = mujoco.MjData(self.model)
+        self._constrained = any(spec.coulomb)
+        super().__init__(spec, robot.dt, n=robot.nq, what=f"robot {robot.name!r}")
+
+    def _load(self, x: np.ndarray, u: np.ndarray) -> None:
+        n = self.n
+        if x.shape != (2 * n,) or u.shape != (n,):
+            raise ValueError(f"x must have shape ({2 * n},) and u ({n},), got {x.shape} and {u.shape}")
+        d = self.data
+        d.time = 0.0
+        d.qpos[:] = x[0::2]
+        d.qvel[:] = x[1::2]
+        d.ctrl[:] = u
+        if self._constrained:
+            d.qacc_warmstart[:] = 0.0
+
+    def _advance(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        self._load(x, u)
+        d = self.data
+        try:
+            mujoco.mj_step(self.model, d, nstep=self.substeps)
+        except mujoco.FatalError as exc:
+            raise MujocoError(f"MuJoCo could not step the plant: {_one_line(exc)}") from None
+        self._check_stable()
+        out = np.empty(2 * self.n)
+        out[0::2] = d.qpos
+        out[1::2] = d.qvel
+        return out
+
+    def _check_stable(self) -> None:
+        w = self.data.warning
+        bad = [i for i in _UNSTABLE if w[i].number]
+        if bad:
+            text = mujoco.mju_warningText(bad[0], w[bad[0]].lastinfo)
+            for i in bad:
+                w[i].number = 0
+            raise MujocoError(f"MuJoCo found the plant unstable within one period of {self.dt:g} s: {text}")
+
+    def accelerations(self, x, u) -> np.ndarray:
+        """MuJoCo's joint accelerations ``qacc`` at ``(x, u)`` (`mujoco.mj_forward`).
+
+        Parameters
+        ----------
+        x : array_like, shape (2 n,)
+        u : array_like, shape (n,)
+
+        Returns
+        -------
+        ndarray, shape (n,)
+            [rad/s^2 or m/s^2]; comparable with ``Arm.forward_dynamics(x, u)[1::2]``.
+        """
+        self._load(np.asarray(x, dtype=float), np.asarray(u, dtype=float))
+        mujoco.mj_forward(self.model, self.data)
+        self._check_stable()
+        return self.data.qacc.copy()
+
+    def to_dict(self) -> dict:
+        m = self.model
+        return {
+            "engine": "mujoco",
+            "spec": self.spec.to_dict(),
+            "robot": self.robot.name,
+            "robot_digest": self.robot.digest(),
+            "urdf": str(self.urdf),
+            "urdf_sha256": self.robot.source_sha256,
+            "timestep": self.timestep,
+            "substeps": self.substeps,
+            "mujoco": mujoco.__version__,
+            "integrator": f"MuJoCo {INTEGRATOR}, {self.substeps} steps of {self.timestep:g} s per period",
+            "friction": {
+                "model": "MuJoCo frictionloss (soft constraint)",
+                "solreffriction": m.dof_solref[0].tolist(),
+                "solimpfriction": m.dof_solimp[0].tolist(),
+                "time_constant": max(float(m.dof_solref[0, 0]), 2.0 * self.timestep),
+            },
+        }
+
+
+def _measure(arm, urdf, counts=(8, 12, 16, 32), n: int = 200, seed: int = 20260521) -> list[tuple]:
+    """The accuracy/cost rows of the module docstring for one compiled `Arm` of a `Robot`.
+
+    Measured as ``_measure(robotmpc.robots.load(name), robotmpc.robots.path(name))``.
+    Returns (substeps, max error, median error, us per period) per count.
+    """
+    import time
+
+    from scipy.integrate import solve_ivp
+
+    robot = arm.robot
+    rng = np.random.default_rng(seed)
+    lower, upper = robot.position_limits
+    lower = np.where(np.isfinite(lower), lower, -np.pi)
+    upper = np.where(np.isfinite(upper), upper, np.pi)
+    xs = np.empty((n, robot.nx))
+    xs[:, 0::2] = rng.uniform(lower, upper, size=(n, robot.nq))
+    xs[:, 1::2] = rng.uniform(-1.0, 1.0, size=(n, robot.nq)) * np.minimum(robot.velocity_limits, 3.0)
+    us = rng.uniform(-0.5, 0.5, size=(n, robot.nq)) * robot.effort_limits
+    refs = [
+        solve_ivp(
+            lambda t, s, u=u: arm.forward_dynamics(s, u), (0.0, robot.dt), x, method="DOP853", rtol=1e-12, atol=1e-12
+        ).y[:, -1]
+        for x, u in zip(xs, us)
+    ]
+    rows = []
+    for k in counts:
+        plant = MujocoURDFPlant(PlantSpec(engine="mujoco"), robot, urdf, substeps=k)
+        errs = np.array([np.max(np.abs(plant.step(x, u) - r)) for x, u, r in zip(xs, us, refs)])
+        times = []
+        for _ in range(5):
+            t0 = time.perf_counter()
+            for x, u in zip(xs, us):
+                plant.step(x, u)
+            times.append((time.perf_counter() - t0) / n)
+        rows.append((k, float(errs.max()), float(np.median(errs)), float(np.median(times) * 1e6)))
+        print(f"{robot.name:6s} {k:4d}  {errs.max():10.2e}  {np.median(errs):12.2e}  {np.median(times) * 1e6:9.1f}")
+    model = [np.max(np.abs(arm.step(x, u) - r)) for x, u, r in zip(xs, us, refs)]
+    plant_map = [np.max(np.abs(arm.plant_step(x, u) - r)) for x, u, r in zip(xs, us, refs)]
+    print(
+        f"{robot.name:6s} Arm.step ({robot.substeps} substeps) max {max(model):.2e}; "
+        f"Arm.plant_step ({robot.plant_substeps}) max {max(plant_map):.2e}"
+    )
+    return rows
