@@ -1,6 +1,13 @@
-"""Shared fixtures: the compiled paper arm and its in-process CasADi twin."""
+"""Shared fixtures: the compiled paper arm and its in-process CasADi twin,
+the libraries and results several modules read, and the background jobs."""
 
 from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -59,16 +66,114 @@ def reproduced(tmp_path_factory):
     return out, reproduce(out, with_sweep=True, progress=False, with_robustness=False)
 
 
-@pytest.fixture(scope="session")
-def payload_arm_dir(params, tmp_path_factory):
-    """A directory holding the compiled arm with a 1 kg payload lumped into
-    link 2 (one real build, ~4 s, shared by the tests that need it)."""
-    from robotmpc.build.codegen import build_arm
-    from robotmpc.sim.plants import lumped_payload
+# ------------------------------------------------------------------ background jobs
+# Work that needs nothing of the suite and runs in a process of its own (a
+# real build of generated C, the wheel's install into a fresh venv) starts
+# when the session does, at a lower priority: the suite runs on one core and
+# the job on the other, and the fixture that needs its result waits for it
+# (a test then runs exactly as if the fixture had done the work itself). A
+# job starts only when a collected test uses its fixture; one still running
+# when the session ends is killed with its process group.
+_BACKGROUND: dict[str, tuple[str, str, int]] = {}
+TESTS_DIR = Path(__file__).resolve().parent
 
-    directory = tmp_path_factory.mktemp("payload_arm")
-    build_arm(lumped_payload(params, 1.0), directory=directory)
-    return directory
+
+def in_background(fixture: str, module: str, function: str, niceness: int = 5) -> None:
+    """Run ``module.function(directory)`` (a module of tests/) in a process
+    started with the session when a collected test uses ``fixture``; that
+    fixture takes its directory from `background_job`. The later the suite
+    needs the result, the higher ``niceness``: the jobs started together
+    then finish about in the order they are needed."""
+    _BACKGROUND[fixture] = (module, function, niceness)
+
+
+class BackgroundJob:
+    """One registered job's process and the directory it writes into."""
+
+    def __init__(self, name: str, module: str, function: str, niceness: int, directory: Path):
+        self.name, self.directory = name, directory
+        self.log = directory.parent / f"{directory.name}.log"
+        code = (
+            "import sys; sys.path.insert(0, sys.argv[1]); import importlib; "
+            "getattr(importlib.import_module(sys.argv[2]), sys.argv[3])(__import__('pathlib').Path(sys.argv[4]))"
+        )
+        with open(self.log, "wb") as log:
+            self.proc = subprocess.Popen(
+                [sys.executable, "-c", code, str(TESTS_DIR), module, function, str(directory)],
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                stdin=subprocess.DEVNULL,
+                start_new_session=True,
+                preexec_fn=lambda: os.nice(niceness),
+            )
+
+    def wait(self, timeout: float = 1800) -> Path:
+        """The job's directory once it has finished; its log on a failure."""
+        try:  # a test waits for it now: its priority back to the suite's, where allowed
+            os.setpriority(os.PRIO_PGRP, self.proc.pid, os.getpriority(os.PRIO_PROCESS, 0))
+        except OSError:
+            pass
+        try:
+            code = self.proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            self.stop()
+            raise
+        assert code == 0, f"background job {self.name} failed ({code}):\n{self.log.read_text()[-5000:]}"
+        return self.directory
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            os.killpg(self.proc.pid, signal.SIGKILL)
+            self.proc.wait()
+
+
+@pytest.fixture(scope="session", autouse=True)
+def background_jobs(request, tmp_path_factory):
+    """The registered jobs some collected test needs, started now."""
+    used = {name for item in request.session.items for name in item.fixturenames}
+    jobs = {
+        name: BackgroundJob(name, module, function, niceness, tmp_path_factory.mktemp(name))
+        for name, (module, function, niceness) in _BACKGROUND.items()
+        if name in used
+    }
+    yield jobs
+    for job in jobs.values():
+        job.stop()
+
+
+def background_job(request, fixture: str) -> Path:
+    """The directory of ``fixture``'s job, waited for (started here when the
+    session did not start it, e.g. a test selected by hand)."""
+    jobs = request.getfixturevalue("background_jobs")
+    if fixture not in jobs:
+        module, function, niceness = _BACKGROUND[fixture]
+        jobs[fixture] = BackgroundJob(
+            fixture, module, function, niceness, request.getfixturevalue("tmp_path_factory").mktemp(fixture)
+        )
+    return jobs[fixture].wait()
+
+
+def build_payload_arm(directory: Path) -> None:
+    """The paper arm with a 1 kg payload lumped into link 2 and its C cycle in
+    the paper's layout, built by `robotmpc.experiments.robustness.ideal_arm`
+    into the empty ``directory`` (its build-when-missing path: the arm's and
+    the cycle's real builds)."""
+    from robotmpc import ArmParams
+    from robotmpc.experiments.robustness import ideal_arm
+
+    ideal_arm(ArmParams(), 1.0, directory)
+
+
+in_background("payload_arm_dir", "conftest", "build_payload_arm", niceness=10)
+
+
+@pytest.fixture(scope="session")
+def payload_arm_dir(request):
+    """A directory holding the compiled arm with a 1 kg payload lumped into
+    link 2 and its cycle (`build_payload_arm`, ~30 s, in the background),
+    shared by the tests that need them: the payload plant of
+    tests/test_offset_free.py, the ideal controller of tests/test_robustness.py."""
+    return background_job(request, "payload_arm_dir")
 
 
 # A small study (robotmpc/experiments/study_file.py): six samples, short plans, three bisection steps.
@@ -113,3 +218,34 @@ def small_file(tmp_path_factory, small_study):
     p = tmp_path_factory.mktemp("study") / "small.toml"
     p.write_text(small_study)
     return p
+
+
+@pytest.fixture(scope="session")
+def small_study_run(small_file, tmp_path_factory, arm):
+    """The small study run once on one local worker: (its directory, its
+    report). Read, or copied before a change, by tests/test_study.py and
+    tests/test_resume.py; no test writes into it."""
+    from robotmpc.experiments.study import run_study
+    from robotmpc.experiments.study_file import load_study
+    from robotmpc.runtime.executors import LocalExecutor
+
+    out = tmp_path_factory.mktemp("small_study_run")
+    with LocalExecutor(1) as ex:
+        return out, run_study(load_study(small_file), out, ex, arm=arm, show_progress=False)
+
+
+# A small margin map: the late onset, the state channel, two bisection steps.
+SMALL_MAP = {"onsets": [3.2], "controllers": ("lm", "lmt"), "channels": ("state",), "bisection_steps": 2}
+
+
+@pytest.fixture(scope="session")
+def small_map_run(tmp_path_factory):
+    """`SMALL_MAP` run once on one local worker: (its directory, the map).
+    Read, or copied before a change, by tests/test_resume.py and
+    tests/test_study.py; no test writes into it."""
+    from robotmpc.experiments.margin_map import margin_map
+    from robotmpc.runtime.executors import LocalExecutor
+
+    out = tmp_path_factory.mktemp("small_map_run")
+    with LocalExecutor(1) as ex:
+        return out, margin_map(out, ex, **SMALL_MAP, show_progress=False)

@@ -4,7 +4,7 @@ The Python pipeline (robotmpc/control/interpolation.py) is the reference
 and runs on its own OSQP (the Python interface); the C cycle
 (robotmpc/build/csrc/cycle.c) runs OSQP's embedded C compiled into the library.
 Checked here: the six paper runs cycle by cycle, other layouts (state bounds
-and the soft policy, built here), injected failures, the fallback to
+and the soft policy, built for this module), injected failures, the fallback to
 Python, and that contexts sharing a library stay independent and that
 `reset` equals a fresh context. The exact 2-variable QP oracle runs on the
 C backend in tests/test_controllers_qp.py (its `records` fixture takes both).
@@ -14,8 +14,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import random_arm_point
+from conftest import background_job, in_background, random_arm_point
 
+from robotmpc import ArmParams
 from robotmpc.build.cycle_codegen import build_cycle
 from robotmpc.control import LM, LMT, LQ, ControllerConfig, ControlStatus, OSQPSettings
 from robotmpc.control.cycle_c import CCycle
@@ -67,15 +68,35 @@ def test_the_mpc_peer_in_c_gives_the_python_peers_runs(arm, la, name):
     assert ctrl.c_fallbacks == 0 and ctrl._cycle.controller == "mpc"
 
 
-@pytest.fixture(scope="module")
-def bounded_soft(tmp_path_factory, arm):
-    """A second layout, built here (~20 s): horizon 12, state bounds, soft policy."""
-    cfg = ControllerConfig(
+# The two layouts built for this module (~25 s each): in the background from
+# the session's start (tests/conftest.py, `in_background`), each in its own directory.
+def bounded_soft_config() -> ControllerConfig:
+    return ControllerConfig(
         horizon=12, policy="soft", x_min=[-np.inf, -2.0, -np.inf, -2.5], x_max=[np.inf, 2.0, np.inf, 2.5]
     )
-    d = tmp_path_factory.mktemp("cycle_bounded_soft")
-    build_cycle(arm.params, cfg, directory=d)
-    return cfg, d
+
+
+def one_iteration_config() -> ControllerConfig:
+    return ControllerConfig(osqp=OSQPSettings(max_iter=1))
+
+
+def build_bounded_soft(directory):
+    build_cycle(ArmParams(), bounded_soft_config(), directory=directory)
+
+
+def build_one_iteration(directory):
+    build_cycle(ArmParams(), one_iteration_config(), directory=directory)
+
+
+in_background("bounded_soft", __name__, "build_bounded_soft")
+in_background("one_iteration", __name__, "build_one_iteration")
+
+
+@pytest.fixture(scope="module")
+def bounded_soft(request, arm):
+    """A second layout, built for this module: horizon 12, state bounds, soft policy."""
+    assert arm.params == ArmParams()  # the layout is built for the paper arm
+    return bounded_soft_config(), background_job(request, "bounded_soft")
 
 
 def test_state_bounds_and_soft_policy_agree_on_random_cycles(arm, la, bounded_soft):
@@ -137,12 +158,10 @@ def test_state_bounds_need_the_nominal_states(arm, la, bounded_soft):
 
 
 @pytest.fixture(scope="module")
-def one_iteration(tmp_path_factory, arm):
-    """OSQP capped at one iteration: every QP fails, recovery decides (~20 s build)."""
-    cfg = ControllerConfig(osqp=OSQPSettings(max_iter=1))
-    d = tmp_path_factory.mktemp("cycle_max_iter_1")
-    build_cycle(arm.params, cfg, directory=d)
-    return cfg, d
+def one_iteration(request, arm):
+    """OSQP capped at one iteration: every QP fails, recovery decides (a layout built for this module)."""
+    assert arm.params == ArmParams()
+    return one_iteration_config(), background_job(request, "one_iteration")
 
 
 @pytest.mark.parametrize("name, controller", [("lmt-late", None), ("lm-early", None), ("lmt-late", "mpc")])

@@ -22,6 +22,7 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import background_job, in_background
 
 from robotmpc import ArmParams, GeneratedCodeError
 from robotmpc.build import codegen, manifest
@@ -93,11 +94,18 @@ def _snapshot(d: Path) -> dict:
     return out
 
 
+def build_own_arm(directory):
+    codegen.build_arm(ArmParams(**PARAMS), directory=directory)
+
+
+in_background("built", __name__, "build_own_arm")
+
+
 @pytest.fixture(scope="module")
-def built(tmp_path_factory):
-    """This module's arm built once (a real compile) and its model's answer."""
-    d = tmp_path_factory.mktemp("built")
-    codegen.build_arm(ArmParams(**PARAMS), directory=d)
+def built(request):
+    """This module's arm built once (a real compile, in the background from
+    the session's start: tests/conftest.py) and its model's answer."""
+    d = background_job(request, "built")
     report, _ = _load(d)
     assert "error" not in report, report
     return d, report["value"]
@@ -221,8 +229,24 @@ def test_a_damaged_object_is_refused_before_it_is_mapped(copy, damage, sha):
     assert _snapshot(copy) == before
 
 
-def test_an_object_lacking_an_entry_point_is_refused_before_it_is_mapped(copy):
-    lib = _missing_symbol(copy)
+@pytest.fixture(scope="module")
+def lacking_entry_point(built, tmp_path_factory):
+    """A copy of the build damaged by `_missing_symbol` (its one compile made
+    once for the module)."""
+    d = shutil.copytree(built[0], tmp_path_factory.mktemp("lacking") / "g")
+    _missing_symbol(d)
+    return d
+
+
+@pytest.fixture
+def copy_lacking(lacking_entry_point, tmp_path):
+    """A fresh copy of `lacking_entry_point` for one test, and its object."""
+    d = shutil.copytree(lacking_entry_point, tmp_path / "g")
+    return d, d / LIB
+
+
+def test_an_object_lacking_an_entry_point_is_refused_before_it_is_mapped(copy_lacking):
+    copy, lib = copy_lacking
     report, _ = _load(copy)
     _check_refused(report, lib, "robotmpc codegen", "GeneratedCodeError")
     assert f"does not export {PREFIX}_lagrange_flat" in report["message"]
@@ -358,8 +382,9 @@ def test_a_damaged_object_with_its_sha_rewritten_is_rebuilt_under_auto(built, co
     _rebuilt(copy, built, lib)
 
 
-def test_an_object_lacking_an_entry_point_is_rebuilt_under_auto(built, copy):
-    _rebuilt(copy, built, _missing_symbol(copy))
+def test_an_object_lacking_an_entry_point_is_rebuilt_under_auto(built, copy_lacking):
+    copy, lib = copy_lacking
+    _rebuilt(copy, built, lib)
 
 
 def test_a_damaged_entry_is_rebuilt_under_auto(built, copy):

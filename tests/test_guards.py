@@ -8,6 +8,7 @@ import shutil
 
 import numpy as np
 import pytest
+from conftest import background_job, in_background
 
 from robotmpc import Arm, ArmParams, GeneratedCodeError
 from robotmpc.build import codegen, manifest
@@ -81,12 +82,18 @@ def test_lists_accepted(arm):
 OTHER = ArmParams(m2=3.0, l2=0.5)
 
 
+def build_other(directory):
+    codegen.build_arm(OTHER, directory=directory)
+
+
+in_background("other_dir", __name__, "build_other")
+
+
 @pytest.fixture(scope="module")
-def other_dir(tmp_path_factory):
-    """A second parameter set built into its own directory (a real compile)."""
-    d = tmp_path_factory.mktemp("gen")
-    codegen.build_arm(OTHER, directory=d)
-    return d
+def other_dir(request):
+    """A second parameter set built into its own directory (a real compile,
+    in the background from the session's start: tests/conftest.py)."""
+    return background_job(request, "other_dir")
 
 
 def test_other_parameters_coexist_in_one_process(arm, other_dir):

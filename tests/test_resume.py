@@ -16,6 +16,7 @@ import logging
 import shutil
 
 import pytest
+from conftest import SMALL_MAP
 
 from robotmpc.experiments.margin_map import margin_map
 from robotmpc.experiments.study import run_study
@@ -24,25 +25,21 @@ from robotmpc.experiments.tasks import ResultError, check_result
 from robotmpc.runtime.executors import LocalExecutor
 from robotmpc.runtime.taskstore import TaskStore, record_digest
 
-SMALL_MAP = {"onsets": [3.2], "controllers": ("lm", "lmt"), "channels": ("state",), "bisection_steps": 2}
-
 
 def _comparable(report: dict) -> dict:
     return json.loads(json.dumps({k: v for k, v in report.items() if k != "run_info"}))
 
 
 @pytest.fixture(scope="module")
-def studied(small_file, tmp_path_factory, arm):
-    out = tmp_path_factory.mktemp("studied")
-    with LocalExecutor(1) as ex:
-        return out, run_study(load_study(small_file), out, ex, arm=arm, show_progress=False)
+def studied(small_study_run):
+    """The small study on one local worker (tests/conftest.py: run once, shared with tests/test_study.py)."""
+    return small_study_run
 
 
 @pytest.fixture(scope="module")
-def mapped(tmp_path_factory):
-    out = tmp_path_factory.mktemp("mapped")
-    with LocalExecutor(1) as ex:
-        return out, margin_map(out, ex, **SMALL_MAP, show_progress=False)
+def mapped(small_map_run):
+    """`SMALL_MAP` on one local worker (tests/conftest.py: run once, shared with tests/test_study.py)."""
+    return small_map_run
 
 
 def _valid_record(directory):

@@ -88,7 +88,7 @@ def test_payload_rejection_against_the_ideal(arm, la, scenarios, payload_arm_dir
         grid=[0.0, 0.15],
         bisection_steps=0,
         progress=False,
-        directory=payload_arm_dir,
+        directory=payload_arm_dir,  # the ideal arm and its cycle: built there by ideal_arm (tests/conftest.py)
     )
     grid = {m: dict(zip(v["grid"]["lmt"]["amplitude"], v["grid"]["lmt"]["verdict"])) for m, v in out["modes"].items()}
     assert grid["ideal"][0.15] == "stable"

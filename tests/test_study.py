@@ -29,10 +29,9 @@ def _comparable(report: dict) -> dict:
 
 
 @pytest.fixture(scope="module")
-def serial(small_file, tmp_path_factory, arm):
-    out = tmp_path_factory.mktemp("serial")
-    with LocalExecutor(1) as ex:
-        return out, run_study(load_study(small_file), out, ex, arm=arm, show_progress=False)
+def serial(small_study_run):
+    """The small study on one local worker (tests/conftest.py: run once, shared with tests/test_resume.py)."""
+    return small_study_run
 
 
 # ------------------------------------------------------------------ statistics
@@ -215,26 +214,19 @@ def test_summarise_does_not_depend_on_the_order_of_finishing(serial, small_file,
     assert json.loads(json.dumps(again)) == json.loads(json.dumps(_comparable(ref)))
 
 
-def test_reproduce_cites_the_map_and_the_study_when_they_are_there(serial, tmp_path):
+def test_reproduce_cites_the_map_and_the_study_when_they_are_there(serial, small_map_run, tmp_path):
     import shutil
 
     from robotmpc.experiments.beyond import beyond, beyond_markdown
-    from robotmpc.experiments.margin_map import margin_map
 
     out, ref = serial
     assert beyond(tmp_path) == {}
     assert "No study here" in "\n".join(beyond_markdown({}))
     shutil.copytree(out, tmp_path / "study")
-    with LocalExecutor(1) as ex:
-        m = margin_map(
-            tmp_path / "map",
-            ex,
-            onsets=[3.2],
-            controllers=("lm", "lmt"),
-            channels=("state",),
-            bisection_steps=2,
-            show_progress=False,
-        )
+    # The map of onsets [3.2], LM and LMT, the state channel and two bisection
+    # steps on one local worker (tests/conftest.py: run once, shared with tests/test_resume.py).
+    map_out, m = small_map_run
+    shutil.copytree(map_out, tmp_path / "map")
     b = beyond(tmp_path)
     assert b["study"]["claims"]["lm-fails-lmt-holds"] == json.loads(json.dumps(ref["claims"]["lm-fails-lmt-holds"]))
     d = m["channels"]["state"]["lmt_minus_lm"][0]

@@ -10,6 +10,11 @@ runs from the same plain install (issue 19: the robustness study of
 in-process, tests/test_robustness.py, and its C builds would double this
 test's 5 minutes).
 A package-data entry missing from pyproject.toml fails here.
+
+Every step runs in subprocesses and needs nothing of the rest of the suite,
+so the whole sequence (`install_and_run`) runs in the background from the
+session's start (tests/conftest.py, `in_background`); each step's outcome
+is recorded and the tests below check them in order, as the steps ran.
 """
 
 from __future__ import annotations
@@ -24,21 +29,76 @@ import zipfile
 from pathlib import Path
 
 import pytest
+from conftest import background_job, in_background
 
 ROOT = Path(__file__).resolve().parents[1]
 PINNED = tomllib.loads((ROOT / "tests" / "pinned" / "paper.toml").read_text())
 
 
-@pytest.fixture(scope="module")
-def wheel(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("wheel")
-    proc = subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--quiet", "-w", str(out), str(ROOT)],
-        capture_output=True,
-        text=True,
-    )
-    assert proc.returncode == 0, proc.stdout + proc.stderr
+def _run(argv, **kwargs) -> dict:
+    """One step: its command's return code and output (JSON, for the tests)."""
+    proc = subprocess.run([str(a) for a in argv], capture_output=True, text=True, **kwargs)
+    return {"returncode": proc.returncode, "stdout": proc.stdout, "stderr": proc.stderr}
+
+
+def install_and_run(d: Path) -> None:
+    """Build the wheel, install it into a fresh venv and run it from an empty
+    directory; ``d/steps.json`` records every step up to the first that failed."""
+    steps = {}
+
+    def record(name, step):
+        steps[name] = step
+        (d / "steps.json").write_text(json.dumps(steps))
+        return step["returncode"] == 0
+
+    out = d / "wheel"
+    out.mkdir()
+    if not record("wheel", _run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--quiet", "-w", out, ROOT])):
+        return
     (path,) = out.glob("robotmpc-*.whl")
+    env_dir = d / "venv"
+    venv.create(env_dir, with_pip=True)
+    py = env_dir / "bin" / "python"
+    if not record("install", _run([py, "-m", "pip", "install", "--quiet", path])):
+        return
+    work = d / "empty"
+    work.mkdir()
+    env = {k: v for k, v in os.environ.items() if k not in ("ROBOTMPC_GENERATED_DIR", "PYTHONPATH", "VIRTUAL_ENV")}
+    env["XDG_CACHE_HOME"] = str(d / "cache")
+    where = [
+        py,
+        "-c",
+        "import robotmpc, robotmpc.build.locate as l; print(robotmpc.__file__); "
+        "print(l.checkout_root()); print(l.generated_directory()[1])",
+    ]
+    if not record("where", _run(where, cwd=work, env=env)):
+        return
+    reproduce = [env_dir / "bin" / "robotmpc", "reproduce", "--no-sweep", "--no-robustness", "--out", "results"]
+    if not record("reproduce", _run(reproduce, cwd=work, env=env, timeout=900)):
+        return
+    # The MuJoCo plant, from the plain install: lmt-late with [plant] engine = "mujoco".
+    late = (ROOT / "robotmpc" / "experiments" / "scenario_files" / "lmt-late.toml").read_text()
+    (work / "mujoco.toml").write_text(late.replace("[controller]", '[plant]\nengine = "mujoco"\n\n[controller]', 1))
+    simulate = [env_dir / "bin" / "robotmpc", "simulate", "mujoco.toml", "--out", "mujoco.json"]
+    record("simulate", _run(simulate, cwd=work, env=env, timeout=300))
+
+
+in_background("installed", __name__, "install_and_run", niceness=15)
+
+
+@pytest.fixture(scope="module")
+def installed(request) -> tuple[Path, dict]:
+    """The directory of `install_and_run` and its steps."""
+    d = background_job(request, "installed")
+    return d, json.loads((d / "steps.json").read_text())
+
+
+@pytest.fixture(scope="module")
+def wheel(installed) -> Path:
+    d, steps = installed
+    proc = steps["wheel"]
+    assert proc["returncode"] == 0, proc["stdout"] + proc["stderr"]
+    (path,) = (d / "wheel").glob("robotmpc-*.whl")
     return path
 
 
@@ -53,60 +113,28 @@ def test_the_wheel_carries_the_data_and_the_generator_but_no_objects(wheel):
     assert not [n for n in names if n.endswith(".so") or n.startswith("generated/")]
 
 
-def test_the_installed_wheel_reproduces_the_paper_from_an_empty_directory(wheel, tmp_path):
-    env_dir = tmp_path / "venv"
-    venv.create(env_dir, with_pip=True)
-    py = env_dir / "bin" / "python"
-    proc = subprocess.run([str(py), "-m", "pip", "install", "--quiet", str(wheel)], capture_output=True, text=True)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    work = tmp_path / "empty"
-    work.mkdir()
-    env = {k: v for k, v in os.environ.items() if k not in ("ROBOTMPC_GENERATED_DIR", "PYTHONPATH", "VIRTUAL_ENV")}
-    env["XDG_CACHE_HOME"] = str(tmp_path / "cache")
-    where = subprocess.run(
-        [
-            str(py),
-            "-c",
-            "import robotmpc, robotmpc.build.locate as l; print(robotmpc.__file__); "
-            "print(l.checkout_root()); print(l.generated_directory()[1])",
-        ],
-        capture_output=True,
-        text=True,
-        cwd=work,
-        env=env,
-    )
-    assert where.returncode == 0, where.stderr
-    file, root, origin = where.stdout.splitlines()
+def test_the_installed_wheel_reproduces_the_paper_from_an_empty_directory(wheel, installed):
+    d, steps = installed
+    env_dir, work = d / "venv", d / "empty"
+    proc = steps["install"]
+    assert proc["returncode"] == 0, proc["stdout"] + proc["stderr"]
+    where = steps["where"]
+    assert where["returncode"] == 0, where["stderr"]
+    file, root, origin = where["stdout"].splitlines()
     assert str(env_dir) in file and root == "None" and origin == "user cache"
-    proc = subprocess.run(
-        [str(env_dir / "bin" / "robotmpc"), "reproduce", "--no-sweep", "--no-robustness", "--out", "results"],
-        capture_output=True,
-        text=True,
-        cwd=work,
-        env=env,
-        timeout=900,
-    )
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    assert "built the arm's model into" in proc.stderr and "(user cache)" in proc.stderr  # first use, logged
+    proc = steps["reproduce"]
+    assert proc["returncode"] == 0, proc["stdout"] + proc["stderr"]
+    assert "built the arm's model into" in proc["stderr"] and "(user cache)" in proc["stderr"]  # first use, logged
     results = json.loads((work / "results" / "results.json").read_text())
     for run in results["runs"]:
         pinned = PINNED["scenarios"][run["scenario"]]
         assert run["summary"]["verdict"] == pinned["verdict"]
         assert run["summary"]["J"] == pytest.approx(pinned["J"], rel=1e-6)
     assert (work / "results" / "results.md").is_file()
-    # The MuJoCo plant, from the plain install: lmt-late with [plant] engine = "mujoco".
-    late = (ROOT / "robotmpc" / "experiments" / "scenario_files" / "lmt-late.toml").read_text()
-    (work / "mujoco.toml").write_text(late.replace("[controller]", '[plant]\nengine = "mujoco"\n\n[controller]', 1))
-    proc = subprocess.run(
-        [str(env_dir / "bin" / "robotmpc"), "simulate", "mujoco.toml", "--out", "mujoco.json"],
-        capture_output=True,
-        text=True,
-        cwd=work,
-        env=env,
-        timeout=300,
-    )
-    assert proc.returncode == 0, proc.stdout + proc.stderr
+    # The MuJoCo plant, from the plain install: lmt-late with [plant] engine = "mujoco" (install_and_run).
+    proc = steps["simulate"]
+    assert proc["returncode"] == 0, proc["stdout"] + proc["stderr"]
     record = json.loads((work / "mujoco.json").read_text())
     assert record["config"]["plant"]["engine"] == "mujoco" and record["summary"]["verdict"] == "stable"
     assert not list(work.rglob("MUJOCO_LOG.TXT"))
-    assert list((tmp_path / "cache" / "robotmpc").glob("*/lib*.so"))
+    assert list((d / "cache" / "robotmpc").glob("*/lib*.so"))
