@@ -27,7 +27,13 @@ def main(argv: list[str] | None = None) -> int:
     # and the control cycles in C (robotmpc.build.cycle_codegen): robotmpc.build.catalogue.build_all,
     # which `robotmpc codegen` runs too.
     # The bundled robots' models too (robotmpc.robots).
-    build_all(args.out, args.cc, report=print, robots=[describe(n) for n in names()])
+    build_all(
+        args.out,
+        args.cc,
+        report=print,
+        robots=[describe(n) for n in names()],
+        robot_cycles=[describe(n) for n in names() if n != "paper"],
+    )
     return 0
 
 

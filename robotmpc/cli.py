@@ -114,13 +114,23 @@ def parser() -> argparse.ArgumentParser:
         sub,
         "reproduce",
         "run every paper scenario, the claims and the sweep",
-        ["robotmpc reproduce --out results", "robotmpc reproduce --no-sweep --no-robustness --out quick"],
+        [
+            "robotmpc reproduce --out results",
+            "robotmpc reproduce --no-sweep --no-robustness --out quick",
+            "robotmpc reproduce --robot panda --out results/panda",
+        ],
     )
     p.add_argument("--out", type=Path, required=True, help="directory: results.md, results.json, runs/, figures")
     p.add_argument("--no-sweep", action="store_true", help="skip the disturbance sweep")
     p.add_argument(
         "--no-robustness", action="store_true", help="skip the robustness study on mismatched plants (it needs MuJoCo)"
     )
+    p.add_argument(
+        "--robot",
+        choices=["panda", "ur5"],
+        help="instead of the paper's runs: a bundled robot's table (LQ, LM, LMT, MPC; a sweep; a coarse margin map)",
+    )
+    p.add_argument("--no-map", action="store_true", help="with --robot: skip the margin map")
     p.set_defaults(func=commands.reproduce)
     p = _command(
         sub,

@@ -64,6 +64,12 @@ def bundled_or_path(arg: Path) -> Path:
 
 
 def reproduce(args) -> int:
+    if args.robot:
+        from .experiments.robot_table import robot_table
+
+        robot_table(args.robot, args.out, with_sweep=not args.no_sweep, with_map=not args.no_map)
+        print(f"wrote {Path(args.out) / 'robot.md'}")
+        return 0
     from .experiments.reproduce import reproduce
 
     res = reproduce(args.out, with_sweep=not args.no_sweep, with_robustness=not args.no_robustness)
@@ -150,7 +156,13 @@ def codegen(args) -> int:
 
     d, origin = generated_directory(args.dir)
     t0 = time.perf_counter()
-    build_all(d, args.cc, report=print, robots=[describe(n) for n in names()])
+    build_all(
+        d,
+        args.cc,
+        report=print,
+        robots=[describe(n) for n in names()],
+        robot_cycles=[describe(n) for n in names() if n != "paper"],
+    )
     print(f"built every library into {d} ({origin}) in {time.perf_counter() - t0:.1f} s")
     return 0
 
@@ -163,10 +175,11 @@ def scenarios(args) -> int:
     for path in sorted(PAPER_SCENARIO_DIR.glob("*.toml")):
         sc = load_scenario(path)
         d = sc.disturbance
-        rows.append([path.stem, sc.controller.upper(), f"{d.channel} {d.t_on:g}-{d.t_off:g} s", sc.description])
+        robot = getattr(sc.arm, "name", "paper")
+        rows.append([path.stem, robot, sc.controller.upper(), f"{d.channel} {d.t_on:g}-{d.t_off:g} s", sc.description])
     print_table(
         f"bundled scenario files ({PAPER_SCENARIO_DIR})",
-        ["name", "controller", "disturbance", "what it is"],
+        ["name", "robot", "controller", "disturbance", "what it is"],
         rows,
         one_line=True,
     )

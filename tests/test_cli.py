@@ -176,10 +176,13 @@ def test_scenarios_lists_every_bundled_file(capsys):
     assert main(["scenarios"]) == 0
     out = capsys.readouterr().out
     names = sorted(p.stem for p in PAPER_SCENARIO_DIR.glob("*.toml"))
-    assert len(names) == 6 and all(f"| {n} " in out for n in names)
-    assert "state 3.2-3.4 s" in out and "state 0.75-0.95 s" in out
-    rows = [line for line in out.splitlines() if line.startswith("| ") and " state " in line]
-    assert len(rows) == 6  # one line each (the description cut to the width, not wrapped)
+    paper = {f"{c}-{w}" for c in ("lq", "lm", "lmt") for w in ("late", "early")}
+    robots = {f"{r}-{c}-{w}" for r in ("panda", "ur5") for c in ("lq", "lm", "lmt", "mpc") for w in ("late", "torque")}
+    assert set(names) == paper | robots and all(f"| {n} " in out for n in names)
+    assert "state 3.2-3.4 s" in out and "state 0.75-0.95 s" in out and "torque 3.2-3.4 s" in out
+    rows = [line for line in out.splitlines() if line.startswith("| ") and (" state " in line or " torque " in line)]
+    assert len(rows) == len(names)  # one line each (the description cut to the width, not wrapped)
+    assert sum(" panda " in r for r in rows) == 8 and sum(" paper " in r for r in rows) == 6
 
 
 def test_simulate_by_name_without_out_prints_the_summary_and_writes_nothing(tmp_path, capsys, monkeypatch):

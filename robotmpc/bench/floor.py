@@ -57,7 +57,7 @@ class Recorder:
         head = [IDS[self.name], 1.0 if not self.rows else 0.0, 0.0 if tail is None else 1.0]
         self.rows.append(
             np.concatenate(
-                [head, np.zeros(4) if tail is None else tail, dx, kw["x"], kw["u_prev"], np.ravel(u_nominal)]
+                [head, np.zeros(len(dx)) if tail is None else tail, dx, kw["x"], kw["u_prev"], np.ravel(u_nominal)]
             )
         )
         self.outputs.append(np.concatenate([res.du, [res.alpha, res.beta, STATUS_IDS[res.status.value]]]))
@@ -65,10 +65,11 @@ class Recorder:
         return res
 
 
-def record(arm: Arm):
-    """The six paper runs through the C backend: (rows, outputs, recorders)."""
+def record(arm: Arm, scenarios=None):
+    """The runs of ``scenarios`` (default: the six paper runs) through the C backend:
+    (rows, outputs, recorders)."""
     rows, outputs, recs = [], [], []
-    for sc in paper_scenarios():
+    for sc in scenarios if scenarios is not None else paper_scenarios():
         rec = Recorder(CONTROLLERS[sc.controller](sc.controller_config, arm=arm, backend="c"))
         simulate(arm, rec, sc.trajectory, sc.disturbance, sc.duration, sc.stability)
         rows += rec.rows
@@ -78,15 +79,15 @@ def record(arm: Arm):
 
 
 def write_cycles(path: Path, rows: np.ndarray, config) -> None:
-    head = np.array([4, len(rows), 4, 2, config.horizon], dtype="<i8")
+    head = np.array([4, len(rows), config.nx, config.nu, config.horizon], dtype="<i8")
     settings = np.concatenate(
         [
             np.ravel(config.Q),
             np.ravel(config.R),
             config.u_max,
             [config.ml_factor, config.riccati_tol, config.osqp.simplex_tol, config.osqp.constraint_tol],
-            contract.STATE_BOUND,
-            contract.DEVIATION_BOUND,
+            contract.state_bound(config.nu),
+            contract.deviation_bound(config.nu),
             [contract.TORQUE_BOUND, contract.MODEL_BOUND, config.deadline_us],
         ]
     )
@@ -135,15 +136,20 @@ def python_calls(recs, arm, backend: str) -> dict:
     }
 
 
-def floor(passes: int = 20, out_dir: Path | None = None, directory: Path | None = None) -> dict:
-    """Record, compile, replay; the ``robotmpc.bench.latency-c/2`` record."""
+def floor(passes: int = 20, out_dir: Path | None = None, directory: Path | None = None, scenarios=None) -> dict:
+    """Record, compile, replay; the ``robotmpc.bench.latency-c/2`` record.
+
+    ``scenarios`` (default: the paper's six) must share one arm and one
+    controller configuration apart from the controller (a robot's bench runs).
+    """
     out_dir = Path(out_dir) if out_dir is not None else REPO_ROOT / "build"
     directory = Path(directory) if directory is not None else default_directory()
     out_dir.mkdir(parents=True, exist_ok=True)
-    arm = Arm(directory=directory)
-    rows, outputs, recs = record(arm)
+    scenarios = scenarios if scenarios is not None else paper_scenarios()
+    arm = Arm(scenarios[0].arm, directory=directory)
+    rows, outputs, recs = record(arm, scenarios)
     cycles = out_dir / "cycles.bin"
-    write_cycles(cycles, rows, paper_scenarios()[0].controller_config)
+    write_cycles(cycles, rows, scenarios[0].controller_config)
     exe = compile_bench(out_dir, directory, cycle_prefix(arm.params))
     replayed = out_dir / "cycles_out.bin"
     proc = subprocess.run([str(exe), str(cycles), str(passes), str(replayed)], capture_output=True, text=True)

@@ -93,6 +93,16 @@ def machine() -> dict:
     }
 
 
+def robot_scenarios(robot: str) -> list:
+    """A bundled robot's benchmark runs: its late kick and its torque push (LMT's files)."""
+    from ..experiments.scenarios import PAPER_SCENARIO_DIR, load_scenario
+    from ..robots import names
+
+    if robot not in names() or robot == "paper":
+        raise ValueError(f"--robot must be one of {[n for n in names() if n != 'paper']}, got {robot!r}")
+    return [load_scenario(PAPER_SCENARIO_DIR / f"{robot}-lmt-{kind}.toml") for kind in ("late", "torque")]
+
+
 def _controller(name, scenario, arm, linalg, casadi_model):
     if name == "naive":
         ctrl = LMT(scenario.controller_config, arm=casadi_model, linalg=NaiveLinearAlgebra(), backend="python")
@@ -124,6 +134,7 @@ def run(
     progress: bool = True,
     do_mpc_cycles: int = 600,
     floor_passes: int | None = 10,
+    robot: str | None = None,
 ) -> dict:
     """Run the benchmark.
 
@@ -138,6 +149,11 @@ def run(
         The first of each run, first pass only.
     floor_passes : int or None, optional
         Of the pure-C replay (`robotmpc.bench.floor`); 0 or None skips it.
+    robot : str, optional
+        A bundled robot (``panda``, ``ur5``): its two LMT scenarios
+        (``<robot>-lmt-late``, ``<robot>-lmt-torque``) flown by every
+        controller instead of the paper's six runs. The do-mpc peer models the
+        paper arm only and is refused here.
 
     Returns
     -------
@@ -148,9 +164,11 @@ def run(
         (``J_partial_by_scenario`` keeps the cut runs' cost so far, which
         both backends must agree on); ``J_lmt_over_J_mpc`` is then left out.
     """
-    scenarios = paper_scenarios()
+    scenarios = robot_scenarios(robot) if robot else paper_scenarios()
+    if robot and "do-mpc" in controllers:
+        raise ValueError(f"do-mpc: the peer models the paper arm only, not {robot!r} (leave it out of --controllers)")
     arm = Arm(scenarios[0].arm)
-    linalg = CycleLinearAlgebra()
+    linalg = CycleLinearAlgebra(nx=arm.nx, nu=arm.nu)
     casadi_model = CasadiModel(arm)
     per_pass = sum(int(round(s.duration / arm.dt)) for s in scenarios)
     passes = max(1, math.ceil(cycles / per_pass))
@@ -226,6 +244,8 @@ def run(
     result = {
         "schema": BENCH_SCHEMA,
         "machine": machine(),
+        "robot": robot or "paper",
+        "scenarios": [s.name for s in scenarios],
         "cycles": {},
         "controllers": {},
         "partial_runs": limit is not None,
@@ -291,7 +311,7 @@ def run(
     if floor_passes:
         from .floor import floor  # compiles the C replay with gcc
 
-        result["c_floor"] = floor(passes=floor_passes)
+        result["c_floor"] = floor(passes=floor_passes, scenarios=scenarios if robot else None)
     return result
 
 
@@ -342,7 +362,7 @@ def table(result: dict) -> str:
     if fl:
         lines += [
             "",
-            f"pure C floor (the six runs replayed in C, {fl['passes']} passes, no Python; "
+            f"pure C floor ({'the six runs' if result.get('robot', 'paper') == 'paper' else 'the runs'} replayed in C, {fl['passes']} passes, no Python; "
             f"bit-identical to the Python calls: {fl['bit_identical_to_python_call']}) [us]:",
         ]
         for c, d in fl["controllers"].items():
@@ -366,7 +386,9 @@ def main(argv=None) -> int:
     ap = Parser(
         prog="robotmpc bench",
         description="per-cycle latency of LQ, LM, LMT and peers",
-        epilog="example: robotmpc bench --cycles 10000 --controllers lq,lmt,lmt-python --json bench.json",
+        epilog="examples:\n  robotmpc bench --cycles 10000 --controllers lq,lmt,lmt-python --json bench.json\n"
+        "  robotmpc bench --robot panda --cycles 2000",
+        formatter_class=__import__("argparse").RawDescriptionHelpFormatter,
     )
     ap.add_argument("--cycles", type=int, default=10000, help="timed cycles per controller (default 10000)")
     ap.add_argument(
@@ -376,8 +398,12 @@ def main(argv=None) -> int:
     ap.add_argument("--do-mpc-cycles", type=int, default=600, help="cycles of the do-mpc peer (default 600)")
     ap.add_argument("--floor-passes", type=int, default=10, help="passes of the pure-C replay (0: skip it; needs gcc)")
     ap.add_argument("--json", dest="json_out", help="write the robotmpc.bench/1 record here")
+    ap.add_argument("--robot", help="a bundled robot (panda, ur5): its scenarios instead of the paper's")
     args = ap.parse_args(argv)
-    if args.controllers is None:
+    if args.controllers is None and args.robot:
+        ctrls = tuple(c for c in available() if c != "do-mpc")
+        print("robotmpc bench: do-mpc skipped: the peer models the paper arm only", file=sys.stderr)
+    elif args.controllers is None:
         ctrls = available()
         if "do-mpc" not in ctrls:
             print(f"robotmpc bench: do-mpc skipped: {PEERS_MISSING}", file=sys.stderr)
@@ -393,7 +419,9 @@ def main(argv=None) -> int:
     try:
         if args.json_out:
             files.check_target(args.json_out)  # before the run, not after it
-        result = run(ctrls, args.cycles, do_mpc_cycles=args.do_mpc_cycles, floor_passes=args.floor_passes)
+        result = run(
+            ctrls, args.cycles, do_mpc_cycles=args.do_mpc_cycles, floor_passes=args.floor_passes, robot=args.robot
+        )
         print(table(result))
         if args.json_out:
             files.write_text(args.json_out, json.dumps(result, indent=1) + "\n")

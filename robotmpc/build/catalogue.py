@@ -12,9 +12,10 @@ import time
 from collections.abc import Callable, Iterable
 from pathlib import Path
 
+from ..model.robot import Robot
+from ..problem.config import ControllerConfig
 from . import codegen, cycle_codegen, qp_codegen
 from .locate import _compiler_check, _prepare, generated_directory
-from ..model.robot import Robot
 
 
 def build_all(
@@ -22,6 +23,7 @@ def build_all(
     cc: str = "gcc",
     report: Callable[[str], None] | None = None,
     robots: Iterable[Robot] = (),
+    robot_cycles: Iterable[Robot] = (),
 ) -> Path:
     """Describe, generate and build every library ``robotmpc codegen`` (``make
     codegen``) builds into ``directory`` (resolved as `generated_directory`),
@@ -38,6 +40,9 @@ def build_all(
     robots : iterable of Robot
         Robots whose models to build too (`robotmpc codegen` passes the
         bundled ones, `robotmpc.robots`).
+    robot_cycles : iterable of Robot
+        Robots whose controllers' linear algebra and C cycle (in the paper's
+        layout: horizon 50, saturate policy, no state bounds) to build too.
     """
     from filelock import FileLock
 
@@ -49,6 +54,14 @@ def build_all(
         builders = {**codegen.BUILDERS, **qp_codegen.BUILDERS, **cycle_codegen.BUILDERS}
         for robot in robots:
             builders[f"robot {robot.name!r} ({robot.nq} joints)"] = functools.partial(codegen.build_arm, robot)
+        for robot in robot_cycles:
+            builders[f"controller linear algebra ({robot.nx} states)"] = functools.partial(
+                codegen.build_linalg, nx=robot.nx, nu=robot.nu
+            )
+            config = ControllerConfig.for_robot(robot)
+            builders[f"control cycle in C ({robot.name!r}, paper layout)"] = functools.partial(
+                cycle_codegen.build_cycle, robot, config
+            )
         for label, build in builders.items():
             t0 = time.perf_counter()
             entry = build(directory=d, cc=cc)

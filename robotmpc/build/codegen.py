@@ -280,24 +280,27 @@ def build_arm(params: ArmParams | Robot | None = None, directory: Path | None = 
 EXPOSED_ARM_FUNCTIONS = ("forward_dynamics", "step", "plant_step", "linearize", "inverse_dynamics", "lagrange")
 
 
-def linalg_parameters() -> dict:
-    """What the controller pipeline's generated code is specialised on."""
+def linalg_parameters(nx: int = 4, nu: int = 2) -> dict:
+    """What the controller pipeline's generated code is specialised on: the
+    doubling steps, the prediction block and the sizes."""
     from ..model import linalg_symbolic as ls
 
-    return {"doubling_steps": ls.DOUBLING_STEPS, "prediction_block": ls.PREDICTION_BLOCK}
+    return {"doubling_steps": ls.DOUBLING_STEPS, "prediction_block": ls.PREDICTION_BLOCK, "nx": nx, "nu": nu}
 
 
-def linalg_prefix() -> str:
-    return "linalg_" + description_hash("linalg", linalg_parameters())[:12]
+def linalg_prefix(nx: int = 4, nu: int = 2) -> str:
+    return "linalg_" + description_hash("linalg", linalg_parameters(nx, nu))[:12]
 
 
-def build_linalg(directory: Path | None = None, cc: str = "gcc") -> dict:
+def build_linalg(directory: Path | None = None, cc: str = "gcc", nx: int = 4, nu: int = 2) -> dict:
     """Describe, generate and build the controllers' per-cycle linear algebra
-    (Riccati gains, cost matrix, horizon prediction)."""
+    (Riccati gains, cost matrix, horizon prediction) for ``nx`` states and
+    ``nu`` inputs (the paper arm's by default)."""
     from ..model.linalg_symbolic import build_functions
 
-    prefix = linalg_prefix()
-    return generate_library(prefix, "linalg", linalg_parameters(), build_functions(prefix), directory, cc)
+    prefix = linalg_prefix(nx, nu)
+    functions = build_functions(prefix, nx=nx, nu=nu)
+    return generate_library(prefix, "linalg", linalg_parameters(nx, nu), functions, directory, cc)
 
 
 # What `make codegen` builds, by label (with robotmpc.build.cycle_codegen.BUILDERS

@@ -36,6 +36,7 @@ from ..problem.layout import DEADLINE_RESERVE_NS, TIE_REL, TIE_VIOL
 from ..problem.qp import MIN_ITER, iteration_ns
 from .cycle_header import public_header
 from ..model.params import ArmParams
+from ..model.robot import Robot
 
 # Largest accepted convergence indicator of the doubling solvers (as
 # `robotmpc.control.linalg.CycleLinearAlgebra.CONVERGED`).
@@ -83,22 +84,32 @@ def layout(config: ControllerConfig | None, controller: str = "lmt") -> dict:
     }
 
 
-def layout_config(lay: dict) -> ControllerConfig:
-    """A config with this layout (defaults elsewhere): what the QPs are generated from."""
+def layout_config(lay: dict, nu: int = 2) -> ControllerConfig:
+    """A config with this layout for an arm of ``nu`` joints (defaults, or unit
+    weights, elsewhere): what the QPs are generated from."""
     from ..problem.config import OSQPSettings
+    from .qp_codegen import _unit_weights
 
-    bounds = {"x_min": [-1.0] * 4, "x_max": [1.0] * 4} if lay["state_bounds"] else {}
+    bounds = {"x_min": [-1.0] * (2 * nu), "x_max": [1.0] * (2 * nu)} if lay["state_bounds"] else {}
     extra = {"soft_penalty": lay["soft_penalty"]} if lay["soft_penalty"] is not None else {}
+    sized = {} if nu == 2 else _unit_weights(nu)
     return ControllerConfig(
         horizon=lay["horizon"],
         policy=InfeasibilityPolicy(lay["policy"]),
         osqp=OSQPSettings(**lay["osqp"]),
         **bounds,
         **extra,
+        **sized,
     )
 
 
-def cycle_parameters(params: ArmParams, config: ControllerConfig | None = None, controller: str = "lmt") -> dict:
+def arm_sizes(params) -> tuple[int, int]:
+    """(nx, nu) of an arm's parameters: a `Robot`'s, or the paper arm's (4, 2)."""
+    nq = getattr(params, "nq", 2)
+    return 2 * nq, nq
+
+
+def cycle_parameters(params: ArmParams | Robot, config: ControllerConfig | None = None, controller: str = "lmt") -> dict:
     """What a cycle library is specialised on: the arm, the layout and the
     OSQP that generated its QPs (the text of csrc/ and of the generating
     modules is in the description hash, `robotmpc.build.manifest`)."""
@@ -115,7 +126,7 @@ def cycle_parameters(params: ArmParams, config: ControllerConfig | None = None, 
     }
 
 
-def cycle_prefix(params: ArmParams, config: ControllerConfig | None = None, controller: str = "lmt") -> str:
+def cycle_prefix(params: ArmParams | Robot, config: ControllerConfig | None = None, controller: str = "lmt") -> str:
     from .manifest import description_hash
 
     return "cycle_" + description_hash(KIND, cycle_parameters(params, config, controller))[:12]
@@ -132,7 +143,7 @@ def qp_roles(config: ControllerConfig) -> list:
     for name, n in (("lm", 1), ("lmt", 2)):
         out += [replace(inst, role=f"{name}_{inst.role}") for inst in qp_instances(config, n)]
     if not config.has_state_bounds:  # the MPC peer imposes input limits only
-        out.append(MPCInstance("mpc", config.horizon))
+        out.append(MPCInstance("mpc", config.horizon, config.nx, config.nu))
     return out
 
 
@@ -140,7 +151,7 @@ def _layout_header(prefix: str, lay: dict, c: ControllerConfig, sizes: dict, rol
     """The internal header csrc/cycle.c is compiled with: sizes, names and
     the QP instance table (``c``: a config of the layout ``lay``)."""
     N = lay["horizon"]
-    rows = 2 * N + (4 * N if lay["state_bounds"] else 0)
+    rows = sizes["nu"] * N + (sizes["nx"] * N if lay["state_bounds"] else 0)
     st = {name: int(getattr(osqp.SolverStatus, name)) for name in _STATUSES}
     lines = [
         f"/* {prefix}_layout.h -- the layout csrc/cycle.c is compiled for (robotmpc.build.cycle_codegen). */",
@@ -258,7 +269,7 @@ def _layout_header(prefix: str, lay: dict, c: ControllerConfig, sizes: dict, rol
         f"static const int rmpc_qp_index[{len(CONTROLLERS)}][4] = {{" + ", ".join(table) + "};",
         f"#define RMPC_MAX_NV {max(specs[i.role]['dims']['nv'] for i in roles)}",
         f"#define RMPC_MAX_M {max(specs[i.role]['dims']['m'] for i in roles)}",
-        *_mpc_tables(lay, index),
+        *_mpc_tables(lay, index, sizes),
         "",
         "#endif",
         "",
@@ -266,7 +277,7 @@ def _layout_header(prefix: str, lay: dict, c: ControllerConfig, sizes: dict, rol
     return "\n".join(lines)
 
 
-def _mpc_tables(lay: dict, index: dict) -> list:
+def _mpc_tables(lay: dict, index: dict, sizes: dict) -> list:
     """The full-MPC peer's QP layout for csrc/cycle.c: per stored entry of P
     and A what fills it (`robotmpc.control.mpc.SparseMPC`)."""
     if "mpc" not in index:
@@ -278,7 +289,7 @@ def _mpc_tables(lay: dict, index: dict) -> list:
         ]
     from ..problem.mpc_qp import sparse_mpc
 
-    qp = sparse_mpc(lay["horizon"])
+    qp = sparse_mpc(lay["horizon"], sizes["nx"], sizes["nu"])
     P_kind = {"Q": 0, "R": 1, "T": 2}
     A_kind = {"I": 0, "A": 1, "B": 2}
 
@@ -319,7 +330,7 @@ def _cycle_sources(prefix: str) -> dict:
 
 
 def build_cycle(
-    params: ArmParams | None = None,
+    params: ArmParams | Robot | None = None,
     config: ControllerConfig | None = None,
     directory: Path | None = None,
     cc: str = "gcc",
@@ -330,9 +341,13 @@ def build_cycle(
     from .codegen import generate_library
     from .manifest import default_directory, description_hash
     from .qp_codegen import generate_qp, remove_empty_osqp_dirs
-    from ..model.symbolic import build_functions
 
     params = params or ArmParams()
+    if isinstance(params, Robot):
+        from ..model.robot_functions import build_functions
+    else:
+        from ..model.symbolic import build_functions
+    nx, nu = arm_sizes(params)
     parameters = cycle_parameters(params, config)
     lay = parameters["layout"]
     dhash = description_hash(KIND, parameters)
@@ -340,10 +355,10 @@ def build_cycle(
     directory = Path(directory) if directory is not None else default_directory()
     directory.mkdir(parents=True, exist_ok=True)
     arm_fns = build_functions(params, prefix)
-    la_fns = linalg_symbolic.build_functions(prefix)
+    la_fns = linalg_symbolic.build_functions(prefix, nx=nx, nu=nu)
     functions = {
         "linearize": arm_fns["linearize"],
-        **linalg_symbolic.build_riccati_steps(prefix),
+        **linalg_symbolic.build_riccati_steps(prefix, nx, nu),
         **{k: la_fns[k] for k in ("cost_matrix", "prediction", "lq_prediction")},
     }
     sizes = {
@@ -352,7 +367,7 @@ def build_cycle(
         "block": linalg_symbolic.PREDICTION_BLOCK,
         "doubling_steps": linalg_symbolic.DOUBLING_STEPS,
     }
-    lay_config = layout_config(lay)
+    lay_config = layout_config(lay, nu)
     roles = qp_roles(lay_config)
     gen = generate_qp(roles, lay_config.osqp, prefix, directory, dhash, library_symbols=False)
     extra_sources = {

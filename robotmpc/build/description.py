@@ -60,6 +60,9 @@ _EXTRA_MODULES: dict[str, tuple[str, ...]] = {
     "linalg": ("model/linalg_symbolic.py",),
     "cycle": (
         "model/linalg_symbolic.py",
+        "model/robot.py",
+        "model/rigid_body.py",
+        "model/robot_functions.py",
         "build/cycle_codegen.py",
         "build/cycle_header.py",
         "build/csrc/cycle_internal.h",

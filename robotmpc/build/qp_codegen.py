@@ -67,6 +67,8 @@ extension never bind to one another's OSQP functions.
 
 from __future__ import annotations
 
+import numpy as np
+
 import hashlib
 import importlib.resources
 import shutil
@@ -135,23 +137,33 @@ class MPCInstance:
 
     role: str
     horizon: int
+    nx: int = 4
+    nu: int = 2
     n = 0  # no interpolation parameters
     soft = False
     soft_penalty = None
 
     @property
     def rows(self) -> int:
-        return 2 * self.horizon  # its input-limit rows
+        return self.nu * self.horizon  # its input-limit rows
 
     def setup(self, settings: OSQPSettings):
-        """The peer's QP structure and its OSQP, set up as the peer sets them up."""
+        """The peer's QP structure and its OSQP, set up as the peer sets them up
+        (the paper's weights for the paper arm's sizes, unit weights otherwise:
+        every cycle writes its own P)."""
         from ..problem.mpc_qp import setup_solver, sparse_mpc
 
-        qp = sparse_mpc(self.horizon)
-        return qp, setup_solver(qp, ControllerConfig(horizon=self.horizon, osqp=settings))
+        qp = sparse_mpc(self.horizon, self.nx, self.nu)
+        sized = {} if (self.nx, self.nu) == (4, 2) else _unit_weights(self.nu)
+        return qp, setup_solver(qp, ControllerConfig(horizon=self.horizon, osqp=settings, **sized))
 
     def to_dict(self) -> dict:
-        return {"role": self.role, "kind": "mpc", "horizon": self.horizon}
+        return {"role": self.role, "kind": "mpc", "horizon": self.horizon, "nx": self.nx, "nu": self.nu}
+
+
+def _unit_weights(nu: int) -> dict:
+    """ControllerConfig fields of unit weights and limits for ``nu`` inputs: a layout's stand-in."""
+    return {"u_max": [1.0] * nu, "Q": np.eye(2 * nu), "R": np.eye(nu)}
 
 
 def qp_instances(config: ControllerConfig | None, n_params: int) -> tuple[QPInstance, ...]:
@@ -163,7 +175,7 @@ def qp_instances(config: ControllerConfig | None, n_params: int) -> tuple[QPInst
     if n_params not in (1, 2):
         raise ValueError("n_params must be 1 (LM) or 2 (LMT)")
     N = c.horizon
-    rows = 2 * N + (4 * N if c.has_state_bounds else 0)
+    rows = c.nu * N + (c.nx * N if c.has_state_bounds else 0)
     slots = min(QP_ROW_SLOTS, rows)
     out = [QPInstance("compact", n_params, slots), QPInstance("full", n_params, rows)]
     if c.policy is InfeasibilityPolicy.SOFT:

@@ -18,10 +18,10 @@ import numpy as np
 
 from ..build.arm import Arm
 from ..build.manifest import NotBuiltError
-from ..model.contract import DEVIATION_BOUND, MODEL_BOUND, STATE_BOUND, TORQUE_BOUND, InputError, real_array
+from ..model.contract import MODEL_BOUND, TORQUE_BOUND, InputError, deviation_bound, real_array, state_bound
 from ..model.params import ArmParams
 from ..problem.config import ControllerConfig, InfeasibilityPolicy
-from ..problem.layout import NU, NX, QP_ROW_SLOTS
+from ..problem.layout import QP_ROW_SLOTS
 from ..problem.qp import SimplexQP
 from .cycle_c import CONTROLLER_IDS, FALLBACK_ERRORS, CCycle, CycleError
 from .linalg import CycleLinearAlgebra
@@ -46,10 +46,28 @@ def _vector(name: str, value, shape, bound=None) -> np.ndarray:
     return real_array(name, value, shape, bound)
 
 
-def _model_pair(model):
+def _model_pair(model, nx: int = 4, nu: int = 2):
     if not isinstance(model, (tuple, list)) or len(model) != 2:
-        raise InputError("model", f"must be a pair (A (4, 4), B (4, 2)), got {type(model).__name__}")
+        raise InputError("model", f"must be a pair (A ({nx}, {nx}), B ({nx}, {nu})), got {type(model).__name__}")
     return model
+
+
+def warm_up_model(nu: int) -> tuple[np.ndarray, np.ndarray]:
+    """`Controller.warm_up`'s stand-in model: ``nu`` gravity-unstable double
+    integrators over 10 ms, coupled through B (the paper arm's for nu = 2)."""
+    if nu == 2:
+        A = np.eye(4) + np.array([[0, 0.01, 0, 0], [0.4, 0, 0, 0], [0, 0, 0, 0.01], [0, 0, 0.4, 0]])
+        B = np.array([[0.0, 0.0], [0.01, -0.02], [0.0, 0.0], [-0.02, 0.07]])
+        return A, B
+    A = np.eye(2 * nu)
+    B = np.zeros((2 * nu, nu))
+    for i in range(nu):
+        A[2 * i, 2 * i + 1] = 0.01
+        A[2 * i + 1, 2 * i] = 0.4
+        B[2 * i + 1, i] = 0.05
+        if i + 1 < nu:
+            B[2 * i + 1, i + 1] = -0.02
+    return A, B
 
 
 class Controller:
@@ -102,6 +120,18 @@ class Controller:
         self.config = config if config is not None else ControllerConfig()
         if not isinstance(self.config, ControllerConfig):
             raise TypeError("config must be a ControllerConfig")
+        self.nx, self.nu = self.config.nx, self.config.nu
+        arm_nu = getattr(arm, "nu", None) if isinstance(arm, Arm) else None
+        if arm_nu is not None and arm_nu != self.nu:
+            raise InputError(
+                "config",
+                f"is for {self.nu} joints but the arm has {arm_nu} "
+                "(ControllerConfig.for_robot(arm) sizes a configuration for it)",
+            )
+        if linalg is not None and getattr(linalg, "nx", self.nx) != self.nx:
+            raise InputError("linalg", f"is for {linalg.nx} states, the configuration for {self.nx}")
+        self._state_bound = state_bound(self.nu)
+        self._deviation_bound = deviation_bound(self.nu)
         self.arm = arm
         own_model = arm is not None and not isinstance(arm, Arm)
         if backend is None:
@@ -140,13 +170,15 @@ class Controller:
         self.linalg = (
             linalg
             if linalg is not None
-            else CycleLinearAlgebra(directory, tol=self.config.riccati_tol, build=getattr(arm, "build", "auto"))
+            else CycleLinearAlgebra(
+                directory, tol=self.config.riccati_tol, build=getattr(arm, "build", "auto"), nx=self.nx, nu=self.nu
+            )
         )
         c = self.config
         self._R_ml = c.R * c.ml_factor
         self._u_max = c.u_max.tolist()
         N = c.horizon
-        self._rows = 2 * N + (4 * N if c.has_state_bounds else 0)
+        self._rows = self.nu * N + (self.nx * N if c.has_state_bounds else 0)
         if self.n_params:
             # Two OSQP instances, both set up once: a compact one with a few
             # row slots, used whenever the rows that can bind (see _finish)
@@ -166,7 +198,7 @@ class Controller:
                 SimplexQP(self.n_params, self._slots, c.osqp, soft_penalty=c.soft_penalty) if soft else None
             )
         # Workspace reused every cycle.
-        self._V = np.zeros((2 * NX, 3))
+        self._V = np.zeros((2 * self.nx, 3))
         self._lo = np.empty(self._rows)
         self._hi = np.empty(self._rows)
         self._c = np.empty(self._rows)
@@ -212,15 +244,13 @@ class Controller:
             The statuses of the warm-up cycles (for inspection).
         """
         c = self.config
-        # A stand-in model: two gravity-unstable double integrators over 10 ms.
-        A = np.eye(NX) + np.array([[0, 0.01, 0, 0], [0.4, 0, 0, 0], [0, 0, 0, 0.01], [0, 0, 0.4, 0]])
-        B = np.array([[0.0, 0.0], [0.01, -0.02], [0.0, 0.0], [-0.02, 0.07]])
-        U = np.zeros((c.horizon, NU))
-        X = np.zeros((c.horizon, NX)) if c.has_state_bounds else None
+        A, B = warm_up_model(self.nu)
+        U = np.zeros((c.horizon, self.nu))
+        X = np.zeros((c.horizon, self.nx)) if c.has_state_bounds else None
         seen = []
         constrained = 0
         for scale in np.geomspace(1e-3, 1e3, attempts):
-            dx = np.minimum(scale, DEVIATION_BOUND)  # inside the input contract
+            dx = np.minimum(scale, self._deviation_bound)  # inside the input contract
             r = self.compute(dx, U, model=(A, B), x_nominal=X)
             seen.append(r.status)
             if r.status is ControlStatus.OPTIMAL_CONSTRAINED:
@@ -228,42 +258,45 @@ class Controller:
                 self.compute(dx, U, model=(A, B), x_nominal=X)  # again, with a tail
             if constrained >= 2:
                 break
-        seen.append(self.compute(DEVIATION_BOUND.copy(), U, model=(A, B), x_nominal=X).status)
+        seen.append(self.compute(self._deviation_bound.copy(), U, model=(A, B), x_nominal=X).status)
         self.reset()
         return seen
 
     # ------------------------------------------------------------------ inputs
     def _model(self, x, u_prev, model):
+        nx, nu = self.nx, self.nu
         if model is not None:
-            A, B = _model_pair(model)
-            return _vector("A", A, (NX, NX), MODEL_BOUND), _vector("B", B, (NX, NU), MODEL_BOUND)
+            A, B = _model_pair(model, nx, nu)
+            return _vector("A", A, (nx, nx), MODEL_BOUND), _vector("B", B, (nx, nu), MODEL_BOUND)
         if self.arm is None:
             raise InputError(
                 "model", "=(A, B) is needed, or construct the controller with an arm and give x and u_prev"
             )
         if x is None or u_prev is None:
             raise InputError("x", "and u_prev are needed to linearise (or give model=(A, B))")
-        return self.arm.linearize(_vector("x", x, (NX,), STATE_BOUND), _vector("u_prev", u_prev, (NU,), TORQUE_BOUND))
+        return self.arm.linearize(
+            _vector("x", x, (nx,), self._state_bound), _vector("u_prev", u_prev, (nu,), TORQUE_BOUND)
+        )
 
     def _bounds(self, u_nominal, x_nominal) -> None:
         """lo/hi of the horizon rows on du_i (and dx_i), before the offset."""
         c = self.config
-        N = c.horizon
+        N, nx, nu = c.horizon, self.nx, self.nu
         if u_nominal is None:
-            raise InputError("u_nominal", f"({N}, {NU}) is needed by {self.name.upper()}")
-        U = _vector("u_nominal", u_nominal, (N, NU), TORQUE_BOUND)
+            raise InputError("u_nominal", f"({N}, {nu}) is needed by {self.name.upper()}")
+        U = _vector("u_nominal", u_nominal, (N, nu), TORQUE_BOUND)
         lo, hi = self._lo, self._hi
-        np.subtract(-c.u_max, U, out=lo[: 2 * N].reshape(N, NU))
-        np.subtract(c.u_max, U, out=hi[: 2 * N].reshape(N, NU))
+        np.subtract(-c.u_max, U, out=lo[: nu * N].reshape(N, nu))
+        np.subtract(c.u_max, U, out=hi[: nu * N].reshape(N, nu))
         if c.has_state_bounds:
             if x_nominal is None:
-                raise InputError("x_nominal", f"({N}, {NX}) is needed when state bounds are configured")
+                raise InputError("x_nominal", f"({N}, {nx}) is needed when state bounds are configured")
             # Rows i = 1..N: x_0 is the measured state, which no (alpha,
             # beta) can change, so a bound it already violates must not make
             # every plan infeasible.
-            X = _vector("x_nominal", x_nominal, (N, NX), STATE_BOUND)
-            np.subtract(c.x_min, X, out=lo[2 * N :].reshape(N, NX))
-            np.subtract(c.x_max, X, out=hi[2 * N :].reshape(N, NX))
+            X = _vector("x_nominal", x_nominal, (N, nx), self._state_bound)
+            np.subtract(c.x_min, X, out=lo[nu * N :].reshape(N, nx))
+            np.subtract(c.x_max, X, out=hi[nu * N :].reshape(N, nx))
 
     # ----------------------------------------------------------------- runtime
     def _compute_c(self, dx, u_nominal, x, u_prev, model, x_nominal) -> ControlResult | None:
@@ -277,7 +310,7 @@ class Controller:
                 if x is None or u_prev is None:
                     raise InputError("x", "and u_prev are needed to linearise (or give model=(A, B))")
                 return self._cycle.cycle(dx, x, u_prev, u_nominal, x_nominal)
-            A, B = _model_pair(model)
+            A, B = _model_pair(model, self.nx, self.nu)
             return self._cycle.cycle_model(dx, A, B, u_nominal, x_nominal)
         except CycleError as exc:
             if exc.error not in FALLBACK_ERRORS:
@@ -290,19 +323,19 @@ class Controller:
 
         Parameters
         ----------
-        dx : array_like (4,)
+        dx : array_like (nx,)
             State deviation ``x_k - x_N,k`` [rad, rad/s].
-        u_nominal : array_like (N, 2)
+        u_nominal : array_like (N, nu)
             Nominal torques ``U_N,k .. U_N,k+N-1`` [N m] (N = config.horizon);
             the horizon constraints are ``|U_N,k+i + du_i| <= u_max``. LQ
             reads only its first row (for ``result.u``) and may be given None;
             a window given is checked whole.
-        x, u_prev : array_like (4,), (2,), optional
+        x, u_prev : array_like (nx,), (nu,), optional
             Current state and last applied torque: the model is linearised
             there (needs ``arm``).
-        model : (ndarray (4, 4), ndarray (4, 2)), optional
+        model : (ndarray (nx, nx), ndarray (nx, nu)), optional
             The discrete model to use instead (no linearisation).
-        x_nominal : array_like (N, 4), optional
+        x_nominal : array_like (N, nx), optional
             Nominal states ``x_N,k+1 .. x_N,k+N`` (needed with state bounds,
             which apply to the predicted states x_1 .. x_N).
 
@@ -323,10 +356,10 @@ class Controller:
         if u_nominal is not None and self.name == "lq":
             # LQ reads only the first row, but a window it is handed is checked
             # whole, as LM, LMT and the MPC check theirs.
-            u_nominal = _vector("u_nominal", u_nominal, (c.horizon, NU), TORQUE_BOUND)
+            u_nominal = _vector("u_nominal", u_nominal, (c.horizon, self.nu), TORQUE_BOUND)
         if x_nominal is not None and not c.has_state_bounds:
             # Not read without state bounds, but an input given is an input checked.
-            x_nominal = _vector("x_nominal", x_nominal, (c.horizon, NX), STATE_BOUND)
+            x_nominal = _vector("x_nominal", x_nominal, (c.horizon, self.nx), self._state_bound)
         if self._cycle is not None:
             res = self._compute_c(dx, u_nominal, x, u_prev, model, x_nominal)
             if res is None:
@@ -348,15 +381,13 @@ class Controller:
         if u_nominal is None or res.u is not None:  # None, or the C cycle clipped it already
             return res
         row = u_nominal[0].tolist() if type(u_nominal) is np.ndarray else [float(v) for v in u_nominal[0]]
-        d0, d1 = res.du.tolist()
-        m0, m1 = self._u_max
-        u = np.array([min(max(row[0] + d0, -m0), m0), min(max(row[1] + d1, -m1), m1)])
+        u = np.array([min(max(r + d, -m), m) for r, d, m in zip(row, res.du.tolist(), self._u_max)])
         object.__setattr__(res, "u", u)  # the result was made this call, not yet handed out
         return res
 
     def _compute_python(self, dx, u_nominal, x, u_prev, model, x_nominal) -> ControlResult:
         t0 = _clock()
-        dx = _vector("dx", dx, (NX,), DEVIATION_BOUND)
+        dx = _vector("dx", dx, (self.nx,), self._deviation_bound)
         A, B = self._model(x, u_prev, model)
         t1 = _clock()
         la, c = self.linalg, self.config

@@ -108,7 +108,7 @@ class CCycle:
 
     Parameters
     ----------
-    params : ArmParams
+    params : ArmParams or Robot
         The controller's arm (its cycle library must be built).
     controller : {"lq", "lm", "lmt", "mpc"}
         The controller the context runs.
@@ -140,7 +140,10 @@ class CCycle:
         # policy), for any arm; another layout is built on request (build_cycle), not at start-up.
         lay = parameters["layout"]
         built_by_default = lay in [layout(type(config)(policy=p), controller) for p in ("saturate", "soft")]
-        builder = (lambda d, cc: build_cycle(params, layout_config(lay), d, cc)) if built_by_default else None
+        if config.nu != getattr(params, "nq", 2):
+            raise InputError("config", f"is for {config.nu} joints, the arm has {getattr(params, 'nq', 2)}")
+        nu_arm = getattr(params, "nq", 2)
+        builder = (lambda d, cc: build_cycle(params, layout_config(lay, nu_arm), d, cc)) if built_by_default else None
         lib, entry = load_or_build(
             prefix,
             "cycle",
@@ -184,16 +187,16 @@ class CCycle:
         s.simplex_tol = float(config.osqp.simplex_tol)
         s.constraint_tol = float(config.osqp.constraint_tol)
         # The input contract's bounds (robotmpc.model.contract), checked by the C with the finiteness.
-        s.state_bound[:] = contract.STATE_BOUND.tolist()
-        s.deviation_bound[:] = contract.DEVIATION_BOUND.tolist()
+        s.state_bound[:] = contract.state_bound(nu).tolist()
+        s.deviation_bound[:] = contract.deviation_bound(nu).tolist()
         s.torque_bound = contract.TORQUE_BOUND
         s.model_bound = contract.MODEL_BOUND
         s.deadline_us = float(config.deadline_us)
         s.deadline_clock = 1 if config.deadline_clock else 0
         self._bounds = {
-            "dx": contract.DEVIATION_BOUND,
-            "x": contract.STATE_BOUND,
-            "x_nominal": contract.STATE_BOUND,
+            "dx": contract.deviation_bound(nu),
+            "x": contract.state_bound(nu),
+            "x_nominal": contract.state_bound(nu),
             "u_prev": contract.TORQUE_BOUND,
             "u_nominal": contract.TORQUE_BOUND,
             "A": contract.MODEL_BOUND,
@@ -248,7 +251,7 @@ class CCycle:
 
     @property
     def tail(self) -> np.ndarray | None:
-        """LMT's tail (4,), or None when there is none."""
+        """LMT's tail (nx,), or None when there is none."""
         if self._tail(self._ctx, self._tail_buf.ctypes.data):
             return self._tail_buf.copy()
         return None

@@ -36,7 +36,8 @@ import numpy as np
 
 from ..model.params import ArmParams
 from ..problem.config import ControllerConfig
-from .base import NU, NX, _vector
+from ..problem.layout import NU, NX  # the paper arm's sizes: this peer models that arm only
+from .base import _vector
 from .result import ControlResult, ControlStatus, PhaseTimes
 
 _clock = time.perf_counter_ns

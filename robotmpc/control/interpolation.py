@@ -33,7 +33,7 @@ import numpy as np
 
 from ..problem.layout import DEADLINE_RESERVE_NS, TIE_REL, TIE_VIOL
 from ..problem.qp import MIN_ITER, QPSolution, Status
-from .base import NX, Controller, _clock
+from .base import Controller, _clock
 from .result import ControlResult, ControlStatus, PhaseTimes
 
 # Statuses of a solve that ended by itself (not cut by its iteration cap).
@@ -106,7 +106,7 @@ class _Interpolating(Controller):
         t0, t1, t2 = ts
         self._t_cycle = t0
         cfg, la, n = self.config, self.linalg, self.n_params
-        N = cfg.horizon
+        N, nx, nu = cfg.horizon, self.nx, self.nu
         self._bounds(u_nominal, x_nominal)
         lo_raw, hi_raw = self._lo, self._hi
         # The LQ plan (alpha = beta = 0) first: it is the unconstrained
@@ -117,9 +117,10 @@ class _Interpolating(Controller):
         du_lq, dx_lq = la.lq_prediction(A, B, K_lq, dx, n_pred)
         # (ndarray methods rather than np.all/np.max: the wrappers cost ~1 us
         # each, and this path runs every cycle)
-        feasible = bool((du_lq[: 2 * N] >= lo_raw[: 2 * N]).all() and (du_lq[: 2 * N] <= hi_raw[: 2 * N]).all())
+        rows_u = nu * N
+        feasible = bool((du_lq[:rows_u] >= lo_raw[:rows_u]).all() and (du_lq[:rows_u] <= hi_raw[:rows_u]).all())
         if feasible and sb:
-            feasible = bool((dx_lq[NX:] >= lo_raw[2 * N :]).all() and (dx_lq[NX:] <= hi_raw[2 * N :]).all())
+            feasible = bool((dx_lq[nx:] >= lo_raw[rows_u:]).all() and (dx_lq[nx:] <= hi_raw[rows_u:]).all())
         if feasible:
             t3 = _clock()
             self._after(A, B, K_lq, dx)
@@ -147,13 +148,12 @@ class _Interpolating(Controller):
         self._columns(dx)
         V = self._V
         DU, DX = la.prediction(A, B, K_lq, K_ml, V, n_pred)
-        rows_u = 2 * N
         off, G = self._c, self._G
         off[:rows_u] = DU[:rows_u, 0]
         G[:rows_u] = DU[:rows_u, 1 : 1 + n]
         if sb:
-            off[rows_u:] = DX[NX:, 0]
-            G[rows_u:] = DX[NX:, 1 : 1 + n]
+            off[rows_u:] = DX[nx:, 0]
+            G[rows_u:] = DX[nx:, 1 : 1 + n]
         lo = lo_raw - off
         hi = hi_raw - off
         t4 = _clock()
@@ -215,8 +215,8 @@ class _Interpolating(Controller):
             theta, status = self._accept(sol, violation, cost, toward)
         if self._deadline_hit and status is not ControlStatus.OPTIMAL_CONSTRAINED:
             status = ControlStatus.DEADLINE_FALLBACK
-        du = DU[0:2, 0] + DU[0:2, 1 : 1 + n] @ theta
-        w0 = V[:NX, 0] + V[:NX, 1 : 1 + n] @ theta
+        du = DU[0:nu, 0] + DU[0:nu, 1 : 1 + n] @ theta
+        w0 = V[:nx, 0] + V[:nx, 1 : 1 + n] @ theta
         self._after(A, B, K_lq, w0)
         alpha, beta = self._letters(theta)
         J, viol = cost(theta), violation(theta)
@@ -380,10 +380,11 @@ class LM(_Interpolating):
 
     def _columns(self, dx):
         V = self._V
-        V[:NX, 0] = dx
-        V[NX:, 0] = 0.0
-        V[:NX, 1] = -dx
-        V[NX:, 1] = dx
+        nx = self.nx
+        V[:nx, 0] = dx
+        V[nx:, 0] = 0.0
+        V[:nx, 1] = -dx
+        V[nx:, 1] = dx
         V[:, 2] = 0.0
 
     def _letters(self, theta):
@@ -409,12 +410,13 @@ class LMT(_Interpolating):
     def _columns(self, dx):
         t = dx if self._tail is None else self._tail
         V = self._V
-        V[:NX, 0] = dx
-        V[NX:, 0] = 0.0
-        V[:NX, 1] = t - dx  # alpha: towards the tail
-        V[NX:, 1] = dx - t
-        V[:NX, 2] = -dx  # beta: towards mean level
-        V[NX:, 2] = dx
+        nx = self.nx
+        V[:nx, 0] = dx
+        V[nx:, 0] = 0.0
+        V[:nx, 1] = t - dx  # alpha: towards the tail
+        V[nx:, 1] = dx - t
+        V[:nx, 2] = -dx  # beta: towards mean level
+        V[nx:, 2] = dx
 
     def _after(self, A, B, K_lq, w0):
         self._tail = (A - B @ K_lq) @ w0

@@ -34,6 +34,8 @@ class CycleLinearAlgebra:
     build : {"auto", "never"}
         Build the library on first use when it is missing or stale (see
         `robotmpc.build.locate`), or refuse.
+    nx, nu : int
+        State and input sizes (the paper arm's by default); one library per size.
 
     Attributes
     ----------
@@ -44,18 +46,21 @@ class CycleLinearAlgebra:
     # Largest accepted convergence indicator (norm of the last doubled matrix).
     CONVERGED = 1e-12
 
-    def __init__(self, directory: str | Path | None = None, tol: float = 1e-8, build: str = "auto"):
-        prefix = linalg_prefix()
-        params = linalg_parameters()
+    def __init__(
+        self, directory: str | Path | None = None, tol: float = 1e-8, build: str = "auto", nx: int = 4, nu: int = 2
+    ):
+        prefix = linalg_prefix(nx, nu)
+        params = linalg_parameters(nx, nu)
         lib, entry = load_or_build(
             prefix,
             "linalg",
             params,
             Path(directory) if directory is not None else None,
             build,
-            lambda d, cc: build_linalg(directory=d, cc=cc),
-            "the controllers' linear algebra",
+            lambda d, cc: build_linalg(directory=d, cc=cc, nx=nx, nu=nu),
+            f"the controllers' linear algebra ({nx} states, {nu} inputs)",
         )
+        self.nx, self.nu = nx, nu
         self._lib = lib  # keep the shared object alive
         self.block = params["prediction_block"]
         specs = entry["functions"]
@@ -72,18 +77,18 @@ class CycleLinearAlgebra:
 
         Parameters
         ----------
-        A : ndarray (4, 4)
-        B : ndarray (4, 2)
+        A : ndarray (nx, nx)
+        B : ndarray (nx, nu)
             The discrete model.
-        Q : ndarray (4, 4)
-        R : ndarray (2, 2)
+        Q : ndarray (nx, nx)
+        R : ndarray (nu, nu)
             Stage cost ``x'Qx + u'Ru``.
 
         Returns
         -------
-        K : ndarray (2, 4)
+        K : ndarray (nu, nx)
             ``u = -K x``.
-        P : ndarray (4, 4)
+        P : ndarray (nx, nx)
             Cost-to-go ``x' P x``.
 
         Both are fresh arrays (the caller keeps them across the cycle).
@@ -106,19 +111,19 @@ class CycleLinearAlgebra:
         return riccati_scipy(A, B, Q, R)
 
     def cost_matrix(self, A, B, K_lq, K_ml, P_lq, Q, R) -> np.ndarray:
-        """8x8 ``P`` with ``J = [w; z]' P [w; z]`` for the two-mode prediction
+        """(2 nx, 2 nx) ``P`` with ``J = [w; z]' P [w; z]`` for the two-mode prediction
         ``w+ = Phi_LQ w``, ``z+ = Phi_ML z``, ``du = -K_LQ w - K_ML z``, stage
         cost ``x'Qx + du'R du`` with ``x = w + z``.
 
         Parameters
         ----------
-        A, B : ndarray (4, 4), (4, 2)
+        A, B : ndarray (nx, nx), (nx, nu)
             The discrete model.
-        K_lq, K_ml : ndarray (2, 4)
+        K_lq, K_ml : ndarray (nu, nx)
             The two modes' gains.
-        P_lq : ndarray (4, 4)
+        P_lq : ndarray (nx, nx)
             LQ's cost-to-go (the (w, w) block).
-        Q, R : ndarray (4, 4), (2, 2)
+        Q, R : ndarray (nx, nx), (nu, nu)
             Stage cost weights.
         """
         e = self._cost
@@ -140,20 +145,20 @@ class CycleLinearAlgebra:
 
         Parameters
         ----------
-        A, B : ndarray (4, 4), (4, 2)
+        A, B : ndarray (nx, nx), (nx, nu)
             The discrete model.
-        K_lq, K_ml : ndarray (2, 4)
+        K_lq, K_ml : ndarray (nu, nx)
             The two modes' gains.
-        V : ndarray (8, 3)
+        V : ndarray (2 nx, 3)
             Columns ``[w; z]``.
         horizon : int
             Steps N to predict (any N >= 1: blocks are chained).
 
         Returns
         -------
-        DU : ndarray (2N, 3)
+        DU : ndarray (nu N, 3)
             Rows ``2i, 2i+1``: ``du_i`` of each column.
-        DX : ndarray (4N, 3)
+        DX : ndarray (nx N, 3)
             Rows ``4i..4i+3``: ``x_i`` (deviation) of each column.
 
         Views of internal buffers, valid until the next call.
@@ -166,11 +171,11 @@ class CycleLinearAlgebra:
 
         Parameters
         ----------
-        A, B : ndarray (4, 4), (4, 2)
+        A, B : ndarray (nx, nx), (nx, nu)
             The discrete model.
-        K_lq : ndarray (2, 4)
+        K_lq : ndarray (nu, nx)
             LQ's gain.
-        w : ndarray (4,)
+        w : ndarray (nx,)
             The initial state deviation.
         horizon : int
             Steps N.
@@ -183,19 +188,20 @@ class CycleLinearAlgebra:
         ``horizon`` steps of the stacked inputs (2 rows a step) and states (4)."""
         L = self.block
         n_blocks = -(-horizon // L)
+        nu, nx = self.nu, self.nx
         DU, DX = self._buffers.get(e.name, (None, None))
-        if DU is None or DU.shape[0] < 2 * L * n_blocks:
-            DU = np.empty((2 * L * n_blocks,) + e.outs[0].shape[1:])
-            DX = np.empty((4 * L * n_blocks,) + e.outs[1].shape[1:])
+        if DU is None or DU.shape[0] < nu * L * n_blocks:
+            DU = np.empty((nu * L * n_blocks,) + e.outs[0].shape[1:])
+            DX = np.empty((nx * L * n_blocks,) + e.outs[1].shape[1:])
             self._buffers[e.name] = (DU, DX)
         for i, v in enumerate(inputs):
             e.ins[i][...] = v
         for b in range(n_blocks):
             e.call()
-            DU[2 * L * b : 2 * L * (b + 1)] = e.outs[0]
-            DX[4 * L * b : 4 * L * (b + 1)] = e.outs[1]
+            DU[nu * L * b : nu * L * (b + 1)] = e.outs[0]
+            DX[nx * L * b : nx * L * (b + 1)] = e.outs[1]
             e.ins[-1][...] = e.outs[2]
-        return DU[: 2 * horizon], DX[: 4 * horizon]
+        return DU[: nu * horizon], DX[: nx * horizon]
 
 
 def riccati_scipy(A, B, Q, R):
@@ -203,15 +209,15 @@ def riccati_scipy(A, B, Q, R):
 
     Parameters
     ----------
-    A, B : ndarray (4, 4), (4, 2)
+    A, B : ndarray (nx, nx), (nx, nu)
         The discrete model.
-    Q, R : ndarray (4, 4), (2, 2)
+    Q, R : ndarray (nx, nx), (nu, nu)
         Stage cost weights.
 
     Returns
     -------
-    K : ndarray (2, 4)
-    P : ndarray (4, 4)
+    K : ndarray (nu, nx)
+    P : ndarray (nx, nx)
 
     Raises
     ------
@@ -241,8 +247,9 @@ def _unsolvable(why) -> InputError:
 def cost_matrix_scipy(A, B, K_lq, K_ml, Q, R):
     """The two-mode cost matrix by scipy's discrete Lyapunov solver on the
     8-state block system (the oracle, and the slow fallback)."""
-    Phi = np.block([[A - B @ K_lq, np.zeros((4, 4))], [np.zeros((4, 4)), A - B @ K_ml]])
-    Cx = np.hstack([np.eye(4), np.eye(4)])
+    n = A.shape[0]
+    Phi = np.block([[A - B @ K_lq, np.zeros((n, n))], [np.zeros((n, n)), A - B @ K_ml]])
+    Cx = np.hstack([np.eye(n), np.eye(n)])
     Cu = np.hstack([-K_lq, -K_ml])
     stage = Cx.T @ Q @ Cx + Cu.T @ R @ Cu
     try:

@@ -22,7 +22,7 @@ from ..model.contract import TORQUE_BOUND
 from ..problem.config import ControllerConfig
 from ..problem.mpc_qp import setup_solver, sparse_mpc
 from ..problem.qp import Status
-from .base import NU, NX, Controller, _vector
+from .base import Controller, _vector
 from .result import ControlResult, ControlStatus, PhaseTimes
 
 _clock = time.perf_counter_ns
@@ -51,10 +51,10 @@ class MPC(Controller):
         c = self.config
         N = c.horizon
         self._N = N
-        qp = self._qp_structure = sparse_mpc(N)
+        qp = self._qp_structure = sparse_mpc(N, self.nx, self.nu)
         self._nxv, self._nv, self._m, self._n_eq = qp.nxv, qp.nv, qp.m, qp.n_eq
         self._P = qp.P.copy()
-        self._P.data[:] = qp.P_data(c.Q, c.R, np.zeros((NX, NX)))
+        self._P.data[:] = qp.P_data(c.Q, c.R, np.zeros((self.nx, self.nx)))
         self._P_terminal, self._terminal_rows, self._terminal_cols = qp.positions(qp.P_tags, "T")
         self._Ax = qp.A_template()
         self._A_pos, self._A_ij = {}, {}
@@ -81,10 +81,11 @@ class MPC(Controller):
         Ax[self._A_pos["A"]] = -A[self._A_ij["A"]]
         Ax[self._A_pos["B"]] = -B[self._A_ij["B"]]
         t3 = _clock()
-        U = _vector("u_nominal", u_nominal, (N, NU), TORQUE_BOUND)
+        nx, nu = self.nx, self.nu
+        U = _vector("u_nominal", u_nominal, (N, nu), TORQUE_BOUND)
         l, u = self._l, self._u
-        l[:NX] = dx
-        u[:NX] = dx
+        l[:nx] = dx
+        u[:nx] = dx
         l[self._n_eq :] = (-c.u_max - U).ravel()
         u[self._n_eq :] = (c.u_max - U).ravel()
         t4 = _clock()
@@ -98,13 +99,13 @@ class MPC(Controller):
         ok = status is Status.OSQP_SOLVED and z is not None and np.all(np.isfinite(z))
         if ok:
             du = np.clip(
-                z[self._nxv : self._nxv + NU], l[self._n_eq : self._n_eq + NU], u[self._n_eq : self._n_eq + NU]
+                z[self._nxv : self._nxv + nu], l[self._n_eq : self._n_eq + nu], u[self._n_eq : self._n_eq + nu]
             )
             cstatus = ControlStatus.OPTIMAL_CONSTRAINED
             cost = float(res.info.obj_val)
         else:
             # Recovery: the LQ command clipped to the limits (always finite).
-            du = np.clip(-K_lq @ dx, l[self._n_eq : self._n_eq + NU], u[self._n_eq : self._n_eq + NU])
+            du = np.clip(-K_lq @ dx, l[self._n_eq : self._n_eq + nu], u[self._n_eq : self._n_eq + nu])
             cstatus = ControlStatus.SOLVER_FAILED_RECOVERED
             cost = float("nan")
         return ControlResult(

@@ -29,21 +29,23 @@ class NaiveLinearAlgebra:
         return cost_matrix_scipy(A, B, K_lq, K_ml, Q, R)
 
     def prediction(self, A, B, K_lq, K_ml, V, horizon):
+        nx, nu = B.shape
         Phi_lq = A - B @ K_lq
         Phi_ml = A - B @ K_ml
-        W, Z = V[:4].copy(), V[4:].copy()
-        DU = np.empty((2 * horizon, 3))
-        DX = np.empty((4 * horizon, 3))
+        W, Z = V[:nx].copy(), V[nx:].copy()
+        DU = np.empty((nu * horizon, 3))
+        DX = np.empty((nx * horizon, 3))
         for i in range(horizon):
-            DU[2 * i : 2 * i + 2] = -K_lq @ W - K_ml @ Z
-            DX[4 * i : 4 * i + 4] = W + Z
+            DU[nu * i : nu * (i + 1)] = -K_lq @ W - K_ml @ Z
+            DX[nx * i : nx * (i + 1)] = W + Z
             W = Phi_lq @ W
             Z = Phi_ml @ Z
         return DU, DX
 
     def lq_prediction(self, A, B, K_lq, w, horizon):
-        z = np.zeros((8, 3))
-        z[:4, 0] = w
+        nx = A.shape[0]
+        z = np.zeros((2 * nx, 3))
+        z[:nx, 0] = w
         DU, DX = self.prediction(A, B, K_lq, np.zeros_like(K_lq), z, horizon)
         return DU[:, 0], DX[:, 0]
 
@@ -53,7 +55,12 @@ class CasadiModel:
 
     def __init__(self, arm: Arm):
         self.params = arm.params
-        self._f = build_functions(arm.params, prefix="naive")["linearize"]
+        if arm.robot is not None:
+            from ..model.robot_functions import build_functions as robot_functions
+
+            self._f = robot_functions(arm.robot, prefix="naive")["linearize"]
+        else:
+            self._f = build_functions(arm.params, prefix="naive")["linearize"]
 
     @property
     def dt(self) -> float:

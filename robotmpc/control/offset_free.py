@@ -115,8 +115,8 @@ import dataclasses
 import numpy as np
 
 from ..build.arm import Arm
-from ..model.contract import STATE_BOUND, TORQUE_BOUND
-from .base import NU, NX, Controller, _clock, _vector
+from ..model.contract import TORQUE_BOUND, state_bound
+from .base import Controller, _clock, _vector
 from .result import ControlResult, ControlStatus
 
 
@@ -139,7 +139,7 @@ class OffsetFree:
     inner : Controller
     arm : Arm
     gain : float
-    torque_offset : ndarray (2,)
+    torque_offset : ndarray (nu,)
         The current estimate d [N m] (a copy).
     """
 
@@ -154,9 +154,11 @@ class OffsetFree:
         self.gain = self.config.observer_gain
         self.name = f"{inner.name}+offset-free"
         self._u_max = self.config.u_max
-        self._A = np.empty((NX, NX))
-        self._B = np.empty((NX, NU))
-        self._pred = np.empty(NX)
+        self.nx, self.nu = inner.nx, inner.nu
+        self._state_bound = state_bound(self.nu)
+        self._A = np.empty((self.nx, self.nx))
+        self._B = np.empty((self.nx, self.nu))
+        self._pred = np.empty(self.nx)
         self.reset()
 
     @property
@@ -170,7 +172,7 @@ class OffsetFree:
     def reset(self) -> None:
         """Before a new run: forget the estimate (d = 0) and the last
         measurement, and reset the inner controller."""
-        self._d = np.zeros(NU)
+        self._d = np.zeros(self.nu)
         self._x_last: np.ndarray | None = None
         self.inner.reset()
 
@@ -193,6 +195,10 @@ class OffsetFree:
         pred = self.arm.step(x_prev, v, out=self._pred)
         B = self.arm.linearize(x_prev, v, out=(self._A, self._B))[1]
         Bt = B.T
+        if self.nu != 2:
+            # B^+ r for any number of joints: B'B is symmetric positive definite.
+            step = np.linalg.solve(Bt @ B, Bt @ (x - pred))
+            return np.clip(self._d + self.gain * step, -self._u_max, self._u_max)
         # B^+ r = (B'B)^-1 B' r, the 2x2 normal equations solved in closed
         # form (B'B is symmetric positive definite; on Python floats: numpy's
         # solve costs ~10 us for this, the update as a whole is on every cycle).
@@ -244,8 +250,8 @@ class OffsetFree:
         chained = x is not None and u_prev is not None
         d = self._d
         if chained:
-            x = _vector("x", x, (NX,), STATE_BOUND)
-            u_prev = _vector("u_prev", u_prev, (NU,), TORQUE_BOUND)
+            x = _vector("x", x, (self.nx,), self._state_bound)
+            u_prev = _vector("u_prev", u_prev, (self.nu,), TORQUE_BOUND)
             if self._x_last is not None:
                 d = self._estimate(self._x_last, u_prev, x)
             u_lin = u_prev + d
@@ -253,7 +259,7 @@ class OffsetFree:
             u_lin = u_prev
         d = d.copy()
         if u_nominal is not None:
-            u_nominal = _vector("u_nominal", u_nominal, (self.config.horizon, NU), TORQUE_BOUND) - d
+            u_nominal = _vector("u_nominal", u_nominal, (self.config.horizon, self.nu), TORQUE_BOUND) - d
         t1 = _clock()
         res = self.inner.compute(dx, u_nominal, x=x, u_prev=u_lin, model=model, x_nominal=x_nominal)
         self._d = d

@@ -56,7 +56,7 @@ class ControlResult:
 
     Attributes
     ----------
-    du : ndarray (2,)
+    du : ndarray (nu,)
         Feedback torque deviation [N m]; the command is ``U_N + du``.
     alpha, beta : float
         Interpolation weights. LM: alpha weighs ML (eq. 10), beta = 0.
@@ -72,12 +72,12 @@ class ControlResult:
         OSQP's status name, or "not-run".
     qp_iterations : int
     times : PhaseTimes
-    torque_offset : ndarray (2,) or None
+    torque_offset : ndarray (nu,) or None
         Offset-free tracking only (`robotmpc.control.offset_free`): the
         estimated torque offset ``d`` [N m] this cycle fed forward, i.e. the
         model's belief that the joints feel ``u + d`` when ``u`` is applied;
         ``du`` then already contains ``-d``. None without offset-free.
-    u : ndarray (2,) or None
+    u : ndarray (nu,) or None
         The total torque the command implies, ``clip(U_N,k + du, -u_max,
         u_max)`` [N m] (finite, inside the limits), when ``u_nominal`` was
         given; what the actuator applies.

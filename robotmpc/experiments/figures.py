@@ -59,15 +59,18 @@ def plot_run(record: dict, path: str | Path) -> Path:
     u = np.asarray(tr["u"])
     umax = cfg["u_max"]
     dist = cfg["disturbance"]
-    fig = plt.figure(figsize=(11, 8))
-    gs = fig.add_gridspec(3, 2, height_ratios=[1, 1, 0.7])
-    for j, (col, name) in enumerate(((0, "q1"), (2, "q2"))):
+    nq = u.shape[1]
+    joints = record.get("joints") or [f"q{j + 1}" for j in range(nq)]
+    # One row per joint (angle left, torque right), alpha and beta below: readable at seven joints.
+    fig = plt.figure(figsize=(11, 8) if nq <= 2 else (11, 1.6 * nq + 1.8))
+    gs = fig.add_gridspec(nq + 1, 2, height_ratios=[1] * nq + [0.7])
+    for j, (col, name) in enumerate((2 * j, f"q{j + 1}") for j in range(nq)):
         ax = fig.add_subplot(gs[j, 0])
         ax.plot(t, xn[:, col], "k:", lw=1.2, label="nominal")
         ax.plot(t, x[:, col], "tab:blue", lw=1.2, label="arm")
         _shade(ax, dist)
         ax.set_ylabel(f"{name} [rad]")
-        ax.set_title(f"link {j + 1} angle")
+        ax.set_title(f"link {j + 1} angle" if nq <= 2 else f"{joints[j]} position", fontsize=9 if nq > 2 else None)
         ax.grid(alpha=0.3)
         if j == 0:
             ax.legend(loc="best", fontsize=8)
@@ -78,11 +81,14 @@ def plot_run(record: dict, path: str | Path) -> Path:
             ax.axhline(s * umax[j], color="tab:red", ls="--", lw=0.8)
         _shade(ax, dist)
         ax.set_ylabel(f"u{j + 1} [N m]")
-        ax.set_title(f"link {j + 1} torque (limits +-{umax[j]:g} N m)")
+        ax.set_title(
+            f"link {j + 1} torque (limits +-{umax[j]:g} N m)" if nq <= 2 else f"{joints[j]} torque (+-{umax[j]:g} N m)",
+            fontsize=9 if nq > 2 else None,
+        )
         ax.grid(alpha=0.3)
         if j == 0:
             ax.legend(loc="best", fontsize=8)
-    ax = fig.add_subplot(gs[2, :])
+    ax = fig.add_subplot(gs[nq, :])
     ax.plot(t, tr["alpha"], "tab:purple", lw=1.2, label="alpha")
     ax.plot(t, tr["beta"], "tab:orange", lw=1.2, label="beta")
     _shade(ax, dist)

@@ -29,7 +29,7 @@ from ..runtime import files
 from ..runtime.console import progress
 from ..runtime.taskstore import TaskStore
 from .runs import write_json
-from .scenarios import ScenarioError, scenario_data
+from .scenarios import ScenarioError, scenario_data, scenario_from_dict
 from .tasks import CHANNEL_UNITS, CHANNELS, MAX_BISECTION_STEPS, channel_shape, check_result, run_task
 
 MAP_SCHEMA = "robotmpc.map/1"
@@ -87,7 +87,7 @@ def onset_grid(start: float = 0.5, stop: float = 5.0, step: float = 0.1, paper: 
     return sorted(grid)
 
 
-def _window_data(base: dict, t_on: float, window: float, channel: str) -> dict:
+def _window_data(base: dict, t_on: float, window: float, channel: str, nq: int = 2) -> dict:
     data = copy.deepcopy(base)
     t_off = round(t_on + window, 9)
     settle = data.get("stability", {}).get("settle_time", 1.0)
@@ -96,7 +96,7 @@ def _window_data(base: dict, t_on: float, window: float, channel: str) -> dict:
         "channel": channel,
         "t_on": t_on,
         "t_off": t_off,
-        "amplitude": [0.0] * (4 if channel == "state" else 2),
+        "amplitude": [0.0] * (2 * nq if channel == "state" else nq),
     }
     return data
 
@@ -158,11 +158,12 @@ def map_tasks(
             bound=MAX_ONSETS,
         )
     data = scenario_data(base)
-    u_max = data.get("controller", {}).get("u_max", [90.0, 15.0])
+    # The base's arm and limits: the paper arm's, or a [robot]'s (its torque limits from the URDF).
+    u_max = scenario_from_dict(data, str(base)).controller_config.u_max.tolist()
     tasks = []
     for ch in channels:
         for t_on in onsets:
-            wdata = _window_data(data, float(t_on), window, ch)
+            wdata = _window_data(data, float(t_on), window, ch, len(u_max))
             traj = wdata["trajectory"]
             if t_on < float(traj.get("t_start", 0.0)) - 1e-9:
                 raise ScenarioError(f"onset {t_on} s is before the motion starts ({traj.get('t_start', 0.0)} s)")

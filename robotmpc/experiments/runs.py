@@ -99,6 +99,8 @@ def run_record(scenario: Scenario, result: RunResult, controller: str | None = N
         "schema": RUN_SCHEMA,
         "scenario": scenario.name,
         "figure": scenario.figure,
+        "robot": getattr(scenario.arm, "name", "paper"),
+        "joints": list(getattr(scenario.arm, "joint_names", ("q1", "q2"))),
         "config": {
             "controller": controller or scenario.controller,
             "backend": result.backend or "python",
@@ -188,16 +190,19 @@ def _record_problem(record) -> str | None:
     for key in ("J", "saturated_steps"):
         if not _number(summ[key]):
             return f"summary.{key} must be a number, got {summ[key]!r}"
-    problem = _array("config.u_max", cfg["u_max"], (2,))
+    problem = _array("config.u_max", cfg["u_max"], (None,))
     if problem:
         return problem
+    nq = len(cfg["u_max"])
+    if nq < 1:
+        return "config.u_max is empty"
     n = None
     for key, cols in (
         ("t", ()),
-        ("x", (4,)),
-        ("x_nominal", (4,)),
-        ("u", (2,)),
-        ("u_nominal", (2,)),
+        ("x", (2 * nq,)),
+        ("x_nominal", (2 * nq,)),
+        ("u", (nq,)),
+        ("u_nominal", (nq,)),
         ("alpha", ()),
         ("beta", ()),
     ):

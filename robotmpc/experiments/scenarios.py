@@ -23,6 +23,7 @@ from ..control import ControllerConfig
 from ..control.base import BACKENDS  # scenario files run on the generated C by default
 from ..model.contract import InputError
 from ..model.params import ArmParams
+from ..model.robot import Robot
 from ..sim.disturbance import Disturbance
 from ..sim.outcome import StabilityCriterion
 from ..sim.plants import PlantSpec
@@ -77,23 +78,23 @@ class ScenarioInputError(ScenarioError, BoundError):
     """A scenario value outside its bound: a `ScenarioError` and a `BoundError`."""
 
 
-def _check_arm_bounds(table: dict, where: str) -> None:
+def _check_arm_bounds(table: dict, where: str, section: str = "arm") -> None:
     """``[arm] dt`` >= `MIN_DT`, ``substeps`` and ``plant_substeps`` <= `MAX_SUBSTEPS`."""
     dt = table.get("dt")
     if dt is not None and dt < MIN_DT:
         raise ScenarioInputError(
-            f"{where}: [arm] dt must be >= MIN_DT = {MIN_DT:g} s (robotmpc.experiments.scenarios: a run has duration / dt "
+            f"{where}: [{section}] dt must be >= MIN_DT = {MIN_DT:g} s (robotmpc.experiments.scenarios: a run has duration / dt "
             f"periods), got {dt:g}",
-            "arm.dt",
+            f"{section}.dt",
             MIN_DT,
         )
     for key in ("substeps", "plant_substeps"):
         n = table.get(key)
         if n is not None and n > MAX_SUBSTEPS:
             raise ScenarioInputError(
-                f"{where}: [arm] {key} must be <= MAX_SUBSTEPS = {MAX_SUBSTEPS} (robotmpc.experiments.scenarios: the "
+                f"{where}: [{section}] {key} must be <= MAX_SUBSTEPS = {MAX_SUBSTEPS} (robotmpc.experiments.scenarios: the "
                 f"generated C unrolls every substep), got {n}",
-                f"arm.{key}",
+                f"{section}.{key}",
                 MAX_SUBSTEPS,
             )
 
@@ -116,7 +117,7 @@ class Scenario:
     disturbance: Disturbance
     controller_config: ControllerConfig = field(default_factory=ControllerConfig)
     stability: StabilityCriterion = field(default_factory=StabilityCriterion)
-    arm: ArmParams = field(default_factory=ArmParams)
+    arm: ArmParams | Robot = field(default_factory=ArmParams)
     plant: PlantSpec = field(default_factory=PlantSpec)
     supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
     figure: str = "-"
@@ -168,6 +169,18 @@ _SCHEMA = {
         "deadline_clock": bool,
     },
     "supervisor": {"jump_bound": list, "max_consecutive": int},
+    "robot": {
+        "name": str,
+        "urdf": str,
+        "joints": list,
+        "locked": dict,
+        "dt": float,
+        "substeps": int,
+        "plant_substeps": int,
+        "position_weight": float,
+        "rate_weight": float,
+        "input_weight": float,
+    },
     "stability": {"settle_time": float, "settle_bound": float, "diverge_bound": float, "abort_bound": float},
     "arm": {
         "m1": float,
@@ -293,10 +306,13 @@ def scenario_from_dict(data: dict, where: str = "<scenario>") -> Scenario:
         raise ScenarioError(f"{where}: [scenario] duration must be in (0, {MAX_DURATION}] s, got {duration}")
     if tr.get("kind", "quintic") != "quintic":
         raise ScenarioError(f"{where}: [trajectory] kind must be 'quintic', got {tr['kind']!r}")
+    robot = _robot(data, where)
+    nq = robot.nq if robot is not None else 2
     for key in ("q_start", "q_end"):
         q = tr[key]
-        if len(q) != 2 or not all(isinstance(a, (int, float)) and not isinstance(a, bool) for a in q):
-            raise ScenarioError(f"{where}: [trajectory] {key} must be two angles [rad], got {q!r}")
+        if len(q) != nq or not all(isinstance(a, (int, float)) and not isinstance(a, bool) for a in q):
+            what = "two angles [rad]" if robot is None else f"{nq} joint positions [rad], one per joint of {robot.name}"
+            raise ScenarioError(f"{where}: [trajectory] {key} must be {what}, got {q!r}")
         if any(abs(a) > 2 * math.pi for a in q):
             raise ScenarioError(
                 f"{where}: [trajectory] {key} = {q} is outside [-2 pi, 2 pi]: angles are in rad, not degrees"
@@ -310,6 +326,13 @@ def scenario_from_dict(data: dict, where: str = "<scenario>") -> Scenario:
         )
     except (ValueError, TypeError) as exc:
         raise ScenarioError(f"{where}: {exc}") from None
+    need = {"state": 2 * nq, "measurement": 2 * nq, "torque": nq}.get(disturbance.channel)
+    if need is not None and len(disturbance.amplitude) != need:
+        arm_name = "the paper's arm" if robot is None else robot.name
+        raise ScenarioError(
+            f"{where}: [disturbance] amplitude must have {need} entries for channel {disturbance.channel!r} on "
+            f"{arm_name} ({nq} joints), got {len(disturbance.amplitude)}"
+        )
     if disturbance.channel != "none" and disturbance.t_off > duration:
         raise ScenarioError(
             f"{where}: [disturbance] window ends at {disturbance.t_off} s, after the run ({duration} s)"
@@ -319,7 +342,11 @@ def scenario_from_dict(data: dict, where: str = "<scenario>") -> Scenario:
     if backend not in BACKENDS:
         raise ScenarioError(f"{where}: [controller] backend must be one of {BACKENDS}, got {backend!r}")
     try:
-        config = ControllerConfig(**ctrl_table)
+        if robot is None:
+            config = ControllerConfig(**ctrl_table)
+        else:
+            weights = {k: float(v) for k, v in data["robot"].items() if k.endswith("_weight")}
+            config = ControllerConfig.for_robot(robot, **weights, **ctrl_table)
     except (ValueError, TypeError) as exc:
         raise ScenarioError(f"{where}: [controller] {exc}") from None
     try:
@@ -332,11 +359,14 @@ def scenario_from_dict(data: dict, where: str = "<scenario>") -> Scenario:
             f"{where}: the stability check starts at {settle_from:g} s (t_off + settle_time), "
             f"not before the run ends ({duration:g} s): lengthen [scenario] duration"
         )
-    _check_arm_bounds(data.get("arm", {}), where)
-    try:
-        arm = ArmParams(**data.get("arm", {}))
-    except (ValueError, TypeError) as exc:
-        raise ScenarioError(f"{where}: [arm] {exc}") from None
+    if robot is not None:
+        arm = robot
+    else:
+        _check_arm_bounds(data.get("arm", {}), where)
+        try:
+            arm = ArmParams(**data.get("arm", {}))
+        except (ValueError, TypeError) as exc:
+            raise ScenarioError(f"{where}: [arm] {exc}") from None
     try:
         plant = PlantSpec(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.get("plant", {}).items()})
     except (ValueError, TypeError) as exc:
@@ -363,6 +393,42 @@ def scenario_from_dict(data: dict, where: str = "<scenario>") -> Scenario:
         source=where,
         backend=backend,
     )
+
+
+def _robot(data: dict, where: str) -> Robot | None:
+    """The ``[robot]`` section's robot: a bundled one (``name``) or a URDF
+    (``urdf``, relative to the scenario file, with ``joints`` and ``locked``);
+    None without the section (the paper arm of ``[arm]``)."""
+    table = data.get("robot")
+    if table is None:
+        return None
+    from ..model.urdf import URDFError, read_urdf
+    from ..robots import BUNDLED, describe
+
+    if "arm" in data:
+        raise ScenarioError(f"{where}: [robot] and [arm] exclude each other ([arm] is the paper arm's parameters)")
+    if ("name" in table) == ("urdf" in table):
+        raise ScenarioError(f"{where}: [robot] needs exactly one of name (a bundled robot) and urdf (a file)")
+    _check_arm_bounds(table, where, "robot")
+    discretisation = {k: table[k] for k in ("dt", "substeps", "plant_substeps") if k in table}
+    if "name" in table:
+        if table["name"] not in BUNDLED:
+            raise ScenarioError(
+                f"{where}: [robot] name {table['name']!r} is not a bundled robot (bundled: {', '.join(BUNDLED)})"
+            )
+        if "joints" in table or "locked" in table:
+            raise ScenarioError(f"{where}: [robot] joints and locked go with urdf, not with a bundled name")
+    try:
+        if "name" in table:
+            return describe(table["name"], **discretisation)
+        base = Path(where).parent if where and not where.startswith("<") else Path.cwd()
+        urdf = Path(table["urdf"])
+        urdf = urdf if urdf.is_absolute() else base / urdf
+        return read_urdf(urdf, table.get("joints"), locked=table.get("locked"), **discretisation)
+    except URDFError as exc:
+        raise ScenarioError(f"{where}: [robot] {exc}") from None
+    except (ValueError, TypeError) as exc:
+        raise _section_error(where, "robot", exc) from None
 
 
 def paper_scenarios() -> list[Scenario]:

@@ -47,11 +47,11 @@ def channel_shape(channel: str, u_max) -> tuple[float, ...]:
     """The disturbance direction whose multiples a margin measures.
 
     ``state``: ``[0, 1, 0, 1]`` (a velocity kick on both joints each period,
-    the paper's); ``torque``: ``u_max`` (so ``a`` is the fraction of each
+    the paper's; ``[0, 1] * n`` on an arm of n joints); ``torque``: ``u_max`` (so ``a`` is the fraction of each
     joint's torque limit).
     """
     if channel == "state":
-        return (0.0, 1.0, 0.0, 1.0)
+        return (0.0, 1.0) * len(u_max)
     if channel == "torque":
         return tuple(float(v) for v in u_max)
     raise ValueError(f"margin channel must be one of {CHANNELS}, got {channel!r}")

@@ -63,18 +63,20 @@ DEVIATION_BOUND.setflags(write=False)
 _F64 = np.dtype(np.float64)
 
 
-@functools.lru_cache(maxsize=32)
 def state_bound(nq: int) -> np.ndarray:
-    """`STATE_BOUND` for an arm of ``nq`` joints: ``[ANGLE, RATE] * nq``, read-only, shape (2 nq,)."""
-    out = np.tile([ANGLE_BOUND, RATE_BOUND], int(nq))
-    out.setflags(write=False)
-    return out
+    """`STATE_BOUND` for an arm of ``nq`` joints: ``[ANGLE, RATE] * nq``, read-only, shape (2 nq,)
+    (the module's `STATE_BOUND` itself for the paper arm's two)."""
+    return STATE_BOUND if nq == 2 else _tiled(int(nq), 1.0)
 
 
-@functools.lru_cache(maxsize=32)
 def deviation_bound(nq: int) -> np.ndarray:
     """`DEVIATION_BOUND` for an arm of ``nq`` joints, read-only, shape (2 nq,)."""
-    out = 2.0 * state_bound(nq)
+    return DEVIATION_BOUND if nq == 2 else _tiled(int(nq), 2.0)
+
+
+@functools.lru_cache(maxsize=32)
+def _tiled(nq: int, factor: float) -> np.ndarray:
+    out = factor * np.tile([ANGLE_BOUND, RATE_BOUND], nq)
     out.setflags(write=False)
     return out
 

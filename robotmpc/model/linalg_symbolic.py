@@ -22,13 +22,19 @@ Algorithms (fixed iteration counts, so the C has no branches):
 Both report a relative residual and a convergence indicator (the norm of
 the last doubled matrix, which vanishes like rho^(2^k)) so the caller can
 refuse an unconverged or inaccurate answer rather than use it.
+
+Sizes: the paper arm's (4 states, 2 inputs) is written as SX, straight-line
+C with every product unrolled (microseconds). Any other arm's is the same
+algorithm as MX, whose C keeps the matrix products and the linear solves
+(CasADi's QR) as loops: unrolled, a 14-state doubling would be hundreds of
+thousands of lines of C.
 """
 
 from __future__ import annotations
 
 import casadi as ca
 
-NX = 4
+NX = 4  # the paper arm's sizes (SX); other sizes are MX (module docstring)
 NU = 2
 # Doubling steps: 2^16 series terms, converged to machine precision for
 # closed-loop spectral radii up to ~0.9995 (time constants up to ~20 s at
@@ -49,23 +55,29 @@ def _sym(M):
     return 0.5 * (M + M.T)
 
 
+def _solve(A, b):
+    """``A^-1 b``: symbolic for SX, CasADi's QR (code-generated as loops) for MX."""
+    return ca.solve(A, b) if isinstance(A, ca.SX) else ca.solve(A, b, "qr")
+
+
 def sda_start(B, R):
     """G_0 = B R^-1 B' of the doubling algorithm (A_0 = A, H_0 = Q)."""
-    return _sym(ca.mtimes([B, ca.solve(R, B.T)]))
+    return _sym(ca.mtimes([B, _solve(R, B.T)]))
 
 
 def sda_step(Ak, Gk, Hk):
     """One SDA doubling step: (A, G, H) -> (A W^-1 A, G + A W^-1 G A', H + A' H W^-1 A)."""
-    W = ca.SX.eye(NX) + ca.mtimes(Gk, Hk)
-    WiA = ca.solve(W, Ak)
-    WiG = ca.solve(W, Gk)
+    eye = ca.SX.eye if isinstance(Gk, ca.SX) else ca.MX.eye
+    W = eye(Gk.shape[0]) + ca.mtimes(Gk, Hk)
+    WiA = _solve(W, Ak)
+    WiG = _solve(W, Gk)
     return ca.mtimes(Ak, WiA), _sym(Gk + ca.mtimes([Ak, WiG, Ak.T])), _sym(Hk + ca.mtimes([Ak.T, Hk, WiA]))
 
 
 def gain(A, B, R, X):
     """K = (R + B'XB)^-1 B'XA."""
     BtX = ca.mtimes(B.T, X)
-    return ca.solve(R + ca.mtimes(BtX, B), ca.mtimes(BtX, A))
+    return _solve(R + ca.mtimes(BtX, B), ca.mtimes(BtX, A))
 
 
 def newton_start(A, B, Q, R, X):
@@ -115,7 +127,12 @@ def stein_doubling(F1, F2, C, steps: int = DOUBLING_STEPS):
     return X, ca.vertcat(residual, ca.norm_fro(M1) * ca.norm_fro(M2))
 
 
-def build_riccati_steps(prefix: str) -> dict[str, ca.Function]:
+def symbol_type(nx: int, nu: int):
+    """``casadi.SX`` for the paper arm's sizes, ``casadi.MX`` otherwise (module docstring)."""
+    return ca.SX if (nx, nu) == (NX, NU) else ca.MX
+
+
+def build_riccati_steps(prefix: str, nx: int = NX, nu: int = NU) -> dict[str, ca.Function]:
     """The DARE solver of `dare_sda` in its pieces, for a caller that loops
     and stops once converged (the C cycle, robotmpc/build/csrc/cycle.c): the same
     expressions step for step, so the same numbers up to the steps it skips
@@ -128,14 +145,15 @@ def build_riccati_steps(prefix: str) -> dict[str, ca.Function]:
     * ``riccati_finish(A, B, Q, R, X) -> (K, P, residual)``.
     """
     syms = {}
+    sym = symbol_type(nx, nu)
 
     def c_order(name, rows, cols):
-        s = ca.SX.sym(name, cols, rows)
+        s = sym.sym(name, cols, rows)
         syms[name] = s
         return s.T
 
-    A, B, Q, R = c_order("A", NX, NX), c_order("B", NX, NU), c_order("Q", NX, NX), c_order("R", NU, NU)
-    G, H, X, M = c_order("G", NX, NX), c_order("H", NX, NX), c_order("X", NX, NX), c_order("M", NX, NX)
+    A, B, Q, R = c_order("A", nx, nx), c_order("B", nx, nu), c_order("Q", nx, nx), c_order("R", nu, nu)
+    G, H, X, M = c_order("G", nx, nx), c_order("H", nx, nx), c_order("X", nx, nx), c_order("M", nx, nx)
 
     def fn(name, names_in, outs, names_out):
         ins = [syms[n] for n in names_in]
@@ -161,7 +179,9 @@ def build_riccati_steps(prefix: str) -> dict[str, ca.Function]:
     }
 
 
-def build_functions(prefix: str = "linalg", block: int = PREDICTION_BLOCK) -> dict[str, ca.Function]:
+def build_functions(
+    prefix: str = "linalg", block: int = PREDICTION_BLOCK, nx: int = NX, nu: int = NU
+) -> dict[str, ca.Function]:
     """The controller pipeline's generated functions, named ``<prefix>_<name>``.
 
     * ``riccati(A, B, Q, R) -> (K, P, res)``: the stabilising DARE solution P,
@@ -189,20 +209,21 @@ def build_functions(prefix: str = "linalg", block: int = PREDICTION_BLOCK) -> di
     # Matrix inputs arrive as C-order numpy buffers, which CasADi reads
     # column-major, i.e. transposed: declare the transposes as the symbols.
     syms = {}
+    sym = symbol_type(nx, nu)
 
     def c_order(name, rows, cols):
-        s = ca.SX.sym(name, cols, rows)
+        s = sym.sym(name, cols, rows)
         syms[name] = s
         return s.T
 
-    A = c_order("A", NX, NX)
-    B = c_order("B", NX, NU)
-    Q = c_order("Q", NX, NX)
-    R = c_order("R", NU, NU)
-    K_lq = c_order("K_LQ", NU, NX)
-    K_ml = c_order("K_ML", NU, NX)
-    P_lq = c_order("P_LQ", NX, NX)
-    V = c_order("V", 2 * NX, 3)
+    A = c_order("A", nx, nx)
+    B = c_order("B", nx, nu)
+    Q = c_order("Q", nx, nx)
+    R = c_order("R", nu, nu)
+    K_lq = c_order("K_LQ", nu, nx)
+    K_ml = c_order("K_ML", nu, nx)
+    P_lq = c_order("P_LQ", nx, nx)
+    V = c_order("V", 2 * nx, 3)
 
     X1, K1, r1 = dare_sda(A, B, Q, R)
 
@@ -215,8 +236,8 @@ def build_functions(prefix: str = "linalg", block: int = PREDICTION_BLOCK) -> di
     P22 = _sym(P22)
     P = ca.vertcat(ca.horzcat(P_lq, P12), ca.horzcat(P12.T, P22))
 
-    W = V[:NX, :]
-    Z = V[NX:, :]
+    W = V[:nx, :]
+    Z = V[nx:, :]
     du_rows, dx_rows = [], []
     for _ in range(block):
         du_rows.append(-ca.mtimes(K_lq, W) - ca.mtimes(K_ml, Z))
@@ -227,7 +248,7 @@ def build_functions(prefix: str = "linalg", block: int = PREDICTION_BLOCK) -> di
     DX = ca.vertcat(*dx_rows)
     V_next = ca.vertcat(W, Z)
 
-    w_in = ca.SX.sym("w", NX)
+    w_in = sym.sym("w", nx)
     syms["w"] = w_in
     w = w_in
     lq_du, lq_dx = [], []

@@ -15,17 +15,15 @@ from ..model.contract import (
     ML_FACTOR_MAX,
     Q_OVER_R_MAX,
     R_CONDITION_MAX,
-    STATE_BOUND,
     TORQUE_BOUND,
     WEIGHT_MAX,
     WEIGHT_MIN,
     InputError,
     real_array,
     real_number,
+    state_bound,
 )
 
-NX = 4
-NU = 2
 # A sanity bound: 10 s of prediction at T = 10 ms. Nothing is generated per
 # horizon, so this is not a build limit.
 MAX_HORIZON = 1000
@@ -34,6 +32,11 @@ MAX_HORIZON = 1000
 DEFAULT_OBSERVER_GAIN = 0.07
 # The smallest deadline: the reserve for the non-QP work (100 us) plus room for one short solve.
 DEADLINE_MIN_US = 150.0
+# `ControllerConfig.for_robot`'s weights per joint: Q = diag(position, rate) per joint, R = input I.
+# The paper's eq. 20 weighs its two joints (1500, 20) and (500, 5) with R = 0.1 I.
+DEFAULT_POSITION_WEIGHT = 1000.0
+DEFAULT_RATE_WEIGHT = 10.0
+DEFAULT_INPUT_WEIGHT = 0.1
 
 
 class InfeasibilityPolicy(str, enum.Enum):
@@ -110,14 +113,14 @@ def _weights(Q: np.ndarray, R: np.ndarray) -> None:
         )
 
 
-def _with_inf(name: str, value) -> np.ndarray:
+def _with_inf(name: str, value, nq: int) -> np.ndarray:
     """A state bound vector: real numbers, +-inf allowed (an unbounded entry), finite ones inside the contract."""
     arr = np.asarray(value)
     if arr.dtype.kind not in "fiu":
-        real_array(name, value, (NX,))  # raises, naming the kind
+        real_array(name, value, (2 * nq,))  # raises, naming the kind
     arr = arr.astype(float)
     finite = np.where(np.isinf(arr), 0.0, arr)
-    real_array(name, finite, (NX,), STATE_BOUND)  # shape, NaN and the finite entries' bounds
+    real_array(name, finite, (2 * nq,), state_bound(nq))  # shape, NaN and the finite entries' bounds
     return arr
 
 
@@ -174,16 +177,21 @@ class ControllerConfig:
     Every field is checked against the input contract (`robotmpc.model.contract`);
     a bad one raises `robotmpc.model.contract.InputError` (a ValueError) naming it.
 
+    The sizes follow ``u_max``: an arm of n joints has n torque limits, a
+    state of ``nx = 2 n`` entries ``[q1, dq1, ..., qn, dqn]``, Q (nx, nx) and
+    R (n, n). The defaults are the paper arm's (n = 2); `for_robot` gives a
+    configuration for any arm, its torque limits from the URDF.
+
     Parameters
     ----------
-    Q : array_like (4, 4)
+    Q : array_like (nx, nx)
         State weight, symmetric positive semidefinite (eq. 20:
         diag(1500, 20, 500, 5)), largest eigenvalue <= 1e8 and <= 1e12
         times R's smallest.
-    R : array_like (2, 2)
+    R : array_like (nu, nu)
         Input weight, symmetric positive definite (eq. 20: 0.1 I),
         eigenvalues in [1e-6, 1e8], condition number <= 1e8.
-    u_max : array_like (2,)
+    u_max : array_like (nu,)
         Torque limits ``|u_i| <= u_max_i`` on the total torque [N m] (eq. 19:
         90, 15), positive and <= 1e4.
     horizon : int
@@ -192,7 +200,7 @@ class ControllerConfig:
     ml_factor : float
         The mean-level problem uses R * ml_factor ("much more strong weights
         in R than in Q"), 1 <= ml_factor <= 1e6. Default 1000.
-    x_min, x_max : array_like (4,) or None
+    x_min, x_max : array_like (nx,) or None
         Optional state bounds (eq. 8) on the total state, off by default;
         entries may be +-inf, finite ones within the input contract's state
         bounds (``|q| <= 3 pi`` rad, ``|dq| <= 50`` rad/s).
@@ -253,9 +261,21 @@ class ControllerConfig:
 
     def __post_init__(self):
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen)
-        Q = _matrix("Q", self.Q, (NX, NX))
-        R = _matrix("R", self.R, (NU, NU))
-        u_max = _matrix("u_max", self.u_max, (NU,), TORQUE_BOUND)
+        # The sizes: R weighs one torque per joint; Q the 2 n states; u_max one limit per joint.
+        R = _matrix("R", self.R, None)
+        if R.ndim != 2 or R.shape[0] != R.shape[1] or R.size < 1:
+            raise InputError("R", f"must be a square matrix, one row per joint, got shape {R.shape}")
+        nu = R.shape[0]
+        hint = " (ControllerConfig.for_robot sizes Q, R and u_max for an arm)"
+        try:
+            Q = _matrix("Q", self.Q, (2 * nu, 2 * nu))
+        except InputError as exc:
+            raise InputError("Q", f"{str(exc)[2:]}, for R's {nu} joints{hint}") from None
+        u_max = _matrix("u_max", self.u_max, None, TORQUE_BOUND)
+        if u_max.shape != (nu,):
+            raise InputError(
+                "u_max", f"must have shape ({nu},), one limit per joint of Q and R, got {u_max.shape}{hint}"
+            )
         if np.any(u_max <= 0):
             raise InputError("u_max", f"must be positive, got {u_max.tolist()}", bound=0.0)
         set_("Q", Q)
@@ -278,7 +298,7 @@ class ControllerConfig:
         if (self.x_min is None) != (self.x_max is None):
             raise InputError("x_min", "and x_max must be given together (use +-inf for unbounded entries)")
         if self.x_min is not None:
-            lo, hi = (_with_inf(name, v) for name, v in (("x_min", self.x_min), ("x_max", self.x_max)))
+            lo, hi = (_with_inf(name, v, nu) for name, v in (("x_min", self.x_min), ("x_max", self.x_max)))
             if np.any(lo >= hi):
                 raise InputError("x_min", "must be below x_max in every entry")
             lo.setflags(write=False)
@@ -313,6 +333,52 @@ class ControllerConfig:
     @property
     def has_state_bounds(self) -> bool:
         return self.x_min is not None
+
+    @property
+    def nu(self) -> int:
+        """Number of inputs (joints), ``len(u_max)``."""
+        return int(self.u_max.size)
+
+    @property
+    def nx(self) -> int:
+        """State size, ``2 * nu``."""
+        return 2 * int(self.u_max.size)
+
+    @classmethod
+    def for_robot(
+        cls,
+        robot,
+        position_weight: float = DEFAULT_POSITION_WEIGHT,
+        rate_weight: float = DEFAULT_RATE_WEIGHT,
+        input_weight: float = DEFAULT_INPUT_WEIGHT,
+        **fields,
+    ) -> ControllerConfig:
+        """A configuration sized for ``robot``: its torque limits and per-joint weights.
+
+        Parameters
+        ----------
+        robot : Robot or Arm
+            Anything with ``effort_limits`` (a `robotmpc.model.robot.Robot`) or
+            a ``robot`` attribute holding one (a compiled `robotmpc.Arm`).
+        position_weight, rate_weight : float
+            Q's diagonal per joint: ``diag(position_weight, rate_weight, ...)``.
+        input_weight : float
+            R's diagonal.
+        **fields
+            Any other field of `ControllerConfig` (Q, R or u_max given here
+            replace the derived ones).
+
+        Returns
+        -------
+        ControllerConfig
+        """
+        robot = getattr(robot, "robot", None) or robot
+        limits = np.asarray(robot.effort_limits, dtype=float)
+        n = limits.size
+        fields.setdefault("u_max", limits)
+        fields.setdefault("Q", np.diag(np.tile([float(position_weight), float(rate_weight)], n)))
+        fields.setdefault("R", float(input_weight) * np.eye(n))
+        return cls(**fields)
 
     def to_dict(self) -> dict:
         """JSON-ready description (for run files)."""

@@ -31,6 +31,8 @@ class SparseMPC:
     """
 
     horizon: int
+    nx: int
+    nu: int
     nxv: int
     nv: int
     m: int
@@ -63,9 +65,11 @@ def _csc(rows, cols, tags, shape):
     return M, tuple(tags[i] for i in perm)
 
 
-def sparse_mpc(N: int) -> SparseMPC:
-    """The structure of the horizon-N sparse MPC QP. Every block of P is a
-    full upper triangle (structural zeros kept), so any Q, R fit it."""
+def sparse_mpc(N: int, nx: int = NX, nu: int = NU) -> SparseMPC:
+    """The structure of the horizon-N sparse MPC QP for ``nx`` states and
+    ``nu`` inputs (the paper arm's by default). Every block of P is a full
+    upper triangle (structural zeros kept), so any Q, R fit it."""
+    NX, NU = nx, nu  # noqa: N806 (the block sizes, as in the formulas)
     nxv = NX * (N + 1)
     nv = nxv + NU * N
     rows, cols, tags = [], [], []
@@ -96,13 +100,13 @@ def sparse_mpc(N: int) -> SparseMPC:
             rows.append(n_eq + NU * k + j), cols.append(nxv + NU * k + j), tags.append(("I", 0, 0))
     m = n_eq + NU * N
     A, A_tags = _csc(rows, cols, tags, (m, nv))
-    return SparseMPC(N, nxv, nv, m, n_eq, P, P_tags, A, A_tags)
+    return SparseMPC(N, nx, nu, nxv, nv, m, n_eq, P, P_tags, A, A_tags)
 
 
 def setup_solver(qp: SparseMPC, config: ControllerConfig) -> osqp.OSQP:
     """OSQP set up for ``qp`` as the peer uses it (not polished, warm-started)."""
     P = qp.P.copy()
-    P.data[:] = qp.P_data(config.Q, config.R, np.ones((NX, NX)))
+    P.data[:] = qp.P_data(config.Q, config.R, np.ones((qp.nx, qp.nx)))
     A = qp.A.copy()
     A.data[:] = 1.0
     solver = osqp.OSQP()

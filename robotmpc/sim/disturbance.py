@@ -62,13 +62,27 @@ class Disturbance:
             raise ValueError(f"disturbance.channel must be one of {sorted(CHANNELS)}, got {self.channel!r}")
         if any(isinstance(a, (bool, np.bool_)) or not isinstance(a, numbers.Real) for a in self.amplitude):
             raise InputError("disturbance.amplitude", f"must be real numbers, got {list(self.amplitude)!r}")
-        n = CHANNELS[self.channel]
-        if len(self.amplitude) != n:
+        n = len(self.amplitude)
+        paper = CHANNELS[self.channel]
+        # The paper arm's sizes, or any arm's: one entry per joint (torque) or per state entry
+        # (state, measurement: an even count); the closed loop checks it against the arm.
+        sized = (
+            n == paper
+            or (self.channel == "torque" and n >= 1)
+            or (self.channel in ("state", "measurement") and n >= 2 and n % 2 == 0)
+        )
+        if self.channel == "none" and n:
+            sized = False
+        if not sized:
             raise InputError(
                 "disturbance.amplitude",
-                f"must have {n} entries for channel {self.channel!r}, got {len(self.amplitude)}",
+                f"must have {paper} entries for channel {self.channel!r} on the paper's arm (one per joint for "
+                f"a torque, two per joint for a state or measurement on any arm), got {n}",
             )
-        bound = contract.TORQUE_BOUND if self.channel == "torque" else contract.DEVIATION_BOUND
+        if self.channel == "torque":
+            bound = contract.TORQUE_BOUND
+        else:
+            bound = contract.deviation_bound(n // 2) if n else None
         amp = real_array("disturbance.amplitude", [float(a) for a in self.amplitude], (n,), bound if n else None)
         object.__setattr__(self, "amplitude", tuple(amp.tolist()))
         for name in ("t_on", "t_off"):

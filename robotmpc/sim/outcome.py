@@ -124,7 +124,7 @@ class Trace:
     status: list
     cycle_ns: np.ndarray  # wall time of each controller call, as the loop saw it
     phase_ns: dict = field(default_factory=dict)
-    torque_offset: np.ndarray | None = None  # (K, 2) the offset-free estimate fed forward [N m], if any
+    torque_offset: np.ndarray | None = None  # (K, nu) the offset-free estimate fed forward [N m], if any
 
 
 @dataclass
@@ -165,9 +165,9 @@ class RunResult:
 
 
 def tracking_error(x: np.ndarray, x_nominal: np.ndarray) -> np.ndarray:
-    """max(|q1 - q1_N|, |q2 - q2_N|) per step [rad]."""
+    """max_i |q_i - q_i,N| over the joints, per step [rad] (states ``[q1, dq1, ..., qn, dqn]``)."""
     d = x - x_nominal
-    return np.maximum(np.abs(d[..., 0]), np.abs(d[..., 2]))
+    return np.abs(d[..., 0::2]).max(axis=-1)
 
 
 def measured_cost(x, x_nominal, u, u_nominal, Q, R) -> float:

@@ -97,11 +97,20 @@ class ClosedLoop:
         self.nom: Nominal = nominal(arm, trajectory, K + self.N + 1)
         self._window = set(disturbance.window_steps(dt))
         self._d = disturbance.vector()
+        nu = controller.config.nu  # the controller's arm: its config is sized for it
+        nx = 2 * nu
+        need = {"state": nx, "measurement": nx, "torque": nu}.get(disturbance.channel)
+        if need is not None and self._d.size != need:
+            raise contract.InputError(
+                "disturbance.amplitude",
+                f"has {self._d.size} entries; the {disturbance.channel} channel of this {nu}-joint arm needs {need}",
+            )
+        self._state_bound = contract.state_bound(nu)
         self._u_max = controller.config.u_max
         controller.reset()
-        self.xs = np.empty((K, 4))
-        self.us = np.empty((K, 2))
-        self.ucmd = np.empty((K, 2))
+        self.xs = np.empty((K, nx))
+        self.us = np.empty((K, nu))
+        self.ucmd = np.empty((K, nu))
         self.alpha = np.zeros(K)
         self.beta = np.zeros(K)
         self.status: list[str] = []
@@ -177,7 +186,7 @@ class ClosedLoop:
             self.alpha[k], self.beta[k] = res.alpha, res.beta
             if getattr(res, "torque_offset", None) is not None:
                 if self.offset is None:
-                    self.offset = np.zeros((self.K, 2))
+                    self.offset = np.zeros((self.K, self.us.shape[1]))
                 self.offset[k] = res.torque_offset
             t = res.times
             for p in PHASES:
@@ -194,15 +203,15 @@ class ClosedLoop:
         t_next = (k + 1) * self.arm.dt
         if not np.isfinite(x).all():
             return self._stop(k + 1, f"the state is not finite at t = {t_next:.2f} s")
-        over = np.abs(x) > contract.STATE_BOUND
+        over = np.abs(x) > self._state_bound
         if over.any():
             i = int(np.flatnonzero(over)[0])
             return self._stop(
                 k + 1,
                 f"the state left the model's range at t = {t_next:.2f} s: |x[{i}]| = "
-                f"{abs(x[i]):.6g} > {contract.STATE_BOUND[i]:g} (robotmpc.model.contract)",
+                f"{abs(x[i]):.6g} > {self._state_bound[i]:g} (robotmpc.model.contract)",
             )
-        err = max(abs(x[0] - nom.x[k + 1, 0]), abs(x[2] - nom.x[k + 1, 2]))
+        err = float(np.abs(x[0::2] - nom.x[k + 1, 0::2]).max())  # the largest joint's tracking error
         if err > self.stability.abort_bound:
             self._stop(
                 k + 1,
@@ -241,7 +250,7 @@ class ClosedLoop:
         summary = Summary(
             J=J,
             stable=bool(stable),
-            max_abs_u=np.abs(trace.u).max(axis=0).tolist() if n else [0.0, 0.0],
+            max_abs_u=np.abs(trace.u).max(axis=0).tolist() if n else [0.0] * self.us.shape[1],
             saturated_steps=self.saturated,
             infeasible_steps=self.infeasible,
             max_tracking_error=float(err.max()),

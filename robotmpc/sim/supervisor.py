@@ -43,9 +43,11 @@ class SupervisorConfig:
 
     Parameters
     ----------
-    jump_bound : sequence of 4 floats
-        Largest believed jump of a measurement from the model's prediction
-        [rad, rad/s, rad, rad/s].
+    jump_bound : sequence of floats
+        Largest believed jump of a measurement from the model's prediction,
+        per state entry [rad, rad/s, ...]: 2 n entries for an arm of n joints,
+        or a pair (angle, rate) used for every joint. The default, (0.25, 20)
+        per joint, is written for the paper's two joints.
     max_consecutive : int
         Faults in a row after which the run is stopped (>= 1).
     """
@@ -54,7 +56,9 @@ class SupervisorConfig:
     max_consecutive: int = 5
 
     def __post_init__(self):
-        jb = real_array("supervisor.jump_bound", self.jump_bound, (4,), contract.DEVIATION_BOUND)
+        jb = np.asarray(self.jump_bound)
+        n = jb.size if jb.ndim == 1 and jb.size % 2 == 0 and jb.size >= 2 else 4
+        jb = real_array("supervisor.jump_bound", self.jump_bound, (n,), contract.deviation_bound(n // 2))
         if np.any(jb <= 0):
             raise contract.InputError("supervisor.jump_bound", f"must be positive, got {jb.tolist()}", bound=0.0)
         object.__setattr__(self, "jump_bound", tuple(jb.tolist()))
@@ -85,12 +89,21 @@ class MeasurementSupervisor:
     def __init__(self, arm, config: SupervisorConfig | None = None):
         self.arm = arm
         self.config = config if config is not None else SupervisorConfig()
-        self._jump = np.array(self.config.jump_bound)
-        self._bound = contract.STATE_BOUND
+        nx = getattr(arm, "nx", 4)
+        jump = np.array(self.config.jump_bound)
+        if jump.size != nx:
+            pair = jump[:2]
+            if not (jump.size == 2 or np.array_equal(jump, np.tile(pair, jump.size // 2))):
+                raise contract.InputError(
+                    "supervisor.jump_bound", f"has {jump.size} entries; the arm's state has {nx} (or give a pair)"
+                )
+            jump = np.tile(pair, nx // 2)
+        self._jump = jump
+        self._bound = contract.state_bound(nx // 2)
         self.reset(None)
 
     def reset(self, x0) -> None:
-        """Start of a run: ``x0`` (4,) is the believed initial state."""
+        """Start of a run: ``x0`` (nx,) is the believed initial state."""
         self._believed = None if x0 is None else np.array(x0, dtype=float)
         self.consecutive = 0
         self.faults = 0

@@ -26,8 +26,9 @@ class QuinticTrajectory:
 
     Parameters
     ----------
-    q_start, q_end : tuple of 2 floats
-        Joint angles [rad] (q1 from the horizontal, q2 relative to link 1).
+    q_start, q_end : tuple of n floats
+        Joint positions [rad; m for a prismatic joint], one per joint of the
+        arm (the paper's: q1 from the horizontal, q2 relative to link 1).
     t_start, duration : float
         Start time and length of the motion [s].
     """
@@ -39,8 +40,14 @@ class QuinticTrajectory:
 
     def __post_init__(self):
         for name in ("q_start", "q_end"):
-            q = contract.real_array(f"trajectory.{name}", getattr(self, name), (2,), contract.ANGLE_BOUND)
+            q = contract.real_array(f"trajectory.{name}", getattr(self, name), None, contract.ANGLE_BOUND)
+            if q.ndim != 1 or q.size < 1:
+                raise contract.InputError(f"trajectory.{name}", f"must be one position per joint, got shape {q.shape}")
             object.__setattr__(self, name, tuple(q.tolist()))
+        if len(self.q_start) != len(self.q_end):
+            raise contract.InputError(
+                "trajectory.q_end", f"has {len(self.q_end)} joints, q_start {len(self.q_start)}: they must match"
+            )
         T = contract.real_number("trajectory.duration", self.duration, high=1e4)
         if T <= 0:
             raise contract.InputError("trajectory.duration", f"must be positive [s], got {self.duration!r}", bound=0.0)
@@ -68,7 +75,7 @@ class QuinticTrajectory:
 
         Returns
         -------
-        q, dq, ddq : ndarray (K, 2)
+        q, dq, ddq : ndarray (K, n)
             [rad], [rad/s], [rad/s^2].
         """
         t = np.asarray(t, dtype=float)
@@ -101,9 +108,9 @@ class Nominal:
     ----------
     t : ndarray (K,)
         Times k T [s].
-    x : ndarray (K, 4)
-        Nominal states [q1, dq1, q2, dq2].
-    u : ndarray (K, 2)
+    x : ndarray (K, 2 n)
+        Nominal states [q1, dq1, ..., qn, dqn].
+    u : ndarray (K, n)
         Nominal torques U_N (Newton-Euler inverse dynamics) [N m].
     """
 
@@ -118,11 +125,29 @@ def nominal(arm: Arm, trajectory: QuinticTrajectory, steps: int) -> Nominal:
     ``U_N,k`` is the inverse dynamics at the planned (q, dq, ddq) of instant
     k: the torque that realises the plan's acceleration there (paper eq. 5's
     direct contribution).
+
+    Parameters
+    ----------
+    arm : Arm
+        The compiled arm (its ``dt`` and inverse dynamics).
+    trajectory : QuinticTrajectory
+        One position per joint of ``arm``.
+    steps : int
+        Samples K.
+
+    Returns
+    -------
+    Nominal
     """
+    n = len(trajectory.q_start)
+    arm_nq = getattr(arm, "nq", None)  # an arm of the user's own may not say
+    if arm_nq is not None and n != arm_nq:
+        raise contract.InputError("trajectory.q_start", f"has {n} joints, the arm {arm_nq}")
     t = np.arange(steps) * arm.dt
     q, dq, ddq = trajectory.sample(t)
-    x = np.column_stack([q[:, 0], dq[:, 0], q[:, 1], dq[:, 1]])
-    u = np.empty((steps, 2))
+    x = np.empty((steps, 2 * n))
+    x[:, 0::2], x[:, 1::2] = q, dq
+    u = np.empty((steps, n))
     for k in range(steps):
         arm.inverse_dynamics(q[k], dq[k], ddq[k], out=u[k])
     return Nominal(t, x, u)

@@ -140,8 +140,8 @@ int RMPC_FN(finish)(RMPC_CONTEXT* c, const double* dx, const double* U, const do
 #if RMPC_SB
     for (int i = 0; i < N; ++i)
         for (int j = 0; j < NX; ++j) {
-            c->lo_raw[2 * N + i * NX + j] = c->s.x_min[j] - X[i * NX + j];
-            c->hi_raw[2 * N + i * NX + j] = c->s.x_max[j] - X[i * NX + j];
+            c->lo_raw[NU * N + i * NX + j] = c->s.x_min[j] - X[i * NX + j];
+            c->hi_raw[NU * N + i * NX + j] = c->s.x_max[j] - X[i * NX + j];
         }
 #else
     (void)X;
@@ -157,11 +157,11 @@ int RMPC_FN(finish)(RMPC_CONTEXT* c, const double* dx, const double* U, const do
         memcpy(c->w, c->wn, sizeof c->w);
     }
     int feasible = 1;
-    for (int k = 0; k < 2 * N && feasible; ++k)
+    for (int k = 0; k < NU * N && feasible; ++k)
         if (!(c->du_lq[k] >= c->lo_raw[k] && c->du_lq[k] <= c->hi_raw[k])) feasible = 0;
 #if RMPC_SB
-    for (int k = 0; k < 4 * N && feasible; ++k)
-        if (!(c->dx_lq[NX + k] >= c->lo_raw[2 * N + k] && c->dx_lq[NX + k] <= c->hi_raw[2 * N + k])) feasible = 0;
+    for (int k = 0; k < NX * N && feasible; ++k)
+        if (!(c->dx_lq[NX + k] >= c->lo_raw[NU * N + k] && c->dx_lq[NX + k] <= c->hi_raw[NU * N + k])) feasible = 0;
 #endif
     if (feasible) {
         int64_t t3 = rmpc_now_ns();
@@ -182,7 +182,7 @@ int RMPC_FN(finish)(RMPC_CONTEXT* c, const double* dx, const double* U, const do
         return RMPC_INTERNAL_ERROR;
     }
     int64_t t_ml = rmpc_now_ns();
-    /* cost_matrix: P (8x8) */
+    /* cost_matrix: P (2 NX x 2 NX) */
     if (rmpc_cost_matrix(c->A, c->B, c->K, c->K_ml, c->P, c->s.Q, c->s.R, c->Pc, c->res_c)
         || !(c->res_c[0] <= c->s.riccati_tol && c->res_c[2] <= c->s.riccati_tol)
         || !(c->res_c[1] <= RMPC_CONVERGED && c->res_c[3] <= RMPC_CONVERGED)) {
@@ -194,22 +194,22 @@ int RMPC_FN(finish)(RMPC_CONTEXT* c, const double* dx, const double* U, const do
     columns(c, dx);
     memcpy(c->Vw, c->V, sizeof c->V);
     for (int b = 0; b < NBLOCKS; ++b) {
-        if (rmpc_prediction(c->A, c->B, c->K, c->K_ml, c->Vw, c->DU + b * 2 * RMPC_BLOCK * 3,
+        if (rmpc_prediction(c->A, c->B, c->K, c->K_ml, c->Vw, c->DU + b * NU * RMPC_BLOCK * 3,
                             c->DX + b * NX * RMPC_BLOCK * 3, c->Vn)) {
             r->error = RMPC_ERR_PREDICTION_NOT_FINITE;
             return RMPC_INTERNAL_ERROR;
         }
         memcpy(c->Vw, c->Vn, sizeof c->Vw);
     }
-    for (int k = 0; k < 2 * N; ++k) {
+    for (int k = 0; k < NU * N; ++k) {
         const double off = c->DU[k * 3];
         for (int i = 0; i < n; ++i) c->G[k * n + i] = c->DU[k * 3 + 1 + i];
         c->lo[k] = c->lo_raw[k] - off;
         c->hi[k] = c->hi_raw[k] - off;
     }
 #if RMPC_SB
-    for (int k = 0; k < 4 * N; ++k) {
-        const int row = 2 * N + k;
+    for (int k = 0; k < NX * N; ++k) {
+        const int row = NU * N + k;
         const double off = c->DX[(NX + k) * 3];
         for (int i = 0; i < n; ++i) c->G[row * n + i] = c->DX[(NX + k) * 3 + 1 + i];
         c->lo[row] = c->lo_raw[row] - off;

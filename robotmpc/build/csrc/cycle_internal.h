@@ -43,7 +43,7 @@ RMPC_CONTEXT {
     double K_ml[NU * NX], P_ml[NX * NX], res_ml[2];
     double Pc[NV2 * NV2], res_c[4];
     double V[NV2 * 3], Vw[NV2 * 3], Vn[NV2 * 3];
-    double DU[2 * PRED * 3], DX[NX * PRED * 3];
+    double DU[NU * PRED * 3], DX[NX * PRED * 3];
     double du_lq[NU * PRED], dx_lq[NX * PRED], w[NX], wn[NX];
     double lo_raw[ROWS], hi_raw[ROWS], lo[ROWS], hi[ROWS], G[ROWS * 2];
     double Gq[ROWS * 2], loq[ROWS], hiq[ROWS];
