@@ -251,3 +251,23 @@ def test_lm_lmt_and_mpc_run_on_a_three_joint_arm_with_a_prismatic_joint(tmp_path
     for cls in (LM, LMT, MPC):
         res = simulate(arm, cls(cfg, arm, backend="python"), traj, dist, 2.5)
         assert res.summary.verdict == "stable", (cls.name, res.summary)
+
+
+def test_the_input_contract_bounds_each_joints_angle_and_rate(panda):
+    """[angle, rate] per joint: 20 rad/s is a rate (inside 50), 10 rad an angle past 3 pi (refused),
+    in the Python pipeline's checks, in the compiled model and in the C cycle alike."""
+    x = np.zeros(14)
+    x[1::2] = 20.0  # every joint at 20 rad/s
+    u = np.zeros(7)
+    panda.step(x, u)  # accepted
+    lq_c = LQ(ControllerConfig.for_robot(panda), panda, backend="c")
+    lq_py = LQ(ControllerConfig.for_robot(panda), panda, backend="python")
+    for lq in (lq_c, lq_py):
+        lq.compute(np.zeros(14), x=x, u_prev=u)
+    bad = x.copy()
+    bad[12] = 10.0  # panda_joint7's angle
+    with pytest.raises(InputError, match=r"x\[12\]"):
+        panda.step(bad, u)
+    for lq in (lq_c, lq_py):
+        with pytest.raises(InputError, match=r"x\[12\]"):
+            lq.compute(np.zeros(14), x=bad, u_prev=u)
