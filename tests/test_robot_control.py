@@ -271,3 +271,24 @@ def test_the_input_contract_bounds_each_joints_angle_and_rate(panda):
     for lq in (lq_c, lq_py):
         with pytest.raises(InputError, match=r"x\[12\]"):
             lq.compute(np.zeros(14), x=bad, u_prev=u)
+
+
+def test_a_panda_run_on_the_mujoco_plant_compiled_from_the_urdf(panda):
+    """A scenario file's [plant] engine = "mujoco" on a [robot]: MuJoCo compiles the same URDF. With
+    no mismatch the run's J equals the model plant's to 1e-6; a 0.5 kg payload at the tip changes it."""
+    import dataclasses
+    import tomllib
+
+    data = tomllib.loads((PAPER_SCENARIO_DIR / "panda-lmt-late.toml").read_text())
+    runs = {}
+    for label, plant in (
+        ("model", {}),
+        ("mujoco", {"engine": "mujoco"}),
+        ("payload", {"engine": "mujoco", "payload_kg": 0.5}),
+    ):
+        sc = scenario_from_dict({**data, "plant": plant}, str(PAPER_SCENARIO_DIR / "panda-lmt-late.toml"))
+        sc = dataclasses.replace(sc, duration=4.0)
+        runs[label] = run_scenario(sc, panda)
+    assert runs["mujoco"].plant["engine"] == "mujoco" and runs["model"].plant["engine"] == "model"
+    assert runs["mujoco"].summary.J == pytest.approx(runs["model"].summary.J, rel=1e-6)
+    assert abs(runs["payload"].summary.J / runs["model"].summary.J - 1) > 1e-3

@@ -75,7 +75,7 @@ def run_scenario(
     if arm.params != scenario.arm:
         raise ValueError("the arm's parameters differ from the scenario's [arm]")
     if plant is None:
-        plant = make_plant(scenario.plant, scenario.arm, arm=arm)
+        plant = make_plant(scenario.plant, scenario.arm, arm=arm, urdf=scenario.urdf)
     elif plant.spec != scenario.plant:
         raise ValueError("the plant was built for another [plant] section than the scenario's")
     ctrl = make_controller(controller or scenario.controller, scenario, arm, linalg)

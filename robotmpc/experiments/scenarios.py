@@ -124,6 +124,7 @@ class Scenario:
     description: str = ""
     source: str = ""
     backend: str = "c"
+    urdf: str | None = None  # the [robot]'s URDF file (a MuJoCo plant compiles it), None for the paper arm
 
     def with_backend(self, backend: str) -> Scenario:
         if backend not in BACKENDS:
@@ -207,6 +208,7 @@ _SCHEMA = {
         "noise_std": list,
         "noise_seed": int,
         "delay_periods": int,
+        "dof": int,
     },
 }
 _REQUIRED = {
@@ -306,7 +308,7 @@ def scenario_from_dict(data: dict, where: str = "<scenario>") -> Scenario:
         raise ScenarioError(f"{where}: [scenario] duration must be in (0, {MAX_DURATION}] s, got {duration}")
     if tr.get("kind", "quintic") != "quintic":
         raise ScenarioError(f"{where}: [trajectory] kind must be 'quintic', got {tr['kind']!r}")
-    robot = _robot(data, where)
+    robot, urdf = _robot(data, where)
     nq = robot.nq if robot is not None else 2
     for key in ("q_start", "q_end"):
         q = tr[key]
@@ -392,18 +394,19 @@ def scenario_from_dict(data: dict, where: str = "<scenario>") -> Scenario:
         description=sc.get("description", ""),
         source=where,
         backend=backend,
+        urdf=None if urdf is None else str(urdf),
     )
 
 
-def _robot(data: dict, where: str) -> Robot | None:
-    """The ``[robot]`` section's robot: a bundled one (``name``) or a URDF
-    (``urdf``, relative to the scenario file, with ``joints`` and ``locked``);
-    None without the section (the paper arm of ``[arm]``)."""
+def _robot(data: dict, where: str) -> tuple[Robot | None, Path | None]:
+    """The ``[robot]`` section's robot and its URDF: a bundled one (``name``)
+    or a file (``urdf``, relative to the scenario file, with ``joints`` and
+    ``locked``); (None, None) without the section (the paper arm of ``[arm]``)."""
     table = data.get("robot")
     if table is None:
-        return None
+        return None, None
     from ..model.urdf import URDFError, read_urdf
-    from ..robots import BUNDLED, describe
+    from ..robots import BUNDLED, describe, path
 
     if "arm" in data:
         raise ScenarioError(f"{where}: [robot] and [arm] exclude each other ([arm] is the paper arm's parameters)")
@@ -420,11 +423,11 @@ def _robot(data: dict, where: str) -> Robot | None:
             raise ScenarioError(f"{where}: [robot] joints and locked go with urdf, not with a bundled name")
     try:
         if "name" in table:
-            return describe(table["name"], **discretisation)
+            return describe(table["name"], **discretisation), path(table["name"])
         base = Path(where).parent if where and not where.startswith("<") else Path.cwd()
         urdf = Path(table["urdf"])
-        urdf = urdf if urdf.is_absolute() else base / urdf
-        return read_urdf(urdf, table.get("joints"), locked=table.get("locked"), **discretisation)
+        urdf = (urdf if urdf.is_absolute() else base / urdf).resolve()
+        return read_urdf(urdf, table.get("joints"), locked=table.get("locked"), **discretisation), urdf
     except URDFError as exc:
         raise ScenarioError(f"{where}: [robot] {exc}") from None
     except (ValueError, TypeError) as exc:

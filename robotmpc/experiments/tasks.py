@@ -126,7 +126,7 @@ class _Worker:
         plant_key = (arm_key, _key(data.get("plant", {})))
         plant = self.plants.get(plant_key)
         if plant is None:
-            plant = self.plants[plant_key] = make_plant(sc.plant, sc.arm, arm=arm)
+            plant = self.plants[plant_key] = make_plant(sc.plant, sc.arm, arm=arm, urdf=sc.urdf)
         ctrl_key = (controller, arm_key, _key(data.get("controller", {})))
         ctrl = self.controllers.get(ctrl_key)
         if ctrl is None:
