@@ -292,3 +292,20 @@ def test_a_panda_run_on_the_mujoco_plant_compiled_from_the_urdf(panda):
     assert runs["mujoco"].plant["engine"] == "mujoco" and runs["model"].plant["engine"] == "model"
     assert runs["mujoco"].summary.J == pytest.approx(runs["model"].summary.J, rel=1e-6)
     assert abs(runs["payload"].summary.J / runs["model"].summary.J - 1) > 1e-3
+
+
+def test_the_supervisor_can_hold_a_robot_to_its_urdf_limits(panda):
+    """[supervisor] joint_limits = true: a kick past the Panda's velocity limits (2.175 rad/s on
+    joints 1-4) stops the run, naming the joint; without it the controller rides it out."""
+    import tomllib
+
+    data = tomllib.loads((PAPER_SCENARIO_DIR / "panda-lmt-late.toml").read_text())
+    where = str(PAPER_SCENARIO_DIR / "panda-lmt-late.toml")
+    free = run_scenario(scenario_from_dict(data, where), panda).summary
+    held = run_scenario(scenario_from_dict({**data, "supervisor": {"joint_limits": True}}, where), panda).summary
+    assert free.verdict == "stable" and free.measurement_faults == 0
+    assert held.verdict == "diverged" and held.measurement_faults >= 5
+    assert "faster than its velocity limit" in held.stop_reason and "panda_joint" in held.stop_reason
+    paper = tomllib.loads((PAPER_SCENARIO_DIR / "lmt-late.toml").read_text())
+    with pytest.raises(ScenarioError, match="joint_limits needs a robot"):
+        scenario_from_dict({**paper, "supervisor": {"joint_limits": True}}, "lmt.toml")

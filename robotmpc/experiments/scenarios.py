@@ -169,7 +169,7 @@ _SCHEMA = {
         "deadline_us": float,
         "deadline_clock": bool,
     },
-    "supervisor": {"jump_bound": list, "max_consecutive": int},
+    "supervisor": {"jump_bound": list, "max_consecutive": int, "joint_limits": bool},
     "robot": {
         "name": str,
         "urdf": str,
@@ -379,6 +379,8 @@ def scenario_from_dict(data: dict, where: str = "<scenario>") -> Scenario:
         )
     except (ValueError, TypeError) as exc:
         raise ScenarioError(f"{where}: [supervisor] {exc}") from None
+    if supervisor.joint_limits and robot is None:
+        raise ScenarioError(f"{where}: [supervisor] joint_limits needs a robot read from a URDF ([robot]): its limits")
     return Scenario(
         name=sc["name"],
         controller=sc["controller"],

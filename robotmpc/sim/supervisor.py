@@ -50,10 +50,17 @@ class SupervisorConfig:
         per joint, is written for the paper's two joints.
     max_consecutive : int
         Faults in a row after which the run is stopped (>= 1).
+    joint_limits : bool
+        Also call a measurement a fault when a joint is outside its URDF
+        position limits or faster than its velocity limit (a robot read from
+        a URDF; the paper arm has no limits). Off by default: on, the run
+        stops as a real arm's interface does on a limit violation (libfranka's
+        reflexes), which then decides the run rather than the controller.
     """
 
     jump_bound: tuple = field(default=DEFAULT_JUMP_BOUND)
     max_consecutive: int = 5
+    joint_limits: bool = False
 
     def __post_init__(self):
         jb = np.asarray(self.jump_bound)
@@ -67,11 +74,14 @@ class SupervisorConfig:
             "max_consecutive",
             real_number("supervisor.max_consecutive", self.max_consecutive, low=1, high=1000, integer=True),
         )
+        if not isinstance(self.joint_limits, bool):
+            raise contract.InputError("supervisor.joint_limits", f"must be true or false, got {self.joint_limits!r}")
 
     def to_dict(self) -> dict:
         return {
             "jump_bound": list(self.jump_bound),
             "max_consecutive": self.max_consecutive,
+            **({"joint_limits": True} if self.joint_limits else {}),
             "safe_command": "the nominal torque U_N,k (du = 0), clipped",
         }
 
@@ -100,6 +110,13 @@ class MeasurementSupervisor:
             jump = np.tile(pair, nx // 2)
         self._jump = jump
         self._bound = contract.state_bound(nx // 2)
+        self._limits = None
+        robot = getattr(arm, "robot", None)
+        if self.config.joint_limits:
+            if robot is None:
+                raise contract.InputError("supervisor.joint_limits", "needs a robot read from a URDF (its limits)")
+            lower, upper = robot.position_limits
+            self._limits = (lower, upper, robot.velocity_limits, robot.joint_names)
         self.reset(None)
 
     def reset(self, x0) -> None:
@@ -124,6 +141,17 @@ class MeasurementSupervisor:
                     f"the measurement jumps from the model's prediction (|x[{i}] - predicted| = "
                     f"{abs(x_meas[i] - self._believed[i]):.6g} > {self._jump[i]:g})"
                 )
+        if self._limits is not None:
+            lower, upper, rate, names = self._limits
+            q, dq = x_meas[0::2], x_meas[1::2]
+            out = (q < lower) | (q > upper)
+            if out.any():
+                j = int(np.flatnonzero(out)[0])
+                return f"{names[j]} is outside its position limits ({q[j]:.6g} not in [{lower[j]:g}, {upper[j]:g}])"
+            fast = np.abs(dq) > rate
+            if fast.any():
+                j = int(np.flatnonzero(fast)[0])
+                return f"{names[j]} is faster than its velocity limit (|{dq[j]:.6g}| > {rate[j]:g})"
         return None
 
     def accept(self, x_meas: np.ndarray) -> None:
