@@ -21,7 +21,7 @@ from robotmpc.experiments.runs import run_scenario
 from robotmpc.experiments.scenarios import PAPER_SCENARIO_DIR, ScenarioError, load_scenario, scenario_from_dict
 from robotmpc.model.contract import InputError
 from robotmpc.sim.disturbance import Disturbance
-from robotmpc.sim.simulation import simulate
+from robotmpc.sim.simulation import ClosedLoop, simulate
 from robotmpc.sim.trajectory import QuinticTrajectory, nominal
 
 HERE = Path(__file__).resolve().parent
@@ -309,3 +309,23 @@ def test_the_supervisor_can_hold_a_robot_to_its_urdf_limits(panda):
     paper = tomllib.loads((PAPER_SCENARIO_DIR / "lmt-late.toml").read_text())
     with pytest.raises(ScenarioError, match="joint_limits needs a robot"):
         scenario_from_dict({**paper, "supervisor": {"joint_limits": True}}, "lmt.toml")
+
+
+def test_the_do_mpc_peer_on_the_paper_urdf_equals_it_on_the_hand_written_arm():
+    """do-mpc's NMPC built on a Robot's rigid-body model (here the paper URDF) solves the same
+    problem as on the hand-written arm: the same commands to IPOPT's tolerance, cycle by cycle."""
+    pytest.importorskip("do_mpc")
+    from robotmpc.build.arm import Arm
+    from robotmpc.control.do_mpc_peer import DoMPC
+
+    sc = load_scenario(PAPER_SCENARIO_DIR / "lmt-late.toml")
+    hand, urdf = Arm(), robots.load("paper")
+    peers = [DoMPC(sc.controller_config, arm=a) for a in (hand, urdf)]
+    loops = [ClosedLoop(a, p, sc.trajectory, sc.disturbance, sc.duration) for a, p in zip((hand, urdf), peers)]
+    for _ in range(4):
+        for lp in loops:
+            lp.step()
+    assert loops[0].status == loops[1].status == ["optimal-constrained"] * 4
+    np.testing.assert_allclose(loops[1].us[:4], loops[0].us[:4], rtol=0, atol=1e-5)
+    with pytest.raises(ValueError, match="config is for 2 joints, the arm has 6"):
+        DoMPC(sc.controller_config, arm=robots.load("ur5"))

@@ -152,8 +152,8 @@ def run(
     robot : str, optional
         A bundled robot (``panda``, ``ur5``): its two LMT scenarios
         (``<robot>-lmt-late``, ``<robot>-lmt-torque``) flown by every
-        controller instead of the paper's six runs. The do-mpc peer models the
-        paper arm only and is refused here.
+        controller instead of the paper's six runs (do-mpc's NMPC on the
+        robot's own rigid-body model).
 
     Returns
     -------
@@ -165,8 +165,6 @@ def run(
         both backends must agree on); ``J_lmt_over_J_mpc`` is then left out.
     """
     scenarios = robot_scenarios(robot) if robot else paper_scenarios()
-    if robot and "do-mpc" in controllers:
-        raise ValueError(f"do-mpc: the peer models the paper arm only, not {robot!r} (leave it out of --controllers)")
     arm = Arm(scenarios[0].arm)
     linalg = CycleLinearAlgebra(nx=arm.nx, nu=arm.nu)
     casadi_model = CasadiModel(arm)
@@ -400,10 +398,7 @@ def main(argv=None) -> int:
     ap.add_argument("--json", dest="json_out", help="write the robotmpc.bench/1 record here")
     ap.add_argument("--robot", help="a bundled robot (panda, ur5): its scenarios instead of the paper's")
     args = ap.parse_args(argv)
-    if args.controllers is None and args.robot:
-        ctrls = tuple(c for c in available() if c != "do-mpc")
-        print("robotmpc bench: do-mpc skipped: the peer models the paper arm only", file=sys.stderr)
-    elif args.controllers is None:
+    if args.controllers is None:
         ctrls = available()
         if "do-mpc" not in ctrls:
             print(f"robotmpc bench: do-mpc skipped: {PEERS_MISSING}", file=sys.stderr)

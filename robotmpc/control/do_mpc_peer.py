@@ -35,8 +35,8 @@ import warnings
 import numpy as np
 
 from ..model.params import ArmParams
+from ..model.robot import Robot
 from ..problem.config import ControllerConfig
-from ..problem.layout import NU, NX  # the paper arm's sizes: this peer models that arm only
 from .base import _vector
 from .result import ControlResult, ControlStatus, PhaseTimes
 
@@ -112,13 +112,24 @@ class DoMPC:
             )
         self.arm = arm
         self.params = arm.params if arm is not None else ArmParams()
-        if not isinstance(self.params, ArmParams):
-            raise TypeError("arm.params must be an ArmParams")
+        if not isinstance(self.params, ArmParams | Robot):
+            raise TypeError("arm.params must be an ArmParams or a Robot")
+        self.nu = self.params.nq if isinstance(self.params, Robot) else 2
+        self.nx = 2 * self.nu
+        if c.nu != self.nu:
+            raise ValueError(f"config is for {c.nu} joints, the arm has {self.nu}")
+        NX, NU = self.nx, self.nu  # noqa: N806
         self.horizon = int(horizon)
         do_mpc = _import_do_mpc()
         import casadi as ca
 
-        from ..model.symbolic import forward_dynamics_expr
+        if isinstance(self.params, Robot):
+            from ..model.rigid_body import forward_dynamics_expr as rigid_body_dynamics
+
+            def forward_dynamics_expr(p, x, u):
+                return rigid_body_dynamics(p, x, u)[0]
+        else:
+            from ..model.symbolic import forward_dynamics_expr
 
         self._ca = ca
         N, p = self.horizon, self.params
@@ -178,11 +189,16 @@ class DoMPC:
         The problem: the arm hanging at rest (q = (-pi/2, 0), zero torque),
         kicked by 0.1 rad/s on both joints. Returns the statuses.
         """
-        N = self.config.horizon
-        x_eq = np.array([-np.pi / 2, 0.0, 0.0, 0.0])
-        U = np.zeros((N, NU))
+        N, nq = self.config.horizon, self.nu
+        x_eq = np.zeros(self.nx)
+        if isinstance(self.params, Robot):  # mid-range of the joints' limits (0 where unlimited)
+            lo, hi = self.params.position_limits
+            x_eq[0::2] = np.where(np.isfinite(lo) & np.isfinite(hi), 0.5 * (lo + hi), 0.0)
+        else:
+            x_eq[0] = -np.pi / 2
+        U = np.zeros((N, nq))
         X = np.tile(x_eq, (N, 1))
-        dx = np.array([0.0, 0.1, 0.0, 0.1])
+        dx = np.tile([0.0, 0.1], nq)
         seen = [self.compute(dx, U, x=x_eq + dx, x_nominal=X).status for _ in range(max(1, int(attempts)))]
         self.reset()
         return seen
@@ -245,6 +261,7 @@ class DoMPC:
                 "do-mpc peer: model= is not accepted; the NMPC predicts with the nonlinear arm "
                 "(give x, the measured state, instead)"
             )
+        NX, NU = self.nx, self.nu  # noqa: N806
         dx = _vector("dx", dx, (NX,))
         if x is None:
             raise ValueError("x (the measured state) is needed: the NMPC predicts from the absolute state")
