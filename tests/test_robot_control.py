@@ -329,3 +329,27 @@ def test_the_do_mpc_peer_on_the_paper_urdf_equals_it_on_the_hand_written_arm():
     np.testing.assert_allclose(loops[1].us[:4], loops[0].us[:4], rtol=0, atol=1e-5)
     with pytest.raises(ValueError, match="config is for 2 joints, the arm has 6"):
         DoMPC(sc.controller_config, arm=robots.load("ur5"))
+
+
+def test_a_study_on_the_panda_draws_seven_joint_samples_inside_the_limits(panda):
+    """The study takes a robot's scenario as its base: one start and one end per joint, the base's
+    torque limits for the plan's check, disturbances sized for seven joints."""
+    from robotmpc.experiments.study_file import STUDY_DIR, StudyError, draw_sample, load_study, study_from_dict
+
+    study = load_study(STUDY_DIR / "panda-free-choices.toml")
+    assert study.nq == 7 and study.u_max == (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)
+    lo, hi = panda.robot.position_limits
+    for i in range(3):
+        sample = draw_sample(study, i, panda)
+        sc = scenario_from_dict(sample["scenario"], "sample")
+        assert len(sc.trajectory.q_start) == 7 and sc.arm.name == "panda"
+        assert np.all((lo <= sc.trajectory.q_end) & (sc.trajectory.q_end <= hi))
+        assert len(sc.disturbance.amplitude) == {"state": 14, "torque": 7}[sc.disturbance.channel]
+        u = nominal(panda, sc.trajectory, int(round(sc.duration / panda.dt))).u
+        assert np.all(np.abs(u) <= 0.8 * np.asarray(study.u_max))
+    import tomllib
+
+    data = tomllib.loads((STUDY_DIR / "panda-free-choices.toml").read_text())
+    del data["trajectory"]["q7_end"]
+    with pytest.raises(StudyError, match=r"needs 'q7_end' \(the base's arm has 7 joints\)"):
+        study_from_dict(data, "s.toml")

@@ -173,7 +173,7 @@ def dependence(samples: list[dict], claims: dict) -> dict:
 
 def study_tasks(study: Study, arm) -> list[dict]:
     """The study's tasks (one per sample), drawn here so they are known before any runs."""
-    u_max = study.base_data.get("controller", {}).get("u_max", [90.0, 15.0])
+    u_max = list(study.u_max)
     tasks = []
     for i in range(study.samples):
         s = draw_sample(study, i, arm)

@@ -9,7 +9,9 @@ A study file says what the Monte-Carlo study (`robotmpc.experiments.study`) samp
   of the motion count as "early").
 - ``[margin]``: how each sample's LQ margin is bisected (``bisection_steps``,
   ``start``, ``cap``; see `robotmpc.experiments.tasks.largest_rejected`).
-- ``[trajectory]``: ``q1_start``, ``q2_start``, ``q1_end``, ``q2_end`` [rad],
+- ``[trajectory]``: ``q1_start``, ``q2_start``, ``q1_end``, ``q2_end`` [rad]
+  (one start and one end per joint of the base's arm: ``q1_start`` ..
+  ``q7_start`` for a Panda base such as ``panda-lmt-late``),
   ``duration`` [s] of the quintic motion, ``t_start`` [s]; a plan is redrawn
   (up to ``max_tries`` times) until its nominal torques stay within
   ``torque_margin`` times the limits.
@@ -108,6 +110,8 @@ class Study:
     distributions: dict = field(repr=False)  # section -> key -> spec
     description: str = ""
     base_data: dict = field(default_factory=dict, repr=False)
+    nq: int = 2  # the base's joints
+    u_max: tuple = (90.0, 15.0)  # the base's torque limits [N m]
 
     def with_counts(self, samples: int | None = None, seed: int | None = None) -> Study:
         """This study with another sample count or seed (the command line's).
@@ -235,9 +239,21 @@ def study_from_dict(data: dict, where: str = "<study>") -> Study:
         raise StudyError(
             f"{where}: [margin] needs 0 < start <= cap, got start = {margin['start']!r}, cap = {margin['cap']!r}"
         )
+    base = st.get("base", "lmt-late")
+    try:
+        base_data = scenario_data(base)
+        base_config = scenario_from_dict(base_data, str(base)).controller_config
+    except ScenarioError as exc:
+        if isinstance(exc, InputError):
+            raise StudyInputError(f"{where}: [study] base: {exc}", exc.argument, exc.bound) from None
+        raise StudyError(f"{where}: [study] base: {exc}") from None
+    nq = base_config.nu
+    joints = tuple(f"q{i}_{end}" for end in ("start", "end") for i in range(1, nq + 1))
+    sampled = {**_SAMPLED, "trajectory": joints + ("duration", "t_start")}
+    required = {**_REQUIRED, "trajectory": joints + ("duration",)}
     dists: dict[str, dict] = {}
     fixed = dict(torque_margin=0.8, max_tries=200)
-    for section, allowed in _SAMPLED.items():
+    for section, allowed in sampled.items():
         table = dict(data.get(section, {}))
         if section == "trajectory":
             for key, want in _TRAJ_FIXED.items():
@@ -251,9 +267,9 @@ def study_from_dict(data: dict, where: str = "<study>") -> Study:
                         fixed[key] = float(v)
         for key in sorted(set(table) - set(allowed)):
             raise StudyError(f"{where}: unknown key {key!r} in [{section}] (known: {sorted(allowed)})")
-        for key in _REQUIRED.get(section, ()):
+        for key in required.get(section, ()):
             if key not in table:
-                raise StudyError(f"{where}: [{section}] needs {key!r}")
+                raise StudyError(f"{where}: [{section}] needs {key!r} (the base's arm has {nq} joints)")
         merged = {**_DEFAULTS.get(section, {}), **table}
         dists[section] = {k: _check_dist(v, where, f"[{section}] {k}") for k, v in sorted(merged.items())}
     for v in _values(dists["disturbance"]["channel"]):
@@ -267,13 +283,6 @@ def study_from_dict(data: dict, where: str = "<study>") -> Study:
         for v in _values(dists["disturbance"][key]):
             if not (_number(v) and v > 0):
                 raise StudyError(f"{where}: [disturbance] {key} must be > 0, got {v!r}")
-    base = st.get("base", "lmt-late")
-    try:
-        base_data = scenario_data(base)
-    except ScenarioError as exc:
-        if isinstance(exc, InputError):
-            raise StudyInputError(f"{where}: [study] base: {exc}", exc.argument, exc.bound) from None
-        raise StudyError(f"{where}: [study] base: {exc}") from None
     study = Study(
         name=st["name"],
         source=where,
@@ -288,6 +297,8 @@ def study_from_dict(data: dict, where: str = "<study>") -> Study:
         distributions=dists,
         description=st.get("description", ""),
         base_data=base_data,
+        nq=nq,
+        u_max=tuple(base_config.u_max.tolist()),
     )
     _check_extremes(study)
     return study
@@ -330,14 +341,14 @@ def _scenario(study: Study, v: dict) -> dict:
     t0, T = float(tr["t_start"]), float(tr["duration"])
     data["trajectory"] = {
         "kind": "quintic",
-        "q_start": [tr["q1_start"], tr["q2_start"]],
-        "q_end": [tr["q1_end"], tr["q2_end"]],
+        "q_start": [tr[f"q{i}_start"] for i in range(1, study.nq + 1)],
+        "q_end": [tr[f"q{i}_end"] for i in range(1, study.nq + 1)],
         "t_start": t0,
         "duration": T,
     }
     t_on = round(t0 + di["onset"] * T, 9)
     t_off = round(t_on + di["window"], 9)
-    n = 4 if di["channel"] == "state" else 2
+    n = 2 * study.nq if di["channel"] == "state" else study.nq
     data["disturbance"] = {"channel": di["channel"], "t_on": t_on, "t_off": t_off, "amplitude": [0.0] * n}
     settle = float(data.get("stability", {}).get("settle_time", 1.0))
     data["scenario"]["duration"] = round(max(t0 + T + 1.0, t_off + settle + 0.5), 9)
@@ -366,7 +377,7 @@ def draw_sample(study: Study, i: int, arm) -> dict:
 
     rng = np.random.default_rng([study.seed, i])
     d = study.distributions
-    u_max = np.asarray(study.base_data.get("controller", {}).get("u_max", [90.0, 15.0]), float)
+    u_max = np.asarray(study.u_max, float)
     for tries in range(1, study.max_tries + 1):  # noqa: B007 (the count is returned)
         traj = {k: _draw(spec, rng) for k, spec in d["trajectory"].items()}
         probe = _scenario(
