@@ -80,7 +80,13 @@ def install_and_run(d: Path) -> None:
     late = (ROOT / "robotmpc" / "experiments" / "scenario_files" / "lmt-late.toml").read_text()
     (work / "mujoco.toml").write_text(late.replace("[controller]", '[plant]\nengine = "mujoco"\n\n[controller]', 1))
     simulate = [env_dir / "bin" / "robotmpc", "simulate", "mujoco.toml", "--out", "mujoco.json"]
-    record("simulate", _run(simulate, cwd=work, env=env, timeout=300))
+    if not record("simulate", _run(simulate, cwd=work, env=env, timeout=300)):
+        return
+    # Any robot from a plain install: the bundled ones listed, the Panda run on the C backend.
+    if not record("robots", _run([env_dir / "bin" / "robotmpc", "robots", "--json"], cwd=work, env=env)):
+        return
+    panda = [env_dir / "bin" / "robotmpc", "simulate", "panda-lmt-late", "--out", "panda.json"]
+    record("panda", _run(panda, cwd=work, env=env, timeout=600))
 
 
 in_background("installed", __name__, "install_and_run", niceness=15)
@@ -138,3 +144,20 @@ def test_the_installed_wheel_reproduces_the_paper_from_an_empty_directory(wheel,
     assert record["config"]["plant"]["engine"] == "mujoco" and record["summary"]["verdict"] == "stable"
     assert not list(work.rglob("MUJOCO_LOG.TXT"))
     assert list((d / "cache" / "robotmpc").glob("*/lib*.so"))
+
+
+def test_the_installed_wheel_lists_the_robots_and_runs_the_panda_on_the_c_backend(wheel, installed):
+    d, steps = installed
+    names = zipfile.ZipFile(wheel).namelist()
+    for f in ("paper.urdf", "panda.urdf", "ur5.urdf", "LICENSE-panda-Apache-2.0.txt"):
+        assert f"robotmpc/robots/data/{f}" in names
+    proc = steps["robots"]
+    assert proc["returncode"] == 0, proc["stdout"] + proc["stderr"]
+    listed = {r["name"]: r["dof"] for r in json.loads(proc["stdout"])["robots"]}
+    assert listed == {"paper": 2, "panda": 7, "ur5": 6}
+    proc = steps["panda"]
+    assert proc["returncode"] == 0, proc["stdout"] + proc["stderr"]
+    assert "built the model of robot 'panda'" in proc["stderr"]  # first use, in the user cache
+    record = json.loads((d / "empty" / "panda.json").read_text())
+    assert record["config"]["backend"] == "c" and record["robot"] == "panda"
+    assert record["summary"]["verdict"] == "stable" and len(record["joints"]) == 7
