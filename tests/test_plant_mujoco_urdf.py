@@ -41,7 +41,8 @@ from robotmpc.model.robot_functions import dynamics_functions  # noqa: E402
 from robotmpc.model.urdf import read_urdf  # noqa: E402
 from robotmpc.sim.plants import ModelPlant, PlantSpec, lumped_tip_payload, make_plant  # noqa: E402
 from robotmpc.sim.plants.mujoco import MujocoError  # noqa: E402
-from robotmpc.sim.plants.mujoco_urdf import MujocoURDFPlant, _matrix_rpy, _rpy_matrix  # noqa: E402
+from robotmpc.sim.plants.mujoco_urdf import MujocoURDFPlant  # noqa: E402
+from robotmpc.sim.plants.urdf_prep import _matrix_rpy, _rpy_matrix  # noqa: E402
 
 NAMES = ("paper", "panda", "ur5")
 POINTS = 200

@@ -34,8 +34,8 @@ TABLE_SCHEMA = "robotmpc.robot-table/1"
 CONTROLLERS = ("lq", "lm", "lmt", "mpc")
 KINDS = ("late", "torque")
 # The coarse map: onsets over the motion and after it, the map's own bisection.
-MAP_ONSETS = {"panda": (1.0, 1.8, 2.6, 3.2, 3.8), "ur5": (0.8, 1.2, 1.6, 1.8, 2.4)}
-MAP_BISECTION = 5
+MAP_ONSETS = {"panda": (1.2, 2.4, 3.2), "ur5": (0.8, 1.4, 1.8)}
+MAP_BISECTION = 4
 
 
 def robot_table(

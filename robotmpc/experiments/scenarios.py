@@ -29,6 +29,8 @@ from ..sim.outcome import StabilityCriterion
 from ..sim.plants import PlantSpec
 from ..sim.supervisor import SupervisorConfig
 from ..sim.trajectory import QuinticTrajectory
+from .scenario_schema import SCHEMA as _SCHEMA  # noqa: F401 (the study files read the keys from here)
+from .scenario_schema import check_types
 
 PAPER_SCENARIO_DIR = Path(__file__).resolve().parent / "scenario_files"
 CONTROLLER_NAMES = ("lq", "lm", "lmt", "mpc")
@@ -149,103 +151,6 @@ def _replace(s: Scenario, **changes) -> Scenario:
     return dataclasses.replace(s, **changes)
 
 
-_SCHEMA = {
-    "scenario": {"name": str, "figure": str, "description": str, "controller": str, "duration": float},
-    "trajectory": {"kind": str, "q_start": list, "q_end": list, "t_start": float, "duration": float},
-    "disturbance": {"channel": str, "t_on": float, "t_off": float, "amplitude": list},
-    "controller": {
-        "horizon": int,
-        "ml_factor": float,
-        "policy": str,
-        "Q": list,
-        "R": list,
-        "u_max": list,
-        "soft_penalty": float,
-        "x_min": list,
-        "x_max": list,
-        "offset_free": bool,
-        "backend": str,
-        "observer_gain": float,
-        "deadline_us": float,
-        "deadline_clock": bool,
-    },
-    "supervisor": {"jump_bound": list, "max_consecutive": int, "joint_limits": bool},
-    "robot": {
-        "name": str,
-        "urdf": str,
-        "joints": list,
-        "locked": dict,
-        "dt": float,
-        "substeps": int,
-        "plant_substeps": int,
-        "position_weight": float,
-        "rate_weight": float,
-        "input_weight": float,
-    },
-    "stability": {"settle_time": float, "settle_bound": float, "diverge_bound": float, "abort_bound": float},
-    "arm": {
-        "m1": float,
-        "m2": float,
-        "l1": float,
-        "l2": float,
-        "lc1": float,
-        "lc2": float,
-        "I1": float,
-        "I2": float,
-        "g": float,
-        "dt": float,
-        "substeps": int,
-        "plant_substeps": int,
-    },
-    "plant": {
-        "engine": str,
-        "payload_kg": float,
-        "payload_offset": float,
-        "viscous": list,
-        "coulomb": list,
-        "m1_scale": float,
-        "m2_scale": float,
-        "noise_std": list,
-        "noise_seed": int,
-        "delay_periods": int,
-        "dof": int,
-    },
-}
-_REQUIRED = {
-    "scenario": ("name", "controller", "duration"),
-    "trajectory": ("q_start", "q_end", "duration"),
-    "disturbance": ("channel",),
-}
-
-
-def _check_types(data: dict, where: str) -> None:
-    unknown = sorted(set(data) - set(_SCHEMA))
-    if unknown:
-        raise ScenarioError(f"{where}: unknown section(s) {unknown} (known: {sorted(_SCHEMA)})")
-    for section, keys in _SCHEMA.items():
-        table = data.get(section, {})
-        if not isinstance(table, dict):
-            raise ScenarioError(f"{where}: [{section}] must be a table")
-        for key in sorted(set(table) - set(keys)):
-            raise ScenarioError(f"{where}: unknown key {key!r} in [{section}] (known: {sorted(keys)})")
-        for key in _REQUIRED.get(section, ()):
-            if key not in table:
-                raise ScenarioError(f"{where}: [{section}] needs {key!r}")
-        for key, value in table.items():
-            want = keys[key]
-            ok = (
-                (isinstance(value, (int, float)) and not isinstance(value, bool))
-                if want is float
-                else (isinstance(value, int) and not isinstance(value, bool))
-                if want is int
-                else isinstance(value, want)
-            )
-            if not ok:
-                raise ScenarioError(f"{where}: [{section}] {key} must be {want.__name__}, got {value!r}")
-            if want is float and not math.isfinite(value):
-                raise ScenarioError(f"{where}: [{section}] {key} must be finite, got {value!r}")
-
-
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario file.
 
@@ -297,7 +202,7 @@ def scenario_from_dict(data: dict, where: str = "<scenario>") -> Scenario:
         value past a bound (`MIN_DT`, `MAX_SUBSTEPS`,
         `robotmpc.sim.plants.base.MAX_DELAY_PERIODS`).
     """
-    _check_types(data, where)
+    check_types(data, where, ScenarioError)
     sc, tr, di = data["scenario"], data["trajectory"], data["disturbance"]
     if sc["controller"] not in CONTROLLER_NAMES:
         raise ScenarioError(

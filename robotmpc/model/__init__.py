@@ -2,7 +2,8 @@
 
 Holds the arm's parameters (`params.ArmParams`), its symbolic model in
 CasADi (`symbolic`: forward dynamics, Newton-Euler, the discrete step), any
-serial arm as data read from its URDF (`robot.Robot`, `urdf.read_urdf`) and
+serial arm as data read from its URDF (`robot.Robot`, `urdf.read_urdf`, the
+tree and its chain in `urdf_tree`) and
 its rigid-body model (`rigid_body`: RNEA, the mass matrix, forward dynamics
 and their Jacobians; `robot_functions`: the compiled function set), the
 controllers' linear algebra as CasADi functions (`linalg_symbolic`) and the

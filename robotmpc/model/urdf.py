@@ -19,16 +19,10 @@ from pathlib import Path
 import numpy as np
 
 from .robot import PRISMATIC, REVOLUTE, Body, Joint, Robot, inertia_six, merge_bodies
+from .urdf_tree import MOVABLE, Tree, URDFError, position_limits
 
-MOVABLE = {"revolute": REVOLUTE, "continuous": REVOLUTE, "prismatic": PRISMATIC}
-UNSUPPORTED = ("floating", "planar")
 # Relative tolerance of the inertia checks (symmetric positive semi-definite, triangle inequality).
 INERTIA_TOL = 1e-9
-
-
-class URDFError(ValueError):
-    """A URDF that cannot describe a fixed-base serial arm; the message names the file,
-    the element and the fault."""
 
 
 def read_urdf(
@@ -81,7 +75,7 @@ def read_urdf(
     except OSError as exc:
         raise URDFError(f"{where}: cannot read the file ({exc.strerror or exc})") from None
     model = _parse(data, where)
-    tree = _Tree(model.robot, where)
+    tree = Tree(model.robot, where)
     chain = tree.choose_chain(joints)
     locked_at = tree.lock_positions(chain, locked or {})
     robot_joints = _assemble(tree, chain, locked_at)
@@ -121,138 +115,6 @@ def _parse(data: bytes, where: str):
     )
 
 
-class _Tree:
-    """The kinematic tree of a parsed URDF, checked to be one."""
-
-    def __init__(self, robot, where: str):
-        self.where = where
-        self.links = {}
-        for link in robot.links:
-            if link.name in self.links:
-                raise URDFError(f"{where}: link {link.name!r} is defined twice")
-            self.links[link.name] = link
-        self.joints = {}
-        self.parent_joint = {}
-        for joint in robot.joints:
-            if joint.name in self.joints:
-                raise URDFError(f"{where}: joint {joint.name!r} is defined twice")
-            for end in (joint.parent, joint.child):
-                if end not in self.links:
-                    raise URDFError(f"{where}: joint {joint.name!r} names link {end!r}, which is not in the file")
-            if joint.child in self.parent_joint:
-                raise URDFError(
-                    f"{where}: link {joint.child!r} is the child of two joints "
-                    f"({self.parent_joint[joint.child]!r} and {joint.name!r}): not a tree"
-                )
-            if joint.type in UNSUPPORTED:
-                raise URDFError(
-                    f"{where}: joint {joint.name!r} is {joint.type}: only fixed-base arms of revolute, "
-                    "continuous and prismatic joints are supported"
-                )
-            if joint.type not in MOVABLE and joint.type != "fixed":
-                raise URDFError(f"{where}: joint {joint.name!r} has unknown type {joint.type!r}")
-            self.joints[joint.name] = joint
-            self.parent_joint[joint.child] = joint.name
-        roots = [name for name in self.links if name not in self.parent_joint]
-        if len(roots) != 1:
-            raise URDFError(f"{where}: expected one root link, found {len(roots)} ({', '.join(roots) or 'a cycle'})")
-        self.root = roots[0]
-        self.children: dict[str, list[str]] = {name: [] for name in self.links}
-        for joint in self.joints.values():
-            self.children[joint.parent].append(joint.name)
-        # Every link reachable from the root: a joint loop would leave some out.
-        seen, stack = set(), [self.root]
-        while stack:
-            link = stack.pop()
-            seen.add(link)
-            stack.extend(self.joints[j].child for j in self.children[link])
-        if len(seen) != len(self.links):
-            missing = sorted(set(self.links) - seen)
-            raise URDFError(f"{where}: links {missing} are not connected to the root {self.root!r}")
-
-    def path_to_root(self, joint_name: str) -> list[str]:
-        """Joint names from the root down to ``joint_name``, inclusive."""
-        out = [joint_name]
-        while self.joints[out[-1]].parent in self.parent_joint:
-            out.append(self.parent_joint[self.joints[out[-1]].parent])
-        return out[::-1]
-
-    def movable(self) -> list[str]:
-        return [name for name, j in self.joints.items() if j.type in MOVABLE]
-
-    def choose_chain(self, joints) -> list[str]:
-        where = self.where
-        if joints is None:
-            chosen = self.movable()
-            if not chosen:
-                raise URDFError(f"{where}: no movable joint: nothing to control")
-            deepest = max(chosen, key=lambda j: len(self.path_to_root(j)))
-            on_path = set(self.path_to_root(deepest))
-            off = [j for j in chosen if j not in on_path]
-            if off:
-                raise URDFError(
-                    f"{where}: the tree branches, so the chain's tip must be chosen: joint {off[0]!r} is not "
-                    f"on the path to {deepest!r}; pass joints=[...] (the chain, base to tip)"
-                )
-            order = [j for j in self.path_to_root(deepest) if j in set(chosen)]
-        else:
-            if isinstance(joints, str):
-                raise URDFError(f"{where}: joints must be a sequence of joint names, got the string {joints!r}")
-            order = [str(j) for j in joints]
-            if not order:
-                raise URDFError(f"{where}: joints is empty: name at least one joint")
-            if len(set(order)) != len(order):
-                raise URDFError(f"{where}: joints names a joint twice: {order}")
-            for name in order:
-                if name not in self.joints:
-                    known = ", ".join(self.movable())
-                    raise URDFError(f"{where}: joint {name!r} is not in the file (movable joints: {known})")
-                if self.joints[name].type not in MOVABLE:
-                    raise URDFError(f"{where}: joint {name!r} is {self.joints[name].type}, not a movable joint")
-            deepest = max(order, key=lambda j: len(self.path_to_root(j)))
-            path = self.path_to_root(deepest)
-            for name in order:
-                if name not in path:
-                    raise URDFError(
-                        f"{where}: joint {name!r} is not on the path from the root to {deepest!r}: "
-                        "the joints must form one serial chain"
-                    )
-            expected = [j for j in path if j in set(order)]
-            if expected != order:
-                raise URDFError(f"{where}: joints must run from the base to the tip: {expected}, got {order}")
-        for name in order:
-            if self.joints[name].mimic is not None:
-                raise URDFError(
-                    f"{where}: joint {name!r} mimics {self.joints[name].mimic.joint!r}: coupled joints "
-                    "cannot be in the chain (lock it, or leave it out of joints)"
-                )
-        return order
-
-    def lock_positions(self, chain: list[str], locked: dict) -> dict[str, float]:
-        where = self.where
-        others = [j for j in self.movable() if j not in chain]
-        for name, value in locked.items():
-            if name in chain:
-                raise URDFError(f"{where}: joint {name!r} is in the chain and cannot also be locked")
-            if name not in self.joints or self.joints[name].type not in MOVABLE:
-                raise URDFError(f"{where}: locked joint {name!r} is not a movable joint of the file")
-            if not isinstance(value, int | float) or isinstance(value, bool) or not math.isfinite(value):
-                raise URDFError(f"{where}: locked position of {name!r} must be a finite number, got {value!r}")
-        out = {}
-        for name in others:
-            lower, upper = _position_limits(self.joints[name])
-            out[name] = float(locked.get(name, min(max(0.0, lower), upper)))
-        return out
-
-
-def _position_limits(joint) -> tuple[float, float]:
-    if joint.type == "continuous" or joint.limit is None:
-        return -math.inf, math.inf
-    lower = joint.limit.lower if joint.limit.lower is not None else -math.inf
-    upper = joint.limit.upper if joint.limit.upper is not None else math.inf
-    return float(lower), float(upper)
-
-
 def _origin(joint) -> np.ndarray:
     return np.asarray(joint.origin, dtype=float) if joint.origin is not None else np.eye(4)
 
@@ -265,14 +127,17 @@ def _unit_axis(joint, where: str) -> np.ndarray:
     return axis / norm
 
 
-def _motion(kind: str, axis: np.ndarray, value: float) -> np.ndarray:
-    """Homogeneous transform of a joint at position ``value``."""
+def joint_motion(kind: str, axis: np.ndarray, value: float) -> np.ndarray:
+    """Homogeneous transform (4, 4) of a joint of ``kind`` (revolute, prismatic) about or along the
+    unit ``axis`` at position ``value`` [rad or m] (Rodrigues' formula, or a slide)."""
     t = np.eye(4)
     if kind == REVOLUTE:
         k = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
         t[:3, :3] = np.eye(3) + math.sin(value) * k + (1.0 - math.cos(value)) * (k @ k)
-    else:
+    elif kind == PRISMATIC:
         t[:3, 3] = value * axis
+    else:
+        raise ValueError(f"joint kind must be {REVOLUTE!r} or {PRISMATIC!r}, got {kind!r}")
     return t
 
 
@@ -313,7 +178,7 @@ def _check_inertia(inertia: np.ndarray, what: str) -> None:
             )
 
 
-def _assemble(tree: _Tree, chain: list[str], locked_at: dict[str, float]) -> list[Joint]:
+def _assemble(tree: Tree, chain: list[str], locked_at: dict[str, float]) -> list[Joint]:
     where = tree.where
     in_chain = set(chain)
     # Walk the tree from the root; each link gets the chain joint that moves it
@@ -336,7 +201,7 @@ def _assemble(tree: _Tree, chain: list[str], locked_at: dict[str, float]) -> lis
                 motion = np.eye(4)
                 if joint.type in MOVABLE:
                     kind = MOVABLE[joint.type]
-                    motion = _motion(kind, _unit_axis(joint, where), locked_at[jname])
+                    motion = joint_motion(kind, _unit_axis(joint, where), locked_at[jname])
                 owner[child] = owner[link]
                 placed[child] = to_joint @ motion
             stack.append(child)
@@ -371,7 +236,7 @@ def _assemble(tree: _Tree, chain: list[str], locked_at: dict[str, float]) -> lis
         effort = float(effort)
         if not math.isfinite(effort) or effort <= 0.0:
             raise URDFError(f"{where}: joint {jname!r} has effort limit {effort}: it must be positive and finite")
-        lower, upper = _position_limits(joint)
+        lower, upper = position_limits(joint)
         if lower > upper:
             raise URDFError(f"{where}: joint {jname!r} has lower limit {lower} above its upper limit {upper}")
         velocity = joint.limit.velocity if joint.limit is not None else None
