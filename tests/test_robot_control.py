@@ -353,3 +353,35 @@ def test_a_study_on_the_panda_draws_seven_joint_samples_inside_the_limits(panda)
     del data["trajectory"]["q7_end"]
     with pytest.raises(StudyError, match=r"needs 'q7_end' \(the base's arm has 7 joints\)"):
         study_from_dict(data, "s.toml")
+
+
+def test_a_margin_task_on_the_panda_runs_the_panda_in_a_worker():
+    """A map's task on a robot's scenario builds that robot's model and linear algebra in the worker
+    (the worker kept one arm for [arm] alone and one paper-sized linear algebra: a Panda task failed)."""
+    from robotmpc.experiments.margin_map import map_tasks
+    from robotmpc.experiments.tasks import run_task
+
+    (task,) = map_tasks([3.2], ("lq",), ("torque",), 0.2, 0, str(PAPER_SCENARIO_DIR / "panda-lmt-late.toml"))
+    assert task["shape"] == [87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0]
+    result = run_task(task)
+    assert result["stable_at_zero"] and 0 < result["margin"] < 12.8
+
+
+def test_an_input_error_crosses_a_process_boundary_whole():
+    """Errors with a bound pickle with their fields, so a worker's InputError reaches the caller as
+    itself (unpicklable, it broke the process pool: "its worker died 4 times")."""
+    import pickle
+
+    from robotmpc.experiments.scenarios import ScenarioInputError
+    from robotmpc.runtime.executors import ExecutorError, LocalExecutor
+
+    for err in (InputError("u_max", "must be positive", 0.0), ScenarioInputError("f: [arm] dt", "arm.dt", 1e-4)):
+        back = pickle.loads(pickle.dumps(err))
+        assert type(back) is type(err) and str(back) == str(err)
+        assert (back.argument, back.bound) == (err.argument, err.bound)
+    with pytest.raises(ExecutorError, match="task t failed: InputError: u_max must be positive"):
+        list(LocalExecutor(workers=1).run(_raise_input_error, [{"id": "t"}]))
+
+
+def _raise_input_error(task):
+    raise InputError("u_max", "must be positive", 0.0)

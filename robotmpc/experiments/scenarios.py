@@ -74,6 +74,7 @@ class BoundError(InputError):
     def __init__(self, message: str, argument: str, bound: float):
         ValueError.__init__(self, message)
         self.argument, self.bound = argument, bound
+        self._init = (message, argument, bound)  # what pickling rebuilds it from (InputError.__reduce__)
 
 
 class ScenarioInputError(ScenarioError, BoundError):

@@ -123,7 +123,7 @@ def sweep_markdown(sw: dict) -> str:
             )
     lines.append("")
     lines.append(
-        f"a in rad/s per period on both joints' velocities (d = [0, a, 0, a]); scenario amplitude "
+        f"a in rad/s per period on every joint's velocity (d = [0, a, 0, a, ...]); scenario amplitude "
         f"{sw['scenario_amplitude']:g}; {sw['bisection_steps']} bisection steps from the grid's first unstable point."
     )
     return "\n".join(lines)

@@ -38,7 +38,7 @@ CHANNELS = ("state", "torque")
 # far finer than any run resolves.
 MAX_BISECTION_STEPS = 40
 CHANNEL_UNITS = {
-    "state": "rad/s per period on both joints' velocities: d = a [0, 1, 0, 1]",
+    "state": "rad/s per period on every joint's velocity: d = a [0, 1, 0, 1, ...]",
     "torque": "fraction of the torque limits: d = a u_max [N m]",
 }
 
@@ -107,7 +107,7 @@ class _Worker:
 
     def __init__(self):
         self.arms, self.plants, self.controllers = {}, {}, {}
-        self.linalg = None
+        self.linalg = {}  # per state size
 
     def run(self, data: dict, controller: str, where: str):
         from ..build.arm import Arm
@@ -117,12 +117,14 @@ class _Worker:
         from .runs import make_controller
 
         sc = scenario_from_dict(data, where)
-        arm_key = _key(data.get("arm", {}))
+        # The arm: the paper arm's [arm] parameters, or a [robot] (its own model).
+        arm_key = _key({"arm": data.get("arm", {}), "robot": data.get("robot", {})})
         arm = self.arms.get(arm_key)
         if arm is None:
             arm = self.arms[arm_key] = Arm(sc.arm)
-        if self.linalg is None:
-            self.linalg = CycleLinearAlgebra()
+        linalg = self.linalg.get(arm.nx)
+        if linalg is None:
+            linalg = self.linalg[arm.nx] = CycleLinearAlgebra(nx=arm.nx, nu=arm.nu)
         plant_key = (arm_key, _key(data.get("plant", {})))
         plant = self.plants.get(plant_key)
         if plant is None:
@@ -133,7 +135,7 @@ class _Worker:
             with warnings.catch_warnings():
                 # A layout without a C cycle runs on the Python pipeline; the result says which ran.
                 warnings.simplefilter("ignore", RuntimeWarning)
-                ctrl = self.controllers[ctrl_key] = make_controller(controller, sc, arm, self.linalg)
+                ctrl = self.controllers[ctrl_key] = make_controller(controller, sc, arm, linalg)
         return simulate(arm, ctrl, sc.trajectory, sc.disturbance, sc.duration, sc.stability, plant, sc.supervisor)
 
 

@@ -106,6 +106,12 @@ class InputError(ValueError):
         super().__init__(f"{argument} {message}")
         self.argument = argument
         self.bound = bound
+        self._init = (argument, message, bound)
+
+    def __reduce__(self):
+        # Rebuilt from the constructor's arguments: the default (the message alone) cannot be, so
+        # an InputError raised in a worker process would break the pool instead of reaching the caller.
+        return (type(self), self._init)
 
 
 def _kind_error(argument: str, value, shape) -> InputError:
