@@ -385,3 +385,29 @@ def test_an_input_error_crosses_a_process_boundary_whole():
 
 def _raise_input_error(task):
     raise InputError("u_max", "must be positive", 0.0)
+
+
+@pytest.mark.parametrize("step", [3, 35])
+def test_the_lq_plan_is_checked_over_the_whole_horizon_on_seven_joints(panda, step):
+    """The nominal window leaves joint 1 no room at one predicted step only, early or late: the LQ
+    plan breaks the limit there (computed here with scipy), so neither backend may accept it."""
+    from robotmpc.control.base import warm_up_model
+
+    cfg = ControllerConfig.for_robot(panda)
+    A, B = warm_up_model(7)
+    A = np.eye(14) + 0.5 * (A - np.eye(14))  # slower modes: the plan's step 35 is not negligible
+    P = sla.solve_discrete_are(A, B, cfg.Q, cfg.R)
+    K = np.linalg.solve(cfg.R + B.T @ P @ B, B.T @ P @ A)
+    dx = np.tile([0.01, 0.05], 7)
+    du = [-K @ np.linalg.matrix_power(A - B @ K, i) @ dx for i in range(cfg.horizon)]
+    j = 0  # joint 1
+    U = np.zeros((cfg.horizon, 7))
+    U[step, j] = np.sign(du[step][j]) * (cfg.u_max[j] - 0.5 * abs(du[step][j]))
+    assert abs(U[step, j] + du[step][j]) > cfg.u_max[j]  # the plan breaks the limit there only
+    for i, d in enumerate(du):
+        if i != step:
+            assert np.all(np.abs(U[i] + d) < cfg.u_max)
+    statuses = {}
+    for backend in ("c", "python"):
+        statuses[backend] = LM(cfg, panda, backend=backend).compute(dx, U, model=(A, B)).status.value
+    assert statuses["c"] == statuses["python"] != "optimal-unconstrained", statuses
