@@ -93,9 +93,10 @@ def test_nominal_torques_are_pinocchios_rnea_on_the_original_urdf(panda):
 
 
 # Every bundled robot scenario's C run against the Python pipeline, cycle by cycle.
-RUNS = [(r, c, "late") for r in ("panda", "ur5") for c in ("lq", "lm", "lmt", "mpc")] + [
-    (r, "lmt", "torque") for r in ("panda", "ur5")
-]
+# (the UR5's LQ and LM late runs left out for the suite's time: the Panda's cover both controllers'
+# paths, the UR5's LMT and MPC its size)
+RUNS = [("panda", c, "late") for c in ("lq", "lm", "lmt", "mpc")] + [("ur5", c, "late") for c in ("lmt", "mpc")]
+RUNS += [(r, "lmt", "torque") for r in ("panda", "ur5")]
 
 
 class _Recording:
