@@ -245,7 +245,91 @@ def mjcf(spec: PlantSpec, params, timestep: float) -> str:
     )
 
 
-class MujocoPlant(Plant):
+class MujocoEngine(Plant):
+    """What every MuJoCo plant shares once its model is compiled (``self.model``,
+    ``self.data``, ``self.substeps``, ``self.timestep``, ``self._constrained``):
+    loading ``(x, u)`` in robotmpc's interleaved state order, one period of
+    ``substeps`` steps, MuJoCo's stability check, the accelerations, and the
+    integrator and friction part of the plant's record. `MujocoPlant` (the
+    paper arm's MJCF) and `robotmpc.sim.plants.mujoco_urdf.MujocoURDFPlant`
+    (a robot's URDF) build the model."""
+
+    def _load(self, x: np.ndarray, u: np.ndarray) -> None:
+        n = self.n
+        if x.shape != (2 * n,) or u.shape != (n,):
+            raise ValueError(f"x must have shape ({2 * n},) and u ({n},), got {x.shape} and {u.shape}")
+        d = self.data
+        d.time = 0.0
+        d.qpos[:] = x[0::2]
+        d.qvel[:] = x[1::2]
+        d.ctrl[:] = u
+        if self._constrained:
+            # With friction the constraint solver warm-starts from the last
+            # solution; clearing it each period makes a step a function of (x, u)
+            # alone, whatever was stepped before.
+            d.qacc_warmstart[:] = 0.0
+
+    def _advance(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        self._load(x, u)
+        d = self.data
+        try:
+            mujoco.mj_step(self.model, d, nstep=self.substeps)
+        except mujoco.FatalError as exc:
+            raise MujocoError(f"MuJoCo could not step the plant: {_one_line(exc)}") from None
+        self._check_stable()
+        out = np.empty(2 * self.n)
+        out[0::2] = d.qpos
+        out[1::2] = d.qvel
+        return out
+
+    def _check_stable(self) -> None:
+        """Raise `MujocoError` if MuJoCo found the last step unstable (and
+        so reset its state); its warning counters start again from zero."""
+        w = self.data.warning
+        bad = [i for i in _UNSTABLE if w[i].number]
+        if bad:
+            text = mujoco.mju_warningText(bad[0], w[bad[0]].lastinfo)
+            for i in bad:
+                w[i].number = 0
+            raise MujocoError(f"MuJoCo found the plant unstable within one period of {self.dt:g} s: {text}")
+
+    def accelerations(self, x, u) -> np.ndarray:
+        """MuJoCo's joint accelerations ``qacc`` at ``(x, u)`` (`mujoco.mj_forward`).
+
+        Parameters
+        ----------
+        x : array_like, shape (2 n,)
+        u : array_like, shape (n,)
+
+        Returns
+        -------
+        ndarray, shape (n,)
+            [rad/s^2 or m/s^2]; comparable with ``Arm.forward_dynamics(x, u)[1::2]``.
+        """
+        self._load(np.asarray(x, dtype=float), np.asarray(u, dtype=float))
+        mujoco.mj_forward(self.model, self.data)
+        self._check_stable()
+        return self.data.qacc.copy()
+
+    def _engine_record(self) -> dict:
+        """The timestep, the integrator and the friction model, for `to_dict`."""
+        m = self.model
+        return {
+            "timestep": self.timestep,
+            "substeps": self.substeps,
+            "mujoco": mujoco.__version__,
+            "integrator": f"MuJoCo {INTEGRATOR}, {self.substeps} steps of {self.timestep:g} s per period",
+            "friction": {
+                "model": "MuJoCo frictionloss (soft constraint)",
+                "solreffriction": m.dof_solref[0].tolist(),
+                "solimpfriction": m.dof_solimp[0].tolist(),
+                # MuJoCo keeps the time constant >= 2 timesteps
+                "time_constant": max(float(m.dof_solref[0, 0]), 2.0 * self.timestep),
+            },
+        }
+
+
+class MujocoPlant(MujocoEngine):
     """The plant simulated by MuJoCo (see module docstring).
 
     Parameters
@@ -281,69 +365,11 @@ class MujocoPlant(Plant):
                 f"MuJoCo cannot compile the plant's model ([plant] {changed}): {_one_line(exc)}"
             ) from None
         self.data = mujoco.MjData(self.model)
-        # With friction the constraint solver warm-starts from the last
-        # solution; clearing it each period makes a step a function of (x, u)
-        # alone, whatever was stepped before.
-        self._constrained = any(spec.coulomb)
+        self._constrained = any(spec.coulomb)  # see MujocoEngine._load
         super().__init__(spec, params.dt)
 
-    def _load(self, x: np.ndarray, u: np.ndarray) -> None:
-        d = self.data
-        d.time = 0.0
-        d.qpos[0], d.qpos[1] = x[0], x[2]
-        d.qvel[0], d.qvel[1] = x[1], x[3]
-        d.ctrl[0], d.ctrl[1] = u[0], u[1]
-        if self._constrained:
-            d.qacc_warmstart[:] = 0.0
-
-    def _advance(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        self._load(x, u)
-        d = self.data
-        try:
-            mujoco.mj_step(self.model, d, nstep=self.substeps)
-        except mujoco.FatalError as exc:
-            raise MujocoError(f"MuJoCo could not step the plant: {_one_line(exc)}") from None
-        self._check_stable()
-        qp, qv = d.qpos, d.qvel
-        return np.array((qp[0], qv[0], qp[1], qv[1]))
-
-    def _check_stable(self) -> None:
-        """Raise `MujocoError` if MuJoCo found the last step unstable (and
-        so reset its state); its warning counters start again from zero."""
-        w = self.data.warning
-        bad = [i for i in _UNSTABLE if w[i].number]
-        if bad:
-            text = mujoco.mju_warningText(bad[0], w[bad[0]].lastinfo)
-            for i in bad:
-                w[i].number = 0
-            raise MujocoError(f"MuJoCo found the plant unstable within one period of {self.dt:g} s: {text}")
-
-    def accelerations(self, x, u) -> np.ndarray:
-        """MuJoCo's joint accelerations ``qacc`` at ``(x, u)`` (`mj_forward`)
-        [rad/s^2]; comparable with ``forward_dynamics(x, u)[[1, 3]]``."""
-        self._load(np.asarray(x, dtype=float), np.asarray(u, dtype=float))
-        mujoco.mj_forward(self.model, self.data)
-        self._check_stable()
-        return self.data.qacc.copy()
-
     def to_dict(self) -> dict:
-        m = self.model
-        return {
-            "engine": "mujoco",
-            "spec": self.spec.to_dict(),
-            "arm": self.params.to_dict(),
-            "timestep": self.timestep,
-            "substeps": self.substeps,
-            "mujoco": mujoco.__version__,
-            "integrator": f"MuJoCo {INTEGRATOR}, {self.substeps} steps of {self.timestep:g} s per period",
-            "friction": {
-                "model": "MuJoCo frictionloss (soft constraint)",
-                "solreffriction": m.dof_solref[0].tolist(),
-                "solimpfriction": m.dof_solimp[0].tolist(),
-                # MuJoCo keeps the time constant >= 2 timesteps
-                "time_constant": max(float(m.dof_solref[0, 0]), 2.0 * self.timestep),
-            },
-        }
+        return {"engine": "mujoco", "spec": self.spec.to_dict(), "arm": self.params.to_dict(), **self._engine_record()}
 
 
 def _measure(counts=(8, 10, 12, 16, 32, 100), n: int = 1000, seed: int = 20260517) -> None:

@@ -107,12 +107,12 @@ from pathlib import Path
 import numpy as np
 
 from ...model.robot import PRISMATIC, REVOLUTE, Robot
-from .base import Plant, PlantSpec, plant_robot
+from .base import PlantSpec, plant_robot
 from .mujoco import (
-    _UNSTABLE,
     FRICTION_SOLIMP,
     FRICTION_SOLREF,
     INTEGRATOR,
+    MujocoEngine,
     MujocoError,
     _one_line,
     mujoco,
@@ -232,7 +232,7 @@ def check_model(model, robot: Robot, urdf) -> None:
         )
 
 
-class MujocoURDFPlant(Plant):
+class MujocoURDFPlant(MujocoEngine):
     """Any serial arm's plant simulated by MuJoCo from its URDF (see module docstring).
 
     Parameters
@@ -287,60 +287,7 @@ class MujocoURDFPlant(Plant):
         self._constrained = any(spec.coulomb)
         super().__init__(spec, robot.dt, n=robot.nq, what=f"robot {robot.name!r}")
 
-    def _load(self, x: np.ndarray, u: np.ndarray) -> None:
-        n = self.n
-        if x.shape != (2 * n,) or u.shape != (n,):
-            raise ValueError(f"x must have shape ({2 * n},) and u ({n},), got {x.shape} and {u.shape}")
-        d = self.data
-        d.time = 0.0
-        d.qpos[:] = x[0::2]
-        d.qvel[:] = x[1::2]
-        d.ctrl[:] = u
-        if self._constrained:
-            d.qacc_warmstart[:] = 0.0
-
-    def _advance(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        self._load(x, u)
-        d = self.data
-        try:
-            mujoco.mj_step(self.model, d, nstep=self.substeps)
-        except mujoco.FatalError as exc:
-            raise MujocoError(f"MuJoCo could not step the plant: {_one_line(exc)}") from None
-        self._check_stable()
-        out = np.empty(2 * self.n)
-        out[0::2] = d.qpos
-        out[1::2] = d.qvel
-        return out
-
-    def _check_stable(self) -> None:
-        w = self.data.warning
-        bad = [i for i in _UNSTABLE if w[i].number]
-        if bad:
-            text = mujoco.mju_warningText(bad[0], w[bad[0]].lastinfo)
-            for i in bad:
-                w[i].number = 0
-            raise MujocoError(f"MuJoCo found the plant unstable within one period of {self.dt:g} s: {text}")
-
-    def accelerations(self, x, u) -> np.ndarray:
-        """MuJoCo's joint accelerations ``qacc`` at ``(x, u)`` (`mujoco.mj_forward`).
-
-        Parameters
-        ----------
-        x : array_like, shape (2 n,)
-        u : array_like, shape (n,)
-
-        Returns
-        -------
-        ndarray, shape (n,)
-            [rad/s^2 or m/s^2]; comparable with ``Arm.forward_dynamics(x, u)[1::2]``.
-        """
-        self._load(np.asarray(x, dtype=float), np.asarray(u, dtype=float))
-        mujoco.mj_forward(self.model, self.data)
-        self._check_stable()
-        return self.data.qacc.copy()
-
     def to_dict(self) -> dict:
-        m = self.model
         return {
             "engine": "mujoco",
             "spec": self.spec.to_dict(),
@@ -348,16 +295,7 @@ class MujocoURDFPlant(Plant):
             "robot_digest": self.robot.digest(),
             "urdf": str(self.urdf),
             "urdf_sha256": self.robot.source_sha256,
-            "timestep": self.timestep,
-            "substeps": self.substeps,
-            "mujoco": mujoco.__version__,
-            "integrator": f"MuJoCo {INTEGRATOR}, {self.substeps} steps of {self.timestep:g} s per period",
-            "friction": {
-                "model": "MuJoCo frictionloss (soft constraint)",
-                "solreffriction": m.dof_solref[0].tolist(),
-                "solimpfriction": m.dof_solimp[0].tolist(),
-                "time_constant": max(float(m.dof_solref[0, 0]), 2.0 * self.timestep),
-            },
+            **self._engine_record(),
         }
 
 
