@@ -3,7 +3,7 @@
 Two LMT controllers of the soft policy with a deadline: ``twin`` flies seeded
 ordinary cycles near the torque limits; ``touched`` flies the same cycles
 plus, every tenth cycle, one in-contract extreme cycle (|q| = 3 pi,
-|dq| = 50), and before every cycle it is given the twin's tail, so the only
+|dq| = 50), and before every cycle it is given the twin's tail and gain warm start, so the only
 difference left between them is OSQP's state. The script counts the cycles
 whose command differs by more than 1e-9 N m, and by how much.
 ``--warm`` keeps the soft solve warm-started from the last soft solve (the
@@ -56,10 +56,12 @@ def main(argv=None) -> int:
             if k % 10 == 0:  # the extreme cycle
                 xe = np.array([3 * np.pi, 50.0, -3 * np.pi, -50.0])
                 touched.compute(np.array([0.5, 40.0, -0.5, -40.0]), np.tile(0.99 * U_MAX, (N, 1)), x=xe, u_prev=u)
-            if backend == "c":  # the twin's tail, every cycle
+            if backend == "c":  # the twin's tail and gain warm start, every cycle
                 touched._cycle.tail = twin._cycle.tail
+                touched._cycle.warm_p = twin._cycle.warm_p
             else:
                 touched._tail = None if twin._tail is None else twin._tail.copy()
+                touched._P_warm = None if twin._P_warm is None else twin._P_warm.copy()
             a, b = twin.compute(dx, U, x=x, u_prev=u), touched.compute(dx, U, x=x, u_prev=u)
             cut += a.status.value == "deadline-fallback"
             soft += "soft" in a.solver_status

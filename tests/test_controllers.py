@@ -70,10 +70,12 @@ def test_lq_feasible_gives_exactly_the_lq_command(arm, la, C):
         A, B = arm.linearize(x, u)
         K, _ = dare_gain(A, B, np.array(cfg.Q), np.array(cfg.R))
         ctl.reset()
+        lq.reset()  # the same history, so the same warm start of the gain
         for cycle in range(2):  # the second cycle has a tail (LMT)
             dx = random_dx(rng, ang=(0.01, 0.3), rate=0.5)
             U = random_U(rng, cfg.u_max, frac=0.6)
             r = ctl.compute(dx, U, model=(A, B))
+            r_lq = lq.compute(dx, U, model=(A, B))
             total = U + lq_prediction(A, B, K, dx, N)
             if np.max(np.abs(total) - cfg.u_max) > -1e-6:
                 continue  # LQ plan not (safely) feasible
@@ -81,7 +83,7 @@ def test_lq_feasible_gives_exactly_the_lq_command(arm, la, C):
             with_tail += cycle == 1
             assert r.status is ControlStatus.OPTIMAL_UNCONSTRAINED, r.status
             assert r.alpha == 0.0 and r.beta == 0.0
-            assert np.array_equal(r.du, lq.compute(dx, U, model=(A, B)).du)
+            assert np.array_equal(r.du, r_lq.du)
             assert r.max_violation == 0.0
     assert hits >= 40 and with_tail >= 15, (hits, with_tail)
 

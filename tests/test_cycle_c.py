@@ -67,13 +67,21 @@ def test_paper_runs_equal_on_both_backends(arm, la, name):
 @pytest.mark.parametrize("arg", ["dx", "x", "u_prev"])
 @pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
 def test_non_finite_input_is_refused_in_c_naming_it_and_the_context_stays_usable(c_lq, arg, bad):
+    """The refused call changes nothing: the cycle after it is bit for bit
+    the second cycle of a fresh context (warm from the first's P)."""
     x, u, dx = np.array([0.3, 0.1, -0.4, 0.2]), np.array([30.0, 5.0]), np.array([0.01, 0.2, -0.02, 0.1])
-    before = c_lq.compute(dx, x=x, u_prev=u).du
+    c_lq.reset()
+    c_lq.compute(dx, x=x, u_prev=u)
+    second = c_lq.compute(dx, x=x, u_prev=u)
+    c_lq.reset()
+    c_lq.compute(dx, x=x, u_prev=u)
     args = {"dx": dx.copy(), "x": x.copy(), "u_prev": u.copy()}
     args[arg][1] = bad
     with pytest.raises(ValueError, match=f"^{arg} contains NaN or inf"):
         c_lq.compute(args["dx"], x=args["x"], u_prev=args["u_prev"])
-    np.testing.assert_array_equal(c_lq.compute(dx, x=x, u_prev=u).du, before)
+    after = c_lq.compute(dx, x=x, u_prev=u)
+    np.testing.assert_array_equal(after.du, second.du)
+    assert (after.gains_path, after.newton_steps) == (second.gains_path, second.newton_steps) == ("warm", 1)
 
 
 def test_wrong_shapes_and_complex_input_are_refused(c_lq):

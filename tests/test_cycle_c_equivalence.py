@@ -251,24 +251,49 @@ def test_a_non_finite_window_is_refused_in_c_and_the_context_stays_usable(arm):
     assert (again.status, again.alpha, again.beta) == (first.status, first.alpha, first.beta)
 
 
-def test_a_riccati_the_c_cannot_converge_is_handed_to_python_and_the_plan_carries_over(arm, la):
-    """A mode with a time constant of minutes: the doubling leaves its
-    indicator large, the C says so, the Python pipeline solves that cycle with
-    scipy, and the next C cycle continues the plan Python made."""
-    # q1's mode is uncontrollable at 0.99999 per period: 2^16 doubled terms
-    # still leave 0.99999^65536 ~ 0.5 of it (stabilisable: scipy solves it).
-    slow = np.diag([0.99999, 0.9, 1.0, 0.95]) + np.diag([0.0, 0.0, 0.01], k=1)
-    B = np.array([[0.0, 0.0], [0.01, -0.02], [0.0, 0.0], [-0.02, 0.07]])
-    A_ok = np.eye(4) + np.array([[0, 0.01, 0, 0], [0.4, 0, 0, 0], [0, 0, 0, 0.01], [0, 0, 0.4, 0]])
-    B_ok = np.array([[0.0, 0.0], [0.01, -0.02], [0.0, 0.0], [-0.02, 0.07]])
+# q1's mode is uncontrollable at 0.99999 per period: 2^16 doubled terms
+# still leave 0.99999^65536 ~ 0.5 of it (stabilisable: scipy solves it).
+SLOW = np.diag([0.99999, 0.9, 1.0, 0.95]) + np.diag([0.0, 0.0, 0.01], k=1)
+A_OK = np.eye(4) + np.array([[0, 0.01, 0, 0], [0.4, 0, 0, 0], [0, 0, 0, 0.01], [0, 0, 0.4, 0]])
+B_OK = np.array([[0.0, 0.0], [0.01, -0.02], [0.0, 0.0], [-0.02, 0.07]])
+
+
+def _both(arm, la, models):
     U = np.tile([80.0, 13.0], (50, 1))
     py, c = LMT(arm=arm, linalg=la), LMT(arm=arm, linalg=la, backend="c")
-    for model, dx in (((A_ok, B_ok), np.full(4, 0.3)), ((slow, B), np.full(4, 0.2)), ((A_ok, B_ok), np.full(4, 0.3))):
+    paths = []
+    for model, dx in models:
         a, b = py.compute(dx, U, model=model), c.compute(dx, U, model=model)
         assert b.status is a.status
         np.testing.assert_allclose(b.du, a.du, rtol=0, atol=1e-7)
         assert (b.alpha, b.beta) == pytest.approx((a.alpha, a.beta), abs=1e-6)
+        assert (b.gains_path, b.newton_steps) == (a.gains_path, a.newton_steps)
+        paths.append(b.gains_path)
+    return c, paths
+
+
+def test_a_riccati_the_c_cannot_converge_is_handed_to_python_and_the_plan_carries_over(arm, la):
+    """A mode with a time constant of minutes and a hundredth of the control
+    authority: the warm start's gain does not stabilise it, the cold doubling
+    leaves its indicator large, the C says so, the Python pipeline solves that
+    cycle with scipy, and the next C cycle continues the plan and the warm
+    start Python made: on the same model it is warm from scipy's P (without
+    the handover it would fail cold again)."""
+    weak = (SLOW, 0.01 * B_OK)
+    c, paths = _both(arm, la, (((A_OK, B_OK), np.full(4, 0.3)), (weak, np.full(4, 0.2)), (weak, np.full(4, 0.2))))
     assert c.c_fallbacks == 1
+    assert paths == ["cold", "scipy", "warm"]
+
+
+def test_a_slow_mode_the_cold_doubling_cannot_converge_is_solved_warm_in_c(arm, la):
+    """The same slow mode with the authority intact: from the last cycle's P
+    the Newton steps' direct Stein solves do not depend on how slow a mode
+    is, so the C cycle takes it warm and hands nothing to Python; from cold
+    (a fresh controller) it still needs scipy."""
+    c, paths = _both(arm, la, (((A_OK, B_OK), np.full(4, 0.3)), ((SLOW, B_OK), np.full(4, 0.2))))
+    assert (c.c_fallbacks, paths) == (0, ["cold", "warm"])
+    c, paths = _both(arm, la, (((SLOW, B_OK), np.full(4, 0.2)),))
+    assert (c.c_fallbacks, paths) == (1, ["scipy"])
 
 
 def test_contexts_sharing_a_library_are_independent(arm, la):

@@ -5,7 +5,7 @@ its warm start used to be whatever soft solve came last: an extreme cycle
 long ago moved the command of later cycles that the deadline cut. Each soft
 solve now starts cold (Python: `SimplexQP.cold_start`; C: the instance's
 initial state). The oracle is a twin that never saw the extreme cycles and
-whose tail the other controller is handed before every cycle
+whose tail and warm-started gain the other controller is handed before every cycle
 (benchmarks/soft_history.py measures the same over 3000 cycles).
 """
 
@@ -40,6 +40,15 @@ def _set_tail(ctrl, backend, tail):
         ctrl._tail = None if tail is None else tail.copy()
 
 
+def _hand_over(twin, touched, backend):
+    """The twin's plan and its gain's warm start (the last P), handed to the other controller."""
+    _set_tail(touched, backend, _tail(twin, backend))
+    if backend == "c":
+        touched._cycle.warm_p = twin._cycle.warm_p
+    else:
+        touched._P_warm = None if twin._P_warm is None else twin._P_warm.copy()
+
+
 @pytest.mark.parametrize("backend", ["python", "c"])
 def test_an_extreme_cycle_does_not_move_later_cut_soft_solves(arm, la, backend):
     cfg = ControllerConfig(policy="soft", deadline_us=400.0)
@@ -52,7 +61,7 @@ def test_an_extreme_cycle_does_not_move_later_cut_soft_solves(arm, la, backend):
         if k % 10 == 0:
             e = touched.compute(EXTREME_DX, np.tile(0.99 * U_MAX, (N, 1)), x=EXTREME_X, u_prev=u)
             assert "soft: " in e.solver_status  # the extreme cycle did run the soft QP
-        _set_tail(touched, backend, _tail(twin, backend))
+        _hand_over(twin, touched, backend)
         a = twin.compute(dx, U, x=x, u_prev=u)
         b = touched.compute(dx, U, x=x, u_prev=u)
         cut_soft += a.status.value == "deadline-fallback" and "soft: " in a.solver_status

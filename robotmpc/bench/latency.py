@@ -43,6 +43,7 @@ from ..build.arm import Arm
 from ..control import PHASES, CycleLinearAlgebra
 from ..control.interpolation import LMT
 from ..control.naive import CasadiModel, NaiveLinearAlgebra
+from ..control.result import GAINS_PATHS
 from ..experiments.runs import make_controller
 from ..experiments.scenarios import paper_scenarios
 from ..runtime import files
@@ -175,7 +176,7 @@ def run(
     slow_limit = max(1, math.ceil(do_mpc_cycles / len(scenarios)))
 
     def one_pass(record: bool, limit: int | None = None, first: bool = False):
-        out = {c: {"total": [], **{p: [] for p in PHASES}} for c in controllers}
+        out = {c: {"total": [], "gains_path": [], "steps": [], **{p: [] for p in PHASES}} for c in controllers}
         J = {c: {} for c in controllers}
         stable = {c: {} for c in controllers}
         whole = {c: {} for c in controllers}
@@ -207,6 +208,8 @@ def run(
             for c, lp in loops.items():
                 n = lp.k
                 out[c]["total"].append(lp.cycle_ns[:n])
+                out[c]["gains_path"].append(lp.gains_path[:n])
+                out[c]["steps"].append(lp.newton_steps[:n])
                 for p in PHASES:
                     out[c][p].append(lp.phase_ns[p][:n])
                 if record:
@@ -217,7 +220,7 @@ def run(
         return out, J, stable, whole
 
     one_pass(False, limit=20, first=True)  # warm-up: caches, OSQP workspaces, branch predictors
-    samples = {c: {"total": [], **{p: [] for p in PHASES}} for c in controllers}
+    samples = {c: {"total": [], "gains_path": [], "steps": [], **{p: [] for p in PHASES}} for c in controllers}
     J = stable = whole = None
     gc.collect()
     gc_was = gc.isenabled()
@@ -269,7 +272,13 @@ def run(
             )
         result["cycles"][c] = int(tot.size)
         phases = {p: np.concatenate(samples[c][p]) / 1e3 for p in PHASES}
+        paths = [g for run in samples[c]["gains_path"] for g in run]
+        steps = np.concatenate(samples[c]["steps"])
+        warm_steps = steps[np.array([g == "warm" for g in paths], dtype=bool)] if paths else steps[:0]
         result["controllers"][c] = {
+            # How each timed cycle got its LQ gain (ControlResult.gains_path), and the warm ones' Newton steps.
+            "gains_paths": {g: paths.count(g) for g in GAINS_PATHS if paths.count(g)},
+            "newton_steps": {int(v): int(np.sum(warm_steps == v)) for v in np.unique(warm_steps)},
             "total_us": _stats(tot),
             "phases_us": {
                 p: {"p50": float(np.percentile(v, 50)), "p99": float(np.percentile(v, 99))} for p, v in phases.items()

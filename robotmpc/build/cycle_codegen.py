@@ -41,9 +41,6 @@ from ..model.robot import Robot
 # Largest accepted convergence indicator of the doubling solvers (as
 # `robotmpc.control.linalg.CycleLinearAlgebra.CONVERGED`).
 CONVERGED = 1e-12
-# The C cycle's Newton step stops its Stein doubling once ||M||^2 is below
-# this: a further step would add terms ~1e-20 relative, far below roundoff.
-STEIN_EXIT = 1e-20
 KIND = "cycle"
 CSRC_DIR = Path(__file__).resolve().parent / "csrc"
 # The C of the cycle (csrc/) and the name of each file's copy in a library;
@@ -174,7 +171,11 @@ def _layout_header(prefix: str, lay: dict, c: ControllerConfig, sizes: dict, rol
         f"#define RMPC_BLOCK {sizes['block']}",
         f"#define RMPC_CONVERGED {CONVERGED!r}",
         f"#define RMPC_DOUBLING_STEPS {sizes['doubling_steps']}",
-        f"#define RMPC_STEIN_EXIT {STEIN_EXIT!r}",
+        f"#define RMPC_STEIN_EXIT {sizes['stein_exit']!r}",
+        f"#define RMPC_NEWTON_STEPS {sizes['newton_steps']}",
+        f"#define RMPC_GAIN_TOL {sizes['gain_tol']!r}",
+        f"#define RMPC_DIRECT_STEIN {1 if sizes['direct_stein'] else 0}",
+        f"#define RMPC_LYAPUNOV_MARGIN {sizes['lyapunov_margin']!r}",
         f"#define RMPC_EPS_ABS {c.osqp.eps_abs!r}",
         f"#define RMPC_EPS_REL {c.osqp.eps_rel!r}",
         f"#define RMPC_MAX_ITER {c.osqp.max_iter}",
@@ -198,6 +199,10 @@ def _layout_header(prefix: str, lay: dict, c: ControllerConfig, sizes: dict, rol
         ("newton_start", f"{m}, const double* X, double* F, double* C"),
         ("stein_step", "const double* X, const double* M, double* X_next, double* M_next, double* indicator"),
         ("riccati_finish", f"{m}, const double* X, double* K, double* P, double* residual"),
+        ("closed_loop", f"{m}, const double* K, double* F, double* C"),
+        ("gain", "const double* A, const double* B, const double* R, const double* X, double* K"),
+        ("certificate", "const double* A, const double* B, const double* K, const double* X, double* pivots"),
+        *([("stein_direct", "const double* F, const double* C, double* X")] if sizes["direct_stein"] else []),
         (
             "cost_matrix",
             "const double* A, const double* B, const double* K_LQ, const double* K_ML, "
@@ -366,6 +371,11 @@ def build_cycle(
         "nu": int(functions["linearize"].sparsity_in(1).numel()),
         "block": linalg_symbolic.PREDICTION_BLOCK,
         "doubling_steps": linalg_symbolic.DOUBLING_STEPS,
+        "newton_steps": linalg_symbolic.NEWTON_STEPS,
+        "gain_tol": linalg_symbolic.GAIN_TOL,
+        "direct_stein": linalg_symbolic.direct_stein(nx),
+        "lyapunov_margin": linalg_symbolic.LYAPUNOV_MARGIN,
+        "stein_exit": linalg_symbolic.STEIN_EXIT,
     }
     lay_config = layout_config(lay, nu)
     roles = qp_roles(lay_config)

@@ -111,6 +111,13 @@ typedef enum {
                                                command at hand (as SOLVER_FAILED_RECOVERED) */
 } rmpc_status;
 
+/* How a cycle's LQ gain K_LQ and cost P_LQ were obtained (result.gains_path). */
+typedef enum {
+    RMPC_GAINS_NONE = 0, /* no gain: the call was refused, or the model failed */
+    RMPC_GAINS_WARM = 1, /* Newton steps from the previous cycle's P, each gain checked to stabilise the model */
+    RMPC_GAINS_COLD = 2  /* the doubling solve from scratch: the first cycle, after a reset, or a warm start refused */
+} rmpc_gains_path;
+
 /* Phases of a cycle, indexing result.ns (as robotmpc.control.PHASES). */
 enum { RMPC_PHASE_MODEL = 0, RMPC_PHASE_GAINS, RMPC_PHASE_COST_MATRIX, RMPC_PHASE_CONSTRAINTS, RMPC_PHASE_QP,
        RMPC_N_PHASES };
@@ -186,6 +193,8 @@ def result_fields(nx: int, nu: int) -> list:
         ("live_rows", "int32_t", 1, "horizon rows that can bind somewhere on the simplex"),
         ("bad_reason", "int32_t", 1, "rmpc_bad_reason on RMPC_BAD_INPUT, else RMPC_BAD_NONE"),
         ("bad_index", "int32_t", 1, "the first offending element of bad_argument (row-major), else -1"),
+        ("gains_path", "int32_t", 1, "rmpc_gains_path: how this cycle's LQ gain was obtained"),
+        ("newton_steps", "int32_t", 1, "Newton steps of a warm gain (RMPC_GAINS_WARM), else 0"),
         ("reserved", "int32_t", 1, ""),
         ("ns", "int64_t", 5, "CLOCK_MONOTONIC nanoseconds per phase (RMPC_PHASE_*)"),
     ]
@@ -263,6 +272,15 @@ int {prefix}_cycle_model({prefix}_context* context, const double* dx, const doub
  * none); returns RMPC_BAD_INPUT on NaN/inf. */
 int {prefix}_tail(const {prefix}_context* context, double* tail);
 int {prefix}_set_tail({prefix}_context* context, const double* tail);
+
+/* The warm start of the LQ gain, the last cycle's cost-to-go P_LQ (NX x NX,
+ * row-major): <prefix>_warm_p writes it and returns 1, or returns 0 when
+ * there is none (before the first cycle, after a reset). <prefix>_set_warm_p
+ * replaces it (NULL: none, so the next cycle solves cold); returns
+ * RMPC_BAD_INPUT on NaN/inf. Any finite P is safe: a gain it gives is used
+ * only once its Stein solve shows it stabilises the model. */
+int {prefix}_warm_p(const {prefix}_context* context, double* P);
+int {prefix}_set_warm_p({prefix}_context* context, const double* P);
 
 #ifdef __cplusplus
 }}

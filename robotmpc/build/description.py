@@ -20,7 +20,7 @@ PACKAGE_ROOT = Path(__file__).resolve().parents[1]
 # Bump when the layout of the generated API changes.
 FORMAT_VERSION = "1"
 # Modules whose text defines what every generated library computes.
-_DESCRIPTION_MODULES = ("model/symbolic.py", "model/params.py", "build/codegen.py")
+_DESCRIPTION_MODULES = ("model/symbolic.py", "model/integrators.py", "model/params.py", "build/codegen.py")
 
 
 def _sha256_bytes(data: bytes) -> str:

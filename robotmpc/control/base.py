@@ -217,6 +217,7 @@ class Controller:
         initial state), so that a reset controller is a fresh one, bit for
         bit, and a run does not depend on what came before it."""
         self._tail = None
+        self._P_warm = None  # the last cycle's P_LQ, the next gain's warm start
         for qp in self._qp_instances():
             qp.rebuild()  # set up anew: a reset controller is a fresh one, bit for bit
         if getattr(self, "_cycle", None) is not None:
@@ -363,12 +364,12 @@ class Controller:
         if self._cycle is not None:
             res = self._compute_c(dx, u_nominal, x, u_prev, model, x_nominal)
             if res is None:
-                # This cycle in Python, continuing the C context's plan.
-                self._tail = self._cycle.tail
+                # This cycle in Python, continuing the C context's plan and warm start.
+                self._tail, self._P_warm = self._cycle.tail, self._cycle.warm_p
                 try:
                     res = self._compute_python(dx, u_nominal, x, u_prev, model, x_nominal)
                 finally:
-                    self._cycle.tail = self._tail
+                    self._cycle.tail, self._cycle.warm_p = self._tail, self._P_warm
         else:
             res = self._compute_python(dx, u_nominal, x, u_prev, model, x_nominal)
         return self._with_command(res, u_nominal)
@@ -391,9 +392,24 @@ class Controller:
         A, B = self._model(x, u_prev, model)
         t1 = _clock()
         la, c = self.linalg, self.config
-        K_lq, P_lq = la.riccati(A, B, c.Q, c.R)
+        # Warm from the last cycle's P when that gives a certified gain, else
+        # cold (as the C cycle, csrc/cycle.c: finish). A linear algebra of the
+        # user's own without riccati_warm solves every cycle cold.
+        warm_start = getattr(la, "riccati_warm", None)
+        warm = warm_start(A, B, c.Q, c.R, self._P_warm) if warm_start and self._P_warm is not None else None
+        if warm is not None:
+            K_lq, P_lq, steps = warm
+            path = "warm"
+        else:
+            fallbacks = getattr(la, "fallbacks", 0)
+            K_lq, P_lq = la.riccati(A, B, c.Q, c.R)
+            path, steps = ("cold" if getattr(la, "fallbacks", 0) == fallbacks else "scipy"), 0
         t2 = _clock()
-        return self._finish(dx, A, B, K_lq, P_lq, u_nominal, x_nominal, (t0, t1, t2))
+        res = self._finish(dx, A, B, K_lq, P_lq, u_nominal, x_nominal, (t0, t1, t2))
+        # Kept once the cycle succeeds: a refused or failed one leaves the warm start as it was (as in C).
+        self._P_warm = P_lq
+        res.__dict__.update(gains_path=path, newton_steps=steps)  # made this call, not yet handed out
+        return res
 
     def _finish(self, dx, A, B, K_lq, P_lq, u_nominal, x_nominal, ts) -> ControlResult:
         raise NotImplementedError

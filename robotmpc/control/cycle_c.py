@@ -23,7 +23,7 @@ from ..build.locate import load_or_build
 from ..model import contract
 from ..model.contract import InputError
 from ..model.params import ArmParams
-from .result import ControlResult, ControlStatus, fast_result, fast_times
+from .result import GAINS_PATHS, ControlResult, ControlStatus, fast_result, fast_times
 
 # rmpc_code, rmpc_arg, rmpc_error, rmpc_status (the C header's enums)
 OK, BAD_INPUT, RECOVERED, INTERNAL_ERROR = 0, 1, 2, 3
@@ -169,6 +169,8 @@ class CCycle:
             "cycle_model": ([v] * 7, ctypes.c_int),
             "tail": ([v, v], ctypes.c_int),
             "set_tail": ([v, v], ctypes.c_int),
+            "warm_p": ([v, v], ctypes.c_int),
+            "set_warm_p": ([v, v], ctypes.c_int),
         }
         for name, (argtypes, restype) in fns.items():
             f = getattr(lib, f"{prefix}_{name}")
@@ -213,6 +215,7 @@ class CCycle:
         self._U = np.zeros((config.horizon, nu))
         self._X = np.zeros((config.horizon, nx))
         self._tail_buf = np.zeros(nx)
+        self._warm_buf = np.zeros((nx, nx))
         self._result = Result()
         self._du = np.ctypeslib.as_array(self._result.du)  # a view of the result's du
         self._u = np.ctypeslib.as_array(self._result.u)  # and of the clipped torque it implies
@@ -265,6 +268,23 @@ class CCycle:
         buf[...] = contract.real_array("tail", value, (self.nx,))
         if self._set_tail(self._ctx, buf.ctypes.data) != OK:
             raise InputError("tail", "contains NaN or inf")
+
+    @property
+    def warm_p(self) -> np.ndarray | None:
+        """The LQ gain's warm start, the last cycle's P_LQ (nx, nx), or None."""
+        if self._warm_p(self._ctx, self._warm_buf.ctypes.data):
+            return self._warm_buf.copy()
+        return None
+
+    @warm_p.setter
+    def warm_p(self, value) -> None:
+        if value is None:
+            self._set_warm_p(self._ctx, None)
+            return
+        buf = self._warm_buf
+        buf[...] = contract.real_array("P", value, (self.nx, self.nx))
+        if self._set_warm_p(self._ctx, buf.ctypes.data) != OK:
+            raise InputError("P", "contains NaN or inf")
 
     def _load(self, name, buf, value) -> None:
         if type(value) is np.ndarray and value.dtype is _F64 and value.shape == buf.shape:
@@ -340,6 +360,8 @@ class CCycle:
             r.qp_iterations,
             fast_times(ns[0], ns[1], ns[2], ns[3], ns[4]),
             u,
+            GAINS_PATHS[r.gains_path],
+            r.newton_steps,
         )
 
     def _refused(self, r) -> None:

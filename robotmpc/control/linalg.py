@@ -19,6 +19,7 @@ from ..build.codegen import build_linalg, linalg_parameters, linalg_prefix
 from ..build.locate import load_or_build
 from ..build.native import NativeFunction
 from ..model.contract import InputError
+from ..model.linalg_symbolic import DOUBLING_STEPS, GAIN_TOL, LYAPUNOV_MARGIN, NEWTON_STEPS, STEIN_EXIT
 
 
 class CycleLinearAlgebra:
@@ -68,6 +69,13 @@ class CycleLinearAlgebra:
         self._cost = NativeFunction(lib, specs["cost_matrix"], "cost_matrix")
         self._pred = NativeFunction(lib, specs["prediction"], "prediction")
         self._lq_pred = NativeFunction(lib, specs["lq_prediction"], "lq_prediction")
+        # The warm gains' pieces (linalg_symbolic.warm_functions)
+        self._closed_loop = NativeFunction(lib, specs["closed_loop"], "closed_loop")
+        self._gain = NativeFunction(lib, specs["gain"], "gain")
+        self._certificate = NativeFunction(lib, specs["certificate"], "certificate")
+        self.direct_stein = "stein_direct" in specs
+        stein = "stein_direct" if self.direct_stein else "stein_step"
+        self._stein = NativeFunction(lib, specs[stein], stein)
         self._buffers: dict[str, tuple[np.ndarray, np.ndarray]] = {}  # per chained function
         self.tol = tol
         self.fallbacks = 0
@@ -109,6 +117,83 @@ class CycleLinearAlgebra:
             return e.outs[0].copy(), e.outs[1].copy()
         self.fallbacks += 1
         return riccati_scipy(A, B, Q, R)
+
+    def riccati_warm(self, A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, P_prev: np.ndarray):
+        """The LQ gain by Newton (Hewer) steps from a previous cost-to-go, or
+        None when the cold solve (`riccati`) must take over.
+
+        The same loop as the C cycle's (csrc/cycle.c, ``riccati_warm``), on
+        the same generated pieces (`robotmpc.model.linalg_symbolic`): from
+        ``K = gain(P_prev)``, each step solves K's Stein equation for its cost
+        X (directly, or by doubling) and takes the next gain ``gain(X)``; once
+        that moves less than ``GAIN_TOL`` relative (max-abs), it is returned
+        with X after Lyapunov's inequality with X certifies that it
+        stabilises (A, B) (`robotmpc.model.linalg_symbolic.certificate`).
+        None when the certificate fails, a value is not finite, or
+        ``NEWTON_STEPS`` run out.
+
+        Parameters
+        ----------
+        A, B : ndarray (nx, nx), (nx, nu)
+            The discrete model.
+        Q, R : ndarray (nx, nx), (nu, nu)
+            Stage cost weights.
+        P_prev : ndarray (nx, nx)
+            The previous cycle's cost-to-go ``P_LQ`` (any finite matrix is
+            safe: an uncertified gain is never returned).
+
+        Returns
+        -------
+        (K, P, steps) or None
+            ``u = -K x`` (nu, nx), the cost-to-go of the gain before it (nx,
+            nx; within the gain's accuracy of K's own) and the Newton steps
+            taken. Fresh arrays.
+        """
+        g, cl, cert = self._gain, self._closed_loop, self._certificate
+        try:
+            g.ins[0][...], g.ins[1][...], g.ins[2][...], g.ins[3][...] = A, B, R, P_prev
+            g.call()
+            K = g.outs[0].copy()
+            cl.ins[0][...], cl.ins[1][...], cl.ins[2][...], cl.ins[3][...] = A, B, Q, R
+            for step in range(1, NEWTON_STEPS + 1):
+                cl.ins[4][...] = K
+                cl.call()
+                X = self._stein_solve(cl.outs[0], cl.outs[1])
+                if X is None:
+                    return None
+                g.ins[3][...] = X
+                g.call()
+                K_next = g.outs[0]
+                if np.abs(K_next - K).max() <= GAIN_TOL * np.abs(K_next).max():
+                    cert.ins[0][...], cert.ins[1][...], cert.ins[2][...], cert.ins[3][...] = A, B, K_next, X
+                    cert.call()
+                    pivots = cert.outs[0].ravel()
+                    if not (pivots[0] > LYAPUNOV_MARGIN and pivots[1] > LYAPUNOV_MARGIN):
+                        return None
+                    return K_next.copy(), X, step
+                K = K_next.copy()
+        except (ValueError, FloatingPointError, RuntimeError):  # a generated call's nonzero code, as in C
+            return None
+        return None
+
+    def _stein_solve(self, F: np.ndarray, C: np.ndarray) -> np.ndarray | None:
+        """X of ``X = F'XF + C``, or None (as csrc/cycle.c's ``stein``: the
+        doubling converges only for a Schur-stable F)."""
+        st = self._stein
+        if self.direct_stein:
+            st.ins[0][...], st.ins[1][...] = F, C
+            st.call()
+            return st.outs[0].copy()
+        X, M = C.copy(), F.copy()
+        indicator = np.inf
+        for _ in range(DOUBLING_STEPS):
+            if indicator <= STEIN_EXIT:
+                break
+            st.ins[0][...], st.ins[1][...] = X, M
+            st.call()
+            X[...], M[...] = st.outs[0], st.outs[1]
+            indicator = st.outs[2].item()
+        return X if indicator <= STEIN_EXIT else None
 
     def cost_matrix(self, A, B, K_lq, K_ml, P_lq, Q, R) -> np.ndarray:
         """(2 nx, 2 nx) ``P`` with ``J = [w; z]' P [w; z]`` for the two-mode prediction

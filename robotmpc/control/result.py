@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 PHASES = ("model", "gains", "cost_matrix", "constraints", "qp")
+GAINS_PATHS = ("none", "warm", "cold", "scipy")  # ControlResult.gains_path
 
 
 class ControlStatus(str, enum.Enum):
@@ -81,6 +82,16 @@ class ControlResult:
         The total torque the command implies, ``clip(U_N,k + du, -u_max,
         u_max)`` [N m] (finite, inside the limits), when ``u_nominal`` was
         given; what the actuator applies.
+    gains_path : str
+        How the LQ gain and cost-to-go were obtained (`GAINS_PATHS`):
+        ``"warm"``, Newton steps from the previous cycle's P, each gain
+        certified to stabilise the model; ``"cold"``, the doubling solve
+        from scratch (the first cycle, after a reset, or a warm start
+        refused); ``"scipy"``, the Python pipeline's fallback when the cold
+        solve does not converge; ``"none"``, a controller that solves no
+        Riccati equation (the do-mpc peer).
+    newton_steps : int
+        The Newton steps of a warm gain (1 to ``NEWTON_STEPS``), else 0.
     """
 
     du: np.ndarray
@@ -94,13 +105,26 @@ class ControlResult:
     times: PhaseTimes
     torque_offset: np.ndarray | None = None
     u: np.ndarray | None = None
+    gains_path: str = "none"
+    newton_steps: int = 0
 
 
 _new = object.__new__
 
 
 def fast_result(
-    du, alpha, beta, status, cost, max_violation, solver_status, qp_iterations, times: PhaseTimes, u=None
+    du,
+    alpha,
+    beta,
+    status,
+    cost,
+    max_violation,
+    solver_status,
+    qp_iterations,
+    times: PhaseTimes,
+    u=None,
+    gains_path="none",
+    newton_steps=0,
 ) -> ControlResult:
     """A `ControlResult` equal to ``ControlResult(du, ..., times)``, made
     without the frozen dataclass's per-field ``object.__setattr__``: the C
@@ -120,6 +144,8 @@ def fast_result(
         times=times,
         torque_offset=None,
         u=u,
+        gains_path=gains_path,
+        newton_steps=newton_steps,
     )
     return r
 

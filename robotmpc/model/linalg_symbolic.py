@@ -127,6 +127,89 @@ def stein_doubling(F1, F2, C, steps: int = DOUBLING_STEPS):
     return X, ca.vertcat(residual, ca.norm_fro(M1) * ca.norm_fro(M2))
 
 
+# Warm-started LQ gains (the C cycle's riccati_warm, csrc/cycle.c, and
+# CycleLinearAlgebra.riccati_warm run the same loop on these pieces): Newton
+# (Hewer/Kleinman) steps from the previous cycle's P, at most NEWTON_STEPS,
+# stopped once the next gain moves less than GAIN_TOL relative (max-abs
+# norms). Newton converges quadratically, so the gain handed back (the step
+# after the stop) is within about GAIN_TOL^2 of the DARE's: on the six paper
+# runs at most 1.7e-10 relative, in 1 or 2 steps on 88% of the cycles
+# (tests/test_warm_gains.py checks it against scipy). The gain handed back is
+# certified to stabilise the model by Lyapunov's inequality (`certificate`);
+# the cold solve takes over when it is not, or the steps run out.
+NEWTON_STEPS = 8
+GAIN_TOL = 1e-5
+# A Stein solve by the direct (Kronecker) method up to this many states, by
+# doubling above: the direct solve has n(n+1)/2 unknowns, its cost grows as n^6.
+DIRECT_STEIN_MAX_NX = 4
+# The certificate's LDL' pivots, relative to X's largest diagonal entry, must
+# exceed this: X > 0 and X - F'XF > 0 by more than roundoff.
+LYAPUNOV_MARGIN = 1e-12
+# A Stein doubling stops once ||M||_F^2 is below this: a further step would
+# add terms ~1e-20 relative, far below roundoff (the cold solve's Newton step
+# in the C cycle, and every doubling of the warm gains).
+STEIN_EXIT = 1e-20
+
+
+def closed_loop(A, B, Q, R, K):
+    """The Stein equation ``X = F'XF + C`` of the gain K: ``F = A - BK``, ``C = Q + K'RK``."""
+    return A - ca.mtimes(B, K), Q + ca.mtimes([K.T, R, K])
+
+
+def _sym_pairs(n: int) -> list[tuple[int, int]]:
+    return [(a, b) for a in range(n) for b in range(a, n)]
+
+
+def stein_direct(F, C):
+    """``X = F'XF + C`` by one linear solve in the n(n+1)/2 entries of the
+    symmetric X (SX only: symbolic; the paper arm's size, 10 unknowns)."""
+    n = F.shape[0]
+    index = {p: k for k, p in enumerate(_sym_pairs(n))}
+    M = ca.SX.zeros(len(index), len(index))
+    for (i, j), row in index.items():
+        M[row, row] += 1.0
+        for a in range(n):
+            for b in range(n):
+                # (F'XF)_ij = sum_ab F_ai X_ab F_bj, X_ab = X_ba stored once
+                M[row, index[(min(a, b), max(a, b))]] -= F[a, i] * F[b, j]
+    sol = ca.solve(M, ca.vertcat(*[C[i, j] for i, j in index]))
+    X = ca.SX.zeros(n, n)
+    for (i, j), k in index.items():
+        X[i, j] = sol[k]
+        X[j, i] = sol[k]
+    return X
+
+
+def _min_pivot(W):
+    """The smallest LDL' pivot of the symmetric W (symmetric elimination, no
+    square roots; written out for the size)."""
+    pivots = []
+    for k in range(W.shape[0]):
+        d = W[0, 0]
+        pivots.append(d)
+        if k + 1 < W.shape[0]:
+            col = W[1:, 0]
+            W = W[1:, 1:] - ca.mtimes(col, col.T) / d
+    return ca.mmin(ca.vertcat(*pivots))
+
+
+def certificate(A, B, K, X):
+    """Lyapunov's certificate that K stabilises (A, B): the smallest LDL'
+    pivots of X and of ``X - F'XF`` (``F = A - BK``), relative to X's largest
+    diagonal entry. Both positive means F is Schur stable (X > 0 with
+    F'XF < X). For a Newton step's next gain and the cost X of the gain before
+    it, ``X - F'XF = Q + K'RK + dK'(R + B'XB) dK``, positive definite when
+    ``Q + K'RK`` is (a singular Q may leave the warm start refused: the cold
+    solve then runs)."""
+    F = A - ca.mtimes(B, K)
+    scale = ca.mmax(ca.diag(X))
+    return ca.vertcat(_min_pivot(X), _min_pivot(_sym(X - ca.mtimes([F.T, X, F])))) / scale
+
+
+STEIN_STEP_SIGNATURE = ("stein_step", ["X", "M"])
+STEIN_STEP_OUTPUTS = ["X_next", "M_next", "indicator"]
+
+
 def symbol_type(nx: int, nu: int):
     """``casadi.SX`` for the paper arm's sizes, ``casadi.MX`` otherwise (module docstring)."""
     return ca.SX if (nx, nu) == (NX, NU) else ca.MX
@@ -164,6 +247,7 @@ def build_riccati_steps(prefix: str, nx: int = NX, nu: int = NU) -> dict[str, ca
     X1, M1, _ = stein_step(X, M, M)
     P, K, residual = riccati_finish(A, B, Q, R, X)
     return {
+        **{k: f for k, f in warm_functions(prefix, nx, nu).items() if k != "stein_step"},
         "sda_start": fn("sda_start", ["B", "R"], [sda_start(B, R).T], ["G"]),
         "sda_step": fn(
             "sda_step",
@@ -172,11 +256,55 @@ def build_riccati_steps(prefix: str, nx: int = NX, nu: int = NU) -> dict[str, ca
             ["A_next", "G_next", "H_next", "indicator"],
         ),
         "newton_start": fn("newton_start", ["A", "B", "Q", "R", "X"], [F.T, C.T], ["F", "C"]),
-        "stein_step": fn(
-            "stein_step", ["X", "M"], [X1.T, M1.T, ca.norm_fro(M1) ** 2], ["X_next", "M_next", "indicator"]
-        ),
+        "stein_step": fn(*STEIN_STEP_SIGNATURE, [X1.T, M1.T, ca.norm_fro(M1) ** 2], STEIN_STEP_OUTPUTS),
         "riccati_finish": fn("riccati_finish", ["A", "B", "Q", "R", "X"], [K.T, P.T, residual], ["K", "P", "residual"]),
     }
+
+
+def direct_stein(nx: int) -> bool:
+    """Whether the warm gains solve their Stein equations directly (else by doubling)."""
+    return nx <= DIRECT_STEIN_MAX_NX
+
+
+def warm_functions(prefix: str, nx: int = NX, nu: int = NU) -> dict[str, ca.Function]:
+    """The warm gains' pieces (C-order buffers), for the loop the C cycle and
+    the Python pipeline both run (see NEWTON_STEPS):
+
+    * ``closed_loop(A, B, Q, R, K) -> (F, C)``: the Stein equation of K;
+    * ``gain(A, B, R, X) -> K``: ``(R + B'XB)^-1 B'XA``;
+    * ``certificate(A, B, K, X) -> pivots`` (2,): `certificate`;
+    * with `direct_stein`: ``stein_direct(F, C) -> X``; otherwise
+      ``stein_step(X, M) -> (X, M, indicator)`` as in `build_riccati_steps`.
+    """
+    sym = symbol_type(nx, nu)
+    syms = {}
+
+    def c_order(name, rows, cols):
+        s = sym.sym(name, cols, rows)
+        syms[name] = s
+        return s.T
+
+    A, B, Q, R = c_order("A", nx, nx), c_order("B", nx, nu), c_order("Q", nx, nx), c_order("R", nu, nu)
+    K, X, F, C, M = (c_order(n, r, nx) for n, r in (("K", nu), ("X", nx), ("F", nx), ("C", nx), ("M", nx)))
+
+    def fn(name, names_in, outs, names_out):
+        ins = [syms[n] for n in names_in]
+        return ca.Function(f"{prefix}_{name}", ins, [ca.densify(o) for o in outs], names_in, names_out)
+
+    F1, C1 = closed_loop(A, B, Q, R, K)
+    out = {
+        "closed_loop": fn("closed_loop", ["A", "B", "Q", "R", "K"], [F1.T, C1.T], ["F", "C"]),
+        "gain": fn("gain", ["A", "B", "R", "X"], [gain(A, B, R, X).T], ["K"]),
+        "certificate": fn("certificate", ["A", "B", "K", "X"], [certificate(A, B, K, X)], ["pivots"]),
+    }
+    if direct_stein(nx):
+        if sym is not ca.SX:
+            raise ValueError(f"the direct Stein solve is symbolic (SX): {nx} states, {nu} inputs")
+        out["stein_direct"] = fn("stein_direct", ["F", "C"], [stein_direct(F, C).T], ["X"])
+    else:
+        X1, M1, _ = stein_step(X, M, M)
+        out["stein_step"] = fn(*STEIN_STEP_SIGNATURE, [X1.T, M1.T, ca.norm_fro(M1) ** 2], STEIN_STEP_OUTPUTS)
+    return out
 
 
 def build_functions(
@@ -262,6 +390,7 @@ def build_functions(
         return ca.Function(f"{prefix}_{name}", ins, [ca.densify(o) for o in outs], names_in, names_out)
 
     return {
+        **warm_functions(prefix, nx, nu),
         "riccati": fn("riccati", ["A", "B", "Q", "R"], [K1.T, X1.T, r1], ["K", "P", "residual"]),
         "cost_matrix": fn(
             "cost_matrix", ["A", "B", "K_LQ", "K_ML", "P_LQ", "Q", "R"], [P.T, ca.horzcat(s12, s22)], ["P", "residual"]

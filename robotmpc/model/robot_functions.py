@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import casadi as ca
 
+from .integrators import rk4_step, rk4_tangent
 from .rigid_body import forward_dynamics_expr, forward_jacobian_expr, mass_matrix, rnea
 from .robot import Robot
 
@@ -41,39 +42,6 @@ def dynamics_functions(robot: Robot, prefix: str) -> tuple[ca.Function, ca.Funct
     xdot_j, jx, ju = forward_jacobian_expr(robot, x, u)
     fj = ca.Function(f"{prefix}_fj", [x, u], [xdot_j, jx, ju], ["x", "u"], ["xdot", "jx", "ju"], SX_OPTIONS)
     return f, fj
-
-
-def rk4_step(f: ca.Function, x, u, dt: float, substeps: int):
-    """Classical RK4, ``substeps`` equal substeps over ``dt``, ``u`` held."""
-    h = dt / substeps
-    xk = x
-    for _ in range(substeps):
-        k1 = f(xk, u)
-        k2 = f(xk + 0.5 * h * k1, u)
-        k3 = f(xk + 0.5 * h * k2, u)
-        k4 = f(xk + h * k3, u)
-        xk = xk + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
-    return xk
-
-
-def rk4_tangent(fj: ca.Function, x, u, dt: float, substeps: int, nx: int, nu: int):
-    """``(x_next, A, B)``: RK4 as `rk4_step` and its Jacobians by forward sensitivities."""
-    h = dt / substeps
-    du = ca.horzcat(ca.MX.zeros(nu, nx), ca.MX.eye(nu))
-    xk, s = x, ca.horzcat(ca.MX.eye(nx), ca.MX.zeros(nx, nu))
-
-    def stage(xs, ss):
-        k, jx, ju = fj(xs, u)
-        return k, ca.mtimes(jx, ss) + ca.mtimes(ju, du)
-
-    for _ in range(substeps):
-        k1, d1 = stage(xk, s)
-        k2, d2 = stage(xk + 0.5 * h * k1, s + 0.5 * h * d1)
-        k3, d3 = stage(xk + 0.5 * h * k2, s + 0.5 * h * d2)
-        k4, d4 = stage(xk + h * k3, s + h * d3)
-        xk = xk + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
-        s = s + (h / 6.0) * (d1 + 2 * d2 + 2 * d3 + d4)
-    return xk, s[:, :nx], s[:, nx:]
 
 
 def build_functions(robot: Robot, prefix: str) -> dict[str, ca.Function]:

@@ -12,7 +12,8 @@ SX functions:
 * forward dynamics ``xdot = f(x, u)``;
 * the discrete one-step map ``x_{k+1} = F(x_k, u_k)``: classical Runge-Kutta 4
   with ``substeps`` equal substeps over ``dt``, input held constant (ZOH);
-* its Jacobians ``A = dF/dx`` and ``B = dF/du`` by algorithmic differentiation.
+* its Jacobians ``A = dF/dx`` and ``B = dF/du`` by forward (tangent)
+  sensitivities through the same RK4 stages (`robotmpc.model.integrators`).
 
 Conventions (reading notes): q1 is link 1's angle from the horizontal, q2 link
 2's angle relative to link 1, counter-clockwise positive; gravity pulls along
@@ -27,6 +28,7 @@ from __future__ import annotations
 
 import casadi as ca
 
+from .integrators import rk4_step, rk4_tangent
 from .params import ArmParams
 
 NX = 4
@@ -178,18 +180,15 @@ def forward_dynamics_expr(p: ArmParams, x, u):
     return _join_state(dq, ddq)
 
 
+def dynamics_function(p: ArmParams) -> ca.Function:
+    """``f(x, u) -> xdot`` as an SX function (the integrators' stage)."""
+    x, u = ca.SX.sym("x", NX), ca.SX.sym("u", NU)
+    return ca.Function("f", [x, u], [forward_dynamics_expr(p, x, u)])
+
+
 def rk4_step_expr(p: ArmParams, x, u, substeps: int):
     """Classical RK4, ``substeps`` equal substeps over dt, u held (ZOH)."""
-    f = ca.Function("f", [x, u], [forward_dynamics_expr(p, x, u)])
-    h = p.dt / substeps
-    xk = x
-    for _ in range(substeps):
-        k1 = f(xk, u)
-        k2 = f(xk + 0.5 * h * k1, u)
-        k3 = f(xk + 0.5 * h * k2, u)
-        k4 = f(xk + h * k3, u)
-        xk = xk + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
-    return xk
+    return rk4_step(dynamics_function(p), x, u, p.dt, substeps)
 
 
 def build_functions(p: ArmParams, prefix: str = "arm") -> dict[str, ca.Function]:
@@ -213,11 +212,12 @@ def build_functions(p: ArmParams, prefix: str = "arm") -> dict[str, ca.Function]
     ddq = ca.SX.sym("ddq", NQ)
 
     step = rk4_step_expr(p, x, u, p.substeps)
-    # One reverse sweep per output row of [A B] (4 sweeps) is ~20% fewer
-    # operations than CasADi's default choice of forward sweeps (6 columns).
-    xu = ca.vertcat(x, u)
-    J = ca.vertcat(*[ca.gradient(step[i], xu).T for i in range(NX)])
-    A, B = J[:, :NX], J[:, NX:]
+    # (A, B) by forward sensitivities through the same RK4 stages (as an arm
+    # from a URDF): 17% fewer operations than one reverse sweep per row of
+    # [A B], and equal to it to roundoff (tests/test_model.py).
+    xdot = forward_dynamics_expr(p, x, u)
+    fj = ca.Function("fj", [x, u], [xdot, ca.jacobian(xdot, x), ca.jacobian(xdot, u)])
+    _, A, B = rk4_tangent(fj, x, u, p.dt, p.substeps, NX, NU)
     D, h, c = lagrangian_terms(p, q, dq)
     De, he, ce = lagrangian_terms_from_energy(p, q, dq)
     kinetic, potential = energies(p, q, dq)
@@ -229,7 +229,9 @@ def build_functions(p: ArmParams, prefix: str = "arm") -> dict[str, ca.Function]
         "forward_dynamics": fn("forward_dynamics", [x, u], [forward_dynamics_expr(p, x, u)], ["x", "u"], ["xdot"]),
         "step": fn("step", [x, u], [step], ["x", "u"], ["x_next"]),
         "plant_step": fn("plant_step", [x, u], [rk4_step_expr(p, x, u, p.plant_substeps)], ["x", "u"], ["x_next"]),
-        "linearize": fn("linearize", [x, u], [A.T, B.T], ["x", "u"], ["A", "B"]),
+        "linearize": ca.Function(
+            f"{prefix}_linearize", [x, u], [ca.densify(A.T), ca.densify(B.T)], ["x", "u"], ["A", "B"], {"cse": True}
+        ),
         "inverse_dynamics": fn(
             "inverse_dynamics", [q, dq, ddq], [newton_euler(p, q, dq, ddq)], ["q", "dq", "ddq"], ["tau"]
         ),

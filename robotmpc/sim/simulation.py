@@ -114,6 +114,8 @@ class ClosedLoop:
         self.alpha = np.zeros(K)
         self.beta = np.zeros(K)
         self.status: list[str] = []
+        self.gains_path: list[str] = []  # per cycle, ControlResult.gains_path ("none" on a measurement fault)
+        self.newton_steps = np.zeros(K, dtype=np.int32)
         self.offset: np.ndarray | None = None  # allocated at the first offset-free result
         self.cycle_ns = np.zeros(K, dtype=np.int64)
         self.phase_ns = {p: np.zeros(K, dtype=np.int64) for p in PHASES}
@@ -171,6 +173,7 @@ class ClosedLoop:
                     f"the last at t = {k * self.arm.dt:.2f} s: {fault}",
                 )
             res, du, status = None, 0.0, MEASUREMENT_FAULT  # hold the nominal torque
+            self.gains_path.append("none")
         u_c = nom.u[k] + du
         u = np.clip(u_c, -self._u_max, self._u_max)
         # Counted when the actuator really had to clip (not for a last-ulp
@@ -183,6 +186,8 @@ class ClosedLoop:
         self.us[k] = u
         self.status.append(status)
         if res is not None:
+            self.gains_path.append(getattr(res, "gains_path", "none"))
+            self.newton_steps[k] = getattr(res, "newton_steps", 0)
             self.alpha[k], self.beta[k] = res.alpha, res.beta
             if getattr(res, "torque_offset", None) is not None:
                 if self.offset is None:

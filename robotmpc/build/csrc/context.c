@@ -163,6 +163,8 @@ void RMPC_FN(destroy)(RMPC_CONTEXT* c) {
 void RMPC_FN(reset)(RMPC_CONTEXT* c) {
     if (!c) return;
     c->has_tail = 0;
+    c->has_warm = 0;
+    memset(c->P_warm, 0, sizeof c->P_warm); /* as create left it: calloc'd */
     pthread_mutex_lock(&qp_lock);
     for (int q = 0; q < RMPC_N_QP; ++q) {
         memcpy(c->state[q], qp_pristine[q], rmpc_qp[q].state_bytes());
@@ -186,5 +188,24 @@ int RMPC_FN(set_tail)(RMPC_CONTEXT* c, const double* tail) {
     if (!all_finite(tail, NX)) return RMPC_BAD_INPUT;
     memcpy(c->tail, tail, sizeof c->tail);
     c->has_tail = 1;
+    return RMPC_OK;
+}
+
+int RMPC_FN(warm_p)(const RMPC_CONTEXT* c, double* P) {
+    if (!c || !c->has_warm) return 0;
+    if (P) memcpy(P, c->P_warm, sizeof c->P_warm);
+    return 1;
+}
+
+int RMPC_FN(set_warm_p)(RMPC_CONTEXT* c, const double* P) {
+    if (!c) return RMPC_BAD_INPUT;
+    if (!P) {
+        c->has_warm = 0;
+        memset(c->P_warm, 0, sizeof c->P_warm);
+        return RMPC_OK;
+    }
+    if (!all_finite(P, NX * NX)) return RMPC_BAD_INPUT;
+    memcpy(c->P_warm, P, sizeof c->P_warm);
+    c->has_warm = 1;
     return RMPC_OK;
 }

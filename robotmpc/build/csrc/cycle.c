@@ -61,6 +61,60 @@ static int riccati(const double* A, const double* B, const double* Q, const doub
     return 0;
 }
 
+/* X = F'XF + C for the gain whose closed loop is F; 0 if it cannot be had.
+   Direct (small NX): one linear solve (linalg_symbolic.stein_direct).
+   Doubling (larger NX): as the cold solve's Newton step, which converges
+   only when F is Schur stable (the doubled matrix must vanish within
+   RMPC_DOUBLING_STEPS). */
+static int stein(const double* F, const double* C, double* X) {
+#if RMPC_DIRECT_STEIN
+    return !rmpc_stein_direct(F, C, X);
+#else
+    double M[NX * NX], next[2][NX * NX], indicator = INFINITY;
+    memcpy(X, C, sizeof M);
+    memcpy(M, F, sizeof M);
+    for (int k = 0; k < RMPC_DOUBLING_STEPS && !(indicator <= RMPC_STEIN_EXIT); ++k) {
+        if (rmpc_stein_step(X, M, next[0], next[1], &indicator)) return 0;
+        memcpy(X, next[0], sizeof M);
+        memcpy(M, next[1], sizeof M);
+    }
+    return indicator <= RMPC_STEIN_EXIT;
+#endif
+}
+
+/* The LQ gain warm: Newton (Hewer) steps from the previous cycle's P, as
+   robotmpc.control.linalg.CycleLinearAlgebra.riccati_warm. From K =
+   gain(P_prev), each step solves K's Stein equation for its cost X and takes
+   the next gain gain(X); once that moves less than RMPC_GAIN_TOL (relative,
+   max-abs) it is handed back with X, after Lyapunov's inequality with X
+   certifies that it stabilises (A, B). Returns the steps taken, or 0 (K, P
+   untouched) when the cold solve must take over: the certificate fails, a
+   value is not finite, or RMPC_NEWTON_STEPS run out. */
+static int riccati_warm(const double* A, const double* B, const double* Q, const double* R, const double* P_prev,
+                        double* K_out, double* P_out) {
+    double K[NU * NX], Kn[NU * NX], F[NX * NX], C[NX * NX], X[NX * NX], pivots[2];
+    if (rmpc_gain(A, B, R, P_prev, K)) return 0;
+    for (int step = 1; step <= RMPC_NEWTON_STEPS; ++step) {
+        if (rmpc_closed_loop(A, B, Q, R, K, F, C) || !stein(F, C, X) || rmpc_gain(A, B, R, X, Kn)) return 0;
+        double change = 0.0, size = 0.0;
+        for (int i = 0; i < NU * NX; ++i) {
+            const double d = fabs(Kn[i] - K[i]), m = fabs(Kn[i]);
+            if (d > change) change = d;
+            if (m > size) size = m;
+        }
+        if (change <= RMPC_GAIN_TOL * size) {
+            if (rmpc_certificate(A, B, Kn, X, pivots) || !(pivots[0] > RMPC_LYAPUNOV_MARGIN)
+                || !(pivots[1] > RMPC_LYAPUNOV_MARGIN))
+                return 0;
+            memcpy(K_out, Kn, sizeof Kn);
+            memcpy(P_out, X, sizeof X);
+            return step;
+        }
+        memcpy(K, Kn, sizeof K);
+    }
+    return 0;
+}
+
 /* tail = (A - B K) w */
 static void continue_plan(RMPC_CONTEXT* c, const double* w) {
     double Phi[NX * NX];
@@ -109,18 +163,41 @@ static int lq_command(const RMPC_CONTEXT* c, const double* dx, rmpc_result* r) {
     return 0;
 }
 
+static int cycle_body(RMPC_CONTEXT* c, const double* dx, const double* U, const double* X, rmpc_result* r, int64_t t0,
+                      int64_t t1);
+
+/* The cycle, and on success its P_LQ kept as the next gain's warm start: a
+   cycle that fails leaves the warm start as it was (as the Python pipeline). */
 int RMPC_FN(finish)(RMPC_CONTEXT* c, const double* dx, const double* U, const double* X, rmpc_result* r, int64_t t0,
                     int64_t t1) {
+    const int code = cycle_body(c, dx, U, X, r, t0, t1);
+    if (code == RMPC_OK || code == RMPC_RECOVERED) {
+        memcpy(c->P_warm, c->P, sizeof c->P_warm);
+        c->has_warm = 1;
+    }
+    return code;
+}
+
+static int cycle_body(RMPC_CONTEXT* c, const double* dx, const double* U, const double* X, rmpc_result* r, int64_t t0,
+                      int64_t t1) {
     const int n = c->n;
     c->t_cycle = t0;
     c->budget_ns = (int64_t)(c->s.deadline_us * 1e3) - RMPC_DEADLINE_RESERVE_NS;
     c->deadline_hit = 0;
-    /* gains: K_LQ, P_LQ */
-    if (riccati(c->A, c->B, c->s.Q, c->s.R, c->K, c->P, c->res) || !(c->res[0] <= c->s.riccati_tol)
-        || !(c->res[1] <= RMPC_CONVERGED)) {
-        r->error = RMPC_ERR_RICCATI_NOT_CONVERGED;
-        r->ns[RMPC_PHASE_MODEL] = t1 - t0;
-        return RMPC_INTERNAL_ERROR;
+    /* gains: K_LQ, P_LQ, warm from the last cycle's P when that gives a
+       certified gain, else cold */
+    const int steps = c->has_warm ? riccati_warm(c->A, c->B, c->s.Q, c->s.R, c->P_warm, c->K, c->P) : 0;
+    if (steps) {
+        r->gains_path = RMPC_GAINS_WARM;
+        r->newton_steps = steps;
+    } else {
+        if (riccati(c->A, c->B, c->s.Q, c->s.R, c->K, c->P, c->res) || !(c->res[0] <= c->s.riccati_tol)
+            || !(c->res[1] <= RMPC_CONVERGED)) {
+            r->error = RMPC_ERR_RICCATI_NOT_CONVERGED;
+            r->ns[RMPC_PHASE_MODEL] = t1 - t0;
+            return RMPC_INTERNAL_ERROR;
+        }
+        r->gains_path = RMPC_GAINS_COLD;
     }
     int64_t t2 = rmpc_now_ns();
     if (c->s.controller == RMPC_MPC) return RMPC_FN(finish_mpc)(c, dx, U, r, t0, t1, t2);

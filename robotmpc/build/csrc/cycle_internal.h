@@ -37,6 +37,8 @@ RMPC_CONTEXT {
     double R_ml[NU * NU];
     int has_tail;
     double tail[NX];
+    int has_warm;          /* P_warm holds the last cycle's P_LQ: the next LQ gain starts from it */
+    double P_warm[NX * NX];
     /* work arrays, reused every cycle */
     double A[NX * NX], B[NX * NU];
     double K[NU * NX], P[NX * NX], res[2];
