@@ -12,6 +12,8 @@ C backend in tests/test_controllers_qp.py (its `records` fixture takes both).
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from conftest import background_job, in_background, random_arm_point
@@ -23,6 +25,7 @@ from robotmpc.control.cycle_c import CCycle
 from robotmpc.control.interpolation import CONTROLLERS
 from robotmpc.control.mpc import MPC
 from robotmpc.experiments.scenarios import paper_scenarios
+from robotmpc.model.contract import InputError
 from robotmpc.sim.simulation import simulate
 
 OPT = (ControlStatus.OPTIMAL_UNCONSTRAINED, ControlStatus.OPTIMAL_CONSTRAINED)
@@ -51,7 +54,7 @@ def test_paper_runs_agree_cycle_by_cycle(arm, la, name):
     py, _ = _run(arm, la, sc, "python")
     c, ctrl = _run(arm, la, sc, "c")
     _assert_same_run(py, c)
-    assert ctrl.c_fallbacks == 0
+    assert ctrl.backend == "c"
     if sc.controller != "lq":
         assert ControlStatus.OPTIMAL_CONSTRAINED in c.trace.status  # not a run the LQ plan alone decides
 
@@ -65,7 +68,7 @@ def test_the_mpc_peer_in_c_gives_the_python_peers_runs(arm, la, name):
     c, ctrl = _run(arm, la, sc, "c", controller="mpc")
     assert set(py.trace.status) == {ControlStatus.OPTIMAL_CONSTRAINED.value}
     _assert_same_run(py, c)
-    assert ctrl.c_fallbacks == 0 and ctrl._cycle.controller == "mpc"
+    assert ctrl.backend == "c" and ctrl._cycle.controller == "mpc"
 
 
 # The two layouts built for this module (~25 s each): in the background from
@@ -132,7 +135,7 @@ def test_state_bounds_and_soft_policy_agree_on_random_cycles(arm, la, bounded_so
                 np.testing.assert_allclose(b.du, a.du, rtol=0, atol=1e-4 if cut else 1e-7)
                 assert (b.alpha, b.beta) == pytest.approx((a.alpha, a.beta), abs=1e-6)
                 assert b.max_violation == pytest.approx(a.max_violation, abs=1e-4 if cut else 1e-7)
-        assert c.c_fallbacks == 0
+        assert c.backend == "c"
     assert {
         ControlStatus.OPTIMAL_UNCONSTRAINED,
         ControlStatus.OPTIMAL_CONSTRAINED,
@@ -260,7 +263,7 @@ B_OK = np.array([[0.0, 0.0], [0.01, -0.02], [0.0, 0.0], [-0.02, 0.07]])
 
 def _both(arm, la, models):
     U = np.tile([80.0, 13.0], (50, 1))
-    py, c = LMT(arm=arm, linalg=la), LMT(arm=arm, linalg=la, backend="c")
+    py, c = LMT(arm=arm, linalg=la, backend="python"), LMT(arm=arm, linalg=la, backend="c")
     paths = []
     for model, dx in models:
         a, b = py.compute(dx, U, model=model), c.compute(dx, U, model=model)
@@ -269,31 +272,59 @@ def _both(arm, la, models):
         assert (b.alpha, b.beta) == pytest.approx((a.alpha, a.beta), abs=1e-6)
         assert (b.gains_path, b.newton_steps) == (a.gains_path, a.newton_steps)
         paths.append(b.gains_path)
-    return c, paths
+    return (py, c), paths
 
 
-def test_a_riccati_the_c_cannot_converge_is_handed_to_python_and_the_plan_carries_over(arm, la):
+def test_a_riccati_the_cold_doubling_cannot_converge_is_an_error_in_both_backends(arm, la):
     """A mode with a time constant of minutes and a hundredth of the control
-    authority: the warm start's gain does not stabilise it, the cold doubling
-    leaves its indicator large, the C says so, the Python pipeline solves that
-    cycle with scipy, and the next C cycle continues the plan and the warm
-    start Python made: on the same model it is warm from scipy's P (without
-    the handover it would fail cold again)."""
+    authority: the warm start's gain does not stabilise it and the cold
+    doubling leaves its indicator large after its bounded steps. Both
+    backends refuse the cycle with the contract's error naming the model
+    (no scipy in the cycle),
+    leave the warm start as it was, and go on warm afterwards."""
     weak = (SLOW, 0.01 * B_OK)
-    c, paths = _both(arm, la, (((A_OK, B_OK), np.full(4, 0.3)), (weak, np.full(4, 0.2)), (weak, np.full(4, 0.2))))
-    assert c.c_fallbacks == 1
-    assert paths == ["cold", "scipy", "warm"]
+    U = np.tile([80.0, 13.0], (50, 1))
+    (py, c), paths = _both(arm, la, (((A_OK, B_OK), np.full(4, 0.3)),))
+    kept = c._cycle.warm_p
+    for ctl in (py, c):
+        with pytest.raises(InputError, match="^model .*the Riccati solver did not converge in its 20"):
+            ctl.compute(np.full(4, 0.2), U, model=weak)
+    np.testing.assert_array_equal(c._cycle.warm_p, kept)
+    np.testing.assert_array_equal(py._P_warm, kept)
+    a, b = (ctl.compute(np.full(4, 0.3), U, model=(A_OK, B_OK)) for ctl in (py, c))
+    np.testing.assert_allclose(b.du, a.du, rtol=0, atol=1e-7)
+    assert paths == ["cold"] and a.gains_path == b.gains_path == "warm"
 
 
-def test_a_slow_mode_the_cold_doubling_cannot_converge_is_solved_warm_in_c(arm, la):
+def test_a_slow_mode_the_cold_doubling_cannot_converge_is_solved_warm(arm, la):
     """The same slow mode with the authority intact: from the last cycle's P
     the Newton steps' direct Stein solves do not depend on how slow a mode
-    is, so the C cycle takes it warm and hands nothing to Python; from cold
-    (a fresh controller) it still needs scipy."""
-    c, paths = _both(arm, la, (((A_OK, B_OK), np.full(4, 0.3)), ((SLOW, B_OK), np.full(4, 0.2))))
-    assert (c.c_fallbacks, paths) == (0, ["cold", "warm"])
-    c, paths = _both(arm, la, (((SLOW, B_OK), np.full(4, 0.2)),))
-    assert (c.c_fallbacks, paths) == (1, ["scipy"])
+    is, so both backends take it warm; from cold (a fresh controller) both
+    stop with the error."""
+    before = la.fallbacks
+    _, paths = _both(arm, la, (((A_OK, B_OK), np.full(4, 0.3)), ((SLOW, B_OK), np.full(4, 0.2))))
+    assert paths == ["cold", "warm"]
+    U = np.tile([80.0, 13.0], (50, 1))
+    for backend in ("python", "c"):
+        with pytest.raises(InputError, match="^model .*the Riccati solver did not converge"):
+            LMT(arm=arm, linalg=la, backend=backend).compute(np.full(4, 0.2), U, model=(SLOW, B_OK))
+    assert la.fallbacks == before  # scipy was never called
+
+
+def test_the_largest_mean_level_factor_runs_without_scipy_on_both_backends(arm, la):
+    """ml_factor = 1e6, the largest allowed: the mean-level closed loop is
+    slow (spectral radius up to 0.99983 on the paper runs), and its doubling
+    solves converge within their bounded steps, so lmt-late flies to its end
+    on both backends alike and no solve falls back to scipy."""
+    base = next(s for s in paper_scenarios() if s.name == "lmt-late")
+    sc = dataclasses.replace(base, controller_config=dataclasses.replace(base.controller_config, ml_factor=1e6))
+    before = la.fallbacks
+    runs = {b: _run(arm, la, sc, b)[0] for b in ("python", "c")}
+    assert la.fallbacks == before
+    py, c = runs["python"], runs["c"]
+    assert c.trace.status == py.trace.status and "infeasible-recovered" in py.trace.status
+    np.testing.assert_allclose(c.trace.u_command, py.trace.u_command, rtol=0, atol=1e-7)
+    assert c.summary.J == pytest.approx(py.summary.J, rel=1e-8)
 
 
 def test_contexts_sharing_a_library_are_independent(arm, la):

@@ -23,9 +23,11 @@ from ..model.params import ArmParams
 from ..problem.config import ControllerConfig, InfeasibilityPolicy
 from ..problem.layout import QP_ROW_SLOTS
 from ..problem.qp import SimplexQP
-from .cycle_c import CONTROLLER_IDS, FALLBACK_ERRORS, CCycle, CycleError
-from .linalg import CycleLinearAlgebra
+from .cycle_c import CONTROLLER_IDS, ERR_RICCATI, ERR_STEIN, CCycle, CycleError
+from .linalg import CycleLinearAlgebra, not_converged
 from .result import ControlResult, ControlStatus
+
+NOT_CONVERGED = {ERR_RICCATI: "Riccati", ERR_STEIN: "cost matrix's Stein"}  # rmpc_error -> solver
 
 BACKENDS = ("c", "python")  # where a cycle runs: the generated C, or this pipeline
 _clock = time.perf_counter_ns
@@ -96,10 +98,12 @@ class Controller:
         When none is built for this arm and layout the controller warns
         (RuntimeWarning, with how to build it) and runs the Python pipeline,
         which gives the same answers; ``backend`` then reads ``"python"``.
-        A stale, edited or foreign build is refused (GeneratedCodeError). A
-        cycle whose Riccati or Stein solve the C cannot converge is handed
-        to the Python pipeline, which has scipy to fall back on (counted in
-        ``c_fallbacks``; the plan carries over both ways).
+        A stale, edited or foreign build is refused (GeneratedCodeError).
+        Neither backend runs anything unbounded in a cycle: a Riccati or
+        Stein solve that does not converge within its doubling steps is the
+        model's InputError in both (the C's error code), the context's plan
+        and warm start unchanged, and a closed loop stops there with that
+        reason.
         ``"python"``: this pipeline, the readable reference.
         Omitted: ``"c"``, unless ``arm`` is a model of your own (not an
         `Arm`: its ``linearize`` is what you want called) or ``linalg`` is
@@ -141,7 +145,6 @@ class Controller:
             raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
         self.backend = backend
         self._cycle = None
-        self.c_fallbacks = 0  # C cycles handed to the Python pipeline (Riccati not converged in C)
         if backend == "c":
             if self.name not in CONTROLLER_IDS:
                 raise ValueError(f"backend 'c': {self.name} has no C cycle")
@@ -174,6 +177,8 @@ class Controller:
                 directory, tol=self.config.riccati_tol, build=getattr(arm, "build", "auto"), nx=self.nx, nu=self.nu
             )
         )
+        # No scipy in the cycle: an unconverged generated solve is an error, as in C.
+        self._no_fallback = {"fallback": False} if isinstance(self.linalg, CycleLinearAlgebra) else {}
         c = self.config
         self._R_ml = c.R * c.ml_factor
         self._u_max = c.u_max.tolist()
@@ -300,8 +305,10 @@ class Controller:
             np.subtract(c.x_max, X, out=hi[nu * N :].reshape(N, nx))
 
     # ----------------------------------------------------------------- runtime
-    def _compute_c(self, dx, u_nominal, x, u_prev, model, x_nominal) -> ControlResult | None:
-        """The cycle in C, or None when the Python pipeline must take it over."""
+    def _compute_c(self, dx, u_nominal, x, u_prev, model, x_nominal) -> ControlResult:
+        """The cycle in C. Its internal errors (no valid command): an unconverged
+        solve as the Python pipeline's InputError naming the model, others as
+        FloatingPointError."""
         try:
             if model is None:
                 if self.arm is None:
@@ -314,10 +321,9 @@ class Controller:
             A, B = _model_pair(model, self.nx, self.nu)
             return self._cycle.cycle_model(dx, A, B, u_nominal, x_nominal)
         except CycleError as exc:
-            if exc.error not in FALLBACK_ERRORS:
-                raise FloatingPointError(str(exc)) from None
-        self.c_fallbacks += 1
-        return None
+            if exc.error in NOT_CONVERGED:  # the model's: as the Python pipeline says it
+                raise not_converged(NOT_CONVERGED[exc.error]) from None
+            raise FloatingPointError(str(exc)) from None
 
     def compute(self, dx, u_nominal=None, *, x=None, u_prev=None, model=None, x_nominal=None) -> ControlResult:
         """One control cycle.
@@ -363,13 +369,6 @@ class Controller:
             x_nominal = _vector("x_nominal", x_nominal, (c.horizon, self.nx), self._state_bound)
         if self._cycle is not None:
             res = self._compute_c(dx, u_nominal, x, u_prev, model, x_nominal)
-            if res is None:
-                # This cycle in Python, continuing the C context's plan and warm start.
-                self._tail, self._P_warm = self._cycle.tail, self._cycle.warm_p
-                try:
-                    res = self._compute_python(dx, u_nominal, x, u_prev, model, x_nominal)
-                finally:
-                    self._cycle.tail, self._cycle.warm_p = self._tail, self._P_warm
         else:
             res = self._compute_python(dx, u_nominal, x, u_prev, model, x_nominal)
         return self._with_command(res, u_nominal)
@@ -401,9 +400,8 @@ class Controller:
             K_lq, P_lq, steps = warm
             path = "warm"
         else:
-            fallbacks = getattr(la, "fallbacks", 0)
-            K_lq, P_lq = la.riccati(A, B, c.Q, c.R)
-            path, steps = ("cold" if getattr(la, "fallbacks", 0) == fallbacks else "scipy"), 0
+            K_lq, P_lq = la.riccati(A, B, c.Q, c.R, **self._no_fallback)
+            path, steps = "cold", 0
         t2 = _clock()
         res = self._finish(dx, A, B, K_lq, P_lq, u_nominal, x_nominal, (t0, t1, t2))
         # Kept once the cycle succeeds: a refused or failed one leaves the warm start as it was (as in C).

@@ -66,10 +66,7 @@ STATUSES = [
 ]
 CONTROLLER_IDS = {"lq": 0, "lm": 1, "lmt": 2, "mpc": 3}
 SOLVER_NOT_RUN, SOLVER_ERROR = -1, -2
-# The errors on which the Python pipeline, which has scipy to fall back on,
-# takes the cycle over (a C loop has no such fallback: it gets the code).
-ERR_MODEL, ERR_RICCATI, ERR_COMMAND, ERR_STEIN, ERR_PREDICTION = 1, 2, 3, 4, 5
-FALLBACK_ERRORS = (ERR_RICCATI, ERR_STEIN)
+ERR_MODEL, ERR_RICCATI, ERR_COMMAND, ERR_STEIN, ERR_PREDICTION = 1, 2, 3, 4, 5  # rmpc_error
 _F64 = np.dtype(np.float64)
 _CTYPES = {"int32_t": ctypes.c_int32, "int64_t": ctypes.c_int64, "double": ctypes.c_double}
 

@@ -140,9 +140,9 @@ class _Interpolating(Controller):
         self._budget_ns = int(cfg.deadline_us * 1e3) - DEADLINE_RESERVE_NS
         self._deadline_hit = False
 
-        K_ml = la.riccati(A, B, cfg.Q, self._R_ml)[0]
+        K_ml = la.riccati(A, B, cfg.Q, self._R_ml, **self._no_fallback)[0]
         t_ml = _clock()
-        P = la.cost_matrix(A, B, K_lq, K_ml, P_lq, cfg.Q, cfg.R)
+        P = la.cost_matrix(A, B, K_lq, K_ml, P_lq, cfg.Q, cfg.R, **self._no_fallback)
         t3 = _clock()
 
         self._columns(dx)

@@ -1,11 +1,13 @@
 """The controllers' per-cycle linear algebra, through the generated C.
 
 `CycleLinearAlgebra` loads the ``linalg`` library built by ``make codegen``
-(see `robotmpc.model.linalg_symbolic`) and exposes its three functions over
+(see `robotmpc.model.linalg_symbolic`) and exposes its functions over
 preallocated buffers. Each answer is checked: a relative residual above the
 configured tolerance (an unconverged doubling, e.g. a mode with a time
-constant of minutes) or a non-finite value makes the cycle fall back to scipy
-for that solve, and the fallback is counted, never hidden.
+constant of minutes) or a non-finite value is refused. Called directly, the
+solve then falls back to scipy, counted, never hidden; the controllers call
+it without that fallback (their cycle runs nothing unbounded) and stop with
+an error instead, as the C cycle does.
 """
 
 from __future__ import annotations
@@ -80,7 +82,7 @@ class CycleLinearAlgebra:
         self.tol = tol
         self.fallbacks = 0
 
-    def riccati(self, A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray):
+    def riccati(self, A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, *, fallback: bool = True):
         """Stabilising DARE solution and gain for ``x+ = A x + B u``.
 
         Parameters
@@ -91,6 +93,10 @@ class CycleLinearAlgebra:
         Q : ndarray (nx, nx)
         R : ndarray (nu, nu)
             Stage cost ``x'Qx + u'Ru``.
+        fallback : bool
+            Whether an unconverged or inaccurate generated solve falls back
+            to scipy (counted in ``fallbacks``). The controllers pass False:
+            their cycle runs nothing unbounded.
 
         Returns
         -------
@@ -100,6 +106,13 @@ class CycleLinearAlgebra:
             Cost-to-go ``x' P x``.
 
         Both are fresh arrays (the caller keeps them across the cycle).
+
+        Raises
+        ------
+        robotmpc.model.contract.InputError
+            Without ``fallback``: the generated solve did not converge within
+            its ``DOUBLING_STEPS`` or missed ``tol`` (`not_converged`; the C
+            cycle's ``RMPC_ERR_RICCATI_NOT_CONVERGED``).
         """
         e = self._riccati
         ins = e.ins
@@ -115,6 +128,8 @@ class CycleLinearAlgebra:
             ok = False
         if ok:
             return e.outs[0].copy(), e.outs[1].copy()
+        if not fallback:
+            raise not_converged("Riccati")
         self.fallbacks += 1
         return riccati_scipy(A, B, Q, R)
 
@@ -195,7 +210,7 @@ class CycleLinearAlgebra:
             indicator = st.outs[2].item()
         return X if indicator <= STEIN_EXIT else None
 
-    def cost_matrix(self, A, B, K_lq, K_ml, P_lq, Q, R) -> np.ndarray:
+    def cost_matrix(self, A, B, K_lq, K_ml, P_lq, Q, R, *, fallback: bool = True) -> np.ndarray:
         """(2 nx, 2 nx) ``P`` with ``J = [w; z]' P [w; z]`` for the two-mode prediction
         ``w+ = Phi_LQ w``, ``z+ = Phi_ML z``, ``du = -K_LQ w - K_ML z``, stage
         cost ``x'Qx + du'R du`` with ``x = w + z``.
@@ -210,6 +225,9 @@ class CycleLinearAlgebra:
             LQ's cost-to-go (the (w, w) block).
         Q, R : ndarray (nx, nx), (nu, nu)
             Stage cost weights.
+        fallback : bool
+            As `riccati`'s: False raises `not_converged`'s InputError (the C
+            cycle's ``RMPC_ERR_STEIN_NOT_CONVERGED``) instead of calling scipy.
         """
         e = self._cost
         for i, v in enumerate((A, B, K_lq, K_ml, P_lq, Q, R)):
@@ -222,6 +240,8 @@ class CycleLinearAlgebra:
             ok = False
         if ok:
             return e.outs[0].copy()
+        if not fallback:
+            raise not_converged("cost matrix's Stein")
         self.fallbacks += 1
         return cost_matrix_scipy(A, B, K_lq, K_ml, Q, R)
 
@@ -319,6 +339,21 @@ def riccati_scipy(A, B, Q, R):
     if not (np.isfinite(P).all() and np.isfinite(K).all()):
         raise _unsolvable("a non-finite solution")
     return K, P
+
+
+def not_converged(solver: str) -> InputError:
+    """The contract's error for a model whose bounded doubling solve does not
+    converge (both backends raise it, no scipy in the cycle).
+
+    Parameters
+    ----------
+    solver : str
+        Which solve: ``"Riccati"`` or ``"cost matrix's Stein"``.
+    """
+    return _unsolvable(
+        f"the {solver} solver did not converge in its {DOUBLING_STEPS} doubling steps (a mode that is not "
+        f"stabilisable, or slower than a closed-loop time constant of about six minutes)"
+    )
 
 
 def _unsolvable(why) -> InputError:

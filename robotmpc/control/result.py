@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 PHASES = ("model", "gains", "cost_matrix", "constraints", "qp")
-GAINS_PATHS = ("none", "warm", "cold", "scipy")  # ControlResult.gains_path
+GAINS_PATHS = ("none", "warm", "cold")  # ControlResult.gains_path (rmpc_gains_path)
 
 
 class ControlStatus(str, enum.Enum):
@@ -87,9 +87,8 @@ class ControlResult:
         ``"warm"``, Newton steps from the previous cycle's P, each gain
         certified to stabilise the model; ``"cold"``, the doubling solve
         from scratch (the first cycle, after a reset, or a warm start
-        refused); ``"scipy"``, the Python pipeline's fallback when the cold
-        solve does not converge; ``"none"``, a controller that solves no
-        Riccati equation (the do-mpc peer).
+        refused); ``"none"``, a controller that solves no Riccati equation
+        (the do-mpc peer).
     newton_steps : int
         The Newton steps of a warm gain (1 to ``NEWTON_STEPS``), else 0.
     """

@@ -36,13 +36,14 @@ import casadi as ca
 
 NX = 4  # the paper arm's sizes (SX); other sizes are MX (module docstring)
 NU = 2
-# Doubling steps: 2^16 series terms, converged to machine precision for
-# closed-loop spectral radii up to ~0.9995 (time constants up to ~20 s at
-# T = 10 ms). On 50 random arm linearisations over the working range the
-# convergence indicator fell below 1e-12 after at most 10 steps for LQ and 14
-# for ML (R x 1000). Slower modes leave the indicator large and the caller
-# falls back to scipy (counted).
-DOUBLING_STEPS = 16
+# Doubling steps, at most: 2^20 series terms, converged to machine precision
+# for closed-loop spectral radii up to ~0.99997 (time constants up to ~6 min
+# at T = 10 ms). The mean-level gain at the largest allowed ml_factor (1e6)
+# has radii up to 0.99983 on the paper runs and needs 18 steps (the C cycle
+# stops each doubling once converged, so ordinary cycles take 10-14). Slower
+# modes leave the convergence indicator large: the controllers then stop with
+# an error (no solver outside the bound runs in a cycle).
+DOUBLING_STEPS = 20
 # The horizon prediction is generated in blocks of this many steps and
 # chained by the caller, so any horizon runs. The default horizon (50) is one
 # block, hence one foreign call per prediction; with state bounds the states
