@@ -3,6 +3,7 @@ the libraries and results several modules read, and the background jobs."""
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -56,14 +57,21 @@ def random_arm_point(rng: np.random.Generator):
     return x, u
 
 
-@pytest.fixture(scope="session")
-def reproduced(tmp_path_factory):
+def run_reproduce(directory: Path) -> None:
     """`robotmpc reproduce` with the sweep (the robustness study has its own
-    tests), run once for the session: (output directory, results dict). About 20 s."""
+    tests) into the empty ``directory``."""
     from robotmpc.experiments.reproduce import reproduce
 
-    out = tmp_path_factory.mktemp("results")
-    return out, reproduce(out, with_sweep=True, progress=False, with_robustness=False)
+    reproduce(directory, with_sweep=True, progress=False, with_robustness=False)
+
+
+@pytest.fixture(scope="session")
+def reproduced(request):
+    """`run_reproduce`, once for the session and in the background from its
+    start (about 2 minutes of one core, needed by tests/test_claims.py early
+    on): (output directory, the results as its ``results.json`` holds them)."""
+    out = background_job(request, "reproduced")
+    return out, json.loads((out / "results.json").read_text())
 
 
 # ------------------------------------------------------------------ background jobs
@@ -165,6 +173,7 @@ def build_payload_arm(directory: Path) -> None:
 
 
 in_background("payload_arm_dir", "conftest", "build_payload_arm", niceness=10)
+in_background("reproduced", "conftest", "run_reproduce", niceness=0)
 
 
 @pytest.fixture(scope="session")
