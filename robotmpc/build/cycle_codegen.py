@@ -4,7 +4,7 @@ describe  -> what a cycle library is specialised on (`cycle_parameters`): the
              arm, and the controller *layout* (horizon N, state bounds on or
              off, the infeasibility policy, OSQP's settings); the CasADi
              functions of the arm (``linearize``) and of the controllers'
-             linear algebra (``riccati``, ``cost_matrix``, ``prediction``,
+             linear algebra (the Riccati and cost-matrix solves in steps, ``prediction``,
              ``lq_prediction``: the same descriptions as the arm and linalg
              libraries); the (alpha, beta) QPs of LM and LMT as OSQP's own
              embedded C (`robotmpc.build.qp_codegen.generate_qp`, matrices
@@ -204,10 +204,19 @@ def _layout_header(prefix: str, lay: dict, c: ControllerConfig, sizes: dict, rol
         ("certificate", "const double* A, const double* B, const double* K, const double* X, double* pivots"),
         *([("stein_direct", "const double* F, const double* C, double* X")] if sizes["direct_stein"] else []),
         (
-            "cost_matrix",
+            "cost_start",
             "const double* A, const double* B, const double* K_LQ, const double* K_ML, "
-            "const double* P_LQ, const double* Q, const double* R, double* P, "
-            "double* residual",
+            "const double* Q, const double* R, double* F1, double* F2, double* C12, double* C22",
+        ),
+        (
+            "stein_step2",
+            "const double* X, const double* M1, const double* M2, double* X_next, double* M1_next, "
+            "double* M2_next, double* indicator",
+        ),
+        (
+            "cost_finish",
+            "const double* F1, const double* F2, const double* C12, const double* C22, const double* X12, "
+            "const double* X22, const double* P_LQ, double* P, double* residual",
         ),
         (
             "prediction",
@@ -364,7 +373,8 @@ def build_cycle(
     functions = {
         "linearize": arm_fns["linearize"],
         **linalg_symbolic.build_riccati_steps(prefix, nx, nu),
-        **{k: la_fns[k] for k in ("cost_matrix", "prediction", "lq_prediction")},
+        **linalg_symbolic.cost_steps(prefix, nx, nu),
+        **{k: la_fns[k] for k in ("prediction", "lq_prediction")},
     }
     sizes = {
         "nx": int(functions["linearize"].sparsity_in(0).numel()),

@@ -308,6 +308,71 @@ def warm_functions(prefix: str, nx: int = NX, nu: int = NU) -> dict[str, ca.Func
     return out
 
 
+def cost_steps(prefix: str, nx: int = NX, nu: int = NU) -> dict[str, ca.Function]:
+    """The cost matrix of `build_functions` in its pieces, for the C cycle,
+    which stops each Stein doubling once converged (as its Riccati solves):
+
+    * ``cost_start(A, B, K_LQ, K_ML, Q, R) -> (F1, F2, C12, C22)``: the two
+      modes' closed loops and the Stein equations' constant terms;
+    * ``stein_step2(X, M1, M2) -> (X, M1, M2, indicator = ||M1_next|| ||M2_next||)``,
+      the two-sided step of `stein_step` (P12; P22 takes the symmetric
+      ``stein_step`` of `build_riccati_steps`);
+    * ``cost_finish(F1, F2, C12, C22, X12, X22, P_LQ) -> (P, residual (2,))``:
+      the matrix assembled as `build_functions` does and each solve's
+      relative residual.
+    """
+    sym = symbol_type(nx, nu)
+    syms = {}
+
+    def c_order(name, rows, cols):
+        s = sym.sym(name, cols, rows)
+        syms[name] = s
+        return s.T
+
+    A, B, Q, R = c_order("A", nx, nx), c_order("B", nx, nu), c_order("Q", nx, nx), c_order("R", nu, nu)
+    K_lq, K_ml = c_order("K_LQ", nu, nx), c_order("K_ML", nu, nx)
+    names = ("F1", "F2", "C12", "C22", "X", "M1", "M2", "X12", "X22", "P_LQ")
+    F1, F2, C12, C22, X, M1, M2, X12, X22, P_lq = (c_order(n, nx, nx) for n in names)
+
+    def fn(name, names_in, outs, names_out):
+        ins = [syms[n] for n in names_in]
+        return ca.Function(f"{prefix}_{name}", ins, [ca.densify(o) for o in outs], names_in, names_out)
+
+    X1, M1n, M2n = stein_step(X, M1, M2)
+
+    def residual(Fa, Fb, Cc, Xc):
+        return ca.norm_fro(ca.mtimes([Fa.T, Xc, Fb]) + Cc - Xc) / (ca.norm_fro(Xc) + 1e-300)
+
+    P = ca.vertcat(ca.horzcat(P_lq, X12), ca.horzcat(X12.T, _sym(X22)))
+    return {
+        "cost_start": fn(
+            "cost_start",
+            ["A", "B", "K_LQ", "K_ML", "Q", "R"],
+            [o.T for o in _cost_terms(A, B, K_lq, K_ml, Q, R)],
+            ["F1", "F2", "C12", "C22"],
+        ),
+        "stein_step2": fn(
+            "stein_step2",
+            ["X", "M1", "M2"],
+            [X1.T, M1n.T, M2n.T, ca.norm_fro(M1n) * ca.norm_fro(M2n)],
+            ["X_next", "M1_next", "M2_next", "indicator"],
+        ),
+        "cost_finish": fn(
+            "cost_finish",
+            ["F1", "F2", "C12", "C22", "X12", "X22", "P_LQ"],
+            [P.T, ca.vertcat(residual(F1, F2, C12, X12), residual(F2, F2, C22, X22))],
+            ["P", "residual"],
+        ),
+    }
+
+
+def _cost_terms(A, B, K_lq, K_ml, Q, R):
+    """The two modes' closed loops and the cost matrix's Stein constant terms."""
+    Phi_lq = A - ca.mtimes(B, K_lq)
+    Phi_ml = A - ca.mtimes(B, K_ml)
+    return Phi_lq, Phi_ml, Q + ca.mtimes([K_lq.T, R, K_ml]), Q + ca.mtimes([K_ml.T, R, K_ml])
+
+
 def build_functions(
     prefix: str = "linalg", block: int = PREDICTION_BLOCK, nx: int = NX, nu: int = NU
 ) -> dict[str, ca.Function]:
@@ -356,10 +421,7 @@ def build_functions(
 
     X1, K1, r1 = dare_sda(A, B, Q, R)
 
-    Phi_lq = A - ca.mtimes(B, K_lq)
-    Phi_ml = A - ca.mtimes(B, K_ml)
-    C12 = Q + ca.mtimes([K_lq.T, R, K_ml])
-    C22 = Q + ca.mtimes([K_ml.T, R, K_ml])
+    Phi_lq, Phi_ml, C12, C22 = _cost_terms(A, B, K_lq, K_ml, Q, R)
     P12, s12 = stein_doubling(Phi_lq, Phi_ml, C12)
     P22, s22 = stein_doubling(Phi_ml, Phi_ml, C22)
     P22 = _sym(P22)

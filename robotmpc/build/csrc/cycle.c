@@ -115,6 +115,40 @@ static int riccati_warm(const double* A, const double* B, const double* Q, const
     return 0;
 }
 
+/* The two-mode cost matrix P (2 NX x 2 NX) into c->Pc and its checks into
+   c->res_c: the generated cost_matrix of robotmpc/model/linalg_symbolic.py
+   (the Python pipeline's) step by step, each Stein doubling stopped once
+   converged instead of always running RMPC_DOUBLING_STEPS (the skipped steps
+   would add terms below roundoff). res_c = [residual, indicator] of P12 and
+   of P22, as the generated function's. Nonzero if a generated step overflowed. */
+static int cost_matrix(RMPC_CONTEXT* c) {
+    double F1[NX * NX], F2[NX * NX], C12[NX * NX], C22[NX * NX], X12[NX * NX], X22[NX * NX];
+    double M1[NX * NX], M2[NX * NX], next[3][NX * NX], ind12 = INFINITY, ind22 = INFINITY, res[2];
+    if (rmpc_cost_start(c->A, c->B, c->K, c->K_ml, c->s.Q, c->s.R, F1, F2, C12, C22)) return 1;
+    memcpy(X12, C12, sizeof X12);
+    memcpy(M1, F1, sizeof M1);
+    memcpy(M2, F2, sizeof M2);
+    for (int k = 0; k < RMPC_DOUBLING_STEPS && !(ind12 <= RMPC_STEIN_EXIT); ++k) {
+        if (rmpc_stein_step2(X12, M1, M2, next[0], next[1], next[2], &ind12)) return 1;
+        memcpy(X12, next[0], sizeof X12);
+        memcpy(M1, next[1], sizeof M1);
+        memcpy(M2, next[2], sizeof M2);
+    }
+    memcpy(X22, C22, sizeof X22);
+    memcpy(M2, F2, sizeof M2);
+    for (int k = 0; k < RMPC_DOUBLING_STEPS && !(ind22 <= RMPC_STEIN_EXIT); ++k) {
+        if (rmpc_stein_step(X22, M2, next[0], next[1], &ind22)) return 1;
+        memcpy(X22, next[0], sizeof X22);
+        memcpy(M2, next[1], sizeof M2);
+    }
+    if (rmpc_cost_finish(F1, F2, C12, C22, X12, X22, c->P, c->Pc, res)) return 1;
+    c->res_c[0] = res[0];
+    c->res_c[1] = ind12;
+    c->res_c[2] = res[1];
+    c->res_c[3] = ind22;
+    return 0;
+}
+
 /* tail = (A - B K) w */
 static void continue_plan(RMPC_CONTEXT* c, const double* w) {
     double Phi[NX * NX];
@@ -260,8 +294,7 @@ static int cycle_body(RMPC_CONTEXT* c, const double* dx, const double* U, const 
     }
     int64_t t_ml = rmpc_now_ns();
     /* cost_matrix: P (2 NX x 2 NX) */
-    if (rmpc_cost_matrix(c->A, c->B, c->K, c->K_ml, c->P, c->s.Q, c->s.R, c->Pc, c->res_c)
-        || !(c->res_c[0] <= c->s.riccati_tol && c->res_c[2] <= c->s.riccati_tol)
+    if (cost_matrix(c) || !(c->res_c[0] <= c->s.riccati_tol && c->res_c[2] <= c->s.riccati_tol)
         || !(c->res_c[1] <= RMPC_CONVERGED && c->res_c[3] <= RMPC_CONVERGED)) {
         r->error = RMPC_ERR_STEIN_NOT_CONVERGED;
         return RMPC_INTERNAL_ERROR;
