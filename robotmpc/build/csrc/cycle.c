@@ -31,6 +31,21 @@ static double quad(const double* M, const double* v, int n) {
     return s;
 }
 
+/* X = F'XF + C by doubling from X = C, M = F (the caller's buffers, both
+   overwritten): steps of the generated stein_step until ||M||^2 <= RMPC_STEIN_EXIT
+   or RMPC_DOUBLING_STEPS are spent. *indicator is the last ||M||^2 (INFINITY if
+   no step ran). Nonzero if a generated step overflowed. */
+static int stein_doubling(double* X, double* M, double* indicator) {
+    double next[2][NX * NX];
+    *indicator = INFINITY;
+    for (int k = 0; k < RMPC_DOUBLING_STEPS && !(*indicator <= RMPC_STEIN_EXIT); ++k) {
+        if (rmpc_stein_step(X, M, next[0], next[1], indicator)) return 1;
+        memcpy(X, next[0], sizeof next[0]);
+        memcpy(M, next[1], sizeof next[1]);
+    }
+    return 0;
+}
+
 /* The stabilising DARE solution P and gain K of (A, B, Q, R): the generated
    doubling algorithm of robotmpc/model/linalg_symbolic.py (dare_sda) step by step,
    stopping once converged instead of always running RMPC_DOUBLING_STEPS
@@ -49,13 +64,8 @@ static int riccati(const double* A, const double* B, const double* Q, const doub
         memcpy(G, next[1], sizeof G);
         memcpy(H, next[2], sizeof H);
     }
-    if (rmpc_newton_start(A, B, Q, R, H, M, X)) return 1;
-    double stein = INFINITY;
-    for (int k = 0; k < RMPC_DOUBLING_STEPS && !(stein <= RMPC_STEIN_EXIT); ++k) {
-        if (rmpc_stein_step(X, M, next[0], next[1], &stein)) return 1;
-        memcpy(X, next[0], sizeof X);
-        memcpy(M, next[1], sizeof M);
-    }
+    double stein;
+    if (rmpc_newton_start(A, B, Q, R, H, M, X) || stein_doubling(X, M, &stein)) return 1;
     if (rmpc_riccati_finish(A, B, Q, R, X, K, P, res)) return 1;
     res[1] = indicator;
     return 0;
@@ -70,15 +80,10 @@ static int stein(const double* F, const double* C, double* X) {
 #if RMPC_DIRECT_STEIN
     return !rmpc_stein_direct(F, C, X);
 #else
-    double M[NX * NX], next[2][NX * NX], indicator = INFINITY;
+    double M[NX * NX], indicator;
     memcpy(X, C, sizeof M);
     memcpy(M, F, sizeof M);
-    for (int k = 0; k < RMPC_DOUBLING_STEPS && !(indicator <= RMPC_STEIN_EXIT); ++k) {
-        if (rmpc_stein_step(X, M, next[0], next[1], &indicator)) return 0;
-        memcpy(X, next[0], sizeof M);
-        memcpy(M, next[1], sizeof M);
-    }
-    return indicator <= RMPC_STEIN_EXIT;
+    return !stein_doubling(X, M, &indicator) && indicator <= RMPC_STEIN_EXIT;
 #endif
 }
 
@@ -123,7 +128,7 @@ static int riccati_warm(const double* A, const double* B, const double* Q, const
    of P22, as the generated function's. Nonzero if a generated step overflowed. */
 static int cost_matrix(RMPC_CONTEXT* c) {
     double F1[NX * NX], F2[NX * NX], C12[NX * NX], C22[NX * NX], X12[NX * NX], X22[NX * NX];
-    double M1[NX * NX], M2[NX * NX], next[3][NX * NX], ind12 = INFINITY, ind22 = INFINITY, res[2];
+    double M1[NX * NX], M2[NX * NX], next[3][NX * NX], ind12 = INFINITY, ind22, res[2];
     if (rmpc_cost_start(c->A, c->B, c->K, c->K_ml, c->s.Q, c->s.R, F1, F2, C12, C22)) return 1;
     memcpy(X12, C12, sizeof X12);
     memcpy(M1, F1, sizeof M1);
@@ -136,11 +141,7 @@ static int cost_matrix(RMPC_CONTEXT* c) {
     }
     memcpy(X22, C22, sizeof X22);
     memcpy(M2, F2, sizeof M2);
-    for (int k = 0; k < RMPC_DOUBLING_STEPS && !(ind22 <= RMPC_STEIN_EXIT); ++k) {
-        if (rmpc_stein_step(X22, M2, next[0], next[1], &ind22)) return 1;
-        memcpy(X22, next[0], sizeof X22);
-        memcpy(M2, next[1], sizeof M2);
-    }
+    if (stein_doubling(X22, M2, &ind22)) return 1;
     if (rmpc_cost_finish(F1, F2, C12, C22, X12, X22, c->P, c->Pc, res)) return 1;
     c->res_c[0] = res[0];
     c->res_c[1] = ind12;
