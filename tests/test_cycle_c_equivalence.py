@@ -149,11 +149,35 @@ def test_a_state_bounded_library_has_no_mpc_peer(arm, bounded_soft):
         CCycle(arm.params, "mpc", cfg, d)
 
 
+def test_lq_with_state_bounds_checks_an_x_nominal_it_is_given_and_needs_none(arm, la, bounded_soft):
+    """LQ reads no window, but the C checks every array it is handed, whole."""
+    cfg, d = bounded_soft
+    for backend in ("python", "c"):
+        ctrl = LQ(cfg, arm=arm, linalg=la, backend=backend, directory=d)
+        assert ctrl.backend == backend
+        x, u = np.array([0.3, 0.1, -0.2, 0.0]), np.array([20.0, 3.0])
+        assert ctrl.compute(np.full(4, 0.1), None, x=x, u_prev=u).u is None
+        X = np.zeros((12, 4))
+        X[11, 3] = 60.0
+        with pytest.raises(ValueError, match=r"^x_nominal is outside its bound"):
+            ctrl.compute(np.full(4, 0.1), np.zeros((12, 2)), x=x, u_prev=u, x_nominal=X)
+
+
 def test_state_bounds_need_the_nominal_states(arm, la, bounded_soft):
     cfg, d = bounded_soft
     c = LMT(cfg, arm=arm, linalg=la, backend="c", directory=d)
-    with pytest.raises(ValueError, match="x_nominal"):
+    twin = LMT(cfg, arm=arm, linalg=la, backend="c", directory=d)
+    X, U = np.zeros((12, 4)), np.tile([80.0, 14.0], (12, 1))
+    first = {"x": np.zeros(4), "u_prev": np.zeros(2), "x_nominal": X}
+    for ctl in (c, twin):
+        ctl.compute(np.full(4, 0.4), U, **first)
+    # A NULL x_nominal the cycle reads: refused by name (RMPC_BAD_MISSING), nothing changed.
+    with pytest.raises(ValueError, match=r"^x_nominal \(12, 4\) is needed when state bounds are configured"):
         c.compute(np.full(4, 0.1), np.zeros((12, 2)), x=np.zeros(4), u_prev=np.zeros(2))
+    a, b = (ctl.compute(np.full(4, 0.3), U, **first) for ctl in (c, twin))
+    assert a.status is b.status and c.backend == "c"
+    np.testing.assert_array_equal(a.du, b.du)
+    assert (a.alpha, a.beta, a.cost) == (b.alpha, b.beta, b.cost)
     X = np.zeros((12, 4))
     X[3, 2] = np.nan
     with pytest.raises(ValueError, match="^x_nominal contains NaN or inf"):

@@ -221,3 +221,54 @@ def test_offset_free_checks_the_measurement_itself_when_the_model_is_given(arm, 
         ctrl.compute(np.full(4, 0.1), U, x=fast, u_prev=np.zeros(2), model=(A_OK, B_OK))
     ok = ctrl.compute(np.full(4, 0.1), U, x=np.array([0.3, 0.5, -0.2, 0.0]), u_prev=np.zeros(2), model=(A_OK, B_OK))
     assert ok.status.value.startswith("optimal")
+
+
+@pytest.mark.parametrize("backend", ["python", "c"])
+@pytest.mark.parametrize("cls", [LM, LMT], ids=["lm", "lmt"])
+def test_a_missing_window_is_refused_by_name_and_changes_nothing(arm, la, cls, backend):
+    """The C refuses a NULL window it reads (RMPC_BAD_MISSING) instead of reading through it."""
+    ctrl = cls(arm=arm, linalg=la, backend=backend)
+    twin = cls(arm=arm, linalg=la, backend=backend)
+    assert ctrl.backend == backend
+    for k, (dx, U, x, u) in enumerate(_good_calls(np.random.default_rng(7), 3)):
+        if k == 1:
+            with pytest.raises(InputError, match=r"^u_nominal \(50, 2\) is needed by " + cls.__name__):
+                ctrl.compute(dx, None, x=x, u_prev=u)
+        _same(ctrl.compute(dx, U, x=x, u_prev=u), twin.compute(dx, U, x=x, u_prev=u), f"call {k}")
+
+
+def test_lq_in_c_takes_a_window_of_lists_as_the_python_pipeline_does(arm, la):
+    """A window that is not a float64 array: converted, checked whole, its first row in the command."""
+    x, u = np.array([0.3, 0.1, -0.2, 0.0]), np.array([20.0, 3.0])
+    rows = [[88.0 - k, 14] for k in range(N)]  # ints and floats, near the limits
+    res = {b: LQ(arm=arm, linalg=la, backend=b).compute(np.full(4, 0.2), rows, x=x, u_prev=u) for b in ("c", "python")}
+    np.testing.assert_allclose(res["c"].u, res["python"].u, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(res["c"].u, np.clip(np.array(rows[0]) + res["python"].du, -U_MAX, U_MAX), atol=1e-9)
+    rows[N - 1][0] = "x"
+    with pytest.raises(InputError, match="^u_nominal"):
+        LQ(arm=arm, linalg=la, backend="c").compute(np.full(4, 0.2), rows, x=x, u_prev=u)
+
+
+@pytest.mark.parametrize("horizon", [12, 80])
+def test_lq_in_c_with_another_horizon_checks_the_window_of_that_horizon(arm, la, horizon):
+    """LQ's C library has the default layout (N = 50) whatever config.horizon is:
+    a window of the config's length is checked whole all the same, and never
+    read past its end."""
+    cfg = ControllerConfig(horizon=horizon)
+    x, u = np.array([0.3, 0.1, -0.2, 0.0]), np.array([20.0, 3.0])
+    U = np.tile([89.0, 14.5], (horizon, 1))
+    c, py = LQ(cfg, arm=arm, linalg=la, backend="c"), LQ(cfg, arm=arm, linalg=la, backend="python")
+    assert c.backend == "c"
+    np.testing.assert_allclose(
+        c.compute(np.full(4, 0.2), U, x=x, u_prev=u).u, py.compute(np.full(4, 0.2), U, x=x, u_prev=u).u, atol=1e-9
+    )
+    bad = U.copy()
+    bad[horizon - 1, 1] = np.nan
+    with pytest.raises(InputError, match="^u_nominal contains NaN or inf"):
+        c.compute(np.full(4, 0.2), bad, x=x, u_prev=u)
+    X = np.zeros((horizon, 4))
+    X[horizon - 1, 0] = 10.0
+    with pytest.raises(InputError, match="^x_nominal is outside its bound"):
+        c.compute(np.full(4, 0.2), U, x=x, u_prev=u, x_nominal=X)
+    with pytest.raises(InputError, match=rf"^u_nominal must have shape \({horizon}, 2\)"):
+        c.compute(np.full(4, 0.2), U[:-1], x=x, u_prev=u)

@@ -95,7 +95,12 @@ typedef enum {
 } rmpc_error;
 
 /* Why an argument was refused (result.bad_reason on RMPC_BAD_INPUT). */
-typedef enum { RMPC_BAD_NONE = 0, RMPC_BAD_NOT_FINITE = 1, RMPC_BAD_OUT_OF_BOUNDS = 2 } rmpc_bad_reason;
+typedef enum {
+    RMPC_BAD_NONE = 0,          /* not refused; or a NULL context or result */
+    RMPC_BAD_NOT_FINITE = 1,
+    RMPC_BAD_OUT_OF_BOUNDS = 2,
+    RMPC_BAD_MISSING = 3        /* NULL where the cycle reads it: u_nominal (LM, LMT), x_nominal (state bounds) */
+} rmpc_bad_reason;
 
 /* The controller a context runs. */
 typedef enum { RMPC_LQ = 0, RMPC_LM = 1, RMPC_LMT = 2, RMPC_MPC = 3 /* the full-MPC peer (no state bounds) */
@@ -176,7 +181,7 @@ def result_fields(nx: int, nu: int) -> list:
             "double",
             nu,
             "clip(U_N,k + du, -u_max, u_max) [N m], the torque the command implies (LQ: NaN "
-            "unless U is given, finite and inside torque_bound)",
+            "when u_nominal is NULL)",
         ),
         ("alpha", "double", 1, "interpolation weights (LQ: 0, 0; LM: beta = 0)"),
         ("beta", "double", 1, ""),
@@ -256,6 +261,9 @@ void {prefix}_reset({prefix}_context* context);
  *   u_prev    (NU)      the torque applied over the last period, u_{{k-1}}
  *   u_nominal (N x NU)  U_N,k .. U_N,k+N-1 (LM, LMT; LQ: may be NULL)
  *   x_nominal (N x NX)  x_N,k+1 .. x_N,k+N (with state bounds; else may be NULL)
+ *   An array given is checked whole, read or not (LQ reads u_nominal's
+ *   first row only; x_nominal is read only with state bounds); a NULL one
+ *   the cycle reads is refused (RMPC_BAD_MISSING).
  *   result              written on every return
  */
 int {prefix}_cycle({prefix}_context* context, const double* dx, const double* x, const double* u_prev,

@@ -359,26 +359,23 @@ class Controller:
             |q| <= 3 pi rad, |dq| <= 50 rad/s per state entry, twice that
             for ``dx``, torques <= 1e4 N m, model entries <= 1e6).
         """
+        if self._cycle is not None:  # the C checks every array given, whole (csrc/entry.c: check_window)
+            return self._compute_c(dx, u_nominal, x, u_prev, model, x_nominal)
         c = self.config
         if u_nominal is not None and self.name == "lq":
             # LQ reads only the first row, but a window it is handed is checked
             # whole, as LM, LMT and the MPC check theirs.
             u_nominal = _vector("u_nominal", u_nominal, (c.horizon, self.nu), TORQUE_BOUND)
-        if x_nominal is not None and not c.has_state_bounds:
-            # Not read without state bounds, but an input given is an input checked.
+        if x_nominal is not None and (self.name == "lq" or not c.has_state_bounds):
+            # Not read (LQ, or no state bounds), but an input given is an input checked.
             x_nominal = _vector("x_nominal", x_nominal, (c.horizon, self.nx), self._state_bound)
-        if self._cycle is not None:
-            res = self._compute_c(dx, u_nominal, x, u_prev, model, x_nominal)
-        else:
-            res = self._compute_python(dx, u_nominal, x, u_prev, model, x_nominal)
-        return self._with_command(res, u_nominal)
+        return self._with_command(self._compute_python(dx, u_nominal, x, u_prev, model, x_nominal), u_nominal)
 
     def _with_command(self, res: ControlResult, u_nominal) -> ControlResult:
-        """``res`` with ``u``, the clipped total torque (on Python floats:
-        numpy's clip costs microseconds for two numbers). LM, LMT and the MPC
-        checked the whole window already; LQ, which ignores it, checks its
-        first row here."""
-        if u_nominal is None or res.u is not None:  # None, or the C cycle clipped it already
+        """``res`` of the Python pipeline with ``u``, the clipped total torque
+        (on Python floats: numpy's clip costs microseconds for two numbers);
+        the window was checked whole already. The C cycle clips its own."""
+        if u_nominal is None:
             return res
         row = u_nominal[0].tolist() if type(u_nominal) is np.ndarray else [float(v) for v in u_nominal[0]]
         u = np.array([min(max(r + d, -m), m) for r, d, m in zip(row, res.du.tolist(), self._u_max)])

@@ -56,7 +56,7 @@ ERRORS = {
     18: "deadline_us must be finite and >= 150, deadline_clock 0 or 1",
     20: "out of memory",
 }
-BAD_NOT_FINITE, BAD_OUT_OF_BOUNDS = 1, 2  # rmpc_bad_reason
+BAD_NOT_FINITE, BAD_OUT_OF_BOUNDS, BAD_MISSING = 1, 2, 3  # rmpc_bad_reason
 STATUSES = [
     ControlStatus.OPTIMAL_UNCONSTRAINED,
     ControlStatus.OPTIMAL_CONSTRAINED,
@@ -209,35 +209,37 @@ class CCycle:
         # Preallocated buffers and their addresses: one copy in, one call.
         self._dx, self._x, self._u_prev = np.zeros(nx), np.zeros(nx), np.zeros(nu)
         self._A, self._B = np.zeros((nx, nx)), np.zeros((nx, nu))
-        self._U = np.zeros((config.horizon, nu))
-        self._X = np.zeros((config.horizon, nx))
+        # The windows as the library's horizon sizes them. LQ's library has the
+        # default layout whatever config.horizon says (LQ reads no horizon):
+        # a window of another length is checked here, and only its first row
+        # (the command's total torque) goes to the C, the rest zeros.
+        self._U = np.zeros((lay["horizon"], nu))
+        self._X = np.zeros((lay["horizon"], nx))
+        self._window_in_python = controller == "lq" and config.horizon != lay["horizon"]
         self._tail_buf = np.zeros(nx)
         self._warm_buf = np.zeros((nx, nx))
         self._result = Result()
         self._du = np.ctypeslib.as_array(self._result.du)  # a view of the result's du
         self._u = np.ctypeslib.as_array(self._result.u)  # and of the clipped torque it implies
         r = ctypes.addressof(self._result)
-        self._args = [
-            ctx.value,
-            self._dx.ctypes.data,
-            self._x.ctypes.data,
-            self._u_prev.ctypes.data,
-            self._U.ctypes.data,
-            self._X.ctypes.data,
-            r,
-        ]
-        self._model_args = [
-            ctx.value,
-            self._dx.ctypes.data,
-            self._A.ctypes.data,
-            self._B.ctypes.data,
-            self._U.ctypes.data,
-            self._X.ctypes.data,
-            r,
-        ]
+        # The call's arguments, one tuple per (u_nominal given, x_nominal given):
+        # a window not given is passed as NULL, which the C refuses where it
+        # reads it (RMPC_BAD_MISSING) and allows elsewhere.
+        front = (ctx.value, self._dx.ctypes.data)
+        ends = {
+            (u_given, x_given): (
+                self._U.ctypes.data if u_given else None,
+                self._X.ctypes.data if x_given else None,
+                r,
+            )
+            for u_given in (False, True)
+            for x_given in (False, True)
+        }
+        linearised = (self._x.ctypes.data, self._u_prev.ctypes.data)
+        given = (self._A.ctypes.data, self._B.ctypes.data)
+        self._args = {k: front + linearised + end for k, end in ends.items()}
+        self._model_args = {k: front + given + end for k, end in ends.items()}
         self._solver_names: dict[tuple, str] = {}
-        self._uses_window = controller != "lq"
-        self._uses_states = controller != "lq" and config.has_state_bounds
 
     def __del__(self):
         ctx = getattr(self, "_ctx", None)
@@ -290,30 +292,21 @@ class CCycle:
         # Kinds and shapes by the contract; finiteness and magnitudes by the C.
         buf[...] = contract.real_array(name, value, buf.shape)
 
-    def _window(self, u_nominal, x_nominal) -> None:
-        if not self._uses_window:
-            # LQ ignores the window, but its first row gives the command's
-            # total torque (result.u, checked by the C: NaN when not valid).
-            if u_nominal is None:
-                self._U[0] = np.nan
-            elif (
-                type(u_nominal) is np.ndarray
-                and u_nominal.dtype is _F64
-                and u_nominal.ndim == 2
-                and u_nominal.shape[1] == self.nu
-            ):
-                self._U[0] = u_nominal[0]
-            else:
-                self._U[0] = np.nan  # the Python side checks it (Controller._with_command)
-            return
-        if self._uses_window:
-            if u_nominal is None:
-                raise InputError("u_nominal", f"({self.horizon}, {self.nu}) is needed by {self.controller.upper()}")
+    def _window(self, u_nominal, x_nominal) -> tuple[bool, bool]:
+        """The window loaded, and which of its arrays were given (the C checks
+        each one given whole, and refuses a missing one it reads)."""
+        if self._window_in_python:
+            if u_nominal is not None:
+                shape = (self.horizon, self.nu)
+                self._U[0] = contract.real_array("u_nominal", u_nominal, shape, self._bounds["u_nominal"])[0]
+            if x_nominal is not None:
+                contract.real_array("x_nominal", x_nominal, (self.horizon, self.nx), self._bounds["x_nominal"])
+            return u_nominal is not None, False
+        if u_nominal is not None:
             self._load("u_nominal", self._U, u_nominal)
-        if self._uses_states:
-            if x_nominal is None:
-                raise InputError("x_nominal", f"({self.horizon}, {self.nx}) is needed when state bounds are configured")
+        if x_nominal is not None:
             self._load("x_nominal", self._X, x_nominal)
+        return u_nominal is not None, x_nominal is not None
 
     def cycle(self, dx, x, u_prev, u_nominal=None, x_nominal=None) -> ControlResult:
         """One C cycle linearised at (x, u_prev) (shapes as `Controller.compute`);
@@ -321,16 +314,14 @@ class CCycle:
         self._load("dx", self._dx, dx)
         self._load("x", self._x, x)
         self._load("u_prev", self._u_prev, u_prev)
-        self._window(u_nominal, x_nominal)
-        return self._answer(self._cycle(*self._args))
+        return self._answer(self._cycle(*self._args[self._window(u_nominal, x_nominal)]))
 
     def cycle_model(self, dx, A, B, u_nominal=None, x_nominal=None) -> ControlResult:
-        """One C cycle on the given discrete model (A (4, 4), B (4, 2))."""
+        """One C cycle on the given discrete model (A (nx, nx), B (nx, nu))."""
         self._load("dx", self._dx, dx)
         self._load("A", self._A, A)
         self._load("B", self._B, B)
-        self._window(u_nominal, x_nominal)
-        return self._answer(self._cycle_model(*self._model_args))
+        return self._answer(self._cycle_model(*self._model_args[self._window(u_nominal, x_nominal)]))
 
     def _answer(self, code: int) -> ControlResult:
         r = self._result
@@ -377,6 +368,10 @@ class CCycle:
             contract.real_array(name, buf, buf.shape, self._bounds[name])  # raises, naming the element and bound
         if r.bad_reason == BAD_NOT_FINITE:
             raise InputError(name, "contains NaN or inf")
+        if r.bad_reason == BAD_MISSING and name == "u_nominal":
+            raise InputError(name, f"({self.horizon}, {self.nu}) is needed by {self.controller.upper()}")
+        if r.bad_reason == BAD_MISSING and name == "x_nominal":
+            raise InputError(name, f"({self.horizon}, {self.nx}) is needed when state bounds are configured")
         raise InputError(name, "was refused by the C cycle")
 
     def _solver_name(self, solver_status: int, soft_status: int, kept: int, unconstrained: bool) -> str:

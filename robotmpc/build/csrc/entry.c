@@ -37,21 +37,27 @@ static void begin(rmpc_result* r) {
     r->bad_index = -1;
 }
 
+/* The horizon window: each array given is checked whole, read or not (LQ
+   reads only U's first row; X is read only with state bounds). NULL stands
+   for "not given": allowed where the cycle does not read it, refused where
+   it does (LM and LMT need U, state bounds need X). */
 static int check_window(const RMPC_CONTEXT* c, const double* U, const double* X, rmpc_result* r) {
-    if (c->s.controller == RMPC_LQ) return RMPC_OK; /* LQ ignores the horizon */
-    int code = check(U, N * NU, &c->s.torque_bound, 1, RMPC_ARG_U_NOMINAL, r);
-    if (!code && RMPC_SB) code = check(X, N * NX, c->s.state_bound, NX, RMPC_ARG_X_NOMINAL, r);
-    return code;
+    const int lq = c->s.controller == RMPC_LQ;
+    int code = RMPC_OK;
+    if (U) code = check(U, N * NU, &c->s.torque_bound, 1, RMPC_ARG_U_NOMINAL, r);
+    else if (!lq) code = refuse(RMPC_ARG_U_NOMINAL, RMPC_BAD_MISSING, -1, r);
+    if (code) return code;
+    if (X) return check(X, N * NX, c->s.state_bound, NX, RMPC_ARG_X_NOMINAL, r);
+    if (RMPC_SB && !lq) return refuse(RMPC_ARG_X_NOMINAL, RMPC_BAD_MISSING, -1, r);
+    return RMPC_OK;
 }
 
 /* The total torque the command implies, clip(U_N,k + du) (result.u), on a
-   valid command; NaN when U is not given or not valid (LQ ignores it). */
+   valid command; NaN when U is not given (check_window checked it if given). */
 static int with_command(const RMPC_CONTEXT* c, const double* U, int code, rmpc_result* r) {
     if (code != RMPC_OK && code != RMPC_RECOVERED) return code;
-    int ok = U != NULL;
-    for (int j = 0; ok && j < NU; ++j) ok = isfinite(U[j]) && fabs(U[j]) <= c->s.torque_bound;
     for (int j = 0; j < NU; ++j) {
-        const double v = ok ? U[j] + r->du[j] : NAN, m = c->s.u_max[j];
+        const double v = U ? U[j] + r->du[j] : NAN, m = c->s.u_max[j];
         r->u[j] = v < -m ? -m : (v > m ? m : v);
     }
     return code;
