@@ -4,8 +4,9 @@ describe  -> what a cycle library is specialised on (`cycle_parameters`): the
              arm, and the controller *layout* (horizon N, state bounds on or
              off, the infeasibility policy, OSQP's settings); the CasADi
              functions of the arm (``linearize``) and of the controllers'
-             linear algebra (the Riccati and cost-matrix solves in steps, ``prediction``,
-             ``lq_prediction``: the same descriptions as the arm and linalg
+             linear algebra (the Riccati and cost-matrix solves in steps, and
+             ``lq_prediction``, one mode's plan, from which the cycle makes
+             every column's: the same descriptions as the arm and linalg
              libraries); the (alpha, beta) QPs of LM and LMT as OSQP's own
              embedded C (`robotmpc.build.qp_codegen.generate_qp`, matrices
              updatable, one prefix per instance)
@@ -219,11 +220,6 @@ def _layout_header(prefix: str, lay: dict, c: ControllerConfig, sizes: dict, rol
             "const double* X22, const double* P_LQ, double* P, double* residual",
         ),
         (
-            "prediction",
-            "const double* A, const double* B, const double* K_LQ, const double* K_ML, "
-            "const double* V, double* DU, double* DX, double* V_next",
-        ),
-        (
             "lq_prediction",
             "const double* A, const double* B, const double* K_LQ, const double* w, "
             "double* DU, double* DX, double* w_next",
@@ -374,7 +370,7 @@ def build_cycle(
         "linearize": arm_fns["linearize"],
         **linalg_symbolic.build_riccati_steps(prefix, nx, nu),
         **linalg_symbolic.cost_steps(prefix, nx, nu),
-        **{k: la_fns[k] for k in ("prediction", "lq_prediction")},
+        "lq_prediction": la_fns["lq_prediction"],
     }
     sizes = {
         "nx": int(functions["linearize"].sparsity_in(0).numel()),

@@ -163,6 +163,57 @@ static void continue_plan(RMPC_CONTEXT* c, const double* w) {
     c->has_tail = 1;
 }
 
+/* One mode's plan from v over the prediction: du_i = -K Phi^i v and
+   x_i = Phi^i v (Phi = A - B K), i = 0..PRED-1, by the generated
+   lq_prediction block by block. Nonzero if a value is not finite. */
+static int mode_plan(const RMPC_CONTEXT* c, const double* K, const double* v, double* du, double* x) {
+    double w[NX], wn[NX];
+    memcpy(w, v, sizeof w);
+    for (int b = 0; b < NBLOCKS; ++b) {
+        if (rmpc_lq_prediction(c->A, c->B, K, w, du + b * NU * RMPC_BLOCK, x + b * NX * RMPC_BLOCK, wn)) return 1;
+        memcpy(w, wn, sizeof w);
+    }
+    return 0;
+}
+
+/* The predicted inputs and states of the three columns of V = [s0, S]
+   (DU, DX: row k, column j at [k * 3 + j]), from the plans of the distinct
+   mode vectors only, since the two-mode prediction is linear and
+   block-diagonal ([w; z] -> Phi_LQ^i w, Phi_ML^i z): s0 = [dx; 0] is the LQ
+   plan the check already made; LM's alpha column [-dx; dx] and LMT's beta
+   column are minus it plus the ML plan of dx; LMT's alpha column
+   [t - dx; dx - t] is the LQ plan of t - dx plus the ML plan of dx - t (zero
+   without a tail, t = dx). Three single plans (LM: one) where the three
+   columns in both modes would be six; the same sums, term by term, as the
+   Python pipeline's generated `prediction` of V (LM reads columns 0 and 1
+   only). Nonzero if not finite. */
+static int column_plans(RMPC_CONTEXT* c, const double* dx) {
+    if (mode_plan(c, c->K_ml, dx, c->du_m, c->dx_m)) return 1;
+    const int alpha_void = c->n == 2 && !c->has_tail;
+    if (c->n == 2 && !alpha_void) {
+        double d[NX], e[NX];
+        for (int k = 0; k < NX; ++k) {
+            d[k] = c->tail[k] - dx[k];
+            e[k] = dx[k] - c->tail[k];
+        }
+        if (mode_plan(c, c->K, d, c->du_a, c->dx_a) || mode_plan(c, c->K_ml, e, c->du_b, c->dx_b)) return 1;
+    }
+    const int last = c->n; /* the column of -LQ(dx) + ML(dx): LM's alpha, LMT's beta */
+    for (int k = 0; k < NU * PRED; ++k) {
+        double* row = c->DU + k * 3;
+        row[0] = c->du_lq[k];
+        row[last] = -c->du_lq[k] + c->du_m[k];
+        if (c->n == 2) row[1] = alpha_void ? 0.0 : c->du_a[k] + c->du_b[k];
+    }
+    for (int k = 0; k < NX * PRED; ++k) {
+        double* row = c->DX + k * 3;
+        row[0] = c->dx_lq[k];
+        row[last] = -c->dx_lq[k] + c->dx_m[k];
+        if (c->n == 2) row[1] = alpha_void ? 0.0 : c->dx_a[k] + c->dx_b[k];
+    }
+    return 0;
+}
+
 /* The interpolation columns V = [s0, S]: [w; z] = s0 + S theta. */
 static void columns(RMPC_CONTEXT* c, const double* dx) {
     double* V = c->V;
@@ -259,14 +310,9 @@ static int cycle_body(RMPC_CONTEXT* c, const double* dx, const double* U, const 
     (void)X;
 #endif
     /* The LQ plan first: the unconstrained optimum, the answer when it meets every row. */
-    memcpy(c->w, dx, sizeof c->w);
-    for (int b = 0; b < NBLOCKS; ++b) {
-        if (rmpc_lq_prediction(c->A, c->B, c->K, c->w, c->du_lq + b * NU * RMPC_BLOCK, c->dx_lq + b * NX * RMPC_BLOCK,
-                               c->wn)) {
-            r->error = RMPC_ERR_PREDICTION_NOT_FINITE;
-            return RMPC_INTERNAL_ERROR;
-        }
-        memcpy(c->w, c->wn, sizeof c->w);
+    if (mode_plan(c, c->K, dx, c->du_lq, c->dx_lq)) {
+        r->error = RMPC_ERR_PREDICTION_NOT_FINITE;
+        return RMPC_INTERNAL_ERROR;
     }
     int feasible = 1;
     for (int k = 0; k < NU * N && feasible; ++k)
@@ -303,14 +349,9 @@ static int cycle_body(RMPC_CONTEXT* c, const double* dx, const double* U, const 
     int64_t t3 = rmpc_now_ns();
     /* constraints: the rows, linear in theta */
     columns(c, dx);
-    memcpy(c->Vw, c->V, sizeof c->V);
-    for (int b = 0; b < NBLOCKS; ++b) {
-        if (rmpc_prediction(c->A, c->B, c->K, c->K_ml, c->Vw, c->DU + b * NU * RMPC_BLOCK * 3,
-                            c->DX + b * NX * RMPC_BLOCK * 3, c->Vn)) {
-            r->error = RMPC_ERR_PREDICTION_NOT_FINITE;
-            return RMPC_INTERNAL_ERROR;
-        }
-        memcpy(c->Vw, c->Vn, sizeof c->Vw);
+    if (column_plans(c, dx)) {
+        r->error = RMPC_ERR_PREDICTION_NOT_FINITE;
+        return RMPC_INTERNAL_ERROR;
     }
     for (int k = 0; k < NU * N; ++k) {
         const double off = c->DU[k * 3];

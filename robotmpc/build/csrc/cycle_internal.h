@@ -44,9 +44,12 @@ RMPC_CONTEXT {
     double K[NU * NX], P[NX * NX], res[2];
     double K_ml[NU * NX], P_ml[NX * NX], res_ml[2];
     double Pc[NV2 * NV2], res_c[4];
-    double V[NV2 * 3], Vw[NV2 * 3], Vn[NV2 * 3];
+    double V[NV2 * 3];
     double DU[NU * PRED * 3], DX[NX * PRED * 3];
-    double du_lq[NU * PRED], dx_lq[NX * PRED], w[NX], wn[NX];
+    /* the single-mode plans the columns are made of (cycle.c: column_plans):
+       LQ of dx, ML of dx, LQ of t - dx, ML of dx - t */
+    double du_lq[NU * PRED], dx_lq[NX * PRED], du_m[NU * PRED], dx_m[NX * PRED];
+    double du_a[NU * PRED], dx_a[NX * PRED], du_b[NU * PRED], dx_b[NX * PRED];
     double lo_raw[ROWS], hi_raw[ROWS], lo[ROWS], hi[ROWS], G[ROWS * 2];
     double Gq[ROWS * 2], loq[ROWS], hiq[ROWS];
     unsigned char live[ROWS]; /* 1: the row can bind somewhere on the simplex */
