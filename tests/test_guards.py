@@ -355,3 +355,22 @@ def test_manifest_records_what_was_built(arm):
 def test_params_type_checked():
     with pytest.raises(TypeError):
         Arm(params={"m1": 5.0})
+
+
+def test_every_c_file_a_cycle_library_compiles_is_in_its_description_hash(tmp_path, monkeypatch):
+    """A C file of csrc/ left out of the hash would let a stale cycle library load after it changed."""
+    from robotmpc.build import description
+    from robotmpc.build.cycle_codegen import CSRC, cycle_parameters
+
+    copy = tmp_path / "robotmpc"
+    shutil.copytree(description.PACKAGE_ROOT, copy, ignore=shutil.ignore_patterns("__pycache__"))
+    monkeypatch.setattr(description, "PACKAGE_ROOT", copy)
+    parameters = cycle_parameters(ArmParams())
+    before = description.description_hash("cycle", parameters)
+    for name in CSRC:
+        path = copy / "build" / "csrc" / name
+        original = path.read_bytes()
+        path.write_bytes(original + b"\n/* edited */\n")
+        assert description.description_hash("cycle", parameters) != before, name
+        path.write_bytes(original)
+    assert description.description_hash("cycle", parameters) == before

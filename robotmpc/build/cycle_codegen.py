@@ -51,6 +51,7 @@ CSRC = {
     "cycle_internal.h": "{prefix}_cycle_internal.h",
     "context.c": "{prefix}_context.c",
     "cycle.c": "{prefix}_cycle.c",
+    "gains.c": "{prefix}_gains.c",
     "entry.c": "{prefix}_entry.c",
     "answer.c": "{prefix}_answer.c",
     "mpc.c": "{prefix}_mpc.c",

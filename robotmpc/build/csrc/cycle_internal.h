@@ -103,6 +103,14 @@ RMPC_HIDDEN int RMPC_FN(qp_solve)(RMPC_CONTEXT* c, int q, int* status);
 RMPC_HIDDEN void RMPC_FN(infeasible)(RMPC_CONTEXT* c, int compact, double* th, rmpc_result* r);
 RMPC_HIDDEN int RMPC_FN(accept)(RMPC_CONTEXT* c, int q, int compact, int finite, int status, double* th,
                                 rmpc_result* r);
+/* gains.c: the stabilising DARE solution (cold, bounded doubling steps), the
+ * LQ gain warm from the last P (the Newton steps taken, 0: go cold), the
+ * two-mode cost matrix into c->Pc and c->res_c. */
+RMPC_HIDDEN int RMPC_FN(riccati)(const double* A, const double* B, const double* Q, const double* R, double* K,
+                                 double* P, double* res);
+RMPC_HIDDEN int RMPC_FN(riccati_warm)(const double* A, const double* B, const double* Q, const double* R,
+                                      const double* P_prev, double* K_out, double* P_out);
+RMPC_HIDDEN int RMPC_FN(cost_matrix)(RMPC_CONTEXT* c);
 /* cycle.c: the cycle once its inputs are checked (entry.c) and, from (x, u_prev), linearised. */
 RMPC_HIDDEN int RMPC_FN(finish)(RMPC_CONTEXT* c, const double* dx, const double* U, const double* X, rmpc_result* r,
                                 int64_t t0, int64_t t1);
