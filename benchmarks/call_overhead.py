@@ -1,40 +1,52 @@
 """Where the Python call of the C cycle spends its time, piece by piece.
 
-Usage: python benchmarks/call_overhead.py [--number 100000]
+Usage: python benchmarks/call_overhead.py [--number 20000]
 
-Times (timeit, microseconds per call, one LMT controller on the C backend at
-a fixed, feasible point) the whole `compute`, the foreign call alone, and
-the Python pieces around it: loading one input array, the horizon window,
-building the result (`fast_result`, `fast_times`; the dataclass constructors
-beside them for comparison), reading the C result.
+For one LMT and one LQ controller on the C backend at a fixed, feasible
+point, times every piece once per round, interleaved round after round (so
+that the machine's load hits all alike), and prints each piece's median
+over ``--number`` rounds in microseconds:
+
+* `Controller.compute` with the horizon window and ``x_nominal`` (what a
+  closed loop hands it), and with the window only;
+* the wrapper's own call, `CCycle.cycle` (inputs loaded, the C called, the
+  result read);
+* the foreign call alone;
+* the Python pieces around it: loading one input array, the window,
+  reading the C result, building the result (`fast_result`, `fast_times`;
+  the dataclass constructors beside them for comparison).
+
+The ratio of the first row to the wrapper's call is the cost of what
+`compute` adds around the C cycle.
 """
 
 from __future__ import annotations
 
 import argparse
+import gc
 import sys
-import timeit
+import time
 
 import numpy as np
 
 from robotmpc import Arm
-from robotmpc.control import LMT
+from robotmpc.control import LMT, LQ
 from robotmpc.control.result import ControlResult, ControlStatus, PhaseTimes, fast_result, fast_times
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--number", type=int, default=100000, help="calls per piece")
-    args = ap.parse_args(argv)
-    ctrl = LMT(arm=Arm(), backend="c")
+def pieces(ctrl) -> dict:
     cy = ctrl._cycle
+    # The foreign call's arguments (one tuple per window given; a list before the C checked the window).
+    raw = cy._args[(True, True)] if isinstance(cy._args, dict) else cy._args
     x, u, dx = np.array([0.3, 0.1, -0.4, 0.2]), np.array([30.0, 5.0]), np.array([0.001, 0.01, -0.001, 0.01])
     U, X = np.tile([30.0, 5.0], (50, 1)), np.zeros((50, 4))
-    pieces = {
-        "compute (all of it)": lambda: ctrl.compute(dx, U, x=x, u_prev=u, x_nominal=X),
-        "the foreign call alone": lambda: cy._cycle(*cy._args),
+    return {
+        "compute, window and x_nominal": lambda: ctrl.compute(dx, U, x=x, u_prev=u, x_nominal=X),
+        "compute, window only": lambda: ctrl.compute(dx, U, x=x, u_prev=u),
+        "CCycle.cycle (the wrapper's call)": lambda: cy.cycle(dx, x, u, U, X),
+        "the foreign call alone": lambda: cy._cycle(*raw),
         "loading one input array": lambda: cy._load("dx", cy._dx, dx),
-        "loading the U_N window": lambda: cy._window(U, X),
+        "loading the window": lambda: cy._window(U, X),
         "reading the C result": lambda: cy._answer(0),
         "  of which fast_result(...)": lambda: fast_result(
             dx, 0.0, 0.0, ControlStatus.OPTIMAL_CONSTRAINED, 1.0, 0.0, "s", 3, None
@@ -45,11 +57,34 @@ def main(argv: list[str] | None = None) -> int:
         ),
         "(PhaseTimes(...) instead)": lambda: PhaseTimes(1, 2, 3, 4, 5),
     }
-    for f in pieces.values():  # warm
-        f()
-    print(f"{'piece':<34} {'us per call':>12}")
-    for name, f in pieces.items():
-        print(f"{name:<34} {timeit.timeit(f, number=args.number) / args.number * 1e6:>12.3f}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--number", type=int, default=20000, help="rounds (one call of every piece each)")
+    args = ap.parse_args(argv)
+    arm = Arm()
+    clock = time.perf_counter_ns
+    for cls in (LMT, LQ):
+        todo = pieces(cls(arm=arm, backend="c"))
+        times = {name: np.empty(args.number) for name in todo}
+        for f in todo.values():  # warm
+            f()
+        gc.disable()
+        try:
+            for k in range(args.number):
+                for name, f in todo.items():
+                    t = clock()
+                    f()
+                    times[name][k] = clock() - t
+        finally:
+            gc.enable()
+        med = {name: float(np.median(v)) / 1e3 for name, v in times.items()}
+        print(f"{cls.__name__}: {'piece':<34} {'us per call (median)':>20}")
+        for name, v in med.items():
+            print(f"     {name:<34} {v:>20.3f}")
+        ratio = med["compute, window and x_nominal"] / med["CCycle.cycle (the wrapper's call)"]
+        print(f"     compute (window and x_nominal) / the wrapper's call: {ratio:.2f}")
     return 0
 
 
