@@ -354,6 +354,8 @@ def build_cycle(
     from .qp_codegen import generate_qp, remove_empty_osqp_dirs
 
     params = params or ArmParams()
+    if config is not None and config.policy is InfeasibilityPolicy.ROLLOUT:
+        raise ValueError("the rollout policy has no C cycle yet: its controllers run the Python pipeline")
     if isinstance(params, Robot):
         from ..model.robot_functions import build_functions
     else:

@@ -23,6 +23,7 @@ from ..model.params import ArmParams
 from ..problem.config import ControllerConfig, InfeasibilityPolicy
 from ..problem.layout import QP_ROW_SLOTS
 from ..problem.qp import SimplexQP
+from . import rollout
 from .cycle_c import CONTROLLER_IDS, ERR_RICCATI, ERR_STEIN, CCycle, CycleError
 from .linalg import CycleLinearAlgebra, not_converged
 from .result import ControlResult, ControlStatus
@@ -214,6 +215,8 @@ class Controller:
             1: np.array([[0.0], [1.0]]),
             2: np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]),
         }[self.n_params]
+        # The rollout policy's candidates (robotmpc.control.rollout): the vertices, then a 0.1 grid.
+        self._grid = rollout.simplex_grid(self.n_params) if self.n_params else None
         self.reset()
 
     def reset(self) -> None:

@@ -19,10 +19,12 @@ import numpy as np
 import osqp
 
 from ..build.cycle_header import ARRAYS, result_fields, settings_fields
+from ..build.errors import NotBuiltError
 from ..build.locate import load_or_build
 from ..model import contract
 from ..model.contract import InputError
 from ..model.params import ArmParams
+from ..problem.config import InfeasibilityPolicy
 from .result import GAINS_PATHS, ControlResult, ControlStatus, fast_result, fast_times
 
 # rmpc_code, rmpc_arg, rmpc_error, rmpc_status (the C header's enums)
@@ -131,6 +133,8 @@ class CCycle:
 
         if controller not in CONTROLLER_IDS:
             raise ValueError(f"controller must be one of {sorted(CONTROLLER_IDS)}, got {controller!r}")
+        if config.policy is InfeasibilityPolicy.ROLLOUT:
+            raise NotBuiltError("the rollout policy has no C cycle yet (the Python pipeline runs it)")
         prefix = cycle_prefix(params, config, controller)
         parameters = cycle_parameters(params, config, controller)
         # First-use builds cover the layouts `robotmpc codegen` builds (the paper's, with either

@@ -31,8 +31,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..problem.config import InfeasibilityPolicy
 from ..problem.layout import DEADLINE_RESERVE_NS, TIE_REL, TIE_VIOL
 from ..problem.qp import MIN_ITER, QPSolution, Status
+from . import rollout
 from .base import Controller, _clock
 from .result import ControlResult, ControlStatus, PhaseTimes
 
@@ -205,6 +207,7 @@ class _Interpolating(Controller):
         live = ~((vmin >= lo) & (vmax <= hi))
         self._qp_data = (H, f) + self._live_rows(G, lo, hi, live)
         self._soft_note = ""
+        self._cycle_model = (A, B, P_lq, dx, rows_u)
         if (vmax < lo).any() or (vmin > hi).any():
             sol = None
             theta, status = self._infeasible(violation, cost), ControlStatus.INFEASIBLE_RECOVERED
@@ -332,6 +335,20 @@ class _Interpolating(Controller):
             return True, G_q, lo_q, hi_q
         return False, G, np.where(live, lo, -np.inf), np.where(live, hi, np.inf)
 
+    def _rollout(self, vertex):
+        """ROLLOUT: the candidate of `rollout.simplex_grid` whose input plan,
+        clipped and rolled out on this cycle's model, costs least
+        (`rollout.rollout_costs`); ``vertex`` (saturate's) if no cost is finite."""
+        A, B, P_lq, dx, rows_u = self._cycle_model
+        c = self.config
+        N, nu = c.horizon, self.nu
+        cand = self._grid
+        plans = (self._c[:rows_u] + cand @ self._G[:rows_u].T).reshape(len(cand), N, nu)
+        lo, hi = self._lo[:rows_u].reshape(N, nu), self._hi[:rows_u].reshape(N, nu)
+        k = rollout.rank(rollout.rollout_costs(A, B, c.Q, c.R, P_lq, dx, plans, lo, hi))
+        self._soft_note = "; rollout" if k >= 0 else "; rollout: no finite cost, pure candidate kept"
+        return cand[k].copy() if k >= 0 else vertex
+
     def _infeasible(self, violation, cost):
         """The configured policy's choice when no candidate is feasible.
 
@@ -346,6 +363,8 @@ class _Interpolating(Controller):
         viol = [violation(th) for th in self._vertices]
         least = min(viol) + TIE_VIOL
         vertex = cheapest([th for th, v in zip(self._vertices, viol) if v <= least], cost)
+        if self.config.policy is InfeasibilityPolicy.ROLLOUT:
+            return self._rollout(vertex)
         if self._soft is None:
             return vertex
         H, f, compact, G_q, lo_q, hi_q = self._qp_data

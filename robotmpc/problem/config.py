@@ -52,10 +52,19 @@ class InfeasibilityPolicy(str, enum.Enum):
         still one small QP (three variables), always feasible, and equal to
         the hard solution whenever that exists and the penalty is large
         enough.
+    ROLLOUT
+        Ranked by what the clipped command would do: over the vertices and a
+        0.1 grid of the simplex, the point whose predicted input plan,
+        clipped to the limits and rolled out on the cycle's linear model for
+        the horizon, costs least, the terminal cost ``x_N' P_LQ x_N``
+        included (`robotmpc.control.rollout`). Python pipeline only so far
+        (a controller with it on the C backend runs the Python pipeline, with
+        a warning).
     """
 
     SATURATE = "saturate"
     SOFT = "soft"
+    ROLLOUT = "rollout"
 
 
 def _matrix(name: str, value, shape, bound=None) -> np.ndarray:

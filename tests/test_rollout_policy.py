@@ -1,0 +1,128 @@
+"""The rollout policy (issue 23, first step: the Python pipeline).
+
+The oracle is written apart from robotmpc.control.rollout and the pipeline's
+prediction: scipy's DARE gains, the two-mode plan of each candidate stepped
+by its own loop, clipped, rolled out on the linear model with the terminal
+cost, and the least cost over its own grid of the simplex. The controller's
+choice must cost (by the oracle) no more than the oracle's best.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from robotmpc.control import LM, LMT, ControllerConfig, ControlStatus
+from robotmpc.experiments.scenarios import load_scenario
+
+ROLLOUT = ControllerConfig(policy="rollout")
+N = ROLLOUT.horizon
+U_MAX = np.asarray(ROLLOUT.u_max)
+# A stabilisable model (gravity-unstable double integrators coupled through B)
+A0 = np.eye(4) + np.array([[0, 0.01, 0, 0], [0.4, 0, 0, 0], [0, 0, 0, 0.01], [0, 0, 0.4, 0]])
+B0 = np.array([[0.0, 0.0], [0.01, -0.02], [0.0, 0.0], [-0.02, 0.07]])
+
+
+def _oracle_cost(A, B, cfg, dx, tail, U, theta, n):
+    """J of candidate theta by an independent loop (the module docstring)."""
+    Q, R = np.asarray(cfg.Q), np.asarray(cfg.R)
+    P = scipy.linalg.solve_discrete_are(A, B, Q, R)
+    K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
+    R_ml = R * cfg.ml_factor
+    P_ml = scipy.linalg.solve_discrete_are(A, B, Q, R_ml)
+    K_ml = np.linalg.solve(R_ml + B.T @ P_ml @ B, B.T @ P_ml @ A)
+    if n == 1:  # LM: w = (1 - alpha) dx, z = alpha dx
+        w = (1.0 - theta[0]) * dx
+    else:  # LMT: w = (1 - alpha - beta) dx + alpha t
+        t = dx if tail is None else tail
+        w = (1.0 - theta[0] - theta[1]) * dx + theta[0] * t
+    z = dx - w
+    x, J = dx.copy(), 0.0
+    for i in range(N):
+        du = -K @ w - K_ml @ z
+        du = np.clip(U[i] + du, -U_MAX, U_MAX) - U[i]
+        J += x @ Q @ x + du @ R @ du
+        x = A @ x + B @ du
+        w, z = (A - B @ K) @ w, (A - B @ K_ml) @ z
+    return J + x @ P @ x, K
+
+
+def _grid(n):
+    pts = [(i / 10,) for i in range(11)] if n == 1 else [(i / 10, j / 10) for i in range(11) for j in range(11 - i)]
+    return [np.array(p) for p in pts]
+
+
+def _infeasible_case(rng):
+    """A kick and a window near the limits that no plan of the simplex meets."""
+    dx = rng.normal(scale=[0.3, 3.0, 0.3, 3.0])
+    U = np.clip(rng.uniform(-1, 1, 2) * 0.95 * U_MAX + rng.normal(scale=2.0, size=(N, 2)), -0.99 * U_MAX, 0.99 * U_MAX)
+    return dx, U
+
+
+@pytest.mark.parametrize("cls", [LM, LMT], ids=["lm", "lmt"])
+def test_the_rollout_choice_is_the_argmin_of_an_independent_rollout(la, cls):
+    rng = np.random.default_rng(23)
+    n = 1 if cls is LM else 2
+    ctrl = cls(ROLLOUT, linalg=la, backend="python")
+    seen = 0
+    for case in range(120):
+        ctrl.reset()
+        tail = None
+        for _ in range(2):  # the second cycle has the first one's tail
+            dx, U = _infeasible_case(rng)
+            res = ctrl.compute(dx, U, model=(A0, B0))
+            theta = np.array([res.alpha] if n == 1 else [res.alpha, res.beta])
+            if res.status is ControlStatus.INFEASIBLE_RECOVERED:
+                seen += 1
+                costs = [_oracle_cost(A0, B0, ROLLOUT, dx, tail, U, th, n)[0] for th in _grid(n)]
+                chosen, K = _oracle_cost(A0, B0, ROLLOUT, dx, tail, U, theta, n)
+                assert chosen <= min(costs) * (1 + 1e-8) + 1e-9, (case, theta, chosen, min(costs))
+                assert any(np.allclose(theta, g, atol=1e-12) for g in _grid(n)), theta
+                assert res.solver_status.endswith("; rollout")
+            else:
+                K = _oracle_cost(A0, B0, ROLLOUT, dx, tail, U, theta, n)[1]
+            if n == 2:
+                t = dx if tail is None else tail
+                w0 = (1.0 - theta[0] - theta[1]) * dx + theta[0] * t
+                tail = (A0 - B0 @ K) @ w0
+    assert seen >= 60  # the cases are mostly infeasible by construction
+
+
+def test_the_rollout_choice_differs_from_saturate_where_the_clipped_command_matters(la):
+    """Not a restatement of saturate: on these cases it picks other points, and never a worse one."""
+    rng = np.random.default_rng(5)
+    sat = LM(ControllerConfig(), linalg=la, backend="python")
+    rol = LM(ROLLOUT, linalg=la, backend="python")
+    differ = 0
+    for _ in range(60):
+        dx, U = _infeasible_case(rng)
+        a, b = sat.compute(dx, U, model=(A0, B0)), rol.compute(dx, U, model=(A0, B0))
+        if a.status is ControlStatus.INFEASIBLE_RECOVERED:
+            ja = _oracle_cost(A0, B0, ROLLOUT, dx, None, U, np.array([a.alpha]), 1)[0]
+            jb = _oracle_cost(A0, B0, ROLLOUT, dx, None, U, np.array([b.alpha]), 1)[0]
+            assert jb <= ja * (1 + 1e-8) + 1e-9
+            differ += abs(a.alpha - b.alpha) > 1e-9
+        sat.reset()
+        rol.reset()
+    assert differ >= 5
+
+
+def test_the_c_backend_runs_the_python_pipeline_for_it_and_says_so(arm, la):
+    with pytest.warns(RuntimeWarning, match="policy rollout"):
+        ctrl = LMT(ROLLOUT, arm=arm, linalg=la)
+    assert ctrl.backend == "python"
+    from robotmpc.build.cycle_codegen import build_cycle
+
+    with pytest.raises(ValueError, match="rollout policy has no C cycle"):
+        build_cycle(arm.params, ROLLOUT, directory=None)
+
+
+def test_a_scenario_file_takes_the_policy(tmp_path):
+    from robotmpc.experiments.scenarios import PAPER_SCENARIO_DIR
+
+    text = (PAPER_SCENARIO_DIR / "lmt-late.toml").read_text()
+    assert 'policy = "saturate"' in text
+    path = tmp_path / "lmt-late-rollout.toml"
+    path.write_text(text.replace('policy = "saturate"', 'policy = "rollout"', 1))
+    assert load_scenario(path).controller_config.policy.value == "rollout"
