@@ -230,16 +230,8 @@ def replay(ctrl, run: dict, notes: list, roles: list[str], settings: OSQPSetting
         def cost(th, H=H, f=f, J0=J0):
             return J0 + float(f @ th) + 0.5 * float(th @ H @ th)
 
-        def toward(v, p, H=H, f=f, G=G, lo=lo, hi=hi):  # as in `_Interpolating._finish`
-            d = p - v
-            gv, gd = G @ v, G @ d
-            with np.errstate(divide="ignore", invalid="ignore"):
-                up = np.where(gd > 0, (hi - gv) / gd, np.inf)
-                down = np.where(gd < 0, (lo - gv) / gd, np.inf)
-            s = max(min(1.0, float(up.min()), float(down.min())), 0.0)
-            slope, curv = float((f + H @ v) @ d), float(d @ H @ d)
-            t = min(max(-slope / curv, 0.0), s) if curv > 0 else s
-            return v + t * d
+        def toward(v, p, H=H, f=f, G=G, lo=lo, hi=hi):  # the controller's own (`_Interpolating._finish`)
+            return interpolation.toward_feasible(v, p, H, f, G, lo, hi)
 
         ctrl._budget_ns, ctrl._deadline_hit, ctrl._t_cycle = budget0, False, _clock()
         ctrl._active_qp = qp

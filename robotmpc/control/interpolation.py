@@ -64,6 +64,36 @@ def cheapest(candidates, cost):
     return candidates[next(i for i, j in enumerate(J) if j <= bar)]
 
 
+def toward_feasible(v, p, H, f, G, lo, hi):
+    """The cheapest point of the segment from the feasible ``v`` towards ``p``
+    that keeps every row inside its bounds. The rows are linear in theta: a
+    ratio test, against the bounds themselves, so the point is feasible with
+    the tolerance to spare; the cost is a parabola along the segment.
+
+    Parameters
+    ----------
+    v, p : ndarray (n,)
+        The feasible start and the point aimed at (interpolation weights).
+    H, f : ndarray (n, n), (n,)
+        The QP's cost ``J0 + f' theta + 0.5 theta' H theta``.
+    G, lo, hi : ndarray (rows, n), (rows,), (rows,)
+        The rows ``lo <= G theta <= hi``.
+
+    Returns
+    -------
+    ndarray (n,)
+    """
+    d = p - v
+    gv, gd = G @ v, G @ d
+    with np.errstate(divide="ignore", invalid="ignore"):
+        up = np.where(gd > 0, (hi - gv) / gd, np.inf)
+        down = np.where(gd < 0, (lo - gv) / gd, np.inf)
+    s = max(min(1.0, float(up.min()), float(down.min())), 0.0)
+    slope, curv = float((f + H @ v) @ d), float(d @ H @ d)
+    t = min(max(-slope / curv, 0.0), s) if curv > 0 else s
+    return v + t * d
+
+
 class LQ(Controller):
     """Unconstrained LQ: ``du = -K_LQ dx`` (eq. 9). Ignores the limits (the
     actuator clips); its status is always optimal-unconstrained.
@@ -181,20 +211,7 @@ class _Interpolating(Controller):
             return J0 + float(f @ th) + 0.5 * float(th @ H @ th)
 
         def toward(v, p):
-            """The cheapest point of the segment from the feasible v towards p
-            that keeps every row inside its bounds (the rows are linear in
-            theta: a ratio test, against the bounds themselves, so the point
-            is feasible with the tolerance to spare; the cost is a parabola
-            along it)."""
-            d = p - v
-            gv, gd = G @ v, G @ d
-            with np.errstate(divide="ignore", invalid="ignore"):
-                up = np.where(gd > 0, (hi - gv) / gd, np.inf)
-                down = np.where(gd < 0, (lo - gv) / gd, np.inf)
-            s = max(min(1.0, float(up.min()), float(down.min())), 0.0)
-            slope, curv = float((f + H @ v) @ d), float(d @ H @ d)
-            t = min(max(-slope / curv, 0.0), s) if curv > 0 else s
-            return v + t * d
+            return toward_feasible(v, p, H, f, G, lo, hi)
 
         # A row is linear in theta, so over the simplex it ranges between its
         # values at the vertices (the pure candidates). That settles two

@@ -216,6 +216,29 @@ def symbol_type(nx: int, nu: int):
     return ca.SX if (nx, nu) == (NX, NU) else ca.MX
 
 
+def _c_order_functions(sym, prefix: str):
+    """``(c_order, fn, syms)`` for one set of generated functions.
+
+    Matrix inputs arrive as C-order numpy buffers, which CasADi reads
+    column-major, i.e. transposed: ``c_order(name, rows, cols)`` declares the
+    transpose as the symbol (kept in ``syms`` by name) and returns the matrix;
+    ``fn(name, names_in, outs, names_out)`` makes ``<prefix>_<name>`` of the
+    named symbols, its outputs dense.
+    """
+    syms: dict = {}
+
+    def c_order(name, rows, cols):
+        s = sym.sym(name, cols, rows)
+        syms[name] = s
+        return s.T
+
+    def fn(name, names_in, outs, names_out):
+        ins = [syms[n] for n in names_in]
+        return ca.Function(f"{prefix}_{name}", ins, [ca.densify(o) for o in outs], names_in, names_out)
+
+    return c_order, fn, syms
+
+
 def build_riccati_steps(prefix: str, nx: int = NX, nu: int = NU) -> dict[str, ca.Function]:
     """The DARE solver of `dare_sda` in its pieces, for a caller that loops
     and stops once converged (the C cycle, robotmpc/build/csrc/cycle.c): the same
@@ -228,20 +251,11 @@ def build_riccati_steps(prefix: str, nx: int = NX, nu: int = NU) -> dict[str, ca
     * ``stein_step(X, M) -> (X, M, indicator = ||M_next||_F^2)``;
     * ``riccati_finish(A, B, Q, R, X) -> (K, P, residual)``.
     """
-    syms = {}
     sym = symbol_type(nx, nu)
-
-    def c_order(name, rows, cols):
-        s = sym.sym(name, cols, rows)
-        syms[name] = s
-        return s.T
+    c_order, fn, syms = _c_order_functions(sym, prefix)
 
     A, B, Q, R = c_order("A", nx, nx), c_order("B", nx, nu), c_order("Q", nx, nx), c_order("R", nu, nu)
     G, H, X, M = c_order("G", nx, nx), c_order("H", nx, nx), c_order("X", nx, nx), c_order("M", nx, nx)
-
-    def fn(name, names_in, outs, names_out):
-        ins = [syms[n] for n in names_in]
-        return ca.Function(f"{prefix}_{name}", ins, [ca.densify(o) for o in outs], names_in, names_out)
 
     A1, G1, H1 = sda_step(A, G, H)
     F, C = newton_start(A, B, Q, R, X)
@@ -278,19 +292,10 @@ def warm_functions(prefix: str, nx: int = NX, nu: int = NU) -> dict[str, ca.Func
       ``stein_step(X, M) -> (X, M, indicator)`` as in `build_riccati_steps`.
     """
     sym = symbol_type(nx, nu)
-    syms = {}
-
-    def c_order(name, rows, cols):
-        s = sym.sym(name, cols, rows)
-        syms[name] = s
-        return s.T
+    c_order, fn, syms = _c_order_functions(sym, prefix)
 
     A, B, Q, R = c_order("A", nx, nx), c_order("B", nx, nu), c_order("Q", nx, nx), c_order("R", nu, nu)
     K, X, F, C, M = (c_order(n, r, nx) for n, r in (("K", nu), ("X", nx), ("F", nx), ("C", nx), ("M", nx)))
-
-    def fn(name, names_in, outs, names_out):
-        ins = [syms[n] for n in names_in]
-        return ca.Function(f"{prefix}_{name}", ins, [ca.densify(o) for o in outs], names_in, names_out)
 
     F1, C1 = closed_loop(A, B, Q, R, K)
     out = {
@@ -322,21 +327,12 @@ def cost_steps(prefix: str, nx: int = NX, nu: int = NU) -> dict[str, ca.Function
       relative residual.
     """
     sym = symbol_type(nx, nu)
-    syms = {}
-
-    def c_order(name, rows, cols):
-        s = sym.sym(name, cols, rows)
-        syms[name] = s
-        return s.T
+    c_order, fn, syms = _c_order_functions(sym, prefix)
 
     A, B, Q, R = c_order("A", nx, nx), c_order("B", nx, nu), c_order("Q", nx, nx), c_order("R", nu, nu)
     K_lq, K_ml = c_order("K_LQ", nu, nx), c_order("K_ML", nu, nx)
     names = ("F1", "F2", "C12", "C22", "X", "M1", "M2", "X12", "X22", "P_LQ")
     F1, F2, C12, C22, X, M1, M2, X12, X22, P_lq = (c_order(n, nx, nx) for n in names)
-
-    def fn(name, names_in, outs, names_out):
-        ins = [syms[n] for n in names_in]
-        return ca.Function(f"{prefix}_{name}", ins, [ca.densify(o) for o in outs], names_in, names_out)
 
     X1, M1n, M2n = stein_step(X, M1, M2)
 
@@ -400,15 +396,8 @@ def build_functions(
     Matrix inputs and outputs are all C-order buffers: the CasADi functions
     take and return transposes (see `robotmpc.model.symbolic`).
     """
-    # Matrix inputs arrive as C-order numpy buffers, which CasADi reads
-    # column-major, i.e. transposed: declare the transposes as the symbols.
-    syms = {}
     sym = symbol_type(nx, nu)
-
-    def c_order(name, rows, cols):
-        s = sym.sym(name, cols, rows)
-        syms[name] = s
-        return s.T
+    c_order, fn, syms = _c_order_functions(sym, prefix)
 
     A = c_order("A", nx, nx)
     B = c_order("B", nx, nu)
@@ -447,10 +436,6 @@ def build_functions(
         lq_du.append(-ca.mtimes(K_lq, w))
         lq_dx.append(w)
         w = ca.mtimes(Phi_lq, w)
-
-    def fn(name, names_in, outs, names_out):
-        ins = [syms[n] for n in names_in]
-        return ca.Function(f"{prefix}_{name}", ins, [ca.densify(o) for o in outs], names_in, names_out)
 
     return {
         **warm_functions(prefix, nx, nu),
