@@ -126,3 +126,98 @@ def test_a_scenario_file_takes_the_policy(tmp_path):
     path = tmp_path / "lmt-late-rollout.toml"
     path.write_text(text.replace('policy = "saturate"', 'policy = "rollout"', 1))
     assert load_scenario(path).controller_config.policy.value == "rollout"
+
+
+RANKED = ControllerConfig(policy="rollout", rollout_scope="constrained")
+# The candidates in the policy's documented order (robotmpc.problem.layout.rollout_grid),
+# written out here: the vertices, then the rest of the 0.1 grid row by row.
+ORDER = {
+    1: [(0.0,), (1.0,)] + [(i / 10,) for i in range(1, 10)],
+    2: [(0.0, 0.0), (1.0, 0.0), (0.0, 1.0)]
+    + [(i / 10, j / 10) for i in range(11) for j in range(11 - i) if (i, j) not in ((0, 0), (10, 0), (0, 10))],
+}
+
+
+def test_the_grid_is_the_documented_list_in_its_order():
+    from robotmpc.problem.layout import rollout_grid
+
+    assert rollout_grid(1) == ORDER[1]
+    assert len(ORDER[2]) == 66 and rollout_grid(2) == ORDER[2]
+
+
+def _constrained_case(rng):
+    """A kick whose LQ plan breaks a row, mostly with a feasible point somewhere."""
+    dx = rng.normal(scale=[0.05, 0.8, 0.05, 0.8])
+    U = np.clip(rng.uniform(-1, 1, 2) * 0.7 * U_MAX + rng.normal(scale=1.0, size=(N, 2)), -0.9 * U_MAX, 0.9 * U_MAX)
+    return dx, U
+
+
+@pytest.mark.parametrize("cls", [LM, LMT], ids=["lm", "lmt"])
+def test_the_constrained_scope_ranks_every_constrained_cycle_without_a_qp(la, cls):
+    """Every cycle whose LQ plan breaks a row is ranked (feasible or not), by
+    the oracle's argmin; the others stay plain LQ."""
+    rng = np.random.default_rng(2323)
+    n = 1 if cls is LM else 2
+    ctrl = cls(RANKED, linalg=la, backend="python")
+    qp = cls(ROLLOUT, linalg=la, backend="python")
+    ranked = feasible_elsewhere = 0
+    for case in range(200):
+        dx, U = _constrained_case(rng)
+        ctrl.reset()
+        qp.reset()
+        res, ref = ctrl.compute(dx, U, model=(A0, B0)), qp.compute(dx, U, model=(A0, B0))
+        if ref.status is ControlStatus.OPTIMAL_UNCONSTRAINED:
+            assert res.status is ControlStatus.OPTIMAL_UNCONSTRAINED
+            np.testing.assert_allclose(res.du, ref.du, rtol=0, atol=1e-12)
+            continue
+        assert res.status is ControlStatus.ROLLOUT_RANKED, (case, res.status)
+        assert res.qp_iterations == 0 and res.solver_status.startswith("not-run (ranked by rollout)")
+        ranked += 1
+        feasible_elsewhere += ref.status is ControlStatus.OPTIMAL_CONSTRAINED
+        theta = np.array([res.alpha] if n == 1 else [res.alpha, res.beta])
+        # (the cost, not the point: without a tail LMT's alpha is void, so points tie)
+        costs = [_oracle_cost(A0, B0, RANKED, dx, None, U, np.array(th), n)[0] for th in ORDER[n]]
+        chosen = _oracle_cost(A0, B0, RANKED, dx, None, U, theta, n)[0]
+        assert tuple(theta.tolist()) in ORDER[n] and chosen <= min(costs) * (1 + 1e-9), (case, theta)
+    assert ranked >= 40 and feasible_elsewhere >= 12, (ranked, feasible_elsewhere)
+
+
+def test_the_deadline_pays_for_whole_candidates_the_vertices_first(la):
+    """deadline_us = 150 leaves 50 us after the 100 us reserve; a paper-sized
+    candidate is budgeted 50 steps x (20 + 2*16 + 2*8 + 4) ns = 3.6 us, so 13
+    are ranked: the argmin over the first 13 of the list, marked as cut."""
+    rng = np.random.default_rng(77)
+    cut = LMT(
+        ControllerConfig(policy="rollout", rollout_scope="constrained", deadline_us=150.0), linalg=la, backend="python"
+    )
+    seen = differs = 0
+    for _ in range(60):
+        # a first, unconstrained cycle leaves a tail, so that alpha is not void
+        cut.reset()
+        dx1 = rng.normal(scale=[0.01, 0.1, 0.01, 0.1])
+        if cut.compute(dx1, np.zeros((N, 2)), model=(A0, B0)).status is not ControlStatus.OPTIMAL_UNCONSTRAINED:
+            continue
+        K = _oracle_cost(A0, B0, RANKED, dx1, None, np.zeros((N, 2)), np.zeros(2), 2)[1]
+        tail = (A0 - B0 @ K) @ dx1
+        dx, U = _infeasible_case(rng)
+        res = cut.compute(dx, U, model=(A0, B0))
+        if res.status is ControlStatus.OPTIMAL_UNCONSTRAINED:
+            continue
+        assert res.status is ControlStatus.DEADLINE_FALLBACK, res.status
+        assert res.solver_status.endswith("; rollout: 13 of 66 paid")
+        costs = [_oracle_cost(A0, B0, RANKED, dx, tail, U, np.array(th), 2)[0] for th in ORDER[2]]
+        chosen = _oracle_cost(A0, B0, RANKED, dx, tail, U, np.array([res.alpha, res.beta]), 2)[0]
+        assert (res.alpha, res.beta) in ORDER[2][:13] and chosen <= min(costs[:13]) * (1 + 1e-9)
+        seen += 1
+        differs += min(costs) < min(costs[:13]) * (1 - 1e-6)
+    assert seen >= 30 and differs >= 3, (seen, differs)
+
+
+def test_another_scope_needs_the_rollout_policy():
+    from robotmpc.model.contract import InputError
+
+    with pytest.raises(InputError, match="rollout_scope.*rollout policy only"):
+        ControllerConfig(rollout_scope="constrained")
+    with pytest.raises(InputError, match="rollout_scope.*must be one of"):
+        ControllerConfig(policy="rollout", rollout_scope="everywhere")
+    assert ControllerConfig(policy="rollout", rollout_scope="constrained").to_dict()["rollout_scope"] == "constrained"

@@ -11,7 +11,7 @@ May import: `robotmpc.build`, `robotmpc.problem`, `robotmpc.model`,
 `robotmpc.runtime`.
 """
 
-from ..problem.config import ControllerConfig, InfeasibilityPolicy, OSQPSettings
+from ..problem.config import ControllerConfig, InfeasibilityPolicy, OSQPSettings, RolloutScope
 from .base import Controller
 from .interpolation import CONTROLLERS, LM, LMT, LQ
 from .linalg import CycleLinearAlgebra
@@ -33,4 +33,5 @@ __all__ = [
     "OffsetFree",
     "PHASES",
     "PhaseTimes",
+    "RolloutScope",
 ]

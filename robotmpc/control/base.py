@@ -21,9 +21,8 @@ from ..build.manifest import NotBuiltError
 from ..model.contract import MODEL_BOUND, TORQUE_BOUND, InputError, deviation_bound, real_array, state_bound
 from ..model.params import ArmParams
 from ..problem.config import ControllerConfig, InfeasibilityPolicy
-from ..problem.layout import QP_ROW_SLOTS
+from ..problem.layout import QP_ROW_SLOTS, rollout_grid
 from ..problem.qp import SimplexQP
-from . import rollout
 from .cycle_c import CONTROLLER_IDS, ERR_RICCATI, ERR_STEIN, CCycle, CycleError
 from .linalg import CycleLinearAlgebra, not_converged
 from .result import ControlResult, ControlStatus
@@ -216,7 +215,7 @@ class Controller:
             2: np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]),
         }[self.n_params]
         # The rollout policy's candidates (robotmpc.control.rollout): the vertices, then a 0.1 grid.
-        self._grid = rollout.simplex_grid(self.n_params) if self.n_params else None
+        self._grid = np.array(rollout_grid(self.n_params)) if self.n_params else None
         self.reset()
 
     def reset(self) -> None:

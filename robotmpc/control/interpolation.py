@@ -31,8 +31,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..problem.config import InfeasibilityPolicy
-from ..problem.layout import DEADLINE_RESERVE_NS, TIE_REL, TIE_VIOL
+from ..problem.config import InfeasibilityPolicy, RolloutScope
+from ..problem.layout import DEADLINE_RESERVE_NS, TIE_REL, TIE_VIOL, rollout_candidate_ns
 from ..problem.qp import MIN_ITER, QPSolution, Status
 from . import rollout
 from .base import Controller, _clock
@@ -225,9 +225,14 @@ class _Interpolating(Controller):
         self._qp_data = (H, f) + self._live_rows(G, lo, hi, live)
         self._soft_note = ""
         self._cycle_model = (A, B, P_lq, dx, rows_u)
-        if (vmax < lo).any() or (vmin > hi).any():
-            sol = None
+        sol = None
+        if cfg.rollout_scope is RolloutScope.CONSTRAINED:
+            # Every constrained cycle ranked by its clipped rollout, no QP (RolloutScope).
+            theta, status = self._infeasible(violation, cost), ControlStatus.ROLLOUT_RANKED
+            not_run = "not-run (ranked by rollout)"
+        elif (vmax < lo).any() or (vmin > hi).any():
             theta, status = self._infeasible(violation, cost), ControlStatus.INFEASIBLE_RECOVERED
+            not_run = "not-run (a row is infeasible on the whole simplex)"
         else:
             compact, G_q, lo_q, hi_q = self._qp_data[2:]
             self._active_qp = self._qp_small if compact else self._qp
@@ -241,7 +246,7 @@ class _Interpolating(Controller):
         alpha, beta = self._letters(theta)
         J, viol = cost(theta), violation(theta)
         t5 = _clock()  # the result's bookkeeping counts as QP time, so the phases sum to the cycle
-        solver_status = "not-run (a row is infeasible on the whole simplex)" if sol is None else sol.status.name
+        solver_status = not_run if sol is None else sol.status.name
         return ControlResult(
             du,
             alpha,
@@ -353,17 +358,33 @@ class _Interpolating(Controller):
         return False, G, np.where(live, lo, -np.inf), np.where(live, hi, np.inf)
 
     def _rollout(self, vertex):
-        """ROLLOUT: the candidate of `rollout.simplex_grid` whose input plan,
-        clipped and rolled out on this cycle's model, costs least
-        (`rollout.rollout_costs`); ``vertex`` (saturate's) if no cost is finite."""
+        """ROLLOUT: the candidate of `rollout_grid` whose input plan, clipped
+        and rolled out on this cycle's model, costs least
+        (`rollout.rollout_costs`); ``vertex`` (saturate's) if no cost is finite.
+
+        The deadline pays for whole candidates, as it pays for ADMM
+        iterations: a cycle whose budget (or, with ``deadline_clock``, its
+        clock) runs short ranks the first ones it can pay for, the vertices
+        first, and none if it cannot pay for one (then ``vertex``); either
+        way the cycle is marked for DEADLINE_FALLBACK."""
         A, B, P_lq, dx, rows_u = self._cycle_model
         c = self.config
         N, nu = c.horizon, self.nu
         cand = self._grid
-        plans = (self._c[:rows_u] + cand @ self._G[:rows_u].T).reshape(len(cand), N, nu)
+        per = rollout_candidate_ns(self.nx, nu, N)
+        late = c.deadline_clock and _clock() - self._t_cycle > c.deadline_us * 1e3
+        paid = 0 if late else int(min(len(cand), max(self._budget_ns, 0) // per))
+        if paid < len(cand):
+            self._deadline_hit = True
+        self._budget_ns -= paid * per
+        cand = cand[:paid]
+        plans = (self._c[:rows_u] + cand @ self._G[:rows_u].T).reshape(paid, N, nu)
         lo, hi = self._lo[:rows_u].reshape(N, nu), self._hi[:rows_u].reshape(N, nu)
-        k = rollout.rank(rollout.rollout_costs(A, B, c.Q, c.R, P_lq, dx, plans, lo, hi))
-        self._soft_note = "; rollout" if k >= 0 else "; rollout: no finite cost, pure candidate kept"
+        k = rollout.rank(rollout.rollout_costs(A, B, c.Q, c.R, P_lq, dx, plans, lo, hi)) if paid else -1
+        if k >= 0:
+            self._soft_note = "; rollout" if paid == len(self._grid) else f"; rollout: {paid} of {len(self._grid)} paid"
+        else:
+            self._soft_note = "; rollout: " + ("no finite cost" if paid else "no budget") + ", pure candidate kept"
         return cand[k].copy() if k >= 0 else vertex
 
     def _infeasible(self, violation, cost):

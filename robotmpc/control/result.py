@@ -28,6 +28,11 @@ class ControlStatus(str, enum.Enum):
     re-solve) and did not prove infeasibility: the cheapest candidate
     certified feasible was used (OSQP's point, or a pure candidate), or, if
     none could be certified, the infeasibility policy's choice."""
+    ROLLOUT_RANKED = "rollout-ranked"
+    """The rollout policy with ``rollout_scope = "constrained"``: the LQ plan
+    breaks a horizon row, and the candidate whose clipped rollout costs
+    least was applied without a QP (`robotmpc.control.rollout`); it may
+    break rows in prediction (``max_violation`` says by how much)."""
     DEADLINE_FALLBACK = "deadline-fallback"
     """The cycle's deadline (`ControllerConfig.deadline_us`) cut or skipped a
     QP solve before it gave a usable answer: the command is the best checked

@@ -10,8 +10,11 @@ u_max) - U_N,i``, and rolled out open loop on the linear model from ``dx``,
     x_{i+1} = A x_i + B du_i,   J = sum_i (x_i' Q x_i + du_i' R du_i) + x_N' P x_N,
 
 with P the LQ cost-to-go. The candidates are the simplex's vertices and a
-regular grid on it (`simplex_grid`), in a fixed order; the least cost wins,
-ties within `robotmpc.problem.layout.TIE_REL` to the first.
+regular grid on it (`robotmpc.problem.layout.rollout_grid`), in a fixed
+order; the least cost wins, ties within `robotmpc.problem.layout.TIE_REL` to
+the first. The deadline pays for whole candidates
+(`robotmpc.problem.layout.rollout_candidate_ns`): a cycle short of budget
+ranks the first ones of the list, the vertices first.
 
 Plain functions on arrays: shapes below, radians and newton-metres.
 """
@@ -21,36 +24,6 @@ from __future__ import annotations
 import numpy as np
 
 from ..problem.layout import TIE_REL
-
-GRID_STEP = 0.1  # the grid's spacing along each interpolation weight
-
-
-def simplex_grid(n: int, step: float = GRID_STEP) -> np.ndarray:
-    """The candidates: the vertices first (0, then each unit vector), then every
-    point of the ``step`` grid on ``{theta >= 0, sum(theta) <= 1}``.
-
-    Parameters
-    ----------
-    n : int
-        Interpolation weights: 1 (LM) or 2 (LMT).
-    step : float
-        Grid spacing; 1 / step must be an integer.
-
-    Returns
-    -------
-    ndarray, shape (C, n)
-        C = n + 1 + the grid's other points (LM: 11 in all; LMT: 66).
-    """
-    m = int(round(1.0 / step))
-    if n not in (1, 2) or m < 1 or abs(m * step - 1.0) > 1e-12:
-        raise ValueError(f"a grid of step 1/k on the 1- or 2-simplex, got n={n}, step={step}")
-    vertices = np.vstack([np.zeros(n), np.eye(n)])
-    if n == 1:
-        grid = [(i / m,) for i in range(m + 1)]
-    else:
-        grid = [(i / m, j / m) for i in range(m + 1) for j in range(m + 1 - i)]
-    rest = [g for g in grid if not any(np.allclose(g, v) for v in vertices)]
-    return np.vstack([vertices, np.array(rest, dtype=float).reshape(-1, n)])
 
 
 def rollout_costs(A, B, Q, R, P, dx, plans, lo, hi) -> np.ndarray:

@@ -111,6 +111,7 @@ def run_record(scenario: Scenario, result: RunResult, controller: str | None = N
             "u_max": cfg.u_max.tolist(),
             "ml_factor": cfg.ml_factor,
             "policy": cfg.policy.value,
+            "rollout_scope": cfg.rollout_scope.value,
             "deadline_us": cfg.deadline_us,
             "deadline_clock": cfg.deadline_clock,
             "supervisor": scenario.supervisor.to_dict(),

@@ -18,6 +18,7 @@ SCHEMA = {
         "horizon": int,
         "ml_factor": float,
         "policy": str,
+        "rollout_scope": str,
         "Q": list,
         "R": list,
         "u_max": list,

@@ -59,12 +59,30 @@ class InfeasibilityPolicy(str, enum.Enum):
         the horizon, costs least, the terminal cost ``x_N' P_LQ x_N``
         included (`robotmpc.control.rollout`). Python pipeline only so far
         (a controller with it on the C backend runs the Python pipeline, with
-        a warning).
+        a warning). Where it applies is ``ControllerConfig.rollout_scope``.
     """
 
     SATURATE = "saturate"
     SOFT = "soft"
     ROLLOUT = "rollout"
+
+
+class RolloutScope(str, enum.Enum):
+    """Which cycles the ROLLOUT policy ranks (`ControllerConfig.rollout_scope`).
+
+    INFEASIBLE
+        Only those where no (alpha, beta) meets the horizon rows (the other
+        constrained cycles solve the QP, as with every policy).
+    CONSTRAINED
+        Every cycle whose LQ plan breaks a horizon row: no QP is solved, and
+        the ranked point is applied even where a feasible one exists (status
+        ``rollout-ranked``). The limits are then not met in prediction and
+        the interpolation's cost-decrease argument does not hold; what it buys
+        is measured in the docs ("Torque disturbances and the rollout policy").
+    """
+
+    INFEASIBLE = "infeasible"
+    CONSTRAINED = "constrained"
 
 
 def _matrix(name: str, value, shape, bound=None) -> np.ndarray:
@@ -215,6 +233,10 @@ class ControllerConfig:
         bounds (``|q| <= 3 pi`` rad, ``|dq| <= 50`` rad/s).
     policy : InfeasibilityPolicy
         What to do when the horizon constraints admit no (alpha, beta).
+    rollout_scope : RolloutScope
+        With the ROLLOUT policy, which cycles it ranks: ``"infeasible"``
+        (default) or every ``"constrained"`` one. Another scope than the
+        default needs ``policy = "rollout"``.
     soft_penalty : float
         Cost per unit of slack for the SOFT policy (positive, <= 1e12).
     riccati_tol : float
@@ -260,6 +282,7 @@ class ControllerConfig:
     x_min: np.ndarray | None = None
     x_max: np.ndarray | None = None
     policy: InfeasibilityPolicy = InfeasibilityPolicy.SATURATE
+    rollout_scope: RolloutScope = RolloutScope.INFEASIBLE
     soft_penalty: float = 1e5
     riccati_tol: float = 1e-8
     osqp: OSQPSettings = field(default_factory=OSQPSettings)
@@ -320,6 +343,18 @@ class ControllerConfig:
             raise InputError(
                 "policy", f"must be one of {[p.value for p in InfeasibilityPolicy]}, got {self.policy!r}"
             ) from None
+        try:
+            set_("rollout_scope", RolloutScope(self.rollout_scope))
+        except ValueError:
+            raise InputError(
+                "rollout_scope",
+                f"must be one of {[p.value for p in RolloutScope]}, got {self.rollout_scope!r}",
+            ) from None
+        if self.rollout_scope is not RolloutScope.INFEASIBLE and self.policy is not InfeasibilityPolicy.ROLLOUT:
+            raise InputError(
+                "rollout_scope",
+                f"{self.rollout_scope.value!r} applies to the rollout policy only, got policy {self.policy.value!r}",
+            )
         if not isinstance(self.osqp, OSQPSettings):
             raise InputError("osqp", f"must be an OSQPSettings, got {type(self.osqp).__name__}")
         if not isinstance(self.offset_free, (bool, np.bool_)):
@@ -400,6 +435,7 @@ class ControllerConfig:
             "x_min": None if self.x_min is None else self.x_min.tolist(),
             "x_max": None if self.x_max is None else self.x_max.tolist(),
             "policy": self.policy.value,
+            "rollout_scope": self.rollout_scope.value,
             "soft_penalty": self.soft_penalty,
             "offset_free": self.offset_free,
             "observer_gain": self.observer_gain,

@@ -22,3 +22,50 @@ DEADLINE_RESERVE_NS = 100_000
 # differs between numpy's BLAS kernels (Intel, AMD) and the C cycle.
 TIE_REL = 1e-9
 TIE_VIOL = 1e-9
+
+# The rollout policy (robotmpc.control.rollout): its candidates are the
+# simplex's vertices, then the other points of a ROLLOUT_GRID_STEP grid, in
+# `rollout_grid`'s order (both backends rank the same list). Its deadline
+# cost model, as the QP's (robotmpc.problem.qp.iteration_ns): budgeted ns per
+# step of one candidate's rollout (the clip, x'Qx, u'Ru and x <- A x + B u:
+# about 2 nx^2 + 2 nx nu + nu^2 multiply-adds), set above what the C cycle
+# measures (benchmarks/rollout_cost.py), so a budget in candidates is a
+# budget in time.
+ROLLOUT_GRID_STEP = 0.1
+ROLLOUT_NS_PER_STEP = 20
+ROLLOUT_NS_PER_MAC = 1
+
+
+def rollout_candidate_ns(nx: int, nu: int, horizon: int) -> int:
+    """Budgeted nanoseconds for one candidate's rollout over ``horizon`` steps
+    (an integer, so the budget's arithmetic is exact and the same in C)."""
+    macs = 2 * nx * nx + 2 * nx * nu + nu * nu
+    return horizon * (ROLLOUT_NS_PER_STEP + ROLLOUT_NS_PER_MAC * macs)
+
+
+def rollout_grid(n: int, step: float = ROLLOUT_GRID_STEP) -> list[tuple[float, ...]]:
+    """The rollout policy's candidates: the vertices first (0, then each unit
+    vector), then every other point of the ``step`` grid on ``{theta >= 0,
+    sum(theta) <= 1}``, row by row.
+
+    Parameters
+    ----------
+    n : int
+        Interpolation weights: 1 (LM) or 2 (LMT).
+    step : float
+        Grid spacing; 1 / step must be an integer.
+
+    Returns
+    -------
+    list of tuple, length C
+        C = n + 1 + the grid's other points (LM: 11 in all; LMT: 66).
+    """
+    m = int(round(1.0 / step))
+    if n not in (1, 2) or m < 1 or abs(m * step - 1.0) > 1e-12:
+        raise ValueError(f"a grid of step 1/k on the 1- or 2-simplex, got n={n}, step={step}")
+    vertices = [tuple(float(i == j) for j in range(n)) for i in range(-1, n)]
+    if n == 1:
+        grid = [(i / m,) for i in range(m + 1)]
+    else:
+        grid = [(i / m, j / m) for i in range(m + 1) for j in range(m + 1 - i)]
+    return vertices + [g for g in grid if g not in vertices]
