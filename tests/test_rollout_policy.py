@@ -1,4 +1,4 @@
-"""The rollout policy (issue 23, first step: the Python pipeline).
+"""The rollout policy on the Python pipeline (the C cycle against it: test_rollout_c.py).
 
 The oracle is written apart from robotmpc.control.rollout and the pipeline's
 prediction: scipy's DARE gains, the two-mode plan of each candidate stepped
@@ -106,16 +106,6 @@ def test_the_rollout_choice_differs_from_saturate_where_the_clipped_command_matt
         sat.reset()
         rol.reset()
     assert differ >= 5
-
-
-def test_the_c_backend_runs_the_python_pipeline_for_it_and_says_so(arm, la):
-    with pytest.warns(RuntimeWarning, match="policy rollout"):
-        ctrl = LMT(ROLLOUT, arm=arm, linalg=la)
-    assert ctrl.backend == "python"
-    from robotmpc.build.cycle_codegen import build_cycle
-
-    with pytest.raises(ValueError, match="rollout policy has no C cycle"):
-        build_cycle(arm.params, ROLLOUT, directory=None)
 
 
 def test_a_scenario_file_takes_the_policy(tmp_path):

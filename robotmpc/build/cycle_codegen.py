@@ -32,8 +32,8 @@ from pathlib import Path
 import osqp
 
 from ..problem.layout import QP_ROW_SLOTS
-from ..problem.config import DEADLINE_MIN_US, ControllerConfig, InfeasibilityPolicy
-from ..problem.layout import DEADLINE_RESERVE_NS, TIE_REL, TIE_VIOL
+from ..problem.config import DEADLINE_MIN_US, ControllerConfig, InfeasibilityPolicy, RolloutScope
+from ..problem.layout import DEADLINE_RESERVE_NS, TIE_REL, TIE_VIOL, rollout_candidate_ns, rollout_grid
 from ..problem.qp import MIN_ITER, iteration_ns
 from .cycle_header import public_header
 from ..model.params import ArmParams
@@ -51,6 +51,7 @@ CSRC = {
     "cycle_internal.h": "{prefix}_cycle_internal.h",
     "context.c": "{prefix}_context.c",
     "cycle.c": "{prefix}_cycle.c",
+    "rollout.c": "{prefix}_rollout.c",
     "gains.c": "{prefix}_gains.c",
     "entry.c": "{prefix}_entry.c",
     "answer.c": "{prefix}_answer.c",
@@ -79,6 +80,7 @@ def layout(config: ControllerConfig | None, controller: str = "lmt") -> dict:
         "state_bounds": c.has_state_bounds,
         "policy": c.policy.value,
         "soft_penalty": c.soft_penalty if c.policy is InfeasibilityPolicy.SOFT else None,
+        "rollout_scope": c.rollout_scope.value if c.policy is InfeasibilityPolicy.ROLLOUT else None,
         "osqp": osqp_settings_dict(c.osqp),
     }
 
@@ -91,6 +93,8 @@ def layout_config(lay: dict, nu: int = 2) -> ControllerConfig:
 
     bounds = {"x_min": [-1.0] * (2 * nu), "x_max": [1.0] * (2 * nu)} if lay["state_bounds"] else {}
     extra = {"soft_penalty": lay["soft_penalty"]} if lay["soft_penalty"] is not None else {}
+    if lay.get("rollout_scope") is not None:
+        extra["rollout_scope"] = lay["rollout_scope"]
     sized = {} if nu == 2 else _unit_weights(nu)
     return ControllerConfig(
         horizon=lay["horizon"],
@@ -170,6 +174,9 @@ def _layout_header(prefix: str, lay: dict, c: ControllerConfig, sizes: dict, rol
         f"#define RMPC_SLOTS {min(QP_ROW_SLOTS, rows)}",
         f"#define RMPC_SB {1 if lay['state_bounds'] else 0}",
         f"#define RMPC_SOFT {1 if c.policy is InfeasibilityPolicy.SOFT else 0}",
+        f"#define RMPC_ROLLOUT {1 if c.policy is InfeasibilityPolicy.ROLLOUT else 0}",
+        f"#define RMPC_ROLLOUT_RANKED {1 if c.rollout_scope is RolloutScope.CONSTRAINED else 0}",
+        f"#define RMPC_ROLLOUT_NS {rollout_candidate_ns(sizes['nx'], sizes['nu'], N)}",
         f"#define RMPC_BLOCK {sizes['block']}",
         f"#define RMPC_CONVERGED {CONVERGED!r}",
         f"#define RMPC_DOUBLING_STEPS {sizes['doubling_steps']}",
@@ -187,6 +194,7 @@ def _layout_header(prefix: str, lay: dict, c: ControllerConfig, sizes: dict, rol
         f"#define RMPC_TIE_REL {TIE_REL!r}",
         f"#define RMPC_TIE_VIOL {TIE_VIOL!r}",
         *[f"#define RMPC_{name} {value}" for name, value in st.items()],
+        *_grid_tables(),
         "",
     ]
     m = "const double* A, const double* B, const double* Q, const double* R"
@@ -354,8 +362,6 @@ def build_cycle(
     from .qp_codegen import generate_qp, remove_empty_osqp_dirs
 
     params = params or ArmParams()
-    if config is not None and config.policy is InfeasibilityPolicy.ROLLOUT:
-        raise ValueError("the rollout policy has no C cycle yet: its controllers run the Python pipeline")
     if isinstance(params, Robot):
         from ..model.robot_functions import build_functions
     else:
@@ -416,16 +422,34 @@ def build_cycle(
     )
 
 
-def _builder(policy: InfeasibilityPolicy):
+def _grid_tables() -> list:
+    """The rollout policy's candidates, in `rollout_grid`'s order (LM's, then LMT's)."""
+    lines = []
+    for name, n in (("LM", 1), ("LMT", 2)):
+        grid = rollout_grid(n)
+        flat = ", ".join(repr(v) for point in grid for v in point)
+        lines += [
+            f"#define RMPC_GRID_{name} {len(grid)}",
+            f"static const double rmpc_grid_{name.lower()}[{len(grid) * n}] = {{{flat}}};",
+        ]
+    return lines + [f"#define RMPC_GRID_MAX {len(rollout_grid(2))}"]
+
+
+def _builder(policy: InfeasibilityPolicy, scope: str = "infeasible"):
     def build(directory: Path | None = None, cc: str = "gcc") -> dict:
-        return build_cycle(ArmParams(), ControllerConfig(policy=policy), directory, cc)
+        extra = {"rollout_scope": scope} if policy is InfeasibilityPolicy.ROLLOUT else {}
+        return build_cycle(ArmParams(), ControllerConfig(policy=policy, **extra), directory, cc)
 
     return build
 
 
 # What `make codegen` builds: the paper arm's cycle in the paper's layout, and
-# with the SOFT policy.
+# with each other policy (the rollout policy in both scopes).
 BUILDERS = {
     "control cycle in C (paper arm and layout)": _builder(InfeasibilityPolicy.SATURATE),
     "control cycle in C (paper arm, soft policy)": _builder(InfeasibilityPolicy.SOFT),
+    "control cycle in C (paper arm, rollout policy)": _builder(InfeasibilityPolicy.ROLLOUT),
+    "control cycle in C (paper arm, rollout policy, constrained scope)": _builder(
+        InfeasibilityPolicy.ROLLOUT, "constrained"
+    ),
 }

@@ -112,8 +112,10 @@ typedef enum {
     RMPC_STATUS_OPTIMAL_CONSTRAINED = 1,    /* the QP's answer, checked */
     RMPC_STATUS_INFEASIBLE_RECOVERED = 2,   /* no (alpha, beta) meets the rows: the policy's choice */
     RMPC_STATUS_SOLVER_FAILED_RECOVERED = 3,/* the QP's answer failed its checks: the best certified candidate */
-    RMPC_STATUS_DEADLINE_FALLBACK = 4       /* settings.deadline_us cut or skipped a QP solve: the best checked
-                                               command at hand (as SOLVER_FAILED_RECOVERED) */
+    RMPC_STATUS_DEADLINE_FALLBACK = 4,      /* settings.deadline_us cut or skipped a QP solve (or the rollout
+                                               policy's ranking): the best checked command at hand */
+    RMPC_STATUS_ROLLOUT_RANKED = 5          /* the rollout policy, constrained scope: the LQ plan breaks a row and
+                                               the candidate whose clipped rollout costs least was applied, no QP */
 } rmpc_status;
 
 /* How a cycle's LQ gain K_LQ and cost P_LQ were obtained (result.gains_path). */
@@ -200,6 +202,13 @@ def result_fields(nx: int, nu: int) -> list:
         ("bad_index", "int32_t", 1, "the first offending element of bad_argument (row-major), else -1"),
         ("gains_path", "int32_t", 1, "rmpc_gains_path: how this cycle's LQ gain was obtained"),
         ("newton_steps", "int32_t", 1, "Newton steps of a warm gain (RMPC_GAINS_WARM), else 0"),
+        (
+            "rollout_ranked",
+            "int32_t",
+            1,
+            "the rollout policy: candidates ranked (those the deadline paid for), or -1 if it did not run",
+        ),
+        ("rollout_kept_candidate", "int32_t", 1, "1 if the ranking gave no finite cost: the pure candidate was kept"),
         ("reserved", "int32_t", 1, ""),
         ("ns", "int64_t", 5, "CLOCK_MONOTONIC nanoseconds per phase (RMPC_PHASE_*)"),
     ]

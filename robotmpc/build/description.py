@@ -68,6 +68,7 @@ _EXTRA_MODULES: dict[str, tuple[str, ...]] = {
         "build/csrc/cycle_internal.h",
         "build/csrc/context.c",
         "build/csrc/cycle.c",
+        "build/csrc/rollout.c",
         "build/csrc/gains.c",
         "build/csrc/entry.c",
         "build/csrc/answer.c",

@@ -19,12 +19,12 @@ import numpy as np
 import osqp
 
 from ..build.cycle_header import ARRAYS, result_fields, settings_fields
-from ..build.errors import NotBuiltError
 from ..build.locate import load_or_build
 from ..model import contract
 from ..model.contract import InputError
 from ..model.params import ArmParams
-from ..problem.config import InfeasibilityPolicy
+from ..problem.config import RolloutScope
+from ..problem.layout import rollout_grid
 from .result import GAINS_PATHS, ControlResult, ControlStatus, fast_result, fast_times
 
 # rmpc_code, rmpc_arg, rmpc_error, rmpc_status (the C header's enums)
@@ -65,6 +65,7 @@ STATUSES = [
     ControlStatus.INFEASIBLE_RECOVERED,
     ControlStatus.SOLVER_FAILED_RECOVERED,
     ControlStatus.DEADLINE_FALLBACK,
+    ControlStatus.ROLLOUT_RANKED,
 ]
 CONTROLLER_IDS = {"lq": 0, "lm": 1, "lmt": 2, "mpc": 3}
 SOLVER_NOT_RUN, SOLVER_ERROR = -1, -2
@@ -133,14 +134,15 @@ class CCycle:
 
         if controller not in CONTROLLER_IDS:
             raise ValueError(f"controller must be one of {sorted(CONTROLLER_IDS)}, got {controller!r}")
-        if config.policy is InfeasibilityPolicy.ROLLOUT:
-            raise NotBuiltError("the rollout policy has no C cycle yet (the Python pipeline runs it)")
         prefix = cycle_prefix(params, config, controller)
         parameters = cycle_parameters(params, config, controller)
-        # First-use builds cover the layouts `robotmpc codegen` builds (the paper's, with either
+        # First-use builds cover the layouts `robotmpc codegen` builds (the paper's, with each
         # policy), for any arm; another layout is built on request (build_cycle), not at start-up.
         lay = parameters["layout"]
-        built_by_default = lay in [layout(type(config)(policy=p), controller) for p in ("saturate", "soft")]
+        cfg = type(config)
+        defaults = [cfg(policy="saturate"), cfg(policy="soft")]
+        defaults += [cfg(policy="rollout", rollout_scope=s) for s in ("infeasible", "constrained")]
+        built_by_default = lay in [layout(d, controller) for d in defaults]
         if config.nu != getattr(params, "nq", 2):
             raise InputError("config", f"is for {config.nu} joints, the arm has {getattr(params, 'nq', 2)}")
         nu_arm = getattr(params, "nq", 2)
@@ -160,6 +162,7 @@ class CCycle:
         nx, nu = entry["sizes"]["nx"], entry["sizes"]["nu"]
         self.nx, self.nu, self.horizon = nx, nu, config.horizon
         self.controller = controller
+        self._ranked = config.rollout_scope is RolloutScope.CONSTRAINED
         Settings, Result = _structs(nx, nu)
         v = ctypes.c_void_p
         fns = {
@@ -333,7 +336,14 @@ class CCycle:
             self._refused(r)
         if code == INTERNAL_ERROR:
             raise CycleError(r.error, f"C cycle: {ERRORS.get(r.error, r.error)}")
-        key = (r.solver_status, r.soft_status, r.soft_kept_candidate, r.status == 0)
+        key = (
+            r.solver_status,
+            r.soft_status,
+            r.soft_kept_candidate,
+            r.status,
+            r.rollout_ranked,
+            r.rollout_kept_candidate,
+        )
         solver = self._solver_names.get(key)
         if solver is None:
             solver = self._solver_names[key] = self._solver_name(*key)
@@ -378,18 +388,28 @@ class CCycle:
             raise InputError(name, f"({self.horizon}, {self.nx}) is needed when state bounds are configured")
         raise InputError(name, "was refused by the C cycle")
 
-    def _solver_name(self, solver_status: int, soft_status: int, kept: int, unconstrained: bool) -> str:
-        """The result's ``solver_status`` text (cached per combination by `_answer`)."""
+    def _solver_name(
+        self, solver_status: int, soft_status: int, kept: int, status: int, ranked: int, rollout_kept: int
+    ) -> str:
+        """The result's ``solver_status`` text, worded as the Python pipeline's
+        (cached per combination by `_answer`)."""
         if solver_status == SOLVER_NOT_RUN:
-            solver = (
-                "not-run"
-                if unconstrained or self.controller == "lq"
-                else "not-run (a row is infeasible on the whole simplex)"
-            )
+            if status == 0 or self.controller == "lq":
+                solver = "not-run"
+            elif self._ranked:
+                solver = "not-run (ranked by rollout)"
+            else:
+                solver = "not-run (a row is infeasible on the whole simplex)"
         else:
             solver = _status_name(solver_status)
         if soft_status != SOLVER_NOT_RUN:
             solver += f"; soft: {_status_name(soft_status)}" + (", pure candidate kept" if kept else "")
+        if ranked >= 0:
+            total = len(rollout_grid({"lm": 1, "lmt": 2}[self.controller]))
+            if rollout_kept:
+                solver += "; rollout: " + ("no finite cost" if ranked else "no budget") + ", pure candidate kept"
+            else:
+                solver += "; rollout" if ranked == total else f"; rollout: {ranked} of {total} paid"
         return solver
 
     @property

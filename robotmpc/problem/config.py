@@ -57,9 +57,9 @@ class InfeasibilityPolicy(str, enum.Enum):
         0.1 grid of the simplex, the point whose predicted input plan,
         clipped to the limits and rolled out on the cycle's linear model for
         the horizon, costs least, the terminal cost ``x_N' P_LQ x_N``
-        included (`robotmpc.control.rollout`). Python pipeline only so far
-        (a controller with it on the C backend runs the Python pipeline, with
-        a warning). Where it applies is ``ControllerConfig.rollout_scope``.
+        included (`robotmpc.control.rollout`); both backends. The deadline
+        pays for it per candidate. Where it applies is
+        ``ControllerConfig.rollout_scope``.
     """
 
     SATURATE = "saturate"

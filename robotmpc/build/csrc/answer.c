@@ -181,6 +181,12 @@ void RMPC_FN(infeasible)(RMPC_CONTEXT* c, int compact, double* th, rmpc_result* 
     vertex(idx[cheapest(J, k)], best);
     th[0] = best[0];
     th[1] = best[1];
+#if RMPC_ROLLOUT
+    /* the candidate whose clipped rollout costs least; this vertex if none could be ranked */
+    (void)RMPC_FN(rollout)(c, th, r);
+    (void)compact;
+    return;
+#endif
     if (!RMPC_SOFT) return;
     int q = rmpc_qp_index[n][compact ? 2 : 3];
     int status;

@@ -22,15 +22,7 @@
 #define all_finite rmpc_all_finite
 
 /* ------------------------------------------------------------ the cycle */
-static double quad(const double* M, const double* v, int n) {
-    double s = 0.0;
-    for (int i = 0; i < n; ++i) {
-        double t = 0.0;
-        for (int j = 0; j < n; ++j) t += M[i * n + j] * v[j];
-        s += v[i] * t;
-    }
-    return s;
-}
+#define quad rmpc_quad
 
 /* tail = (A - B K) w */
 static void continue_plan(RMPC_CONTEXT* c, const double* w) {
@@ -321,7 +313,12 @@ static int cycle_body(RMPC_CONTEXT* c, const double* dx, const double* U, const 
     double th[2] = {0.0, 0.0};
     int status;
     RMPC_FN(qp_lock)();
-    if (hopeless) {
+    if (RMPC_ROLLOUT_RANKED) {
+        /* every constrained cycle ranked by its clipped rollout, no QP (Python: RolloutScope.CONSTRAINED) */
+        r->qp_instance = 0;
+        RMPC_FN(infeasible)(c, compact, th, r);
+        status = RMPC_STATUS_ROLLOUT_RANKED;
+    } else if (hopeless) {
         r->qp_instance = 0;
         RMPC_FN(infeasible)(c, compact, th, r);
         status = RMPC_STATUS_INFEASIBLE_RECOVERED;

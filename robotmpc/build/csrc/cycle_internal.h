@@ -10,6 +10,7 @@
  *            solver state contexts of one library share in turn.
  * cycle.c:   one cycle, step for step as the Python reference.
  * answer.c:  the QP's answer checked, re-solved once or recovered.
+ * rollout.c: the rollout policy's ranking of the simplex's grid.
  * mpc.c:     the full-MPC peer's QP (the benchmark's reference).
  * Each .c file defines _POSIX_C_SOURCE before including this header.
  */
@@ -62,6 +63,7 @@ RMPC_CONTEXT {
     int deadline_hit;
     int qx_fresh; /* qx is the last solve call's finite point (Python: sol.theta is not None) */
     int n; /* interpolation parameters: 0 (LQ, MPC), 1 (LM), 2 (LMT) */
+    double rollout_J[RMPC_GRID_MAX]; /* the rollout policy's cost per candidate */
     /* the full-MPC peer's QP data (RMPC_MPC): P with Q and R filled in at
        creation, A with its identity entries, the bounds */
     double mpc_P[RMPC_MPC_NNZ_P], mpc_Px[RMPC_MPC_NNZ_P], mpc_Ax[RMPC_MPC_NNZ_A];
@@ -94,6 +96,17 @@ static inline void rmpc_matvec(const double* M, const double* v, int rows, int c
     }
 }
 
+/* v' M v, M (n x n) row-major */
+static inline double rmpc_quad(const double* M, const double* v, int n) {
+    double s = 0.0;
+    for (int i = 0; i < n; ++i) {
+        double t = 0.0;
+        for (int j = 0; j < n; ++j) t += M[i * n + j] * v[j];
+        s += v[i] * t;
+    }
+    return s;
+}
+
 /* answer.c: the horizon rows' largest violation and the cost at theta; one
  * solve of QP instance q (1 if it gave a finite point); the policy's choice
  * when no candidate is feasible; the checked answer of a solve. */
@@ -103,6 +116,9 @@ RMPC_HIDDEN int RMPC_FN(qp_solve)(RMPC_CONTEXT* c, int q, int* status);
 RMPC_HIDDEN void RMPC_FN(infeasible)(RMPC_CONTEXT* c, int compact, double* th, rmpc_result* r);
 RMPC_HIDDEN int RMPC_FN(accept)(RMPC_CONTEXT* c, int q, int compact, int finite, int status, double* th,
                                 rmpc_result* r);
+/* rollout.c: the rollout policy's choice (th: the candidate ranked best;
+ * returns 0, th untouched, when none could be ranked). */
+RMPC_HIDDEN int RMPC_FN(rollout)(RMPC_CONTEXT* c, double* th, rmpc_result* r);
 /* gains.c: the stabilising DARE solution (cold, bounded doubling steps), the
  * LQ gain warm from the last P (the Newton steps taken, 0: go cold), the
  * two-mode cost matrix into c->Pc and c->res_c. */

@@ -33,6 +33,7 @@ static void begin(rmpc_result* r) {
     memset(r, 0, sizeof *r);
     r->solver_status = RMPC_SOLVER_NOT_RUN;
     r->soft_status = RMPC_SOLVER_NOT_RUN;
+    r->rollout_ranked = -1;
     r->max_violation = NAN;
     r->bad_index = -1;
 }

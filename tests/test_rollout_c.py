@@ -1,0 +1,112 @@
+"""The rollout policy in the C cycle, against the Python pipeline.
+
+Both backends rank the same candidates on the same horizon rows, so they
+must take the same branch (status, the solver-status text that names the
+ranking's outcome) and give the same command. The cases are seeded cycles on
+a given model and closed-loop runs of the paper's plan under torque
+disturbances that make LM and LMT infeasible. The Python pipeline's own
+oracle is tests/test_rollout_policy.py.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from robotmpc.control import LM, LMT, ControllerConfig, ControlStatus
+from robotmpc.experiments.scenarios import paper_scenarios
+from robotmpc.sim.disturbance import Disturbance
+from robotmpc.sim.simulation import simulate
+
+A0 = np.eye(4) + np.array([[0, 0.01, 0, 0], [0.4, 0, 0, 0], [0, 0, 0, 0.01], [0, 0, 0.4, 0]])
+B0 = np.array([[0.0, 0.0], [0.01, -0.02], [0.0, 0.0], [-0.02, 0.07]])
+U_MAX = np.array([90.0, 15.0])
+SCOPES = ["infeasible", "constrained"]
+
+
+def _case(rng, hard):
+    """A kick and a nominal window near the limits (``hard``: mostly infeasible)."""
+    scale = [0.3, 3.0, 0.3, 3.0] if hard else [0.05, 0.8, 0.05, 0.8]
+    dx = rng.normal(scale=scale)
+    level = 0.95 if hard else 0.7
+    U = rng.uniform(-1, 1, 2) * level * U_MAX + rng.normal(scale=2.0 if hard else 1.0, size=(50, 2))
+    return dx, np.clip(U, -0.99 * U_MAX, 0.99 * U_MAX)
+
+
+def _pair(arm, la, cfg, cls):
+    return cls(cfg, arm=arm, linalg=la, backend="python"), cls(cfg, arm=arm, linalg=la, backend="c")
+
+
+def _same(a, b):
+    assert b.status is a.status, (a.status, b.status)
+    assert b.solver_status == a.solver_status
+    np.testing.assert_allclose(b.du, a.du, rtol=0, atol=1e-7)
+    np.testing.assert_allclose([b.alpha, b.beta], [a.alpha, a.beta], rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("scope", SCOPES)
+@pytest.mark.parametrize("cls", [LM, LMT], ids=["lm", "lmt"])
+def test_both_backends_rank_alike_on_seeded_cycles(arm, la, cls, scope):
+    cfg = ControllerConfig(policy="rollout", rollout_scope=scope)
+    py, c = _pair(arm, la, cfg, cls)
+    assert c.backend == "c"
+    rng = np.random.default_rng(4242)
+    seen = set()
+    for case in range(150):
+        if case % 3 == 0:  # runs of three cycles: the later ones have a tail
+            py.reset()
+            c.reset()
+        dx, U = _case(rng, hard=case % 2 == 0)
+        a, b = py.compute(dx, U, model=(A0, B0)), c.compute(dx, U, model=(A0, B0))
+        _same(a, b)
+        seen.add(a.status)
+    wanted = {ControlStatus.OPTIMAL_UNCONSTRAINED}
+    wanted |= {ControlStatus.ROLLOUT_RANKED} if scope == "constrained" else {ControlStatus.INFEASIBLE_RECOVERED}
+    assert wanted <= seen, seen
+
+
+@pytest.mark.parametrize("deadline_us", [150.0, 200.0])
+@pytest.mark.parametrize("scope", SCOPES)
+def test_the_deadline_cuts_the_ranking_alike(arm, la, scope, deadline_us):
+    """A short budget ranks the first candidates it pays for, or none (the
+    saturate vertex kept), after what the QP solves spent, on both backends."""
+    cfg = ControllerConfig(policy="rollout", rollout_scope=scope, deadline_us=deadline_us)
+    py, c = _pair(arm, la, cfg, LMT)
+    rng = np.random.default_rng(99)
+    notes = set()
+    for case in range(90):
+        if case % 3 == 0:
+            py.reset()
+            c.reset()
+        dx, U = _case(rng, hard=True)
+        a, b = py.compute(dx, U, model=(A0, B0)), c.compute(dx, U, model=(A0, B0))
+        _same(a, b)
+        if "; rollout" in a.solver_status:
+            notes.add(a.solver_status.split("; rollout")[1])
+            assert a.status is ControlStatus.DEADLINE_FALLBACK
+    assert any(" of 66 paid" in n for n in notes), notes
+
+
+def _torque_run(arm, la, backend, config, amplitude):
+    sc = next(s for s in paper_scenarios() if s.name == "lmt-late")
+    dist = Disturbance("torque", 3.2, 3.4, amplitude * U_MAX)
+    cls = LM if config[1] == "lm" else LMT
+    ctrl = cls(config[0], arm=arm, linalg=la, backend=backend)
+    return simulate(arm, ctrl, sc.trajectory, dist, sc.duration, sc.stability), ctrl
+
+
+@pytest.mark.parametrize("scope", SCOPES)
+@pytest.mark.parametrize("name", ["lm", "lmt"])
+def test_closed_loop_runs_agree_cycle_by_cycle(arm, la, name, scope):
+    """The paper's plan under a torque push of 1.2 times the limits, where
+    LM and LMT are infeasible for most of the window."""
+    cfg = (ControllerConfig(policy="rollout", rollout_scope=scope), name)
+    a, _ = _torque_run(arm, la, "python", cfg, 1.2)
+    b, ctrl = _torque_run(arm, la, "c", cfg, 1.2)
+    assert ctrl.backend == "c"
+    assert b.trace.status == a.trace.status
+    np.testing.assert_allclose(b.trace.u_command, a.trace.u_command, rtol=0, atol=1e-7)
+    assert b.summary.J == pytest.approx(a.summary.J, rel=1e-8)
+    assert b.summary.verdict == a.summary.verdict
+    ranked = ControlStatus.ROLLOUT_RANKED if scope == "constrained" else ControlStatus.INFEASIBLE_RECOVERED
+    assert a.trace.status.count(ranked) >= 10
