@@ -1,9 +1,10 @@
 """The rollout policy on the Python pipeline (the C cycle against it: test_rollout_c.py).
 
 The oracle is written apart from robotmpc.control.rollout and the pipeline's
-prediction: scipy's DARE gains, the two-mode plan of each candidate stepped
-by its own loop, clipped, rolled out on the linear model with the terminal
-cost, and the least cost over its own grid of the simplex. The controller's
+prediction: scipy's DARE gains, each candidate's split stepped by its own
+loop (the mean-level part on its plan, LQ on the rest), clipped, rolled out
+on the linear model with the terminal cost, and the least cost over its own
+grid of the simplex. The controller's
 choice must cost (by the oracle) no more than the oracle's best.
 """
 
@@ -40,11 +41,12 @@ def _oracle_cost(A, B, cfg, dx, tail, U, theta, n):
     z = dx - w
     x, J = dx.copy(), 0.0
     for i in range(N):
-        du = -K @ w - K_ml @ z
+        # the mean-level part keeps to its plan; LQ acts on the rest of the state
+        du = -K @ (x - z) - K_ml @ z
         du = np.clip(U[i] + du, -U_MAX, U_MAX) - U[i]
         J += x @ Q @ x + du @ R @ du
         x = A @ x + B @ du
-        w, z = (A - B @ K) @ w, (A - B @ K_ml) @ z
+        z = (A - B @ K_ml) @ z
     return J + x @ P @ x, K
 
 
@@ -174,14 +176,15 @@ def test_the_constrained_scope_ranks_every_constrained_cycle_without_a_qp(la, cl
 
 def test_the_deadline_pays_for_whole_candidates_the_vertices_first(la):
     """deadline_us = 150 leaves 50 us after the 100 us reserve; a paper-sized
-    candidate is budgeted 50 steps x (20 + 2*16 + 2*8 + 4) ns = 3.6 us, so 13
-    are ranked: the argmin over the first 13 of the list, marked as cut."""
+    candidate is budgeted 50 steps x (20 + 2*16 + 2*8 + 4) ns = 3.6 us, and the
+    setup two candidates, so 11 are ranked: the argmin over the first 11 of the
+    list, marked as cut."""
     rng = np.random.default_rng(77)
     cut = LMT(
         ControllerConfig(policy="rollout", rollout_scope="constrained", deadline_us=150.0), linalg=la, backend="python"
     )
     seen = differs = 0
-    for _ in range(60):
+    for _ in range(150):
         # a first, unconstrained cycle leaves a tail, so that alpha is not void
         cut.reset()
         dx1 = rng.normal(scale=[0.01, 0.1, 0.01, 0.1])
@@ -194,12 +197,12 @@ def test_the_deadline_pays_for_whole_candidates_the_vertices_first(la):
         if res.status is ControlStatus.OPTIMAL_UNCONSTRAINED:
             continue
         assert res.status is ControlStatus.DEADLINE_FALLBACK, res.status
-        assert res.solver_status.endswith("; rollout: 13 of 66 paid")
+        assert res.solver_status.endswith("; rollout: 11 of 66 paid")
         costs = [_oracle_cost(A0, B0, RANKED, dx, tail, U, np.array(th), 2)[0] for th in ORDER[2]]
         chosen = _oracle_cost(A0, B0, RANKED, dx, tail, U, np.array([res.alpha, res.beta]), 2)[0]
-        assert (res.alpha, res.beta) in ORDER[2][:13] and chosen <= min(costs[:13]) * (1 + 1e-9)
+        assert (res.alpha, res.beta) in ORDER[2][:11] and chosen <= min(costs[:11]) * (1 + 1e-9)
         seen += 1
-        differs += min(costs) < min(costs[:13]) * (1 - 1e-6)
+        differs += min(costs) < min(costs[:11]) * (1 - 1e-6)
     assert seen >= 30 and differs >= 3, (seen, differs)
 
 

@@ -33,7 +33,7 @@ import osqp
 
 from ..problem.layout import QP_ROW_SLOTS
 from ..problem.config import DEADLINE_MIN_US, ControllerConfig, InfeasibilityPolicy, RolloutScope
-from ..problem.layout import DEADLINE_RESERVE_NS, TIE_REL, TIE_VIOL, rollout_candidate_ns, rollout_grid
+from ..problem.layout import DEADLINE_RESERVE_NS, ROLLOUT_SETUP, TIE_REL, TIE_VIOL, rollout_candidate_ns, rollout_grid
 from ..problem.qp import MIN_ITER, iteration_ns
 from .cycle_header import public_header
 from ..model.params import ArmParams
@@ -177,6 +177,7 @@ def _layout_header(prefix: str, lay: dict, c: ControllerConfig, sizes: dict, rol
         f"#define RMPC_ROLLOUT {1 if c.policy is InfeasibilityPolicy.ROLLOUT else 0}",
         f"#define RMPC_ROLLOUT_RANKED {1 if c.rollout_scope is RolloutScope.CONSTRAINED else 0}",
         f"#define RMPC_ROLLOUT_NS {rollout_candidate_ns(sizes['nx'], sizes['nu'], N)}",
+        f"#define RMPC_ROLLOUT_SETUP {ROLLOUT_SETUP}",
         f"#define RMPC_BLOCK {sizes['block']}",
         f"#define RMPC_CONVERGED {CONVERGED!r}",
         f"#define RMPC_DOUBLING_STEPS {sizes['doubling_steps']}",

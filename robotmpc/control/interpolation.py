@@ -32,7 +32,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..problem.config import InfeasibilityPolicy, RolloutScope
-from ..problem.layout import DEADLINE_RESERVE_NS, TIE_REL, TIE_VIOL, rollout_candidate_ns
+from ..problem.layout import DEADLINE_RESERVE_NS, ROLLOUT_SETUP, TIE_REL, TIE_VIOL, rollout_candidate_ns
 from ..problem.qp import MIN_ITER, QPSolution, Status
 from . import rollout
 from .base import Controller, _clock
@@ -224,7 +224,7 @@ class _Interpolating(Controller):
         live = ~((vmin >= lo) & (vmax <= hi))
         self._qp_data = (H, f) + self._live_rows(G, lo, hi, live)
         self._soft_note = ""
-        self._cycle_model = (A, B, P_lq, dx, rows_u)
+        self._cycle_model = (A, B, K_lq, K_ml, P_lq, dx, rows_u)
         sol = None
         if cfg.rollout_scope is RolloutScope.CONSTRAINED:
             # Every constrained cycle ranked by its clipped rollout, no QP (RolloutScope).
@@ -367,20 +367,23 @@ class _Interpolating(Controller):
         clock) runs short ranks the first ones it can pay for, the vertices
         first, and none if it cannot pay for one (then ``vertex``); either
         way the cycle is marked for DEADLINE_FALLBACK."""
-        A, B, P_lq, dx, rows_u = self._cycle_model
+        A, B, K_lq, K_ml, P_lq, dx, rows_u = self._cycle_model
         c = self.config
-        N, nu = c.horizon, self.nu
+        N, nx, nu, n = c.horizon, self.nx, self.nu, self.n_params
         cand = self._grid
-        per = rollout_candidate_ns(self.nx, nu, N)
+        per = rollout_candidate_ns(nx, nu, N)
         late = c.deadline_clock and _clock() - self._t_cycle > c.deadline_us * 1e3
-        paid = 0 if late else int(min(len(cand), max(self._budget_ns, 0) // per))
+        # the setup (each column's mean-level response) is budgeted as ROLLOUT_SETUP candidates
+        can = max(self._budget_ns, 0) // per - ROLLOUT_SETUP
+        paid = 0 if late or can < 1 else int(min(len(cand), can))
         if paid < len(cand):
             self._deadline_hit = True
-        self._budget_ns -= paid * per
+        self._budget_ns -= (paid + ROLLOUT_SETUP) * per if paid else 0
         cand = cand[:paid]
-        plans = (self._c[:rows_u] + cand @ self._G[:rows_u].T).reshape(paid, N, nu)
+        V = self._V
+        z0 = V[nx:, 0] + cand @ V[nx:, 1 : 1 + n].T
         lo, hi = self._lo[:rows_u].reshape(N, nu), self._hi[:rows_u].reshape(N, nu)
-        k = rollout.rank(rollout.rollout_costs(A, B, c.Q, c.R, P_lq, dx, plans, lo, hi)) if paid else -1
+        k = rollout.rank(rollout.rollout_costs(A, B, c.Q, c.R, P_lq, K_lq, K_ml, dx, z0, lo, hi)) if paid else -1
         if k >= 0:
             self._soft_note = "; rollout" if paid == len(self._grid) else f"; rollout: {paid} of {len(self._grid)} paid"
         else:

@@ -27,13 +27,16 @@ TIE_VIOL = 1e-9
 # simplex's vertices, then the other points of a ROLLOUT_GRID_STEP grid, in
 # `rollout_grid`'s order (both backends rank the same list). Its deadline
 # cost model, as the QP's (robotmpc.problem.qp.iteration_ns): budgeted ns per
-# step of one candidate's rollout (the clip, x'Qx, u'Ru and x <- A x + B u:
-# about 2 nx^2 + 2 nx nu + nu^2 multiply-adds), set above what the C cycle
-# measures (benchmarks/rollout_cost.py), so a budget in candidates is a
-# budget in time.
+# step of one candidate's rollout (the command, its clip, x'Qx, u'Ru and
+# x <- A x + B u: about 2 nx^2 + 2 nx nu + nu^2 multiply-adds), set above
+# what the C cycle measures (benchmarks/rollout_cost.py), so a budget in
+# candidates is a budget in time; the setup of a ranking (each column's
+# mean-level response over the horizon) is budgeted as ROLLOUT_SETUP
+# candidates more.
 ROLLOUT_GRID_STEP = 0.1
 ROLLOUT_NS_PER_STEP = 20
 ROLLOUT_NS_PER_MAC = 1
+ROLLOUT_SETUP = 2
 
 
 def rollout_candidate_ns(nx: int, nu: int, horizon: int) -> int:

@@ -1,15 +1,20 @@
 /* rollout.c -- the rollout policy's ranking (robotmpc).
  *
  * Python: control/rollout.py (rollout_costs, rank) and control/interpolation.py
- * _Interpolating._rollout. Each candidate of the grid (the layout's
- * rmpc_grid_lm / rmpc_grid_lmt, in robotmpc.problem.layout.rollout_grid's
- * order) has the input plan du_i = DU_i0 + DU_i,1: th of the horizon rows; it
- * is clipped to the limits [lo_raw, hi_raw] (the deviations u_max allows from
- * U_N), rolled out open loop on the cycle's (A, B) from dx, and costed as
+ * _Interpolating._rollout. Candidate th (the layout's rmpc_grid_lm /
+ * rmpc_grid_lmt, in robotmpc.problem.layout.rollout_grid's order) splits dx
+ * into w_0 + z_0, z_0 = V_z (1, th) (the split's z rows); the mean-level part
+ * follows z_{i+1} = F_ML z_i, F_ML = A - B K_ML, the LQ gain acts on the rest,
+ * and the command is clipped every step:
+ *     du_i = clip(-K_LQ x_i + (K_LQ - K_ML) z_i, lo_raw_i, hi_raw_i),
+ *     x_{i+1} = A x_i + B du_i, x_0 = dx,
  *     J = sum_i x_i' Q x_i + du_i' R du_i  +  x_N' P_LQ x_N.
- * The deadline pays RMPC_ROLLOUT_NS per candidate from the cycle's budget,
- * the vertices first; the first candidate within RMPC_TIE_REL of the least
- * finite cost wins. How it is built into each cycle library: cycle_internal.h.
+ * (K_LQ - K_ML) z_i is linear in th: setup() computes it once per column,
+ * g_i,j = (K_LQ - K_ML) F_ML^i V_z,j, so a candidate costs what its rollout
+ * does. The deadline pays RMPC_ROLLOUT_NS per candidate from the cycle's
+ * budget, and RMPC_ROLLOUT_SETUP candidates more for the setup, the vertices
+ * first; the first candidate within RMPC_TIE_REL of the least finite cost
+ * wins. How it is built into each cycle library: cycle_internal.h.
  */
 #define _POSIX_C_SOURCE 200112L
 #include <math.h>
@@ -17,17 +22,40 @@
 
 #include "RMPC_INTERNAL_H"
 
-/* J of candidate th: its plan clipped and rolled out (see the file's comment). */
+/* c->rollout_g[(i * 3 + j) * NU ..]: g_i,j for the split's columns j = 0 .. n. */
+static void setup(RMPC_CONTEXT* c) {
+    const int n = c->n;
+    double F[NX * NX], D[NU * NX], z[NX], z_next[NX];
+    for (int k = 0; k < NX; ++k)
+        for (int l = 0; l < NX; ++l) {
+            double s = c->A[k * NX + l];
+            for (int m = 0; m < NU; ++m) s -= c->B[k * NU + m] * c->K_ml[m * NX + l];
+            F[k * NX + l] = s;
+        }
+    for (int k = 0; k < NU * NX; ++k) D[k] = c->K[k] - c->K_ml[k];
+    for (int j = 0; j <= n; ++j) {
+        for (int k = 0; k < NX; ++k) z[k] = c->V[(NX + k) * 3 + j];
+        for (int i = 0; i < N; ++i) {
+            rmpc_matvec(D, z, NU, NX, c->rollout_g + (i * 3 + j) * NU);
+            rmpc_matvec(F, z, NX, NX, z_next);
+            memcpy(z, z_next, sizeof z);
+        }
+    }
+}
+
+/* J of candidate th (see the file's comment). */
 static double candidate_cost(const RMPC_CONTEXT* c, const double* th) {
     const int n = c->n;
-    const double *A = c->A, *B = c->B;
+    const double *A = c->A, *B = c->B, *K = c->K;
     double x[NX], x_next[NX], u[NU], J = 0.0;
     for (int k = 0; k < NX; ++k) x[k] = c->V[k * 3]; /* dx: the split's first column */
     for (int i = 0; i < N; ++i) {
+        const double* g = c->rollout_g + i * 3 * NU;
         for (int j = 0; j < NU; ++j) {
             const int row = i * NU + j;
-            double v = c->DU[row * 3];
-            for (int l = 0; l < n; ++l) v += c->DU[row * 3 + 1 + l] * th[l];
+            double v = g[j];
+            for (int l = 0; l < n; ++l) v += g[(1 + l) * NU + j] * th[l];
+            for (int l = 0; l < NX; ++l) v -= K[j * NX + l] * x[l];
             if (v < c->lo_raw[row]) v = c->lo_raw[row];
             if (v > c->hi_raw[row]) v = c->hi_raw[row];
             u[j] = v;
@@ -51,12 +79,13 @@ int RMPC_FN(rollout)(RMPC_CONTEXT* c, double* th, rmpc_result* r) {
     /* the candidates the budget pays for (none past the clock, with deadline_clock) */
     int paid = 0;
     if (!(c->s.deadline_clock && (double)(rmpc_now_ns() - c->t_cycle) > c->s.deadline_us * 1e3)) {
-        const int64_t can = c->budget_ns > 0 ? c->budget_ns / RMPC_ROLLOUT_NS : 0;
-        paid = can < total ? (int)can : total;
+        const int64_t can = (c->budget_ns > 0 ? c->budget_ns / RMPC_ROLLOUT_NS : 0) - RMPC_ROLLOUT_SETUP;
+        paid = can < 1 ? 0 : can < total ? (int)can : total;
     }
     if (paid < total) c->deadline_hit = 1;
-    c->budget_ns -= (int64_t)paid * RMPC_ROLLOUT_NS;
+    if (paid) c->budget_ns -= (int64_t)(paid + RMPC_ROLLOUT_SETUP) * RMPC_ROLLOUT_NS;
     r->rollout_ranked = paid;
+    if (paid) setup(c);
     double least = INFINITY;
     for (int k = 0; k < paid; ++k) {
         const double J = candidate_cost(c, grid + k * n);
