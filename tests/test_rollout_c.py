@@ -87,26 +87,33 @@ def test_the_deadline_cuts_the_ranking_alike(arm, la, scope, deadline_us):
     assert any(" of 66 paid" in n for n in notes), notes
 
 
-def _torque_run(arm, la, backend, config, amplitude):
-    sc = next(s for s in paper_scenarios() if s.name == "lmt-late")
-    dist = Disturbance("torque", 3.2, 3.4, amplitude * U_MAX)
-    cls = LM if config[1] == "lm" else LMT
-    ctrl = cls(config[0], arm=arm, linalg=la, backend=backend)
-    return simulate(arm, ctrl, sc.trajectory, dist, sc.duration, sc.stability), ctrl
-
-
 @pytest.mark.parametrize("scope", SCOPES)
 @pytest.mark.parametrize("name", ["lm", "lmt"])
 def test_closed_loop_runs_agree_cycle_by_cycle(arm, la, name, scope):
     """The paper's plan under a torque push of 1.2 times the limits, where
-    LM and LMT are infeasible for most of the window."""
+    LM and LMT are infeasible for most of the window: the C controller is
+    handed each cycle of the Python run (its state, window and model point),
+    in order, and must answer as the Python one did. (Two closed loops drift
+    apart by the QP's own rounding, ~1e-10 a cycle, whatever the policy.)"""
     cfg = (ControllerConfig(policy="rollout", rollout_scope=scope), name)
-    a, _ = _torque_run(arm, la, "python", cfg, 1.2)
-    b, ctrl = _torque_run(arm, la, "c", cfg, 1.2)
-    assert ctrl.backend == "c"
-    assert b.trace.status == a.trace.status
-    np.testing.assert_allclose(b.trace.u_command, a.trace.u_command, rtol=0, atol=1e-7)
-    assert b.summary.J == pytest.approx(a.summary.J, rel=1e-8)
-    assert b.summary.verdict == a.summary.verdict
+    calls = []
+    cls = LM if name == "lm" else LMT
+    py = cls(cfg[0], arm=arm, linalg=la, backend="python")
+    compute = py.compute
+
+    def recorded(*args, **kwargs):
+        res = compute(*args, **kwargs)
+        calls.append((args, kwargs, res))
+        return res
+
+    py.compute = recorded
+    sc = next(s for s in paper_scenarios() if s.name == "lmt-late")
+    dist = Disturbance("torque", 3.2, 3.4, 1.2 * U_MAX)
+    run = simulate(arm, py, sc.trajectory, dist, sc.duration, sc.stability)
+    c = cls(cfg[0], arm=arm, linalg=la, backend="c")
+    assert c.backend == "c"
+    for args, kwargs, a in calls:
+        _same(a, c.compute(*args, **kwargs))
     ranked = ControlStatus.ROLLOUT_RANKED if scope == "constrained" else ControlStatus.INFEASIBLE_RECOVERED
-    assert a.trace.status.count(ranked) >= 10
+    assert sum(r.status is ranked for _, _, r in calls) >= 10
+    assert len(calls) == len(run.trace.status)

@@ -1,10 +1,10 @@
 """The rollout policy on the Python pipeline (the C cycle against it: test_rollout_c.py).
 
 The oracle is written apart from robotmpc.control.rollout and the pipeline's
-prediction: scipy's DARE gains, each candidate's split stepped by its own
-loop (the mean-level part on its plan, LQ on the rest), clipped, rolled out
-on the linear model with the terminal cost, and the least cost over its own
-grid of the simplex. The controller's
+prediction: scipy's DARE gains, each candidate held by its own loop (its
+split of the state re-applied every step, LMT's tail carried), clipped,
+rolled out on the linear model with the terminal cost, and the least cost
+over its own grid of the simplex. The controller's
 choice must cost (by the oracle) no more than the oracle's best.
 """
 
@@ -33,20 +33,17 @@ def _oracle_cost(A, B, cfg, dx, tail, U, theta, n):
     R_ml = R * cfg.ml_factor
     P_ml = scipy.linalg.solve_discrete_are(A, B, Q, R_ml)
     K_ml = np.linalg.solve(R_ml + B.T @ P_ml @ B, B.T @ P_ml @ A)
-    if n == 1:  # LM: w = (1 - alpha) dx, z = alpha dx
-        w = (1.0 - theta[0]) * dx
-    else:  # LMT: w = (1 - alpha - beta) dx + alpha t
-        t = dx if tail is None else tail
-        w = (1.0 - theta[0] - theta[1]) * dx + theta[0] * t
-    z = dx - w
+    # the candidate held: its split of the state re-applied every step, LMT's tail carried along
+    a, b = (theta[0], 0.0) if n == 1 else (theta[0], theta[1])
+    t = dx if (n == 1 or tail is None) else tail
     x, J = dx.copy(), 0.0
     for i in range(N):
-        # the mean-level part keeps to its plan; LQ acts on the rest of the state
-        du = -K @ (x - z) - K_ml @ z
+        w = (1.0 - a - b) * x + (a * t if n == 2 else 0.0)
+        du = -K @ w - K_ml @ (x - w)
         du = np.clip(U[i] + du, -U_MAX, U_MAX) - U[i]
         J += x @ Q @ x + du @ R @ du
         x = A @ x + B @ du
-        z = (A - B @ K_ml) @ z
+        t = (A - B @ K) @ w
     return J + x @ P @ x, K
 
 
@@ -176,8 +173,8 @@ def test_the_constrained_scope_ranks_every_constrained_cycle_without_a_qp(la, cl
 
 def test_the_deadline_pays_for_whole_candidates_the_vertices_first(la):
     """deadline_us = 150 leaves 50 us after the 100 us reserve; a paper-sized
-    candidate is budgeted 50 steps x (20 + 2*16 + 2*8 + 4) ns = 3.6 us, and the
-    setup two candidates, so 11 are ranked: the argmin over the first 11 of the
+    candidate is budgeted 50 steps x (20 + 3*16 + 3*8 + 4) ns = 4.8 us, and the
+    setup one candidate, so 9 are ranked: the argmin over the first 9 of the
     list, marked as cut."""
     rng = np.random.default_rng(77)
     cut = LMT(
@@ -197,12 +194,12 @@ def test_the_deadline_pays_for_whole_candidates_the_vertices_first(la):
         if res.status is ControlStatus.OPTIMAL_UNCONSTRAINED:
             continue
         assert res.status is ControlStatus.DEADLINE_FALLBACK, res.status
-        assert res.solver_status.endswith("; rollout: 11 of 66 paid")
+        assert res.solver_status.endswith("; rollout: 9 of 66 paid")
         costs = [_oracle_cost(A0, B0, RANKED, dx, tail, U, np.array(th), 2)[0] for th in ORDER[2]]
         chosen = _oracle_cost(A0, B0, RANKED, dx, tail, U, np.array([res.alpha, res.beta]), 2)[0]
-        assert (res.alpha, res.beta) in ORDER[2][:11] and chosen <= min(costs[:11]) * (1 + 1e-9)
+        assert (res.alpha, res.beta) in ORDER[2][:9] and chosen <= min(costs[:9]) * (1 + 1e-9)
         seen += 1
-        differs += min(costs) < min(costs[:11]) * (1 - 1e-6)
+        differs += min(costs) < min(costs[:9]) * (1 - 1e-6)
     assert seen >= 30 and differs >= 3, (seen, differs)
 
 

@@ -373,17 +373,20 @@ class _Interpolating(Controller):
         cand = self._grid
         per = rollout_candidate_ns(nx, nu, N)
         late = c.deadline_clock and _clock() - self._t_cycle > c.deadline_us * 1e3
-        # the setup (each column's mean-level response) is budgeted as ROLLOUT_SETUP candidates
+        # the setup (A - B K_LQ) is budgeted as ROLLOUT_SETUP candidates
         can = max(self._budget_ns, 0) // per - ROLLOUT_SETUP
         paid = 0 if late or can < 1 else int(min(len(cand), can))
         if paid < len(cand):
             self._deadline_hit = True
         self._budget_ns -= (paid + ROLLOUT_SETUP) * per if paid else 0
         cand = cand[:paid]
-        V = self._V
-        z0 = V[nx:, 0] + cand @ V[nx:, 1 : 1 + n].T
+        tail = dx if n == 1 or self._tail is None else self._tail
         lo, hi = self._lo[:rows_u].reshape(N, nu), self._hi[:rows_u].reshape(N, nu)
-        k = rollout.rank(rollout.rollout_costs(A, B, c.Q, c.R, P_lq, K_lq, K_ml, dx, z0, lo, hi)) if paid else -1
+        k = (
+            rollout.rank(rollout.rollout_costs(A, B, c.Q, c.R, P_lq, K_lq, K_ml, dx, tail, cand, lo, hi))
+            if paid
+            else -1
+        )
         if k >= 0:
             self._soft_note = "; rollout" if paid == len(self._grid) else f"; rollout: {paid} of {len(self._grid)} paid"
         else:

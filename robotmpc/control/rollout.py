@@ -1,30 +1,31 @@
-"""The rollout policy's ranking: what a clipped command would do, on the cycle's linear model.
+"""The rollout policy's ranking: what holding a candidate would do, clipped, on the cycle's linear model.
 
 When no point of the simplex meets every horizon row, the saturate policy
 applies the pure candidate that asks least beyond the limits, whatever the
 clipped command then does. The rollout policy (`InfeasibilityPolicy.ROLLOUT`)
-ranks candidates by that instead. A candidate theta splits the deviation
-``dx = w_0 + z_0`` (LM: ``z_0 = alpha dx``; LMT: ``z_0 = dx - w_0`` with
-``w_0 = (1 - alpha - beta) dx + alpha t``); its mean-level part follows its
-own plan, ``z_{i+1} = (A - B K_ML) z_i``, the LQ gain acts on the rest of the
-state, and the command is clipped to the limits every step:
+ranks candidates by that instead: each candidate theta is held for the
+horizon, as the controller's own feedback re-applied every step, and the
+command is clipped to the limits every step. LM's split of the state is
+``w = (1 - alpha) x``; LMT's is ``w = (1 - alpha - beta) x + alpha t`` with
+its tail ``t`` carried along (``t_0``: this cycle's tail, ``dx`` without
+one); ``z = x - w`` either way:
 
-    du_i = clip(U_N,i - K_LQ (x_i - z_i) - K_ML z_i, -u_max, u_max) - U_N,i,
-    x_{i+1} = A x_i + B du_i,   x_0 = dx,
+    du_i = clip(U_N,i - K_LQ w_i - K_ML z_i, -u_max, u_max) - U_N,i,
+    x_{i+1} = A x_i + B du_i,   t_{i+1} = (A - B K_LQ) w_i,   x_0 = dx,
     J = sum_{i<N} (x_i' Q x_i + du_i' R du_i) + x_N' P_LQ x_N.
 
-Without clipping this is the candidate's own plan and J its interpolation
-cost. With clipping, the LQ gain answers what the clipped steps left
-undone, as the next cycles' LQ part would: the pure LQ candidate (theta = 0)
-is then LQ under saturation, so the ranking never predicts worse than what
-plain LQ would do on the model. (Rolling the clipped plan out open loop
-instead was measured and rejected: docs, "The rollout policy".)
+The pure LQ candidate (theta = 0) is LQ under saturation; the mean-level
+one keeps its low gain. Two other rollouts were measured on the margin map
+and rejected (docs, "The rollout policy"): the candidate's clipped plan open
+loop (it underrates LQ under torque pushes), and its mean-level part on its
+plan with LQ on the rest of the state (it overrates high gain under state
+kicks).
 
 The candidates are the simplex's vertices and a regular grid on it
 (`robotmpc.problem.layout.rollout_grid`), in a fixed order; the least cost
 wins, ties within `robotmpc.problem.layout.TIE_REL` to the first. The
-deadline pays for whole candidates (`robotmpc.problem.layout.rollout_candidate_ns`): a
-cycle short of budget ranks the first ones of the list, the vertices first.
+deadline pays for whole candidates (`robotmpc.problem.layout.rollout_candidate_ns`):
+a cycle short of budget ranks the first ones of the list, the vertices first.
 
 Plain functions on arrays: shapes below, radians and newton-metres.
 """
@@ -36,8 +37,8 @@ import numpy as np
 from ..problem.layout import TIE_REL
 
 
-def rollout_costs(A, B, Q, R, P, K_lq, K_ml, dx, z0, lo, hi) -> np.ndarray:
-    """The clipped closed-loop rollout cost of each candidate (the module's definition).
+def rollout_costs(A, B, Q, R, P, K_lq, K_ml, dx, tail, thetas, lo, hi) -> np.ndarray:
+    """The cost of holding each candidate, clipped, over the horizon (the module's definition).
 
     Parameters
     ----------
@@ -51,8 +52,10 @@ def rollout_costs(A, B, Q, R, P, K_lq, K_ml, dx, z0, lo, hi) -> np.ndarray:
         The LQ and mean-level gains.
     dx : ndarray (nx,)
         The state deviation the rollouts start from.
-    z0 : ndarray (C, nx)
-        Each candidate's mean-level part of ``dx``.
+    tail : ndarray (nx,)
+        LMT's tail ``t_0`` (``dx`` without one; unused by LM).
+    thetas : ndarray (C, n)
+        The candidates: (alpha,) for LM, (alpha, beta) for LMT.
     lo, hi : ndarray (N, nu)
         The deviations the limits allow, ``-u_max - U_N,i`` and ``u_max - U_N,i`` [N m].
 
@@ -61,15 +64,19 @@ def rollout_costs(A, B, Q, R, P, K_lq, K_ml, dx, z0, lo, hi) -> np.ndarray:
     ndarray (C,)
         J of each candidate.
     """
-    F_ml = (A - B @ K_ml).T
-    x = np.tile(dx, (z0.shape[0], 1))
-    z = np.array(z0, dtype=float)
-    J = np.zeros(z.shape[0])
+    C, n = thetas.shape
+    keep = 1.0 - thetas.sum(axis=1, keepdims=True)  # LM: 1 - alpha; LMT: 1 - alpha - beta
+    to_tail = thetas[:, :1] if n == 2 else np.zeros((C, 1))
+    F_lq = (A - B @ K_lq).T
+    x = np.tile(dx, (C, 1))
+    t = np.tile(tail, (C, 1))
+    J = np.zeros(C)
     for i in range(lo.shape[0]):
-        u = np.minimum(np.maximum(-((x - z) @ K_lq.T) - z @ K_ml.T, lo[i]), hi[i])
+        w = keep * x + to_tail * t
+        u = np.minimum(np.maximum(-(w @ K_lq.T) - (x - w) @ K_ml.T, lo[i]), hi[i])
         J += np.einsum("ci,ij,cj->c", x, Q, x) + np.einsum("ci,ij,cj->c", u, R, u)
         x = x @ A.T + u @ B.T
-        z = z @ F_ml
+        t = w @ F_lq
     return J + np.einsum("ci,ij,cj->c", x, P, x)
 
 

@@ -27,22 +27,22 @@ TIE_VIOL = 1e-9
 # simplex's vertices, then the other points of a ROLLOUT_GRID_STEP grid, in
 # `rollout_grid`'s order (both backends rank the same list). Its deadline
 # cost model, as the QP's (robotmpc.problem.qp.iteration_ns): budgeted ns per
-# step of one candidate's rollout (the command, its clip, x'Qx, u'Ru and
-# x <- A x + B u: about 2 nx^2 + 2 nx nu + nu^2 multiply-adds), set above
-# what the C cycle measures (benchmarks/rollout_cost.py), so a budget in
-# candidates is a budget in time; the setup of a ranking (each column's
-# mean-level response over the horizon) is budgeted as ROLLOUT_SETUP
+# step of one candidate's rollout (the split, the command and its clip, x'Qx,
+# u'Ru, x <- A x + B u and the tail: about 3 nx^2 + 3 nx nu + nu^2
+# multiply-adds), set above what the C cycle measures
+# (benchmarks/rollout_cost.py), so a budget in candidates is a budget in
+# time; the setup of a ranking (A - B K_LQ) is budgeted as ROLLOUT_SETUP
 # candidates more.
 ROLLOUT_GRID_STEP = 0.1
 ROLLOUT_NS_PER_STEP = 20
 ROLLOUT_NS_PER_MAC = 1
-ROLLOUT_SETUP = 2
+ROLLOUT_SETUP = 1
 
 
 def rollout_candidate_ns(nx: int, nu: int, horizon: int) -> int:
     """Budgeted nanoseconds for one candidate's rollout over ``horizon`` steps
     (an integer, so the budget's arithmetic is exact and the same in C)."""
-    macs = 2 * nx * nx + 2 * nx * nu + nu * nu
+    macs = 3 * nx * nx + 3 * nx * nu + nu * nu
     return horizon * (ROLLOUT_NS_PER_STEP + ROLLOUT_NS_PER_MAC * macs)
 
 

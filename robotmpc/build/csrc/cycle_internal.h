@@ -64,7 +64,6 @@ RMPC_CONTEXT {
     int qx_fresh; /* qx is the last solve call's finite point (Python: sol.theta is not None) */
     int n; /* interpolation parameters: 0 (LQ, MPC), 1 (LM), 2 (LMT) */
     double rollout_J[RMPC_GRID_MAX]; /* the rollout policy's cost per candidate */
-    double rollout_g[N * 3 * NU];    /* its mean-level terms per step and column (rollout.c: setup) */
     /* the full-MPC peer's QP data (RMPC_MPC): P with Q and R filled in at
        creation, A with its identity entries, the bounds */
     double mpc_P[RMPC_MPC_NNZ_P], mpc_Px[RMPC_MPC_NNZ_P], mpc_Ax[RMPC_MPC_NNZ_A];

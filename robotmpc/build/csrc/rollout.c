@@ -2,19 +2,17 @@
  *
  * Python: control/rollout.py (rollout_costs, rank) and control/interpolation.py
  * _Interpolating._rollout. Candidate th (the layout's rmpc_grid_lm /
- * rmpc_grid_lmt, in robotmpc.problem.layout.rollout_grid's order) splits dx
- * into w_0 + z_0, z_0 = V_z (1, th) (the split's z rows); the mean-level part
- * follows z_{i+1} = F_ML z_i, F_ML = A - B K_ML, the LQ gain acts on the rest,
- * and the command is clipped every step:
- *     du_i = clip(-K_LQ x_i + (K_LQ - K_ML) z_i, lo_raw_i, hi_raw_i),
- *     x_{i+1} = A x_i + B du_i, x_0 = dx,
+ * rmpc_grid_lmt, in robotmpc.problem.layout.rollout_grid's order) is held for
+ * the horizon, its split re-applied every step and the command clipped:
+ *     LM:  w_i = (1 - alpha) x_i;   LMT: w_i = (1 - alpha - beta) x_i + alpha t_i,
+ *     du_i = clip(-K_LQ w_i - K_ML (x_i - w_i), lo_raw_i, hi_raw_i),
+ *     x_{i+1} = A x_i + B du_i,  t_{i+1} = (A - B K_LQ) w_i,  x_0 = dx,
+ *     t_0 = this cycle's tail (dx without one),
  *     J = sum_i x_i' Q x_i + du_i' R du_i  +  x_N' P_LQ x_N.
- * (K_LQ - K_ML) z_i is linear in th: setup() computes it once per column,
- * g_i,j = (K_LQ - K_ML) F_ML^i V_z,j, so a candidate costs what its rollout
- * does. The deadline pays RMPC_ROLLOUT_NS per candidate from the cycle's
- * budget, and RMPC_ROLLOUT_SETUP candidates more for the setup, the vertices
- * first; the first candidate within RMPC_TIE_REL of the least finite cost
- * wins. How it is built into each cycle library: cycle_internal.h.
+ * The deadline pays RMPC_ROLLOUT_NS per candidate from the cycle's budget,
+ * and RMPC_ROLLOUT_SETUP candidates more for A - B K_LQ, the vertices first;
+ * the first candidate within RMPC_TIE_REL of the least finite cost wins. How
+ * it is built into each cycle library: cycle_internal.h.
  */
 #define _POSIX_C_SOURCE 200112L
 #include <math.h>
@@ -22,40 +20,22 @@
 
 #include "RMPC_INTERNAL_H"
 
-/* c->rollout_g[(i * 3 + j) * NU ..]: g_i,j for the split's columns j = 0 .. n. */
-static void setup(RMPC_CONTEXT* c) {
+/* J of candidate th (see the file's comment); F = A - B K_LQ. */
+static double candidate_cost(const RMPC_CONTEXT* c, const double* th, const double* F) {
     const int n = c->n;
-    double F[NX * NX], D[NU * NX], z[NX], z_next[NX];
-    for (int k = 0; k < NX; ++k)
-        for (int l = 0; l < NX; ++l) {
-            double s = c->A[k * NX + l];
-            for (int m = 0; m < NU; ++m) s -= c->B[k * NU + m] * c->K_ml[m * NX + l];
-            F[k * NX + l] = s;
-        }
-    for (int k = 0; k < NU * NX; ++k) D[k] = c->K[k] - c->K_ml[k];
-    for (int j = 0; j <= n; ++j) {
-        for (int k = 0; k < NX; ++k) z[k] = c->V[(NX + k) * 3 + j];
-        for (int i = 0; i < N; ++i) {
-            rmpc_matvec(D, z, NU, NX, c->rollout_g + (i * 3 + j) * NU);
-            rmpc_matvec(F, z, NX, NX, z_next);
-            memcpy(z, z_next, sizeof z);
-        }
+    const double *A = c->A, *B = c->B, *K = c->K, *K_ml = c->K_ml;
+    const double keep = 1.0 - (th[0] + (n == 2 ? th[1] : 0.0)), to_tail = n == 2 ? th[0] : 0.0;
+    double x[NX], x_next[NX], t[NX], w[NX], u[NU], J = 0.0;
+    for (int k = 0; k < NX; ++k) {
+        x[k] = c->V[k * 3]; /* dx: the split's first column */
+        t[k] = n == 2 && c->has_tail ? c->tail[k] : x[k];
     }
-}
-
-/* J of candidate th (see the file's comment). */
-static double candidate_cost(const RMPC_CONTEXT* c, const double* th) {
-    const int n = c->n;
-    const double *A = c->A, *B = c->B, *K = c->K;
-    double x[NX], x_next[NX], u[NU], J = 0.0;
-    for (int k = 0; k < NX; ++k) x[k] = c->V[k * 3]; /* dx: the split's first column */
     for (int i = 0; i < N; ++i) {
-        const double* g = c->rollout_g + i * 3 * NU;
+        for (int k = 0; k < NX; ++k) w[k] = keep * x[k] + to_tail * t[k];
         for (int j = 0; j < NU; ++j) {
             const int row = i * NU + j;
-            double v = g[j];
-            for (int l = 0; l < n; ++l) v += g[(1 + l) * NU + j] * th[l];
-            for (int l = 0; l < NX; ++l) v -= K[j * NX + l] * x[l];
+            double v = 0.0;
+            for (int l = 0; l < NX; ++l) v -= K[j * NX + l] * w[l] + K_ml[j * NX + l] * (x[l] - w[l]);
             if (v < c->lo_raw[row]) v = c->lo_raw[row];
             if (v > c->hi_raw[row]) v = c->hi_raw[row];
             u[j] = v;
@@ -68,6 +48,7 @@ static double candidate_cost(const RMPC_CONTEXT* c, const double* th) {
             x_next[k] = s;
         }
         memcpy(x, x_next, sizeof x);
+        if (n == 2) rmpc_matvec(F, w, NX, NX, t);
     }
     return J + rmpc_quad(c->P, x, NX);
 }
@@ -85,10 +66,16 @@ int RMPC_FN(rollout)(RMPC_CONTEXT* c, double* th, rmpc_result* r) {
     if (paid < total) c->deadline_hit = 1;
     if (paid) c->budget_ns -= (int64_t)(paid + RMPC_ROLLOUT_SETUP) * RMPC_ROLLOUT_NS;
     r->rollout_ranked = paid;
-    if (paid) setup(c);
+    double F[NX * NX];
+    for (int k = 0; k < NX; ++k)
+        for (int l = 0; l < NX; ++l) {
+            double s = c->A[k * NX + l];
+            for (int m = 0; m < NU; ++m) s -= c->B[k * NU + m] * c->K[m * NX + l];
+            F[k * NX + l] = s;
+        }
     double least = INFINITY;
     for (int k = 0; k < paid; ++k) {
-        const double J = candidate_cost(c, grid + k * n);
+        const double J = candidate_cost(c, grid + k * n, F);
         c->rollout_J[k] = isfinite(J) ? J : INFINITY;
         if (c->rollout_J[k] < least) least = c->rollout_J[k];
     }
