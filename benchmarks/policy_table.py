@@ -32,16 +32,16 @@ def rows(label: str, record: dict, reference: float) -> list[str]:
         for name in (c for c in margins if c in ("lm", "lmt")):
             x = np.asarray(margins[name], dtype=float)
             width = np.maximum(lq_width, [hi - lo for lo, hi in brackets[name]])
-            short = [
-                f"{record['onsets'][i]:g} ({x[i] - lq[i]:+.3f})"
-                for i in range(x.size)
-                if x[i] < lq[i] - width[i] - 1e-12
-            ]
+            below = [i for i in range(x.size) if x[i] < lq[i] - width[i] - 1e-12]
+            short = [f"{record['onsets'][i]:g} s ({x[i] - lq[i]:+.3f})" for i in below]
+            if len(below) > 8:  # a summary: where, and by how much at most
+                on = [record["onsets"][i] for i in below]
+                short = [f"from {min(on):g} to {max(on):g} s, by up to {min(x[i] - lq[i] for i in below):+.3f}"]
             med = float(np.median(x))
             vs = f"{100 * (med / reference - 1):+.1f}%" if channel == "state" else ""
             out.append(
                 f"| {label} | {channel} | {name.upper()} | {med:.4f} [{x.min():.4f}, {x.max():.4f}] | "
-                f"{float(np.median(lq)):.4f} | {len(short)} of {x.size}"
+                f"{float(np.median(lq)):.4f} | {len(below)} of {x.size}"
                 + (f": {', '.join(short)}" if short else "")
                 + f" | {vs} |"
             )

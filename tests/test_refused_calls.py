@@ -197,6 +197,8 @@ def test_a_degenerate_model_inside_the_contract_is_an_input_error_naming_the_mod
         ({"horizon": 0}, "horizon"),
         ({"policy": "clip"}, "policy"),
         ({"policy": [1]}, "policy"),
+        ({"policy": "rollout", "rollout_scope": [1]}, "rollout_scope"),
+        ({"rollout_scope": "constrained"}, "rollout_scope"),
         ({"offset_free": 1}, "offset_free"),
         ({"osqp": {"max_iter": 3}}, "osqp"),
         ({"x_min": [0.0, -1.0, 0.0, -1.0]}, "x_min"),

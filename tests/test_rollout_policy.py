@@ -25,26 +25,48 @@ A0 = np.eye(4) + np.array([[0, 0.01, 0, 0], [0.4, 0, 0, 0], [0, 0, 0, 0.01], [0,
 B0 = np.array([[0.0, 0.0], [0.01, -0.02], [0.0, 0.0], [-0.02, 0.07]])
 
 
-def _oracle_cost(A, B, cfg, dx, tail, U, theta, n):
-    """J of candidate theta by an independent loop (the module docstring)."""
+_GAINS = {}
+
+
+def _gains(A, B, cfg):
+    """scipy's DARE solutions: P_LQ, K_LQ and K_ML (kept per model and weights)."""
+    key = (A.tobytes(), B.tobytes(), cfg.Q.tobytes(), cfg.R.tobytes(), cfg.ml_factor)
+    if key not in _GAINS:
+        Q, R = np.asarray(cfg.Q), np.asarray(cfg.R)
+        P = scipy.linalg.solve_discrete_are(A, B, Q, R)
+        K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
+        R_ml = R * cfg.ml_factor
+        P_ml = scipy.linalg.solve_discrete_are(A, B, Q, R_ml)
+        _GAINS[key] = (P, K, np.linalg.solve(R_ml + B.T @ P_ml @ B, B.T @ P_ml @ A))
+    return _GAINS[key]
+
+
+def _oracle_costs(A, B, cfg, dx, tail, U, thetas, n):
+    """J of each candidate (rows of thetas) by an independent loop (the module
+    docstring), candidates as the columns of the state."""
     Q, R = np.asarray(cfg.Q), np.asarray(cfg.R)
-    P = scipy.linalg.solve_discrete_are(A, B, Q, R)
-    K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
-    R_ml = R * cfg.ml_factor
-    P_ml = scipy.linalg.solve_discrete_are(A, B, Q, R_ml)
-    K_ml = np.linalg.solve(R_ml + B.T @ P_ml @ B, B.T @ P_ml @ A)
-    # the candidate held: its split of the state re-applied every step, LMT's tail carried along
-    a, b = (theta[0], 0.0) if n == 1 else (theta[0], theta[1])
-    t = dx if (n == 1 or tail is None) else tail
-    x, J = dx.copy(), 0.0
+    P, K, K_ml = _gains(A, B, cfg)
+    F = A - B @ K
+    th = np.atleast_2d(np.asarray(thetas, dtype=float))
+    a = th[:, 0]
+    b = th[:, 1] if n == 2 else np.zeros_like(a)
+    X = np.repeat(dx[:, None], th.shape[0], axis=1)
+    T = np.repeat((dx if (n == 1 or tail is None) else tail)[:, None], th.shape[0], axis=1)
+    J = np.zeros(th.shape[0])
     for i in range(N):
-        w = (1.0 - a - b) * x + (a * t if n == 2 else 0.0)
-        du = -K @ w - K_ml @ (x - w)
-        du = np.clip(U[i] + du, -U_MAX, U_MAX) - U[i]
-        J += x @ Q @ x + du @ R @ du
-        x = A @ x + B @ du
-        t = (A - B @ K) @ w
-    return J + x @ P @ x, K
+        # the candidate held: its split of the state re-applied every step, LMT's tail carried along
+        W = (1.0 - a - b) * X + (a * T if n == 2 else 0.0)
+        DU = -K @ W - K_ml @ (X - W)
+        DU = np.clip(U[i][:, None] + DU, -U_MAX[:, None], U_MAX[:, None]) - U[i][:, None]
+        J += np.sum(X * (Q @ X), axis=0) + np.sum(DU * (R @ DU), axis=0)
+        X = A @ X + B @ DU
+        T = F @ W
+    return J + np.sum(X * (P @ X), axis=0)
+
+
+def _oracle_cost(A, B, cfg, dx, tail, U, theta, n):
+    """J of one candidate, and the LQ gain."""
+    return float(_oracle_costs(A, B, cfg, dx, tail, U, [theta], n)[0]), _gains(A, B, cfg)[1]
 
 
 def _grid(n):
@@ -74,7 +96,7 @@ def test_the_rollout_choice_is_the_argmin_of_an_independent_rollout(la, cls):
             theta = np.array([res.alpha] if n == 1 else [res.alpha, res.beta])
             if res.status is ControlStatus.INFEASIBLE_RECOVERED:
                 seen += 1
-                costs = [_oracle_cost(A0, B0, ROLLOUT, dx, tail, U, th, n)[0] for th in _grid(n)]
+                costs = _oracle_costs(A0, B0, ROLLOUT, dx, tail, U, _grid(n), n)
                 chosen, K = _oracle_cost(A0, B0, ROLLOUT, dx, tail, U, theta, n)
                 assert chosen <= min(costs) * (1 + 1e-8) + 1e-9, (case, theta, chosen, min(costs))
                 assert any(np.allclose(theta, g, atol=1e-12) for g in _grid(n)), theta
@@ -115,6 +137,11 @@ def test_a_scenario_file_takes_the_policy(tmp_path):
     path = tmp_path / "lmt-late-rollout.toml"
     path.write_text(text.replace('policy = "saturate"', 'policy = "rollout"', 1))
     assert load_scenario(path).controller_config.policy.value == "rollout"
+    path.write_text(text.replace('policy = "saturate"', 'policy = "rollout"\nrollout_scope = "constrained"', 1))
+    assert load_scenario(path).controller_config.rollout_scope.value == "constrained"
+    path.write_text(text.replace('policy = "saturate"', 'rollout_scope = "constrained"', 1))
+    with pytest.raises(ValueError, match="rollout_scope"):
+        load_scenario(path)
 
 
 RANKED = ControllerConfig(policy="rollout", rollout_scope="constrained")
@@ -165,7 +192,7 @@ def test_the_constrained_scope_ranks_every_constrained_cycle_without_a_qp(la, cl
         feasible_elsewhere += ref.status is ControlStatus.OPTIMAL_CONSTRAINED
         theta = np.array([res.alpha] if n == 1 else [res.alpha, res.beta])
         # (the cost, not the point: without a tail LMT's alpha is void, so points tie)
-        costs = [_oracle_cost(A0, B0, RANKED, dx, None, U, np.array(th), n)[0] for th in ORDER[n]]
+        costs = _oracle_costs(A0, B0, RANKED, dx, None, U, ORDER[n], n)
         chosen = _oracle_cost(A0, B0, RANKED, dx, None, U, theta, n)[0]
         assert tuple(theta.tolist()) in ORDER[n] and chosen <= min(costs) * (1 + 1e-9), (case, theta)
     assert ranked >= 40 and feasible_elsewhere >= 12, (ranked, feasible_elsewhere)
@@ -195,7 +222,7 @@ def test_the_deadline_pays_for_whole_candidates_the_vertices_first(la):
             continue
         assert res.status is ControlStatus.DEADLINE_FALLBACK, res.status
         assert res.solver_status.endswith("; rollout: 9 of 66 paid")
-        costs = [_oracle_cost(A0, B0, RANKED, dx, tail, U, np.array(th), 2)[0] for th in ORDER[2]]
+        costs = list(_oracle_costs(A0, B0, RANKED, dx, tail, U, ORDER[2], 2))
         chosen = _oracle_cost(A0, B0, RANKED, dx, tail, U, np.array([res.alpha, res.beta]), 2)[0]
         assert (res.alpha, res.beta) in ORDER[2][:9] and chosen <= min(costs[:9]) * (1 + 1e-9)
         seen += 1
