@@ -1,9 +1,9 @@
 """A markdown table of several margin maps side by side: each controller's margins and where it falls below LQ.
 
-Usage: python benchmarks/policy_table.py LABEL=DIR [LABEL=DIR ...] [--reference 0.389]
+Usage: python benchmarks/policy_table.py LABEL=PATH [LABEL=PATH ...] [--reference 0.389]
 
-Each DIR holds a ``map.json`` (``robotmpc map --out DIR``) with LQ among its
-controllers. Prints one row per map, channel and interpolating controller:
+Each PATH is a ``map.json`` (``robotmpc map --out DIR`` writes ``DIR/map.json``)
+or a directory holding one, with LQ among its controllers. Prints one row per map, channel and interpolating controller:
 the median [min, max] margin, LQ's median on the same onsets, the onsets
 where it is below LQ by more than the bisection's resolution there (the
 wider of the two brackets), and on the state channel the median's distance
@@ -50,7 +50,7 @@ def rows(label: str, record: dict, reference: float) -> list[str]:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("maps", nargs="+", metavar="LABEL=DIR")
+    ap.add_argument("maps", nargs="+", metavar="LABEL=PATH")
     ap.add_argument("--reference", type=float, default=0.389, help="the state margin to compare the medians with")
     args = ap.parse_args(argv)
     print(
@@ -58,10 +58,11 @@ def main(argv: list[str] | None = None) -> int:
     )
     print("|---|---|---|---|---|---|---|")
     for item in args.maps:
-        label, _, directory = item.partition("=")
-        if not directory:
-            raise SystemExit(f"expected LABEL=DIR, got {item!r}")
-        for row in rows(label, json.loads((Path(directory) / "map.json").read_text()), args.reference):
+        label, _, where = item.partition("=")
+        if not where:
+            raise SystemExit(f"expected LABEL=PATH, got {item!r}")
+        path = Path(where) / "map.json" if Path(where).is_dir() else Path(where)
+        for row in rows(label, json.loads(path.read_text()), args.reference):
             print(row)
     return 0
 

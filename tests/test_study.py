@@ -65,6 +65,7 @@ def test_the_claims_count_what_they_say():
     assert (f["lm-fails-lmt-holds"]["k"], f["lm-fails-lmt-holds"]["n"]) == (2, 6)
     assert (f["lmt-fails-lm-holds"]["k"], f["lmt-fails-lm-holds"]["n"]) == (1, 6)
     assert (f["lq-fails-lmt-holds"]["k"], f["lq-fails-lm-holds"]["k"]) == (2, 2)
+    assert (f["lmt-fails-lq-holds"]["k"], f["lm-fails-lq-holds"]["k"]) == (0, 1)  # the reverses
     assert (f["lmt-cheaper-than-lm"]["k"], f["lmt-cheaper-than-lm"]["n"]) == (1, 2)  # among the both-stable two
     assert f["lm-fails-lmt-holds"]["holds"] == pytest.approx(2 / 6)
 

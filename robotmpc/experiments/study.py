@@ -84,6 +84,12 @@ def claim_table(controllers) -> dict:
             every,
         ),
         "lq-fails-lm-holds": ("LQ is not stable and LM is", lambda r: not _stable(r, "lq") and _stable(r, "lm"), every),
+        "lmt-fails-lq-holds": (
+            "LMT is not stable and LQ is",
+            lambda r: not _stable(r, "lmt") and _stable(r, "lq"),
+            every,
+        ),
+        "lm-fails-lq-holds": ("LM is not stable and LQ is", lambda r: not _stable(r, "lm") and _stable(r, "lq"), every),
     }
     if "mpc" in controllers:
         claims["mpc-fails-lmt-holds"] = (
