@@ -47,7 +47,7 @@ import numpy as np
 import osqp
 
 from robotmpc.build.arm import Arm
-from robotmpc.control import interpolation
+from robotmpc.control import answer, interpolation
 from robotmpc.control.base import _clock
 from robotmpc.control.result import ControlStatus
 from robotmpc.experiments.runs import make_controller
@@ -231,7 +231,7 @@ def replay(ctrl, run: dict, notes: list, roles: list[str], settings: OSQPSetting
             return J0 + float(f @ th) + 0.5 * float(th @ H @ th)
 
         def toward(v, p, H=H, f=f, G=G, lo=lo, hi=hi):  # the controller's own (`_Interpolating._finish`)
-            return interpolation.toward_feasible(v, p, H, f, G, lo, hi)
+            return answer.toward_feasible(v, p, H, f, G, lo, hi)
 
         ctrl._budget_ns, ctrl._deadline_hit, ctrl._t_cycle = budget0, False, _clock()
         ctrl._active_qp = qp
