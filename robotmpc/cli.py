@@ -13,7 +13,7 @@ from pathlib import Path
 
 from . import commands
 from ._version import __version__
-from .runtime.console import Parser
+from .runtime.console import HelpFormatter, Parser
 
 
 def _executor_options(p) -> None:
@@ -62,7 +62,7 @@ def _command(sub, name: str, help: str, examples: list[str]):
         help=help,
         description=help[:1].upper() + help[1:] + ".",
         epilog="example" + ("s" if len(examples) > 1 else "") + ":\n" + "\n".join(f"  {e}" for e in examples),
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        formatter_class=HelpFormatter,
     )
 
 
@@ -72,7 +72,7 @@ def parser() -> argparse.ArgumentParser:
         prog="robotmpc",
         description="Fast constrained predictive control for robot arms, on generated C.",
         epilog="example:\n  robotmpc scenarios\n  robotmpc simulate lmt-late\n\n`robotmpc COMMAND --help` for each command.",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        formatter_class=HelpFormatter,
     )
     ap.add_argument("--version", action="version", version=f"robotmpc {__version__}")
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -106,9 +106,11 @@ def parser() -> argparse.ArgumentParser:
         "--json", action="store_true", help="print JSON (schema robotmpc.robots/1): name, dof, urdf, joints, limits"
     )
     p.set_defaults(func=commands.robots)
-    p = _command(sub, "plot", "redraw a saved run record", ["robotmpc plot run.json --out run.png"])
+    p = _command(
+        sub, "plot", "redraw a saved run record", ["robotmpc plot run.json", "robotmpc plot run.json --out fig.png"]
+    )
     p.add_argument("run", type=Path, help="run record (from robotmpc simulate --out)")
-    p.add_argument("--out", type=Path, required=True, help="figure (PNG)")
+    p.add_argument("--out", type=Path, help="figure (PNG; default: the run record's name with .png)")
     p.set_defaults(func=commands.plot)
     p = _command(
         sub,
@@ -120,7 +122,12 @@ def parser() -> argparse.ArgumentParser:
             "robotmpc reproduce --robot panda --out results/panda",
         ],
     )
-    p.add_argument("--out", type=Path, required=True, help="directory: results.md, results.json, runs/, figures")
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=Path("results"),
+        help="directory: results.md, results.json, runs/, figures (default results)",
+    )
     p.add_argument("--no-sweep", action="store_true", help="skip the disturbance sweep")
     p.add_argument(
         "--no-robustness", action="store_true", help="skip the robustness study on mismatched plants (it needs MuJoCo)"
@@ -156,7 +163,10 @@ def parser() -> argparse.ArgumentParser:
         ],
     )
     p.add_argument(
-        "--out", type=Path, required=True, help="directory: map.json (robotmpc.map/1), map.md, map.png, tasks/"
+        "--out",
+        type=Path,
+        default=Path("results/map"),
+        help="directory: map.json (robotmpc.map/1), map.md, map.png, tasks/ (default results/map)",
     )
     p.add_argument(
         "--onsets",
@@ -193,7 +203,10 @@ def parser() -> argparse.ArgumentParser:
     )
     p.add_argument("file", nargs="?", type=Path, help="study file (TOML; default: the bundled free-choices.toml)")
     p.add_argument(
-        "--out", type=Path, required=True, help="directory: study.json (robotmpc.study/1), study.md, samples/"
+        "--out",
+        type=Path,
+        default=Path("results/study"),
+        help="directory: study.json (robotmpc.study/1), study.md, samples/ (default results/study)",
     )
     p.add_argument("--samples", type=int, help="samples (default: the study file's)")
     p.add_argument("--seed", type=int, help="seed (default: the study file's)")

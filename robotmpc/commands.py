@@ -56,10 +56,12 @@ def simulate(args) -> int:
 def bundled_or_path(arg: Path) -> Path:
     """A scenario file's path; a bare name (``lmt-late``) that is no file
     here names a bundled one."""
-    from .experiments.scenarios import PAPER_SCENARIO_DIR
+    from .experiments.scenarios import PAPER_SCENARIO_DIR, ScenarioError, unknown_scenario
 
-    if not arg.exists() and not arg.suffix and len(arg.parts) == 1 and (PAPER_SCENARIO_DIR / f"{arg}.toml").is_file():
-        return PAPER_SCENARIO_DIR / f"{arg}.toml"
+    if not arg.exists() and not arg.suffix and len(arg.parts) == 1:
+        if (PAPER_SCENARIO_DIR / f"{arg}.toml").is_file():
+            return PAPER_SCENARIO_DIR / f"{arg}.toml"
+        raise ScenarioError(unknown_scenario(str(arg)))
     return arg
 
 
@@ -219,7 +221,8 @@ def plot(args) -> int:
     from .experiments.figures import plot_run
     from .experiments.runs import check_run_record
 
-    files.check_target(args.out)
+    out = args.out if args.out is not None else Path(args.run).with_suffix(".png")
+    files.check_target(out)
     try:
         record = json.loads(Path(args.run).read_text())
     except FileNotFoundError:
@@ -227,6 +230,6 @@ def plot(args) -> int:
     except json.JSONDecodeError as exc:
         raise ValueError(f"{args.run}: not a run record (invalid JSON: {exc})") from None
     check_run_record(record, args.run)
-    plot_run(record, args.out)
-    print(f"wrote {args.out}")
+    plot_run(record, out)
+    print(f"wrote {out}")
     return 0

@@ -201,11 +201,56 @@ def test_plot_redraws_a_saved_run_and_refuses_other_files(tmp_path, capsys):
     png = tmp_path / "again.png"
     assert main(["plot", str(run), "--out", str(png)]) == 0
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
+    assert main(["plot", str(run)]) == 0  # without --out: beside the record, its name with .png
+    assert (tmp_path / "run.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     other = tmp_path / "other.json"
     other.write_text('{"schema": "robotmpc.study/1"}')
     capsys.readouterr()
     assert main(["plot", str(other), "--out", str(tmp_path / "x.png")]) == 2
     assert "not a run record" in capsys.readouterr().err and not (tmp_path / "x.png").exists()
+
+
+@pytest.mark.parametrize(
+    "typed, suggested",
+    [("lmt_late", "'lmt-late'"), ("lmt-lat", "'lmt-late'"), ("panda-lmt-torqe", "'panda-lmt-torque'")],
+)
+def test_a_mistyped_scenario_name_gets_the_closest_bundled_names(capsys, typed, suggested):
+    assert main(["simulate", typed]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"bundled scenario {typed!r}; did you mean {suggested}" in err
+    assert main(["map", "--base", typed, "--out", "nowhere"]) == 2
+    assert f"did you mean {suggested}" in capsys.readouterr().err
+
+
+def test_help_texts_name_no_issue_and_cut_no_list_at_a_hyphen(capsys):
+    import re
+
+    for cmd in ("simulate", "scenarios", "robots", "plot", "reproduce", "codegen", "map", "study", "bench", "stress"):
+        with pytest.raises(SystemExit):
+            main([cmd, "--help"])
+        out = capsys.readouterr().out
+        assert not re.search(r"issue \d+", out), cmd
+        assert not re.search(r"[a-z]-\n", out), cmd  # a word cut at its hyphen at a line's end
+    with pytest.raises(SystemExit):
+        main(["bench", "--help"])
+    assert "lq,lm,lmt,mpc,lq-python,lm-python" in capsys.readouterr().out
+
+
+def test_python_m_robotmpc_is_the_command_line():
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-m", "robotmpc", "--version"], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0 and proc.stdout.startswith("robotmpc ")
+
+
+def test_the_output_directories_have_defaults():
+    from robotmpc.cli import parser
+
+    ap = parser()
+    assert ap.parse_args(["map"]).out == Path("results/map")
+    assert ap.parse_args(["study"]).out == Path("results/study")
+    assert ap.parse_args(["reproduce"]).out == Path("results")
 
 
 def test_codegen_names_a_missing_compiler(tmp_path, capsys):

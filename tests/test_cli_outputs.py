@@ -267,7 +267,7 @@ def test_plot_run_raises_a_value_error_for_a_malformed_record(tmp_path, record):
         (["fly"], "robotmpc", "invalid choice: 'fly'"),
         (["simulate"], "robotmpc simulate", "the following arguments are required: scenario"),
         (["simulate", "lmt-late", "--backend", "fortran"], "robotmpc simulate", "invalid choice: 'fortran'"),
-        (["plot", "run.json"], "robotmpc plot", "the following arguments are required: --out"),
+        (["plot"], "robotmpc plot", "the following arguments are required: run"),
         (["map", "--out", "m", "--onsets", "1:2"], "robotmpc map", "expected START:STOP:STEP"),
         (["study", "--out", "s", "--samples", "many"], "robotmpc study", "invalid int value: 'many'"),
         (["bench", "--controllers", "lqr"], "robotmpc bench", "unknown controllers ['lqr']"),

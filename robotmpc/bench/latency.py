@@ -330,14 +330,14 @@ def main(argv=None) -> int:
     ----------
     argv : list of str, optional
     """
-    from ..runtime.console import Parser  # one-line usage errors
+    from ..runtime.console import HelpFormatter, Parser  # one-line usage errors
 
     ap = Parser(
         prog="robotmpc bench",
         description="per-cycle latency of LQ, LM, LMT and peers",
         epilog="examples:\n  robotmpc bench --cycles 10000 --controllers lq,lmt,lmt-python --json bench.json\n"
         "  robotmpc bench --robot panda --cycles 2000",
-        formatter_class=__import__("argparse").RawDescriptionHelpFormatter,
+        formatter_class=HelpFormatter,
     )
     ap.add_argument("--cycles", type=int, default=10000, help="timed cycles per controller (default 10000)")
     ap.add_argument(

@@ -1,4 +1,4 @@
-"""`robotmpc stress`: seeded closed loops with injected faults, counted (issue 11).
+"""`robotmpc stress`: seeded closed loops with injected faults, counted.
 
 Runs random scenarios on the paper's arm and motion until ``cycles`` control
 cycles have run: LQ, LM and LMT; the paper's layout (N = 50, on the C
@@ -50,7 +50,7 @@ from ..experiments.scenarios import paper_scenarios
 from ..model import contract
 from ..model.contract import InputError
 from ..runtime import files
-from ..runtime.console import Parser
+from ..runtime.console import HelpFormatter, Parser
 from ..sim.disturbance import Disturbance
 from ..sim.plants import ModelPlant, PlantSpec
 from ..sim.simulation import MEASUREMENT_FAULT, simulate
@@ -374,8 +374,9 @@ def format_report(r: dict) -> str:
 def main(argv: list[str] | None = None) -> int:
     ap = Parser(
         prog="robotmpc stress",
-        description=__doc__.splitlines()[0],
-        epilog="example: robotmpc stress --cycles 100000 --seed 0 --json stress.json",
+        description="Seeded closed loops with injected faults, counted.",
+        epilog="example:\n  robotmpc stress --cycles 100000 --seed 0 --json stress.json",
+        formatter_class=HelpFormatter,
     )
     ap.add_argument("--cycles", type=int, default=100_000, help="controller cycles to run (default 100000)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the random cases (default 0)")

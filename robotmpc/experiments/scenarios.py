@@ -348,6 +348,22 @@ def paper_scenarios() -> list[Scenario]:
     return [load_scenario(PAPER_SCENARIO_DIR / f"{name}.toml") for name in order]
 
 
+def bundled_names() -> list[str]:
+    """The bundled scenarios' names (``robotmpc scenarios`` lists them)."""
+    return sorted(p.stem for p in PAPER_SCENARIO_DIR.glob("*.toml"))
+
+
+def unknown_scenario(name: str) -> str:
+    """The message for a name that is neither a file nor a bundled scenario,
+    with the closest bundled names."""
+    import difflib
+
+    known = bundled_names()
+    close = difflib.get_close_matches(name.replace("_", "-"), known, n=3, cutoff=0.6)
+    hint = f"; did you mean {' or '.join(repr(c) for c in close)}?" if close else f" (bundled: {known})"
+    return f"no scenario file or bundled scenario {name!r}{hint}"
+
+
 def scenario_data(name_or_path: str | Path) -> dict:
     """The plain data (the parsed TOML) of a bundled scenario (by name, e.g.
     ``"lmt-late"``) or of a scenario file; validated, so a task built from it
@@ -357,7 +373,6 @@ def scenario_data(name_or_path: str | Path) -> dict:
     if not path.suffix:
         path = PAPER_SCENARIO_DIR / f"{name_or_path}.toml"
         if not path.is_file():
-            known = sorted(p.stem for p in PAPER_SCENARIO_DIR.glob("*.toml"))
-            raise ScenarioError(f"no bundled scenario {str(name_or_path)!r} (bundled: {known})")
+            raise ScenarioError(unknown_scenario(str(name_or_path)))
     load_scenario(path)
     return tomllib.loads(path.read_text())

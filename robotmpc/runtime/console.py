@@ -17,6 +17,16 @@ from rich.table import Table
 from rich.text import Text
 
 
+class HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Descriptions and examples as written; option help wrapped at spaces
+    only, so a comma-separated list or a file name is never cut at a hyphen."""
+
+    def _split_lines(self, text, width):
+        import textwrap
+
+        return textwrap.wrap(" ".join(text.split()), width, break_on_hyphens=False, break_long_words=False)
+
+
 class Parser(argparse.ArgumentParser):
     """An `argparse.ArgumentParser` whose usage errors are one line.
 
