@@ -1,48 +1,82 @@
-"""Figures in the paper's arrangement (matplotlib, no display needed)."""
+"""Figures in the paper's arrangement (matplotlib's object-oriented API).
+
+Every plot function builds a `matplotlib.figure.Figure` directly, without
+`matplotlib.pyplot`: importing this module leaves the user's backend alone,
+and drawing needs no display. Each returns its Figure and, given a path,
+also writes it whole or not at all (`robotmpc.runtime.files`).
+
+Colours and wording come from `robotmpc.experiments.figure_style`: an
+Okabe-Ito palette for lines, a perceptually uniform colormap for maps with
+annotations black or white by their cell's luminance, and titles naming the
+plant, the robot when it is not the paper arm, and the verdict as the
+stability criterion states it.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from matplotlib.colors import LogNorm
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from ..runtime import files
+from .figure_style import (
+    CONTROLLER_COLORS,
+    CONTROLLER_MARKERS,
+    HEATMAP_CMAP,
+    ROLE,
+    contrast_text_color,
+    plant_text,
+    run_title,
+)
 
-from ..runtime import files  # noqa: E402
+DPI = 110
+ERROR_FLOOR = 1e-4  # [rad]: tracking errors drawn below it sit on it (log axis)
 
 
-def _save(fig, path, **kw) -> None:
-    """The figure written whole or not at all (robotmpc.runtime.files)."""
-    path = Path(path)
-    try:
+def _finish(fig: Figure, path, **kw) -> Figure:
+    """``fig``, written to ``path`` first when one is given, whole or not at all."""
+    if path is not None:
+        path = Path(path)
         with files.atomic_path(path) as tmp:
             fig.savefig(tmp, format=path.suffix.lstrip(".") or "png", **kw)
-    finally:
-        plt.close(fig)  # also when the write fails
+    return fig
 
 
 def _shade(ax, disturbance: dict) -> None:
     if disturbance.get("channel", "none") != "none":
-        ax.axvspan(disturbance["t_on"], disturbance["t_off"], color="tab:red", alpha=0.12, lw=0, label="disturbance")
+        ax.axvspan(
+            disturbance["t_on"], disturbance["t_off"], color=ROLE["disturbance"], alpha=0.25, lw=0, label="disturbance"
+        )
 
 
-def plot_run(record: dict, path: str | Path) -> Path:
-    """Link angles against the nominal (left), torques against the limits
-    (right), alpha and beta below; the disturbance window shaded.
+def _joint_units(record: dict, nq: int) -> list[tuple[str, str]]:
+    """(position, effort) units per joint: rad and N m, m and N for a prismatic joint."""
+    kinds = {j.get("name"): j.get("kind") for j in record["config"].get("arm", {}).get("joints", ()) or ()}
+    names = record.get("joints") or [f"q{j + 1}" for j in range(nq)]
+    return [("m", "N") if kinds.get(n) == "prismatic" else ("rad", "N m") for n in names[:nq]]
+
+
+def plot_run(record: dict, path: str | Path | None = None) -> Figure:
+    """One run: joint positions against the nominal (left), torques against
+    their limits (right), one row per joint; below, the tracking error
+    against the stability bounds and LM/LMT's interpolation weights. The
+    disturbance window is shaded.
 
     Parameters
     ----------
     record : dict
         A ``robotmpc.run/1`` record (see `robotmpc.experiments.runs.run_record`).
-    path : path
-        PNG to write.
+    path : str or path, optional
+        Where to write the figure too (the format from its suffix, PNG by
+        default); None: only return it.
 
     Returns
     -------
-    Path
-        ``path``.
+    Figure
+        The figure (written to ``path`` first, when given).
 
     Raises
     ------
@@ -53,195 +87,254 @@ def plot_run(record: dict, path: str | Path) -> Path:
     from .runs import check_run_record
 
     check_run_record(record)
-    tr, cfg, summ = record["trace"], record["config"], record["summary"]
+    tr, cfg = record["trace"], record["config"]
     t = np.asarray(tr["t"])
     x, xn = np.asarray(tr["x"]), np.asarray(tr["x_nominal"])
-    u = np.asarray(tr["u"])
-    umax = cfg["u_max"]
-    dist = cfg["disturbance"]
+    u, un = np.asarray(tr["u"]), np.asarray(tr["u_nominal"])
+    umax, dist, ctrl = cfg["u_max"], cfg["disturbance"], cfg["controller"]
     nq = u.shape[1]
     joints = record.get("joints") or [f"q{j + 1}" for j in range(nq)]
-    # One row per joint (angle left, torque right), alpha and beta below: readable at seven joints.
-    fig = plt.figure(figsize=(11, 8) if nq <= 2 else (11, 1.6 * nq + 1.8))
-    gs = fig.add_gridspec(nq + 1, 2, height_ratios=[1] * nq + [0.7])
-    for j, (col, name) in enumerate((2 * j, f"q{j + 1}") for j in range(nq)):
-        ax = fig.add_subplot(gs[j, 0])
-        ax.plot(t, xn[:, col], "k:", lw=1.2, label="nominal")
-        ax.plot(t, x[:, col], "tab:blue", lw=1.2, label="arm")
+    units = _joint_units(record, nq)
+    small = nq > 2
+    paper = record.get("robot", "paper") in (None, "paper")
+    fig = Figure(figsize=(11, 9) if not small else (11, 1.5 * nq + 4), layout="constrained")
+    axes = fig.subplots(nq + 1, 2, sharex=True, gridspec_kw={"height_ratios": [1] * nq + [1.1 if nq <= 2 else 2]})
+    fs = 9 if small else None
+    for j in range(nq):
+        pu, eu = units[j]
+        name = f"link {j + 1}" if paper else joints[j]
+        ax = axes[j, 0]
+        ax.plot(t, xn[:, 2 * j], ":", color=ROLE["nominal"], lw=1.2, label="nominal (q_N, U_N)")
+        ax.plot(t, x[:, 2 * j], color=ROLE["arm"], lw=1.2, label="arm")
         _shade(ax, dist)
-        ax.set_ylabel(f"{name} [rad]")
-        ax.set_title(f"link {j + 1} angle" if nq <= 2 else f"{joints[j]} position", fontsize=9 if nq > 2 else None)
-        ax.grid(alpha=0.3)
-        if j == 0:
-            ax.legend(loc="best", fontsize=8)
-        ax = fig.add_subplot(gs[j, 1])
-        ax.plot(t, u[:, j], "tab:green", lw=1.0, label="applied torque")
-        ax.plot(t, np.asarray(tr["u_nominal"])[:, j], "k:", lw=1.0, label="nominal U_N")
+        ax.set_ylabel(f"q{j + 1} [{pu}]")
+        ax.set_title(f"{name} {'angle' if paper else 'position'}", fontsize=fs)
+        ax = axes[j, 1]
+        ax.plot(t, un[:, j], ":", color=ROLE["nominal"], lw=1.0, label="nominal (q_N, U_N)")
+        ax.plot(t, u[:, j], color=ROLE["torque"], lw=1.0, label="applied torque")
         for s in (-1, 1):
-            ax.axhline(s * umax[j], color="tab:red", ls="--", lw=0.8)
+            ax.axhline(s * umax[j], color=ROLE["limit"], ls="--", lw=0.9, label="torque limit" if s > 0 else None)
+        ax.set_ylim(-1.15 * umax[j], 1.15 * umax[j])
         _shade(ax, dist)
-        ax.set_ylabel(f"u{j + 1} [N m]")
-        ax.set_title(
-            f"link {j + 1} torque (limits +-{umax[j]:g} N m)" if nq <= 2 else f"{joints[j]} torque (+-{umax[j]:g} N m)",
-            fontsize=9 if nq > 2 else None,
-        )
-        ax.grid(alpha=0.3)
-        if j == 0:
-            ax.legend(loc="best", fontsize=8)
-    ax = fig.add_subplot(gs[nq, :])
-    ax.plot(t, tr["alpha"], "tab:purple", lw=1.2, label="alpha")
-    ax.plot(t, tr["beta"], "tab:orange", lw=1.2, label="beta")
+        ax.set_ylabel(f"u{j + 1} [{eu}]")
+        ax.set_title(f"{name} torque (limits ±{umax[j]:g} {eu})", fontsize=fs)
+    # The stability criterion's error, max_j |q_j - q_N,j|, against its bounds.
+    ax = axes[nq, 0]
+    err = np.max(np.abs(x[:, 0::2] - xn[:, 0::2]), axis=1)
+    ax.semilogy(t, np.maximum(err, ERROR_FLOOR), color=ROLE["error"], lw=1.1)
+    st = cfg.get("stability") or {}
+    for key, ls in (("settle_bound", ":"), ("diverge_bound", "--"), ("abort_bound", "-.")):
+        if key in st:  # the bounds named on the line, at the right end: no legend over the data
+            ax.axhline(st[key], color=ROLE["bound"], ls=ls, lw=0.9)
+            label = f"{key.split('_')[0]} {st[key]:g} rad "
+            ax.text(1.0, st[key], label, transform=ax.get_yaxis_transform(), ha="right", va="bottom", fontsize=7)
+    if "settle_time" in st and dist.get("channel", "none") != "none":
+        ax.axvline(dist["t_off"] + st["settle_time"], color=ROLE["bound"], lw=0.8)
+        ax.text(dist["t_off"] + st["settle_time"], ERROR_FLOOR, " settle by", rotation=90, va="bottom", fontsize=7)
+    _shade(ax, dist)
+    ax.set_ylim(ERROR_FLOOR, max(3 * st.get("abort_bound", 0.0), 2 * err.max(), 10 * ERROR_FLOOR))
+    ax.set_ylabel("max |q − q_N| [rad]")
+    ax.set_title("tracking error against the stability bounds", fontsize=fs)
+    ax = axes[nq, 1]
+    ax.plot(t, tr["alpha"], color=ROLE["alpha"], lw=1.1, label="α")
+    ax.plot(t, tr["beta"], "--", color=ROLE["beta"], lw=1.1, label="β")
     _shade(ax, dist)
     ax.set_ylim(-0.05, 1.05)
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("[-]")
-    ctrl = cfg["controller"]
+    ax.set_ylabel("weight [-]")
     ax.set_title(
         {
-            "lm": "LM: alpha = weight of the ML solution (eq. 10)",
-            "lmt": "LMT: alpha = weight of the tail, beta = weight of ML (eq. 15)",
-        }.get(ctrl, f"{ctrl.upper()}: no interpolation (alpha = beta = 0)")
+            "lm": "LM: α = weight of the ML solution (eq. 10)",
+            "lmt": "LMT: α = weight of the tail, β = weight of ML (eq. 15)",
+        }.get(ctrl, f"{ctrl.upper()}: no interpolation (α = β = 0)"),
+        fontsize=fs,
     )
-    ax.legend(loc="upper right", fontsize=8)
-    ax.grid(alpha=0.3)
-    verdict = "stable" if summ["stable"] else "UNSTABLE"
-    fig.suptitle(
-        f"{record['scenario']} ({ctrl.upper()}, fig. {record.get('figure', '-')}): {verdict}, "
-        f"J = {summ['J']:.0f}, saturated {summ['saturated_steps']} steps, "
-        f"disturbance {dist['t_on']:g}-{dist['t_off']:g} s"
-    )
-    for a in fig.axes[:4]:
+    for a in axes.flat:
+        a.grid(alpha=0.3)
+    for a in axes[nq]:
         a.set_xlabel("time [s]")
-    fig.tight_layout()
-    path = Path(path)
-    _save(fig, path, dpi=110)
-    plt.close(fig)
-    return path
+    keep = {}  # one legend for the figure, below it: none covers a curve
+    for a in (axes[0, 0], axes[0, 1], axes[nq, 1]):
+        for h, lab in zip(*a.get_legend_handles_labels()):
+            keep.setdefault(lab, h)
+    fig.legend(keep.values(), keep.keys(), loc="outside lower center", ncols=len(keep), fontsize=8)
+    fig.suptitle(run_title(record), fontsize=10)
+    return _finish(fig, path, dpi=DPI)
 
 
-def plot_sweep(sweep: dict, path: str | Path) -> Path:
+def plot_sweep(sweep: dict, path: str | Path | None = None, stability: dict | None = None) -> Figure:
     """Largest tracking error against disturbance amplitude, per window and
-    controller, with the bisection limits marked."""
+    controller, the verdict of each grid point marked and the bisection's
+    limits drawn.
+
+    Parameters
+    ----------
+    sweep : dict
+        `robotmpc.experiments.sweep.sweep`'s result.
+    path : str or path, optional
+        Where to write the figure too; None: only return it.
+    stability : dict, optional
+        The scenarios' ``stability`` (`StabilityCriterion.to_dict`): its
+        diverge and abort bounds are drawn.
+
+    Returns
+    -------
+    Figure
+    """
     windows = sweep["windows"]
-    fig, axes = plt.subplots(1, len(windows), figsize=(6 * len(windows), 4.2), squeeze=False)
-    colors = {"lq": "tab:red", "lm": "tab:blue", "lmt": "tab:green", "mpc": "tab:gray"}
-    for ax, (wname, w) in zip(axes[0], windows.items()):
+    fig = Figure(figsize=(6.2 * len(windows), 4.8), layout="constrained")
+    axes = fig.subplots(1, len(windows), squeeze=False, sharey=True)[0]
+    kinds = (("not-settled", "."), ("excursion", "o"), ("diverged", "x"))
+    for ax, (wname, w) in zip(axes, windows.items()):
         for ctrl, data in w["grid"].items():
-            a = np.asarray(data["amplitude"])
-            e = np.asarray(data["max_tracking_error"])
+            a, e = np.asarray(data["amplitude"]), np.asarray(data["max_tracking_error"])
             verdict = np.asarray(data["verdict"])
-            ax.plot(a, e, "-", color=colors.get(ctrl), lw=1, label=f"{ctrl.upper()} (limit {w['limits'][ctrl]:.3f})")
-            for kind, marker in (("not-settled", "."), ("excursion", "o"), ("diverged", "x")):
+            color = CONTROLLER_COLORS.get(ctrl)
+            lim = w["limits"][ctrl]
+            ax.plot(a, e, "-", color=color, lw=1.2, label=f"{ctrl.upper()}: rejects a ≤ {lim:.3f}")
+            for kind, marker in kinds:
                 sel = verdict == kind
-                ax.plot(a[sel], e[sel], marker, color=colors.get(ctrl), ms=5, mfc="none")
-            ax.axvline(w["limits"][ctrl], color=colors.get(ctrl), ls=":", lw=1)
-        ax.axvline(sweep["scenario_amplitude"], color="k", ls="--", lw=0.8, label="scenario amplitude")
+                ax.plot(a[sel], e[sel], marker, color=color, ms=6, mfc="none")
+            ax.axvline(lim, color=color, ls=":", lw=1.2)
+        ax.axvline(sweep["scenario_amplitude"], color=ROLE["bound"], ls="--", lw=0.9, label="scenario amplitude")
+        for key, ls in (("diverge_bound", "--"), ("abort_bound", "-.")):
+            if stability and key in stability:
+                ax.axhline(stability[key], color=ROLE["bound"], ls=ls, lw=0.8)
+                ax.text(ax.get_xlim()[0], stability[key], f" {key.split('_')[0]} bound", va="bottom", fontsize=7)
         ax.set_yscale("log")
-        ax.set_xlabel("amplitude a [rad/s per period], d = [0, a, 0, a]")
-        ax.set_ylabel("max tracking error [rad]")
-        ax.set_title(
-            f"{wname} window {w['t_on']:g}-{w['t_off']:g} s\n(. not settled in time, o excursion past the bound, x diverged)"
-        )
+        ax.set_xlabel("amplitude a [rad/s per period on every joint velocity]")
+        ax.set_title(f"{wname} window: disturbance {w['t_on']:g}–{w['t_off']:g} s", fontsize=10)
         ax.grid(alpha=0.3, which="both")
-        ax.legend(fontsize=8)
-    fig.tight_layout()
-    path = Path(path)
-    _save(fig, path, dpi=110)
-    plt.close(fig)
-    return path
+        h, lab = ax.get_legend_handles_labels()
+        marks = [Line2D([], [], ls="none", marker=m, color="k", mfc="none") for _, m in kinds]
+        ax.legend(h + marks, lab + [k for k, _ in kinds], fontsize=7, loc="lower right")
+    axes[0].set_ylabel("max tracking error [rad]")
+    where = ", ".join(p for p in (sweep.get("robot"), plant_text(sweep["plant"]) if "plant" in sweep else None) if p)
+    fig.suptitle(
+        "Disturbance sweep: the largest tracking error against the amplitude"
+        + (f" ({where})" if where else "")
+        + "\ndotted: the largest amplitude each controller rejects (stable verdict), by bisection",
+        fontsize=10,
+    )
+    return _finish(fig, path, dpi=DPI)
 
 
 _VERDICT_MARK = {"stable": "S", "not-settled": "N", "excursion": "E", "diverged": "D", "incomplete": "?"}
+ROBUSTNESS_RANGE = (1e-4, 3.0)  # [rad]: the colour scale (errors clipped into it)
 
 
-def plot_robustness(study: dict, path: str | Path) -> Path:
+def plot_robustness(study: dict, path: str | Path | None = None) -> Figure:
     """The robustness study as one map per disturbance: rows are plant
     cases, columns controller x offset-free; colour is the max tracking
     error (log scale), the letter the verdict (S stable, N not settled,
-    E excursion, D diverged)."""
+    E excursion, D diverged), black or white by the cell's luminance.
+
+    Parameters
+    ----------
+    study : dict
+        `robotmpc.experiments.robustness.study`'s result.
+    path : str or path, optional
+        Where to write the figure too; None: only return it.
+
+    Returns
+    -------
+    Figure
+    """
     rows = study["rows"]
     cases = list(study["cases"])
     dists = list(study["disturbances"])
     ctrls = list(dict.fromkeys(r["controller"] for r in rows))
     cols = [(c, on) for c in ctrls for on in (False, True)]
     index = {(r["case"], r["disturbance"], r["controller"], r["offset_free"]): r for r in rows}
-    fig, axes = plt.subplots(1, len(dists), figsize=(4.2 * len(dists) + 1.5, 0.45 * len(cases) + 2.2), squeeze=False)
-    norm = matplotlib.colors.LogNorm(vmin=1e-4, vmax=3.0)
+    fig = Figure(figsize=(3.6 * len(dists) + 2.6, 0.42 * len(cases) + 2.6), layout="constrained")
+    axes = fig.subplots(1, len(dists), squeeze=False, sharey=True)[0]
+    norm = LogNorm(*ROBUSTNESS_RANGE)
     im = None
-    for ax, d in zip(axes[0], dists):
+    for ax, d in zip(axes, dists):
         grid = np.full((len(cases), len(cols)), np.nan)
         for i, case in enumerate(cases):
             for j, (c, on) in enumerate(cols):
                 r = index.get((case, d, c, on))
-                if r is None:
-                    continue
-                grid[i, j] = min(max(r["max_tracking_error"], 1e-4), 3.0)
-                ax.text(
-                    j,
-                    i,
-                    _VERDICT_MARK.get(r["verdict"], "?"),
-                    ha="center",
-                    va="center",
-                    fontsize=7,
-                    color="white" if grid[i, j] > 0.05 else "black",
-                )
-        im = ax.imshow(grid, norm=norm, cmap="viridis", aspect="auto")
-        ax.set_xticks(
-            range(len(cols)), [f"{c.upper()}{' +OF' if on else ''}" for c, on in cols], rotation=60, fontsize=7
-        )
-        ax.set_yticks(range(len(cases)), cases if ax is axes[0][0] else [], fontsize=7)
-        ax.set_title(f"disturbance: {d}", fontsize=9)
-    fig.colorbar(im, ax=axes[0].tolist(), label="max tracking error [rad]")
+                if r is not None:
+                    grid[i, j] = np.clip(r["max_tracking_error"], *ROBUSTNESS_RANGE)
+        im = ax.imshow(grid, norm=norm, cmap=HEATMAP_CMAP, aspect="auto")
+        for i, j in zip(*np.nonzero(np.isfinite(grid))):
+            r = index[(cases[i], d, *cols[j])]
+            mark = _VERDICT_MARK.get(r["verdict"], "?")
+            color = contrast_text_color(im.cmap(norm(grid[i, j])))
+            ax.text(j, i, mark, ha="center", va="center", fontsize=8, fontweight="bold", color=color)
+        ax.set_xticks(range(len(cols)), [f"{c.upper()}{' +OF' if on else ''}" for c, on in cols], rotation=45)
+        ax.tick_params(labelsize=8)
+        ax.set_title("no disturbance" if d == "none" else f"{d} disturbance", fontsize=9)
+    axes[0].set_yticks(range(len(cases)), cases)
+    axes[0].set_ylabel("plant case")
+    fig.colorbar(im, ax=axes.tolist(), label="max tracking error [rad] (log, clipped to 1e-4…3)", shrink=0.9)
+    engine = {"mujoco": "MuJoCo", "model": "model"}.get(study.get("engine"), study.get("engine"))
     fig.suptitle(
-        "Controllers on mismatched plants (OF = offset-free tracking; S stable, N not settled, "
-        "E excursion, D diverged)",
+        f"Controllers on mismatched {engine + ' ' if engine else ''}plants: colour max tracking error, "
+        "letter the verdict\nS stable, N not settled, E excursion, D diverged; +OF with offset-free tracking",
         fontsize=9,
     )
-    path = Path(path)
-    _save(fig, path, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    return path
+    return _finish(fig, path, dpi=DPI, bbox_inches="tight")
 
 
-def plot_margin_map(m: dict, path: str | Path) -> Path:
+def plot_margin_map(m: dict, path: str | Path | None = None) -> Figure:
     """Margin against onset, a curve per controller, one column per channel
-    (`robotmpc.experiments.margin_map`); below, LMT - LM shaded green where LMT rejects
-    more and red where it rejects less; the paper's windows marked."""
+    (`robotmpc.experiments.margin_map`); below, LMT - LM shaded blue where
+    LMT rejects more and vermillion where it rejects less; the paper's
+    windows marked, and margins the bisection capped drawn as open markers.
+
+    Parameters
+    ----------
+    m : dict
+        A ``robotmpc.map/1`` record.
+    path : str or path, optional
+        Where to write the figure too; None: only return it.
+
+    Returns
+    -------
+    Figure
+    """
     chans = list(m["channels"])
-    fig, axes = plt.subplots(
-        2, len(chans), figsize=(6.5 * len(chans), 7), squeeze=False, gridspec_kw={"height_ratios": [2, 1]}, sharex=True
-    )
+    fig = Figure(figsize=(6.5 * len(chans), 7.4), layout="constrained")
+    axes = fig.subplots(2, len(chans), squeeze=False, gridspec_kw={"height_ratios": [2, 1]}, sharex=True)
     t = np.asarray(m["onsets"])
-    colors = {"lq": "tab:gray", "lm": "tab:blue", "lmt": "tab:green", "mpc": "tab:purple"}
+    handles = {}
     for j, ch in enumerate(chans):
         e = m["channels"][ch]
         top, bottom = axes[0, j], axes[1, j]
         for c in m["controllers"]:
-            top.plot(t, e["margins"][c], "-o", ms=2.5, lw=1.2, color=colors.get(c), label=c.upper())
+            y = np.asarray(e["margins"][c], dtype=float)
+            color, mk = CONTROLLER_COLORS.get(c), CONTROLLER_MARKERS.get(c, "o")
+            (line,) = top.plot(t, y, "-", marker=mk, ms=3.5, lw=1.2, color=color, label=c.upper())
+            handles.setdefault(c.upper(), line)
+            cens = np.asarray(e.get("censored", {}).get(c, [False] * len(t)), dtype=bool)
+            if cens.any():  # the bisection reached its cap: the margin is at least this
+                top.plot(t[cens], y[cens], ls="none", marker=mk, ms=8, mfc="none", color=color)
+                handles.setdefault(
+                    "capped: at least", Line2D([], [], ls="none", marker="o", ms=8, mfc="none", color="k")
+                )
         for ax in (top, bottom):
             for k, (a, b) in m["paper_windows"].items():
-                ax.axvspan(a, b, color="tab:orange", alpha=0.15, lw=0)
+                span = ax.axvspan(a, b, color=ROLE["window"], alpha=0.2, lw=0)
+                handles.setdefault("paper's windows", span)
                 if ax is top:
-                    ax.text(a, 1.0, f" {k}", transform=ax.get_xaxis_transform(), va="top", fontsize=8)
+                    ax.text(
+                        (a + b) / 2, 1.0, k, transform=ax.get_xaxis_transform(), ha="center", va="bottom", fontsize=8
+                    )
             ax.grid(alpha=0.3)
-        top.set_title(f"channel {ch}")
-        top.set_ylabel(f"largest rejected a\n({e['units'].split(':')[0]})", fontsize=8)
-        top.legend(fontsize=8, loc="best")
+        unit = e["units"].split(":")[0]
+        top.set_title(f"{ch} disturbance, {m['window']:g} s window\n", fontsize=10)
+        top.set_ylabel(f"largest rejected a\n[{unit}]", fontsize=8)
         if "lmt_minus_lm" in e:
-            d = np.asarray(e["lmt_minus_lm"])
-            bottom.plot(t, d, "k-", lw=0.8)
-            bottom.fill_between(
-                t, d, 0, where=d > 0, color="tab:green", alpha=0.4, interpolate=True, label="LMT rejects more"
-            )
-            bottom.fill_between(
-                t, d, 0, where=d < 0, color="tab:red", alpha=0.4, interpolate=True, label="LMT rejects less"
-            )
+            d = np.asarray(e["lmt_minus_lm"], dtype=float)
+            bottom.plot(t, d, "-", color=ROLE["nominal"], lw=0.8)
+            more = bottom.fill_between(t, d, 0, where=d > 0, color=ROLE["more"], alpha=0.45, interpolate=True, lw=0)
+            less = bottom.fill_between(t, d, 0, where=d < 0, color=ROLE["less"], alpha=0.45, interpolate=True, lw=0)
+            handles.setdefault("LMT rejects more than LM", more)
+            handles.setdefault("LMT rejects less than LM", less)
             bottom.axhline(0, color="k", lw=0.5)
-            bottom.legend(fontsize=8, loc="best")
-        bottom.set_ylabel("LMT - LM")
+        bottom.set_ylabel("LMT − LM margin\n[same units]", fontsize=8)
         bottom.set_xlabel("disturbance onset t_on [s]")
-    fig.suptitle(f"Margin map: {m['base_scenario']}, {m['window']:g} s windows", fontsize=11)
-    fig.tight_layout()
-    _save(fig, path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    fig.legend(handles.values(), handles.keys(), loc="outside lower center", ncols=len(handles), fontsize=8)
+    fig.suptitle(f"Margin map of {m['base_scenario']}: the largest disturbance rejected, by onset", fontsize=11)
+    return _finish(fig, path, dpi=DPI)
