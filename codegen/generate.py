@@ -33,6 +33,7 @@ def main(argv: list[str] | None = None) -> int:
         report=print,
         robots=[describe(n) for n in names()],
         robot_cycles=[describe(n) for n in names() if n != "paper"],
+        announce=print,
     )
     return 0
 

@@ -22,13 +22,17 @@ from .build.arm import Arm
 from .build.errors import GeneratedCodeError
 from .control import LM, LMT, LQ, ControllerConfig, ControlResult, ControlStatus, OffsetFree, OSQPSettings
 from .control.mpc import MPC
+from .experiments.runs import run_scenario
 from .experiments.scenarios import load_scenario, paper_scenarios
 from .model.contract import InputError
 from .model.params import ArmParams
 from .model.robot import Robot
 from .model.urdf import URDFError
+from .sim.disturbance import Disturbance
+from .sim.outcome import RunResult, StabilityCriterion
 from .sim.plants import ModelPlant, PlantSpec, make_plant
 from .sim.simulation import simulate
+from .sim.trajectory import QuinticTrajectory, nominal
 
 __all__ = [
     "LM",
@@ -40,18 +44,24 @@ __all__ = [
     "ControlResult",
     "ControlStatus",
     "ControllerConfig",
+    "Disturbance",
     "GeneratedCodeError",
     "InputError",
     "ModelPlant",
     "OSQPSettings",
     "OffsetFree",
     "PlantSpec",
+    "QuinticTrajectory",
     "Robot",
+    "RunResult",
+    "StabilityCriterion",
     "URDFError",
     "__version__",
     "load_scenario",
     "make_plant",
+    "nominal",
     "paper_scenarios",
     "robots",
+    "run_scenario",
     "simulate",
 ]

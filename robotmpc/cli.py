@@ -1,4 +1,4 @@
-"""Command line: ``robotmpc simulate | scenarios | robots | plot | reproduce | map | study | codegen | bench | stress``.
+"""Command line: ``robotmpc simulate | scenarios | robots | plot | reproduce | map | study | report | codegen | bench | stress``.
 
 This module parses; `robotmpc.commands` does. Every command's ``--help``
 ends with an example; every user-facing error is one line on stderr and exit
@@ -138,6 +138,7 @@ def parser() -> argparse.ArgumentParser:
         help="instead of the paper's runs: a bundled robot's table (LQ, LM, LMT, MPC; a sweep; a coarse margin map)",
     )
     p.add_argument("--no-map", action="store_true", help="with --robot: skip the margin map")
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr (the claims still print)")
     p.set_defaults(func=commands.reproduce)
     p = _command(
         sub,
@@ -212,6 +213,18 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, help="seed (default: the study file's)")
     _executor_options(p)
     p.set_defaults(func=commands.study)
+    p = _command(
+        sub,
+        "report",
+        "Markdown tables from the results' JSON records (reproduce, map, study, bench, stress, mutation)",
+        [
+            "robotmpc report results",
+            "robotmpc report results/map/map.json bench-*.json --out report.md",
+        ],
+    )
+    p.add_argument("paths", nargs="+", type=Path, help="JSON records, or directories searched for them")
+    p.add_argument("--out", type=Path, help="write the report here (default: print it)")
+    p.set_defaults(func=commands.report)
     sub.add_parser("bench", help="real-time latency benchmark (robotmpc bench --help)", add_help=False)
     sub.add_parser(
         "stress", help="seeded closed loops with injected faults, counted (robotmpc stress --help)", add_help=False

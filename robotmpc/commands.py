@@ -11,9 +11,13 @@ from .runtime import files
 
 
 def simulate(args) -> int:
+    """``robotmpc simulate``: one run and its summary. Every compiled library
+    the run needs is loaded (built on first use) before its clock starts, so
+    the summary's time is the run's; a build's time is shown apart."""
     from .build.arm import Arm
+    from .build.locate import recording_builds
     from .experiments.figures import plot_run
-    from .experiments.runs import run_record, run_scenario, write_json
+    from .experiments.runs import prepare_run, run_prepared, run_record, write_json
     from .experiments.scenarios import load_scenario
     from .runtime.console import print_table
 
@@ -25,10 +29,13 @@ def simulate(args) -> int:
         sc = sc.with_controller(args.controller)
     if args.backend:
         sc = sc.with_backend(args.backend)
-    arm = Arm(sc.arm)
-    t0 = time.perf_counter()
-    res = run_scenario(sc, arm)
-    elapsed = time.perf_counter() - t0
+    with recording_builds() as builds:
+        prepared = prepare_run(sc, Arm(sc.arm))  # the arm, the plant, the controller: any build is done here
+        built = sum(b.seconds for b in builds)
+        t0 = time.perf_counter()
+        res = run_prepared(prepared)
+        in_run = sum(b.seconds for b in builds) - built  # a build inside the run (none expected): not the run's time
+        elapsed = time.perf_counter() - t0 - in_run
     rec = run_record(sc, res)
     if args.out is not None:
         write_json(args.out, rec)
@@ -44,6 +51,8 @@ def simulate(args) -> int:
         ["max |u| [N m]", ", ".join(f"{v:.1f}" for v in s.max_abs_u)],
         ["periods", f"{s.steps} in {elapsed:.2f} s"],
     ]
+    if builds:  # first use: compiled before the run, timed apart from it
+        rows.append(["built first", f"{sum(b.seconds for b in builds):.1f} s: " + "; ".join(b.what for b in builds)])
     if s.stop_reason:
         rows.append(["stopped", f"at t = {s.diverged_at:.2f} s: {s.stop_reason}"])
     print_table(f"{sc.name}: {sc.controller.upper()} on the {res.backend or 'python'} backend", ["", ""], rows)
@@ -56,25 +65,29 @@ def simulate(args) -> int:
 def bundled_or_path(arg: Path) -> Path:
     """A scenario file's path; a bare name (``lmt-late``) that is no file
     here names a bundled one."""
-    from .experiments.scenarios import PAPER_SCENARIO_DIR, ScenarioError, unknown_scenario
+    from .experiments.scenarios import bundled_path
 
-    if not arg.exists() and not arg.suffix and len(arg.parts) == 1:
-        if (PAPER_SCENARIO_DIR / f"{arg}.toml").is_file():
-            return PAPER_SCENARIO_DIR / f"{arg}.toml"
-        raise ScenarioError(unknown_scenario(str(arg)))
-    return arg
+    return bundled_path(arg)
 
 
 def reproduce(args) -> int:
+    """``robotmpc reproduce``: one progress line per stage on stderr
+    (`robotmpc.runtime.console.StageLines`: in place on a terminal,
+    milestones in a log; none with ``quiet``), the claims on stdout."""
+    from .runtime.console import StageLines, reporting
+
+    lines = StageLines(quiet=args.quiet, prefix="reproduce: ")
     if args.robot:
         from .experiments.robot_table import robot_table
 
-        robot_table(args.robot, args.out, with_sweep=not args.no_sweep, with_map=not args.no_map)
+        with lines, reporting(lines):  # its stages: the runs, the sweep, the margin map
+            robot_table(args.robot, args.out, with_sweep=not args.no_sweep, with_map=not args.no_map)
         print(f"wrote {Path(args.out) / 'robot.md'}")
         return 0
     from .experiments.reproduce import reproduce
 
-    res = reproduce(args.out, with_sweep=not args.no_sweep, with_robustness=not args.no_robustness)
+    with lines:
+        res = reproduce(args.out, with_sweep=not args.no_sweep, progress=lines, with_robustness=not args.no_robustness)
     for c in res["claims"]:
         print(f"{'HOLDS ' if c['holds'] else 'FAILS '} {c['id']}: {c['evidence']}")
     print(f"wrote {Path(args.out) / 'results.md'}")
@@ -164,6 +177,7 @@ def codegen(args) -> int:
         report=print,
         robots=[describe(n) for n in names()],
         robot_cycles=[describe(n) for n in names() if n != "paper"],
+        announce=print,
     )
     print(f"built every library into {d} ({origin}) in {time.perf_counter() - t0:.1f} s")
     return 0
@@ -232,4 +246,20 @@ def plot(args) -> int:
     check_run_record(record, args.run)
     plot_run(record, out)
     print(f"wrote {out}")
+    return 0
+
+
+def report(args) -> int:
+    """``robotmpc report``: the Markdown of the records (`robotmpc.report`)."""
+    from . import report as rp
+    from .runtime import files
+
+    if args.out is not None:
+        files.check_target(args.out)
+    text = rp.render(args.paths)
+    if args.out is None:
+        print(text, end="")
+    else:
+        files.write_text(args.out, text)
+        print(f"wrote {args.out}")
     return 0

@@ -257,3 +257,17 @@ def test_codegen_names_a_missing_compiler(tmp_path, capsys):
     assert main(["codegen", "--dir", str(tmp_path / "g"), "--cc", "no-such-cc"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "looked for 'no-such-cc'" in err
+
+
+def test_load_scenario_takes_a_bundled_name_as_the_command_line_does(tmp_path, monkeypatch):
+    from robotmpc import load_scenario
+    from robotmpc.experiments.scenarios import PAPER_SCENARIO_DIR, ScenarioError
+
+    by_name, by_path = load_scenario("lmt-late"), load_scenario(PAPER_SCENARIO_DIR / "lmt-late.toml")
+    assert by_name.name == by_path.name == "lmt-late" and by_name.source == by_path.source
+    with pytest.raises(ScenarioError, match="did you mean 'lmt-late'"):
+        load_scenario("lmt_late")
+    # A file of that name here is the user's, not the bundled one.
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "lmt-late").write_text((PAPER_SCENARIO_DIR / "lq-late.toml").read_text())
+    assert load_scenario("lmt-late").controller == "lq"

@@ -15,7 +15,21 @@ from pathlib import Path
 from ..model.robot import Robot
 from ..problem.config import ControllerConfig
 from . import codegen, cycle_codegen, qp_codegen
-from .locate import _compiler_check, _prepare, generated_directory
+from .locate import _compiler_check, _prepare, estimate_build_seconds, generated_directory, record_build_seconds
+
+
+def _kind_and_size(label: str) -> tuple[str, int | None]:
+    """The manifest kind and size (`robotmpc.build.locate.library_size`) of
+    the library a label of `build_all` names, for its time's estimate."""
+    if label.startswith("QP"):
+        return "qp", 2 if "LMT" in label else 1
+    if label.startswith("control cycle"):
+        return "cycle", 4  # the paper arm's; a robot's cycle is labelled with its robot (below)
+    if label.startswith("controller linear algebra"):
+        return "linalg", 4
+    if label.startswith("arm"):
+        return "arm", 4
+    return "", None
 
 
 def build_all(
@@ -24,6 +38,7 @@ def build_all(
     report: Callable[[str], None] | None = None,
     robots: Iterable[Robot] = (),
     robot_cycles: Iterable[Robot] = (),
+    announce: Callable[[str], None] | None = None,
 ) -> Path:
     """Describe, generate and build every library ``robotmpc codegen`` (``make
     codegen``) builds into ``directory`` (resolved as `generated_directory`),
@@ -36,13 +51,19 @@ def build_all(
     cc : str
         The C compiler.
     report : callable, optional
-        Called with one line per library built.
+        Called with one line per library built, after it is built (with
+        the time it took; the time is also recorded in its manifest entry,
+        ``build_seconds``, for the estimates of later builds).
     robots : iterable of Robot
         Robots whose models to build too (`robotmpc codegen` passes the
         bundled ones, `robotmpc.robots`).
     robot_cycles : iterable of Robot
         Robots whose controllers' linear algebra and C cycle (in the paper's
         layout: horizon 50, saturate policy, no state bounds) to build too.
+    announce : callable, optional
+        Called with one line per library before its build starts: what it
+        is, and how long it should take
+        (`robotmpc.build.locate.estimate_build_seconds`).
     """
     from filelock import FileLock
 
@@ -52,22 +73,26 @@ def build_all(
     with FileLock(str(d / ".robotmpc-build.lock")):
         _prepare(d)
         builders = {**codegen.BUILDERS, **qp_codegen.BUILDERS, **cycle_codegen.BUILDERS}
+        sizes = {label: _kind_and_size(label) for label in builders}
         for robot in robots:
-            builders[f"robot {robot.name!r} ({robot.nq} joints)"] = functools.partial(codegen.build_arm, robot)
+            label = f"robot {robot.name!r} ({robot.nq} joints)"
+            builders[label], sizes[label] = functools.partial(codegen.build_arm, robot), ("robot", robot.nx)
         for robot in robot_cycles:
-            builders[f"controller linear algebra ({robot.nx} states)"] = functools.partial(
-                codegen.build_linalg, nx=robot.nx, nu=robot.nu
-            )
+            label = f"controller linear algebra ({robot.nx} states)"
+            builders[label] = functools.partial(codegen.build_linalg, nx=robot.nx, nu=robot.nu)
+            sizes[label] = ("linalg", robot.nx)
             config = ControllerConfig.for_robot(robot)
-            builders[f"control cycle in C ({robot.name!r}, paper layout)"] = functools.partial(
-                cycle_codegen.build_cycle, robot, config
-            )
-        for label, build in builders.items():
+            label = f"control cycle in C ({robot.name!r}, paper layout)"
+            builders[label] = functools.partial(cycle_codegen.build_cycle, robot, config)
+            sizes[label] = ("cycle", robot.nx)
+        for i, (label, build) in enumerate(builders.items(), 1):
+            if announce is not None:
+                estimate = estimate_build_seconds(*sizes[label], d)
+                announce(f"[{i}/{len(builders)}] building {label}" + (f": {estimate}" if estimate else ""))
             t0 = time.perf_counter()
             entry = build(directory=d, cc=cc)
+            seconds = time.perf_counter() - t0
+            record_build_seconds(d, entry["library"][len("lib") : -len(".so")], seconds)
             if report is not None:
-                report(
-                    f"{label}: {entry['library']} ({len(entry['functions'])} functions) in "
-                    f"{time.perf_counter() - t0:.1f} s"
-                )
+                report(f"{label}: {entry['library']} ({len(entry['functions'])} functions) in {seconds:.1f} s")
     return d

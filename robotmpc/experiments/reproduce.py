@@ -10,8 +10,11 @@ When ``DIR/map/map.json`` (``robotmpc map --out DIR/map``) or
 
 from __future__ import annotations
 
+import contextlib
+import inspect
 import logging
 import platform
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -21,9 +24,10 @@ from ..build.arm import Arm
 from ..control import CycleLinearAlgebra
 from ..runtime import files
 from ..runtime.console import progress as progress_bar
+from ..runtime.console import reporting
 from .beyond import beyond, beyond_markdown
 from .figures import plot_robustness, plot_run, plot_sweep
-from .runs import run_record, run_scenario, write_json
+from .runs import each_run, run_record, run_scenario, write_json
 from .scenarios import paper_scenarios
 from .sweep import sweep, sweep_markdown
 
@@ -216,7 +220,28 @@ def machine_info() -> dict:
     }
 
 
-def reproduce(out: str | Path, with_sweep: bool = True, progress: bool = True, with_robustness: bool = True) -> dict:
+# The stages of `reproduce`, in order, as its ``progress`` callback names them (a stage
+# of several bars adds each one's name: "robustness: payload rejection (sweep 2)").
+STAGES = ("runs", "claims", "sweep", "robustness", "robustness: payload limits", "robustness: payload rejection")
+
+
+@contextlib.contextmanager
+def _stage(progress, name: str):
+    """Inside: whether to draw progress bars (`robotmpc.runtime.console.progress`),
+    routed to ``progress`` as stage ``name`` when it is a callback."""
+    if callable(progress):
+        with reporting(progress, name):
+            yield True
+    else:
+        yield bool(progress)
+
+
+def reproduce(
+    out: str | Path,
+    with_sweep: bool = True,
+    progress: bool | Callable[..., None] = True,
+    with_robustness: bool = True,
+) -> dict:
     """Run every paper scenario and write the results into ``out``.
 
     Parameters
@@ -225,8 +250,15 @@ def reproduce(out: str | Path, with_sweep: bool = True, progress: bool = True, w
         Output directory (created).
     with_sweep : bool
         Also sweep the disturbance amplitude (``sweep.*``).
-    progress : bool
-        Show progress bars.
+    progress : bool or callable
+        A callable ``progress(stage, done, total, note)`` is told of each
+        stage's advance (`STAGES`: ``"runs"``, ``"claims"``, ``"sweep"``, then
+        ``"robustness"`` and its parts, ``"robustness: payload limits"``,
+        ``"robustness: payload rejection (sweep)"``, ``"... (sweep 2)"``,
+        ...; `robotmpc.runtime.console.StageLines`
+        draws them, as ``robotmpc reproduce`` does); this function prints
+        nothing itself. True: the bars of `robotmpc.runtime.console.progress`
+        on a terminal; False: no progress at all.
     with_robustness : bool
         Also run the robustness study on mismatched plants (``robustness.*``,
         `robotmpc.experiments.robustness`, on MuJoCo; where MuJoCo is missing it is
@@ -238,13 +270,14 @@ def reproduce(out: str | Path, with_sweep: bool = True, progress: bool = True, w
     arm = Arm(scenarios[0].arm)
     linalg = CycleLinearAlgebra(tol=scenarios[0].controller_config.riccati_tol)
     records, runs = {}, []
-    with progress_bar(len(scenarios), "scenarios", progress) as bar:
+    with _stage(progress, "runs") as shown, progress_bar(len(scenarios), "runs", shown) as bar:
         for sc in scenarios:
             res = run_scenario(sc, arm, linalg)
             rec = run_record(sc, res)
             records[sc.name] = rec
             run_file = write_json(out / "runs" / f"{sc.name}.json", rec)
-            fig = plot_run(rec, out / f"{sc.name}.png")
+            fig = out / f"{sc.name}.png"
+            plot_run(rec, fig)
             runs.append(
                 {
                     "scenario": sc.name,
@@ -256,22 +289,26 @@ def reproduce(out: str | Path, with_sweep: bool = True, progress: bool = True, w
                 }
             )
             bar.advance(note=sc.name)
+    with _stage(progress, "claims") as shown, progress_bar(1, "claims", shown) as bar:
+        claims = evaluate_claims(records)
+        bar.advance(note=f"{sum(c['holds'] for c in claims)} of {len(claims)} hold")
     results = {
         "schema": REPRODUCE_SCHEMA,
         "robotmpc_version": __version__,
         "machine": machine_info(),
         "runs": runs,
-        "claims": evaluate_claims(records),
+        "claims": claims,
     }
     if with_sweep:
         windows = {
             "late": next(s for s in scenarios if s.name == "lm-late"),
             "early": next(s for s in scenarios if s.name == "lm-early"),
         }
-        sw = sweep(windows, arm, linalg, progress=progress)
+        with _stage(progress, "sweep") as shown:
+            sw = sweep(windows, arm, linalg, progress=shown)
         write_json(out / "sweep.json", sw)
         files.write_text(out / "sweep.md", sweep_markdown(sw) + "\n")
-        plot_sweep(sw, out / "sweep.png")
+        plot_sweep(sw, out / "sweep.png", stability=windows["late"].stability.to_dict())
         results["sweep"] = sw
     if with_robustness and not _have_mujoco():
         # A dependency, but a platform without its wheel (or --no-deps) may lack it.
@@ -296,7 +333,7 @@ def _have_mujoco() -> bool:
     return True
 
 
-def _robustness(out: Path, scenarios, arm, linalg, progress: bool) -> dict:
+def _robustness(out: Path, scenarios, arm, linalg, progress) -> dict:
     """The robustness study, its payload limits and payload rejection;
     writes ``robustness.json``, ``robustness.md`` and ``robustness.png``."""
     from . import robustness as rb
@@ -305,12 +342,18 @@ def _robustness(out: Path, scenarios, arm, linalg, progress: bool) -> dict:
         "late": next(s for s in scenarios if s.name == "lmt-late"),
         "early": next(s for s in scenarios if s.name == "lmt-early"),
     }
-    result = {
-        "schema": rb.SCHEMA,
-        "study": rb.study(windows, arm, linalg, progress=progress),
-        "payload_limits": rb.largest_tracked_payload(windows["late"], arm, linalg),
-        "payload_rejection": rb.payload_rejection(windows["late"], arm, linalg, progress=progress),
-    }
+    with _stage(progress, "robustness") as shown:
+        study = rb.study(windows, arm, linalg, progress=shown)
+    # The payload limits draw no bar: count their runs, at most 1 + steps per controller and
+    # offset-free setting (fewer when the largest payload is tracked: the bar then ends early).
+    defaults = inspect.signature(rb.largest_tracked_payload).parameters
+    n = len(defaults["controllers"].default) * 2 * (1 + defaults["steps"].default)
+    with _stage(progress, "robustness: payload limits") as shown:
+        with progress_bar(n, "robustness: payload limits", shown) as bar, each_run(lambda _: bar.advance()):
+            limits = rb.largest_tracked_payload(windows["late"], arm, linalg)
+    with _stage(progress, "robustness: payload rejection") as shown:  # a sweep per mode
+        rejection = rb.payload_rejection(windows["late"], arm, linalg, progress=shown)
+    result = {"schema": rb.SCHEMA, "study": study, "payload_limits": limits, "payload_rejection": rejection}
     write_json(out / "robustness.json", result)
     files.write_text(out / "robustness.md", rb.robustness_markdown(result) + "\n")
     plot_robustness(result["study"], out / "robustness.png")

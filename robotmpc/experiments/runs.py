@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import json
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -48,6 +52,102 @@ def make_controller(
     return ctrl
 
 
+@dataclass(frozen=True)
+class PreparedRun:
+    """What a run needs, loaded: the compiled arm, the plant and the
+    controller (`prepare_run`); `run_prepared` runs it."""
+
+    scenario: Scenario
+    arm: Arm
+    plant: Plant
+    controller: object
+
+
+def prepare_run(
+    scenario: Scenario,
+    arm: Arm | None = None,
+    linalg: CycleLinearAlgebra | None = None,
+    controller: str | None = None,
+    plant: Plant | None = None,
+) -> PreparedRun:
+    """Load everything a run of ``scenario`` needs -- building any compiled
+    library on first use (`robotmpc.build.locate.load_or_build`) -- so that
+    the run itself compiles nothing: time `run_prepared`, not this.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    arm : Arm, optional
+        The compiled ``[arm]`` model (loaded if omitted).
+    linalg : CycleLinearAlgebra, optional
+        Shared between runs to save loading it again.
+    controller : str, optional
+        Instead of the scenario's controller.
+    plant : Plant, optional
+        A plant already built for ``scenario.plant`` (reuse it across runs:
+        building a MuJoCo model or loading a mismatched arm costs time); by
+        default `make_plant` builds it.
+
+    Returns
+    -------
+    PreparedRun
+    """
+    arm = arm if arm is not None else Arm(scenario.arm)
+    if arm.params != scenario.arm:
+        raise ValueError("the arm's parameters differ from the scenario's [arm]")
+    if plant is None:
+        plant = make_plant(scenario.plant, scenario.arm, arm=arm, urdf=scenario.urdf)
+    elif plant.spec != scenario.plant:
+        raise ValueError("the plant was built for another [plant] section than the scenario's")
+    ctrl = make_controller(controller or scenario.controller, scenario, arm, linalg)
+    return PreparedRun(scenario, arm, plant, ctrl)
+
+
+# Callbacks told of each finished run (`each_run`), innermost last.
+_EACH_RUN: contextvars.ContextVar = contextvars.ContextVar("robotmpc_each_run", default=())
+
+
+@contextlib.contextmanager
+def each_run(callback: Callable[[RunResult], None]) -> Iterator[None]:
+    """``with each_run(f):``: ``f(result)`` after every run `run_prepared`
+    (and so `run_scenario`) finishes in this thread meanwhile -- to count
+    the runs of a study that draws no progress bar of its own.
+
+    Parameters
+    ----------
+    callback : callable
+        Called with each run's `RunResult`.
+    """
+    token = _EACH_RUN.set((*_EACH_RUN.get(), callback))
+    try:
+        yield
+    finally:
+        _EACH_RUN.reset(token)
+
+
+def run_prepared(prepared: PreparedRun) -> RunResult:
+    """Simulate a run `prepare_run` loaded.
+
+    Parameters
+    ----------
+    prepared : PreparedRun
+    """
+    sc = prepared.scenario
+    result = simulate(
+        prepared.arm,
+        prepared.controller,
+        sc.trajectory,
+        sc.disturbance,
+        sc.duration,
+        sc.stability,
+        prepared.plant,
+        sc.supervisor,
+    )
+    for callback in _EACH_RUN.get():
+        callback(result)
+    return result
+
+
 def run_scenario(
     scenario: Scenario,
     arm: Arm | None = None,
@@ -55,7 +155,8 @@ def run_scenario(
     controller: str | None = None,
     plant: Plant | None = None,
 ) -> RunResult:
-    """Simulate ``scenario`` (optionally with another controller).
+    """Simulate ``scenario`` (optionally with another controller):
+    `prepare_run`, then `run_prepared`.
 
     Parameters
     ----------
@@ -71,24 +172,7 @@ def run_scenario(
         building a MuJoCo model or loading a mismatched arm costs time); by
         default `make_plant` builds it.
     """
-    arm = arm if arm is not None else Arm(scenario.arm)
-    if arm.params != scenario.arm:
-        raise ValueError("the arm's parameters differ from the scenario's [arm]")
-    if plant is None:
-        plant = make_plant(scenario.plant, scenario.arm, arm=arm, urdf=scenario.urdf)
-    elif plant.spec != scenario.plant:
-        raise ValueError("the plant was built for another [plant] section than the scenario's")
-    ctrl = make_controller(controller or scenario.controller, scenario, arm, linalg)
-    return simulate(
-        arm,
-        ctrl,
-        scenario.trajectory,
-        scenario.disturbance,
-        scenario.duration,
-        scenario.stability,
-        plant,
-        scenario.supervisor,
-    )
+    return run_prepared(prepare_run(scenario, arm, linalg, controller, plant))
 
 
 def run_record(scenario: Scenario, result: RunResult, controller: str | None = None) -> dict:

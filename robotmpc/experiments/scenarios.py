@@ -153,20 +153,53 @@ def _replace(s: Scenario, **changes) -> Scenario:
 
 
 def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate a scenario file.
+    """Read and validate a scenario file, or a bundled scenario by name.
 
     Parameters
     ----------
-    path : path
-        A TOML scenario file.
+    path : path or str
+        A TOML scenario file, or the name of a bundled one (``"lmt-late"``;
+        `bundled_names` lists them) when no such file is here.
+
+    Returns
+    -------
+    Scenario
 
     Raises
     ------
     ScenarioError
-        With the file, section and key at fault.
+        With the file, section and key at fault; for a name that is neither
+        a file nor bundled, the closest bundled names.
     """
-    path = Path(path)
+    path = bundled_path(path)
     return scenario_from_dict(read_toml(path, "scenario file", ScenarioError), str(path))
+
+
+def bundled_path(name_or_path: str | Path) -> Path:
+    """A scenario file's path: ``name_or_path`` itself, or, for a bare name
+    (no suffix, no directory) that is no file here, the bundled scenario of
+    that name.
+
+    Parameters
+    ----------
+    name_or_path : path or str
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    ScenarioError
+        A bare name that is neither a file nor a bundled scenario.
+    """
+    path = Path(name_or_path)
+    if not path.exists() and not path.suffix and len(path.parts) == 1:
+        bundled = PAPER_SCENARIO_DIR / f"{path}.toml"
+        if not bundled.is_file():
+            raise ScenarioError(unknown_scenario(str(path)))
+        return bundled
+    return path
 
 
 def read_toml(path: Path, what: str, error: type[ValueError]) -> dict:
