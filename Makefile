@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: install codegen lint docs test bench bench-c stress reproduce map study pin mutate clean
+.PHONY: install codegen lint docs test bench bench-c stress reproduce report map study pin mutate clean
 
 install: $(STAMP)
 
@@ -23,8 +23,9 @@ lint: install
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
 
-# The Sphinx site (docs/): the API from the numpydoc docstrings and the README's sections as
-# pages; warnings are errors, so an undocumented or misnamed parameter fails the build.
+# The Sphinx site (docs/): the guide, the API from the numpydoc docstrings, and the measured
+# pages, whose tables robotmpc.report makes from docs/measured/ at each build; warnings are
+# errors, so an undocumented or misnamed parameter or a missing record fails the build.
 docs: install
 	$(PY) -m sphinx -E -a -W --keep-going -q -b html docs build/docs
 
@@ -45,6 +46,11 @@ stress: install codegen
 
 reproduce: install codegen
 	$(VENV)/bin/robotmpc reproduce --out results
+
+# The tables of whatever results/ holds (reproduce, map, study, bench and stress JSON), as the
+# docs make theirs from docs/measured/.
+report: install
+	$(VENV)/bin/robotmpc report results --out results/report.md
 
 # Beyond one configuration (robotmpc/experiments/margin_map.py, robotmpc/experiments/study.py): run before
 # `make reproduce` and results/results.md cites them.

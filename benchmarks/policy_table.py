@@ -18,34 +18,7 @@ import json
 import sys
 from pathlib import Path
 
-import numpy as np
-
-
-def rows(label: str, record: dict, reference: float) -> list[str]:
-    out = []
-    for channel, data in record["channels"].items():
-        margins, brackets = data["margins"], data["brackets"]
-        if "lq" not in margins:
-            raise SystemExit(f"{label}: the map has no LQ margins to compare with")
-        lq = np.asarray(margins["lq"], dtype=float)
-        lq_width = np.asarray([hi - lo for lo, hi in brackets["lq"]])
-        for name in (c for c in margins if c in ("lm", "lmt")):
-            x = np.asarray(margins[name], dtype=float)
-            width = np.maximum(lq_width, [hi - lo for lo, hi in brackets[name]])
-            below = [i for i in range(x.size) if x[i] < lq[i] - width[i] - 1e-12]
-            short = [f"{record['onsets'][i]:g} s ({x[i] - lq[i]:+.3f})" for i in below]
-            if len(below) > 8:  # a summary: where, and by how much at most
-                on = [record["onsets"][i] for i in below]
-                short = [f"from {min(on):g} to {max(on):g} s, by up to {min(x[i] - lq[i] for i in below):+.3f}"]
-            med = float(np.median(x))
-            vs = f"{100 * (med / reference - 1):+.1f}%" if channel == "state" else ""
-            out.append(
-                f"| {label} | {channel} | {name.upper()} | {med:.4f} [{x.min():.4f}, {x.max():.4f}] | "
-                f"{float(np.median(lq)):.4f} | {len(below)} of {x.size}"
-                + (f": {', '.join(short)}" if short else "")
-                + f" | {vs} |"
-            )
-    return out
+from robotmpc.report import policy_markdown
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -53,17 +26,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("maps", nargs="+", metavar="LABEL=PATH")
     ap.add_argument("--reference", type=float, default=0.389, help="the state margin to compare the medians with")
     args = ap.parse_args(argv)
-    print(
-        "| policy | channel | controller | margin, median [min, max] | LQ, median | onsets below LQ | state vs reference |"
-    )
-    print("|---|---|---|---|---|---|---|")
+    maps = []
     for item in args.maps:
         label, _, where = item.partition("=")
         if not where:
             raise SystemExit(f"expected LABEL=PATH, got {item!r}")
         path = Path(where) / "map.json" if Path(where).is_dir() else Path(where)
-        for row in rows(label, json.loads(path.read_text()), args.reference):
-            print(row)
+        maps.append((label, json.loads(path.read_text())))
+    print(policy_markdown(maps, args.reference))
     return 0
 
 

@@ -1,13 +1,22 @@
 """Sphinx configuration of robotmpc's documentation (`make docs`; CI builds it with -W)."""
 
+from pathlib import Path
+
 import robotmpc
+from robotmpc.report import write_fragments
+
+# Every measured table in these pages is made from the JSON records in docs/measured/ by
+# robotmpc.report (what `robotmpc report` prints), at each build: the pages include
+# _generated/<set>/<record>.md, never a table typed by hand.
+_HERE = Path(__file__).resolve().parent
+write_fragments(_HERE / "measured", _HERE / "_generated")
 
 project = "robotmpc"
 author = "the robotmpc developers"
 release = version = robotmpc._version.__version__
 extensions = ["sphinx.ext.autodoc", "numpydoc", "myst_parser"]
 source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
-exclude_patterns = ["_build"]
+exclude_patterns = ["_build", "_generated", "measured"]
 html_theme = "alabaster"
 # The README's sections are included as pages: their headings start at level 2.
 suppress_warnings = ["myst.header"]

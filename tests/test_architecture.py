@@ -18,7 +18,14 @@ PACKAGE = Path(__file__).resolve().parents[1] / "robotmpc"
 
 # Lowest first: a module may import its own layer and the layers below it.
 LAYERS = ("_version", "runtime", "model", "problem", "build", "robots", "control", "sim", "experiments", "bench", "top")
-ROOT_MODULES = {"__init__": "top", "__main__": "top", "cli": "top", "commands": "top", "_version": "_version"}
+ROOT_MODULES = {
+    "__init__": "top",
+    "__main__": "top",
+    "cli": "top",
+    "commands": "top",
+    "report": "top",
+    "_version": "_version",
+}
 
 
 def _modules() -> dict[str, Path]:

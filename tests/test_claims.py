@@ -11,7 +11,7 @@ from pinned.extract import compare, load_pinned
 
 from robotmpc.experiments.reproduce import evaluate_claims
 
-# What this reproduction finds (README, "Reproducing the paper"). A change of
+# What this reproduction finds (docs/reproduction.md). A change of
 # any of these is a change of the project's published conclusion.
 EXPECTED = {
     "lq-unstable-late": True,
@@ -38,8 +38,8 @@ def test_claim_has_its_expected_truth_value_and_evidence(claims, cid):
     assert not compare(numbers, pinned, cid)
 
 
-def test_the_evidence_numbers_read_as_the_readme_says(claims):
-    """The headline evidence, literally (README's claims table)."""
+def test_the_evidence_numbers_read_as_the_docs_say(claims):
+    """The headline evidence, literally (docs/reproduction.md's prose)."""
     n = claims["lmt-cheaper-than-lm-late"]["numbers"]
     assert round(n["change_percent"], 2) == -0.79 and n["both_stable"] is True
     a = claims["alpha-returns-to-zero"]["numbers"]

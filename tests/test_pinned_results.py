@@ -2,7 +2,8 @@
 
 An intended change of results is a reviewed edit of that file (``make pin``
 regenerates it and prints the diff); an unintended one fails here, with every
-number that moved. README.md must quote the same numbers.
+number that moved. The docs' reproduction page must quote the same numbers: its tables
+are made from the records in docs/measured/paper-*/, which must agree with the pinned file.
 """
 
 from __future__ import annotations
@@ -16,7 +17,8 @@ from pinned.extract import TOLERANCES, compare, load_pinned, pinned_view
 
 from robotmpc.experiments.scenarios import paper_scenarios
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+DOCS = Path(__file__).resolve().parents[1] / "docs"
+RECORDS = sorted((DOCS / "measured").glob("paper-*"))
 
 
 @pytest.fixture(scope="module")
@@ -96,7 +98,7 @@ def test_tolerances_are_the_documented_ones():
     assert TOLERANCES == {"J_rel": 1e-6, "error_abs": 1e-6, "value_abs": 1e-6}
 
 
-# ------------------------------------------------------------- README quotes them
+# ------------------------------------------------- the docs quote them
 
 
 def _first_of_each(grid: str) -> dict[str, str]:
@@ -108,31 +110,39 @@ def _first_of_each(grid: str) -> dict[str, str]:
     return first
 
 
-def test_readme_quotes_the_pinned_numbers(pinned):
-    text = README.read_text()
+def test_the_docs_records_quote_the_pinned_numbers(pinned):
+    from robotmpc.report import render
+
+    assert RECORDS, "docs/measured/ keeps a paper reproduction's records"
+    text = render(RECORDS[-1:])
     figures = {s.name: s.figure for s in paper_scenarios()}
     for name, s in pinned["scenarios"].items():
         row = (
             f"| {name} | {s['controller'].upper()} | {figures[name]} | {s['verdict']} | {s['J']:.0f} | "
             f"{s['max_tracking_error']:.3f} | {s['saturated_steps']} | {s['infeasible_steps']} |"
         )
-        assert row in text, f"README's run table should have the row {row}"
+        assert row in text, f"the docs' run table should have the row {row}"
     for cid, c in pinned["claims"].items():
         m = re.search(rf"^\| `{re.escape(cid)}` \| ([^|]*)\|", text, re.M)
-        assert m, f"README's claim table has no row for {cid}"
+        assert m, f"the docs' claim table has no row for {cid}"
         assert m.group(1).strip().startswith("yes" if c["holds"] else "**no**"), cid
     change = pinned["claims"]["lmt-cheaper-than-lm-late"]["numbers"]["change_percent"]
     assert f"{change:+.2f}%" in text
     for wname, w in pinned["sweep"].items():
-        row = (
-            f"| {wname} {w['t_on']:g}-{w['t_off']:g} s | "
-            + " | ".join(f"{w[c]['limit']:.4f}" for c in ("lq", "lm", "lmt"))
-            + " |"
-        )
-        assert row in text, f"README's sweep table should have the row {row}"
+        row = re.search(rf"^\| {wname} {w['t_on']:g}-{w['t_off']:g} s \|(.*)\|$", text, re.M)
+        assert row, f"the docs' sweep table has no row for {wname}"
+        limits = [float(v) for v in re.findall(r"([0-9.]+) \(unstable at", row.group(1))]
+        assert limits == [round(w[c]["limit"], 4) for c in ("lq", "lm", "lmt")], wname
         for c in ("lq", "lm", "lmt"):
             first = _first_of_each(w[c]["grid"])
             last = w[c]["grid"].split("; ")[-1].split(" ")[0].split("-")[-1]
             cells = [first.get(v, f"none up to {last}") for v in ("not-settled", "excursion", "diverged")]
             row = f"| {wname} | {c.upper()} | " + " | ".join(cells) + " |"
-            assert row in text, f"README's failure table should have the row {row}"
+            assert row in text, f"the docs' failure table should have the row {row}"
+
+
+def test_the_reproduction_page_includes_the_records_tables():
+    page = (DOCS / "reproduction.md").read_text()
+    name = RECORDS[-1].name
+    for fragment in ("results", "sweep"):
+        assert f"_generated/{name}/{fragment}.md" in page
