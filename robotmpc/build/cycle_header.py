@@ -299,6 +299,28 @@ int {prefix}_set_tail({prefix}_context* context, const double* tail);
 int {prefix}_warm_p(const {prefix}_context* context, double* P);
 int {prefix}_set_warm_p({prefix}_context* context, const double* P);
 
+/* What the last good cycle (RMPC_OK or RMPC_RECOVERED) computed; a refused or
+ * failed cycle changes neither. Both return 0, writing nothing, when there
+ * is none (before the first cycle, after a reset).
+ * <prefix>_gains writes K_LQ (NU x NX, row-major; du = -K x) and returns 1,
+ * or also K_ML (the mean-level gain, R * ml_factor) and returns 2 when that
+ * cycle solved it (LM and LMT when the LQ plan broke a horizon row); either
+ * pointer may be NULL.
+ * <prefix>_plan writes the predicted plan of that cycle's chosen (alpha,
+ * beta) over `steps` periods (1 <= steps; the MPC peer: steps <= N):
+ *   du (steps x NU)      du_0 .. du_steps-1, du_i = -K_LQ w_i - K_ML z_i [N m]
+ *   x  ((steps+1) x NX)  the state deviations dx_0 = dx .. dx_steps, w_i + z_i
+ *   w, z (NX)            the split of dx (LQ, and a feasible LQ plan: w = dx,
+ *                        z = 0), w_i = Phi_LQ^i w, z_i = Phi_ML^i z with
+ *                        Phi = A - B K of that cycle's model
+ * and returns 1. The MPC peer's plan is its QP's solution (w, z not written;
+ * 0 when the QP was not solved and the command is the LQ recovery). Any
+ * pointer may be NULL; -1 for steps out of range or a NULL context. Rolled
+ * out on the caller's arrays when asked: a cycle only copies the model,
+ * gains and split (no allocation anywhere). */
+int {prefix}_gains(const {prefix}_context* context, double* K_lq, double* K_ml);
+int {prefix}_plan(const {prefix}_context* context, int32_t steps, double* du, double* x, double* w, double* z);
+
 #ifdef __cplusplus
 }}
 #endif

@@ -24,6 +24,8 @@ from ..problem.config import ControllerConfig, InfeasibilityPolicy
 from ..problem.layout import QP_ROW_SLOTS, rollout_grid
 from ..problem.qp import SimplexQP
 from .cycle_c import CONTROLLER_IDS, ERR_RICCATI, ERR_STEIN, CCycle, CycleError
+from .inputs import caller_level, model_pair, warm_up_model
+from .last_cycle import LastCycle
 from .linalg import CycleLinearAlgebra, not_converged
 from .result import ControlResult, ControlStatus
 
@@ -33,47 +35,16 @@ BACKENDS = ("c", "python")  # where a cycle runs: the generated C, or this pipel
 _clock = time.perf_counter_ns
 
 
-def _caller_level() -> int:
-    """The stack level of the first frame outside robotmpc.control (the
-    user's constructor call, through subclasses' __init__)."""
-    import sys
-
-    frame, level = sys._getframe(1), 1
-    while frame is not None and frame.f_globals.get("__name__", "").startswith("robotmpc.control"):
-        frame, level = frame.f_back, level + 1
-    return level
-
-
 def _vector(name: str, value, shape, bound=None) -> np.ndarray:
     return real_array(name, value, shape, bound)
 
 
-def _model_pair(model, nx: int = 4, nu: int = 2):
-    if not isinstance(model, (tuple, list)) or len(model) != 2:
-        raise InputError("model", f"must be a pair (A ({nx}, {nx}), B ({nx}, {nu})), got {type(model).__name__}")
-    return model
+class Controller(LastCycle):
+    """Common pipeline of the controllers (use `LQ`, `LM`, `LMT` or the MPC peer).
 
-
-def warm_up_model(nu: int) -> tuple[np.ndarray, np.ndarray]:
-    """`Controller.warm_up`'s stand-in model: ``nu`` gravity-unstable double
-    integrators over 10 ms, coupled through B (the paper arm's for nu = 2)."""
-    if nu == 2:
-        A = np.eye(4) + np.array([[0, 0.01, 0, 0], [0.4, 0, 0, 0], [0, 0, 0, 0.01], [0, 0, 0.4, 0]])
-        B = np.array([[0.0, 0.0], [0.01, -0.02], [0.0, 0.0], [-0.02, 0.07]])
-        return A, B
-    A = np.eye(2 * nu)
-    B = np.zeros((2 * nu, nu))
-    for i in range(nu):
-        A[2 * i, 2 * i + 1] = 0.01
-        A[2 * i + 1, 2 * i] = 0.4
-        B[2 * i + 1, i] = 0.05
-        if i + 1 < nu:
-            B[2 * i + 1, i + 1] = -0.02
-    return A, B
-
-
-class Controller:
-    """Common pipeline of the three controllers (use `LQ`, `LM` or `LMT`).
+    A loop calls `compute` once per period; `gains` and `prediction` then
+    read what that cycle computed (at no cost to the cycle). `reset` before
+    a new run, `warm_up` before the loop goes live.
 
     Parameters
     ----------
@@ -137,6 +108,8 @@ class Controller:
         self._state_bound = state_bound(self.nu)
         self._deviation_bound = deviation_bound(self.nu)
         self.arm = arm
+        dt = getattr(arm, "dt", None)  # the period a state-space model's dt must match (inputs.model_pair)
+        self._period = float(dt) if isinstance(dt, (int, float)) and not isinstance(dt, bool) and dt > 0 else None
         own_model = arm is not None and not isinstance(arm, Arm)
         if backend is None:
             own_linalg = linalg is not None and not isinstance(linalg, CycleLinearAlgebra)
@@ -167,7 +140,7 @@ class Controller:
                     f"which gives the same answers. Build it with robotmpc.build.cycle_codegen.build_cycle("
                     f"arm.params, config, directory)",
                     RuntimeWarning,
-                    stacklevel=_caller_level(),
+                    stacklevel=caller_level(),
                 )
                 self.backend = "python"
         self.linalg = (
@@ -225,6 +198,7 @@ class Controller:
         bit, and a run does not depend on what came before it."""
         self._tail = None
         self._P_warm = None  # the last cycle's P_LQ, the next gain's warm start
+        self._kept = None  # the last good cycle's (A, B, K_LQ, K_ML, w, z, QP plan): gains(), prediction()
         for qp in self._qp_instances():
             qp.rebuild()  # set up anew: a reset controller is a fresh one, bit for bit
         if getattr(self, "_cycle", None) is not None:
@@ -245,6 +219,11 @@ class Controller:
         The deviation is scaled up geometrically from tiny (the LQ plan
         feasible) until a cycle needs the QP and a second one carries a tail,
         then once more to an infeasible size.
+
+        Parameters
+        ----------
+        attempts : int
+            The most deviation sizes tried, from 1e-3 to 1e3 (geometrically).
 
         Returns
         -------
@@ -274,7 +253,7 @@ class Controller:
     def _model(self, x, u_prev, model):
         nx, nu = self.nx, self.nu
         if model is not None:
-            A, B = _model_pair(model, nx, nu)
+            A, B = model_pair(model, nx, nu, self._period)
             return _vector("A", A, (nx, nx), MODEL_BOUND), _vector("B", B, (nx, nu), MODEL_BOUND)
         if self.arm is None:
             raise InputError(
@@ -320,7 +299,7 @@ class Controller:
                 if x is None or u_prev is None:
                     raise InputError("x", "and u_prev are needed to linearise (or give model=(A, B))")
                 return self._cycle.cycle(dx, x, u_prev, u_nominal, x_nominal)
-            A, B = _model_pair(model, self.nx, self.nu)
+            A, B = model_pair(model, self.nx, self.nu, self._period)
             return self._cycle.cycle_model(dx, A, B, u_nominal, x_nominal)
         except CycleError as exc:
             if exc.error in NOT_CONVERGED:  # the model's: as the Python pipeline says it
@@ -338,19 +317,33 @@ class Controller:
             Nominal torques ``U_N,k .. U_N,k+N-1`` [N m] (N = config.horizon);
             the horizon constraints are ``|U_N,k+i + du_i| <= u_max``. LQ
             reads only its first row (for ``result.u``) and may be given None;
-            a window given is checked whole.
+            a window given is checked whole. Always N rows: near the end of
+            the plan, extend it past the end by repeating its last row (the
+            end pose held; `robotmpc.sim.trajectory.nominal` samples a
+            quintic past its end, and `robotmpc.sim.simulation.simulate`
+            samples N steps past the run).
         x, u_prev : array_like (nx,), (nu,), optional
             Current state and last applied torque: the model is linearised
             there (needs ``arm``).
-        model : (ndarray (nx, nx), ndarray (nx, nu)), optional
-            The discrete model to use instead (no linearisation).
+        model : (array_like (nx, nx), array_like (nx, nu)) or state-space model, optional
+            The discrete model ``x+ = A x + B u`` to use instead (no
+            linearisation): the pair ``(A, B)``, or anything with ``.A`` and
+            ``.B``, such as a python-control ``StateSpace`` in discrete time
+            (``control.ss(A, B, C, D, dt)``; C and D are not read). Refused
+            (InputError naming ``model``): a continuous-time system
+            (``dt = 0``), an unspecified timebase (``dt = None``), a
+            sampling period other than the arm's ``dt`` (``dt = True``,
+            discrete of unspecified period, is taken as the controller's).
         x_nominal : array_like (N, nx), optional
             Nominal states ``x_N,k+1 .. x_N,k+N`` (needed with state bounds,
-            which apply to the predicted states x_1 .. x_N).
+            which apply to the predicted states x_1 .. x_N); N rows, as
+            ``u_nominal``.
 
         Returns
         -------
         ControlResult
+            The command of this cycle. Its gains and its predicted plan over
+            the horizon: `gains` and `prediction`, asked for after the call.
 
         Raises
         ------
@@ -358,8 +351,10 @@ class Controller:
             A ValueError naming the argument: a wrong shape or kind (strings,
             bools, complex and object arrays are refused), NaN/inf, or a
             magnitude outside the contract's bounds (`robotmpc.model.contract`:
-            |q| <= 3 pi rad, |dq| <= 50 rad/s per state entry, twice that
-            for ``dx``, torques <= 1e4 N m, model entries <= 1e6).
+            ``|q| <= 3 pi`` rad, ``|dq| <= 50`` rad/s per state entry, twice that
+            for ``dx``, torques <= 1e4 N m, model entries <= 1e6). A refused
+            call changes nothing: the controller's next result, `gains` and
+            `prediction` are as if it had not been made.
         """
         if self._cycle is not None:  # the C checks every array given, whole (csrc/entry.c: check_window)
             return self._compute_c(dx, u_nominal, x, u_prev, model, x_nominal)
@@ -403,10 +398,17 @@ class Controller:
             path, steps = "cold", 0
         t2 = _clock()
         res = self._finish(dx, A, B, K_lq, P_lq, u_nominal, x_nominal, (t0, t1, t2))
-        # Kept once the cycle succeeds: a refused or failed one leaves the warm start as it was (as in C).
+        # Kept once the cycle succeeds: a refused or failed one leaves the warm start as it was (as in C),
+        # and the plan gains() and prediction() read (the caller's arrays copied, as they were).
         self._P_warm = P_lq
+        if model is not None:
+            A, B = A.copy(), B.copy()
+        K_ml, w, z, qp = self._split
+        self._kept = (A, B, K_lq, K_ml, w.copy() if w is dx else w, z, qp)
         res.__dict__.update(gains_path=path, newton_steps=steps)  # made this call, not yet handed out
         return res
 
     def _finish(self, dx, A, B, K_lq, P_lq, u_nominal, x_nominal, ts) -> ControlResult:
+        """The cycle after the LQ gain; sets ``self._split = (K_ML or None,
+        w, z or None, the MPC peer's (du, dx) plan or None)``."""
         raise NotImplementedError

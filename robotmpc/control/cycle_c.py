@@ -7,7 +7,10 @@ guard, creates one C context (allocated once, by C) and calls
 ``<prefix>_cycle`` over preallocated buffers: the per-cycle cost from Python
 is one foreign call plus copying the inputs. The Python pipeline
 (`robotmpc.control.base`, `.interpolation`) stays the readable reference;
-``LQ/LM/LMT(..., backend="c")`` selects this one.
+``LQ/LM/LMT(..., backend="c")`` selects this one. What comes back is read by
+`robotmpc.control.cycle_result`; what the last good cycle kept (its gains
+and plan, for `Controller.gains` and `Controller.prediction`) by
+``<prefix>_gains`` and ``<prefix>_plan``, only when asked.
 """
 
 from __future__ import annotations
@@ -16,7 +19,6 @@ import ctypes
 from pathlib import Path
 
 import numpy as np
-import osqp
 
 from ..build.cycle_header import ARRAYS, result_fields, settings_fields
 from ..build.locate import load_or_build
@@ -24,63 +26,20 @@ from ..model import contract
 from ..model.contract import InputError
 from ..model.params import ArmParams
 from ..problem.config import RolloutScope
-from ..problem.layout import rollout_grid
-from .result import GAINS_PATHS, ControlResult, ControlStatus, fast_result, fast_times
+from .cycle_result import (  # noqa: F401 (the C's codes, re-exported: robotmpc.control.base reads them here)
+    ERR_RICCATI,
+    ERR_STEIN,
+    ERRORS,
+    OK,
+    CycleError,
+    ResultReader,
+)
+from .result import ControlResult, Prediction
 
-# rmpc_code, rmpc_arg, rmpc_error, rmpc_status (the C header's enums)
-OK, BAD_INPUT, RECOVERED, INTERNAL_ERROR = 0, 1, 2, 3
-ARGUMENTS = {
-    1: "context",
-    2: "settings",
-    3: "dx",
-    4: "x",
-    5: "u_prev",
-    6: "u_nominal",
-    7: "x_nominal",
-    8: "A",
-    9: "B",
-    10: "tail",
-}
-ERRORS = {
-    1: "the linearisation is not finite (state far outside the model's range?)",
-    2: "the Riccati solver did not converge",
-    3: "the computed command is not finite",
-    4: "the cost matrix's Stein solver did not converge",
-    5: "the horizon prediction is not finite",
-    10: "Q must be finite and symmetric",
-    11: "R must be finite, symmetric and positive definite",
-    12: "u_max must be finite and positive",
-    13: "a controller this library does not run (the MPC peer has no state bounds)",
-    14: "riccati_tol, simplex_tol and constraint_tol must be finite and positive",
-    15: "ml_factor must be finite and >= 1",
-    16: "x_min, x_max must be free of NaN with x_min < x_max",
-    17: "the input bounds must be finite and positive",
-    18: "deadline_us must be finite and >= 150, deadline_clock 0 or 1",
-    20: "out of memory",
-}
-BAD_NOT_FINITE, BAD_OUT_OF_BOUNDS, BAD_MISSING = 1, 2, 3  # rmpc_bad_reason
-STATUSES = [
-    ControlStatus.OPTIMAL_UNCONSTRAINED,
-    ControlStatus.OPTIMAL_CONSTRAINED,
-    ControlStatus.INFEASIBLE_RECOVERED,
-    ControlStatus.SOLVER_FAILED_RECOVERED,
-    ControlStatus.DEADLINE_FALLBACK,
-    ControlStatus.ROLLOUT_RANKED,
-]
 CONTROLLER_IDS = {"lq": 0, "lm": 1, "lmt": 2, "mpc": 3}
-SOLVER_NOT_RUN, SOLVER_ERROR = -1, -2
-ERR_MODEL, ERR_RICCATI, ERR_COMMAND, ERR_STEIN, ERR_PREDICTION = 1, 2, 3, 4, 5  # rmpc_error
+
 _F64 = np.dtype(np.float64)
 _CTYPES = {"int32_t": ctypes.c_int32, "int64_t": ctypes.c_int64, "double": ctypes.c_double}
-
-
-class CycleError(RuntimeError):
-    """The C cycle returned no valid command (``RMPC_INTERNAL_ERROR``);
-    ``error`` is the C side's rmpc_error."""
-
-    def __init__(self, error: int, message: str):
-        super().__init__(message)
-        self.error = error
 
 
 def _ctypes_fields(fields):
@@ -97,13 +56,7 @@ def _structs(nx: int, nu: int):
     return Settings, Result
 
 
-def _status_name(value: int) -> str:
-    if value == SOLVER_ERROR:
-        return "error (OSQP rejected the data; its instance was reset)"
-    return osqp.SolverStatus(value).name
-
-
-class CCycle:
+class CCycle(ResultReader):
     """One C context of the generated cycle for an arm, a layout and a controller.
 
     Parameters
@@ -175,6 +128,8 @@ class CCycle:
             "set_tail": ([v, v], ctypes.c_int),
             "warm_p": ([v, v], ctypes.c_int),
             "set_warm_p": ([v, v], ctypes.c_int),
+            "gains": ([v, v, v], ctypes.c_int),
+            "plan": ([v, ctypes.c_int32, v, v, v, v], ctypes.c_int),
         }
         for name, (argtypes, restype) in fns.items():
             f = getattr(lib, f"{prefix}_{name}")
@@ -292,6 +247,25 @@ class CCycle:
         if self._set_warm_p(self._ctx, buf.ctypes.data) != OK:
             raise InputError("P", "contains NaN or inf")
 
+    def gains(self) -> tuple[np.ndarray, np.ndarray | None] | None:
+        """The last good cycle's (K_LQ, K_ML or None), or None before the first
+        (``<prefix>_gains``)."""
+        K_lq, K_ml = np.empty((self.nu, self.nx)), np.empty((self.nu, self.nx))
+        got = self._gains(self._ctx, K_lq.ctypes.data, K_ml.ctypes.data)
+        return None if got == 0 else (K_lq, K_ml if got == 2 else None)
+
+    def prediction(self, steps: int) -> Prediction | None:
+        """The last good cycle's plan over ``steps`` periods, or None when it has
+        none (``<prefix>_plan``: before the first cycle, an MPC QP not solved)."""
+        du, x = np.empty((steps, self.nu)), np.empty((steps + 1, self.nx))
+        w, z = np.empty(self.nx), np.empty(self.nx)
+        got = self._plan(self._ctx, steps, du.ctypes.data, x.ctypes.data, w.ctypes.data, z.ctypes.data)
+        if got < 0:
+            raise ValueError(f"the C cycle has no plan of {steps} steps (its horizon: {self.horizon})")
+        if got == 0:
+            return None
+        return Prediction(du, x) if self.controller == "mpc" else Prediction(du, x, w, z)
+
     def _load(self, name, buf, value) -> None:
         if type(value) is np.ndarray and value.dtype is _F64 and value.shape == buf.shape:
             buf[...] = value  # the common case, without the conversions below (they cost microseconds)
@@ -329,90 +303,3 @@ class CCycle:
         self._load("A", self._A, A)
         self._load("B", self._B, B)
         return self._answer(self._cycle_model(*self._model_args[self._window(u_nominal, x_nominal)]))
-
-    def _answer(self, code: int) -> ControlResult:
-        r = self._result
-        if code == BAD_INPUT:
-            self._refused(r)
-        if code == INTERNAL_ERROR:
-            raise CycleError(r.error, f"C cycle: {ERRORS.get(r.error, r.error)}")
-        key = (
-            r.solver_status,
-            r.soft_status,
-            r.soft_kept_candidate,
-            r.status,
-            r.rollout_ranked,
-            r.rollout_kept_candidate,
-        )
-        solver = self._solver_names.get(key)
-        if solver is None:
-            solver = self._solver_names[key] = self._solver_name(*key)
-        ns = r.ns
-        u = self._u.copy()
-        if self.controller == "lq" and not all(v == v for v in u.tolist()):
-            u = None  # no valid first row given: the Python side says why, if one was given
-        return fast_result(
-            self._du.copy(),
-            r.alpha,
-            r.beta,
-            STATUSES[r.status],
-            r.cost,
-            r.max_violation,
-            solver,
-            r.qp_iterations,
-            fast_times(ns[0], ns[1], ns[2], ns[3], ns[4]),
-            u,
-            GAINS_PATHS[r.gains_path],
-            r.newton_steps,
-        )
-
-    def _refused(self, r) -> None:
-        """The InputError the C's refusal stands for, worded as the contract's."""
-        name = ARGUMENTS.get(r.bad_argument, str(r.bad_argument))
-        if r.bad_reason == BAD_OUT_OF_BOUNDS:
-            buf = {
-                "dx": self._dx,
-                "x": self._x,
-                "u_prev": self._u_prev,
-                "u_nominal": self._U,
-                "x_nominal": self._X,
-                "A": self._A,
-                "B": self._B,
-            }[name]
-            contract.real_array(name, buf, buf.shape, self._bounds[name])  # raises, naming the element and bound
-        if r.bad_reason == BAD_NOT_FINITE:
-            raise InputError(name, "contains NaN or inf")
-        if r.bad_reason == BAD_MISSING and name == "u_nominal":
-            raise InputError(name, f"({self.horizon}, {self.nu}) is needed by {self.controller.upper()}")
-        if r.bad_reason == BAD_MISSING and name == "x_nominal":
-            raise InputError(name, f"({self.horizon}, {self.nx}) is needed when state bounds are configured")
-        raise InputError(name, "was refused by the C cycle")
-
-    def _solver_name(
-        self, solver_status: int, soft_status: int, kept: int, status: int, ranked: int, rollout_kept: int
-    ) -> str:
-        """The result's ``solver_status`` text, worded as the Python pipeline's
-        (cached per combination by `_answer`)."""
-        if solver_status == SOLVER_NOT_RUN:
-            if status == 0 or self.controller == "lq":
-                solver = "not-run"
-            elif self._ranked:
-                solver = "not-run (ranked by rollout)"
-            else:
-                solver = "not-run (a row is infeasible on the whole simplex)"
-        else:
-            solver = _status_name(solver_status)
-        if soft_status != SOLVER_NOT_RUN:
-            solver += f"; soft: {_status_name(soft_status)}" + (", pure candidate kept" if kept else "")
-        if ranked >= 0:
-            total = len(rollout_grid({"lm": 1, "lmt": 2}[self.controller]))
-            if rollout_kept:
-                solver += "; rollout: " + ("no finite cost" if ranked else "no budget") + ", pure candidate kept"
-            else:
-                solver += "; rollout" if ranked == total else f"; rollout: {ranked} of {total} paid"
-        return solver
-
-    @property
-    def last(self):
-        """The raw C result of the last cycle (live_rows, qp_instance, ...)."""
-        return self._result

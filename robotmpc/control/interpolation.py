@@ -45,13 +45,14 @@ class LQ(Controller):
     Parameters
     ----------
     config, arm, linalg, directory, backend
-        As `robotmpc.control.Controller`.
+        As `robotmpc.control.base.Controller`.
     """
 
     name = "lq"
     n_params = 0
 
     def _finish(self, dx, A, B, K_lq, P_lq, u_nominal, x_nominal, ts):
+        self._split = (None, dx, None, None)  # w = dx, z = 0 (gains(), prediction())
         du = -K_lq @ dx
         t3 = _clock()
         t0, t1, t2 = ts
@@ -101,6 +102,7 @@ class _Interpolating(Answer, Controller):
         if feasible:
             t3 = _clock()
             self._after(A, B, K_lq, dx)
+            self._split = (None, dx, None, None)
             return ControlResult(
                 -K_lq @ dx,
                 0.0,
@@ -188,6 +190,7 @@ class _Interpolating(Answer, Controller):
         du = DU[0:nu, 0] + DU[0:nu, 1 : 1 + n] @ theta
         w0 = V[:nx, 0] + V[:nx, 1 : 1 + n] @ theta
         self._after(A, B, K_lq, w0)
+        self._split = (K_ml, w0, V[nx:, 0] + V[nx:, 1 : 1 + n] @ theta, None)
         alpha, beta = self._letters(theta)
         J, viol = cost(theta), violation(theta)
         t5 = _clock()  # the result's bookkeeping counts as QP time, so the phases sum to the cycle
@@ -237,7 +240,7 @@ class LM(_Interpolating):
     Parameters
     ----------
     config, arm, linalg, directory, backend
-        As `robotmpc.control.Controller`.
+        As `robotmpc.control.base.Controller`.
     """
 
     name = "lm"
@@ -266,7 +269,7 @@ class LMT(_Interpolating):
     Parameters
     ----------
     config, arm, linalg, directory, backend
-        As `robotmpc.control.Controller`.
+        As `robotmpc.control.base.Controller`.
     """
 
     name = "lmt"

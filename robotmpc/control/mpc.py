@@ -31,12 +31,36 @@ _clock = time.perf_counter_ns
 class MPC(Controller):
     """Sparse-form constrained linear MPC by OSQP (see module docstring).
 
+    The optimality reference for LMT: the same cycle as the other
+    controllers (`robotmpc.control.base.Controller`: ``compute``, ``reset``,
+    ``warm_up``, ``gains``, ``prediction``), with the QP over all N inputs
+    instead of the interpolation. Its result's ``du`` is the QP's first
+    input clipped to the limits (``alpha = beta = 0``, ``cost`` the QP's
+    objective); if OSQP returns no solved, finite answer, the LQ command
+    clipped (status ``solver-failed-recovered``). `prediction` is the QP's
+    solution (N inputs, N + 1 states), none on that recovery.
+
     State bounds, if configured, are not imposed (the paper's results use
     input limits only); a ValueError says so rather than ignore them.
-    ``backend="c"`` (the default, as for `Controller`) runs the whole cycle in the generated C
-    (the same QP on OSQP's embedded C, `robotmpc.build.cycle_codegen`; see
-    `Controller` for what happens without a build); ``"python"`` on OSQP's
-    Python interface.
+    The MPC's solves are not capped by ``config.deadline_us``.
+
+    Parameters
+    ----------
+    config : ControllerConfig, optional
+        Q, R, u_max, the horizon N and OSQP's settings (paper defaults if
+        omitted); no state bounds.
+    arm : Arm, optional
+        Linearised at ``x``, ``u_prev`` as for the other controllers.
+    linalg : CycleLinearAlgebra, optional
+        For the LQ gain and P_LQ (the terminal weight).
+    directory : path, optional
+        Generated-code directory.
+    backend : {"c", "python"}, optional
+        ``"c"`` (the default, as for `robotmpc.control.base.Controller`)
+        runs the whole cycle in the generated C (the same QP on OSQP's
+        embedded C, `robotmpc.build.cycle_codegen`; see ``Controller`` for
+        what happens without a build); ``"python"`` on OSQP's Python
+        interface.
     """
 
     name = "mpc"
@@ -97,6 +121,10 @@ class MPC(Controller):
             self._solver = setup_solver(self._sparse, c)  # no later cycle inherits a broken instance
         t5 = _clock()
         ok = status is Status.OSQP_SOLVED and z is not None and np.all(np.isfinite(z))
+        nxv = self._nxv
+        # prediction(): the QP's inputs and states, or none when it was not solved.
+        plan = (z[nxv:].reshape(N, nu).copy(), z[:nxv].reshape(N + 1, nx).copy()) if ok else None
+        self._split = (None, None, None, plan)
         if ok:
             du = np.clip(
                 z[self._nxv : self._nxv + nu], l[self._n_eq : self._n_eq + nu], u[self._n_eq : self._n_eq + nu]

@@ -169,6 +169,29 @@ class OffsetFree:
     def torque_offset(self) -> np.ndarray:
         return self._d.copy()
 
+    def gains(self):
+        """The inner controller's gains of its last successful cycle
+        (`robotmpc.control.base.Controller.gains`).
+
+        Returns
+        -------
+        robotmpc.control.Gains
+        """
+        return self.inner.gains()
+
+    def prediction(self):
+        """The inner controller's plan of its last successful cycle
+        (`robotmpc.control.base.Controller.prediction`), its torques against
+        the unshifted U_N as ``result.du`` is: ``du[i]`` contains ``-d``, the
+        offset of that cycle held over the horizon.
+
+        Returns
+        -------
+        robotmpc.control.Prediction
+        """
+        plan = self.inner.prediction()
+        return dataclasses.replace(plan, du=plan.du - self._d)
+
     def reset(self) -> None:
         """Before a new run: forget the estimate (d = 0) and the last
         measurement, and reset the inner controller."""

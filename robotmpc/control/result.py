@@ -43,7 +43,22 @@ class ControlStatus(str, enum.Enum):
 
 @dataclass(frozen=True)
 class PhaseTimes:
-    """Wall time of each phase of the cycle [ns] (perf_counter_ns)."""
+    """Wall time of each phase of the cycle [ns] (perf_counter_ns; the C
+    backend: CLOCK_MONOTONIC); the phases are `PHASES`.
+
+    Parameters
+    ----------
+    model : int
+        The linearisation (or the given model's checks).
+    gains : int
+        K_LQ, and K_ML when the cycle needs it.
+    cost_matrix : int
+        The two-mode cost matrix P (LM, LMT; the MPC peer: its QP's data).
+    constraints : int
+        The horizon rows: the LQ plan's check, the rows linear in (alpha, beta).
+    qp : int
+        The QP, its checks and recovery, and the result's bookkeeping.
+    """
 
     model: int = 0
     gains: int = 0
@@ -111,6 +126,58 @@ class ControlResult:
     u: np.ndarray | None = None
     gains_path: str = "none"
     newton_steps: int = 0
+
+
+@dataclass(frozen=True)
+class Gains:
+    """The feedback gains of a controller's last successful cycle
+    (`robotmpc.control.base.Controller.gains`).
+
+    Parameters
+    ----------
+    K_lq : ndarray (nu, nx)
+        The LQ gain of that cycle's model, ``du = -K_LQ dx`` [N m per state
+        unit], from the discrete Riccati equation with Q and R.
+    K_ml : ndarray (nu, nx) or None
+        The mean-level gain (Q and ``R * ml_factor``), or None when that
+        cycle did not solve it: LQ and the MPC peer never do, LM and LMT only
+        when the LQ plan broke a horizon constraint.
+    """
+
+    K_lq: np.ndarray
+    K_ml: np.ndarray | None
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """The plan of a controller's last successful cycle
+    (`robotmpc.control.base.Controller.prediction`), in deviations from the
+    nominal trajectory (the totals are ``U_N,k+i + du[i]``,
+    ``x_N,k+i + dx[i]``).
+
+    Parameters
+    ----------
+    du : ndarray (N, nu)
+        Predicted input deviations ``du_0 .. du_N-1`` [N m], N =
+        ``config.horizon``; ``du[0]`` is that cycle's ``result.du`` (to
+        rounding). LQ, LM, LMT: the two-mode prediction ``du_i = -K_LQ
+        Phi_LQ^i w - K_ML Phi_ML^i z`` with ``Phi = A - B K`` of that cycle's
+        model. The MPC peer: its QP's solution (before the first input's
+        clipping to the limits).
+    dx : ndarray (N + 1, nx)
+        Predicted state deviations ``dx_0 = dx .. dx_N`` [rad, rad/s]:
+        ``Phi_LQ^i w + Phi_ML^i z``.
+    w, z : ndarray (nx,) or None
+        The split ``dx = w + z`` the cycle chose (README, "Controllers"): LQ
+        and a feasible LQ plan ``w = dx, z = 0``; LM ``w = (1 - alpha) dx``;
+        LMT ``w = (1 - alpha - beta) dx + alpha t`` with the tail ``t``.
+        None for the MPC peer.
+    """
+
+    du: np.ndarray
+    dx: np.ndarray
+    w: np.ndarray | None = None
+    z: np.ndarray | None = None
 
 
 _new = object.__new__

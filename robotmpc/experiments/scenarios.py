@@ -113,6 +113,45 @@ def _section_error(where: str, section: str, exc: ValueError | TypeError) -> Sce
 
 @dataclass(frozen=True)
 class Scenario:
+    """What a scenario file describes: one closed-loop run (`load_scenario`
+    reads one, `robotmpc.experiments.runs.run_scenario` runs it).
+
+    Parameters
+    ----------
+    name : str
+        The file's stem, e.g. ``"lmt-late"``.
+    controller : str
+        ``"lq"``, ``"lm"``, ``"lmt"`` or ``"mpc"``.
+    duration : float
+        Length of the run [s].
+    trajectory : robotmpc.sim.trajectory.QuinticTrajectory
+        The plan.
+    disturbance : robotmpc.sim.disturbance.Disturbance
+        What pushes the arm off it.
+    controller_config : robotmpc.control.ControllerConfig
+        The controller's settings (``[controller]``).
+    stability : robotmpc.sim.outcome.StabilityCriterion
+        How the run is judged (``[stability]``).
+    arm : robotmpc.ArmParams or robotmpc.model.robot.Robot
+        The controller's model: the paper arm's parameters (``[arm]``) or a
+        robot from its URDF (``[robot]``).
+    plant : robotmpc.sim.plants.PlantSpec
+        How the simulated arm differs from the model (``[plant]``).
+    supervisor : robotmpc.sim.supervisor.SupervisorConfig
+        The measurement supervisor (``[supervisor]``).
+    figure : str
+        The paper's figure of this run, ``"-"`` for none.
+    description : str
+        One line for ``robotmpc scenarios``.
+    source : str
+        The file it was read from.
+    backend : str
+        ``"c"`` (the generated cycle) or ``"python"``.
+    urdf : str or None
+        The ``[robot]``'s URDF file (a MuJoCo plant compiles it); None for
+        the paper arm.
+    """
+
     name: str
     controller: str
     duration: float
@@ -127,7 +166,7 @@ class Scenario:
     description: str = ""
     source: str = ""
     backend: str = "c"
-    urdf: str | None = None  # the [robot]'s URDF file (a MuJoCo plant compiles it), None for the paper arm
+    urdf: str | None = None
 
     def with_backend(self, backend: str) -> Scenario:
         if backend not in BACKENDS:

@@ -162,7 +162,9 @@ def real_array(argument: str, value, shape: tuple | None = None, bound=None) -> 
             raise _kind_error(argument, value, shape)
         arr = raw.astype(float)
     if shape is not None and arr.shape != shape and arr.shape != tuple(shape):
-        raise InputError(argument, f"must have shape {tuple(shape)}, got {arr.shape}")
+        raise InputError(
+            argument, f"must have shape {tuple(shape)}, got {arr.shape}{_short_window(argument, arr, shape)}"
+        )
     if bound is None:
         if not np.isfinite(arr).all():
             raise InputError(argument, "contains NaN or inf")
@@ -189,6 +191,20 @@ def real_array(argument: str, value, shape: tuple | None = None, bound=None) -> 
         f"{abs(arr.flat[i]):.6g} > {b:.6g} (robotmpc.model.contract)",
         bound=b,
     )
+
+
+# The horizon windows of `Controller.compute`: one row per period of the horizon.
+WINDOWS = ("u_nominal", "x_nominal")
+WINDOW_HINT = (
+    "; near the end of the plan, extend the window by repeating its last row (the end pose held, as "
+    "robotmpc.sim.trajectory.nominal samples a quintic past its end and simulate samples N steps past the run)"
+)
+
+
+def _short_window(argument: str, arr: np.ndarray, shape) -> str:
+    """`WINDOW_HINT` for a horizon window with too few rows, else ''."""
+    short = argument in WINDOWS and arr.ndim == 2 and len(shape) == 2 and 0 < arr.shape[0] < shape[0]
+    return WINDOW_HINT if short and arr.shape[1] == shape[1] else ""
 
 
 _BOUND_LISTS: dict = {}

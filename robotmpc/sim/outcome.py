@@ -111,7 +111,42 @@ class StabilityCriterion:
 
 @dataclass
 class Trace:
-    """Per-step record of a run (K steps; arrays over k)."""
+    """Per-period record of a run: K periods k = 0 .. K-1, row k of every
+    array is period k (`robotmpc.sim.simulation.simulate` makes it; nx = 2 n
+    states ``[q1, dq1, ..., qn, dqn]``, nu = n torques).
+
+    Parameters
+    ----------
+    t : ndarray (K,)
+        Times k T [s].
+    x : ndarray (K, nx)
+        The plant's state at the start of period k (before its measurement
+        noise or disturbance) [rad, rad/s].
+    x_nominal : ndarray (K, nx)
+        The plan's state ``x_N,k`` [rad, rad/s].
+    u : ndarray (K, nu)
+        The torque applied over period k, ``clip(u_command, -u_max,
+        u_max)`` [N m].
+    u_nominal : ndarray (K, nu)
+        The plan's inverse-dynamics torque ``U_N,k`` [N m].
+    u_command : ndarray (K, nu)
+        ``U_N,k + du_k`` before the actuator's clipping [N m]; ``U_N,k``
+        where the measurement was rejected (``status`` "measurement-fault").
+    alpha, beta : ndarray (K,)
+        The controller's interpolation weights (`ControlResult`; 0 where it
+        did not run).
+    status : list of str
+        K entries: the `ControlStatus` value of each cycle, or
+        "measurement-fault".
+    cycle_ns : ndarray (K,) of int64
+        Wall time of each controller call as the loop saw it [ns].
+    phase_ns : dict of str to ndarray (K,) of int64
+        The controller's own phase times per `robotmpc.control.PHASES` name
+        [ns] (`PhaseTimes`).
+    torque_offset : ndarray (K, nu) or None
+        The offset-free estimate fed forward [N m], None without offset-free
+        tracking.
+    """
 
     t: np.ndarray
     x: np.ndarray
@@ -158,6 +193,22 @@ VERDICTS = {
 
 @dataclass
 class RunResult:
+    """What one closed-loop run produced (`robotmpc.sim.simulation.simulate`,
+    `robotmpc.experiments.runs.run_scenario`).
+
+    Parameters
+    ----------
+    trace : Trace
+        The per-period record.
+    summary : Summary
+        The run's measures and verdict (``J``, ``verdict``, ``stop_reason``, ...).
+    plant : dict or None
+        What stepped the run (``Plant.to_dict``: engine and parameters).
+    backend : str or None
+        Where the controller's cycles ran, ``"c"`` or ``"python"`` (None for
+        a controller of the user's own without ``backend``).
+    """
+
     trace: Trace
     summary: Summary
     plant: dict | None = None  # what stepped the run (`Plant.to_dict`)

@@ -104,7 +104,10 @@ class QuinticTrajectory:
 class Nominal:
     """The nominal trajectory on the controller grid.
 
-    Attributes
+    ``nominal(arm, trajectory, K)`` makes it; the controller's window at
+    period k is ``u[k : k + N]`` and ``x[k + 1 : k + 1 + N]``.
+
+    Parameters
     ----------
     t : ndarray (K,)
         Times k T [s].
@@ -133,11 +136,18 @@ def nominal(arm: Arm, trajectory: QuinticTrajectory, steps: int) -> Nominal:
     trajectory : QuinticTrajectory
         One position per joint of ``arm``.
     steps : int
-        Samples K.
+        Samples K. A loop of K periods with horizon N needs K + N + 1 (the
+        window of the last period, and its ``x_nominal`` one step further):
+        `robotmpc.sim.simulation.simulate` samples that many.
 
     Returns
     -------
     Nominal
+        ``t`` (K,) [s], ``x`` (K, 2 n) [rad, rad/s], ``u`` (K, n) [N m].
+        Past the trajectory's end (``t_start + duration``) the samples hold
+        its end pose: ``q_end`` at rest, the torques holding it against
+        gravity; that is how a controller's window is extended past the end
+        of a plan (repeat the last row).
     """
     n = len(trajectory.q_start)
     arm_nq = getattr(arm, "nq", None)  # an arm of the user's own may not say

@@ -1,6 +1,6 @@
 /* context.c -- a generated control cycle's contexts: create, destroy, reset,
- * the tail, and the OSQP solver state they share in turn (robotmpc; see
- * cycle_internal.h for how it is built). */
+ * the tail, the last good cycle's gains and plan, and the OSQP solver state
+ * they share in turn (robotmpc; see cycle_internal.h for how it is built). */
 #define _POSIX_C_SOURCE 200112L
 #include <math.h>
 #include <pthread.h>
@@ -164,6 +164,7 @@ void RMPC_FN(reset)(RMPC_CONTEXT* c) {
     if (!c) return;
     c->has_tail = 0;
     c->has_warm = 0;
+    c->has_plan = 0;
     memset(c->P_warm, 0, sizeof c->P_warm); /* as create left it: calloc'd */
     pthread_mutex_lock(&qp_lock);
     for (int q = 0; q < RMPC_N_QP; ++q) {
@@ -208,4 +209,92 @@ int RMPC_FN(set_warm_p)(RMPC_CONTEXT* c, const double* P) {
     memcpy(c->P_warm, P, sizeof c->P_warm);
     c->has_warm = 1;
     return RMPC_OK;
+}
+
+/* ------------------------------------------- the last good cycle's plan */
+/* A cycle that succeeded (cycle.c: finish): its model, gains and split become
+   the last good cycle's, what <prefix>_gains and <prefix>_plan read. Copies
+   only (a few hundred bytes); the plan is rolled out when it is asked for. */
+void RMPC_FN(keep_plan)(RMPC_CONTEXT* c, const rmpc_result* r) {
+    memcpy(c->plan_A, c->A, sizeof c->plan_A);
+    memcpy(c->plan_B, c->B, sizeof c->plan_B);
+    memcpy(c->plan_K, c->K, sizeof c->plan_K);
+    if (c->used_ml) memcpy(c->plan_K_ml, c->K_ml, sizeof c->plan_K_ml);
+    memcpy(c->plan_w, c->w0, sizeof c->plan_w);
+    memcpy(c->plan_z, c->z0, sizeof c->plan_z);
+    c->plan_ml = c->used_ml;
+    c->plan_qp = 0;
+#if RMPC_QP_MPC >= 0
+    if (c->s.controller == RMPC_MPC && r->status == RMPC_STATUS_OPTIMAL_CONSTRAINED) {
+        memcpy(c->plan_qx, c->qx, sizeof c->plan_qx);
+        c->plan_qp = 1;
+    }
+#else
+    (void)r;
+#endif
+    c->has_plan = 1;
+}
+
+int RMPC_FN(gains)(const RMPC_CONTEXT* c, double* K_lq, double* K_ml) {
+    if (!c || !c->has_plan) return 0;
+    if (K_lq) memcpy(K_lq, c->plan_K, sizeof c->plan_K);
+    if (!c->plan_ml) return 1;
+    if (K_ml) memcpy(K_ml, c->plan_K_ml, sizeof c->plan_K_ml);
+    return 2;
+}
+
+/* Phi = A - B K (NX x NX) of the kept model. */
+static void closed_loop(const RMPC_CONTEXT* c, const double* K, double* Phi) {
+    for (int i = 0; i < NX; ++i)
+        for (int j = 0; j < NX; ++j) {
+            double s = 0.0;
+            for (int k = 0; k < NU; ++k) s += c->plan_B[i * NU + k] * K[k * NX + j];
+            Phi[i * NX + j] = c->plan_A[i * NX + j] - s;
+        }
+}
+
+/* The two-mode rollout of the kept split, du_i = -K_LQ w_i - K_ML z_i, x_i =
+   w_i + z_i, w_i+1 = Phi_LQ w_i, z_i+1 = Phi_ML z_i (z = 0 without K_ML); the
+   MPC peer's solved QP point copied. On the caller's arrays and the stack. */
+int RMPC_FN(plan)(const RMPC_CONTEXT* c, int32_t steps, double* du, double* x, double* w, double* z) {
+    if (!c || steps < 1) return -1;
+    if (!c->has_plan) return 0;
+    if (c->s.controller == RMPC_MPC) {
+#if RMPC_QP_MPC >= 0
+        if (!c->plan_qp) return 0;
+        if (steps > N) return -1;
+        if (x) memcpy(x, c->plan_qx, sizeof(double) * NX * (steps + 1));
+        if (du) memcpy(du, c->plan_qx + RMPC_MPC_NXV, sizeof(double) * NU * steps);
+        return 1;
+#else
+        return 0;
+#endif
+    }
+    if (w) memcpy(w, c->plan_w, sizeof c->plan_w);
+    if (z) memcpy(z, c->plan_z, sizeof c->plan_z);
+    double Phi[NX * NX], Phi_ml[NX * NX], wi[NX], zi[NX], next[NX];
+    closed_loop(c, c->plan_K, Phi);
+    if (c->plan_ml) closed_loop(c, c->plan_K_ml, Phi_ml);
+    memcpy(wi, c->plan_w, sizeof wi);
+    memcpy(zi, c->plan_z, sizeof zi);
+    for (int i = 0; i <= steps; ++i) {
+        if (x)
+            for (int k = 0; k < NX; ++k) x[i * NX + k] = wi[k] + zi[k];
+        if (i == steps) break;
+        if (du)
+            for (int j = 0; j < NU; ++j) {
+                double s = 0.0;
+                for (int k = 0; k < NX; ++k) s += c->plan_K[j * NX + k] * wi[k];
+                if (c->plan_ml)
+                    for (int k = 0; k < NX; ++k) s += c->plan_K_ml[j * NX + k] * zi[k];
+                du[i * NU + j] = -s;
+            }
+        rmpc_matvec(Phi, wi, NX, NX, next);
+        memcpy(wi, next, sizeof wi);
+        if (c->plan_ml) {
+            rmpc_matvec(Phi_ml, zi, NX, NX, next);
+            memcpy(zi, next, sizeof zi);
+        }
+    }
+    return 1;
 }

@@ -126,6 +126,13 @@ static int lq_command(const RMPC_CONTEXT* c, const double* dx, rmpc_result* r) {
 static int cycle_body(RMPC_CONTEXT* c, const double* dx, const double* U, const double* X, rmpc_result* r, int64_t t0,
                       int64_t t1);
 
+/* The split of a plan that needs no ML gain: w = dx, z = 0. */
+static void lq_split(RMPC_CONTEXT* c, const double* dx) {
+    memcpy(c->w0, dx, sizeof c->w0);
+    memset(c->z0, 0, sizeof c->z0);
+    c->used_ml = 0;
+}
+
 /* The cycle, and on success its P_LQ kept as the next gain's warm start: a
    cycle that fails leaves the warm start as it was (as the Python pipeline). */
 int RMPC_FN(finish)(RMPC_CONTEXT* c, const double* dx, const double* U, const double* X, rmpc_result* r, int64_t t0,
@@ -134,6 +141,7 @@ int RMPC_FN(finish)(RMPC_CONTEXT* c, const double* dx, const double* U, const do
     if (code == RMPC_OK || code == RMPC_RECOVERED) {
         memcpy(c->P_warm, c->P, sizeof c->P_warm);
         c->has_warm = 1;
+        RMPC_FN(keep_plan)(c, r);
     }
     return code;
 }
@@ -160,6 +168,7 @@ static int cycle_body(RMPC_CONTEXT* c, const double* dx, const double* U, const 
         r->gains_path = RMPC_GAINS_COLD;
     }
     int64_t t2 = rmpc_now_ns();
+    lq_split(c, dx); /* LQ, the MPC peer and a feasible LQ plan; the QP's split replaces it below */
     if (c->s.controller == RMPC_MPC) return RMPC_FN(finish_mpc)(c, dx, U, r, t0, t1, t2);
     if (c->s.controller == RMPC_LQ) {
         if (lq_command(c, dx, r)) return RMPC_INTERNAL_ERROR;
@@ -340,10 +349,16 @@ static int cycle_body(RMPC_CONTEXT* c, const double* dx, const double* U, const 
         r->du[j] = s;
     }
     for (int k = 0; k < NX; ++k) {
-        double s = c->V[k * 3];
-        for (int i = 0; i < n; ++i) s += c->V[k * 3 + 1 + i] * th[i];
+        double s = c->V[k * 3], t = c->V[(NX + k) * 3];
+        for (int i = 0; i < n; ++i) {
+            s += c->V[k * 3 + 1 + i] * th[i];
+            t += c->V[(NX + k) * 3 + 1 + i] * th[i];
+        }
         w0[k] = s;
+        c->w0[k] = s;
+        c->z0[k] = t;
     }
+    c->used_ml = 1;
     r->alpha = th[0];
     r->beta = n == 2 ? th[1] : 0.0;
     r->cost = RMPC_FN(cost)(c, th);

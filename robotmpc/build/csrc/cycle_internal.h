@@ -6,7 +6,8 @@
  * <prefix>_layout.h: the sizes, the layout, the generated functions' names and
  * the table of the embedded OSQP instances. The public API is <prefix>_cycle.h.
  *
- * context.c: a context's life (create, destroy, reset, the tail) and the
+ * context.c: a context's life (create, destroy, reset, the tail, the last
+ *            good cycle's gains and plan) and the
  *            solver state contexts of one library share in turn.
  * cycle.c:   one cycle, step for step as the Python reference.
  * answer.c:  the QP's answer checked, re-solved once or recovered.
@@ -64,6 +65,17 @@ RMPC_CONTEXT {
     int qx_fresh; /* qx is the last solve call's finite point (Python: sol.theta is not None) */
     int n; /* interpolation parameters: 0 (LQ, MPC), 1 (LM), 2 (LMT) */
     double rollout_J[RMPC_GRID_MAX]; /* the rollout policy's cost per candidate */
+    /* this cycle's split [w; z] of dx and whether it solved K_ML (cycle.c), and
+       the last good cycle's model, gains and split, copied when a cycle
+       succeeds (context.c: keep_plan, from cycle.c: finish) and read by
+       <prefix>_gains and <prefix>_plan; has_plan 0 before the first cycle
+       and after a reset */
+    double w0[NX], z0[NX];
+    int used_ml, has_plan, plan_ml, plan_qp;
+    double plan_A[NX * NX], plan_B[NX * NU], plan_K[NU * NX], plan_K_ml[NU * NX], plan_w[NX], plan_z[NX];
+#if RMPC_QP_MPC >= 0
+    double plan_qx[RMPC_MPC_NV]; /* the MPC peer's last solved QP point: x_0 .. x_N, then du_0 .. du_N-1 */
+#endif
     /* the full-MPC peer's QP data (RMPC_MPC): P with Q and R filled in at
        creation, A with its identity entries, the bounds */
     double mpc_P[RMPC_MPC_NNZ_P], mpc_Px[RMPC_MPC_NNZ_P], mpc_Ax[RMPC_MPC_NNZ_A];
@@ -134,6 +146,8 @@ RMPC_HIDDEN int RMPC_FN(finish)(RMPC_CONTEXT* c, const double* dx, const double*
 RMPC_HIDDEN int RMPC_FN(finish_mpc)(RMPC_CONTEXT* c, const double* dx, const double* U, rmpc_result* r, int64_t t0,
                                     int64_t t1, int64_t t2);
 
+/* context.c: the last good cycle's model, gains and split kept (on success). */
+RMPC_HIDDEN void RMPC_FN(keep_plan)(RMPC_CONTEXT* c, const rmpc_result* r);
 /* context.c: the QP instances' state (see there). Hold the lock around any
  * use of an instance; acquire makes the instance's globals this context's. */
 RMPC_HIDDEN void RMPC_FN(qp_lock)(void);

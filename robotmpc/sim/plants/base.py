@@ -341,7 +341,14 @@ class Plant:
 
     def reset(self, u_initial=None) -> None:
         """Start a run: restart the noise sequence and fill the actuation
-        delay line with ``u_initial`` (N m, shape (n,); zeros if omitted)."""
+        delay line.
+
+        Parameters
+        ----------
+        u_initial : ndarray (n,), optional
+            The torque the delay line holds at the start [N m]; zeros if
+            omitted.
+        """
         self._rng = np.random.default_rng(self.spec.noise_seed)
         u0 = np.zeros(self.n) if u_initial is None else np.array(u_initial, dtype=float)
         self._queue = deque(u0.copy() for _ in range(self.spec.delay_periods))
@@ -369,8 +376,19 @@ class Plant:
         return self._advance(np.asarray(x, dtype=float), np.asarray(u, dtype=float))
 
     def measure(self, x) -> np.ndarray:
-        """What the sensors report for the true state ``x``: ``x`` plus the
-        seeded Gaussian noise (``x`` itself when noise_std is zero)."""
+        """What the sensors report for the true state ``x``.
+
+        Parameters
+        ----------
+        x : ndarray (2 n,)
+            True state [rad, rad/s].
+
+        Returns
+        -------
+        ndarray (2 n,)
+            ``x`` plus the seeded Gaussian noise (``x`` itself when
+            ``noise_std`` is zero).
+        """
         if not self._noisy:
             return x
         return x + self._noise * self._rng.standard_normal(2 * self.n)
