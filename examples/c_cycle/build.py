@@ -11,16 +11,13 @@ import sys
 from pathlib import Path
 
 from robotmpc import LMT, Arm, ControllerConfig
-from robotmpc.build.cycle_codegen import cycle_prefix
-from robotmpc.build.locate import generated_directory
 
 arm, cfg = Arm(), ControllerConfig()  # the arm and the layout (horizon, policy) select the library
-LMT(cfg, arm=arm)  # loads the cycle library through robotmpc's checks, building it on first use
-prefix = cycle_prefix(arm.params, cfg, "lmt")  # cycle_<hash>: every symbol's prefix
-directory, origin = generated_directory()  # $ROBOTMPC_GENERATED_DIR, a checkout's generated/ or the user cache
-header, library = directory / f"{prefix}_cycle.h", directory / f"lib{prefix}.so"
+ctrl = LMT(cfg, arm=arm)  # loads the cycle library through robotmpc's checks, building it on first use
+prefix, library, header = ctrl.c_library()  # cycle_<hash> (every symbol's prefix), the .so, its header
+directory = library.parent
 assert header.is_file() and library.is_file(), f"no build of {prefix} in {directory}"
-print(f"header  {header}\nlibrary {library}  ({origin})")
+print(f"header  {header}\nlibrary {library}")
 
 exe = Path("cycle_example").resolve()  # written into the current directory
 cmd = [os.environ.get("CC", "gcc"), "-O2", "-std=c99", "-Wall", "-Wextra", f"-I{directory}"]
