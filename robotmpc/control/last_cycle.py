@@ -41,14 +41,22 @@ def two_mode_prediction(A, B, K_lq, K_ml, w, z, steps: int) -> Prediction:
 
 class CycleLibrary(NamedTuple):
     """The generated C cycle a controller calls (`LastCycle.c_library`):
-    what a C program of one's own includes and links to run the same cycle."""
+    what a C program of one's own includes and links to run the same cycle.
+
+    Parameters
+    ----------
+    prefix : str
+        Every symbol's prefix, ``cycle_<hash>`` (``<prefix>_create``,
+        ``<prefix>_cycle``, ...).
+    library : Path
+        The shared object, ``lib<prefix>.so``.
+    header : Path
+        Its header, ``<prefix>_cycle.h``, in the same directory.
+    """
 
     prefix: str
-    """Every symbol's prefix, ``cycle_<hash>`` (``<prefix>_create``, ``<prefix>_cycle``, ...)."""
     library: Path
-    """The shared object, ``lib<prefix>.so``."""
     header: Path
-    """Its header, ``<prefix>_cycle.h``, in the same directory."""
 
 
 class LastCycle:
