@@ -18,7 +18,7 @@ import json
 import sys
 from pathlib import Path
 
-from robotmpc.report import policy_markdown
+from robotmpc.experiments.map_tables import policy_markdown
 
 
 def main(argv: list[str] | None = None) -> int:

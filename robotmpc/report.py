@@ -22,10 +22,10 @@ import tomllib
 from collections.abc import Iterable
 from pathlib import Path
 
-import numpy as np
-
 from .bench import report as bench_report
-from .experiments.margin_map import MAP_SCHEMA, lmt_vs_lm, map_markdown
+from .bench.report import stress_markdown, targets_markdown
+from .experiments.map_tables import map_summary, policy_markdown
+from .experiments.margin_map import MAP_SCHEMA, map_markdown
 from .experiments.reproduce import REPRODUCE_SCHEMA
 from .experiments.robot_table import TABLE_SCHEMA, table_markdown
 from .experiments.robustness import SCHEMA as ROBUSTNESS_SCHEMA
@@ -117,51 +117,6 @@ def reproduction_markdown(results: dict) -> str:
     return "\n".join(lines)
 
 
-def stress_markdown(records: list[dict]) -> str:
-    """One row per ``robotmpc.stress/1`` record (one seed each).
-
-    Parameters
-    ----------
-    records : list of dict
-
-    Returns
-    -------
-    str
-    """
-    lines = [
-        "| seed | cycles (runs) | faults injected = handled | non-finite commands, exceptions escaped, "
-        "poisoned controllers, lost records, infeasible claimed feasible | deadline fallbacks: saturate / soft "
-        "| stopped runs | cycle p50 / p99 / max [us]: saturate; soft |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    for r in sorted(records, key=lambda r: r["seed"]):
-        faults = ", ".join(
-            f"{k} {v['injected']}" + ("" if v["injected"] == v["handled"] else f" (handled {v['handled']})")
-            for k, v in r["faults"].items()
-        )
-        bad = ", ".join(
-            str(r[k])
-            for k in (
-                "non_finite_commands",
-                "exceptions_escaped",
-                "poisoned_controllers",
-                "lost_records",
-                "infeasible_claimed_feasible",
-            )
-        )
-        by = r["deadline_fallbacks_by_policy"]
-        cyc = "; ".join(
-            f"{r['cycle_us'][p]['p50']} / {r['cycle_us'][p]['p99']} / {r['cycle_us'][p]['max']}"
-            for p in ("saturate", "soft")
-        )
-        lines.append(
-            f"| {r['seed']} | {r['cycles']} ({r['runs']}) | {faults} | {bad} | "
-            f"{by.get('saturate', 0)} / {by.get('soft', 0)} of {r['cycle_us']['saturate']['calls']} / "
-            f"{r['cycle_us']['soft']['calls']} | {r['stopped_runs']} | {cyc} |"
-        )
-    return "\n".join(lines)
-
-
 def mutation_markdown(record: dict) -> str:
     """The score of a ``robotmpc.mutation/1`` record and one row per mutant.
 
@@ -192,104 +147,6 @@ def mutation_markdown(record: dict) -> str:
     return "\n".join(lines)
 
 
-def policy_markdown(maps: list[tuple[str, dict]], reference: float = 0.389) -> str:
-    """Several margin maps side by side: each interpolating controller's
-    margins, and the onsets where it falls below LQ.
-
-    Parameters
-    ----------
-    maps : list of (str, dict)
-        A label and a ``robotmpc.map/1`` record with LQ among its
-        controllers, per row group.
-    reference : float
-        The state margin the medians are compared with (the paper's LMT
-        under ``saturate``, 0.389, by default).
-
-    Returns
-    -------
-    str
-        One row per map, channel and interpolating controller: the median
-        [min, max] margin, LQ's median, the onsets where it is below LQ by
-        more than the bisection's resolution there (the wider of the two
-        brackets), and on the state channel the median against
-        ``reference``.
-
-    Raises
-    ------
-    ReportError
-        A map without LQ margins.
-    """
-    lines = [
-        f"| policy | channel | controller | margin, median [min, max] | LQ, median | onsets below LQ | state vs {reference:g} |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    for label, record in maps:
-        for channel, data in record["channels"].items():
-            margins, brackets = data["margins"], data["brackets"]
-            if "lq" not in margins:
-                raise ReportError(f"{label}: the map has no LQ margins to compare with")
-            lq = np.asarray(margins["lq"], dtype=float)
-            lq_width = np.asarray([hi - lo for lo, hi in brackets["lq"]])
-            for name in (c for c in margins if c in ("lm", "lmt")):
-                x = np.asarray(margins[name], dtype=float)
-                width = np.maximum(lq_width, [hi - lo for lo, hi in brackets[name]])
-                below = [i for i in range(x.size) if x[i] < lq[i] - width[i] - 1e-12]
-                short = [f"{record['onsets'][i]:g} s ({x[i] - lq[i]:+.3f})" for i in below]
-                if len(below) > 8:  # a summary: where, and by how much at most
-                    on = [record["onsets"][i] for i in below]
-                    short = [f"from {min(on):g} to {max(on):g} s, by up to {min(x[i] - lq[i] for i in below):+.3f}"]
-                med = float(np.median(x))
-                vs = f"{100 * (med / reference - 1):+.1f}%" if channel == "state" else ""
-                lines.append(
-                    f"| {label} | {channel} | {name.upper()} | {med:.4f} [{x.min():.4f}, {x.max():.4f}] | "
-                    f"{float(np.median(lq)):.4f} | {len(below)} of {x.size}"
-                    + (f": {', '.join(short)}" if short else "")
-                    + f" | {vs} |"
-                )
-    return "\n".join(lines)
-
-
-def map_summary(m: dict) -> str:
-    """Each controller's margin over a map's onsets, per channel.
-
-    Parameters
-    ----------
-    m : dict
-        A ``robotmpc.map/1`` record.
-
-    Returns
-    -------
-    str
-        One row per channel: the median [min, max] margin of each
-        controller and, with LM and LMT both mapped, at how many onsets
-        LMT is above, below and within the bisection's resolution of LM.
-    """
-    ctrls = m["controllers"]
-    both = "lm" in ctrls and "lmt" in ctrls
-    lines = [
-        "| channel | "
-        + " | ".join(f"{c.upper()} median [min, max]" for c in ctrls)
-        + (" | LMT - LM |" if both else " |"),
-        "|---|" + "---|" * (len(ctrls) + both),
-    ]
-    for ch, e in m["channels"].items():
-        cells = []
-        for c in ctrls:
-            x = np.asarray(e["margins"][c], dtype=float)
-            cells.append(f"{float(np.median(x)):.4f} [{x.min():.4f}, {x.max():.4f}]")
-        if both:
-            widths = [b[1] - b[0] for c in ("lm", "lmt") for b in e["brackets"][c] if b[1] is not None]
-            res = max(widths) if widths else 0.0
-            d = np.asarray(e["margins"]["lmt"], dtype=float) - np.asarray(e["margins"]["lm"], dtype=float)
-            cmp_ = lmt_vs_lm({"lmt_minus_lm": d.tolist()}, res)
-            cells.append(
-                f"above at {cmp_['above']}, below at {cmp_['below']}, within {res:.4f} at {cmp_['tied']}; "
-                f"mean {cmp_['mean']:+.4f}, range {d.min():+.3f}..{d.max():+.3f}"
-            )
-        lines.append(f"| {ch} [{e['units']}] | " + " | ".join(cells) + " |")
-    return "\n".join(lines)
-
-
 def _comparisons(directory: Path) -> dict[str, str]:
     """The side-by-side tables a set declares in ``compare.toml``:
     ``[[table]] name, reference, maps = [[label, file], ...]``."""
@@ -305,6 +162,23 @@ def _comparisons(directory: Path) -> dict[str, str]:
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise ReportError(f"{spec}: {exc}") from None
     return out
+
+
+def _targets(directory: Path) -> dict[str, str]:
+    """The targets table a set declares in ``targets.toml`` (``[[target]]``,
+    see `targets_markdown`), from the set's bench records."""
+    spec = directory / "targets.toml"
+    if not spec.is_file():
+        return {}
+    try:
+        targets = tomllib.loads(spec.read_text(encoding="utf-8"))["target"]
+    except (OSError, ValueError, KeyError) as exc:
+        raise ReportError(f"{spec}: {exc}") from None
+    records = [r for _, r in load([directory]) if r.get("schema") == BENCH_SCHEMA]
+    try:
+        return {"targets": targets_markdown(records, targets)}
+    except ValueError as exc:
+        raise ReportError(f"{spec}: {exc}") from None
 
 
 def _one(schema: str, record: dict) -> str:
@@ -473,7 +347,7 @@ def write_fragments(measured: str | Path, out: str | Path) -> list[Path]:
         else:
             groups[rel.with_suffix(".md")] = [(f, r)]
     for sub in sorted({f.parent for f, _ in load([measured])} | {measured}):
-        for name, body in _comparisons(sub).items():
+        for name, body in {**_comparisons(sub), **_targets(sub)}.items():
             target = out / sub.relative_to(measured) / f"{name}.md"
             groups[target.relative_to(out)] = [(sub / "compare.toml", {"schema": "table", "body": body})]
     for rel, group in sorted(groups.items()):

@@ -10,7 +10,8 @@ from pathlib import Path
 import pytest
 
 from robotmpc import cli
-from robotmpc.report import ReportError, load, policy_markdown, render, write_fragments
+from robotmpc.experiments.map_tables import policy_markdown
+from robotmpc.report import ReportError, load, render, write_fragments
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 
@@ -138,7 +139,7 @@ def test_policy_table_counts_the_onsets_below_lq_beyond_the_brackets():
     text = policy_markdown([("p", _map([1.0, 1.0, 1.0], [0.9, 0.995, 1.2]))], reference=1.0)
     row = next(line for line in text.splitlines() if line.startswith("| p |"))
     assert "| p | state | LMT | 0.9950 [0.9000, 1.2000] | 1.0000 | 1 of 3: 1 s (-0.100) | -0.5% |" == row
-    with pytest.raises(ReportError, match="no LQ margins"):
+    with pytest.raises(ValueError, match="no LQ margins"):
         policy_markdown([("q", {"onsets": [1.0], "channels": {"state": {"margins": {"lm": [1.0]}, "brackets": {}}}})])
 
 
@@ -233,7 +234,7 @@ def test_the_command_line(tmp_path, capsys):
 
 
 def test_map_summary_medians_and_lmt_against_lm():
-    from robotmpc.report import map_summary
+    from robotmpc.experiments.map_tables import map_summary
 
     m = _map([1.0, 2.0, 3.0], [1.1, 0.95, 1.0])
     m["controllers"] = ["lq", "lm", "lmt"]
@@ -247,3 +248,53 @@ def test_map_summary_medians_and_lmt_against_lm():
         "| state [rad/s per period] | 2.0000 [1.0000, 3.0000] | 1.0000 [1.0000, 1.0000] | "
         "1.0000 [0.9500, 1.1000] | above at 1, below at 1, within 0.0100 at 1; mean +0.0167, range -0.050..+0.100 |"
     )
+
+
+def test_targets_hold_or_miss_on_the_median_of_the_runs(tmp_path):
+    from robotmpc.bench.report import targets_markdown
+
+    records = [_bench(p50, 0) for p50 in (10.0, 30.0, 20.0)] + [_bench(500.0, 0, robot="ur5")]
+    targets = [
+        {
+            "what": "p50 <= 20",
+            "robot": "paper",
+            "value": "controllers.lmt.total_us.p50",
+            "op": "<=",
+            "bound": 20.0,
+            "unit": "us",
+        },
+        {
+            "what": "p50 <= 19",
+            "robot": "paper",
+            "value": "controllers.lmt.total_us.p50",
+            "op": "<=",
+            "bound": 19.0,
+            "unit": "us",
+        },
+        {
+            "what": "ratio >= 2",
+            "robot": "paper",
+            "value": "ratios.lmt_speedup_over_mpc_p50",
+            "op": ">=",
+            "bound": 2.0,
+            "unit": "x",
+        },
+        {
+            "what": "ur5 p50 <= 400",
+            "robot": "ur5",
+            "value": "controllers.lmt.total_us.p50",
+            "op": "<=",
+            "bound": 400.0,
+            "unit": "us",
+        },
+    ]
+    rows = targets_markdown(records, targets).splitlines()[2:]
+    # the paper runs' p50s (10, 30, 20): median 20, so <= 20 holds and <= 19 does not; ratio p50 / 10
+    assert rows[0] == "| p50 <= 20 | 20.0 us | 10.0 us, 30.0 us, 20.0 us | holds |"
+    assert rows[1].endswith("| missed |")
+    assert rows[2] == "| ratio >= 2 | 2.00x | 1.00x, 3.00x, 2.00x | holds |"
+    assert rows[3] == "| ur5 p50 <= 400 | 500.0 us | 500.0 us | missed |"
+    with pytest.raises(ValueError, match="no bench record of robot 'panda'"):
+        targets_markdown(records, [{**targets[0], "robot": "panda"}])
+    with pytest.raises(ValueError, match="is not in the records"):
+        targets_markdown(records, [{**targets[0], "value": "controllers.lmt.nothing"}])

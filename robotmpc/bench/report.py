@@ -157,3 +157,100 @@ def markdown(records: list[dict]) -> str:
         if vals:
             out.append(f"| {k} | {_median(vals):.2f} | {', '.join(f'{v:.2f}' for v in vals)} |")
     return "\n".join(out)
+
+
+def stress_markdown(records: list[dict]) -> str:
+    """One row per ``robotmpc.stress/1`` record (one seed each).
+
+    Parameters
+    ----------
+    records : list of dict
+
+    Returns
+    -------
+    str
+    """
+    lines = [
+        "| seed | cycles (runs) | faults injected = handled | non-finite commands, exceptions escaped, "
+        "poisoned controllers, lost records, infeasible claimed feasible | deadline fallbacks: saturate / soft "
+        "| stopped runs | cycle p50 / p99 / max [us]: saturate; soft |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in sorted(records, key=lambda r: r["seed"]):
+        faults = ", ".join(
+            f"{k} {v['injected']}" + ("" if v["injected"] == v["handled"] else f" (handled {v['handled']})")
+            for k, v in r["faults"].items()
+        )
+        bad = ", ".join(
+            str(r[k])
+            for k in (
+                "non_finite_commands",
+                "exceptions_escaped",
+                "poisoned_controllers",
+                "lost_records",
+                "infeasible_claimed_feasible",
+            )
+        )
+        by = r["deadline_fallbacks_by_policy"]
+        cyc = "; ".join(
+            f"{r['cycle_us'][p]['p50']} / {r['cycle_us'][p]['p99']} / {r['cycle_us'][p]['max']}"
+            for p in ("saturate", "soft")
+        )
+        lines.append(
+            f"| {r['seed']} | {r['cycles']} ({r['runs']}) | {faults} | {bad} | "
+            f"{by.get('saturate', 0)} / {by.get('soft', 0)} of {r['cycle_us']['saturate']['calls']} / "
+            f"{r['cycle_us']['soft']['calls']} | {r['stopped_runs']} | {cyc} |"
+        )
+    return "\n".join(lines)
+
+
+def _dotted(record: dict, path: str):
+    value = record
+    for key in path.split("."):
+        value = value[key]
+    return float(value)
+
+
+def targets_markdown(records: list[dict], targets: list[dict]) -> str:
+    """Latency targets against ``robotmpc.bench/1`` records: does each hold?
+
+    Parameters
+    ----------
+    records : list of dict
+        Bench records, of one robot or several.
+    targets : list of dict
+        Each with ``what`` (the row's text), ``robot``, ``value`` (a dotted
+        path into a record, e.g. ``"c_floor.controllers.lmt.p50_us"``),
+        ``op`` (``"<="`` or ``">="``), ``bound`` and ``unit`` (``"us"`` or
+        ``"x"``).
+
+    Returns
+    -------
+    str
+        One row per target: the median of ``value`` over that robot's
+        records, each record's value, and whether the median meets the bound.
+
+    Raises
+    ------
+    ValueError
+        A target of a robot with no record, an unknown ``op``, or a path
+        that is not in the records.
+    """
+    lines = ["| target | measured (median of the runs) | runs | |", "|---|---|---|---|"]
+    for t in targets:
+        mine = [r for r in records if r.get("robot", "paper") == t["robot"]]
+        if not mine:
+            raise ValueError(f"target {t['what']!r}: no bench record of robot {t['robot']!r}")
+        try:
+            values = [_dotted(r, t["value"]) for r in mine]
+        except (KeyError, TypeError, ValueError):
+            raise ValueError(f"target {t['what']!r}: {t['value']!r} is not in the records") from None
+        if t["op"] not in ("<=", ">="):
+            raise ValueError(f"target {t['what']!r}: op must be <= or >=, got {t['op']!r}")
+        med = float(np.median(values))
+        holds = med <= t["bound"] if t["op"] == "<=" else med >= t["bound"]
+        fmt = (lambda v: f"{v:.2f}x") if t["unit"] == "x" else (lambda v: f"{v:.1f} us")
+        lines.append(
+            f"| {t['what']} | {fmt(med)} | {', '.join(fmt(v) for v in values)} | {'holds' if holds else 'missed'} |"
+        )
+    return "\n".join(lines)
