@@ -1,6 +1,6 @@
 """Where the Python call of the C cycle spends its time, piece by piece.
 
-Usage: python benchmarks/call_overhead.py [--number 20000]
+Usage: python benchmarks/call_overhead.py [--number 20000] [--json FILE]
 
 For one LMT and one LQ controller on the C backend at a fixed, feasible
 point, times every piece once per round, interleaved round after round (so
@@ -17,7 +17,8 @@ over ``--number`` rounds in microseconds:
   the dataclass constructors beside them for comparison).
 
 The ratio of the first row to the wrapper's call is the cost of what
-`compute` adds around the C cycle.
+`compute` adds around the C cycle. ``--json`` writes the table as a
+``robotmpc.table/1`` record (`robotmpc report` renders it).
 """
 
 from __future__ import annotations
@@ -26,10 +27,12 @@ import argparse
 import gc
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
 from robotmpc import Arm
+from robotmpc.bench.report import rerun_command, table_record, write_table
 from robotmpc.control import LMT, LQ
 from robotmpc.control.result import ControlResult, ControlStatus, PhaseTimes, fast_result, fast_times
 
@@ -62,7 +65,9 @@ def pieces(ctrl) -> dict:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--number", type=int, default=20000, help="rounds (one call of every piece each)")
+    ap.add_argument("--json", type=Path, help="also write the table (robotmpc.table/1)")
     args = ap.parse_args(argv)
+    meds, ratios = {}, {}
     arm = Arm()
     clock = time.perf_counter_ns
     for cls in (LMT, LQ):
@@ -85,6 +90,15 @@ def main(argv: list[str] | None = None) -> int:
             print(f"     {name:<34} {v:>20.3f}")
         ratio = med["compute, window and x_nominal"] / med["CCycle.cycle (the wrapper's call)"]
         print(f"     compute (window and x_nominal) / the wrapper's call: {ratio:.2f}")
+        meds[cls.__name__], ratios[cls.__name__] = med, ratio
+    if args.json is not None:
+        rows = [[name, f"{meds['LMT'][name]:.3f}", f"{meds['LQ'][name]:.3f}"] for name in meds["LMT"]]
+        rows.append(
+            ["compute (window and x_nominal) / the wrapper's call", f"{ratios['LMT']:.2f}", f"{ratios['LQ']:.2f}"]
+        )
+        columns = ["piece", "LMT [us per call, median]", "LQ [us per call, median]"]
+        notes = [f"{args.number} rounds, every piece once per round, interleaved; C backend, the paper arm."]
+        write_table(args.json, table_record(rerun_command("benchmarks/call_overhead.py", argv), columns, rows, notes))
     return 0
 
 

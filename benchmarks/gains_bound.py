@@ -1,6 +1,6 @@
 """The gains phase at every allowed mean-level factor: bounded work, measured against the deadline.
 
-Usage: python benchmarks/gains_bound.py [--ml-factors 1e3,1e4,1e6] [--backend c]
+Usage: python benchmarks/gains_bound.py [--ml-factors 1e3,1e4,1e6] [--backend c] [--json FILE]
 
 Flies the paper's LMT runs (lmt-late, lmt-early) with ``ml_factor`` set to each
 value (the largest allowed is 1e6, where the mean-level closed loop is slowest
@@ -12,7 +12,8 @@ end at the LQ check and on the others (the difference is K_ML's solve), and the 
 against (``ControllerConfig.deadline_us``). Every solve in it is bounded in
 steps (`robotmpc.model.linalg_symbolic.DOUBLING_STEPS`, ``NEWTON_STEPS``):
 a solve that does not converge within them refuses the cycle instead of
-running on.
+running on. ``--json`` writes the table as a ``robotmpc.table/1`` record
+(`robotmpc report` renders it).
 """
 
 from __future__ import annotations
@@ -21,10 +22,12 @@ import argparse
 import collections
 import dataclasses
 import sys
+from pathlib import Path
 
 import numpy as np
 
 from robotmpc import Arm
+from robotmpc.bench.report import rerun_command, table_record, write_table
 from robotmpc.experiments.runs import run_scenario
 from robotmpc.experiments.scenarios import paper_scenarios
 
@@ -33,7 +36,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--ml-factors", default="1e3,1e4,1e6", help="comma-separated ml_factor values")
     ap.add_argument("--backend", default="c", choices=("c", "python"))
+    ap.add_argument("--json", type=Path, help="also write the table (robotmpc.table/1)")
     args = ap.parse_args(argv)
+    rows = []
     arm = Arm()
     runs = [s for s in paper_scenarios() if s.name in ("lmt-late", "lmt-early")]
     print(
@@ -55,12 +60,20 @@ def main(argv: list[str] | None = None) -> int:
             f"{factor:>9.0e}  {g.size:>6}  {np.median(g):>9.1f}  {np.percentile(g, 99):>7.1f}  {g.max():>7.1f}  "
             f"{t.max():>9.1f}        {dict(statuses)}"
         )
+        rows.append(
+            [f"{factor:.0e}", str(g.size), f"{np.median(g):.1f} / {np.percentile(g, 99):.1f} / {g.max():.1f}"]
+            + [f"{t.max():.0f}", ", ".join(f"{k} {v}" for k, v in sorted(statuses.items()))]
+        )
         if (~lq).any():
             print(
                 f"{'':>9}  gains p50 on the {lq.sum()} cycles ending at the LQ check {np.median(g[lq]):.1f} us, "
                 f"on the {(~lq).sum()} others (K_ML too) {np.median(g[~lq]):.1f} us"
             )
     print(f"deadline: {deadline:g} us (ControllerConfig.deadline_us); backend {args.backend}")
+    if args.json is not None:
+        columns = ["ml_factor", "cycles", "gains p50 / p99 / max [us]", "the whole cycle's max [us]", "statuses"]
+        notes = [f"The deadline: {deadline:g} us (`ControllerConfig.deadline_us`); backend {args.backend}."]
+        write_table(args.json, table_record(rerun_command("benchmarks/gains_bound.py", argv), columns, rows, notes))
     return 0
 
 

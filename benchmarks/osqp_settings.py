@@ -46,6 +46,7 @@ from pathlib import Path
 import numpy as np
 import osqp
 
+from robotmpc.bench.report import rerun_command, table_record
 from robotmpc.build.arm import Arm
 from robotmpc.control import answer, interpolation
 from robotmpc.control.base import _clock
@@ -335,7 +336,9 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="also run the variants of OSQP settings OSQPSettings does not expose (set by a local SimplexQP subclass)",
     )
-    ap.add_argument("--json", type=Path, dest="json_out", help="write the numbers here")
+    ap.add_argument(
+        "--json", type=Path, dest="json_out", help="write the table and the numbers here (robotmpc.table/1)"
+    )
     args = ap.parse_args(argv)
     command = shlex.join(sys.orig_argv if argv is None else ["benchmarks/osqp_settings.py", *argv])
 
@@ -404,6 +407,22 @@ def main(argv: list[str] | None = None) -> int:
     print(f"command: {command}")
     if args.json_out:
         doc = {"command": command, "scenarios": [r["name"] for r in runs], "skipped": skipped, "variants": results}
+        rows = [
+            [
+                name,
+                f"{s['iterations_median']:.0f} / {s['iterations_p90']:.0f} / {s['iterations_max']}",
+                str(s["total_iterations"]),
+                f"{s['max_abs_theta_minus_exact_controller']:.1e}",
+                str(s.get("controller_answers_differing_from_defaults", 0)),
+                ", ".join(f"{k} {v}" for k, v in sorted(s["controller_status"].items())),
+            ]
+            for name, s in results.items()
+        ]
+        columns = ["variant", "iterations median / p90 / max", "all solves' iterations", "max |theta - exact|"]
+        columns += ["answers differing from the defaults'", "controller statuses"]
+        notes = [f"{len(solves)} first solves ({per}); ADMM iterations come in multiples of OSQP's check interval."]
+        command_line = rerun_command("benchmarks/osqp_settings.py", argv)
+        doc = table_record(command_line, columns, rows, notes, data=doc)
         write_text(args.json_out, json.dumps(doc, indent=1) + "\n")
     return 0
 

@@ -55,6 +55,7 @@ from pathlib import Path
 import numpy as np
 import platformdirs
 
+from robotmpc.bench.report import rerun_command, table_record
 from robotmpc.build.arm import Arm
 from robotmpc.control.qp_embedded import QPLibrary
 from robotmpc.experiments.runs import make_controller
@@ -704,7 +705,9 @@ def main(argv: list[str] | None = None) -> int:
         default=Path(platformdirs.user_cache_dir("robotmpc")) / "benchmarks",
         help="where the daqp sdist is downloaded and unpacked",
     )
-    ap.add_argument("--json", type=Path, dest="json_out", help="write the numbers here")
+    ap.add_argument(
+        "--json", type=Path, dest="json_out", help="write the table and the numbers here (robotmpc.table/1)"
+    )
     args = ap.parse_args(argv)
     if args.repeats < 1:
         ap.error("--repeats must be >= 1")
@@ -780,7 +783,19 @@ def main(argv: list[str] | None = None) -> int:
     print(f"machine: {res['machine']}; {res['compiler']}, {' '.join(CFLAGS)}")
     print(f"command: {command}")
     if args.json_out:
-        write_text(args.json_out, json.dumps(res, indent=1) + "\n")
+        rows = [
+            [name, f"{s['median_us']:.2f}", f"{s['p99_us']:.2f}", f"{s['max_us']:.2f}", f"{s['iterations_median']:.0f}"]
+            for name, s in (("embedded OSQP", o), (f"daqp {res['daqp_version']}", d))
+        ]
+        notes = [
+            f"{res['instances']} first solves from {per}, {args.repeats} repeats each; time per solve: per instance "
+            "the median over repeats, then over instances. Paired ratio OSQP / daqp: median "
+            f"{res['ratio_osqp_over_daqp_median']:.2f} (min {res['ratio_osqp_over_daqp_min']:.2f}, max "
+            f"{res['ratio_osqp_over_daqp_max']:.2f}). Agreement: both solved on {both}/{res['instances']}: {agree}."
+        ]
+        columns = ["solver", "median [us]", "p99 [us]", "max [us]", "iterations (median)"]
+        table = table_record(rerun_command("benchmarks/qp_exact.py", argv), columns, rows, notes, data=res)
+        write_text(args.json_out, json.dumps(table, indent=1) + "\n")
     return 0
 
 

@@ -1,6 +1,6 @@
 """What the rollout policy's ranking costs in the C cycle, against the deadline's budget for it.
 
-Usage: python benchmarks/rollout_cost.py [--robots paper,ur5,panda] [--repeats 3]
+Usage: python benchmarks/rollout_cost.py [--robots paper,ur5,panda] [--repeats 3] [--json FILE]
 
 Runs each robot's LMT torque-disturbance scenario (the paper arm: lmt-late with
 a torque push of 1.2 times the limits from 3.2 to 3.4 s) on the C backend with
@@ -12,6 +12,8 @@ cycles of all repeats, that p50 per candidate, the budgeted cost per candidate
 (`robotmpc.problem.layout.rollout_candidate_ns`) and their ratio, which must
 stay below 1 for the budget to bound the time. The same runs with
 ``policy = "saturate"`` give the QP phase of the constrained cycles beside it.
+``--json`` writes the table as a ``robotmpc.table/1`` record (`robotmpc report`
+renders it).
 """
 
 from __future__ import annotations
@@ -19,10 +21,12 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import sys
+from pathlib import Path
 
 import numpy as np
 
 from robotmpc import Arm
+from robotmpc.bench.report import rerun_command, table_record, write_table
 from robotmpc.control import ControlStatus
 from robotmpc.experiments.runs import run_scenario
 from robotmpc.experiments.scenarios import PAPER_SCENARIO_DIR, load_scenario, paper_scenarios
@@ -47,7 +51,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--robots", default="paper,ur5,panda")
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--json", type=Path, help="also write the table (robotmpc.table/1)")
     args = ap.parse_args(argv)
+    rows = []
     print("robot  ranked  qp p50/p99/max [us]  per candidate p50 [ns]  budgeted [ns]  ratio  saturate qp p50 [us]")
     for robot in args.robots.split(","):
         sc = _scenario(robot).with_backend("c")
@@ -74,6 +80,14 @@ def main(argv: list[str] | None = None) -> int:
             f"{robot:<6} {len(rk):>6}  {p50:7.1f} / {p99:7.1f} / {mx:7.1f}  {per:22.0f}  {budget:13d}  "
             f"{per / budget:5.2f}  {sat:20.1f}"
         )
+        rows.append(
+            [f"{robot} ({nu} joints)", str(len(rk)), f"{p50:,.0f} / {p99:,.0f} / {mx:,.0f}", f"{per:,.0f}"]
+            + [f"{budget:,}", f"{per / budget:.2f}", f"{sat:.1f}"]
+        )
+    if args.json is not None:
+        columns = ["robot", "ranked cycles", "ranking p50 / p99 / max [us]", "per candidate, p50 [ns]"]
+        columns += ["budgeted [ns]", "measured / budgeted", "saturate's QP phase, p50 [us]"]
+        write_table(args.json, table_record(rerun_command("benchmarks/rollout_cost.py", argv), columns, rows))
     return 0
 
 

@@ -23,6 +23,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from robotmpc.bench.report import rerun_command, table_record
 from robotmpc.build.arm import Arm
 from robotmpc.experiments.study import run_study
 from robotmpc.experiments.study_file import load_study
@@ -82,7 +83,29 @@ def main(argv=None) -> int:
             f"{e['runs_per_second']} runs/s, {e['samples_per_second']} samples/s{eff}"
         )
     if args.json_out:
-        write_text(args.json_out, json.dumps(out, indent=1) + "\n")
+        labels = {
+            "local-1": "local, 1 worker",
+            "local-2": "local, 2 workers",
+            "dask-2": "Dask `LocalCluster`, 2 workers",
+        }
+        rows = [
+            [
+                labels.get(name, name),
+                f"{e['seconds_median']} [{e['seconds_min']}, {e['seconds_max']}]",
+                str(e["runs_per_second"]),
+                str(e["samples_per_second"]),
+                f"{e['efficiency_vs_local_1']:.2f}" if "efficiency_vs_local_1" in e else "-",
+            ]
+            for name, e in out["executors"].items()
+        ]
+        columns = ["executor", "wall time, median [min, max] [s]", "runs/s", "samples/s"]
+        columns += ["scaling efficiency vs 1 local worker"]
+        notes = [
+            f"{args.samples} samples, {runs} closed-loop runs each, {args.repeats} repeats in rotation; "
+            f"the reports identical on every executor: {same}."
+        ]
+        record = table_record(rerun_command("benchmarks/study_throughput.py", argv), columns, rows, notes, data=out)
+        write_text(args.json_out, json.dumps(record, indent=1) + "\n")
     return 0 if same else 1
 
 

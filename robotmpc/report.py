@@ -23,14 +23,16 @@ from collections.abc import Iterable
 from pathlib import Path
 
 from .bench import report as bench_report
+from .bench.report import TABLE_SCHEMA as BENCH_TABLE_SCHEMA
 from .bench.report import stress_markdown, targets_markdown
+from .bench.report import table_markdown as bench_table_markdown
 from .experiments.map_tables import map_summary, policy_markdown
 from .experiments.margin_map import MAP_SCHEMA, map_markdown
 from .experiments.reproduce import REPRODUCE_SCHEMA
 from .experiments.robot_table import TABLE_SCHEMA, table_markdown
 from .experiments.robustness import SCHEMA as ROBUSTNESS_SCHEMA
 from .experiments.robustness import robustness_markdown
-from .experiments.study import STUDY_SCHEMA, study_markdown
+from .experiments.study import STUDY_SCHEMA, studies_markdown, study_markdown
 from .experiments.sweep import sweep_markdown
 from .runtime import files
 
@@ -149,7 +151,8 @@ def mutation_markdown(record: dict) -> str:
 
 def _comparisons(directory: Path) -> dict[str, str]:
     """The side-by-side tables a set declares in ``compare.toml``:
-    ``[[table]] name, reference, maps = [[label, file], ...]``."""
+    ``[[table]] name, reference, maps = [[label, file], ...]`` (margin maps),
+    or ``[[table]] name, claims, studies = [[label, file], ...]`` (studies)."""
     spec = directory / "compare.toml"
     if not spec.is_file():
         return {}
@@ -157,6 +160,12 @@ def _comparisons(directory: Path) -> dict[str, str]:
         tables = tomllib.loads(spec.read_text(encoding="utf-8")).get("table", [])
         out = {}
         for t in tables:
+            if "studies" in t:
+                studies = [
+                    (label, json.loads((directory / f).read_text(encoding="utf-8"))) for label, f in t["studies"]
+                ]
+                out[t["name"]] = studies_markdown(studies, t.get("claims"))
+                continue
             maps = [(label, json.loads((directory / file).read_text(encoding="utf-8"))) for label, file in t["maps"]]
             out[t["name"]] = policy_markdown(maps, float(t.get("reference", 0.389)))
     except (OSError, ValueError, KeyError, TypeError) as exc:
@@ -196,6 +205,8 @@ def _one(schema: str, record: dict) -> str:
         return _demote(table_markdown(record), 2)
     if schema == MUTATION_SCHEMA:
         return mutation_markdown(record)
+    if schema == BENCH_TABLE_SCHEMA:
+        return bench_table_markdown(record)
     raise KeyError(schema)
 
 
@@ -252,6 +263,7 @@ def _is_sweep(record) -> bool:
 
 
 KNOWN_SCHEMAS = (
+    BENCH_TABLE_SCHEMA,
     REPRODUCE_SCHEMA,
     ROBUSTNESS_SCHEMA,
     MAP_SCHEMA,

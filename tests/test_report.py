@@ -298,3 +298,30 @@ def test_targets_hold_or_miss_on_the_median_of_the_runs(tmp_path):
         targets_markdown(records, [{**targets[0], "robot": "panda"}])
     with pytest.raises(ValueError, match="is not in the records"):
         targets_markdown(records, [{**targets[0], "value": "controllers.lmt.nothing"}])
+
+
+def test_studies_side_by_side():
+    from robotmpc.experiments.study import studies_markdown
+
+    def study(holds, n):
+        return {"claims": {"a": {"text": "A fails", "holds": holds, "ci_low": holds / 2, "ci_high": 0.5, "n": n}}}
+
+    text = studies_markdown([("one", study(0.25, 8)), ("two", study(0.0, 300))])
+    assert text.splitlines()[2] == "| `a`: A fails | 25.0% [12.5, 50.0] (n = 8) | 0.0% [0.0, 50.0] (n = 300) |"
+    with pytest.raises(ValueError, match="'b' is not in the studies"):
+        studies_markdown([("one", study(0.25, 8))], ["b"])
+
+
+def test_a_benchmark_table_record_and_its_rerun_command(tmp_path):
+    from robotmpc.bench.report import rerun_command, table_record, write_table
+
+    assert rerun_command("benchmarks/x.py", ["--a", "1", "--json", "out.json", "--json=b", "--b"]) == (
+        "python benchmarks/x.py --a 1 --b"
+    )
+    rec = table_record("python benchmarks/x.py", ["k", "v"], [["one", 1.5], ["two", "2 / 3"]], ["a note"])
+    write_table(tmp_path / "t.json", rec)
+    text = render([tmp_path / "t.json"])
+    assert "`python benchmarks/x.py`:" in text and "| one | 1.5 |" in text and "| two | 2 / 3 |" in text
+    assert text.rstrip().endswith("a note") and "Machine: " in text and "not recorded" not in text
+    with pytest.raises(ValueError, match="rows of 1 cells under 2 columns"):
+        table_record("c", ["k", "v"], [["only"]])

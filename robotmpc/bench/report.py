@@ -254,3 +254,119 @@ def targets_markdown(records: list[dict], targets: list[dict]) -> str:
             f"| {t['what']} | {fmt(med)} | {', '.join(fmt(v) for v in values)} | {'holds' if holds else 'missed'} |"
         )
     return "\n".join(lines)
+
+
+TABLE_SCHEMA = "robotmpc.table/1"
+
+
+def table_record(
+    command: str, columns: list[str], rows: list[list], notes: list[str] | tuple = (), data: dict | None = None
+) -> dict:
+    """A benchmark script's table as a record (schema ``robotmpc.table/1``),
+    for its ``--json``: `robotmpc report` and the docs render it
+    (`table_markdown`), so a rerun on another machine regenerates the table.
+
+    Parameters
+    ----------
+    command : str
+        The command that measured it, as a user reruns it.
+    columns : list of str
+        The header.
+    rows : list of list
+        The cells, already formatted (str) or numbers.
+    notes : sequence of str
+        Lines printed under the table.
+    data : dict, optional
+        The numbers behind the table, kept in the record as ``data``.
+
+    Returns
+    -------
+    dict
+        With this machine (`robotmpc.bench.latency.machine`).
+
+    Raises
+    ------
+    ValueError
+        A row whose length is not the header's.
+    """
+    from .latency import machine
+
+    bad = [r for r in rows if len(r) != len(columns)]
+    if bad:
+        raise ValueError(f"rows of {len(bad[0])} cells under {len(columns)} columns: {bad[0]}")
+    return {
+        "schema": TABLE_SCHEMA,
+        "command": command,
+        "machine": machine(),
+        "columns": list(columns),
+        "rows": [[c if isinstance(c, str) else float(c) for c in r] for r in rows],
+        "notes": list(notes),
+        **({} if data is None else {"data": data}),
+    }
+
+
+def table_markdown(record: dict) -> str:
+    """The Markdown of a ``robotmpc.table/1`` record (`table_record`).
+
+    Parameters
+    ----------
+    record : dict
+
+    Returns
+    -------
+    str
+        The command, the table, then its notes.
+    """
+    cell = lambda c: c if isinstance(c, str) else f"{c:g}"  # noqa: E731
+    lines = [f"`{record['command']}`:", ""]
+    lines.append("| " + " | ".join(record["columns"]) + " |")
+    lines.append("|" + "---|" * len(record["columns"]))
+    lines += ["| " + " | ".join(cell(c) for c in r) + " |" for r in record["rows"]]
+    if record.get("notes"):
+        lines += [""] + list(record["notes"])
+    return "\n".join(lines)
+
+
+def rerun_command(script: str, argv: list[str] | None) -> str:
+    """How to rerun a benchmark script: ``python SCRIPT ARGS``, its
+    ``--json FILE`` left out (the record is where it was written).
+
+    Parameters
+    ----------
+    script : str
+        The script's path from the checkout's root.
+    argv : list of str or None
+        Its arguments (None: ``sys.argv[1:]``).
+
+    Returns
+    -------
+    str
+    """
+    import shlex
+    import sys
+
+    args = list(sys.argv[1:] if argv is None else argv)
+    kept, skip = [], False
+    for a in args:
+        if skip:
+            skip = False
+        elif a == "--json":
+            skip = True
+        elif not a.startswith("--json="):
+            kept.append(a)
+    return shlex.join(["python", script, *kept])
+
+
+def write_table(path, record: dict) -> None:
+    """Write a `table_record` atomically (the scripts' ``--json``).
+
+    Parameters
+    ----------
+    path : path
+    record : dict
+    """
+    import json
+
+    from ..runtime import files
+
+    files.write_text(path, json.dumps(record, indent=1) + "\n")

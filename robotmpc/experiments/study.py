@@ -359,3 +359,36 @@ def study_markdown(r: dict) -> str:
         f"--seed {r['seed']} --out DIR`.",
     ]
     return "\n".join(lines)
+
+
+def studies_markdown(studies: list[tuple[str, dict]], claims: list[str] | None = None) -> str:
+    """Several studies' claims side by side (the same study file on other
+    bases, e.g. another infeasibility policy).
+
+    Parameters
+    ----------
+    studies : list of (str, dict)
+        A label and a ``robotmpc.study/1`` record, per column.
+    claims : list of str, optional
+        The claims' ids, in row order (default: the first study's, all).
+
+    Returns
+    -------
+    str
+        One row per claim: its text, then each study's fraction with its
+        95% Wilson interval and n.
+
+    Raises
+    ------
+    ValueError
+        A claim that a study does not report.
+    """
+    ids = list(studies[0][1]["claims"]) if claims is None else list(claims)
+    lines = ["| claim | " + " | ".join(label for label, _ in studies) + " |", "|---|" + "---|" * len(studies)]
+    for cid in ids:
+        missing = [label for label, r in studies if cid not in r["claims"]]
+        if missing:
+            raise ValueError(f"claim {cid!r} is not in the studies {missing}")
+        text = studies[0][1]["claims"][cid]["text"]
+        lines.append(f"| `{cid}`: {text} | " + " | ".join(_pct(r["claims"][cid]) for _, r in studies) + " |")
+    return "\n".join(lines)
