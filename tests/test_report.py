@@ -318,10 +318,11 @@ def test_a_benchmark_table_record_and_its_rerun_command(tmp_path):
     assert rerun_command("benchmarks/x.py", ["--a", "1", "--json", "out.json", "--json=b", "--b"]) == (
         "python benchmarks/x.py --a 1 --b"
     )
-    rec = table_record("python benchmarks/x.py", ["k", "v"], [["one", 1.5], ["two", "2 / 3"]], ["a note"])
+    rec = table_record("python benchmarks/x.py", ["k", "|v|"], [["one", 1.5], ["two", "2 / 3"]], ["a note"])
     write_table(tmp_path / "t.json", rec)
     text = render([tmp_path / "t.json"])
     assert "`python benchmarks/x.py`:" in text and "| one | 1.5 |" in text and "| two | 2 / 3 |" in text
+    assert "| k | \\|v\\| |" in text  # a bar inside a cell does not split it
     assert text.rstrip().endswith("a note") and "Machine: " in text and "not recorded" not in text
     with pytest.raises(ValueError, match="rows of 1 cells under 2 columns"):
         table_record("c", ["k", "v"], [["only"]])

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 import tomllib
@@ -134,7 +135,9 @@ def test_the_installed_wheel_reproduces_the_paper_from_an_empty_directory(wheel,
     assert str(env_dir) in file and root == "None" and origin == "user cache"
     proc = steps["reproduce"]
     assert proc["returncode"] == 0, proc["stdout"] + proc["stderr"]
-    assert "built the arm's model into" in proc["stderr"] and "(user cache)" in proc["stderr"]  # first use, logged
+    # first use: said before the build, logged after it with where it went
+    assert re.search(r"building the arm's model \(the paper arm\) into .* \(user cache\): about \d+ s", proc["stderr"])
+    assert re.search(r"built the arm's model \(the paper arm\) into .* \(user cache\) in [0-9.]+ s", proc["stderr"])
     results = json.loads((work / "results" / "results.json").read_text())
     for run in results["runs"]:
         pinned = PINNED["scenarios"][run["scenario"]]

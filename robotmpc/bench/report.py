@@ -317,9 +317,11 @@ def table_markdown(record: dict) -> str:
     str
         The command, the table, then its notes.
     """
-    cell = lambda c: c if isinstance(c, str) else f"{c:g}"  # noqa: E731
+    def cell(c) -> str:
+        return (c if isinstance(c, str) else f"{c:g}").replace("|", "\\|")
+
     lines = [f"`{record['command']}`:", ""]
-    lines.append("| " + " | ".join(record["columns"]) + " |")
+    lines.append("| " + " | ".join(cell(c) for c in record["columns"]) + " |")
     lines.append("|" + "---|" * len(record["columns"]))
     lines += ["| " + " | ".join(cell(c) for c in r) + " |" for r in record["rows"]]
     if record.get("notes"):
