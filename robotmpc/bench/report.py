@@ -317,6 +317,7 @@ def table_markdown(record: dict) -> str:
     str
         The command, the table, then its notes.
     """
+
     def cell(c) -> str:
         return (c if isinstance(c, str) else f"{c:g}").replace("|", "\\|")
 
