@@ -49,6 +49,17 @@ def controllers(arm, la):
     return out
 
 
+def _check_command(ctrl, r, u_nom) -> None:
+    assert np.isfinite(r.du).all() and r.du.shape == (2,)
+    # The clipped total torque it implies, by numpy's clip: finite, inside the limits.
+    np.testing.assert_array_equal(r.u, np.clip(u_nom + r.du, -ctrl.config.u_max, ctrl.config.u_max))
+    assert r.alpha >= -1e-12 and r.beta >= -1e-12 and r.alpha + r.beta <= 1 + 1e-12
+    if ctrl.name != "lq" and r.status in (ControlStatus.OPTIMAL_UNCONSTRAINED, ControlStatus.OPTIMAL_CONSTRAINED):
+        u0 = u_nom + r.du
+        assert np.all(np.abs(u0) <= ctrl.config.u_max + ctrl.config.osqp.constraint_tol), (r.status, u0)
+        assert r.max_violation <= ctrl.config.osqp.constraint_tol
+
+
 @SETTINGS
 @given(
     x=states,
@@ -60,19 +71,47 @@ def controllers(arm, la):
     backend=st.sampled_from(["c", "python"]),
 )
 def test_every_input_inside_the_contract_gives_a_finite_checked_command(
+    arm, la, x, dx, u_prev, u_nom, name, policy, backend
+):
+    """On a fresh controller, cold and then warm from its own first cycle: each example is
+    its own history, so a failure replays (a controller shared across examples made the
+    outcome depend on which examples ran before: Hypothesis reported it as flaky)."""
+    cls = {"lq": LQ, "lm": LM, "lmt": LMT}[name]
+    ctrl = cls(ControllerConfig(policy=policy), arm=arm, linalg=la, backend=backend)
+    U = np.tile(u_nom, (N, 1))
+    for path in ("cold", "warm"):
+        r = ctrl.compute(dx, U, x=x, u_prev=u_prev)
+        assert r.gains_path == path
+        _check_command(ctrl, r, u_nom)
+
+
+@SETTINGS
+@given(
+    x=states,
+    dx=deviations,
+    u_prev=torques,
+    u_nom=torques,
+    name=st.sampled_from(["lq", "lm", "lmt"]),
+    policy=st.sampled_from(["saturate", "soft"]),
+    backend=st.sampled_from(["c", "python"]),
+)
+def test_after_any_history_a_call_gives_a_checked_command_or_the_named_refusal(
     controllers, x, dx, u_prev, u_nom, name, policy, backend
 ):
+    """One controller per kind across all examples, so each cycle is warm-started from
+    whatever state came before, however far. A checked command, or the documented refusal
+    of a model whose bounded solves do not converge from there (an InputError naming the
+    model); after it the controller still answers, from the state it kept."""
     ctrl = controllers[(name, policy, backend)]
     U = np.tile(u_nom, (N, 1))
-    r = ctrl.compute(dx, U, x=x, u_prev=u_prev)
-    assert np.isfinite(r.du).all() and r.du.shape == (2,)
-    # The clipped total torque it implies, by numpy's clip: finite, inside the limits.
-    np.testing.assert_array_equal(r.u, np.clip(u_nom + r.du, -ctrl.config.u_max, ctrl.config.u_max))
-    assert r.alpha >= -1e-12 and r.beta >= -1e-12 and r.alpha + r.beta <= 1 + 1e-12
-    if name != "lq" and r.status in (ControlStatus.OPTIMAL_UNCONSTRAINED, ControlStatus.OPTIMAL_CONSTRAINED):
-        u0 = u_nom + r.du
-        assert np.all(np.abs(u0) <= ctrl.config.u_max + ctrl.config.osqp.constraint_tol), (r.status, u0)
-        assert r.max_violation <= ctrl.config.osqp.constraint_tol
+    try:
+        r = ctrl.compute(dx, U, x=x, u_prev=u_prev)
+    except InputError as exc:
+        assert exc.argument == "model" and "did not converge" in str(exc), exc
+        rest = np.zeros(4)
+        _check_command(ctrl, ctrl.compute(np.zeros(4), np.zeros((N, 2)), x=rest, u_prev=np.zeros(2)), np.zeros(2))
+        return
+    _check_command(ctrl, r, u_nom)
 
 
 bad_entries = st.one_of(
