@@ -55,7 +55,7 @@ def machine_record() -> dict:
     -------
     dict
     """
-    from .bench.latency import machine
+    from .bench.machine import machine
 
     return {"schema": MACHINE_SCHEMA, **machine()}
 

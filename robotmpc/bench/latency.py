@@ -31,14 +31,11 @@ from __future__ import annotations
 import gc
 import json
 import math
-import os
-import platform
 import sys
 import time
 
 import numpy as np
 
-from .._version import __version__
 from ..build.arm import Arm
 from ..control import PHASES, CycleLinearAlgebra
 from ..control.interpolation import LMT
@@ -48,6 +45,7 @@ from ..experiments.runs import make_controller
 from ..experiments.scenarios import paper_scenarios
 from ..runtime import files
 from ..sim.simulation import ClosedLoop
+from .machine import machine  # noqa: F401  (the bench record's machine; re-exported)
 from .report import table
 
 BENCH_SCHEMA = "robotmpc.bench/1"
@@ -62,37 +60,6 @@ def available(names=ALL) -> tuple:
 
     have = importlib.util.find_spec("do_mpc") is not None
     return tuple(n for n in names if n != "do-mpc" or have)
-
-
-def _cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
-def machine() -> dict:
-    import casadi
-    import osqp
-    import scipy
-
-    return {
-        "cpu": _cpu_model(),
-        "cores": os.cpu_count(),
-        "platform": platform.platform(),
-        "python": platform.python_version(),
-        "packages": {
-            "robotmpc": __version__,
-            "numpy": np.__version__,
-            "scipy": scipy.__version__,
-            "osqp": osqp.__version__,
-            "casadi": casadi.__version__,
-        },
-    }
 
 
 def robot_scenarios(robot: str) -> list:

@@ -282,14 +282,14 @@ def table_record(
     Returns
     -------
     dict
-        With this machine (`robotmpc.bench.latency.machine`).
+        With this machine (`robotmpc.bench.machine.machine`).
 
     Raises
     ------
     ValueError
         A row whose length is not the header's.
     """
-    from .latency import machine
+    from .machine import machine
 
     bad = [r for r in rows if len(r) != len(columns)]
     if bad:

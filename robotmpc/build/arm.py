@@ -17,11 +17,11 @@ from pathlib import Path
 
 import numpy as np
 
+from ..model.params import ArmParams
+from ..model.robot import Robot
 from .codegen import EXPOSED_ARM_FUNCTIONS, arm_kind, arm_prefix
 from .locate import check_build_policy, load_or_build
 from .native import NativeFunction, deliver
-from ..model.params import ArmParams
-from ..model.robot import Robot
 
 
 class Arm:

@@ -28,9 +28,18 @@ from pathlib import Path
 
 import casadi as ca
 
-from .manifest import GeneratedCodeError, default_directory, description_hash, prune_stale, read_manifest, sha256_file, spec_hash, write_manifest
 from ..model.params import ArmParams
 from ..model.robot import Robot
+from .manifest import (
+    GeneratedCodeError,
+    default_directory,
+    description_hash,
+    prune_stale,
+    read_manifest,
+    sha256_file,
+    spec_hash,
+    write_manifest,
+)
 
 CFLAGS = ("-O2", "-fPIC", "-std=c99", "-Wall", "-Wextra", "-Wno-unused-parameter")
 

@@ -31,13 +31,20 @@ from pathlib import Path
 
 import osqp
 
-from ..problem.layout import QP_ROW_SLOTS
-from ..problem.config import DEADLINE_MIN_US, ControllerConfig, InfeasibilityPolicy, RolloutScope
-from ..problem.layout import DEADLINE_RESERVE_NS, ROLLOUT_SETUP, TIE_REL, TIE_VIOL, rollout_candidate_ns, rollout_grid
-from ..problem.qp import MIN_ITER, iteration_ns
-from .cycle_header import public_header
 from ..model.params import ArmParams
 from ..model.robot import Robot
+from ..problem.config import DEADLINE_MIN_US, ControllerConfig, InfeasibilityPolicy, RolloutScope
+from ..problem.layout import (
+    DEADLINE_RESERVE_NS,
+    QP_ROW_SLOTS,
+    ROLLOUT_SETUP,
+    TIE_REL,
+    TIE_VIOL,
+    rollout_candidate_ns,
+    rollout_grid,
+)
+from ..problem.qp import MIN_ITER, iteration_ns
+from .cycle_header import public_header
 
 # Largest accepted convergence indicator of the doubling solvers (as
 # `robotmpc.control.linalg.CycleLinearAlgebra.CONVERGED`).
@@ -112,7 +119,9 @@ def arm_sizes(params) -> tuple[int, int]:
     return 2 * nq, nq
 
 
-def cycle_parameters(params: ArmParams | Robot, config: ControllerConfig | None = None, controller: str = "lmt") -> dict:
+def cycle_parameters(
+    params: ArmParams | Robot, config: ControllerConfig | None = None, controller: str = "lmt"
+) -> dict:
     """What a cycle library is specialised on: the arm, the layout and the
     OSQP that generated its QPs (the text of csrc/ and of the generating
     modules is in the description hash, `robotmpc.build.manifest`)."""

@@ -182,8 +182,7 @@ def result_fields(nx: int, nu: int) -> list:
             "u",
             "double",
             nu,
-            "clip(U_N,k + du, -u_max, u_max) [N m], the torque the command implies (LQ: NaN "
-            "when u_nominal is NULL)",
+            "clip(U_N,k + du, -u_max, u_max) [N m], the torque the command implies (LQ: NaN when u_nominal is NULL)",
         ),
         ("alpha", "double", 1, "interpolation weights (LQ: 0, 0; LM: beta = 0)"),
         ("beta", "double", 1, ""),

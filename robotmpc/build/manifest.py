@@ -30,11 +30,13 @@ from pathlib import Path, PurePosixPath
 
 import casadi as ca
 
-from .description import FORMAT_VERSION, _sha256_bytes, description_hash, sha256_file, spec_hash
+from ..model.params import ArmParams
+
+# sha256_file and REPO_ROOT are re-exported: the generators and the benchmarks import them from here.
+from .description import _sha256_bytes, description_hash, sha256_file, spec_hash  # noqa: F401
 from .errors import DamagedManifestError, GeneratedCodeError, MissingSymbolError, NotBuiltError, UnusableFileError
 from .native import GuardedLibrary, SharedObjectError, check_shared_object
-from .paths import REPO_ROOT, default_directory
-from ..model.params import ArmParams
+from .paths import REPO_ROOT, default_directory  # noqa: F401
 
 MANIFEST_SCHEMA = "robotmpc.generated/1"
 
@@ -175,7 +177,9 @@ def _hint(kind: str, parameters: dict) -> str:
         else " or robotmpc.build.codegen.build_arm(params, directory)"
     )
     if kind == "robot":
-        hint += " (it builds the bundled robots; a URDF of your own: robotmpc.build.codegen.build_arm(robot, directory))"
+        hint += (
+            " (it builds the bundled robots; a URDF of your own: robotmpc.build.codegen.build_arm(robot, directory))"
+        )
     if kind == "cycle":
         hint += (
             " (it builds the paper arm's cycle in the paper's layout and with the soft policy), or for "

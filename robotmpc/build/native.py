@@ -190,6 +190,7 @@ BOUNDS = {
     "ddq": contract.ACCEL_BOUND,
 }
 
+
 def _bound_for(name: str, shape: tuple) -> np.ndarray | None:
     """The contract's bound of input ``name`` at ``shape``, elementwise (None: unbounded)."""
     if name not in BOUNDS:

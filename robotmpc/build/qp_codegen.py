@@ -67,8 +67,6 @@ extension never bind to one another's OSQP functions.
 
 from __future__ import annotations
 
-import numpy as np
-
 import hashlib
 import importlib.resources
 import shutil
@@ -78,13 +76,22 @@ from functools import cache
 from pathlib import Path
 
 import casadi as ca
+import numpy as np
 import osqp
 
-from .codegen import CFLAGS, compile_library, compiler_version
-from ..problem.layout import QP_ROW_SLOTS
 from ..problem.config import ControllerConfig, InfeasibilityPolicy, OSQPSettings
+from ..problem.layout import QP_ROW_SLOTS
 from ..problem.qp import RHO0, SimplexQP
-from .manifest import default_directory, description_hash, prune_stale, read_manifest, sha256_file, spec_hash, write_manifest
+from .codegen import CFLAGS, compile_library, compiler_version
+from .manifest import (
+    default_directory,
+    description_hash,
+    prune_stale,
+    read_manifest,
+    sha256_file,
+    spec_hash,
+    write_manifest,
+)
 from .qp_tracing import EMBEDDED, STAMP, append_state_functions, normalise, polish_orders, trace_packing
 from .qp_wrapper_c import DSTAT, ISTAT, _wrapper_c, instance_prefix
 
