@@ -3,8 +3,9 @@
 Holds the scenario files and their loader (`scenarios`), run records
 (`runs`), the reproduction and its claims (`reproduce`, `beyond`), the
 amplitude sweep (`sweep`), the robustness study (`robustness`), margin maps
-(`margin_map`), the Monte-Carlo study (`study`, `study_file`), what a worker
-runs (`tasks`) and the figures (`figures`).
+(`margin_map`, and their tables, `map_tables`), the Monte-Carlo study
+(`study`, `study_file`), what a worker runs (`tasks`) and the figures
+(`figures`, with their palette and titles in `figure_style`).
 
 May import: `robotmpc.sim`, `robotmpc.control`, `robotmpc.build`,
 `robotmpc.problem`, `robotmpc.model`, `robotmpc.runtime`.

@@ -167,6 +167,13 @@ class DaskExecutor(Executor):
         The local cluster's processes.
     timeout : float
         Seconds to wait for the scheduler before failing.
+
+    Notes
+    -----
+    A local cluster starts its workers as new processes that import the
+    calling script again: a script that makes one must do so under
+    ``if __name__ == "__main__":``, or the workers fail to start (Dask
+    reports "Nanny failed to start").
     """
 
     name = "dask"
