@@ -173,9 +173,9 @@ def _comparisons(directory: Path) -> dict[str, str]:
     return out
 
 
-def _targets(directory: Path) -> dict[str, str]:
+def _targets(directory: Path, records: list[dict]) -> dict[str, str]:
     """The targets table a set declares in ``targets.toml`` (``[[target]]``,
-    see `targets_markdown`), from the set's bench records."""
+    see `targets_markdown`), from the set's bench ``records``."""
     spec = directory / "targets.toml"
     if not spec.is_file():
         return {}
@@ -183,7 +183,6 @@ def _targets(directory: Path) -> dict[str, str]:
         targets = tomllib.loads(spec.read_text(encoding="utf-8"))["target"]
     except (OSError, ValueError, KeyError) as exc:
         raise ReportError(f"{spec}: {exc}") from None
-    records = [r for _, r in load([directory]) if r.get("schema") == BENCH_SCHEMA]
     try:
         return {"targets": targets_markdown(records, targets)}
     except ValueError as exc:
@@ -349,7 +348,8 @@ def write_fragments(measured: str | Path, out: str | Path) -> list[Path]:
     measured, out = Path(measured), Path(out)
     written = []
     groups: dict[Path, list[tuple[Path, dict]]] = {}
-    for f, r in load([measured]):
+    records = load([measured])  # read once: the tables, the comparisons and the targets all come from it
+    for f, r in records:
         rel = f.relative_to(measured)
         schema = r.get("schema")
         if schema == BENCH_SCHEMA:
@@ -358,8 +358,9 @@ def write_fragments(measured: str | Path, out: str | Path) -> list[Path]:
             groups.setdefault(rel.parent / "stress.md", []).append((f, r))
         else:
             groups[rel.with_suffix(".md")] = [(f, r)]
-    for sub in sorted({f.parent for f, _ in load([measured])} | {measured}):
-        for name, body in {**_comparisons(sub), **_targets(sub)}.items():
+    for sub in sorted({f.parent for f, _ in records} | {measured}):
+        bench = [r for f, r in records if f.parent == sub and r.get("schema") == BENCH_SCHEMA]
+        for name, body in {**_comparisons(sub), **_targets(sub, bench)}.items():
             target = out / sub.relative_to(measured) / f"{name}.md"
             groups[target.relative_to(out)] = [(sub / "compare.toml", {"schema": "table", "body": body})]
     for rel, group in sorted(groups.items()):

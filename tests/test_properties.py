@@ -36,6 +36,16 @@ def _floats(bound):
 states = st.tuples(_floats(ANGLE), _floats(RATE), _floats(ANGLE), _floats(RATE)).map(np.array)
 deviations = st.tuples(_floats(0.5), _floats(5.0), _floats(0.5), _floats(5.0)).map(np.array)
 torques = st.tuples(_floats(90.0), _floats(15.0)).map(np.array)
+# One cycle's inputs inside the contract, and which controller gets them.
+CYCLE_INPUTS = {
+    "x": states,
+    "dx": deviations,
+    "u_prev": torques,
+    "u_nom": torques,
+    "name": st.sampled_from(["lq", "lm", "lmt"]),
+    "policy": st.sampled_from(["saturate", "soft"]),
+    "backend": st.sampled_from(["c", "python"]),
+}
 
 
 @pytest.fixture(scope="module")
@@ -61,15 +71,7 @@ def _check_command(ctrl, r, u_nom) -> None:
 
 
 @SETTINGS
-@given(
-    x=states,
-    dx=deviations,
-    u_prev=torques,
-    u_nom=torques,
-    name=st.sampled_from(["lq", "lm", "lmt"]),
-    policy=st.sampled_from(["saturate", "soft"]),
-    backend=st.sampled_from(["c", "python"]),
-)
+@given(**CYCLE_INPUTS)
 def test_every_input_inside_the_contract_gives_a_finite_checked_command(
     arm, la, x, dx, u_prev, u_nom, name, policy, backend
 ):
@@ -86,15 +88,7 @@ def test_every_input_inside_the_contract_gives_a_finite_checked_command(
 
 
 @SETTINGS
-@given(
-    x=states,
-    dx=deviations,
-    u_prev=torques,
-    u_nom=torques,
-    name=st.sampled_from(["lq", "lm", "lmt"]),
-    policy=st.sampled_from(["saturate", "soft"]),
-    backend=st.sampled_from(["c", "python"]),
-)
+@given(**CYCLE_INPUTS)
 def test_after_any_history_a_call_gives_a_checked_command_or_the_named_refusal(
     controllers, x, dx, u_prev, u_nom, name, policy, backend
 ):

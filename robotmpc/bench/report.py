@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..control import PHASES
+from .stress import FAILURE_COUNTS
 
 
 def table(result: dict) -> str:
@@ -181,16 +182,7 @@ def stress_markdown(records: list[dict]) -> str:
             f"{k} {v['injected']}" + ("" if v["injected"] == v["handled"] else f" (handled {v['handled']})")
             for k, v in r["faults"].items()
         )
-        bad = ", ".join(
-            str(r[k])
-            for k in (
-                "non_finite_commands",
-                "exceptions_escaped",
-                "poisoned_controllers",
-                "lost_records",
-                "infeasible_claimed_feasible",
-            )
-        )
+        bad = ", ".join(str(r[k]) for k in FAILURE_COUNTS)
         by = r["deadline_fallbacks_by_policy"]
         cyc = "; ".join(
             f"{r['cycle_us'][p]['p50']} / {r['cycle_us'][p]['p99']} / {r['cycle_us'][p]['max']}"

@@ -56,6 +56,14 @@ from ..sim.plants import ModelPlant, PlantSpec
 from ..sim.simulation import MEASUREMENT_FAULT, simulate
 
 SCHEMA = "robotmpc.stress/1"
+# The counts that must stay 0: `main` exits with 1 when any is not (and reports print them in this order).
+FAILURE_COUNTS = (
+    "non_finite_commands",
+    "exceptions_escaped",
+    "poisoned_controllers",
+    "lost_records",
+    "infeasible_claimed_feasible",
+)
 FAULTS = ("nan_measurement", "spike_measurement", "solver_failure", "absurd_deviation", "reset")
 RUN_SECONDS = 1.5
 _clock = time.perf_counter_ns
@@ -396,16 +404,7 @@ def main(argv: list[str] | None = None) -> int:
         except OSError as exc:
             print(f"robotmpc stress: error: {exc}", file=sys.stderr)
             return 2
-    bad = sum(
-        report[k]
-        for k in (
-            "non_finite_commands",
-            "exceptions_escaped",
-            "poisoned_controllers",
-            "lost_records",
-            "infeasible_claimed_feasible",
-        )
-    )
+    bad = sum(report[k] for k in FAILURE_COUNTS)
     return 1 if bad else 0
 
 
