@@ -3,8 +3,10 @@ the libraries and results several modules read, and the background jobs."""
 
 from __future__ import annotations
 
+import importlib
 import json
 import os
+import pkgutil
 import signal
 import subprocess
 import sys
@@ -13,9 +15,31 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import robotmpc
 from robotmpc import Arm, ArmParams
 from robotmpc.control import CycleLinearAlgebra
 from robotmpc.model.symbolic import build_functions
+
+
+def import_the_package() -> list[str]:
+    """Import every module of robotmpc (but its ``__main__``, the command line), and
+    return their names.
+
+    Hypothesis mixes into the values it draws the literals of every local module
+    already imported (not site-packages, not tests), so with ``derandomize=True`` a
+    test's examples still changed with the modules the tests before it had
+    imported: a property test's outcome depended on the order the suite ran in.
+    With the whole package imported before the first draw, the pool is the same
+    for every test, and its examples depend on the test and the source alone."""
+    names = []
+    for info in pkgutil.walk_packages(robotmpc.__path__, "robotmpc."):
+        if info.name.rsplit(".", 1)[-1] != "__main__":
+            importlib.import_module(info.name)
+            names.append(info.name)
+    return names
+
+
+import_the_package()
 
 
 @pytest.fixture(scope="session")

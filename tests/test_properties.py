@@ -1,4 +1,5 @@
-"""Property tests (hypothesis, derandomized: the same examples every run) of the
+"""Property tests (hypothesis, derandomized: the same examples every run, whatever
+ran before them: conftest imports the whole package first, see `import_the_package`) of the
 input contract and the controllers' invariants, on both backends.
 
 Properties, not point checks: for *every* input inside the contract a
@@ -89,19 +90,23 @@ def test_every_input_inside_the_contract_gives_a_finite_checked_command(
 
 @SETTINGS
 @given(**CYCLE_INPUTS)
-def test_after_any_history_a_call_gives_a_checked_command_or_the_named_refusal(
-    controllers, x, dx, u_prev, u_nom, name, policy, backend
+def test_after_any_history_a_call_gives_a_checked_command_or_a_fresh_controllers_refusal(
+    controllers, arm, la, x, dx, u_prev, u_nom, name, policy, backend
 ):
     """One controller per kind across all examples, so each cycle is warm-started from
-    whatever state came before, however far. A checked command, or the documented refusal
-    of a model whose bounded solves do not converge from there (an InputError naming the
-    model); after it the controller still answers, from the state it kept."""
+    whatever state came before, however far. A checked command, or the refusal of a model
+    whose bounded solves do not converge (an InputError naming the model) that a fresh
+    controller gives too: a warm start never refuses what a cold one answers. After it
+    the controller still answers, from the state it kept."""
     ctrl = controllers[(name, policy, backend)]
     U = np.tile(u_nom, (N, 1))
     try:
         r = ctrl.compute(dx, U, x=x, u_prev=u_prev)
     except InputError as exc:
         assert exc.argument == "model" and "did not converge" in str(exc), exc
+        fresh = type(ctrl)(ctrl.config, arm=arm, linalg=la, backend=backend)
+        with pytest.raises(InputError, match="did not converge"):
+            fresh.compute(dx, U, x=x, u_prev=u_prev)
         rest = np.zeros(4)
         _check_command(ctrl, ctrl.compute(np.zeros(4), np.zeros((N, 2)), x=rest, u_prev=np.zeros(2)), np.zeros(2))
         return
@@ -157,3 +162,44 @@ def test_no_non_number_is_taken_for_a_number(value):
         ControllerConfig(ml_factor=value)
     with pytest.raises(InputError):
         ControllerConfig(u_max=[value, 15.0])
+
+
+_DRAW = """
+import sys
+sys.path.insert(0, sys.argv[1])
+for name in sys.argv[2:]:
+    __import__(name)
+import conftest  # noqa: F401  (imports the whole package: conftest.import_the_package)
+from hypothesis import given, settings
+from test_properties import CYCLE_INPUTS
+
+drawn = []
+
+
+@settings(derandomize=True, max_examples=80, database=None, deadline=None)
+@given(**CYCLE_INPUTS)
+def draw(**kw):
+    drawn.append(repr(sorted((k, v.tolist() if hasattr(v, "tolist") else v) for k, v in kw.items())))
+
+
+draw()
+print("\\n".join(drawn))
+"""
+
+
+def test_the_examples_do_not_depend_on_what_was_imported_before_them(tmp_path):
+    """Two interpreters draw the controller properties' examples, one with nothing
+    imported first, one after modules a test earlier in the suite might have imported:
+    the same examples (without conftest's `import_the_package`, Hypothesis's pool of
+    the package's literals differs between them, and so do the examples)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    tests = str(Path(__file__).resolve().parent)
+    before = ["robotmpc.experiments.figures", "robotmpc.runtime.executors", "robotmpc.bench.stress"]
+    runs = [
+        subprocess.run([sys.executable, "-c", _DRAW, tests, *mods], capture_output=True, text=True, check=True).stdout
+        for mods in ([], before)
+    ]
+    assert runs[0].count("\n") >= 79 and runs[0] == runs[1]

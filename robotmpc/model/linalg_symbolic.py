@@ -182,15 +182,15 @@ def stein_direct(F, C):
 
 
 def _min_pivot(W):
-    """The smallest LDL' pivot of the symmetric W (symmetric elimination, no
-    square roots; written out for the size)."""
-    pivots = []
-    for k in range(W.shape[0]):
-        d = W[0, 0]
-        pivots.append(d)
-        if k + 1 < W.shape[0]:
-            col = W[1:, 0]
-            W = W[1:, 1:] - ca.mtimes(col, col.T) / d
+    """The smallest of all n LDL' pivots of the symmetric (n, n) W (symmetric
+    elimination, no square roots; written out for the size). W is positive
+    definite exactly when every pivot is positive, so each one counts: the
+    elimination runs until the trailing block is 1 x 1."""
+    pivots = [W[0, 0]]
+    while W.shape[0] > 1:
+        col = W[1:, 0]
+        W = W[1:, 1:] - ca.mtimes(col, col.T) / W[0, 0]
+        pivots.append(W[0, 0])
     return ca.mmin(ca.vertcat(*pivots))
 
 
