@@ -20,7 +20,7 @@ from robotmpc.sim.disturbance import Disturbance
 from robotmpc.sim.simulation import ClosedLoop, StabilityCriterion, simulate
 from robotmpc.sim.trajectory import QuinticTrajectory
 
-TRAJ = QuinticTrajectory((-0.8, 0.6), (0.9, -0.9), 0.02, 0.5)  # moves from the third period on
+TRAJ = QuinticTrajectory((-0.8, 0.6), (0.9, -0.9), 0.02, 1.0)  # moves from the third period on, inside the limits
 N = 5
 U_MAX = (90.0, 15.0)
 

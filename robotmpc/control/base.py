@@ -189,7 +189,33 @@ class Controller(LastCycle):
         }[self.n_params]
         # The rollout policy's candidates (robotmpc.control.rollout): the vertices, then a 0.1 grid.
         self._grid = np.array(rollout_grid(self.n_params)) if self.n_params else None
+        # Whether an OffsetFree wraps this controller: ``config.offset_free`` is the
+        # wrapper's to apply (its disturbance observer), and a bare controller refuses it.
+        self._observed = False
         self.reset()
+
+    def check_settings_applied(self) -> None:
+        """Refuse a configuration this controller would take and not apply.
+
+        ``offset_free=True`` is applied by the `OffsetFree` wrapper (its
+        disturbance observer), not by LQ, LM, LMT or the MPC alone: a bare
+        controller given it would fly without offset-free tracking, as if it
+        were False. `compute` and `robotmpc.sim.simulation.simulate` call this
+        first.
+
+        Raises
+        ------
+        robotmpc.model.contract.InputError
+            Naming ``config``, with what to do instead.
+        """
+        if self.config.offset_free and not self._observed:
+            cls = type(self).__name__
+            raise InputError(
+                "config",
+                f"has offset_free=True, which {cls} alone does not apply (the disturbance observer is a "
+                f"wrapper): use OffsetFree({cls}(config, arm=arm)), as a scenario file's offset_free does, "
+                f"or set offset_free=False",
+            )
 
     def reset(self) -> None:
         """Forget the previous plan (tail) and every QP solver's state before
@@ -354,8 +380,11 @@ class Controller(LastCycle):
             ``|q| <= 3 pi`` rad, ``|dq| <= 50`` rad/s per state entry, twice that
             for ``dx``, torques <= 1e4 N m, model entries <= 1e6). A refused
             call changes nothing: the controller's next result, `gains` and
-            `prediction` are as if it had not been made.
+            `prediction` are as if it had not been made. A configuration with
+            ``offset_free=True`` on a controller no `OffsetFree` wraps
+            (InputError naming ``config``): the observer is the wrapper's.
         """
+        self.check_settings_applied()
         if self._cycle is not None:  # the C checks every array given, whole (csrc/entry.c: check_window)
             return self._compute_c(dx, u_nominal, x, u_prev, model, x_nominal)
         c = self.config

@@ -150,6 +150,7 @@ class OffsetFree:
         self.arm = arm if arm is not None else inner.arm
         if self.arm is None:
             raise ValueError("offset-free tracking needs the controller's arm (its discrete model F)")
+        inner._observed = True  # its config's offset_free is applied here (Controller.compute)
         self.config = inner.config
         self.gain = self.config.observer_gain
         self.name = f"{inner.name}+offset-free"

@@ -56,6 +56,33 @@ _LOOP_ERRORS = (ValueError, ArithmeticError, CycleError)
 MAX_PERIODS = 1_200_000
 
 
+# How far a nominal torque may pass its limit before the plan is refused: roundoff of
+# the inverse dynamics, not a margin (a plan exactly at its limit is flown).
+PLAN_TORQUE_TOL = 1e-9
+
+
+def _check_plan_torques(arm: Arm, nom: Nominal, u_max: np.ndarray, periods: int) -> None:
+    """Refuse, before the run, a plan whose nominal torques (Newton-Euler)
+    pass the torque limits over the periods the controller reads (the run's
+    and one horizon past it): no controller keeps it inside them, and the run
+    would only end ``diverged``. The error names the joint, the time and the
+    excess."""
+    U = nom.u[:periods]
+    over = np.abs(U) - np.asarray(u_max) * (1.0 + PLAN_TORQUE_TOL)
+    if not (over > 0).any():
+        return
+    k, j = np.unravel_index(np.argmax(np.abs(U) / u_max), U.shape)
+    names = getattr(getattr(arm, "robot", None), "joint_names", None)
+    joint = f"joint {j + 1}" + (f" ({names[j]})" if names else "")
+    bad = np.flatnonzero((over > 0).any(axis=1))
+    raise contract.InputError(
+        "trajectory",
+        f"needs more torque than the limits allow: {joint} needs {U[k, j]:.4g} N m at t = {k * arm.dt:.3f} s, "
+        f"{abs(U[k, j]) / u_max[j]:.3g} times its limit {u_max[j]:g} N m (nominal torques over a limit from "
+        f"t = {bad[0] * arm.dt:.3f} to {bad[-1] * arm.dt:.3f} s); slow the plan down, move it, or raise u_max",
+    )
+
+
 class ClosedLoop:
     """The loop of one run, advanced one control period at a time.
 
@@ -94,7 +121,10 @@ class ClosedLoop:
             raise ValueError(f"duration must cover at least one period, got {duration}")
         self.K = K
         self.N = controller.config.horizon
+        if isinstance(controller, Controller):
+            controller.check_settings_applied()  # before any work: a setting no cycle would apply
         self.nom: Nominal = nominal(arm, trajectory, K + self.N + 1)
+        _check_plan_torques(arm, self.nom, controller.config.u_max, K + self.N)
         self._window = set(disturbance.window_steps(dt))
         self._d = disturbance.vector()
         nu = controller.config.nu  # the controller's arm: its config is sized for it
@@ -307,7 +337,10 @@ def simulate(
     Raises
     ------
     robotmpc.model.contract.InputError
-        A run of more than `MAX_PERIODS` periods (before any is run).
+        A run of more than `MAX_PERIODS` periods, a plan whose nominal
+        torques pass the controller's ``u_max`` (naming the joint, the time
+        and the factor), or a controller given ``offset_free=True`` that no
+        `OffsetFree` wraps; each before any period is run.
     """
     loop = ClosedLoop(arm, controller, trajectory, disturbance, duration, stability, plant, supervisor)
     while not loop.done:
