@@ -401,17 +401,36 @@ def _robot(data: dict, where: str) -> tuple[Robot | None, Path | None]:
             )
         if "joints" in table or "locked" in table:
             raise ScenarioError(f"{where}: [robot] joints and locked go with urdf, not with a bundled name")
+    else:
+        base = Path(where).parent if where and not where.startswith("<") else Path.cwd()
+        urdf = _urdf_path(table["urdf"], base, where)
     try:
         if "name" in table:
             return describe(table["name"], **discretisation), path(table["name"])
-        base = Path(where).parent if where and not where.startswith("<") else Path.cwd()
-        urdf = Path(table["urdf"])
-        urdf = (urdf if urdf.is_absolute() else base / urdf).resolve()
         return read_urdf(urdf, table.get("joints"), locked=table.get("locked"), **discretisation), urdf
     except URDFError as exc:
         raise ScenarioError(f"{where}: [robot] {exc}") from None
     except (ValueError, TypeError) as exc:
         raise _section_error(where, "robot", exc) from None
+
+
+def _urdf_path(value: str, base: Path, where: str) -> Path:
+    """``[robot] urdf`` as a path: absolute as given, or relative to the
+    scenario's folder ``base`` and inside it (a shared scenario file reads no
+    file elsewhere unless it says where, absolutely)."""
+    import os
+
+    urdf = Path(value)
+    if urdf.is_absolute():
+        return urdf.resolve()
+    folder = Path(os.path.abspath(base))
+    inside = Path(os.path.abspath(folder / urdf))  # lexical: '..' is undone, symlinks are not followed
+    if not inside.is_relative_to(folder):
+        raise ScenarioError(
+            f"{where}: [robot] urdf = {value!r} leads outside the scenario's folder ({folder}): "
+            "a relative urdf path stays inside it; give an absolute path to read a file elsewhere"
+        )
+    return inside.resolve()
 
 
 def paper_scenarios() -> list[Scenario]:

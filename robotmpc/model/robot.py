@@ -22,7 +22,8 @@ import dataclasses
 import hashlib
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -102,6 +103,25 @@ class Joint:
         return np.asarray(self.rotation, dtype=float).reshape(3, 3)
 
 
+class LockedJoint(NamedTuple):
+    """One movable joint of the description left out of the chain, and where it is locked.
+
+    Parameters
+    ----------
+    name : str
+        The joint's name in the description.
+    position : float
+        Where it is locked [rad or m].
+    given : bool
+        True if the caller gave the position (``locked=``), False if it is the
+        default: 0, or the nearest limit when 0 lies outside them.
+    """
+
+    name: str
+    position: float
+    given: bool
+
+
 @dataclass(frozen=True)
 class Robot:
     """A fixed-base serial arm: the chain, gravity and the discretisation.
@@ -117,6 +137,11 @@ class Robot:
     locked : tuple of (str, float)
         The description's other movable joints and the positions they are
         locked at (their bodies are merged into the chain's).
+    locked_by_default : tuple of str
+        Those of `locked` whose position nobody gave: each is at 0, or at its
+        nearest limit when 0 lies outside them (`locked_joints` lists every
+        locked joint with its position and which it was). Not part of
+        `to_dict`: the model is the same whichever way a position was chosen.
     source_sha256 : str
         SHA-256 of the description's bytes: an edited file is a new robot.
     base, tip : str
@@ -131,8 +156,9 @@ class Robot:
     Raises
     ------
     ValueError
-        If the chain is empty, a joint's kind is unknown, or `dt` or a
-        substep count is not positive.
+        If the chain is empty, a joint's kind is unknown, `dt` or a substep
+        count is not positive, or `locked_by_default` names a joint not in
+        `locked`.
     """
 
     name: str
@@ -145,6 +171,7 @@ class Robot:
     dt: float = 0.01
     substeps: int = 8
     plant_substeps: int = 16
+    locked_by_default: tuple[str, ...] = field(default=(), compare=False)
 
     def __post_init__(self) -> None:
         if not self.joints:
@@ -159,6 +186,9 @@ class Robot:
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
         object.__setattr__(self, "dt", float(self.dt))
+        unknown = set(self.locked_by_default) - {name for name, _ in self.locked}
+        if unknown:
+            raise ValueError(f"robot {self.name!r}: locked_by_default names joints not locked: {sorted(unknown)}")
 
     @property
     def nq(self) -> int:
@@ -195,13 +225,22 @@ class Robot:
         """Per joint velocity limit, shape (nq,) [rad/s or m/s]."""
         return np.array([j.velocity for j in self.joints])
 
+    @property
+    def locked_joints(self) -> tuple[LockedJoint, ...]:
+        """Every locked joint, its position and whether it was given or the default."""
+        default = set(self.locked_by_default)
+        return tuple(LockedJoint(name, float(value), name not in default) for name, value in self.locked)
+
     def to_dict(self) -> dict:
         """Every number the model is built from, as a JSON-ready dict.
 
         Infinite limits are written as the strings ``"inf"``/``"-inf"`` so the
-        result is strict JSON.
+        result is strict JSON. `locked_by_default` is left out: it says how
+        the locked positions were chosen, not what they are.
         """
-        return _jsonable(dataclasses.asdict(self))
+        out = dataclasses.asdict(self)
+        del out["locked_by_default"]
+        return _jsonable(out)
 
     def digest(self) -> str:
         """SHA-256 of `to_dict` (canonical JSON, full float repr)."""

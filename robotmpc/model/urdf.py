@@ -1,7 +1,8 @@
 """A `Robot` from a URDF file: the serial chain, its bodies, limits and friction.
 
 The file is parsed by yourdfpy (a maintained URDF parser: XML, origins' rpy,
-defaults), after lxml has checked it is well-formed XML. This module then does
+defaults), after `robotmpc.model.urdf_checks` has read it within bounds and
+checked it is a URDF and every number in it. This module then does
 what a parser does not: it finds the chain from the base to the tip, locks
 every other movable joint at a position, merges each chain joint's child link
 with all links fixed or locked to it into one rigid body in that joint's
@@ -13,12 +14,15 @@ wrong; nothing is returned from a file that fails.
 from __future__ import annotations
 
 import hashlib
+import io
 import math
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 
 from .robot import PRISMATIC, REVOLUTE, Body, Joint, Robot, inertia_six, merge_bodies
+from .urdf_checks import check_gravity, check_numbers, parse_checked, read_bounded
 from .urdf_tree import MOVABLE, Tree, URDFError, position_limits
 
 # Relative tolerance of the inertia checks (symmetric positive semi-definite, triangle inequality).
@@ -37,19 +41,30 @@ def read_urdf(
 ) -> Robot:
     """Read a fixed-base serial arm from a URDF.
 
+    Nothing is read from a path that cannot be a URDF, nothing parsed that
+    fails the checks of `robotmpc.model.urdf_checks`, and nothing returned
+    (so nothing built) from a file or a chain that fails any check below.
+
     Parameters
     ----------
     path : path
-        The URDF file.
+        The URDF file: a regular file of at most
+        `robotmpc.model.urdf_checks.MAX_FILE_BYTES` (16 MiB); a xacro file
+        must be expanded first (``xacro arm.urdf.xacro > arm.urdf``).
     joints : sequence of str, optional
-        The chain's joints, base to tip. By default every movable joint, which
-        must then lie on one path from the root (a branching tree needs them
-        named: the Panda's fingers branch off its hand).
+        The chain's joints, base to tip, at most
+        `robotmpc.model.urdf_tree.MAX_CHAIN_JOINTS` (32). By default every
+        movable joint, which must then lie on one path from the root (a
+        branching tree needs them named: the Panda's fingers branch off its
+        hand).
     locked : dict of str to float, optional
-        Positions [rad or m] to lock the other movable joints at; a joint not
-        named is locked at 0, or at its nearest limit when 0 lies outside them.
+        Positions [rad or m] to lock the other movable joints at, each within
+        its joint's limits. A movable joint left out of both `joints` and
+        `locked` is locked at 0, or at its nearest limit when 0 lies outside
+        them; `Robot.locked_joints` says which were and at what.
     gravity : sequence of 3 float
-        Gravity in the base frame [m/s^2]; URDF does not carry it.
+        Gravity in the base frame [m/s^2]; URDF does not carry it. Each
+        finite, at most `robotmpc.model.urdf_checks.MAX_GRAVITY` in size.
     dt : float
         Sampling period of the controller's model [s].
     substeps, plant_substeps : int
@@ -62,31 +77,40 @@ def read_urdf(
     Raises
     ------
     URDFError
-        If the file is missing or malformed, or it has a floating or planar
-        joint, a mimic joint in the chain, a chain joint without an effort
-        limit, a moving link without an inertial, a negative mass, a moving
-        body of zero mass, an inertia that is not positive semi-definite, a
-        joint name not in the file, or a tree whose chain cannot be chosen.
+        If `gravity` is not 3 finite numbers or `locked` not a dict; if the
+        path is missing, not a regular file (a directory, a FIFO, a device) or
+        larger than the cap; if the file is not well-formed XML, is a xacro
+        file or an SRDF, declares entities, or a link or joint has no name;
+        if a number in it is not finite or out of its physical range (an
+        origin's offset beyond `robotmpc.model.urdf_checks.MAX_OFFSET`, a
+        negative mass or one beyond `MAX_MASS`, an inertia beyond
+        `MAX_INERTIA`); if it has a floating or planar joint, a mimic joint in
+        the chain, a chain longer than the cap, a chain joint without an
+        effort limit, with a velocity limit not positive or with equal or
+        crossed position limits, a locked position outside its joint's
+        limits, a moving link without an inertial, a moving body of zero
+        mass, an inertia that is not positive semi-definite, a joint name not
+        in the file, or a tree whose chain cannot be chosen.
     """
     path = Path(path)
     where = str(path)
-    try:
-        data = path.read_bytes()
-    except OSError as exc:
-        raise URDFError(f"{where}: cannot read the file ({exc.strerror or exc})") from None
+    gravity = check_gravity(gravity, where)
+    if locked is not None and not isinstance(locked, Mapping):
+        raise URDFError(f"{where}: locked must be a dict of joint name to position, got {locked!r}")
+    data = read_bounded(path, where)
+    root = parse_checked(data, path, where)
+    check_numbers(root, where)
     model = _parse(data, where)
     tree = Tree(model.robot, where)
     chain = tree.choose_chain(joints)
-    locked_at = tree.lock_positions(chain, locked or {})
+    locked_at = tree.lock_positions(chain, dict(locked or {}))
     robot_joints = _assemble(tree, chain, locked_at)
-    gravity = tuple(float(g) for g in gravity)
-    if len(gravity) != 3 or not all(math.isfinite(g) for g in gravity):
-        raise URDFError(f"{where}: gravity must be 3 finite numbers, got {gravity!r}")
     return Robot(
         name=str(model.robot.name or path.stem),
         joints=tuple(robot_joints),
         gravity=gravity,
         locked=tuple(sorted(locked_at.items())),
+        locked_by_default=tuple(sorted(name for name in locked_at if name not in (locked or {}))),
         source_sha256=hashlib.sha256(data).hexdigest(),
         base=tree.root,
         tip=tree.joints[chain[-1]].child,
@@ -97,22 +121,21 @@ def read_urdf(
 
 
 def _parse(data: bytes, where: str):
+    """yourdfpy's model of ``data``, the bytes checked (`robotmpc.model.urdf_checks`): parsed from
+    them, not from the path again, so what is checked, hashed and modelled is one file."""
     import yourdfpy
-    from lxml import etree
 
     try:
-        root = etree.fromstring(data)
-    except etree.XMLSyntaxError as exc:
-        raise URDFError(f"{where}: not well-formed XML ({exc})") from None
-    if root.tag != "robot":
-        raise URDFError(f"{where}: the root element is <{root.tag}>, not <robot>")
-    return yourdfpy.URDF.load(
-        where,
-        build_scene_graph=False,
-        build_collision_scene_graph=False,
-        load_meshes=False,
-        load_collision_meshes=False,
-    )
+        return yourdfpy.URDF.load(
+            io.BytesIO(data),
+            build_scene_graph=False,
+            build_collision_scene_graph=False,
+            load_meshes=False,
+            load_collision_meshes=False,
+        )
+    except (ValueError, KeyError, TypeError, AttributeError, IndexError) as exc:
+        # What the checks before it do not read (a visual's geometry, a calibration).
+        raise URDFError(f"{where}: yourdfpy cannot parse the file ({type(exc).__name__}: {exc})") from None
 
 
 def _origin(joint) -> np.ndarray:
@@ -239,8 +262,18 @@ def _assemble(tree: Tree, chain: list[str], locked_at: dict[str, float]) -> list
         lower, upper = position_limits(joint)
         if lower > upper:
             raise URDFError(f"{where}: joint {jname!r} has lower limit {lower} above its upper limit {upper}")
+        if lower == upper:
+            raise URDFError(
+                f"{where}: joint {jname!r} has lower limit = upper limit = {lower}: it cannot move; leave it "
+                "out of joints=[...] (it is then locked there)"
+            )
         velocity = joint.limit.velocity if joint.limit is not None else None
-        velocity = math.inf if velocity is None or float(velocity) <= 0.0 else float(velocity)
+        velocity = math.inf if velocity is None else float(velocity)
+        if velocity <= 0.0:
+            raise URDFError(
+                f"{where}: joint {jname!r} has velocity limit {velocity}: it must be positive (leave the "
+                "attribute out for no limit)"
+            )
         damping, friction = _friction(joint, where)
         t = placement[jname]
         out.append(
