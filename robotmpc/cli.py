@@ -13,6 +13,7 @@ from pathlib import Path
 
 from . import commands
 from ._version import __version__
+from .experiments.robot_option import CYCLE_POLICIES, parse_joints, parse_locked
 from .runtime.console import HelpFormatter, Parser
 
 
@@ -143,8 +144,13 @@ def parser() -> argparse.ArgumentParser:
     p = _command(
         sub,
         "codegen",
-        "describe, generate and build every compiled library (what `make codegen` runs)",
-        ["robotmpc codegen", "robotmpc codegen --dir /opt/robotmpc/generated"],
+        "describe, generate and build every compiled library (what `make codegen` runs), or one robot's",
+        [
+            "robotmpc codegen",
+            "robotmpc codegen --dir /opt/robotmpc/generated",
+            "robotmpc codegen --robot panda",
+            "robotmpc codegen --robot my_arm.urdf --joints shoulder,elbow,wrist --locked grip=0 --policies saturate,soft",
+        ],
     )
     p.add_argument(
         "--dir",
@@ -153,6 +159,27 @@ def parser() -> argparse.ArgumentParser:
         "checkout's generated/, or the per-user cache)",
     )
     p.add_argument("--cc", default="gcc", help="C compiler (default gcc)")
+    p.add_argument(
+        "--robot",
+        help="only this robot's libraries (its model, the linear algebra of its size, its C cycle): "
+        "a bundled robot (robotmpc robots lists them) or a URDF file",
+    )
+    p.add_argument(
+        "--joints", type=parse_joints, help="with a URDF: the chain, base to tip (default: every movable joint)"
+    )
+    p.add_argument("--locked", type=parse_locked, help="with a URDF: JOINT=POSITION,... for the other movable joints")
+    p.add_argument(
+        "--policies",
+        type=_names(tuple(CYCLE_POLICIES)),
+        help=f"with --robot: the C cycle's infeasibility policies, comma-separated subset of "
+        f"{','.join(CYCLE_POLICIES)} (default saturate)",
+    )
+    for flag, kind, default, unit in (
+        ("--dt", float, 0.01, "the controller's sampling period [s]"),
+        ("--substeps", int, 8, "RK4 substeps per period of the controller's model"),
+        ("--plant-substeps", int, 16, "RK4 substeps per period of the simulated plant"),
+    ):
+        p.add_argument(flag, type=kind, help=f"with --robot: {unit} (default {default:g})")
     p.set_defaults(func=commands.codegen)
     p = _command(
         sub,

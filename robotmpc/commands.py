@@ -165,22 +165,106 @@ def study(args) -> int:
 
 
 def codegen(args) -> int:
+    """``robotmpc codegen``: every library `robotmpc.build.catalogue.build_all`
+    builds, or with ``--robot`` only that robot's (`build_robot`)."""
     from .build.catalogue import build_all
     from .build.locate import generated_directory
     from .robots import describe, names
 
+    robot_only = {
+        "--joints": args.joints,
+        "--locked": args.locked,
+        "--policies": args.policies,
+        "--dt": args.dt,
+        "--substeps": args.substeps,
+        "--plant-substeps": args.plant_substeps,
+    }
     d, origin = generated_directory(args.dir)
     t0 = time.perf_counter()
-    build_all(
-        d,
-        args.cc,
-        report=print,
-        robots=[describe(n) for n in names()],
-        robot_cycles=[describe(n) for n in names() if n != "paper"],
-        announce=print,
-    )
-    print(f"built every library into {d} ({origin}) in {time.perf_counter() - t0:.1f} s")
+    if args.robot is None:
+        given = [flag for flag, value in robot_only.items() if value is not None]
+        if given:
+            raise ValueError(f"{', '.join(given)} go{'es' if len(given) == 1 else ''} with --robot")
+        build_all(
+            d,
+            args.cc,
+            report=print,
+            robots=[describe(n) for n in names()],
+            robot_cycles=[describe(n) for n in names() if n != "paper"],
+            announce=print,
+        )
+        print(f"built every library into {d} ({origin}) in {time.perf_counter() - t0:.1f} s")
+        return 0
+    from .experiments.robot_option import describe_robot, robot_table
+
+    discretisation = {k: v for k, v in (("dt", args.dt), ("substeps", args.substeps)) if v is not None}
+    if args.plant_substeps is not None:
+        discretisation["plant_substeps"] = args.plant_substeps
+    robot = describe_robot(robot_table(args.robot, args.joints, args.locked), **discretisation)
+    build_robot(robot, d, args.cc, args.policies or ["saturate"], report=print, announce=print)
+    print(f"built the libraries of robot {robot.name!r} into {d} ({origin}) in {time.perf_counter() - t0:.1f} s")
     return 0
+
+
+def build_robot(robot, directory, cc: str, policies, report=None, announce=None) -> None:
+    """Describe, generate and build one robot's libraries into ``directory``,
+    under the first-use builds' lock: its model, the controllers' linear
+    algebra of its size and its C cycle (N = 50, no state bounds) with each
+    policy, the libraries a first use of the robot builds.
+
+    Parameters
+    ----------
+    robot : robotmpc.model.robot.Robot
+    directory : Path
+        The generated-code directory (resolved).
+    cc : str
+        The C compiler.
+    policies : sequence of str
+        Keys of `robotmpc.experiments.robot_option.CYCLE_POLICIES`.
+    report, announce : callable, optional
+        As for `robotmpc.build.catalogue.build_all`: a line after each
+        library is built (with its time), a line before (with its estimate).
+    """
+    import functools
+
+    from filelock import FileLock
+
+    from .build import codegen as arm_codegen
+    from .build import cycle_codegen
+    from .build.locate import _compiler_check, _prepare, estimate_build_seconds, record_build_seconds
+    from .control import ControllerConfig
+    from .experiments.robot_option import CYCLE_POLICIES
+
+    builders = [
+        (
+            f"model of robot {robot.name!r} ({robot.nq} joints)",
+            "robot",
+            functools.partial(arm_codegen.build_arm, robot),
+        ),
+        (
+            f"controller linear algebra ({robot.nx} states)",
+            "linalg",
+            functools.partial(arm_codegen.build_linalg, nx=robot.nx, nu=robot.nu),
+        ),
+    ]
+    for name in policies:
+        config = ControllerConfig.for_robot(robot, **CYCLE_POLICIES[name])
+        label = f"control cycle in C ({robot.name!r}, N = {config.horizon}, {name} policy)"
+        builders.append((label, "cycle", functools.partial(cycle_codegen.build_cycle, robot, config)))
+    directory.mkdir(parents=True, exist_ok=True)
+    _compiler_check(cc)
+    with FileLock(str(directory / ".robotmpc-build.lock")):
+        _prepare(directory)
+        for i, (label, kind, build) in enumerate(builders, 1):
+            if announce is not None:
+                estimate = estimate_build_seconds(kind, robot.nx, directory)
+                announce(f"[{i}/{len(builders)}] building {label}" + (f": {estimate}" if estimate else ""))
+            t0 = time.perf_counter()
+            entry = build(directory=directory, cc=cc)
+            seconds = time.perf_counter() - t0
+            record_build_seconds(directory, entry["library"][len("lib") : -len(".so")], seconds)
+            if report is not None:
+                report(f"{label}: {entry['library']} ({len(entry['functions'])} functions) in {seconds:.1f} s")
 
 
 def scenarios(args) -> int:

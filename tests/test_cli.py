@@ -271,3 +271,15 @@ def test_load_scenario_takes_a_bundled_name_as_the_command_line_does(tmp_path, m
     monkeypatch.chdir(tmp_path)
     (tmp_path / "lmt-late").write_text((PAPER_SCENARIO_DIR / "lq-late.toml").read_text())
     assert load_scenario("lmt-late").controller == "lq"
+
+
+def test_codegen_and_bench_help_show_a_urdf_of_ones_own(capsys):
+    """Your own robot is first class: both take --robot PATH with --joints and --locked, with an
+    example (tests/test_own_robot_cli.py runs them)."""
+    for cmd in ("codegen", "bench"):
+        with pytest.raises(SystemExit):
+            main([cmd, "--help"])
+        out = capsys.readouterr().out
+        assert "--joints" in out and "--locked" in out and "URDF" in out, cmd
+        example = out.split("example", 1)[1]
+        assert f"robotmpc {cmd} --robot my_arm.urdf --joints " in example and "--locked " in example, cmd

@@ -43,6 +43,7 @@ from ..control.naive import CasadiModel, NaiveLinearAlgebra
 from ..control.result import GAINS_PATHS
 from ..experiments.runs import make_controller
 from ..experiments.scenarios import paper_scenarios
+from ..robots import BUNDLED
 from ..runtime import files
 from ..sim.simulation import ClosedLoop
 from .machine import machine  # noqa: F401  (the bench record's machine; re-exported)
@@ -62,14 +63,38 @@ def available(names=ALL) -> tuple:
     return tuple(n for n in names if n != "do-mpc" or have)
 
 
-def robot_scenarios(robot: str) -> list:
-    """A bundled robot's benchmark runs: its late kick and its torque push (LMT's files)."""
-    from ..experiments.scenarios import PAPER_SCENARIO_DIR, load_scenario
-    from ..robots import names
+def robot_scenarios(robot: str, joints=None, locked: dict | None = None) -> list:
+    """A robot's benchmark runs, LMT under a late velocity kick and a late torque push:
+    a bundled robot's files (``<robot>-lmt-late``, ``<robot>-lmt-torque``), or for a
+    URDF the same two runs made for it (`robotmpc.experiments.robot_option.bench_scenarios`).
 
-    if robot not in names() or robot == "paper":
-        raise ValueError(f"--robot must be one of {[n for n in names() if n != 'paper']}, got {robot!r}")
-    return [load_scenario(PAPER_SCENARIO_DIR / f"{robot}-lmt-{kind}.toml") for kind in ("late", "torque")]
+    Parameters
+    ----------
+    robot : str
+        A bundled robot with scenario files (``panda``, ``ur5``), or a URDF file's path.
+    joints : sequence of str, optional
+        With a URDF: the chain, base to tip (default: every movable joint).
+    locked : dict of str to float, optional
+        With a URDF: positions of the other movable joints [rad or m].
+
+    Returns
+    -------
+    list of Scenario
+    """
+    from ..experiments.robot_option import bench_scenarios, robot_table
+    from ..experiments.scenarios import PAPER_SCENARIO_DIR, load_scenario
+
+    table = robot_table(robot, joints, locked)
+    if "urdf" in table:
+        return bench_scenarios(table)
+    files = [PAPER_SCENARIO_DIR / f"{robot}-lmt-{kind}.toml" for kind in ("late", "torque")]
+    if not all(f.is_file() for f in files):
+        with_files = sorted({f.name.split("-")[0] for f in PAPER_SCENARIO_DIR.glob("*-lmt-torque.toml")})
+        raise ValueError(
+            f"--robot {robot!r}: the paper arm's runs are the default (leave --robot out); "
+            f"--robot takes {', '.join(with_files)} or a URDF path"
+        )
+    return [load_scenario(f) for f in files]
 
 
 def _controller(name, scenario, arm, linalg, casadi_model):
@@ -104,6 +129,8 @@ def run(
     do_mpc_cycles: int = 600,
     floor_passes: int | None = 10,
     robot: str | None = None,
+    joints=None,
+    locked: dict | None = None,
 ) -> dict:
     """Run the benchmark.
 
@@ -119,10 +146,12 @@ def run(
     floor_passes : int or None, optional
         Of the pure-C replay (`robotmpc.bench.floor`); 0 or None skips it.
     robot : str, optional
-        A bundled robot (``panda``, ``ur5``): its two LMT scenarios
-        (``<robot>-lmt-late``, ``<robot>-lmt-torque``) flown by every
-        controller instead of the paper's six runs (do-mpc's NMPC on the
-        robot's own rigid-body model).
+        A bundled robot (``panda``, ``ur5``) or a URDF file's path: its two
+        LMT runs (`robot_scenarios`) flown by every controller instead of the
+        paper's six (do-mpc's NMPC on the robot's own rigid-body model).
+    joints, locked : optional
+        With a URDF: the chain and the other joints' positions, as for
+        `robotmpc.Arm.from_urdf`.
 
     Returns
     -------
@@ -133,7 +162,7 @@ def run(
         (``J_partial_by_scenario`` keeps the cut runs' cost so far, which
         both backends must agree on); ``J_lmt_over_J_mpc`` is then left out.
     """
-    scenarios = robot_scenarios(robot) if robot else paper_scenarios()
+    scenarios = robot_scenarios(robot, joints, locked) if robot else paper_scenarios()
     arm = Arm(scenarios[0].arm)
     linalg = CycleLinearAlgebra(nx=arm.nx, nu=arm.nu)
     casadi_model = CasadiModel(arm)
@@ -213,7 +242,7 @@ def run(
     result = {
         "schema": BENCH_SCHEMA,
         "machine": machine(),
-        "robot": robot or "paper",
+        "robot": "paper" if not robot else robot if robot in BUNDLED else scenarios[0].arm.name,
         "scenarios": [s.name for s in scenarios],
         "cycles": {},
         "controllers": {},
@@ -283,6 +312,13 @@ def run(
                     s: C["lmt"]["J_by_scenario"][s] / M["J_by_scenario"][s] for s in both
                 }
     result["ratios"] = ratios
+    if robot and robot not in BUNDLED:  # a URDF of one's own: which file and chain
+        arm_robot = scenarios[0].arm
+        result["urdf"] = {
+            "path": scenarios[0].urdf,
+            "joints": list(arm_robot.joint_names),
+            "locked": dict(arm_robot.locked),
+        }
     if floor_passes:
         from .floor import floor  # compiles the C replay with gcc
 
@@ -297,13 +333,15 @@ def main(argv=None) -> int:
     ----------
     argv : list of str, optional
     """
+    from ..experiments.robot_option import parse_joints, parse_locked
     from ..runtime.console import HelpFormatter, Parser  # one-line usage errors
 
     ap = Parser(
         prog="robotmpc bench",
         description="per-cycle latency of LQ, LM, LMT and peers",
         epilog="examples:\n  robotmpc bench --cycles 10000 --controllers lq,lmt,lmt-python --json bench.json\n"
-        "  robotmpc bench --robot panda --cycles 2000",
+        "  robotmpc bench --robot panda --cycles 2000\n"
+        "  robotmpc bench --robot my_arm.urdf --joints shoulder,elbow,wrist --locked grip=0 --cycles 2000",
         formatter_class=HelpFormatter,
     )
     ap.add_argument("--cycles", type=int, default=10000, help="timed cycles per controller (default 10000)")
@@ -314,8 +352,18 @@ def main(argv=None) -> int:
     ap.add_argument("--do-mpc-cycles", type=int, default=600, help="cycles of the do-mpc peer (default 600)")
     ap.add_argument("--floor-passes", type=int, default=10, help="passes of the pure-C replay (0: skip it; needs gcc)")
     ap.add_argument("--json", dest="json_out", help="write the robotmpc.bench/1 record here")
-    ap.add_argument("--robot", help="a bundled robot (panda, ur5): its scenarios instead of the paper's")
+    ap.add_argument(
+        "--robot",
+        help="a bundled robot (panda, ur5) or a URDF file: its two LMT runs (late kick, torque push) "
+        "instead of the paper's six",
+    )
+    ap.add_argument(
+        "--joints", type=parse_joints, help="with a URDF: the chain, base to tip (default: every movable joint)"
+    )
+    ap.add_argument("--locked", type=parse_locked, help="with a URDF: JOINT=POSITION,... for the other movable joints")
     args = ap.parse_args(argv)
+    if (args.joints is not None or args.locked) and args.robot is None:
+        ap.error("--joints and --locked go with --robot PATH.urdf")
     if args.controllers is None:
         ctrls = available()
         if "do-mpc" not in ctrls:
@@ -333,7 +381,13 @@ def main(argv=None) -> int:
         if args.json_out:
             files.check_target(args.json_out)  # before the run, not after it
         result = run(
-            ctrls, args.cycles, do_mpc_cycles=args.do_mpc_cycles, floor_passes=args.floor_passes, robot=args.robot
+            ctrls,
+            args.cycles,
+            do_mpc_cycles=args.do_mpc_cycles,
+            floor_passes=args.floor_passes,
+            robot=args.robot,
+            joints=args.joints,
+            locked=args.locked,
         )
         print(table(result))
         if args.json_out:

@@ -23,7 +23,10 @@ with the time it took, which it records in the library's manifest entry
 (``build_seconds``) for the estimates of later builds. A stale
 or foreign object is never used: under ``"auto"`` it is rebuilt (logged),
 under ``"never"`` (for real-time deployments that must not compile at start)
-it is refused with the guard's error. A failed build names the compiler.
+it is refused with the guard's error; a library that is not built at all is
+refused naming it (whose, for which controller) and the ``robotmpc codegen``
+command that builds it (`never_built_message`, `codegen_command`). A failed
+build names the compiler.
 
 Damage, under ``"auto"``: a missing, truncated, empty, edited, foreign or
 another machine's object, a missing or edited source, an entry lacking a
@@ -125,7 +128,7 @@ def load_or_build(
     """
     from filelock import FileLock
 
-    from .manifest import GeneratedCodeError, UnusableFileError, load_library
+    from .manifest import GeneratedCodeError, NotBuiltError, UnusableFileError, load_library
 
     check_build_policy(build)
     d, origin = generated_directory(directory)
@@ -133,6 +136,12 @@ def load_or_build(
         return load_library(prefix, kind, parameters, d)
     except UnusableFileError:
         raise  # no build could replace it: a person must
+    except NotBuiltError as exc:
+        if builder is None:  # no command builds it either: the guard's words
+            raise
+        if build == "never":  # say which library, and the command that builds it
+            raise NotBuiltError(never_built_message(prefix, kind, parameters, what, d, directory)) from None
+        first = exc
     except GeneratedCodeError as exc:
         if build == "never" or builder is None:
             raise
@@ -166,6 +175,119 @@ def load_or_build(
             for builds in _recorders:
                 builds.append(Build(name, d, seconds))
     return load_library(prefix, kind, parameters, d)
+
+
+# The discretisation a `robotmpc codegen --robot` command states when it is not
+# the default, and the default gravity (no option sets another).
+_DISCRETISATION = {"dt": ("--dt", 0.01), "substeps": ("--substeps", 8), "plant_substeps": ("--plant-substeps", 16)}
+_GRAVITY = [0.0, 0.0, -9.81]
+# The bundled robots' files (robotmpc.robots, a layer above: read, not imported).
+_BUNDLED_DATA = Path(__file__).resolve().parents[1] / "robots" / "data"
+
+
+def _robot_options(arm: dict) -> str | None:
+    """``--robot ...`` of the `robotmpc codegen` command that builds robot
+    ``arm``'s libraries (its `Robot.to_dict`), or None if none can."""
+    import hashlib
+
+    if list(arm.get("gravity", _GRAVITY)) != _GRAVITY:
+        return None
+    name = str(arm.get("name", ""))
+    bundled = _BUNDLED_DATA / f"{name}.urdf"
+    try:
+        is_bundled = bundled.is_file() and hashlib.sha256(bundled.read_bytes()).hexdigest() == arm["source_sha256"]
+    except (OSError, KeyError):
+        is_bundled = False
+    if is_bundled:  # the bundled file (robotmpc.robots.load(name) asks for its own chain)
+        words = [f"--robot {name}"]
+    else:  # the Robot does not keep its file's path: the user knows it
+        words = [f"--robot <URDF of robot {name!r}>", "--joints " + ",".join(j["name"] for j in arm["joints"])]
+        if arm.get("locked"):
+            words.append("--locked " + ",".join(f"{joint}={float(v)!r}" for joint, v in arm["locked"]))
+    for key, (flag, default) in _DISCRETISATION.items():
+        if key in arm and arm[key] != default:
+            words.append(f"{flag} {arm[key]!r}")
+    return " ".join(words)
+
+
+def codegen_command(kind: str, parameters: dict, directory: Path | None = None) -> str | None:
+    """The ``robotmpc codegen`` command that builds the library of ``kind``
+    and ``parameters`` (as the manifest records them), or None when no
+    command does (the paper arm with parameters of one's own, a gravity of
+    one's own: a load with ``build="auto"`` builds those).
+
+    Parameters
+    ----------
+    kind : str
+        The manifest's kind ("arm", "robot", "linalg", "cycle").
+    parameters : dict
+        The library's parameters.
+    directory : Path, optional
+        The generated-code directory the caller asked for (None: the
+        default, which the command resolves alike).
+
+    Returns
+    -------
+    str or None
+        E.g. ``"robotmpc codegen --robot panda --policies soft"``.
+    """
+    from ..model.params import ArmParams
+
+    where = f" --dir {directory}" if directory is not None else ""
+    try:
+        if kind == "linalg":
+            if (parameters["nx"], parameters["nu"]) == (4, 2):
+                return f"robotmpc codegen{where}"
+            n = parameters["nu"]
+            return f"robotmpc codegen --robot ROBOT{where} (ROBOT: any robot of {n} joints, bundled or a URDF)"
+        arm = parameters["arm"] if kind == "cycle" else parameters
+        if "joints" not in arm:  # the paper arm's hand-written model: robotmpc codegen builds the paper's
+            return f"robotmpc codegen{where}" if arm == ArmParams().to_dict() else None
+        options = _robot_options(arm)
+        if options is None:
+            return None
+        if kind == "cycle":
+            lay = parameters["layout"]
+            policy = lay["policy"] + ("-constrained" if lay.get("rollout_scope") == "constrained" else "")
+            options += "" if policy == "saturate" else f" --policies {policy}"
+        return f"robotmpc codegen {options}{where}"
+    except (KeyError, TypeError):
+        return None
+
+
+def never_built_message(
+    prefix: str, kind: str, parameters: dict, what: str, resolved: Path, directory: Path | None
+) -> str:
+    """What ``build="never"`` says of a library that is not built: which
+    library (whose, for which controller), and the command that builds it.
+
+    Parameters
+    ----------
+    prefix, kind, parameters, what
+        As `load_or_build` takes them.
+    resolved : Path
+        The generated-code directory looked in.
+    directory : Path or None
+        The one the caller asked for (None: the default).
+
+    Returns
+    -------
+    str
+    """
+    import re
+
+    name = library_name(kind, parameters, what)
+    asked = re.match(r"the control cycle in C \((lq|lm|lmt|mpc),", what)  # robotmpc.control.cycle_c's words
+    if asked:
+        name += f" for {asked.group(1).upper()}"
+    if not os.path.lexists(Path(resolved) / "manifest.json"):
+        head = f"no generated code in {resolved} (manifest.json missing): {name} is not built"
+    else:
+        head = f"no generated {kind} library {prefix} for these parameters in {resolved}: {name} is not built"
+    command = codegen_command(kind, parameters, directory)
+    if command is None:
+        return f'{head}; no robotmpc codegen command builds it: load it once with build="auto"'
+    return f"{head}; build it with: {command}"
 
 
 def set_aside_damaged(directory: Path) -> Path | None:
