@@ -253,3 +253,87 @@ def test_a_path_writes_a_png_and_none_writes_nothing(tmp_path, monkeypatch, draw
     assert isinstance(draw(target), Figure)
     assert target.read_bytes()[:8] == PNG_SIGNATURE
     assert sorted(p.name for p in target.parent.iterdir()) == ["fig.png"]  # no temporary left behind
+
+
+# ------------------------------------------------------------------ one style per quantity, the weights zoomed
+def _drawn_lines(ax):
+    """The axes' lines drawn as lines (marker-only ones left out), with their (colour, style)."""
+    return [
+        (ln, (to_rgba(ln.get_color()), ln.get_linestyle())) for ln in ax.get_lines() if ln.get_linestyle() != "None"
+    ]
+
+
+def _weights_record(n=600, first=330, last=355, seed=3) -> dict:
+    """A 6 s LMT run whose α and β leave 0 only on periods ``first`` to ``last`` (3.30 to 3.55 s)."""
+    rec = run_record(n=n, seed=seed)
+    rng = np.random.default_rng(seed)
+    alpha, beta = np.zeros(n), np.zeros(n)
+    alpha[first : last + 1] = rng.uniform(0.1, 1.0, last + 1 - first)
+    beta[first : last + 1 : 2] = rng.uniform(0.1, 1.0, len(range(first, last + 1, 2)))
+    rec["trace"]["alpha"], rec["trace"]["beta"] = alpha.tolist(), beta.tolist()
+    rec["config"]["disturbance"] = {"channel": "state", "t_on": 3.2, "t_off": 3.4}
+    return rec
+
+
+@pytest.mark.parametrize("robot, nq", [("paper", 2), ("ur5", 6)])
+def test_each_quantity_of_a_run_has_its_own_colour_and_line_style(robot, nq):
+    """The arm's trace and α were both solid blue, the torque limit and β both dashed vermillion:
+    across the whole figure, two lines share colour and style only when they draw one quantity
+    (their label), and within one axes no two lines share both (the ± limits are one line)."""
+    fig = figures.plot_run(run_record(robot=robot, nq=nq))
+    styles: dict = {}
+    for ax in fig.axes:
+        drawn = _drawn_lines(ax)
+        within = [style for _, style in drawn]
+        assert len(within) == len(set(within)), (ax.get_title(), [ln.get_label() for ln, _ in drawn])
+        for ln, style in drawn:
+            assert not ln.get_label().startswith("_"), (ax.get_title(), "a line that says not what it draws")
+            styles.setdefault(style, set()).add(ln.get_label())
+    shared = {style: labels for style, labels in styles.items() if len(labels) > 1}
+    assert shared == {}, shared
+    labels = [label for group in styles.values() for label in group]
+    assert len(labels) == len(set(labels))  # and one style per quantity
+    assert {"arm", "α", "β", "torque limit", "nominal (q_N, U_N)", "applied torque"} <= set(labels)
+
+
+def test_the_other_figures_draw_no_two_lines_of_one_axes_alike():
+    """A sweep's scenario amplitude and diverge bound were both dashed grey, a margin map's
+    LMT - LM curve and its zero line both solid black."""
+    for fig in (figures.plot_sweep(sweep(), stability=STABILITY), figures.plot_margin_map(margin_map())):
+        for ax in fig.axes:
+            within = [style for _, style in _drawn_lines(ax)]
+            assert len(within) == len(set(within)), (_title(fig), ax.get_title())
+
+
+def test_the_weights_panel_is_zoomed_to_the_constrained_cycles_and_says_so():
+    """α and β leave 0 on 3.30-3.55 s of a 6 s run: their panel shows those cycles with a margin,
+    not the whole run (where they were one spike), and its title and axis say it is zoomed; the
+    other panels keep the run's time axis."""
+    rec = _weights_record()
+    fig = figures.plot_run(rec)
+    nq = 2
+    weights, error = fig.axes[2 * nq + 1], fig.axes[2 * nq]
+    lo, hi = weights.get_xlim()
+    assert lo <= 3.30 and hi >= 3.55  # every cycle where a weight moved is shown
+    assert lo >= 3.30 - 0.15 and hi <= 3.55 + 0.15  # with a margin, and no more
+    assert (hi - lo) < 0.2 * (rec["trace"]["t"][-1] - rec["trace"]["t"][0])
+    assert "zoomed" in weights.get_title() and "zoomed" in weights.get_xlabel()
+    assert f"{lo:.2f}–{hi:.2f} s" in weights.get_title()
+    e_lo, e_hi = error.get_xlim()
+    assert e_lo <= 0.0 and e_hi >= 5.99 and "zoomed" not in error.get_xlabel()
+    # Weights that never leave 0: the whole run, and the title says why it is flat.
+    rec["trace"]["alpha"] = rec["trace"]["beta"] = [0.0] * len(rec["trace"]["t"])
+    flat = figures.plot_run(rec).axes[2 * nq + 1]
+    assert flat.get_xlim()[0] <= 0.0 and flat.get_xlim()[1] >= 5.99
+    assert "α = β = 0 throughout" in flat.get_title() and "zoomed" not in flat.get_title()
+
+
+def test_weights_span_is_the_moving_cycles_and_a_margin_inside_the_run():
+    t = np.arange(600) * 0.01
+    a = np.zeros(600)
+    assert figures.weights_span(t, a, a) is None
+    a[100:141] = 0.5  # 1.00 to 1.40 s: a margin of a quarter of 0.4 s
+    assert figures.weights_span(t, a, np.zeros(600)) == pytest.approx((0.9, 1.5))
+    b = np.zeros(600)
+    b[598] = 1e-3  # to the run's last period: 10 periods' margin before, none past the end
+    assert figures.weights_span(t, np.zeros(600), b) == pytest.approx((5.88, 5.99))

@@ -2,7 +2,8 @@
 
 Colours for readers with any common colour-vision deficiency: lines take
 the Okabe-Ito palette (`OKABE_ITO`, by role in `ROLE` and
-`CONTROLLER_COLORS`), maps a perceptually uniform colormap
+`CONTROLLER_COLORS`), each quantity with its own colour and line style
+(`LINESTYLE`) so that no two share both in one figure, maps a perceptually uniform colormap
 (`HEATMAP_CMAP`), annotation text black or white by its background's
 luminance (`contrast_text_color`). Titles name the plant (engine and every
 mismatch, `plant_text`) and the verdict as the stability criterion states
@@ -34,19 +35,37 @@ CONTROLLER_COLORS = {
     "mpc": OKABE_ITO["bluish_green"],
 }
 CONTROLLER_MARKERS = {"lq": "s", "lm": "o", "lmt": "^", "mpc": "D"}
+# Each quantity a line draws has its own colour and line style (`LINESTYLE`): within a
+# figure no two quantities share both.
 ROLE = {
     "nominal": OKABE_ITO["black"],
     "arm": OKABE_ITO["blue"],
     "torque": OKABE_ITO["bluish_green"],
     "limit": OKABE_ITO["vermillion"],
-    "alpha": OKABE_ITO["blue"],
-    "beta": OKABE_ITO["vermillion"],
+    "alpha": OKABE_ITO["reddish_purple"],
+    "beta": OKABE_ITO["orange"],
     "error": OKABE_ITO["black"],
     "bound": "#555555",
+    "scenario": OKABE_ITO["reddish_purple"],  # the scenario's amplitude on a sweep
     "disturbance": "#999999",  # shaded, alpha 0.25
     "window": OKABE_ITO["orange"],  # the paper's windows on a margin map, alpha 0.2
     "more": OKABE_ITO["blue"],
     "less": OKABE_ITO["vermillion"],
+}
+LINESTYLE = {
+    "nominal": ":",
+    "arm": "-",
+    "torque": "-",
+    "limit": "--",
+    "alpha": "-",
+    "beta": "-.",
+    "error": "-",
+    "scenario": "--",
+    "settle_bound": ":",
+    "diverge_bound": "--",
+    "abort_bound": "-.",
+    "settle_time": "-",  # a vertical line, in the bound's colour
+    "zero": "-",  # a reference line at 0, in the bound's colour
 }
 HEATMAP_CMAP = "viridis"  # perceptually uniform and monotonic in lightness, readable without hue
 TEXT_DARK, TEXT_LIGHT = "#000000", "#FFFFFF"

@@ -26,6 +26,7 @@ from .figure_style import (
     CONTROLLER_COLORS,
     CONTROLLER_MARKERS,
     HEATMAP_CMAP,
+    LINESTYLE,
     ROLE,
     contrast_text_color,
     plant_text,
@@ -59,11 +60,41 @@ def _joint_units(record: dict, nq: int) -> list[tuple[str, str]]:
     return [("m", "N") if kinds.get(n) == "prismatic" else ("rad", "N m") for n in names[:nq]]
 
 
+def weights_span(t, alpha, beta, tol: float = 1e-9) -> tuple[float, float] | None:
+    """The time span `plot_run` zooms the weights' panel to: from the first
+    to the last period where α or β leaves its resting value 0 (the LQ plan:
+    the constrained cycles), widened by a margin of a quarter of that span
+    or 10 periods, whichever is more, inside the run.
+
+    Parameters
+    ----------
+    t, alpha, beta : array_like (K,)
+        The trace's times [s] and weights.
+    tol : float
+        Largest |weight| taken as 0.
+
+    Returns
+    -------
+    (float, float) or None
+        The span [s]; None when both stay at 0 (or the run has one period).
+    """
+    t = np.asarray(t, dtype=float)
+    moved = (np.abs(np.nan_to_num(alpha)) > tol) | (np.abs(np.nan_to_num(beta)) > tol)
+    if t.size < 2 or not moved.any():
+        return None
+    first, last = t[moved][0], t[moved][-1]
+    margin = max(0.25 * (last - first), 10 * (t[1] - t[0]))
+    return max(t[0], first - margin), min(t[-1], last + margin)
+
+
 def plot_run(record: dict, path: str | Path | None = None) -> Figure:
     """One run: joint positions against the nominal (left), torques against
     their limits (right), one row per joint; below, the tracking error
-    against the stability bounds and LM/LMT's interpolation weights. The
-    disturbance window is shaded.
+    against the stability bounds and LM/LMT's interpolation weights, the
+    latter zoomed to the constrained cycles (`weights_span`; the run's
+    time axis where no cycle was). The disturbance window is shaded. Each
+    quantity has its own colour and line style
+    (`robotmpc.experiments.figure_style.LINESTYLE`).
 
     Parameters
     ----------
@@ -98,22 +129,30 @@ def plot_run(record: dict, path: str | Path | None = None) -> Figure:
     small = nq > 2
     paper = record.get("robot", "paper") in (None, "paper")
     fig = Figure(figsize=(11, 9) if not small else (11, 1.5 * nq + 4), layout="constrained")
-    axes = fig.subplots(nq + 1, 2, sharex=True, gridspec_kw={"height_ratios": [1] * nq + [1.1 if nq <= 2 else 2]})
+    axes = fig.subplots(nq + 1, 2, gridspec_kw={"height_ratios": [1] * nq + [1.1 if nq <= 2 else 2]})
+    weights = axes[nq, 1]  # its own time axis, zoomed to where the weights move (below)
+    for a in axes.flat:
+        if a is not axes[0, 0] and a is not weights:
+            a.sharex(axes[0, 0])
+    for a in axes[:nq].flat:
+        a.tick_params(labelbottom=False)
     fs = 9 if small else None
     for j in range(nq):
         pu, eu = units[j]
         name = f"link {j + 1}" if paper else joints[j]
         ax = axes[j, 0]
-        ax.plot(t, xn[:, 2 * j], ":", color=ROLE["nominal"], lw=1.2, label="nominal (q_N, U_N)")
-        ax.plot(t, x[:, 2 * j], color=ROLE["arm"], lw=1.2, label="arm")
+        ax.plot(t, xn[:, 2 * j], LINESTYLE["nominal"], color=ROLE["nominal"], lw=1.2, label="nominal (q_N, U_N)")
+        ax.plot(t, x[:, 2 * j], LINESTYLE["arm"], color=ROLE["arm"], lw=1.2, label="arm")
         _shade(ax, dist)
         ax.set_ylabel(f"q{j + 1} [{pu}]")
         ax.set_title(f"{name} {'angle' if paper else 'position'}", fontsize=fs)
         ax = axes[j, 1]
-        ax.plot(t, un[:, j], ":", color=ROLE["nominal"], lw=1.0, label="nominal (q_N, U_N)")
-        ax.plot(t, u[:, j], color=ROLE["torque"], lw=1.0, label="applied torque")
-        for s in (-1, 1):
-            ax.axhline(s * umax[j], color=ROLE["limit"], ls="--", lw=0.9, label="torque limit" if s > 0 else None)
+        ax.plot(t, un[:, j], LINESTYLE["nominal"], color=ROLE["nominal"], lw=1.0, label="nominal (q_N, U_N)")
+        ax.plot(t, u[:, j], LINESTYLE["torque"], color=ROLE["torque"], lw=1.0, label="applied torque")
+        # Both limits one line (one quantity): +u_max, a break, -u_max, over the run.
+        ends = [t[0], t[-1], np.nan, t[0], t[-1]]
+        level = [umax[j], umax[j], np.nan, -umax[j], -umax[j]]
+        ax.plot(ends, level, LINESTYLE["limit"], color=ROLE["limit"], lw=0.9, label="torque limit")
         ax.set_ylim(-1.15 * umax[j], 1.15 * umax[j])
         _shade(ax, dist)
         ax.set_ylabel(f"u{j + 1} [{eu}]")
@@ -121,37 +160,50 @@ def plot_run(record: dict, path: str | Path | None = None) -> Figure:
     # The stability criterion's error, max_j |q_j - q_N,j|, against its bounds.
     ax = axes[nq, 0]
     err = np.max(np.abs(x[:, 0::2] - xn[:, 0::2]), axis=1)
-    ax.semilogy(t, np.maximum(err, ERROR_FLOOR), color=ROLE["error"], lw=1.1)
+    ax.semilogy(
+        t, np.maximum(err, ERROR_FLOOR), LINESTYLE["error"], color=ROLE["error"], lw=1.1, label="tracking error"
+    )
     st = cfg.get("stability") or {}
-    for key, ls in (("settle_bound", ":"), ("diverge_bound", "--"), ("abort_bound", "-.")):
+    for key in ("settle_bound", "diverge_bound", "abort_bound"):
         if key in st:  # the bounds named on the line, at the right end: no legend over the data
-            ax.axhline(st[key], color=ROLE["bound"], ls=ls, lw=0.9)
+            ax.axhline(st[key], color=ROLE["bound"], ls=LINESTYLE[key], lw=0.9, label=key.replace("_", " "))
             label = f"{key.split('_')[0]} {st[key]:g} rad "
             ax.text(1.0, st[key], label, transform=ax.get_yaxis_transform(), ha="right", va="bottom", fontsize=7)
     if "settle_time" in st and dist.get("channel", "none") != "none":
-        ax.axvline(dist["t_off"] + st["settle_time"], color=ROLE["bound"], lw=0.8)
-        ax.text(dist["t_off"] + st["settle_time"], ERROR_FLOOR, " settle by", rotation=90, va="bottom", fontsize=7)
+        settle_by = dist["t_off"] + st["settle_time"]
+        ax.axvline(settle_by, color=ROLE["bound"], ls=LINESTYLE["settle_time"], lw=0.8, label="settle by")
+        ax.text(settle_by, ERROR_FLOOR, " settle by", rotation=90, va="bottom", fontsize=7)
     _shade(ax, dist)
     ax.set_ylim(ERROR_FLOOR, max(3 * st.get("abort_bound", 0.0), 2 * err.max(), 10 * ERROR_FLOOR))
     ax.set_ylabel("max |q − q_N| [rad]")
     ax.set_title("tracking error against the stability bounds", fontsize=fs)
-    ax = axes[nq, 1]
-    ax.plot(t, tr["alpha"], color=ROLE["alpha"], lw=1.1, label="α")
-    ax.plot(t, tr["beta"], "--", color=ROLE["beta"], lw=1.1, label="β")
+    ax = weights
+    alpha, beta = np.asarray(tr["alpha"], dtype=float), np.asarray(tr["beta"], dtype=float)
+    ax.plot(t, alpha, LINESTYLE["alpha"], color=ROLE["alpha"], lw=1.1, label="α")
+    ax.plot(t, beta, LINESTYLE["beta"], color=ROLE["beta"], lw=1.1, label="β")
     _shade(ax, dist)
     ax.set_ylim(-0.05, 1.05)
     ax.set_ylabel("weight [-]")
+    span = weights_span(t, alpha, beta)
+    if span is None:  # the whole run, as the other panels
+        zoom = "\nα = β = 0 throughout: no cycle's LQ plan broke a limit" if ctrl in ("lm", "lmt") else ""
+        xlabel = "time [s]"
+    else:
+        ax.set_xlim(*span)
+        zoom = f"\nzoomed to {span[0]:.2f}–{span[1]:.2f} s (α or β ≠ 0, with a margin)"
+        xlabel = "time [s] (zoomed to the constrained cycles)"
     ax.set_title(
         {
             "lm": "LM: α = weight of the ML solution (eq. 10)",
             "lmt": "LMT: α = weight of the tail, β = weight of ML (eq. 15)",
-        }.get(ctrl, f"{ctrl.upper()}: no interpolation (α = β = 0)"),
+        }.get(ctrl, f"{ctrl.upper()}: no interpolation (α = β = 0)")
+        + zoom,
         fontsize=fs,
     )
     for a in axes.flat:
         a.grid(alpha=0.3)
-    for a in axes[nq]:
-        a.set_xlabel("time [s]")
+    axes[nq, 0].set_xlabel("time [s]")
+    weights.set_xlabel(xlabel)
     keep = {}  # one legend for the figure, below it: none covers a curve
     for a in (axes[0, 0], axes[0, 1], axes[nq, 1]):
         for h, lab in zip(*a.get_legend_handles_labels()):
@@ -195,10 +247,16 @@ def plot_sweep(sweep: dict, path: str | Path | None = None, stability: dict | No
                 sel = verdict == kind
                 ax.plot(a[sel], e[sel], marker, color=color, ms=6, mfc="none")
             ax.axvline(lim, color=color, ls=":", lw=1.2)
-        ax.axvline(sweep["scenario_amplitude"], color=ROLE["bound"], ls="--", lw=0.9, label="scenario amplitude")
-        for key, ls in (("diverge_bound", "--"), ("abort_bound", "-.")):
+        ax.axvline(
+            sweep["scenario_amplitude"],
+            color=ROLE["scenario"],
+            ls=LINESTYLE["scenario"],
+            lw=0.9,
+            label="scenario amplitude",
+        )
+        for key in ("diverge_bound", "abort_bound"):
             if stability and key in stability:
-                ax.axhline(stability[key], color=ROLE["bound"], ls=ls, lw=0.8)
+                ax.axhline(stability[key], color=ROLE["bound"], ls=LINESTYLE[key], lw=0.8)
                 ax.text(ax.get_xlim()[0], stability[key], f" {key.split('_')[0]} bound", va="bottom", fontsize=7)
         ax.set_yscale("log")
         ax.set_xlabel("amplitude a [rad/s per period on every joint velocity]")
@@ -332,7 +390,7 @@ def plot_margin_map(m: dict, path: str | Path | None = None) -> Figure:
             less = bottom.fill_between(t, d, 0, where=d < 0, color=ROLE["less"], alpha=0.45, interpolate=True, lw=0)
             handles.setdefault("LMT rejects more than LM", more)
             handles.setdefault("LMT rejects less than LM", less)
-            bottom.axhline(0, color="k", lw=0.5)
+            bottom.axhline(0, color=ROLE["bound"], ls=LINESTYLE["zero"], lw=0.5)
         bottom.set_ylabel("LMT − LM margin\n[same units]", fontsize=8)
         bottom.set_xlabel("disturbance onset t_on [s]")
     fig.legend(handles.values(), handles.keys(), loc="outside lower center", ncols=len(handles), fontsize=8)

@@ -164,6 +164,43 @@ class Trace:
 
 @dataclass
 class Summary:
+    """A run's measures and verdict (`RunResult.summary`; a run record's ``summary``).
+
+    Parameters
+    ----------
+    J : float
+        The measured cost, `measured_cost` of the applied (clipped) torques.
+    stable : bool
+        ``verdict == "stable"``.
+    max_abs_u : list of float
+        Per joint, the largest applied torque's magnitude [N m, or N for a
+        prismatic joint]: after clipping, so at most ``u_max``.
+    saturated_steps : int
+        Periods in which the actuator clipped the command: some joint's
+        command before clipping, ``U_N + du``, exceeded its limit ``u_max``
+        (by more than ``robotmpc.sim.simulation.SATURATION_TOL``, 1e-9 N m,
+        the rounding of a command computed to sit on it). A command at its
+        limit exactly is not clipped and not counted: a controller whose
+        plan meets the limits (LM, LMT, the MPC) can hold a joint at its
+        limit for many periods with 0 here and ``max_abs_u`` at the limit.
+        It counts clipping only, not the cycles whose constraints were active.
+    infeasible_steps : int
+        Periods whose controller answered ``INFEASIBLE_RECOVERED`` (no
+        (alpha, beta) met the horizon constraints; its policy chose the command).
+    max_tracking_error, final_tracking_error : float
+        The largest and the last `tracking_error` of the run [rad].
+    diverged_at : float or None
+        When the loop stopped the run early [s] (None: it was not stopped).
+    steps : int
+        Periods run.
+    verdict : str
+        How the run ended, one of `VERDICTS`.
+    stop_reason : str or None
+        Why the loop stopped the run early (None: it ran to its end).
+    measurement_faults : int
+        Measurements the supervisor rejected.
+    """
+
     J: float
     stable: bool
     max_abs_u: list
