@@ -113,7 +113,8 @@ def test_mass_scales_scale_mass_and_inertia_of_each_link():
         ({"noise_seed": 1.5}, "plant.noise_seed"),
         ({"delay_periods": -1}, "plant.delay_periods"),
         ({"delay_periods": True}, "plant.delay_periods"),
-        ({"viscous": (0.5, 0.5)}, 'need engine = "mujoco"'),
+        ({"friction": "file"}, "plant.friction must be one of"),
+        ({"friction": "urdf", "viscous": (0.5, 0.5)}, 'plant.friction = "urdf" takes'),
         ({"payload_offset": "far"}, "plant.payload_offset"),
     ],
 )
@@ -164,7 +165,7 @@ def test_a_plant_section_is_read_key_by_key(tmp_path):
         ("payload = 1.0", "unknown key 'payload' in \\[plant\\]"),
         ('payload_kg = "1"', "\\[plant\\] payload_kg must be float"),
         ("delay_periods = 0.5", "\\[plant\\] delay_periods must be int"),
-        ("viscous = [0.5, 0.5]", "\\[plant\\] plant.viscous and plant.coulomb need engine"),
+        ("coulomb = [0.5, -0.5]", "\\[plant\\] plant.coulomb entries"),
         ('engine = "mujoco"\nnoise_std = [0.1, 0.1]', "\\[plant\\] plant.noise_std must be a list of 4"),
         ("m2_scale = -0.2", "\\[plant\\] plant.m2_scale"),
     ],

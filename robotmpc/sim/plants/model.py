@@ -9,6 +9,13 @@ for a `Robot` the payload is lumped into the tip link's body
 (`lumped_tip_payload`, a new `Robot`) and that robot is built on first use
 like any other (`Arm`; a Panda takes ~15 s once). A `Robot`'s plant takes no
 mass scales (`plant_robot`).
+
+Joint friction (``viscous``, ``coulomb``, or ``friction = "urdf"``) is not in
+the generated map: with any, the period is RK4 in Python over the compiled
+dynamics plus the friction (`robotmpc.sim.plants.friction.FrictionRK4`:
+``-B dq`` in every stage, Coulomb friction as a rate constraint), with the
+substeps viscous damping needs to stay stable (`stable_substeps`: 75 for the
+xArm7's own damping), the same as the MuJoCo plant's.
 """
 
 from __future__ import annotations
@@ -20,6 +27,7 @@ from ...build.manifest import GeneratedCodeError
 from ...model.params import ArmParams
 from ...model.robot import Robot
 from .base import Plant, PlantSpec, lumped_payload, lumped_tip_payload, plant_params, plant_robot
+from .friction import FrictionRK4, friction_time_constant, plant_body, plant_friction, stable_substeps
 
 
 class ModelPlant(Plant):
@@ -28,7 +36,8 @@ class ModelPlant(Plant):
     Parameters
     ----------
     spec : PlantSpec
-        ``engine = "model"``; friction is refused by `PlantSpec`.
+        ``engine = "model"``: payload, mass scales (paper arm), joint
+        friction, noise and delay.
     params : ArmParams or Robot
         The controller's (nominal) arm.
     arm : Arm, optional
@@ -36,16 +45,23 @@ class ModelPlant(Plant):
     directory : path, optional
         Generated-code directory for a mismatched plant's arm.
 
+    Attributes
+    ----------
+    substeps : int
+        RK4 steps per period: ``plant_substeps``, or more with viscous
+        friction (`stable_substeps`).
+
     Raises
     ------
     ValueError
         For a `Robot`: mass scales, or per-joint fields that do not fit its
-        joints.
+        joints; ``friction = "urdf"`` for `ArmParams`.
     """
 
     def __init__(self, spec: PlantSpec, params, arm: Arm | None = None, directory=None):
         if isinstance(params, Robot):
             spec.per_joint(params.nq, f"robot {params.name!r}")  # before any build
+        friction = plant_friction(spec, params)
         self.params = self.params_for(spec, params)
         if arm is not None and arm.params == self.params:
             self.arm = arm
@@ -60,9 +76,14 @@ class ModelPlant(Plant):
                     f'params), directory) -- or set engine = "mujoco", which needs no build. ({exc})'
                 ) from None
         if isinstance(self.params, Robot):
-            super().__init__(spec, self.arm.dt, n=self.params.nq, what=f"robot {self.params.name!r}")
+            super().__init__(spec, self.arm.dt, n=self.params.nq, what=f"robot {self.params.name!r}", friction=friction)
         else:
-            super().__init__(spec, self.arm.dt)
+            super().__init__(spec, self.arm.dt, friction=friction)
+        self.substeps = self.params.plant_substeps
+        self._friction = None
+        if self.viscous.any() or self.coulomb.any():
+            self.substeps = stable_substeps(plant_body(spec, params), self.viscous, self.substeps, self.arm.dt)
+            self._friction = FrictionRK4(self.arm, self.viscous, self.coulomb, self.substeps)
 
     @staticmethod
     def params_for(spec: PlantSpec, params) -> ArmParams | Robot:
@@ -84,13 +105,24 @@ class ModelPlant(Plant):
         return lumped_payload(plant_params(spec, params), spec.payload_kg, spec.payload_offset)
 
     def _advance(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        return self.arm.plant_step(x, u)
+        if self._friction is None:
+            return self.arm.plant_step(x, u)
+        return self._friction.step(x, u)
 
     def to_dict(self) -> dict:
         p = self.params
-        return {
+        out = {
             "engine": "model",
             "spec": self.spec.to_dict(),
             "arm": p.to_dict(),
-            "integrator": f"RK4, {p.plant_substeps} substeps per period",
+            "integrator": f"RK4, {self.substeps} substeps per period",
         }
+        if self._friction is not None:  # frictionless records stay as they were
+            out["friction"] = {
+                "source": self.spec.friction,
+                "viscous": self.viscous.tolist(),
+                "coulomb": self.coulomb.tolist(),
+                "model": "-B dq in every RK4 stage; Coulomb as a hard rate constraint (robotmpc.sim.plants.friction)",
+                "time_constant": friction_time_constant(self._friction.h),
+            }
+        return out

@@ -20,8 +20,9 @@ may sit beyond the tip so far that the combined centre of mass lies past
 l2. Torques act through ``<motor>`` actuators with
 gear 1 and no control range: the closed loop clips and counts, the plant
 applies what it is given. Viscous friction is the joints' ``damping``
-(torque ``-b dq``, in MuJoCo's passive force, explicit under RK4), Coulomb
-friction their ``frictionloss``. No contacts (``<flag contact="disable"/>``
+(torque ``-b dq``, in MuJoCo's passive force, explicit under RK4: with it the
+plant takes the substeps that keep RK4 stable, `stable_substeps` of
+`robotmpc.sim.plants.friction`), Coulomb friction their ``frictionloss``. No contacts (``<flag contact="disable"/>``
 and the visual geoms have contype = conaffinity = 0).
 
 MuJoCo's frictionloss is a *soft* constraint, not ideal Coulomb friction
@@ -83,7 +84,7 @@ substeps  max error  median error  cost per period
 100       8.0e-12    9.1e-15        758 - 1049 us
 ========  =========  ============  ===============
 
-Measured with ``python -m robotmpc.sim.plants.mujoco`` (`_measure`). The error
+Measured with ``python -m robotmpc.sim.plants.measure paper`` (`robotmpc.sim.plants.measure`). The error
 falls as substeps^-4 (classical RK4) down to the reference's own ~1e-12; the
 cost is 5 - 10 us per RK4 step (four ``mj_forward`` passes; disabling unused
 pipeline stages changed nothing measurable), against 3 - 10 us for a whole
@@ -113,6 +114,7 @@ import logging
 import numpy as np
 
 from .base import Plant, PlantSpec, plant_params
+from .friction import FRICTION_IMPEDANCE, FRICTION_TIME, plant_body, plant_friction, stable_substeps
 
 try:
     import mujoco
@@ -131,8 +133,9 @@ _TINY_INERTIA = 1e-12
 # The frictionloss constraint's softness (see module docstring): a time
 # constant of 2 ms (>= 2 timesteps from 10 substeps up; below, MuJoCo raises it
 # to 2 timesteps) and impedance 0.99, for MuJoCo's default 0.02 s and 0.9-0.95.
-FRICTION_SOLREF = (0.002, 1.0)
-FRICTION_SOLIMP = (0.99, 0.99, 0.001, 0.5, 2.0)
+# The model engine's Coulomb friction uses the same time constant (friction.py).
+FRICTION_SOLREF = (FRICTION_TIME, 1.0)
+FRICTION_SOLIMP = (FRICTION_IMPEDANCE, FRICTION_IMPEDANCE, 0.001, 0.5, 2.0)
 # MuJoCo's warnings that mean the simulation blew up: it then resets the state
 # (qpos = 0, qvel = 0) and goes on, so a step past one returns a state that is
 # not the plant's: `MujocoPlant` raises instead.
@@ -320,6 +323,9 @@ class MujocoEngine(Plant):
             "mujoco": mujoco.__version__,
             "integrator": f"MuJoCo {INTEGRATOR}, {self.substeps} steps of {self.timestep:g} s per period",
             "friction": {
+                "source": self.spec.friction,
+                "viscous": self.viscous.tolist(),
+                "coulomb": self.coulomb.tolist(),
                 "model": "MuJoCo frictionloss (soft constraint)",
                 "solreffriction": m.dof_solref[0].tolist(),
                 "solimpfriction": m.dof_solimp[0].tolist(),
@@ -335,11 +341,13 @@ class MujocoPlant(MujocoEngine):
     Parameters
     ----------
     spec : PlantSpec
-        Payload, friction, mass scales, noise and delay of the plant.
+        Payload, friction, mass scales, noise and delay of the plant
+        (``friction = "urdf"`` is refused: `ArmParams` has no URDF).
     params : ArmParams
         The controller's (nominal) arm; its ``dt`` is the period T.
     substeps : int, optional
-        MuJoCo RK4 steps per period (default `DEFAULT_SUBSTEPS`).
+        MuJoCo RK4 steps per period (default `DEFAULT_SUBSTEPS`, or more
+        with viscous friction: `stable_substeps`).
     """
 
     def __init__(self, spec: PlantSpec, params, substeps: int | None = None):
@@ -348,7 +356,9 @@ class MujocoPlant(MujocoEngine):
                 f'plant.engine is {spec.engine!r}: MujocoPlant simulates engine = "mujoco" '
                 "(use robotmpc.sim.plants.make_plant)"
             )
-        substeps = DEFAULT_SUBSTEPS if substeps is None else substeps
+        friction = plant_friction(spec, params)
+        if substeps is None:
+            substeps = stable_substeps(plant_body(spec, params), friction[0], DEFAULT_SUBSTEPS, params.dt)
         if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
             raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
         self.nominal_params = params
@@ -366,54 +376,7 @@ class MujocoPlant(MujocoEngine):
             ) from None
         self.data = mujoco.MjData(self.model)
         self._constrained = any(spec.coulomb)  # see MujocoEngine._load
-        super().__init__(spec, params.dt)
+        super().__init__(spec, params.dt, friction=friction)
 
     def to_dict(self) -> dict:
         return {"engine": "mujoco", "spec": self.spec.to_dict(), "arm": self.params.to_dict(), **self._engine_record()}
-
-
-def _measure(counts=(8, 10, 12, 16, 32, 100), n: int = 1000, seed: int = 20260517) -> None:
-    """Print the accuracy/cost table of the module docstring."""
-    import time
-
-    from scipy.integrate import solve_ivp
-
-    from ...model.params import ArmParams
-    from ...model.symbolic import build_functions
-
-    params = ArmParams()
-    fd = build_functions(params, prefix="ref")["forward_dynamics"]
-    rng = np.random.default_rng(seed)
-    xs = np.empty((n, 4))
-    xs[:, [0, 2]] = rng.uniform(-np.pi, np.pi, size=(n, 2))
-    xs[:, [1, 3]] = rng.uniform(-3.0, 3.0, size=(n, 2))
-    us = rng.uniform([-90, -15], [90, 15], size=(n, 2))
-    refs = np.array(
-        [
-            solve_ivp(
-                lambda t, s, u=u: np.asarray(fd(s, u)).ravel(),
-                (0.0, params.dt),
-                x,
-                method="DOP853",
-                rtol=1e-12,
-                atol=1e-12,
-            ).y[:, -1]
-            for x, u in zip(xs, us)
-        ]
-    )
-    print(f"mujoco {mujoco.__version__}; {n} points; one period T = {params.dt} s")
-    print("substeps  max error   median error  us/period")
-    for k in counts:
-        plant = MujocoPlant(PlantSpec(engine="mujoco"), params, substeps=k)
-        errs = np.array([np.max(np.abs(plant.step(x, u) - r)) for x, u, r in zip(xs, us, refs)])
-        times = []
-        for _ in range(5):
-            t0 = time.perf_counter()
-            for x, u in zip(xs, us):
-                plant.step(x, u)
-            times.append((time.perf_counter() - t0) / n)
-        print(f"{k:8d}  {errs.max():10.2e}  {np.median(errs):12.2e}  {np.median(times) * 1e6:9.1f}")
-
-
-if __name__ == "__main__":
-    _measure()

@@ -19,26 +19,30 @@ compiling, the XML is edited with lxml:
   joint whose ``<origin>`` includes its locked motion (``T_origin *
   motion(axis, q_locked)``, written back as xyz/rpy; the rpy round trip is
   checked to 1e-12), its axis, limits, dynamics and mimic removed;
-* a principal inertia below `_TINY_INERTIA` (1e-12 kg m^2; the paper URDF's
-  rods have none along themselves) is raised to it, along that principal
-  axis only: MuJoCo wants positive principal inertias. About a rod's own
-  axis this changes nothing the planar arm feels; in general the relative
-  change of an acceleration is at most ~1e-12 kg m^2 over the smallest
-  inertia a joint sees. A massless ``<inertial>`` is dropped (a massless
-  frame).
+* every link welded to another (by a fixed joint, or a locked one) has its
+  inertial merged into the link it moves with, and links welded to the root
+  lose theirs: MuJoCo then gets one rigid body per chain joint, the one
+  robotmpc's model and pinocchio compute, and never sees a frame link's
+  point mass or a non-physical inertia off the chain (Talos's left arm,
+  SO-101 and Tiago's arm were refused before). Only a merged body MuJoCo
+  would still refuse has a principal inertia lifted, by at most
+  `_TINY_INERTIA` (1e-12 kg m^2; the paper URDF's rods have none along
+  themselves): `robotmpc.sim.plants.urdf_prep` says how and how much.
 
 Then, on MuJoCo's spec: gravity ``Robot.gravity``, RK4 with timestep
 ``dt / substeps``, contacts disabled; joints unlimited (no limit constraint,
 no actuator force limit: the closed loop clips and counts), no armature,
 stiffness or spring; ``damping`` = ``viscous`` and ``frictionloss`` =
-``coulomb`` of the `PlantSpec` (the URDF's own ``<dynamics>`` values are
-*not* used: the nominal plant is the controller's friction-free model; a
-scenario that wants them writes them, ``Robot.joints[i].damping`` and
-``.friction``), with the soft-constraint settings of
-`robotmpc.sim.plants.mujoco` (see its docstring: ``FRICTION_SOLREF``,
-``FRICTION_SOLIMP``); one ``<motor>`` per chain joint, gear 1, no control
-range. MuJoCo fuses bodies welded together (its URDF default, fusestatic),
-which leaves the dynamics unchanged.
+``coulomb`` of the `PlantSpec`, or with ``friction = "urdf"`` the file's own
+``<dynamics damping friction>`` per chain joint (by default they are *not*
+used: the nominal plant is the controller's friction-free model), with the
+soft-constraint settings of `robotmpc.sim.plants.mujoco` (see its docstring:
+``FRICTION_SOLREF``, ``FRICTION_SOLIMP``); one ``<motor>`` per chain joint,
+gear 1, no control range. MuJoCo fuses bodies welded together (its URDF
+default, fusestatic), which leaves the dynamics unchanged. With viscous
+friction the period takes the substeps RK4 needs to stay stable
+(`robotmpc.sim.plants.friction.stable_substeps`: the xArm7's own damping
+blew up in the first period at 16; it takes 75).
 
 The compiled model must have exactly the chain's joints, in the order of
 ``Robot.joint_names`` and of their kinds (hinge for revolute, slide for
@@ -67,8 +71,8 @@ the compiled ``Arm.forward_dynamics``) at 200 seeded points inside the joint
 limits (rates up to min(velocity limit, 3) rad/s, torques up to half the
 effort limits): max and median over the points of the max-norm state error;
 and the median wall time of one `MujocoURDFPlant.step` (MuJoCo 4.1.0, CPython
-3.11, two shared cores; ``_measure(robotmpc.robots.load(name),
-robotmpc.robots.path(name))``):
+3.11, two shared cores; ``robotmpc.sim.plants.measure.measure_urdf(
+robotmpc.robots.load(name), robotmpc.robots.path(name))``):
 
 ======  ========  =========  ============  ===============
 robot   substeps  max error  median error  cost per period
@@ -108,6 +112,7 @@ import numpy as np
 
 from ...model.robot import PRISMATIC, REVOLUTE, Robot
 from .base import PlantSpec, plant_robot
+from .friction import plant_body, plant_friction, stable_substeps
 from .mujoco import (
     FRICTION_SOLIMP,
     FRICTION_SOLREF,
@@ -123,19 +128,22 @@ from .urdf_prep import urdf_xml
 PAYLOAD_BODY = "robotmpc_payload"
 
 
-def urdf_mjcf_spec(spec: PlantSpec, robot: Robot, urdf, timestep: float):
+def urdf_mjcf_spec(spec: PlantSpec, robot: Robot, urdf, timestep: float, friction=None):
     """MuJoCo's spec (`mujoco.MjSpec`) of the plant ``spec`` makes of ``robot``.
 
     Parameters
     ----------
     spec : PlantSpec
-        ``viscous``/``coulomb`` per joint, ``payload_kg`` at ``payload_offset``.
+        ``payload_kg`` at ``payload_offset``; the joint friction.
     robot : Robot
         The controller's (nominal) arm.
     urdf : path
         The URDF ``robot`` was read from.
     timestep : float
         MuJoCo's integration step [s].
+    friction : (ndarray (n,), ndarray (n,)), optional
+        Viscous [N m s/rad] and Coulomb [N m] friction per chain joint;
+        default `plant_friction` of ``spec`` (its fields, or the URDF's).
 
     Returns
     -------
@@ -149,7 +157,7 @@ def urdf_mjcf_spec(spec: PlantSpec, robot: Robot, urdf, timestep: float):
         or ``spec`` does not fit the robot.
     """
     robot = plant_robot(spec, robot)
-    viscous, coulomb, _ = spec.per_joint(robot.nq, f"robot {robot.name!r}")
+    viscous, coulomb = plant_friction(spec, robot) if friction is None else friction
     if not (timestep > 0.0 and np.isfinite(timestep)):
         raise ValueError(f"timestep must be positive and finite, got {timestep!r}")
     xml = urdf_xml(robot, urdf)
@@ -245,7 +253,8 @@ class MujocoURDFPlant(MujocoEngine):
     urdf : path
         The URDF ``robot`` was read from (checked by SHA-256).
     substeps : int, optional
-        MuJoCo RK4 steps per period (default ``robot.plant_substeps``).
+        MuJoCo RK4 steps per period (default ``robot.plant_substeps``, or
+        more with viscous friction: `stable_substeps`).
 
     Raises
     ------
@@ -268,14 +277,16 @@ class MujocoURDFPlant(MujocoEngine):
             )
         if not isinstance(robot, Robot):
             raise TypeError(f"robot must be a Robot, got {type(robot).__name__}")
-        substeps = robot.plant_substeps if substeps is None else substeps
+        friction = plant_friction(spec, plant_robot(spec, robot))
+        if substeps is None:
+            substeps = stable_substeps(plant_body(spec, robot), friction[0], robot.plant_substeps, robot.dt)
         if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
             raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
         self.robot = robot
         self.urdf = Path(urdf)
         self.substeps = substeps
         self.timestep = robot.dt / substeps
-        self.mjspec = urdf_mjcf_spec(spec, robot, self.urdf, self.timestep)
+        self.mjspec = urdf_mjcf_spec(spec, robot, self.urdf, self.timestep, friction)
         try:
             self.model = self.mjspec.compile()
         except ValueError as exc:
@@ -284,8 +295,8 @@ class MujocoURDFPlant(MujocoEngine):
             ) from None
         check_model(self.model, robot, self.urdf)
         self.data = mujoco.MjData(self.model)
-        self._constrained = any(spec.coulomb)
-        super().__init__(spec, robot.dt, n=robot.nq, what=f"robot {robot.name!r}")
+        self._constrained = bool(friction[1].any())
+        super().__init__(spec, robot.dt, n=robot.nq, what=f"robot {robot.name!r}", friction=friction)
 
     def to_dict(self) -> dict:
         return {
@@ -297,49 +308,3 @@ class MujocoURDFPlant(MujocoEngine):
             "urdf_sha256": self.robot.source_sha256,
             **self._engine_record(),
         }
-
-
-def _measure(arm, urdf, counts=(8, 12, 16, 32), n: int = 200, seed: int = 20260521) -> list[tuple]:
-    """The accuracy/cost rows of the module docstring for one compiled `Arm` of a `Robot`.
-
-    Measured as ``_measure(robotmpc.robots.load(name), robotmpc.robots.path(name))``.
-    Returns (substeps, max error, median error, us per period) per count.
-    """
-    import time
-
-    from scipy.integrate import solve_ivp
-
-    robot = arm.robot
-    rng = np.random.default_rng(seed)
-    lower, upper = robot.position_limits
-    lower = np.where(np.isfinite(lower), lower, -np.pi)
-    upper = np.where(np.isfinite(upper), upper, np.pi)
-    xs = np.empty((n, robot.nx))
-    xs[:, 0::2] = rng.uniform(lower, upper, size=(n, robot.nq))
-    xs[:, 1::2] = rng.uniform(-1.0, 1.0, size=(n, robot.nq)) * np.minimum(robot.velocity_limits, 3.0)
-    us = rng.uniform(-0.5, 0.5, size=(n, robot.nq)) * robot.effort_limits
-    refs = [
-        solve_ivp(
-            lambda t, s, u=u: arm.forward_dynamics(s, u), (0.0, robot.dt), x, method="DOP853", rtol=1e-12, atol=1e-12
-        ).y[:, -1]
-        for x, u in zip(xs, us)
-    ]
-    rows = []
-    for k in counts:
-        plant = MujocoURDFPlant(PlantSpec(engine="mujoco"), robot, urdf, substeps=k)
-        errs = np.array([np.max(np.abs(plant.step(x, u) - r)) for x, u, r in zip(xs, us, refs)])
-        times = []
-        for _ in range(5):
-            t0 = time.perf_counter()
-            for x, u in zip(xs, us):
-                plant.step(x, u)
-            times.append((time.perf_counter() - t0) / n)
-        rows.append((k, float(errs.max()), float(np.median(errs)), float(np.median(times) * 1e6)))
-        print(f"{robot.name:6s} {k:4d}  {errs.max():10.2e}  {np.median(errs):12.2e}  {np.median(times) * 1e6:9.1f}")
-    model = [np.max(np.abs(arm.step(x, u) - r)) for x, u, r in zip(xs, us, refs)]
-    plant_map = [np.max(np.abs(arm.plant_step(x, u) - r)) for x, u, r in zip(xs, us, refs)]
-    print(
-        f"{robot.name:6s} Arm.step ({robot.substeps} substeps) max {max(model):.2e}; "
-        f"Arm.plant_step ({robot.plant_substeps}) max {max(plant_map):.2e}"
-    )
-    return rows
