@@ -64,9 +64,10 @@ study: install codegen
 pin: install codegen
 	$(PY) tests/pinned/regenerate.py
 
-# Curated mutation testing (tests/mutants/): takes minutes, not part of `make test`.
+# Curated mutation testing (tests/mutants/): each mutant on the tests aimed at it, then the whole
+# suite if it survives them; takes about an hour on two cores, not part of `make test`.
 mutate: install codegen
-	$(PY) tests/mutants/run.py --out results/mutation.json
+	$(PY) tests/mutants/run.py --aimed --out results/mutation.json
 
 clean:
 	rm -rf generated/*.c generated/*.h generated/*.so generated/qp_*_osqp generated/manifest.json results build *.egg-info

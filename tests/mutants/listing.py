@@ -17,7 +17,7 @@ from pathlib import Path
 REPO_ROOT = Path(__file__).resolve().parents[2]
 MUTANTS_FILE = Path(__file__).resolve().with_name("mutants.toml")
 REQUIRED_KEYS = ("name", "file", "find", "replace", "why")
-OPTIONAL_KEYS = ("count",)
+OPTIONAL_KEYS = ("count", "tests")
 NAME_PATTERN = re.compile(r"[a-z0-9]+(?:-[a-z0-9]+)*")
 STALE_HINT = "stale mutant: code moved? update tests/mutants/mutants.toml"
 
@@ -29,7 +29,8 @@ class RunnerError(RuntimeError):
 @dataclass(frozen=True)
 class Mutant:
     """One curated mutant: replace ``find`` (occurring ``count`` times) by
-    ``replace`` in ``file``."""
+    ``replace`` in ``file``. ``tests``: the test files aimed at it, run first
+    in ``--aimed`` mode (`mutants.aim.aimed_tests`; empty: found by import)."""
 
     name: str
     file: str
@@ -37,6 +38,7 @@ class Mutant:
     replace: str
     why: str
     count: int = 1
+    tests: tuple[str, ...] = ()
 
     def apply(self, root: Path) -> None:
         """Patch the copy of the repository at ``root``.
@@ -81,9 +83,27 @@ def _check_entry(index: int, entry, root: Path) -> tuple[Mutant | None, list[str
     count = entry.get("count", 1)
     if isinstance(count, bool) or not isinstance(count, int) or count < 1:
         problems.append(f"{label}: `count` must be an integer >= 1, not {count!r}")
+    tests = entry.get("tests", [])
+    if not isinstance(tests, list) or not all(isinstance(t, str) for t in tests):
+        problems.append(f"{label}: `tests` must be a list of test file paths")
+    else:
+        for test in tests:
+            where = Path(test)
+            if where.is_absolute() or ".." in where.parts or not where.name.startswith("test_"):
+                problems.append(f"{label}: `tests` entry {test!r} must be a tests/test_*.py path in the repository")
+            elif not (root / where).is_file():
+                problems.append(f"{label}: `tests` entry {test} does not exist")
     if problems:
         return None, problems
-    mutant = Mutant(entry["name"], entry["file"], entry["find"], entry["replace"], entry["why"], count)
+    mutant = Mutant(
+        entry["name"],
+        entry["file"],
+        entry["find"],
+        entry["replace"],
+        entry["why"],
+        count,
+        tuple(entry.get("tests", [])),
+    )
     if not NAME_PATTERN.fullmatch(mutant.name):
         problems.append(f"{label}: name is not kebab-case (a-z, 0-9, single dashes)")
     if mutant.replace == mutant.find:
@@ -118,7 +138,7 @@ def check_mutants(path: Path = MUTANTS_FILE, root: Path = REPO_ROOT) -> tuple[li
         One line per problem (empty if the whole list is valid): a missing,
         unknown or mistyped key, a duplicate or non-kebab-case name, a missing
         file, a ``find`` not occurring exactly ``count`` times, ``replace``
-        equal to ``find``.
+        equal to ``find``, a ``tests`` entry that is not an existing test file.
     """
     try:
         data = tomllib.loads(Path(path).read_text(encoding="utf-8"))

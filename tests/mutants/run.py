@@ -10,11 +10,12 @@ Usage
 -----
 ::
 
-    python tests/mutants/run.py [--out PATH] [--jobs N] [--only NAME ...]
+    python tests/mutants/run.py [--out PATH] [--jobs N] [--only NAME ...] [--aimed]
                                 [--timeout SECONDS] [--pytest-args ARGS] [--list]
 
-``make mutate`` runs it with the project's virtual environment. It takes
-minutes and is not part of ``make test``.
+``make mutate`` runs it with the project's virtual environment, in
+``--aimed`` mode. It takes about an hour on two shared cores and is not part
+of ``make test``.
 
 Options
 -------
@@ -27,8 +28,17 @@ Options
     Run only this mutant; repeatable. The whole list is still validated.
 --list
     Print every mutant's name and why, then exit.
+--aimed
+    Run each mutant first on the test files aimed at it (its ``tests`` key,
+    or the test files that import its module: `mutants.aim.aimed_tests`),
+    and on the whole suite only if it survives them. A kill by the subset is
+    a kill (a test failed); a survivor's verdict is the whole suite's. Each
+    record says which ``stage`` decided it.
 --timeout SECONDS
-    Wall-clock limit of one suite run (default 900). A mutant whose suite
+    Wall-clock limit of one suite run. By default the baseline may take up
+    to an hour (`mutants.aim.BASELINE_TIMEOUT`) and each mutant's run
+    ``max(120 s, 3 x the baseline's time)`` (`mutants.aim.mutant_timeout`),
+    so the limit follows the machine's measured speed. A mutant whose suite
     times out counts as killed and is recorded with ``"timeout": true``.
 --pytest-args ARGS
     Extra arguments for pytest, one shell-quoted string (e.g. ``"-x"``).
@@ -52,11 +62,15 @@ Exit status
 Output
 ------
 JSON (indent 1) with schema ``robotmpc.mutation/1``: ``schema``, ``killed``,
-``total``, ``survivors`` (names), ``baseline_seconds``, ``git_commit`` (or
-null), ``git_dirty`` (whether the working tree, untracked files included,
-differed from that commit, or null) and ``mutants``, a list (in file order) of objects with ``name``,
-``file``, ``why``, ``killed``, ``failing_tests`` (sorted pytest node ids),
-``returncode`` (null after a timeout), ``seconds`` and ``timeout``.
+``total``, ``survivors`` (names), ``baseline_seconds``, ``timeout_seconds``
+(one mutant run's limit), ``mode`` (``"suite"`` or ``"aimed"``),
+``git_commit`` (or null), ``git_dirty`` (whether the working tree, untracked
+files included, differed from that commit, or null) and ``mutants``, a list
+(in file order) of objects with ``name``, ``file``, ``why``, ``killed``,
+``failing_tests`` (sorted pytest node ids), ``returncode`` (null after a
+timeout), ``seconds`` (of every run of it), ``timeout`` and ``stage``
+(``"aimed"``: killed by its aimed tests; ``"suite"``: decided by the whole
+suite).
 
 Notes
 -----
@@ -89,6 +103,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests/, for the `mutants` package
 
+from mutants.aim import BASELINE_TIMEOUT, aimed_tests, mutant_timeout  # noqa: E402
 from mutants.listing import MUTANTS_FILE, REPO_ROOT, STALE_HINT, Mutant, RunnerError, check_mutants  # noqa: E402
 from mutants.suite import CHILDREN, SuiteRun, run_suite  # noqa: E402
 
@@ -105,7 +120,7 @@ def _git(*args: str) -> str | None:
     return proc.stdout if proc.returncode == 0 else None
 
 
-def _record(mutant: Mutant, run: SuiteRun) -> dict:
+def _record(mutant: Mutant, run: SuiteRun, stage: str = "suite", seconds: float | None = None) -> dict:
     return {
         "name": mutant.name,
         "file": mutant.file,
@@ -113,13 +128,29 @@ def _record(mutant: Mutant, run: SuiteRun) -> dict:
         "killed": not run.passed,
         "failing_tests": list(run.failing_tests),
         "returncode": run.returncode,
-        "seconds": round(run.seconds, 2),
+        "seconds": round(run.seconds if seconds is None else seconds, 2),
         "timeout": run.timeout,
+        "stage": stage,
     }
 
 
+def _run_mutant(snapshot: Path, mutant: Mutant, timeout: float, pytest_args: list[str], aimed: bool) -> dict:
+    """One mutant's record: its aimed tests first when ``aimed`` (and it has
+    any), then the whole suite unless they killed it."""
+    spent = 0.0
+    if aimed:
+        files = aimed_tests(mutant, snapshot)
+        if files:
+            first = run_suite(snapshot, mutant, timeout, [*pytest_args, *files])
+            if not first.passed:
+                return _record(mutant, first, "aimed")
+            spent = first.seconds
+    run = run_suite(snapshot, mutant, timeout, pytest_args)
+    return _record(mutant, run, "suite", spent + run.seconds)
+
+
 def _describe(record: dict) -> str:
-    verdict = "KILLED  " if record["killed"] else "SURVIVED"
+    verdict = ("KILLED  " if record["killed"] else "SURVIVED") + (" (aimed)" if record.get("stage") == "aimed" else "")
     if record["timeout"]:
         detail = f"timeout after {record['seconds']:.0f} s"
     else:
@@ -156,19 +187,28 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--jobs", type=_positive_int, default=2, help="mutants run in parallel (default 2)")
     p.add_argument("--only", action="append", metavar="NAME", help="run only this mutant (repeatable)")
     p.add_argument("--list", action="store_true", help="print the mutants' names and why, then exit")
-    p.add_argument("--timeout", type=_positive_float, default=900.0, help="seconds per suite run (default 900)")
+    p.add_argument(
+        "--timeout", type=_positive_float, default=None, help="seconds per suite run (default: 3 x the baseline's)"
+    )
+    p.add_argument("--aimed", action="store_true", help="run each mutant's aimed tests first, the suite if it survives")
     p.add_argument("--pytest-args", default="", help="extra pytest arguments, one shell-quoted string")
     return p
 
 
 def _run_all(
-    snapshot: Path, mutants: list[Mutant], jobs: int, timeout: float, pytest_args: list[str]
-) -> int | tuple[SuiteRun, dict[str, dict]]:
+    snapshot: Path,
+    mutants: list[Mutant],
+    jobs: int,
+    timeout: float | None,
+    pytest_args: list[str],
+    aimed: bool = False,
+) -> int | tuple[SuiteRun, float, dict[str, dict]]:
     """Snapshot the working tree, run the baseline, then the mutants.
 
     Returns an exit status if the run must stop (the list no longer matches
-    the snapshot, the baseline fails), else the baseline and the records by
-    mutant name.
+    the snapshot, the baseline fails), else the baseline, one mutant run's
+    timeout (``timeout``, or `mutant_timeout` of the baseline's time) and
+    the records by mutant name.
     """
     shutil.copytree(REPO_ROOT, snapshot, ignore=COPY_IGNORE, symlinks=True)
     # The snapshot is what runs: it must still match the list.
@@ -178,8 +218,9 @@ def _run_all(
             print(problem, file=sys.stderr)
         print("the working tree changed while it was being copied; " + STALE_HINT, file=sys.stderr)
         return EXIT_BAD_LIST
-    print(f"baseline: the unmutated suite in a copy (timeout {timeout:.0f} s) ...", flush=True)
-    baseline = run_suite(snapshot, None, timeout, pytest_args)
+    limit = BASELINE_TIMEOUT if timeout is None else timeout
+    print(f"baseline: the unmutated suite in a copy (timeout {limit:.0f} s) ...", flush=True)
+    baseline = run_suite(snapshot, None, limit, pytest_args)
     if not baseline.passed:
         what = "timed out" if baseline.timeout else f"failed (exit {baseline.returncode})"
         print(baseline.log_tail, file=sys.stderr)
@@ -189,14 +230,19 @@ def _run_all(
             file=sys.stderr,
         )
         return EXIT_BASELINE_FAILED
-    print(f"baseline passed in {baseline.seconds:.1f} s; {len(mutants)} mutant(s), {jobs} at a time", flush=True)
+    each = mutant_timeout(baseline.seconds) if timeout is None else timeout
+    print(
+        f"baseline passed in {baseline.seconds:.1f} s; {len(mutants)} mutant(s), {jobs} at a time, "
+        f"{'aimed tests first, ' if aimed else ''}timeout {each:.0f} s each",
+        flush=True,
+    )
     records: dict[str, dict] = {}
     with ThreadPoolExecutor(max_workers=jobs) as pool:
-        futures = {pool.submit(run_suite, snapshot, m, timeout, pytest_args): m for m in mutants}
+        futures = {pool.submit(_run_mutant, snapshot, m, each, pytest_args, aimed): m for m in mutants}
         try:
             for future in as_completed(futures):
                 mutant = futures[future]
-                records[mutant.name] = _record(mutant, future.result())
+                records[mutant.name] = future.result()
                 print(_describe(records[mutant.name]), flush=True)
         except (RunnerError, OSError, KeyboardInterrupt) as exc:
             # Stop the other suites before the pool waits for its workers.
@@ -205,7 +251,7 @@ def _run_all(
             if isinstance(exc, OSError):
                 raise RunnerError(f"{type(exc).__name__}: {exc}") from exc
             raise
-    return baseline, records
+    return baseline, each, records
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -237,7 +283,7 @@ def main(argv: list[str] | None = None) -> int:
     status = _git("status", "--porcelain")
     snapshot_dir = Path(tempfile.mkdtemp(prefix="robotmpc-mutation-snapshot-"))
     try:
-        outcome = _run_all(snapshot_dir / "repo", mutants, args.jobs, args.timeout, pytest_args)
+        outcome = _run_all(snapshot_dir / "repo", mutants, args.jobs, args.timeout, pytest_args, args.aimed)
     except (RunnerError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_RUNNER_ERROR
@@ -249,7 +295,7 @@ def main(argv: list[str] | None = None) -> int:
         shutil.rmtree(snapshot_dir, ignore_errors=True)
     if isinstance(outcome, int):
         return outcome
-    baseline, records = outcome
+    baseline, each, records = outcome
 
     ordered = [records[m.name] for m in mutants]
     survivors = [r["name"] for r in ordered if not r["killed"]]
@@ -259,6 +305,8 @@ def main(argv: list[str] | None = None) -> int:
         "total": len(ordered),
         "survivors": survivors,
         "baseline_seconds": round(baseline.seconds, 2),
+        "timeout_seconds": round(each, 1),
+        "mode": "aimed" if args.aimed else "suite",
         "git_commit": commit.strip() if commit else None,
         "git_dirty": None if status is None else bool(status.strip()),
         "mutants": ordered,
