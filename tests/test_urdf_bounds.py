@@ -440,8 +440,17 @@ def test_a_locked_continuous_joint_has_no_limits_to_be_inside():
     assert dict(robot.locked) == {"grip": 0.0, "wrist": 40.0}
 
 
-def test_the_joints_locked_by_default_are_recorded_with_their_positions(tmp_path):
-    robot = read_urdf(RPR, RPR_CHAIN)
+def test_the_joints_locked_by_default_are_recorded_with_their_positions(tmp_path, caplog):
+    with caplog.at_level("WARNING", logger="robotmpc"):
+        robot = read_urdf(RPR, RPR_CHAIN)
+    assert [r.getMessage() for r in caplog.records] == [
+        f"robotmpc: {RPR}: grip not in joints and not given in locked: locked at grip = 0 (pass locked={{...}} to "
+        "choose)"
+    ]
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="robotmpc"):
+        read_urdf(RPR, RPR_CHAIN, locked={"grip": 0.0})
+    assert caplog.records == []  # a position given is no surprise
     assert robot.locked_joints == (LockedJoint("grip", 0.0, False),)
     assert robot.locked_by_default == ("grip",)
     # The nearest limit when 0 lies outside them.

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import hashlib
 import io
+import logging
 import math
 from collections.abc import Mapping
 from pathlib import Path
@@ -24,6 +25,8 @@ import numpy as np
 from .robot import PRISMATIC, REVOLUTE, Body, Joint, Robot, inertia_six, merge_bodies
 from .urdf_checks import check_gravity, check_numbers, parse_checked, read_bounded
 from .urdf_tree import MOVABLE, Tree, URDFError, position_limits
+
+_log = logging.getLogger("robotmpc")
 
 # Relative tolerance of the inertia checks (symmetric positive semi-definite, triangle inequality).
 INERTIA_TOL = 1e-9
@@ -61,7 +64,8 @@ def read_urdf(
         Positions [rad or m] to lock the other movable joints at, each within
         its joint's limits. A movable joint left out of both `joints` and
         `locked` is locked at 0, or at its nearest limit when 0 lies outside
-        them; `Robot.locked_joints` says which were and at what.
+        them, with a warning on the ``robotmpc`` logger naming each;
+        `Robot.locked_joints` says which were and at what.
     gravity : sequence of 3 float
         Gravity in the base frame [m/s^2]; URDF does not carry it. Each
         finite, at most `robotmpc.model.urdf_checks.MAX_GRAVITY` in size.
@@ -105,12 +109,20 @@ def read_urdf(
     chain = tree.choose_chain(joints)
     locked_at = tree.lock_positions(chain, dict(locked or {}))
     robot_joints = _assemble(tree, chain, locked_at)
+    defaulted = sorted(name for name in locked_at if name not in (locked or {}))
+    if defaulted:  # said once per read, not per cycle: nothing here runs in a control loop
+        _log.warning(
+            "robotmpc: %s: %s not in joints and not given in locked: locked at %s (pass locked={...} to choose)",
+            where,
+            ", ".join(defaulted),
+            ", ".join(f"{name} = {locked_at[name]:g}" for name in defaulted),
+        )
     return Robot(
         name=str(model.robot.name or path.stem),
         joints=tuple(robot_joints),
         gravity=gravity,
         locked=tuple(sorted(locked_at.items())),
-        locked_by_default=tuple(sorted(name for name in locked_at if name not in (locked or {}))),
+        locked_by_default=tuple(defaulted),
         source_sha256=hashlib.sha256(data).hexdigest(),
         base=tree.root,
         tip=tree.joints[chain[-1]].child,
