@@ -43,15 +43,18 @@ RECORD_KEYS = ("code", "digest", "result", "task")
 # The atomic writer's temporaries of records (robotmpc.runtime.files.atomic_path):
 # ".<name>.<random>.tmp<suffix>" with name "<id>.json" and suffix ".json".
 TEMPORARY_GLOB = ".*.json.*.tmp.json"
+# What a result depends on besides its task: the sources, and the data the package
+# reads (bundled scenarios and studies, the bundled robots' URDFs).
+FINGERPRINTED = ("**/*.py", "**/*.c", "**/*.h", "**/*.toml", "**/*.urdf")
 
 
 @lru_cache(maxsize=1)
 def code_fingerprint() -> str:
     """sha256 (first 16 hex digits) of robotmpc's Python sources, C sources
-    and bundled scenario and study files: what a task's result depends on
-    besides the task itself."""
+    and headers, bundled scenario and study files and bundled robots' URDFs:
+    what a task's result depends on besides the task itself."""
     h = hashlib.sha256()
-    for path in sorted(p for pattern in ("**/*.py", "**/*.c", "**/*.h", "**/*.toml") for p in _PACKAGE.glob(pattern)):
+    for path in sorted(p for pattern in FINGERPRINTED for p in _PACKAGE.glob(pattern)):
         h.update(str(path.relative_to(_PACKAGE)).encode())
         h.update(path.read_bytes())
     return h.hexdigest()[:16]
