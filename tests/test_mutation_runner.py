@@ -60,9 +60,30 @@ def test_a_package_module_and_a_c_source_and_an_explicit_list(tmp_path):
     )
     # robotmpc/control/__init__.py is the module robotmpc.control.
     assert aim.aimed_tests(_mutant("robotmpc/control/__init__.py"), root) == ["tests/test_pkg.py", "tests/test_sub.py"]
-    assert aim.aimed_tests(_mutant("robotmpc/build/csrc/entry.c"), root) == []  # the whole suite at once
+    assert aim.aimed_tests(_mutant("robotmpc/build/csrc/entry.c"), root) == []  # no C test: the whole suite
+    assert aim.aimed_tests(_mutant("robotmpc/robots/data/panda.urdf"), root) == []  # data: the whole suite
     explicit = _mutant("robotmpc/build/csrc/entry.c", tests=["tests/test_sub.py", "tests/test_pkg.py"])
     assert aim.aimed_tests(explicit, root) == ["tests/test_pkg.py", "tests/test_sub.py"]
+
+
+def test_the_tests_aimed_at_a_c_source_are_those_that_fly_the_c_backend(tmp_path):
+    root = _tree(
+        tmp_path,
+        {
+            "tests/test_keyword.py": 'LMT(arm=arm, backend="c")\n',
+            "tests/test_spaced.py": "ctrl = LQ(backend = 'c')\n",
+            "tests/test_pair.py": '@pytest.mark.parametrize("backend", ["python", "c"])\n',
+            "tests/test_tuple.py": 'for backend in ("python", "c"):\n',
+            "tests/test_python_only.py": 'LMT(backend="python")\nprint("c")\n',
+            "tests/test_cli_c.py": 'run(["--backend", "cpp"])\n',
+            "tests/test_mutants_list.py": 'LMT(backend="c")\n',
+        },
+    )
+    expected = ["tests/test_keyword.py", "tests/test_pair.py", "tests/test_spaced.py", "tests/test_tuple.py"]
+    for source in ("robotmpc/build/csrc/answer.c", "robotmpc/build/csrc/cycle_internal.h"):
+        assert aim.aimed_tests(_mutant(source), root) == expected
+    # A C file elsewhere (a benchmark harness) is not the cycle: the whole suite.
+    assert aim.aimed_tests(_mutant("benchmarks/cycle_bench.c"), root) == []
 
 
 @pytest.mark.parametrize(

@@ -3,7 +3,8 @@
 `aimed_tests` names the test files to run first on a mutant in ``--aimed``
 mode: the mutant's own ``tests`` list when it has one, else the test files
 that import the mutated module (by its dotted name, or by name from its
-package). A mutant that survives them is run on the whole suite, so the
+package), and for a C source of the cycle the test files that select the C
+backend. A mutant that survives them is run on the whole suite, so the
 subset only shortens the runs that kill: a survivor's verdict is always the
 whole suite's.
 
@@ -27,6 +28,10 @@ TIMEOUT_FLOOR = 120.0
 # an hour is not a baseline worth scaling.
 BASELINE_TIMEOUT = 3600.0
 LIST_TEST = "tests/test_mutants_list.py"
+# A test file that runs the C cycle selects its backend by name: backend="c", or "c"
+# beside "python" in a parametrization.
+C_SOURCES = ("robotmpc/build/csrc/",)
+C_BACKEND = re.compile(r"""backend\s*=\s*["']c["']|["']python["']\s*,\s*["']c["']""")
 
 
 def mutant_timeout(baseline_seconds: float) -> float:
@@ -45,6 +50,16 @@ def _module(file: str) -> tuple[str, str] | None:
     return ".".join(parts), ".".join(parts[:-1])
 
 
+def _test_files(root: Path) -> list[tuple[str, str]]:
+    """``(path relative to root, text)`` of every tests/test_*.py but the list's own test, sorted."""
+    out = []
+    for path in sorted((root / "tests").glob("test_*.py")):
+        relative = path.relative_to(root).as_posix()
+        if relative != LIST_TEST:
+            out.append((relative, path.read_text(encoding="utf-8", errors="replace")))
+    return out
+
+
 def aimed_tests(mutant: Mutant, root: Path) -> list[str]:
     """The test files to run first on ``mutant`` (relative to ``root``, sorted).
 
@@ -60,12 +75,15 @@ def aimed_tests(mutant: Mutant, root: Path) -> list[str]:
         ``mutant.tests`` when given; else every ``tests/test_*.py`` (not the
         list's own test) that names the mutated module: ``robotmpc.a.b``
         anywhere in its text (an import, a monkeypatch target), or ``b``
-        imported ``from robotmpc.a import ...``. Empty for a file that is not
-        a module of the package (a C source, data) without ``tests``: the
-        whole suite then runs at once.
+        imported ``from robotmpc.a import ...``; for a C source of the cycle
+        (``C_SOURCES``), every test file that selects the C backend
+        (``C_BACKEND``). Empty for any other file without ``tests`` (data, a
+        script): the whole suite then runs at once.
     """
     if mutant.tests:
         return sorted(mutant.tests)
+    if mutant.file.startswith(C_SOURCES) and Path(mutant.file).suffix in (".c", ".h"):
+        return [path for path, text in _test_files(root) if C_BACKEND.search(text)]
     names = _module(mutant.file)
     if names is None:
         return []
@@ -74,11 +92,7 @@ def aimed_tests(mutant: Mutant, root: Path) -> list[str]:
     by_name = re.compile(rf"(?<![\w.]){re.escape(module)}(?![\w])")
     from_package = re.compile(rf"from\s+{re.escape(package)}\s+import\s+(\([^)]*\)|[^\n]*)") if package else None
     found = []
-    for path in sorted((root / "tests").glob("test_*.py")):
-        relative = path.relative_to(root).as_posix()
-        if relative == LIST_TEST:
-            continue
-        text = path.read_text(encoding="utf-8", errors="replace")
+    for relative, text in _test_files(root):
         if by_name.search(text) or (
             from_package is not None
             and any(re.search(rf"\b{re.escape(leaf)}\b", m.group(1)) for m in from_package.finditer(text))
