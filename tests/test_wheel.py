@@ -60,12 +60,15 @@ def install_and_run(d: Path) -> None:
     env_dir = d / "venv"
     venv.create(env_dir, with_pip=True)
     py = env_dir / "bin" / "python"
-    if not record("install", _run([py, "-m", "pip", "install", "--quiet", path])):
+    # Every step runs without the caller's PYTHONPATH: a PYTHONPATH holding the tree (as the
+    # mutation runner's copies set it) has the wheel's build's egg-info on it, and pip took
+    # robotmpc for installed and installed nothing.
+    env = {k: v for k, v in os.environ.items() if k not in ("ROBOTMPC_GENERATED_DIR", "PYTHONPATH", "VIRTUAL_ENV")}
+    env["XDG_CACHE_HOME"] = str(d / "cache")
+    if not record("install", _run([py, "-m", "pip", "install", "--quiet", path], env=env)):
         return
     work = d / "empty"
     work.mkdir()
-    env = {k: v for k, v in os.environ.items() if k not in ("ROBOTMPC_GENERATED_DIR", "PYTHONPATH", "VIRTUAL_ENV")}
-    env["XDG_CACHE_HOME"] = str(d / "cache")
     where = [
         py,
         "-c",
