@@ -31,6 +31,7 @@ from pathlib import Path
 
 import osqp
 
+from ..model.contract import R_CONDITION_MAX, WEIGHT_MIN
 from ..model.params import ArmParams
 from ..model.robot import Robot
 from ..problem.config import DEADLINE_MIN_US, ControllerConfig, InfeasibilityPolicy, RolloutScope
@@ -201,6 +202,8 @@ def _layout_header(prefix: str, lay: dict, c: ControllerConfig, sizes: dict, rol
         f"#define RMPC_MIN_ITER {MIN_ITER}",
         f"#define RMPC_DEADLINE_RESERVE_NS {DEADLINE_RESERVE_NS}",
         f"#define RMPC_DEADLINE_MIN_US {DEADLINE_MIN_US!r}",
+        f"#define RMPC_WEIGHT_MIN {WEIGHT_MIN!r}",
+        f"#define RMPC_R_CONDITION_MAX {R_CONDITION_MAX!r}",
         f"#define RMPC_TIE_REL {TIE_REL!r}",
         f"#define RMPC_TIE_VIOL {TIE_VIOL!r}",
         *[f"#define RMPC_{name} {value}" for name, value in st.items()],

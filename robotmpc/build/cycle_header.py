@@ -83,7 +83,8 @@ typedef enum {
     RMPC_ERR_STEIN_NOT_CONVERGED = 4,   /* the cost matrix's Stein solves missed their tolerance */
     RMPC_ERR_PREDICTION_NOT_FINITE = 5, /* the horizon prediction overflowed */
     RMPC_ERR_SETTINGS_Q = 10,           /* Q not finite or not symmetric */
-    RMPC_ERR_SETTINGS_R = 11,           /* R not finite, not symmetric or not positive definite */
+    RMPC_ERR_SETTINGS_R = 11,           /* R not finite, not symmetric, or a Cholesky pivot below half of
+                                           max(1e-6, max R_ii / 1e8): not positive definite within the contract */
     RMPC_ERR_SETTINGS_U_MAX = 12,       /* u_max not finite and positive */
     RMPC_ERR_SETTINGS_CONTROLLER = 13,  /* not one of rmpc_controller */
     RMPC_ERR_SETTINGS_TOL = 14,         /* riccati_tol, simplex_tol or constraint_tol not finite and positive */

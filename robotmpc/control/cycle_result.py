@@ -38,7 +38,7 @@ ERRORS = {
     4: "the cost matrix's Stein solver did not converge",
     5: "the horizon prediction is not finite",
     10: "Q must be finite and symmetric",
-    11: "R must be finite, symmetric and positive definite",
+    11: "R must be finite, symmetric and positive definite (each Cholesky pivot >= max(1e-6, max R_ii / 1e8) / 2)",
     12: "u_max must be finite and positive",
     13: "a controller this library does not run (the MPC peer has no state bounds)",
     14: "riccati_tol, simplex_tol and constraint_tol must be finite and positive",

@@ -20,15 +20,24 @@ static int symmetric(const double* M, int n) {
     return 1;
 }
 
-/* Positive definite by Cholesky (n small). */
-static int positive_definite(const double* M, int n) {
-    double L[NU * NU > NX * NX ? NU * NU : NX * NX];
+/* R positive definite within the contract's conditioning, by Cholesky (n small).
+ * Every pivot of a symmetric positive definite M lies in [lambda_min, lambda_max],
+ * so an R the contract accepts (eigenvalues >= RMPC_WEIGHT_MIN, condition number
+ * <= RMPC_R_CONDITION_MAX) has every pivot >= max(RMPC_WEIGHT_MIN, max_i M_ii /
+ * RMPC_R_CONDITION_MAX); half that floor is the bound, so rounding at the contract's
+ * edge is no refusal. A pivot only > 0 is not enough: an exactly singular R
+ * ([[2, 2], [2, 2]]) leaves a pivot of 4.4e-16 by rounding. */
+static int weight_definite(const double* M, int n) {
+    double L[NU * NU];
+    double diag = 0.0;
+    for (int i = 0; i < n; ++i) diag = fmax(diag, M[i * n + i]);
+    const double floor = 0.5 * fmax(RMPC_WEIGHT_MIN, diag / RMPC_R_CONDITION_MAX);
     for (int i = 0; i < n; ++i)
         for (int j = 0; j <= i; ++j) {
             double s = M[i * n + j];
             for (int k = 0; k < j; ++k) s -= L[i * n + k] * L[j * n + k];
             if (i == j) {
-                if (!(s > 0.0)) return 0;
+                if (!(s >= floor)) return 0;
                 L[i * n + i] = sqrt(s);
             } else {
                 L[i * n + j] = s / L[j * n + j];
@@ -77,7 +86,7 @@ int RMPC_FN(create)(const rmpc_settings* settings, RMPC_CONTEXT** out, int32_t* 
         err = RMPC_ERR_SETTINGS_CONTROLLER;
     else if (!all_finite(settings->Q, NX * NX) || !symmetric(settings->Q, NX))
         err = RMPC_ERR_SETTINGS_Q;
-    else if (!all_finite(settings->R, NU * NU) || !symmetric(settings->R, NU) || !positive_definite(settings->R, NU))
+    else if (!all_finite(settings->R, NU * NU) || !symmetric(settings->R, NU) || !weight_definite(settings->R, NU))
         err = RMPC_ERR_SETTINGS_R;
     else if (!all_finite(settings->u_max, NU))
         err = RMPC_ERR_SETTINGS_U_MAX;
