@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 codegen: install
-	$(PY) codegen/generate.py --out generated
+	$(PY) scripts/generate.py --out generated
 
 # ruff's lint and format check (configured in pyproject.toml); `ruff format .` fixes the format.
 lint: install

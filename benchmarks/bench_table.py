@@ -2,7 +2,7 @@
 
 Usage: python benchmarks/bench_table.py RUN1.json RUN2.json RUN3.json
 
-The tables are `robotmpc.bench.report.markdown`'s (what `robotmpc report`
+The tables are `robotmpc.bench.tables.markdown`'s (what `robotmpc report`
 and the docs use); the records must come from one robot.
 """
 
@@ -13,7 +13,7 @@ import json
 import sys
 from pathlib import Path
 
-from robotmpc.bench.report import markdown
+from robotmpc.bench.tables import markdown
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from robotmpc import Arm
-from robotmpc.bench.report import rerun_command, table_record, write_table
+from robotmpc.bench.tables import rerun_command, table_record, write_table
 from robotmpc.control import LMT, LQ
 from robotmpc.control.result import ControlResult, ControlStatus, PhaseTimes, fast_result, fast_times
 

@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 from robotmpc.bench.floor import floor
-from robotmpc.build.manifest import REPO_ROOT, default_directory
+from robotmpc.native.manifest import REPO_ROOT, default_directory
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from robotmpc import Arm
-from robotmpc.bench.report import rerun_command, table_record, write_table
+from robotmpc.bench.tables import rerun_command, table_record, write_table
 from robotmpc.experiments.runs import run_scenario
 from robotmpc.experiments.scenarios import paper_scenarios
 

@@ -46,12 +46,12 @@ from pathlib import Path
 import numpy as np
 import osqp
 
-from robotmpc.bench.report import rerun_command, table_record
-from robotmpc.build.arm import Arm
+from robotmpc.bench.tables import rerun_command, table_record
 from robotmpc.control import answer, interpolation
 from robotmpc.control.base import _clock
 from robotmpc.control.result import ControlStatus
 from robotmpc.experiments.runs import make_controller
+from robotmpc.native.arm import Arm
 from robotmpc.problem.config import OSQPSettings
 from robotmpc.problem.layout import DEADLINE_RESERVE_NS
 from robotmpc.problem.qp import DATA_REJECTED, RHO0, SimplexQP, Status

@@ -17,7 +17,7 @@ import sys
 from pathlib import Path
 
 from robotmpc import Arm
-from robotmpc.bench.report import rerun_command, table_record, write_table
+from robotmpc.bench.tables import rerun_command, table_record, write_table
 from robotmpc.experiments.runs import run_scenario
 from robotmpc.experiments.scenarios import paper_scenarios
 from robotmpc.problem.config import InfeasibilityPolicy

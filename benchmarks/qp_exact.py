@@ -55,11 +55,11 @@ from pathlib import Path
 import numpy as np
 import platformdirs
 
-from robotmpc.bench.report import rerun_command, table_record
-from robotmpc.build.arm import Arm
+from robotmpc.bench.tables import rerun_command, table_record
 from robotmpc.control.qp_embedded import QPLibrary
 from robotmpc.experiments.runs import make_controller
 from robotmpc.experiments.scenarios import PAPER_SCENARIO_DIR, load_scenario
+from robotmpc.native.arm import Arm
 from robotmpc.problem.config import InfeasibilityPolicy
 from robotmpc.problem.qp import DATA_REJECTED, Status
 from robotmpc.runtime.files import write_text

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from robotmpc import Arm
-from robotmpc.bench.report import rerun_command, table_record, write_table
+from robotmpc.bench.tables import rerun_command, table_record, write_table
 from robotmpc.control import ControlStatus
 from robotmpc.experiments.runs import run_scenario
 from robotmpc.experiments.scenarios import PAPER_SCENARIO_DIR, load_scenario, paper_scenarios

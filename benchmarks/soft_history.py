@@ -19,8 +19,8 @@ import argparse
 
 import numpy as np
 
-from robotmpc.build.arm import Arm
 from robotmpc.control import LMT, ControllerConfig
+from robotmpc.native.arm import Arm
 
 U_MAX = np.array([90.0, 15.0])
 

@@ -23,10 +23,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from robotmpc.bench.report import rerun_command, table_record
-from robotmpc.build.arm import Arm
+from robotmpc.bench.tables import rerun_command, table_record
 from robotmpc.experiments.study import run_study
 from robotmpc.experiments.study_file import load_study
+from robotmpc.native.arm import Arm
 from robotmpc.runtime.executors import DaskExecutor, LocalExecutor
 from robotmpc.runtime.files import write_text
 

@@ -4,8 +4,8 @@ The stages are subpackages, each importing only the ones below it:
 
 ``runtime``      atomic files, console, executors, task store
 ``model``        describe: the arm's parameters and symbols, a robot from its URDF, the input contract
-``problem``      the controllers' configuration, layout and QPs (read by build and control)
-``build``        generate -> build -> load the C; the compiled `Arm`
+``problem``      the controllers' configuration, layout and QPs (read by native and control)
+``native``       generate -> build -> load the C; the compiled `Arm`
 ``robots``       the bundled robots (paper, panda, ur5)
 ``control``      LQ, LM, LMT, the MPC peer, offset-free tracking, the C backend
 ``sim``          trajectory, disturbances, plants, the closed loop
@@ -18,8 +18,6 @@ are re-exported here.
 
 from . import robots
 from ._version import __version__
-from .build.arm import Arm
-from .build.errors import GeneratedCodeError
 from .control import LM, LMT, LQ, ControllerConfig, ControlResult, ControlStatus, OffsetFree, OSQPSettings
 from .control.mpc import MPC
 from .experiments.runs import run_scenario
@@ -28,6 +26,8 @@ from .model.contract import InputError
 from .model.params import ArmParams
 from .model.robot import Robot
 from .model.urdf import URDFError
+from .native.arm import Arm
+from .native.errors import GeneratedCodeError
 from .sim.disturbance import Disturbance
 from .sim.outcome import RunResult, StabilityCriterion
 from .sim.plants import ModelPlant, PlantSpec, make_plant

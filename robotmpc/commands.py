@@ -14,11 +14,11 @@ def simulate(args) -> int:
     """``robotmpc simulate``: one run and its summary. Every compiled library
     the run needs is loaded (built on first use) before its clock starts, so
     the summary's time is the run's; a build's time is shown apart."""
-    from .build.arm import Arm
-    from .build.locate import recording_builds
     from .experiments.figures import plot_run
     from .experiments.runs import prepare_run, run_prepared, run_record, write_json
     from .experiments.scenarios import load_scenario
+    from .native.arm import Arm
+    from .native.locate import recording_builds
     from .runtime.console import print_table
 
     for path in (args.out, args.plot):
@@ -165,10 +165,10 @@ def study(args) -> int:
 
 
 def codegen(args) -> int:
-    """``robotmpc codegen``: every library `robotmpc.build.catalogue.build_all`
+    """``robotmpc codegen``: every library `robotmpc.native.catalogue.build_all`
     builds, or with ``--robot`` only that robot's (`build_robot`)."""
-    from .build.catalogue import build_all
-    from .build.locate import generated_directory
+    from .native.catalogue import build_all
+    from .native.locate import generated_directory
     from .robots import describe, names
 
     robot_only = {
@@ -222,18 +222,18 @@ def build_robot(robot, directory, cc: str, policies, report=None, announce=None)
     policies : sequence of str
         Keys of `robotmpc.experiments.robot_option.CYCLE_POLICIES`.
     report, announce : callable, optional
-        As for `robotmpc.build.catalogue.build_all`: a line after each
+        As for `robotmpc.native.catalogue.build_all`: a line after each
         library is built (with its time), a line before (with its estimate).
     """
     import functools
 
     from filelock import FileLock
 
-    from .build import codegen as arm_codegen
-    from .build import cycle_codegen
-    from .build.locate import _compiler_check, _prepare, estimate_build_seconds, record_build_seconds
     from .control import ControllerConfig
     from .experiments.robot_option import CYCLE_POLICIES
+    from .native import cycle_codegen
+    from .native import model_codegen as arm_codegen
+    from .native.locate import _compiler_check, _prepare, estimate_build_seconds, record_build_seconds
 
     builders = [
         (

@@ -22,10 +22,10 @@ import tomllib
 from collections.abc import Iterable
 from pathlib import Path
 
-from .bench import report as bench_report
-from .bench.report import TABLE_SCHEMA as BENCH_TABLE_SCHEMA
-from .bench.report import stress_markdown, targets_markdown
-from .bench.report import table_markdown as bench_table_markdown
+from .bench import tables as bench_tables
+from .bench.tables import TABLE_SCHEMA as BENCH_TABLE_SCHEMA
+from .bench.tables import stress_markdown, targets_markdown
+from .bench.tables import table_markdown as bench_table_markdown
 from .experiments.map_tables import map_summary, policy_markdown
 from .experiments.margin_map import MAP_SCHEMA, map_markdown
 from .experiments.reproduce import REPRODUCE_SCHEMA
@@ -311,7 +311,7 @@ def render(paths: Iterable[str | Path], heading_level: int = 2) -> str:
             done_bench.add(key)
             group = benches[key]
             names = ", ".join(g.name for g, _ in group)
-            body = bench_report.markdown([g for _, g in group])
+            body = bench_tables.markdown([g for _, g in group])
             sections.append(f"{h} Latency: {key[1]} ({names})\n\n{_machine_line(r, f)}\n\n{body}")
         elif schema == STRESS_SCHEMA:
             if f.parent in done_stress:
@@ -369,7 +369,7 @@ def write_fragments(measured: str | Path, out: str | Path) -> list[Path]:
         if schema == "table":
             body = r["body"]
         elif schema == BENCH_SCHEMA:
-            body = bench_report.markdown([g for _, g in group])
+            body = bench_tables.markdown([g for _, g in group])
         elif schema == STRESS_SCHEMA:
             body = stress_markdown([g for _, g in group])
         else:

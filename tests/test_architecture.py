@@ -10,6 +10,10 @@ anywhere. An upward import, or a new module in the package root, fails here.
 from __future__ import annotations
 
 import ast
+import shutil
+import subprocess
+import sys
+from fnmatch import fnmatch
 from pathlib import Path
 
 import pytest
@@ -17,7 +21,19 @@ import pytest
 PACKAGE = Path(__file__).resolve().parents[1] / "robotmpc"
 
 # Lowest first: a module may import its own layer and the layers below it.
-LAYERS = ("_version", "runtime", "model", "problem", "build", "robots", "control", "sim", "experiments", "bench", "top")
+LAYERS = (
+    "_version",
+    "runtime",
+    "model",
+    "problem",
+    "native",
+    "robots",
+    "control",
+    "sim",
+    "experiments",
+    "bench",
+    "top",
+)
 ROOT_MODULES = {
     "__init__": "top",
     "__main__": "top",
@@ -147,4 +163,40 @@ def test_the_graph_reader_sees_function_level_imports():
     src = MODULES["robotmpc.experiments.reproduce"].read_text(encoding="utf-8")
     assert "\n    from . import robustness as rb\n" in src  # inside _robustness, not at the top
     assert "robotmpc.experiments.robustness" in GRAPH["robotmpc.experiments.reproduce"]
-    assert "robotmpc.build.manifest" in GRAPH["robotmpc.build.locate"]
+    assert "robotmpc.native.manifest" in GRAPH["robotmpc.native.locate"]
+
+
+# Directory names that tools take for build output by convention (pytest's default
+# norecursedirs holds build and dist; setuptools writes build/ and dist/; Sphinx _build/;
+# Cargo and Maven target/; CMake users bin/, obj/, out/; code generators generated/).
+OUTPUT_NAMES = {"build", "dist", "_build", "target", "out", "bin", "obj", "generated", "output"}
+PACKAGE_DIRS = sorted(p for p in PACKAGE.rglob("*") if p.is_dir() and "__pycache__" not in p.parts)
+
+
+def test_no_package_directory_has_a_name_tools_take_for_build_output(request):
+    """A stage named ``build`` was skipped by ruff's exclude, hidden by the root .gitignore's
+    ``build/``, and would have been left out by pytest's default norecursedirs (its doctests
+    and any test placed there would never run). Each tool is asked itself."""
+    assert PACKAGE_DIRS, "no package directories found"
+    named = [str(d.relative_to(PACKAGE.parent)) for d in PACKAGE_DIRS if d.name.lower() in OUTPUT_NAMES]
+    assert named == [], f"package directories named like build output: {named}"
+    norecurse = request.config.getini("norecursedirs")
+    skipped = [str(d.relative_to(PACKAGE.parent)) for d in PACKAGE_DIRS if any(fnmatch(d.name, p) for p in norecurse)]
+    assert skipped == [], f"pytest's norecursedirs {norecurse} would skip {skipped}"
+
+
+def test_git_and_ruff_see_every_file_of_the_package():
+    root = PACKAGE.parent
+    sources = sorted(str(p.relative_to(root)) for p in PACKAGE.rglob("*.py") if "__pycache__" not in p.parts)
+    git = shutil.which("git")
+    if git is None or not (root / ".git").exists():
+        pytest.skip("not a git checkout")
+    ignored = subprocess.run([git, "check-ignore", "--no-index", *sources], cwd=root, capture_output=True, text=True)
+    assert ignored.stdout.split() == [], f"the .gitignore hides package sources: {ignored.stdout.split()}"
+    ruff = shutil.which("ruff", path=str(Path(sys.executable).parent)) or shutil.which("ruff")
+    if ruff is None:
+        pytest.skip("ruff is not installed")
+    shown = subprocess.run([ruff, "check", "--show-files", "robotmpc"], cwd=root, capture_output=True, text=True)
+    linted = {str(Path(line.strip()).resolve().relative_to(root)) for line in shown.stdout.splitlines() if line.strip()}
+    missed = [s for s in sources if s not in linted]
+    assert missed == [], f"ruff's configuration leaves out {missed}"

@@ -15,12 +15,12 @@ import pytest
 from conftest import random_arm_point
 
 from robotmpc import GeneratedCodeError
-from robotmpc.build import manifest
-from robotmpc.build.cycle_codegen import cycle_prefix
 from robotmpc.control import LMT, LQ, ControllerConfig, ControlStatus
 from robotmpc.control.cycle_c import CCycle
 from robotmpc.experiments.runs import run_scenario
 from robotmpc.experiments.scenarios import paper_scenarios
+from robotmpc.native import manifest
+from robotmpc.native.cycle_codegen import cycle_prefix
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -1,6 +1,6 @@
 """Branches of the C cycle no other test pins (issue 33, items 1, 2, 3, 13, 14).
 
-Each test drives the generated C cycle (robotmpc/build/csrc/) into one
+Each test drives the generated C cycle (robotmpc/native/csrc/) into one
 branch and checks it against an oracle that is not the code under test. All
 inputs are seeded; the numbers below were measured with these seeds.
 

@@ -2,7 +2,7 @@
 
 The Python pipeline (robotmpc/control/interpolation.py) is the reference
 and runs on its own OSQP (the Python interface); the C cycle
-(robotmpc/build/csrc/cycle.c) runs OSQP's embedded C compiled into the library.
+(robotmpc/native/csrc/cycle.c) runs OSQP's embedded C compiled into the library.
 Checked here: the six paper runs cycle by cycle, other layouts (state bounds
 and the soft policy, built for this module), injected failures, the fallback to
 Python, and that contexts sharing a library stay independent and that
@@ -19,13 +19,13 @@ import pytest
 from conftest import background_job, in_background, random_arm_point
 
 from robotmpc import ArmParams
-from robotmpc.build.cycle_codegen import build_cycle
 from robotmpc.control import LM, LMT, LQ, ControllerConfig, ControlStatus, OSQPSettings
 from robotmpc.control.cycle_c import CCycle
 from robotmpc.control.interpolation import CONTROLLERS
 from robotmpc.control.mpc import MPC
 from robotmpc.experiments.scenarios import paper_scenarios
 from robotmpc.model.contract import InputError
+from robotmpc.native.cycle_codegen import build_cycle
 from robotmpc.sim.simulation import simulate
 
 OPT = (ControlStatus.OPTIMAL_UNCONSTRAINED, ControlStatus.OPTIMAL_CONSTRAINED)

@@ -25,11 +25,11 @@ import pytest
 from conftest import background_job, in_background
 
 from robotmpc import ArmParams, GeneratedCodeError
-from robotmpc.build import codegen, manifest
-from robotmpc.build.native import NativeFunction, SharedObjectError, check_shared_object
+from robotmpc.native import manifest, model_codegen
+from robotmpc.native.shared_object import NativeFunction, SharedObjectError, check_shared_object
 
 PARAMS = {"m2": 3.7, "l2": 0.47}  # not the paper's, nor another test's: a build of this module's own
-PREFIX = codegen.arm_prefix(ArmParams(**PARAMS))
+PREFIX = model_codegen.arm_prefix(ArmParams(**PARAMS))
 LIB = f"lib{PREFIX}.so"
 
 
@@ -95,7 +95,7 @@ def _snapshot(d: Path) -> dict:
 
 
 def build_own_arm(directory):
-    codegen.build_arm(ArmParams(**PARAMS), directory=directory)
+    model_codegen.build_arm(ArmParams(**PARAMS), directory=directory)
 
 
 in_background("built", __name__, "build_own_arm")
@@ -159,7 +159,7 @@ def _cut_section_table(d):
 
 
 def _foreign_arm(d):
-    paper = manifest.default_directory() / f"lib{codegen.arm_prefix(ArmParams())}.so"
+    paper = manifest.default_directory() / f"lib{model_codegen.arm_prefix(ArmParams())}.so"
     if not paper.is_file():
         pytest.skip("the paper arm is not built here (make codegen)")
     shutil.copyfile(paper, d / LIB)
@@ -186,7 +186,7 @@ def _missing_symbol(d):
     assert text.count(f"int {PREFIX}_lagrange_flat(") == 1
     api.write_text(text.replace(f"int {PREFIX}_lagrange_flat(", f"int {PREFIX}_lagrange_gone("))
     entry = _manifest(d)["libraries"][PREFIX]
-    codegen.compile_library([d / n for n in entry["sources"] if n.endswith(".c")], d / LIB)
+    model_codegen.compile_library([d / n for n in entry["sources"] if n.endswith(".c")], d / LIB)
     _edit_entry(d, lambda e: e["sources"].__setitem__(api.name, hashlib.sha256(api.read_bytes()).hexdigest()))
     _rewrite_sha(d)
     return d / LIB

@@ -62,10 +62,10 @@ mujoco = pytest.importorskip("mujoco")
 from test_robots import _close, _interleave, _pin_model, _pin_q, _samples  # noqa: E402
 from test_urdf_bounds import ERD, ERD_ARMS  # noqa: E402
 
-from robotmpc.build.arm import Arm  # noqa: E402
 from robotmpc.experiments.robot_option import bench_scenarios, robot_table  # noqa: E402
 from robotmpc.experiments.runs import run_scenario  # noqa: E402
 from robotmpc.model.urdf import URDFError  # noqa: E402
+from robotmpc.native.arm import Arm  # noqa: E402
 from robotmpc.sim.plants import PlantSpec, make_plant  # noqa: E402
 
 pytestmark = pytest.mark.skipif(not ERD.is_dir(), reason="example-robot-data is not installed")

@@ -1,4 +1,4 @@
-"""Where generated code is found, and its build on first use (robotmpc/build/locate.py).
+"""Where generated code is found, and its build on first use (robotmpc/native/locate.py).
 
 The builds here are real (gcc, the arm's model: a few seconds each); the
 cache is a temporary directory (XDG_CACHE_HOME), and "not a checkout" is
@@ -19,10 +19,10 @@ from pathlib import Path
 import pytest
 
 from robotmpc import Arm, GeneratedCodeError
-from robotmpc.build import locate, paths
-from robotmpc.build.codegen import arm_prefix
-from robotmpc.build.manifest import NotBuiltError
 from robotmpc.model.params import ArmParams
+from robotmpc.native import locate, paths
+from robotmpc.native.manifest import NotBuiltError
+from robotmpc.native.model_codegen import arm_prefix
 
 
 @pytest.fixture
@@ -75,7 +75,7 @@ def test_first_use_builds_into_the_cache_once_and_logs_it(no_checkout, caplog):
 
 
 def test_a_stale_object_is_refused_under_never_and_rebuilt_under_auto(no_checkout, caplog):
-    from robotmpc.build.codegen import build_arm
+    from robotmpc.native.model_codegen import build_arm
 
     params = ArmParams(m2=4.8)
     build_arm(params, directory=no_checkout)  # built, not loaded: this process must not map the file we edit

@@ -11,9 +11,9 @@ import pytest
 from conftest import background_job, in_background
 
 from robotmpc import Arm, ArmParams, GeneratedCodeError
-from robotmpc.build import codegen, manifest
 from robotmpc.control import CycleLinearAlgebra
 from robotmpc.control.linalg import riccati_scipy
+from robotmpc.native import manifest, model_codegen
 
 X = np.array([0.3, 0.1, 0.2, -0.1])
 U = np.array([1.0, 2.0])
@@ -83,7 +83,7 @@ OTHER = ArmParams(m2=3.0, l2=0.5)
 
 
 def build_other(directory):
-    codegen.build_arm(OTHER, directory=directory)
+    model_codegen.build_arm(OTHER, directory=directory)
 
 
 in_background("other_dir", __name__, "build_other")
@@ -133,7 +133,7 @@ def _write_manifest(d, m: dict) -> None:
 def _other_copy(other_dir, tmp_path):
     """A copy of the other arm's build, its prefix and its manifest entry."""
     d = _copy(other_dir, tmp_path / "g")
-    prefix = codegen.arm_prefix(OTHER)
+    prefix = model_codegen.arm_prefix(OTHER)
     return d, prefix, _manifest(d)["libraries"][prefix]
 
 
@@ -160,7 +160,7 @@ def test_manifest_of_other_schema_is_refused(other_dir, tmp_path):
 def test_parameters_without_build_are_refused(other_dir):
     p = ArmParams(m1=5.5)
     with pytest.raises(
-        GeneratedCodeError, match=rf"no generated arm library {codegen.arm_prefix(p)} for these parameters"
+        GeneratedCodeError, match=rf"no generated arm library {model_codegen.arm_prefix(p)} for these parameters"
     ):
         Arm(p, directory=other_dir, build="never")
 
@@ -238,7 +238,7 @@ def test_library_embedding_other_description_hash_is_refused(other_dir, tmp_path
     assert text.count(line) == 1
     api.write_text(text.replace(line, line.replace(real, fake)))
     library = d / entry["library"]
-    codegen.compile_library([d / name for name in entry["sources"] if name.endswith(".c")], library)
+    model_codegen.compile_library([d / name for name in entry["sources"] if name.endswith(".c")], library)
     m = _manifest(d)
     edited = m["libraries"][prefix]
     edited["sources"][api.name] = _sha256(api)
@@ -277,7 +277,7 @@ def linalg_dir(tmp_path_factory):
     """The built linalg library (sources, shared object, its manifest entry
     alone) copied into its own directory: no compile."""
     src = manifest.default_directory()
-    prefix = codegen.linalg_prefix()
+    prefix = model_codegen.linalg_prefix()
     built = manifest.read_manifest(src)
     assert prefix in built["libraries"], "linalg library not built: run `make codegen`"
     entry = built["libraries"][prefix]
@@ -331,7 +331,7 @@ def _tamper_linalg_shapes(d, prefix, entry):
 )
 def test_tampered_linalg_is_refused(linalg_dir, tmp_path, tamper, message):
     d = _copy(linalg_dir, tmp_path / "linalg")
-    prefix = codegen.linalg_prefix()
+    prefix = model_codegen.linalg_prefix()
     tamper(d, prefix, _manifest(d)["libraries"][prefix])
     with pytest.raises(GeneratedCodeError, match=message):
         CycleLinearAlgebra(d, build="never")
@@ -359,8 +359,8 @@ def test_params_type_checked():
 
 def test_every_c_file_a_cycle_library_compiles_is_in_its_description_hash(tmp_path, monkeypatch):
     """A C file of csrc/ left out of the hash would let a stale cycle library load after it changed."""
-    from robotmpc.build import description
-    from robotmpc.build.cycle_codegen import CSRC, cycle_parameters
+    from robotmpc.native import description
+    from robotmpc.native.cycle_codegen import CSRC, cycle_parameters
 
     copy = tmp_path / "robotmpc"
     shutil.copytree(description.PACKAGE_ROOT, copy, ignore=shutil.ignore_patterns("__pycache__"))
@@ -368,7 +368,7 @@ def test_every_c_file_a_cycle_library_compiles_is_in_its_description_hash(tmp_pa
     parameters = cycle_parameters(ArmParams())
     before = description.description_hash("cycle", parameters)
     for name in CSRC:
-        path = copy / "build" / "csrc" / name
+        path = copy / "native" / "csrc" / name
         original = path.read_bytes()
         path.write_bytes(original + b"\n/* edited */\n")
         assert description.description_hash("cycle", parameters) != before, name

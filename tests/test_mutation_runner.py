@@ -60,9 +60,9 @@ def test_a_package_module_and_a_c_source_and_an_explicit_list(tmp_path):
     )
     # robotmpc/control/__init__.py is the module robotmpc.control.
     assert aim.aimed_tests(_mutant("robotmpc/control/__init__.py"), root) == ["tests/test_pkg.py", "tests/test_sub.py"]
-    assert aim.aimed_tests(_mutant("robotmpc/build/csrc/entry.c"), root) == []  # no C test: the whole suite
+    assert aim.aimed_tests(_mutant("robotmpc/native/csrc/entry.c"), root) == []  # no C test: the whole suite
     assert aim.aimed_tests(_mutant("robotmpc/robots/data/panda.urdf"), root) == []  # data: the whole suite
-    explicit = _mutant("robotmpc/build/csrc/entry.c", tests=["tests/test_sub.py", "tests/test_pkg.py"])
+    explicit = _mutant("robotmpc/native/csrc/entry.c", tests=["tests/test_sub.py", "tests/test_pkg.py"])
     assert aim.aimed_tests(explicit, root) == ["tests/test_pkg.py", "tests/test_sub.py"]
 
 
@@ -80,7 +80,7 @@ def test_the_tests_aimed_at_a_c_source_are_those_that_fly_the_c_backend(tmp_path
         },
     )
     expected = ["tests/test_keyword.py", "tests/test_pair.py", "tests/test_spaced.py", "tests/test_tuple.py"]
-    for source in ("robotmpc/build/csrc/answer.c", "robotmpc/build/csrc/cycle_internal.h"):
+    for source in ("robotmpc/native/csrc/answer.c", "robotmpc/native/csrc/cycle_internal.h"):
         assert aim.aimed_tests(_mutant(source), root) == expected
     # A C file elsewhere (a benchmark harness) is not the cycle: the whole suite.
     assert aim.aimed_tests(_mutant("benchmarks/cycle_bench.c"), root) == []

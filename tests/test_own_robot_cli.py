@@ -21,10 +21,10 @@ import pytest
 from conftest import background_job, in_background
 
 from robotmpc import Arm, ArmParams, robots
-from robotmpc.build.manifest import NotBuiltError
 from robotmpc.cli import main
 from robotmpc.control import LMT, ControllerConfig, CycleLinearAlgebra
 from robotmpc.control.cycle_c import CCycle
+from robotmpc.native.manifest import NotBuiltError
 
 RPR = Path(__file__).resolve().parent / "robots" / "rpr.urdf"
 JOINTS = ["shoulder", "slide", "wrist"]

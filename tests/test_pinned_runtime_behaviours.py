@@ -35,8 +35,8 @@ import pytest
 # What a copy of the package is edited to show, per kind of file: the files
 # (relative to the package) and a comment that kind of file allows.
 _KINDS = {
-    "c-source": ("build/csrc/*.c", "\n/* edited */\n"),
-    "c-header": ("build/csrc/*.h", "\n/* edited */\n"),
+    "c-source": ("native/csrc/*.c", "\n/* edited */\n"),
+    "c-header": ("native/csrc/*.h", "\n/* edited */\n"),
     "scenario-file": ("experiments/scenario_files/*.toml", "\n# edited\n"),
     "study-file": ("experiments/study_files/*.toml", "\n# edited\n"),
     "robot-urdf": ("robots/data/*.urdf", "\n<!-- edited -->\n"),
@@ -108,7 +108,7 @@ def test_files_no_result_depends_on_leave_the_fingerprint_alone(package_copy):
     root = package_copy.parent
     irrelevant = [
         package_copy / "runtime" / "__pycache__" / "taskstore.cpython-311.pyc",  # byte code
-        package_copy / "build" / "csrc" / "__pycache__" / "x.pyc",
+        package_copy / "native" / "csrc" / "__pycache__" / "x.pyc",
         root / "setup.py",  # beside the package, not in it
         root / "tests" / "test_something.py",
         root / "generated" / "cycle.c",

@@ -34,7 +34,7 @@ pin = pytest.importorskip("pinocchio")
 pytest.importorskip("mujoco")
 solve_ivp = pytest.importorskip("scipy.integrate").solve_ivp
 
-from robotmpc.build.arm import Arm  # noqa: E402
+from robotmpc.native.arm import Arm  # noqa: E402
 from robotmpc.sim.plants.mujoco_urdf import MujocoURDFPlant  # noqa: E402
 
 ERD = Path(sysconfig.get_paths()["purelib"]) / "cmeel.prefix" / "share" / "example-robot-data" / "robots"

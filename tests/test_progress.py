@@ -1,7 +1,7 @@
 """Progress and feedback (issue 24, item 6): what a user sees while robotmpc works.
 
 A first-use build says what it builds and about how long that takes before
-it starts (robotmpc/build/locate.py); ``robotmpc simulate`` times the run
+it starts (robotmpc/native/locate.py); ``robotmpc simulate`` times the run
 apart from any build; ``robotmpc reproduce`` draws one progress line per
 stage on stderr (robotmpc/runtime/console.py `StageLines`). The one real
 build here is the arm's model (the smallest library: seconds) into a
@@ -21,10 +21,10 @@ from pathlib import Path
 
 import pytest
 
-from robotmpc.build import codegen, locate
-from robotmpc.build.manifest import read_manifest
 from robotmpc.cli import main
 from robotmpc.model.params import ArmParams
+from robotmpc.native import locate, model_codegen
+from robotmpc.native.manifest import read_manifest
 from robotmpc.runtime.console import StageLines, progress, reporting
 
 
@@ -63,13 +63,13 @@ def test_a_first_use_build_says_what_and_how_long_before_it_starts(tmp_path, own
     terminal), or the estimate was missing or not a positive number."""
     from robotmpc import Arm
 
-    real = codegen.build_arm
+    real = model_codegen.build_arm
 
     def build_arm(*args, **kwargs):
         events.append("(the build starts)")
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(codegen, "build_arm", build_arm)
+    monkeypatch.setattr(model_codegen, "build_arm", build_arm)
     d = tmp_path / "generated"
     Arm(ArmParams(m2=4.61), directory=d)
     before, start, after = events
@@ -85,7 +85,7 @@ def test_a_first_use_build_says_what_and_how_long_before_it_starts(tmp_path, own
         and " s (first use" in after
     )
     # The time it took is recorded with the build, for the next estimate on this machine.
-    entry = read_manifest(d)["libraries"][codegen.arm_prefix(ArmParams(m2=4.61))]
+    entry = read_manifest(d)["libraries"][model_codegen.arm_prefix(ArmParams(m2=4.61))]
     took = float(re.search(r" in ([0-9.]+) s \(first use", after)[1])
     assert entry["build_seconds"] == pytest.approx(took, abs=0.06)
     est = locate.estimate_build_seconds("arm", 4, d)
@@ -124,7 +124,7 @@ def test_the_estimate_prefers_this_machines_builds_to_the_table(tmp_path, own_ca
 
 def test_codegen_announces_each_library_before_building_it(tmp_path, own_cache, monkeypatch):
     """Bug caught: ``robotmpc codegen`` said nothing until a library was built."""
-    from robotmpc.build import catalogue, cycle_codegen, qp_codegen
+    from robotmpc.native import catalogue, cycle_codegen, qp_codegen
 
     lines = []
 
@@ -135,10 +135,10 @@ def test_codegen_announces_each_library_before_building_it(tmp_path, own_cache, 
 
         return build
 
-    for module in (codegen, qp_codegen, cycle_codegen):
+    for module in (model_codegen, qp_codegen, cycle_codegen):
         monkeypatch.setattr(module, "BUILDERS", {k: stand_in(k) for k in module.BUILDERS})
     catalogue.build_all(tmp_path / "g", report=lines.append, announce=lines.append)
-    n = len(codegen.BUILDERS) + len(qp_codegen.BUILDERS) + len(cycle_codegen.BUILDERS)
+    n = len(model_codegen.BUILDERS) + len(qp_codegen.BUILDERS) + len(cycle_codegen.BUILDERS)
     assert len(lines) == 3 * n
     for i in range(n):
         announced, built, reported = lines[3 * i : 3 * i + 3]
@@ -164,12 +164,12 @@ def _copy_library(src: Path, dst: Path, prefix: str) -> None:
 def test_simulate_reports_its_run_time_without_a_first_use_build(tmp_path, own_cache, monkeypatch, capsys):
     """Bug caught: the summary's time included the compile time of the
     libraries built on first use (the controller's, built inside the run)."""
-    from robotmpc.build.paths import default_directory
     from robotmpc.control import linalg as linalg_module
+    from robotmpc.native.paths import default_directory
 
     src, d = default_directory(), tmp_path / "generated"
-    linalg_prefix = codegen.linalg_prefix()
-    _copy_library(src, d, codegen.arm_prefix(ArmParams()))  # the arm is there; the linear algebra is not
+    linalg_prefix = model_codegen.linalg_prefix()
+    _copy_library(src, d, model_codegen.arm_prefix(ArmParams()))  # the arm is there; the linear algebra is not
     sleep_s = 2.0
 
     def slow_build(directory, cc, nx, nu):

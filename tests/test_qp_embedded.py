@@ -1,6 +1,6 @@
 """The interpolation QP on OSQP's embedded C against the Python OSQP it came from.
 
-`robotmpc.build.qp_codegen` turns the controllers' `SimplexQP` instances into
+`robotmpc.native.qp_codegen` turns the controllers' `SimplexQP` instances into
 OSQP's embedded C (plus a polish step, which embedded OSQP lacks, redone as
 OSQP does it); `EmbeddedSimplexQP` runs it. Here both solvers get the same
 seeded random LM and LMT problems in the same warm-started sequence (cold
@@ -23,10 +23,10 @@ import numpy as np
 import osqp
 import pytest
 
-from robotmpc.build.manifest import default_directory, read_manifest
-from robotmpc.build.qp_codegen import qp_instances, qp_prefix
 from robotmpc.control import LM, LMT, ControllerConfig, InfeasibilityPolicy
 from robotmpc.control.qp_embedded import QPLibrary
+from robotmpc.native.manifest import default_directory, read_manifest
+from robotmpc.native.qp_codegen import qp_instances, qp_prefix
 from robotmpc.problem.qp import RHO0
 
 try:

@@ -13,10 +13,10 @@ import pytest
 from test_qp_embedded import assert_same, random_qp  # the agreement checks of the main QP tests
 
 from robotmpc import GeneratedCodeError
-from robotmpc.build.manifest import read_manifest
-from robotmpc.build.qp_codegen import build_qp, qp_prefix
 from robotmpc.control import ControllerConfig
 from robotmpc.control.qp_embedded import QPLibrary
+from robotmpc.native.manifest import read_manifest
+from robotmpc.native.qp_codegen import build_qp, qp_prefix
 
 SMALL = ControllerConfig(horizon=3)
 

@@ -251,7 +251,7 @@ def test_map_summary_medians_and_lmt_against_lm():
 
 
 def test_targets_hold_or_miss_on_the_median_of_the_runs(tmp_path):
-    from robotmpc.bench.report import targets_markdown
+    from robotmpc.bench.tables import targets_markdown
 
     records = [_bench(p50, 0) for p50 in (10.0, 30.0, 20.0)] + [_bench(500.0, 0, robot="ur5")]
     targets = [
@@ -313,7 +313,7 @@ def test_studies_side_by_side():
 
 
 def test_a_benchmark_table_record_and_its_rerun_command(tmp_path):
-    from robotmpc.bench.report import rerun_command, table_record, write_table
+    from robotmpc.bench.tables import rerun_command, table_record, write_table
 
     assert rerun_command("benchmarks/x.py", ["--a", "1", "--json", "out.json", "--json=b", "--b"]) == (
         "python benchmarks/x.py --a 1 --b"

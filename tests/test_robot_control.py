@@ -243,7 +243,7 @@ def test_scenario_robot_sections(tmp_path):
 
 def test_lm_lmt_and_mpc_run_on_a_three_joint_arm_with_a_prismatic_joint(tmp_path):
     """A robot of the user's own (tests/robots/rpr.urdf) through the whole Python pipeline."""
-    from robotmpc.build.arm import Arm
+    from robotmpc.native.arm import Arm
 
     arm = Arm.from_urdf(HERE / "robots" / "rpr.urdf", ["shoulder", "slide", "wrist"], directory=tmp_path / "gen")
     cfg = ControllerConfig.for_robot(arm)
@@ -316,8 +316,8 @@ def test_the_do_mpc_peer_on_the_paper_urdf_equals_it_on_the_hand_written_arm():
     """do-mpc's NMPC built on a Robot's rigid-body model (here the paper URDF) solves the same
     problem as on the hand-written arm: the same commands to IPOPT's tolerance, cycle by cycle."""
     pytest.importorskip("do_mpc")
-    from robotmpc.build.arm import Arm
     from robotmpc.control.do_mpc_peer import DoMPC
+    from robotmpc.native.arm import Arm
 
     sc = load_scenario(PAPER_SCENARIO_DIR / "lmt-late.toml")
     hand, urdf = Arm(), robots.load("paper")

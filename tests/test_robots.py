@@ -27,10 +27,10 @@ import pytest
 pin = pytest.importorskip("pinocchio")
 
 from robotmpc import robots  # noqa: E402
-from robotmpc.build.arm import Arm  # noqa: E402
-from robotmpc.build.errors import GeneratedCodeError  # noqa: E402
 from robotmpc.model.params import ArmParams  # noqa: E402
 from robotmpc.model.urdf import URDFError, read_urdf  # noqa: E402
+from robotmpc.native.arm import Arm  # noqa: E402
+from robotmpc.native.errors import GeneratedCodeError  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 RPR = HERE / "robots" / "rpr.urdf"

@@ -107,8 +107,8 @@ def test_a_controller_of_an_arm_built_elsewhere_finds_its_cycle_there_and_the_li
     import numpy as np
 
     from robotmpc import Arm
-    from robotmpc.build.codegen import build_arm
     from robotmpc.control import LMT
+    from robotmpc.native.model_codegen import build_arm
     from robotmpc.sim.plants import lumped_payload
 
     lumped = lumped_payload(params, 0.5)

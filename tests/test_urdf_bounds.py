@@ -24,13 +24,13 @@ import numpy as np
 import pytest
 
 from robotmpc import robots
-from robotmpc.build.arm import Arm
 from robotmpc.experiments.scenarios import ScenarioError, scenario_from_dict
 from robotmpc.model import urdf_checks
 from robotmpc.model.robot import LockedJoint
 from robotmpc.model.urdf import URDFError, read_urdf
 from robotmpc.model.urdf_checks import MAX_FILE_BYTES, MAX_GRAVITY, MAX_INERTIA, MAX_MASS, MAX_OFFSET
 from robotmpc.model.urdf_tree import MAX_CHAIN_JOINTS
+from robotmpc.native.arm import Arm
 
 HERE = Path(__file__).resolve().parent
 RPR = HERE / "robots" / "rpr.urdf"

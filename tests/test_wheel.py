@@ -72,7 +72,7 @@ def install_and_run(d: Path) -> None:
     where = [
         py,
         "-c",
-        "import robotmpc, robotmpc.build.locate as l; print(robotmpc.__file__); "
+        "import robotmpc, robotmpc.native.locate as l; print(robotmpc.__file__); "
         "print(l.checkout_root()); print(l.generated_directory()[1])",
     ]
     if not record("where", _run(where, cwd=work, env=env)):
@@ -122,8 +122,8 @@ def test_the_wheel_carries_the_data_and_the_generator_but_no_objects(wheel):
         assert f"robotmpc/experiments/scenario_files/{stem}.toml" in names
     assert "robotmpc/experiments/study_files/free-choices.toml" in names
     for src in ("cycle.c", "entry.c", "cycle_internal.h", "qp_polish.c"):
-        assert f"robotmpc/build/csrc/{src}" in names
-    assert "robotmpc/build/codegen.py" in names and "robotmpc/build/locate.py" in names
+        assert f"robotmpc/native/csrc/{src}" in names
+    assert "robotmpc/native/model_codegen.py" in names and "robotmpc/native/locate.py" in names
     assert not [n for n in names if n.endswith(".so") or n.startswith("generated/")]
 
 

@@ -6,7 +6,7 @@
 1. Runs the six paper scenarios with the C backend and records every
    cycle's inputs (dx, x, u_prev, the U_N window, the tail before the
    cycle) and outputs (du, alpha, beta, status) into ``cycles.bin``.
-2. Compiles robotmpc/build/csrc/cycle_bench.c against the generated header and shared
+2. Compiles robotmpc/native/csrc/cycle_bench.c against the generated header and shared
    object of the paper layout's cycle library (gcc, no Python at run time).
 3. Replays the recording through the C cycle ``--passes`` times and prints
    the percentiles per controller (JSON, schema ``robotmpc.bench.latency-c/2``),
@@ -23,15 +23,15 @@ from pathlib import Path
 
 import numpy as np
 
-from ..build.arm import Arm
-from ..build.cycle_codegen import cycle_prefix
-from ..build.manifest import REPO_ROOT, default_directory
 from ..control.interpolation import CONTROLLERS
 from ..experiments.scenarios import paper_scenarios
 from ..model import contract
+from ..native.arm import Arm
+from ..native.cycle_codegen import cycle_prefix
+from ..native.manifest import REPO_ROOT, default_directory
 from ..sim.simulation import simulate
 
-BENCH_C = Path(__file__).resolve().parents[1] / "build" / "csrc" / "cycle_bench.c"
+BENCH_C = Path(__file__).resolve().parents[1] / "native" / "csrc" / "cycle_bench.c"
 IDS = {"lq": 0, "lm": 1, "lmt": 2}
 STATUS_IDS = {
     "optimal-unconstrained": 0,

@@ -36,18 +36,18 @@ import time
 
 import numpy as np
 
-from ..build.arm import Arm
 from ..control import PHASES, CycleLinearAlgebra
 from ..control.interpolation import LMT
 from ..control.naive import CasadiModel, NaiveLinearAlgebra
 from ..control.result import GAINS_PATHS
 from ..experiments.runs import make_controller
 from ..experiments.scenarios import paper_scenarios
+from ..native.arm import Arm
 from ..robots import BUNDLED
 from ..runtime import files
 from ..sim.simulation import ClosedLoop
 from .machine import machine  # noqa: F401  (the bench record's machine; re-exported)
-from .report import table
+from .tables import table
 
 BENCH_SCHEMA = "robotmpc.bench/1"
 ALL = ("lq", "lm", "lmt", "mpc", "lq-python", "lm-python", "lmt-python", "mpc-python", "naive", "do-mpc")

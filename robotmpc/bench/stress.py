@@ -43,12 +43,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ..build.arm import Arm
 from ..control import CONTROLLERS, PHASES, ControllerConfig, ControlStatus, CycleLinearAlgebra, OSQPSettings
 from ..experiments.runs import run_record, write_json
 from ..experiments.scenarios import paper_scenarios
 from ..model import contract
 from ..model.contract import InputError
+from ..native.arm import Arm
 from ..runtime import files
 from ..runtime.console import HelpFormatter, Parser
 from ..sim.disturbance import Disturbance

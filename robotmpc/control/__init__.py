@@ -10,7 +10,7 @@ peers of the benchmark, offset-free tracking (`offset_free`), the results
 backend (`cycle_c`, and `cycle_result`, its reading of the C's answer) and
 the embedded QPs (`qp_embedded`). Re-exports the names a user calls.
 
-May import: `robotmpc.build`, `robotmpc.problem`, `robotmpc.model`,
+May import: `robotmpc.native`, `robotmpc.problem`, `robotmpc.model`,
 `robotmpc.runtime`.
 """
 

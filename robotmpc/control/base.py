@@ -16,10 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..build.arm import Arm
-from ..build.manifest import NotBuiltError
 from ..model.contract import MODEL_BOUND, TORQUE_BOUND, InputError, deviation_bound, real_array, state_bound
 from ..model.params import ArmParams
+from ..native.arm import Arm
+from ..native.manifest import NotBuiltError
 from ..problem.config import ControllerConfig, InfeasibilityPolicy
 from ..problem.layout import QP_ROW_SLOTS, rollout_grid
 from ..problem.qp import SimplexQP
@@ -65,7 +65,7 @@ class Controller(LastCycle):
         arm's parameters itself) or on a given ``model``. Its library is
         built per arm (the paper's when ``arm`` is omitted) and layout
         (horizon, state bounds, policy, OSQP settings): ``make codegen``
-        builds the paper's, `robotmpc.build.cycle_codegen.build_cycle` any other.
+        builds the paper's, `robotmpc.native.cycle_codegen.build_cycle` any other.
         When none is built for this arm and layout the controller warns
         (RuntimeWarning, with how to build it) and runs the Python pipeline,
         which gives the same answers; ``backend`` then reads ``"python"``.
@@ -137,7 +137,7 @@ class Controller(LastCycle):
                     f"{self.name}: no C cycle is built for this arm and controller layout (horizon "
                     f"{self.config.horizon}, policy {self.config.policy.value}, state bounds "
                     f"{'on' if self.config.has_state_bounds else 'off'}); running the Python pipeline, "
-                    f"which gives the same answers. Build it with robotmpc.build.cycle_codegen.build_cycle("
+                    f"which gives the same answers. Build it with robotmpc.native.cycle_codegen.build_cycle("
                     f"arm.params, config, directory)",
                     RuntimeWarning,
                     stacklevel=caller_level(),

@@ -1,8 +1,8 @@
 """The C backend: one control cycle = one call into the generated cycle library.
 
-`CCycle` loads ``libcycle_<hash>.so`` (`robotmpc.build.cycle_codegen`, built by
+`CCycle` loads ``libcycle_<hash>.so`` (`robotmpc.native.cycle_codegen`, built by
 ``make codegen`` for the paper's layout, or by
-`robotmpc.build.cycle_codegen.build_cycle` for any other) through the manifest's
+`robotmpc.native.cycle_codegen.build_cycle` for any other) through the manifest's
 guard, creates one C context (allocated once, by C) and calls
 ``<prefix>_cycle`` over preallocated buffers: the per-cycle cost from Python
 is one foreign call plus copying the inputs. The Python pipeline
@@ -20,11 +20,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..build.cycle_header import ARRAYS, result_fields, settings_fields
-from ..build.locate import load_or_build
 from ..model import contract
 from ..model.contract import InputError
 from ..model.params import ArmParams
+from ..native.cycle_header import ARRAYS, result_fields, settings_fields
+from ..native.locate import load_or_build
 from ..problem.config import RolloutScope
 from .cycle_result import (  # noqa: F401 (the C's codes, re-exported: robotmpc.control.base reads them here)
     ERR_RICCATI,
@@ -83,7 +83,7 @@ class CCycle(ResultReader):
     def __init__(
         self, params: ArmParams, controller: str, config, directory: str | Path | None = None, build: str = "auto"
     ):
-        from ..build.cycle_codegen import build_cycle, cycle_parameters, cycle_prefix, layout, layout_config
+        from ..native.cycle_codegen import build_cycle, cycle_parameters, cycle_prefix, layout, layout_config
 
         if controller not in CONTROLLER_IDS:
             raise ValueError(f"controller must be one of {sorted(CONTROLLER_IDS)}, got {controller!r}")

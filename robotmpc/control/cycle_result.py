@@ -4,7 +4,7 @@ statuses as the Python pipeline words them.
 
 `robotmpc.control.cycle_c.CCycle` loads the library and makes the call;
 this is what it does with what comes back (`ResultReader`, mixed into it),
-and the C header's enums (``<prefix>_cycle.h``, `robotmpc.build.cycle_header`)
+and the C header's enums (``<prefix>_cycle.h``, `robotmpc.native.cycle_header`)
 as Python constants.
 """
 

@@ -17,11 +17,11 @@ from pathlib import Path
 import numpy as np
 import scipy.linalg as sla
 
-from ..build.codegen import build_linalg, linalg_parameters, linalg_prefix
-from ..build.locate import load_or_build
-from ..build.native import NativeFunction
 from ..model.contract import InputError
 from ..model.linalg_symbolic import DOUBLING_STEPS, GAIN_TOL, LYAPUNOV_MARGIN, NEWTON_STEPS, STEIN_EXIT
+from ..native.locate import load_or_build
+from ..native.model_codegen import build_linalg, linalg_parameters, linalg_prefix
+from ..native.shared_object import NativeFunction
 
 
 class CycleLinearAlgebra:
@@ -36,7 +36,7 @@ class CycleLinearAlgebra:
         convergence indicator must also be below `CONVERGED`).
     build : {"auto", "never"}
         Build the library on first use when it is missing or stale (see
-        `robotmpc.build.locate`), or refuse.
+        `robotmpc.native.locate`), or refuse.
     nx, nu : int
         State and input sizes (the paper arm's by default); one library per size.
 

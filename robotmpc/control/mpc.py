@@ -58,7 +58,7 @@ class MPC(Controller):
     backend : {"c", "python"}, optional
         ``"c"`` (the default, as for `robotmpc.control.base.Controller`)
         runs the whole cycle in the generated C (the same QP on OSQP's
-        embedded C, `robotmpc.build.cycle_codegen`; see ``Controller`` for
+        embedded C, `robotmpc.native.cycle_codegen`; see ``Controller`` for
         what happens without a build); ``"python"`` on OSQP's Python
         interface.
     """

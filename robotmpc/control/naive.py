@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..build.arm import Arm
 from ..model.symbolic import build_functions
+from ..native.arm import Arm
 from .linalg import cost_matrix_scipy, riccati_scipy
 
 

@@ -114,8 +114,8 @@ import dataclasses
 
 import numpy as np
 
-from ..build.arm import Arm
 from ..model.contract import TORQUE_BOUND, state_bound
+from ..native.arm import Arm
 from .base import Controller, _clock, _vector
 from .result import ControlResult, ControlStatus
 

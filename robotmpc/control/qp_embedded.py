@@ -1,11 +1,11 @@
-"""The interpolation QP on OSQP's embedded C (see `robotmpc.build.qp_codegen`).
+"""The interpolation QP on OSQP's embedded C (see `robotmpc.native.qp_codegen`).
 
 `EmbeddedSimplexQP` has `SimplexQP`'s interface and answers: ``solve(H, f,
 G, lo, hi)``, ``refine(eps)``, ``cold_start()``, each one ctypes call into
 the generated library over preallocated buffers. The library of a controller
 layout holds one OSQP workspace per QP its controller builds (the compact
 and full instances, and the slack variants under the SOFT policy), and is
-loaded through `robotmpc.build.manifest.load_library`, so a stale, foreign or
+loaded through `robotmpc.native.manifest.load_library`, so a stale, foreign or
 edited build is refused with `GeneratedCodeError`.
 
 An OSQP workspace is a C global: one `EmbeddedSimplexQP` at a time can own
@@ -26,8 +26,8 @@ from pathlib import Path
 import numpy as np
 import osqp
 
-from ..build.manifest import GeneratedCodeError, load_library
-from ..build.qp_codegen import DSTAT, ISTAT, KIND, qp_instances, qp_parameters, qp_prefix
+from ..native.manifest import GeneratedCodeError, load_library
+from ..native.qp_codegen import DSTAT, ISTAT, KIND, qp_instances, qp_parameters, qp_prefix
 from ..problem.config import ControllerConfig
 from ..problem.qp import QPSolution, iteration_ns
 

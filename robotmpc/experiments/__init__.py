@@ -7,6 +7,6 @@ amplitude sweep (`sweep`), the robustness study (`robustness`), margin maps
 (`study`, `study_file`), what a worker runs (`tasks`) and the figures
 (`figures`, with their palette and titles in `figure_style`).
 
-May import: `robotmpc.sim`, `robotmpc.control`, `robotmpc.build`,
+May import: `robotmpc.sim`, `robotmpc.control`, `robotmpc.native`,
 `robotmpc.problem`, `robotmpc.model`, `robotmpc.runtime`.
 """

@@ -20,8 +20,8 @@ from pathlib import Path
 import numpy as np
 
 from .._version import __version__
-from ..build.arm import Arm
 from ..control import CycleLinearAlgebra
+from ..native.arm import Arm
 from ..runtime import files
 from ..runtime.console import progress as progress_bar
 from ..runtime.console import reporting

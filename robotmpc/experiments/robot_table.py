@@ -21,8 +21,8 @@ import time
 from pathlib import Path
 
 from .._version import __version__
-from ..build.arm import Arm
 from ..control import CycleLinearAlgebra
+from ..native.arm import Arm
 from ..runtime import files
 from ..runtime.console import progress as progress_bar
 from .figures import plot_run

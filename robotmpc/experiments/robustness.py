@@ -25,8 +25,8 @@ import dataclasses
 
 import numpy as np
 
-from ..build.arm import Arm
-from ..build.manifest import GeneratedCodeError
+from ..native.arm import Arm
+from ..native.manifest import GeneratedCodeError
 from ..runtime.console import progress as progress_bar
 from ..sim.disturbance import Disturbance
 from ..sim.outcome import tracking_error
@@ -202,10 +202,10 @@ def largest_tracked_payload(
 
 def ideal_arm(params, payload_kg: float, directory=None) -> Arm:
     """The arm that knows the payload: ``params`` with it lumped into link 2
-    (built with `robotmpc.build.codegen.build_arm` when no build exists yet), and
+    (built with `robotmpc.native.model_codegen.build_arm` when no build exists yet), and
     its controllers' C cycle in the paper's layout (built likewise)."""
-    from ..build import codegen, cycle_codegen  # the generators: only run when a build is missing
-    from ..build.manifest import load_library
+    from ..native import cycle_codegen, model_codegen  # the generators: only run when a build is missing
+    from ..native.manifest import load_library
 
     lumped = lumped_payload(params, payload_kg)
 
@@ -222,7 +222,7 @@ def ideal_arm(params, payload_kg: float, directory=None) -> Arm:
         ),
         lambda: cycle_codegen.build_cycle(lumped, directory=directory),
     )
-    return built(lambda: Arm(lumped, directory=directory), lambda: codegen.build_arm(lumped, directory))
+    return built(lambda: Arm(lumped, directory=directory), lambda: model_codegen.build_arm(lumped, directory))
 
 
 def payload_rejection(

@@ -11,8 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..build.arm import Arm
 from ..control import CONTROLLERS, CycleLinearAlgebra
+from ..native.arm import Arm
 from ..runtime import files
 from ..sim.plants import Plant, make_plant
 from ..sim.simulation import RunResult, simulate
@@ -71,7 +71,7 @@ def prepare_run(
     plant: Plant | None = None,
 ) -> PreparedRun:
     """Load everything a run of ``scenario`` needs -- building any compiled
-    library on first use (`robotmpc.build.locate.load_or_build`) -- so that
+    library on first use (`robotmpc.native.locate.load_or_build`) -- so that
     the run itself compiles nothing: time `run_prepared`, not this.
 
     Parameters

@@ -260,7 +260,7 @@ def run_study(
     show_progress : bool
         Draw a progress bar on a terminal.
     """
-    from ..build.arm import Arm
+    from ..native.arm import Arm
     from .scenarios import scenario_from_dict
 
     arm = arm if arm is not None else Arm(scenario_from_dict(study.base_data, study.source).arm)

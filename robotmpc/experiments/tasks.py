@@ -110,8 +110,8 @@ class _Worker:
         self.linalg = {}  # per state size
 
     def run(self, data: dict, controller: str, where: str):
-        from ..build.arm import Arm
         from ..control import CycleLinearAlgebra
+        from ..native.arm import Arm
         from ..sim.plants import make_plant
         from ..sim.simulation import simulate
         from .runs import make_controller

@@ -241,7 +241,7 @@ def _c_order_functions(sym, prefix: str):
 
 def build_riccati_steps(prefix: str, nx: int = NX, nu: int = NU) -> dict[str, ca.Function]:
     """The DARE solver of `dare_sda` in its pieces, for a caller that loops
-    and stops once converged (the C cycle, robotmpc/build/csrc/cycle.c): the same
+    and stops once converged (the C cycle, robotmpc/native/csrc/cycle.c): the same
     expressions step for step, so the same numbers up to the steps it skips
     (each skipped step would add terms below roundoff). C-order buffers:
 

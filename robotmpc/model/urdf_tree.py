@@ -21,7 +21,7 @@ UNSUPPORTED = ("floating", "planar")
 # The most joints a chain may have. Real arms have at most about 10 (a 7-joint
 # arm on a torso lift and a base slide); 32 admits hyper-redundant research arms.
 # The generated model's C grows fast with the chain (BUILD_SECONDS_TABLE's power
-# law, robotmpc.build.build_times: ~30 s at 8 joints, ~5 h at 32, ~5 days at 64,
+# law, robotmpc.native.build_times: ~30 s at 8 joints, ~5 h at 32, ~5 days at 64,
 # 1e15 s at 10,000), so a longer chain is refused before anything is built.
 MAX_CHAIN_JOINTS = 32
 

@@ -2,10 +2,10 @@
 
 Sizes, the compact QP's row slots, the deadline's reserve and the tie
 tolerances of the recovery: the controllers (`robotmpc.control`) read them
-and the generators (`robotmpc.build.cycle_codegen`, `robotmpc.build.qp_codegen`)
+and the generators (`robotmpc.native.cycle_codegen`, `robotmpc.native.qp_codegen`)
 compile them into the C cycle, so they live here, below both. This module
 is a description of the generated code: its text is in the cycle's and the
-QP libraries' description hash (`robotmpc.build.description`).
+QP libraries' description hash (`robotmpc.native.description`).
 """
 
 NX, NU = 4, 2  # the paper arm's state [q1, dq1, q2, dq2] and input [u1, u2]

@@ -1,7 +1,7 @@
 """The full-MPC peer's sparse QP: its fixed structure and OSQP's setup.
 
 Shared by the Python peer (`robotmpc.control.mpc.MPC`) and its generated C
-(`robotmpc.build.qp_codegen`); a description of the generated code (in the
+(`robotmpc.native.qp_codegen`); a description of the generated code (in the
 cycle library's description hash).
 """
 

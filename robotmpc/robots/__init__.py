@@ -9,12 +9,12 @@ name              DoF    what
 ================  =====  ====================================================
 
 The Panda's and the UR5's files come from example-robot-data with their
-meshes left out (``codegen/bundle_robots.py``; licences in
+meshes left out (``scripts/bundle_robots.py``; licences in
 ``robots/LICENSES.md``). ``load(name)`` returns the compiled `Arm`, built on
 first use; ``describe(name)`` only reads the file. A user's own robot takes
 the same path: ``Arm.from_urdf(path, joints)``.
 
-May import: `robotmpc.build`, `robotmpc.model`, `robotmpc.runtime`.
+May import: `robotmpc.native`, `robotmpc.model`, `robotmpc.runtime`.
 """
 
 from __future__ import annotations
@@ -22,10 +22,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..build.arm import Arm
 from ..model.contract import InputError
 from ..model.robot import Robot
 from ..model.urdf import read_urdf
+from ..native.arm import Arm
 
 DATA = Path(__file__).resolve().parent / "data"
 

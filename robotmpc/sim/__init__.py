@@ -6,6 +6,6 @@ Holds the quintic trajectory and its inverse-dynamics torques
 supervisor (`supervisor`) and the plants (`plants`: the model's RK4 and
 MuJoCo).
 
-May import: `robotmpc.control`, `robotmpc.build`, `robotmpc.problem`,
+May import: `robotmpc.control`, `robotmpc.native`, `robotmpc.problem`,
 `robotmpc.model`, `robotmpc.runtime`.
 """

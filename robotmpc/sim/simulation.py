@@ -33,10 +33,10 @@ import time
 
 import numpy as np
 
-from ..build.arm import Arm
 from ..control import PHASES, Controller, ControlStatus
 from ..control.cycle_c import CycleError
 from ..model import contract
+from ..native.arm import Arm
 from .disturbance import Disturbance
 from .outcome import RunResult, StabilityCriterion, Summary, Trace, measured_cost, tracking_error
 from .plants import ModelPlant, Plant, PlantSpec

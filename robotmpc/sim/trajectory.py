@@ -15,8 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..build.arm import Arm
 from ..model import contract
+from ..native.arm import Arm
 
 
 @dataclass(frozen=True)

@@ -30,7 +30,7 @@ BASELINE_TIMEOUT = 3600.0
 LIST_TEST = "tests/test_mutants_list.py"
 # A test file that runs the C cycle selects its backend by name: backend="c", or "c"
 # beside "python" in a parametrization.
-C_SOURCES = ("robotmpc/build/csrc/",)
+C_SOURCES = ("robotmpc/native/csrc/",)
 C_BACKEND = re.compile(r"""backend\s*=\s*["']c["']|["']python["']\s*,\s*["']c["']""")
 
 

@@ -26,7 +26,7 @@ from mutants.listing import Mutant, RunnerError
 # The list's own test would fail on every mutated copy (see the Notes of run.py).
 LIST_TEST = "tests/test_mutants_list.py"
 ISOLATION_CHECK = (
-    "import robotmpc, robotmpc.build.manifest as c; print(robotmpc.__file__); print(c.REPO_ROOT); "
+    "import robotmpc, robotmpc.native.manifest as c; print(robotmpc.__file__); print(c.REPO_ROOT); "
     "print(c.default_directory())"
 )
 
@@ -110,7 +110,7 @@ def _check_isolation(copy: Path, env: dict[str, str]) -> None:
         raise RunnerError(f"importing robotmpc in the copy {copy} took over 300 s") from None
     if proc.returncode != 0:
         raise RunnerError(f"cannot import robotmpc in the copy {copy}:\n{proc.stderr.strip()}")
-    labels = ("robotmpc.__file__", "robotmpc.build.manifest.REPO_ROOT", "the generated directory")
+    labels = ("robotmpc.__file__", "robotmpc.native.manifest.REPO_ROOT", "the generated directory")
     lines = proc.stdout.strip().splitlines()[-len(labels) :]
     if len(lines) != len(labels):
         raise RunnerError(f"the isolation check printed {proc.stdout!r}, expected {len(labels)} paths")

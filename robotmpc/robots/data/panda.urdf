@@ -1,7 +1,7 @@
 <?xml version="1.0" encoding="utf-8"?>
 <!-- From example-robot-data 6.0.0, robots/panda_description/urdf/panda.urdf
      (sha256 63792d2679f22c4e41cda2c4d9d903644e628970ad0656b9eec8485113941555), with its visual, collision, gazebo and transmission
-     elements removed by codegen/bundle_robots.py. Licences: robots/LICENSES.md. -->
+     elements removed by scripts/bundle_robots.py. Licences: robots/LICENSES.md. -->
 <robot xmlns:xacro="http://www.ros.org/wiki/xacro" name="panda">
   <link name="panda_link0">
     <inertial>

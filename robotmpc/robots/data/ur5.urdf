@@ -1,7 +1,7 @@
 <?xml version="1.0" encoding="utf-8"?>
 <!-- From example-robot-data 6.0.0, robots/ur_description/urdf/ur5_robot.urdf
      (sha256 cede880fc2a987ef9dd23bbcda3e0ad1e7b1df8b58d638d100cfbff8ebc806cb), with its visual, collision, gazebo and transmission
-     elements removed by codegen/bundle_robots.py. Licences: robots/LICENSES.md. -->
+     elements removed by scripts/bundle_robots.py. Licences: robots/LICENSES.md. -->
 <robot xmlns:xacro="http://wiki.ros.org/xacro" name="ur5">
   <link name="base_link">
     <inertial>

@@ -302,7 +302,7 @@ class FrictionRK4:
 
     Parameters
     ----------
-    arm : robotmpc.build.arm.Arm
+    arm : robotmpc.native.arm.Arm
         The plant's compiled rigid body (its ``forward_dynamics`` and
         ``lagrange``).
     viscous, coulomb : array_like, shape (n,)

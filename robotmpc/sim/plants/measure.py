@@ -184,7 +184,7 @@ def main(argv=None) -> int:
 
         measure_urdf(robots.load(argv[1]), robots.path(argv[1]))
     elif argv[:1] == ["damping"] and len(argv) >= 2:
-        from ...build.arm import Arm
+        from ...native.arm import Arm
 
         measure_damping(Arm.from_urdf(argv[1], argv[2:] or None), argv[1])
     else:

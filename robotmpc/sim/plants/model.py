@@ -4,7 +4,7 @@ The generated RK4 map ``Arm.plant_step`` (``plant_substeps`` substeps, twice
 as fine as the controller's model). A payload or scaled link masses make a
 different rigid body: its parameters need their own compiled arm. For the
 paper arm (`ArmParams`) the payload is lumped into link 2 (`lumped_payload`)
-and the arm built with ``robotmpc.build.codegen.build_arm(params, directory)``;
+and the arm built with ``robotmpc.native.model_codegen.build_arm(params, directory)``;
 for a `Robot` the payload is lumped into the tip link's body
 (`lumped_tip_payload`, a new `Robot`) and that robot is built on first use
 like any other (`Arm`; a Panda takes ~15 s once). A `Robot`'s plant takes no
@@ -22,10 +22,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ...build.arm import Arm
-from ...build.manifest import GeneratedCodeError
 from ...model.params import ArmParams
 from ...model.robot import Robot
+from ...native.arm import Arm
+from ...native.manifest import GeneratedCodeError
 from .base import Plant, PlantSpec, lumped_payload, lumped_tip_payload, plant_params, plant_robot
 from .friction import FrictionRK4, friction_time_constant, plant_body, plant_friction, stable_substeps
 
@@ -72,7 +72,7 @@ class ModelPlant(Plant):
                 what = self.params.name if isinstance(self.params, Robot) else self.params
                 raise GeneratedCodeError(
                     f"the model plant with this [plant] section is another rigid body ({what}); it needs "
-                    f"its own compiled arm: robotmpc.build.codegen.build_arm(robotmpc.sim.plants.ModelPlant.params_for(spec, "
+                    f"its own compiled arm: robotmpc.native.model_codegen.build_arm(robotmpc.sim.plants.ModelPlant.params_for(spec, "
                     f'params), directory) -- or set engine = "mujoco", which needs no build. ({exc})'
                 ) from None
         if isinstance(self.params, Robot):

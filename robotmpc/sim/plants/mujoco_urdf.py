@@ -266,7 +266,7 @@ class MujocoURDFPlant(MujocoEngine):
     Notes
     -----
     State ``x = [q1, dq1, ..., qn, dqn]`` (rad, rad/s; m, m/s), input
-    ``u = [u1, ..., un]`` (N m; N), as for `robotmpc.build.arm.Arm`.
+    ``u = [u1, ..., un]`` (N m; N), as for `robotmpc.native.arm.Arm`.
     """
 
     def __init__(self, spec: PlantSpec, robot: Robot, urdf, substeps: int | None = None):

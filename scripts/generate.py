@@ -1,6 +1,6 @@
 """`make codegen`: describe, generate and build every compiled library.
 
-Usage: python codegen/generate.py [--out DIR] [--cc gcc]
+Usage: python scripts/generate.py [--out DIR] [--cc gcc]
 
 Writes C sources, headers and manifest.json into DIR (default generated/) and
 compiles one shared object per library. Re-runnable: each run regenerates
@@ -13,18 +13,18 @@ import argparse
 import sys
 from pathlib import Path
 
-from robotmpc.build import codegen
-from robotmpc.build.catalogue import build_all
+from robotmpc.native import model_codegen
+from robotmpc.native.catalogue import build_all
 from robotmpc.robots import describe, names
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", type=Path, default=codegen.default_directory(), help="generated-code directory")
+    ap.add_argument("--out", type=Path, default=model_codegen.default_directory(), help="generated-code directory")
     ap.add_argument("--cc", default="gcc", help="C compiler")
     args = ap.parse_args(argv)
-    # The CasADi libraries, the embedded-OSQP QP libraries (robotmpc.build.qp_codegen)
-    # and the control cycles in C (robotmpc.build.cycle_codegen): robotmpc.build.catalogue.build_all,
+    # The CasADi libraries, the embedded-OSQP QP libraries (robotmpc.native.qp_codegen)
+    # and the control cycles in C (robotmpc.native.cycle_codegen): robotmpc.native.catalogue.build_all,
     # which `robotmpc codegen` runs too.
     # The bundled robots' models too (robotmpc.robots).
     build_all(

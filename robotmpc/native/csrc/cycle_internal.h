@@ -1,6 +1,6 @@
 /* cycle_internal.h -- what the two halves of a generated control cycle share (robotmpc).
  *
- * robotmpc.build.cycle_codegen copies this header and csrc/context.c, csrc/cycle.c
+ * robotmpc.native.cycle_codegen copies this header and csrc/context.c, csrc/cycle.c
  * into each cycle library (as <prefix>_cycle_internal.h, <prefix>_context.c,
  * <prefix>_cycle.c), pointing the include below at the library's generated
  * <prefix>_layout.h: the sizes, the layout, the generated functions' names and

@@ -1,6 +1,6 @@
 """The manifest of generated code: where it lives, what it records, and the load-time guard.
 
-`robotmpc.build.codegen` describes, generates and builds; this module is the
+`robotmpc.native.model_codegen` describes, generates and builds; this module is the
 *load* stage. `load_library` refuses any generated library that does not
 match its manifest entry and what is asked for now -- a missing or damaged
 manifest or entry, another description, parameters or CasADi version, a
@@ -8,13 +8,13 @@ missing or edited source, a missing, rebuilt, foreign or truncated shared
 object, one whose embedded hashes differ -- with a `GeneratedCodeError`
 whose one-line message names the file and says what to do. Every check runs
 on the bytes *before* the object is mapped (dlopen, with
-`robotmpc.build.native.check_shared_object`), so a foreign object never runs its
+`robotmpc.native.shared_object.check_shared_object`), so a foreign object never runs its
 initialisers and a truncated one is refused rather than killing the process
 with SIGBUS, even with its SHA-256 rewritten in the manifest. A refusal
 changes no file.
 
-It is kept apart from `robotmpc.build.codegen` on purpose: the text of the
-describing modules (codegen.py among them, which writes the C wrapper) goes
+It is kept apart from `robotmpc.native.model_codegen` on purpose: the text of the
+describing modules (model_codegen.py among them, which writes the C wrapper) goes
 into the description hash, so an edit there invalidates every build; the
 guard does not define what the C computes and can change without a rebuild.
 """
@@ -35,8 +35,8 @@ from ..model.params import ArmParams
 # sha256_file and REPO_ROOT are re-exported: the generators and the benchmarks import them from here.
 from .description import _sha256_bytes, description_hash, sha256_file, spec_hash  # noqa: F401
 from .errors import DamagedManifestError, GeneratedCodeError, MissingSymbolError, NotBuiltError, UnusableFileError
-from .native import GuardedLibrary, SharedObjectError, check_shared_object
 from .paths import REPO_ROOT, default_directory  # noqa: F401
+from .shared_object import GuardedLibrary, SharedObjectError, check_shared_object
 
 MANIFEST_SCHEMA = "robotmpc.generated/1"
 
@@ -174,16 +174,14 @@ def _hint(kind: str, parameters: dict) -> str:
     hint = _REBUILD + (
         ""
         if kind != "arm" or parameters == ArmParams().to_dict()
-        else " or robotmpc.build.codegen.build_arm(params, directory)"
+        else " or robotmpc.native.model_codegen.build_arm(params, directory)"
     )
     if kind == "robot":
-        hint += (
-            " (it builds the bundled robots; a URDF of your own: robotmpc.build.codegen.build_arm(robot, directory))"
-        )
+        hint += " (it builds the bundled robots; a URDF of your own: robotmpc.native.model_codegen.build_arm(robot, directory))"
     if kind == "cycle":
         hint += (
             " (it builds the paper arm's cycle in the paper's layout and with the soft policy), or for "
-            "this arm and layout robotmpc.build.cycle_codegen.build_cycle(arm.params, config, directory)"
+            "this arm and layout robotmpc.native.cycle_codegen.build_cycle(arm.params, config, directory)"
         )
     return hint
 

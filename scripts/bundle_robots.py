@@ -10,7 +10,7 @@ Everything else is kept as it is, and a comment at the top names the source
 file and its SHA-256, which `tests/test_robots.py` checks against the
 installed package when it is present.
 
-Usage: ``python codegen/bundle_robots.py`` (needs ``pip install example-robot-data``).
+Usage: ``python scripts/bundle_robots.py`` (needs ``pip install example-robot-data``).
 """
 
 from __future__ import annotations
@@ -53,7 +53,7 @@ def main() -> None:
             '<?xml version="1.0" encoding="utf-8"?>\n'
             f"<!-- From example-robot-data {release}, robots/{relative}\n"
             f"     (sha256 {digest}), with its visual, collision, gazebo and transmission\n"
-            "     elements removed by codegen/bundle_robots.py. Licences: robots/LICENSES.md. -->\n"
+            "     elements removed by scripts/bundle_robots.py. Licences: robots/LICENSES.md. -->\n"
         )
         (OUT / f"{name}.urdf").write_text(header + strip(source).decode())
         print(f"{name}: {OUT / (name + '.urdf')} from {source}")

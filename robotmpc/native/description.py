@@ -20,7 +20,7 @@ PACKAGE_ROOT = Path(__file__).resolve().parents[1]
 # Bump when the layout of the generated API changes.
 FORMAT_VERSION = "1"
 # Modules whose text defines what every generated library computes.
-_DESCRIPTION_MODULES = ("model/symbolic.py", "model/integrators.py", "model/params.py", "build/codegen.py")
+_DESCRIPTION_MODULES = ("model/symbolic.py", "model/integrators.py", "model/params.py", "native/model_codegen.py")
 
 
 def _sha256_bytes(data: bytes) -> str:
@@ -47,10 +47,10 @@ def description_hash(kind: str, parameters: dict) -> str:
 
 # Extra description modules per kind of generated library (paths below robotmpc/).
 _QP_SOURCES = (
-    "build/qp_codegen.py",
-    "build/qp_tracing.py",
-    "build/qp_wrapper_c.py",
-    "build/csrc/qp_polish.c",
+    "native/qp_codegen.py",
+    "native/qp_tracing.py",
+    "native/qp_wrapper_c.py",
+    "native/csrc/qp_polish.c",
     "problem/qp.py",
     "problem/config.py",
     "problem/layout.py",
@@ -63,16 +63,16 @@ _EXTRA_MODULES: dict[str, tuple[str, ...]] = {
         "model/robot.py",
         "model/rigid_body.py",
         "model/robot_functions.py",
-        "build/cycle_codegen.py",
-        "build/cycle_header.py",
-        "build/csrc/cycle_internal.h",
-        "build/csrc/context.c",
-        "build/csrc/cycle.c",
-        "build/csrc/rollout.c",
-        "build/csrc/gains.c",
-        "build/csrc/entry.c",
-        "build/csrc/answer.c",
-        "build/csrc/mpc.c",
+        "native/cycle_codegen.py",
+        "native/cycle_header.py",
+        "native/csrc/cycle_internal.h",
+        "native/csrc/context.c",
+        "native/csrc/cycle.c",
+        "native/csrc/rollout.c",
+        "native/csrc/gains.c",
+        "native/csrc/entry.c",
+        "native/csrc/answer.c",
+        "native/csrc/mpc.c",
         "problem/mpc_qp.py",
         *_QP_SOURCES,
     ),

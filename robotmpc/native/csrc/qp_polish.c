@@ -1,6 +1,6 @@
 /* qp_polish.c -- OSQP's polish step for its embedded mode (robotmpc).
  *
- * Not compiled on its own: robotmpc.build.qp_wrapper_c inlines this text into each
+ * Not compiled on its own: robotmpc.native.qp_wrapper_c inlines this text into each
  * QP wrapper it writes, after the includes of OSQP's headers and the
  * RMPC_MAX_N / RMPC_MAX_M / RMPC_MAX_PNZ sizes of that wrapper's instances.
  */

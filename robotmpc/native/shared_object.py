@@ -5,11 +5,11 @@ before anything maps it: an ELF shared object of this process's class, byte
 order and machine, whose headers, segments and sections all lie inside the
 file (a truncated object is mapped past its end and the process dies of
 SIGBUS on first touch), exporting the functions asked for. `GuardedLibrary`
-is the `ctypes.CDLL` `robotmpc.build.manifest.load_library` returns: a symbol it
+is the `ctypes.CDLL` `robotmpc.native.manifest.load_library` returns: a symbol it
 lacks is the loader's error naming the file, not an AttributeError traceback.
 
 A `NativeFunction` wraps one flat entry point (``<symbol>_flat``, see
-`robotmpc.build.codegen`): it owns one C-ordered float64 buffer per input and
+`robotmpc.native.model_codegen`): it owns one C-ordered float64 buffer per input and
 output, computes their addresses once, and calls through ctypes with those
 addresses. Loading an input is one copy; the foreign call passes plain ints.
 """
@@ -34,7 +34,7 @@ _MACHINES |= {243: "RISC-V", 258: "LoongArch"}
 
 class SharedObjectError(ValueError):
     """Why a shared object must not be mapped, as a predicate of it ("is
-    truncated: ..."); `robotmpc.build.manifest` names the file and what to do."""
+    truncated: ..."); `robotmpc.native.manifest` names the file and what to do."""
 
 
 @functools.cache
@@ -165,7 +165,7 @@ class GuardedLibrary(ctypes.CDLL):
         The shared object (checked beforehand: `check_shared_object`).
     missing : callable
         Makes the exception for a symbol the library lacks
-        (`robotmpc.build.manifest.MissingSymbolError`: a GeneratedCodeError naming
+        (`robotmpc.native.manifest.MissingSymbolError`: a GeneratedCodeError naming
         the file, and an AttributeError, so ``hasattr`` still works).
     """
 

@@ -1,5 +1,5 @@
 """How long a build takes, and what it is called: the first-use build's
-estimates and its log lines' names (`robotmpc.build.locate` says them).
+estimates and its log lines' names (`robotmpc.native.locate` says them).
 
 `estimate_build_seconds` prefers the median of this machine's earlier
 builds of the same kind and size (the ``build_seconds`` each build records
@@ -148,7 +148,7 @@ def estimate_build_seconds(kind: str, size: int | None, directory: str | Path) -
 
     In order: the median of the times recorded in the manifests of earlier
     builds on this machine (``build_seconds``, written after each build by
-    `load_or_build` and `robotmpc.build.catalogue.build_all`; read from
+    `load_or_build` and `robotmpc.native.catalogue.build_all`; read from
     ``directory`` and the other per-user cache directories) of the same kind
     and size; else the measured table `BUILD_SECONDS_TABLE` (interpolated on
     a log-log scale between sizes) scaled by how much slower or faster this

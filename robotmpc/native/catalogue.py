@@ -1,7 +1,7 @@
 """Every library robotmpc builds, built at once (`robotmpc codegen`, `make codegen`).
 
 The generators each list what they build (``BUILDERS``); this module sits
-above them and `robotmpc.build.locate`, which loads and builds one library
+above them and `robotmpc.native.locate`, which loads and builds one library
 on first use and imports no generator.
 """
 
@@ -14,12 +14,12 @@ from pathlib import Path
 
 from ..model.robot import Robot
 from ..problem.config import ControllerConfig
-from . import codegen, cycle_codegen, qp_codegen
+from . import cycle_codegen, model_codegen, qp_codegen
 from .locate import _compiler_check, _prepare, estimate_build_seconds, generated_directory, record_build_seconds
 
 
 def _kind_and_size(label: str) -> tuple[str, int | None]:
-    """The manifest kind and size (`robotmpc.build.locate.library_size`) of
+    """The manifest kind and size (`robotmpc.native.locate.library_size`) of
     the library a label of `build_all` names, for its time's estimate."""
     if label.startswith("QP"):
         return "qp", 2 if "LMT" in label else 1
@@ -63,7 +63,7 @@ def build_all(
     announce : callable, optional
         Called with one line per library before its build starts: what it
         is, and how long it should take
-        (`robotmpc.build.locate.estimate_build_seconds`).
+        (`robotmpc.native.locate.estimate_build_seconds`).
     """
     from filelock import FileLock
 
@@ -72,14 +72,14 @@ def build_all(
     _compiler_check(cc)
     with FileLock(str(d / ".robotmpc-build.lock")):
         _prepare(d)
-        builders = {**codegen.BUILDERS, **qp_codegen.BUILDERS, **cycle_codegen.BUILDERS}
+        builders = {**model_codegen.BUILDERS, **qp_codegen.BUILDERS, **cycle_codegen.BUILDERS}
         sizes = {label: _kind_and_size(label) for label in builders}
         for robot in robots:
             label = f"robot {robot.name!r} ({robot.nq} joints)"
-            builders[label], sizes[label] = functools.partial(codegen.build_arm, robot), ("robot", robot.nx)
+            builders[label], sizes[label] = functools.partial(model_codegen.build_arm, robot), ("robot", robot.nx)
         for robot in robot_cycles:
             label = f"controller linear algebra ({robot.nx} states)"
-            builders[label] = functools.partial(codegen.build_linalg, nx=robot.nx, nu=robot.nu)
+            builders[label] = functools.partial(model_codegen.build_linalg, nx=robot.nx, nu=robot.nu)
             sizes[label] = ("linalg", robot.nx)
             config = ControllerConfig.for_robot(robot)
             label = f"control cycle in C ({robot.name!r}, paper layout)"

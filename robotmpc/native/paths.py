@@ -1,4 +1,4 @@
-"""Where the generated code lives (the resolution order: `robotmpc.build.locate`)."""
+"""Where the generated code lives (the resolution order: `robotmpc.native.locate`)."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ REPO_ROOT = PACKAGE_ROOT.parent
 
 def checkout_root() -> Path | None:
     """The source tree robotmpc runs from, or None (an installed package)."""
-    if (REPO_ROOT / "pyproject.toml").is_file() and (REPO_ROOT / "codegen" / "generate.py").is_file():
+    if (REPO_ROOT / "pyproject.toml").is_file() and (REPO_ROOT / "scripts" / "generate.py").is_file():
         return REPO_ROOT
     return None
 

@@ -14,10 +14,10 @@ generate  -> each instance is a real `SimplexQP` whose ``solver.codegen``
              change per solve); one copy of OSQP's solver sources serves all
              of a library's workspaces, each named by its own prefix. A thin
              C wrapper adds flat entry points (below).
-build     -> `robotmpc.build.codegen.compile_library`: one ``libqp_<hash>.so`` per
+build     -> `robotmpc.native.model_codegen.compile_library`: one ``libqp_<hash>.so`` per
              controller layout, recorded in the manifest like the arm
 load      -> `robotmpc.control.qp_embedded`, through
-             `robotmpc.build.manifest.load_library`
+             `robotmpc.native.manifest.load_library`
 
 What the wrapper adds to OSQP's embedded API
 --------------------------------------------
@@ -26,7 +26,7 @@ What the wrapper adds to OSQP's embedded API
   map from (H, f, G, lo, hi) to those arrays is not re-implemented: it is
   traced from `SimplexQP.solve` at generation time (every input entry gets
   a distinct tag value, a stand-in solver records what `solve` hands OSQP),
-  checked with a second set of tags (`robotmpc.build.qp_tracing`), and emitted as index tables; the fixed
+  checked with a second set of tags (`robotmpc.native.qp_tracing`), and emitted as index tables; the fixed
   entries (simplex rows, slack column, bounds) are emitted as they were.
 * **Polishing.** OSQP's embedded mode compiles polishing out (``polish.c``
   allocates), yet the controllers rely on it (`OSQPSettings.polish`). The
@@ -82,7 +82,6 @@ import osqp
 from ..problem.config import ControllerConfig, InfeasibilityPolicy, OSQPSettings
 from ..problem.layout import QP_ROW_SLOTS
 from ..problem.qp import RHO0, SimplexQP
-from .codegen import CFLAGS, compile_library, compiler_version
 from .manifest import (
     default_directory,
     description_hash,
@@ -92,6 +91,7 @@ from .manifest import (
     spec_hash,
     write_manifest,
 )
+from .model_codegen import CFLAGS, compile_library, compiler_version
 from .qp_tracing import EMBEDDED, STAMP, append_state_functions, normalise, polish_orders, trace_packing
 from .qp_wrapper_c import DSTAT, ISTAT, _wrapper_c, instance_prefix
 
@@ -272,7 +272,7 @@ def _function_spec(lib_prefix: str, inst, d: dict) -> dict:
 
 
 def remove_empty_osqp_dirs(directory: Path, manifest: dict) -> None:
-    """`robotmpc.build.manifest.prune_stale` removes a stale entry's files but not
+    """`robotmpc.native.manifest.prune_stale` removes a stale entry's files but not
     the (then empty) directory tree of its OSQP sources."""
     used = {e.get("osqp_dir") for e in manifest["libraries"].values()}
     for d in [*directory.glob("qp_*_osqp"), *directory.glob("cycle_*_osqp")]:
@@ -297,7 +297,7 @@ def generate_qp(
 ) -> GeneratedQP:
     """Write the embedded-OSQP C of ``instances`` into ``directory``: one
     workspace per instance (named ``<lib_prefix>_<role>_``), one copy of
-    OSQP's solver sources, and the wrapper (`robotmpc.build.qp_wrapper_c`).
+    OSQP's solver sources, and the wrapper (`robotmpc.native.qp_wrapper_c`).
     ``library_symbols`` adds the library's description and spec hash getters
     (off when the QP is compiled into a library that has its own)."""
     osqp_dir = f"{lib_prefix}_osqp"

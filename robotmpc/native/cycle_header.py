@@ -8,7 +8,7 @@ One description of the two structs a caller fills and reads
 
 from __future__ import annotations
 
-COMMON_HEADER = r"""/* The C API of a generated robotmpc control cycle (robotmpc/build/cycle_codegen.py).
+COMMON_HEADER = r"""/* The C API of a generated robotmpc control cycle (robotmpc/native/cycle_codegen.py).
  *
  * Each cycle library libcycle_<hash>.so comes with <prefix>_cycle.h, which
  * declares that library's sizes, structs and functions (all symbols carry

@@ -8,12 +8,12 @@ describe  -> what a cycle library is specialised on (`cycle_parameters`): the
              ``lq_prediction``, one mode's plan, from which the cycle makes
              every column's: the same descriptions as the arm and linalg
              libraries); the (alpha, beta) QPs of LM and LMT as OSQP's own
-             embedded C (`robotmpc.build.qp_codegen.generate_qp`, matrices
+             embedded C (`robotmpc.native.qp_codegen.generate_qp`, matrices
              updatable, one prefix per instance)
-generate  -> CasADi's C, OSQP's C, the wrapper, the cycle (robotmpc/build/csrc/: real C
+generate  -> CasADi's C, OSQP's C, the wrapper, the cycle (robotmpc/native/csrc/: real C
              files, configured by the generated ``<prefix>_layout.h``)
-             and the public header ``<prefix>_cycle.h`` (`robotmpc.build.cycle_header`)
-build     -> `robotmpc.build.codegen.generate_library`: ONE shared object,
+             and the public header ``<prefix>_cycle.h`` (`robotmpc.native.cycle_header`)
+build     -> `robotmpc.native.model_codegen.generate_library`: ONE shared object,
              ``libcycle_<hash>.so``, guarded by the manifest like every
              generated library (the OSQP version and every source's hash recorded)
 load      -> `robotmpc.control.cycle_c`
@@ -125,7 +125,7 @@ def cycle_parameters(
 ) -> dict:
     """What a cycle library is specialised on: the arm, the layout and the
     OSQP that generated its QPs (the text of csrc/ and of the generating
-    modules is in the description hash, `robotmpc.build.manifest`)."""
+    modules is in the description hash, `robotmpc.native.manifest`)."""
     from .qp_codegen import QP_FORMAT, osqp_codegen_digest
 
     return {
@@ -167,7 +167,7 @@ def _layout_header(prefix: str, lay: dict, c: ControllerConfig, sizes: dict, rol
     rows = sizes["nu"] * N + (sizes["nx"] * N if lay["state_bounds"] else 0)
     st = {name: int(getattr(osqp.SolverStatus, name)) for name in _STATUSES}
     lines = [
-        f"/* {prefix}_layout.h -- the layout csrc/cycle.c is compiled for (robotmpc.build.cycle_codegen). */",
+        f"/* {prefix}_layout.h -- the layout csrc/cycle.c is compiled for (robotmpc.native.cycle_codegen). */",
         f"#ifndef {prefix.upper()}_LAYOUT_H",
         f"#define {prefix.upper()}_LAYOUT_H",
         "#include <stddef.h>",
@@ -249,7 +249,7 @@ def _layout_header(prefix: str, lay: dict, c: ControllerConfig, sizes: dict, rol
     ):
         lines.append(f"int {prefix}_{fn}_flat({args});")
         lines.append(f"#define rmpc_{fn} {prefix}_{fn}_flat")
-    lines += ["", "/* The embedded OSQP instances (robotmpc.build.qp_codegen, robotmpc.build.qp_wrapper_c). */"]
+    lines += ["", "/* The embedded OSQP instances (robotmpc.native.qp_codegen, robotmpc.native.qp_wrapper_c). */"]
     qp_args = (
         "(const double*, const double*, const double*, const double*, const double*, double*, double*, int*, double*)"
     )
@@ -370,8 +370,8 @@ def build_cycle(
     """Describe, generate and build the control-cycle library of ``params``
     and the layout of ``config`` (default: the paper's)."""
     from ..model import linalg_symbolic
-    from .codegen import generate_library
     from .manifest import default_directory, description_hash
+    from .model_codegen import generate_library
     from .qp_codegen import generate_qp, remove_empty_osqp_dirs
 
     params = params or ArmParams()

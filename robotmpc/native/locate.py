@@ -5,14 +5,14 @@ Resolution order of the generated-code directory (`generated_directory`):
 1. the ``directory=`` argument;
 2. ``$ROBOTMPC_GENERATED_DIR``;
 3. the checkout's ``generated/`` when robotmpc runs from a source tree
-   (a ``pyproject.toml`` and ``codegen/generate.py`` beside the package);
+   (a ``pyproject.toml`` and ``scripts/generate.py`` beside the package);
 4. the per-user cache, ``platformdirs.user_cache_dir("robotmpc")/<key>``,
    one subdirectory per description (`cache_key`: the describing modules,
    the CasADi and OSQP versions), so two robotmpc versions never share a
    build.
 
 `load_or_build` is the loader every compiled object goes through: it loads
-the library through the manifest's guard (`robotmpc.build.manifest.load_library`)
+the library through the manifest's guard (`robotmpc.native.manifest.load_library`)
 and, when there is no valid build and ``build="auto"`` (the default), builds
 it -- the same describe -> generate -> build -> manifest path as
 ``robotmpc codegen`` -- under a file lock in that directory, so that two
@@ -32,7 +32,7 @@ Damage, under ``"auto"``: a missing, truncated, empty, edited, foreign or
 another machine's object, a missing or edited source, an entry lacking a
 field is rebuilt; a damaged manifest (invalid JSON, another schema) is set
 aside as ``manifest.json.damaged`` and rebuilt; a directory or an unreadable
-file where a file of the build belongs (`robotmpc.build.manifest.UnusableFileError`)
+file where a file of the build belongs (`robotmpc.native.manifest.UnusableFileError`)
 is refused, since no build could replace it. A build also removes the
 leftovers of builds killed in that directory (`remove_leftovers`).
 """
@@ -46,7 +46,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-# Re-exported: the resolution order lives in `robotmpc.build.paths`.
+# Re-exported: the resolution order lives in `robotmpc.native.paths`.
 from .paths import REPO_ROOT, cache_directory, cache_key, checkout_root, default_directory, generated_directory  # noqa: F401
 
 BUILD_POLICIES = ("auto", "never")
@@ -68,7 +68,7 @@ def check_build_policy(build: str) -> str:
     return build
 
 
-# The estimates and names of builds live in `robotmpc.build.build_times`; re-exported.
+# The estimates and names of builds live in `robotmpc.native.build_times`; re-exported.
 from .build_times import (  # noqa: E402, F401
     BUILD_SECONDS_TABLE,
     Build,
@@ -110,7 +110,7 @@ def load_or_build(
     Parameters
     ----------
     prefix, kind, parameters
-        As `robotmpc.build.manifest.load_library`.
+        As `robotmpc.native.manifest.load_library`.
     directory : path or None
         Resolved by `generated_directory`.
     build : {"auto", "never"}
@@ -319,7 +319,7 @@ def set_aside_damaged(directory: Path) -> Path | None:
 def remove_leftovers(directory: Path, age_s: float = LEFTOVER_AGE_S) -> list[Path]:
     """Remove what builds killed in ``directory`` left behind: the compile's
     temporary directories (``tmp*`` holding only objects and a half-linked
-    library, `robotmpc.build.codegen.compile_library`) and the manifest's temporary
+    library, `robotmpc.native.model_codegen.compile_library`) and the manifest's temporary
     files (``.manifest.*``), untouched for ``age_s`` seconds (so a build still
     running, even one not under the lock, keeps its own). Call it under the
     build lock. Nothing else is touched; they are never loaded either way.

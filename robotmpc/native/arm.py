@@ -2,7 +2,7 @@
 
 `Arm` loads the shared object generated for its `ArmParams` (the paper's
 two-link arm) or its `Robot` (any serial arm, read from a URDF: `Arm.from_urdf`; see
-`robotmpc.build.codegen`) and calls the flat C entry points through ctypes with
+`robotmpc.native.model_codegen`) and calls the flat C entry points through ctypes with
 preallocated buffers: inputs are copied into fixed arrays whose addresses are
 computed once, so a call costs one copy, one foreign call and (unless
 ``out=`` is given) one array copy for the result.
@@ -19,9 +19,9 @@ import numpy as np
 
 from ..model.params import ArmParams
 from ..model.robot import Robot
-from .codegen import EXPOSED_ARM_FUNCTIONS, arm_kind, arm_prefix
 from .locate import check_build_policy, load_or_build
-from .native import NativeFunction, deliver
+from .model_codegen import EXPOSED_ARM_FUNCTIONS, arm_kind, arm_prefix
+from .shared_object import NativeFunction, deliver
 
 
 class Arm:
@@ -36,7 +36,7 @@ class Arm:
     directory : path, optional
         Generated-code directory (default: $ROBOTMPC_GENERATED_DIR, the
         checkout's ``generated/``, or the per-user cache; see
-        `robotmpc.build.locate`).
+        `robotmpc.native.locate`).
     build : {"auto", "never"}
         With ``"auto"`` a missing or stale shared object is built there on
         first use (logged, a few seconds); ``"never"`` refuses instead, for
@@ -45,11 +45,11 @@ class Arm:
 
     Raises
     ------
-    robotmpc.build.manifest.GeneratedCodeError
+    robotmpc.native.manifest.GeneratedCodeError
         If no up-to-date shared object for ``params`` exists there and
         ``build="never"``. The message says to run ``robotmpc codegen`` (or
         ``codegen.build_arm``).
-    robotmpc.build.locate.BuildError
+    robotmpc.native.locate.BuildError
         If the first-use build cannot run (no C compiler: it names the one it
         looked for).
 
@@ -65,7 +65,7 @@ class Arm:
     def __init__(
         self, params: ArmParams | Robot | None = None, directory: str | Path | None = None, build: str = "auto"
     ):
-        from .codegen import build_arm
+        from .model_codegen import build_arm
 
         self.params = params if params is not None else ArmParams()
         if not isinstance(self.params, ArmParams | Robot):
