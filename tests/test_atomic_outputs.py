@@ -73,7 +73,7 @@ def test_a_killed_reproduce_leaves_only_complete_files(tmp_path, when):
 
 # Modules that write generated sources or build inputs (rebuilt on demand, guarded by the manifest's hashes).
 _GENERATORS = {
-    "codegen.py",
+    "model_codegen.py",
     "qp_codegen.py",
     "cycle_codegen.py",
     "qp_tracing.py",
