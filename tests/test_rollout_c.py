@@ -12,25 +12,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from rollout_cases import A0, B0, U_MAX, kicked_window  # the model and the cases (shared with test_rollout_policy.py)
 
 from robotmpc.control import LM, LMT, ControllerConfig, ControlStatus
 from robotmpc.experiments.scenarios import paper_scenarios
 from robotmpc.sim.disturbance import Disturbance
 from robotmpc.sim.simulation import simulate
 
-A0 = np.eye(4) + np.array([[0, 0.01, 0, 0], [0.4, 0, 0, 0], [0, 0, 0, 0.01], [0, 0, 0.4, 0]])
-B0 = np.array([[0.0, 0.0], [0.01, -0.02], [0.0, 0.0], [-0.02, 0.07]])
-U_MAX = np.array([90.0, 15.0])
 SCOPES = ["infeasible", "constrained"]
-
-
-def _case(rng, hard):
-    """A kick and a nominal window near the limits (``hard``: mostly infeasible)."""
-    scale = [0.3, 3.0, 0.3, 3.0] if hard else [0.05, 0.8, 0.05, 0.8]
-    dx = rng.normal(scale=scale)
-    level = 0.95 if hard else 0.7
-    U = rng.uniform(-1, 1, 2) * level * U_MAX + rng.normal(scale=2.0 if hard else 1.0, size=(50, 2))
-    return dx, np.clip(U, -0.99 * U_MAX, 0.99 * U_MAX)
 
 
 def _pair(arm, la, cfg, cls):
@@ -56,7 +45,7 @@ def test_both_backends_rank_alike_on_seeded_cycles(arm, la, cls, scope):
         if case % 3 == 0:  # runs of three cycles: the later ones have a tail
             py.reset()
             c.reset()
-        dx, U = _case(rng, hard=case % 2 == 0)
+        dx, U = kicked_window(rng, hard=case % 2 == 0)
         a, b = py.compute(dx, U, model=(A0, B0)), c.compute(dx, U, model=(A0, B0))
         _same(a, b)
         seen.add(a.status)
@@ -78,7 +67,7 @@ def test_the_deadline_cuts_the_ranking_alike(arm, la, scope, deadline_us):
         if case % 3 == 0:
             py.reset()
             c.reset()
-        dx, U = _case(rng, hard=True)
+        dx, U = kicked_window(rng, hard=True)
         a, b = py.compute(dx, U, model=(A0, B0)), c.compute(dx, U, model=(A0, B0))
         _same(a, b)
         if "; rollout" in a.solver_status:

@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.linalg
+from rollout_cases import A0, B0, kicked_window  # the model and the cases (shared with test_rollout_c.py)
 
 from robotmpc.control import LM, LMT, ControllerConfig, ControlStatus
 from robotmpc.experiments.scenarios import load_scenario
@@ -20,9 +21,6 @@ from robotmpc.experiments.scenarios import load_scenario
 ROLLOUT = ControllerConfig(policy="rollout")
 N = ROLLOUT.horizon
 U_MAX = np.asarray(ROLLOUT.u_max)
-# A stabilisable model (gravity-unstable double integrators coupled through B)
-A0 = np.eye(4) + np.array([[0, 0.01, 0, 0], [0.4, 0, 0, 0], [0, 0, 0, 0.01], [0, 0, 0.4, 0]])
-B0 = np.array([[0.0, 0.0], [0.01, -0.02], [0.0, 0.0], [-0.02, 0.07]])
 
 
 _GAINS = {}
@@ -76,9 +74,7 @@ def _grid(n):
 
 def _infeasible_case(rng):
     """A kick and a window near the limits that no plan of the simplex meets."""
-    dx = rng.normal(scale=[0.3, 3.0, 0.3, 3.0])
-    U = np.clip(rng.uniform(-1, 1, 2) * 0.95 * U_MAX + rng.normal(scale=2.0, size=(N, 2)), -0.99 * U_MAX, 0.99 * U_MAX)
-    return dx, U
+    return kicked_window(rng, hard=True)
 
 
 @pytest.mark.parametrize("cls", [LM, LMT], ids=["lm", "lmt"])
@@ -163,9 +159,7 @@ def test_the_grid_is_the_documented_list_in_its_order():
 
 def _constrained_case(rng):
     """A kick whose LQ plan breaks a row, mostly with a feasible point somewhere."""
-    dx = rng.normal(scale=[0.05, 0.8, 0.05, 0.8])
-    U = np.clip(rng.uniform(-1, 1, 2) * 0.7 * U_MAX + rng.normal(scale=1.0, size=(N, 2)), -0.9 * U_MAX, 0.9 * U_MAX)
-    return dx, U
+    return kicked_window(rng, hard=False, bound=0.9)
 
 
 @pytest.mark.parametrize("cls", [LM, LMT], ids=["lm", "lmt"])
