@@ -4,7 +4,7 @@ Usage: python benchmarks/osqp_settings.py [--scenarios lmt-early lmt-late] [--un
 
 A study, not a change of defaults. The paper's LMT scenarios are flown once
 on the Python pipeline and every QP the controller hands to OSQP is
-recorded, in order, with the resets (`record` of benchmarks/qp_exact.py).
+recorded, in order, with the resets (`record` of benchmarks/qp_record.py).
 Each settings variant then replays that sequence through fresh `SimplexQP`
 instances (compact and full, as `Controller.__init__` builds them),
 warm-started from solve to solve as in the controller, rebuilt where the
@@ -45,6 +45,7 @@ from pathlib import Path
 
 import numpy as np
 import osqp
+import qp_record  # benchmarks/qp_record.py (a script's directory is sys.path[0])
 
 from robotmpc.bench.tables import rerun_command, table_record
 from robotmpc.control import answer, interpolation
@@ -146,7 +147,7 @@ def upper(H):
 
 # ------------------------------------------------------------------ recording
 def record(names) -> tuple[list[dict], list[list], object]:
-    """`qp_exact.record`, plus per recorded solve the controller's answer and the constant of J.
+    """`qp_record.record`, plus per recorded solve the controller's answer and the constant of J.
 
     `_Interpolating._accept` is wrapped (in this process) to note, after each
     cycle's first solve that reached OSQP, J0 = cost(0), the accepted theta
@@ -174,12 +175,12 @@ def record(names) -> tuple[list[dict], list[list], object]:
 
     interpolation._Interpolating._accept, SimplexQP.solve = accept_, solve_
     try:
-        runs, library = bench.record(names)
+        runs, library = qp_record.record(names)
     finally:
         interpolation._Interpolating._accept, SimplexQP.solve = accept, solve
     per_run, at = [], 0
     for run in runs:
-        k = sum(ev[0] == bench.SOLVE for ev in run["events"])
+        k = sum(ev[0] == qp_record.SOLVE for ev in run["events"])
         per_run.append(notes[at : at + k])
         at += k
     if at != len(notes):
@@ -189,8 +190,8 @@ def record(names) -> tuple[list[dict], list[list], object]:
 
 # --------------------------------------------------------------------- replay
 def controller(name: str):
-    """An LMT controller of the scenario, as `qp_exact.record` builds it (the Python pipeline)."""
-    sc = bench._scenario(name)
+    """An LMT controller of the scenario, as `qp_record.record` builds it (the Python pipeline)."""
+    sc = qp_record._scenario(name)
     arm = Arm(sc.arm, build="never")
     ctrl = make_controller(sc.controller, sc, arm, backend="python")
     return getattr(ctrl, "inner", ctrl)
@@ -209,14 +210,14 @@ def replay(ctrl, run: dict, notes: list, roles: list[str], settings: OSQPSetting
     out, k, fresh = [], 0, 0
     for ev in run["events"]:
         kind = ev[0]
-        if kind == bench.RESET:
+        if kind == qp_record.RESET:
             for qp in qps.values():
                 qp.rebuild()
             continue
-        if kind == bench.FRESH:  # a broken solve's rebuild: each instance does its own
+        if kind == qp_record.FRESH:  # a broken solve's rebuild: each instance does its own
             fresh += 1
             continue
-        if kind == bench.REFINE:  # `_accept` refines where this variant's answer needs it
+        if kind == qp_record.REFINE:  # `_accept` refines where this variant's answer needs it
             continue
         _, role, cap, (H, f, G, lo, hi), _ = ev
         J0 = notes[k][0]
@@ -328,7 +329,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--scenarios",
         nargs="+",
-        default=list(bench.DEFAULT_SCENARIOS),
+        default=list(qp_record.DEFAULT_SCENARIOS),
         help="LMT scenario names or files (saturate policy)",
     )
     ap.add_argument(
@@ -345,7 +346,7 @@ def main(argv: list[str] | None = None) -> int:
     runs, notes, library = record(args.scenarios)
     ctrls = [controller(name) for name in args.scenarios]
     roles = list(library.roles)  # `record` numbers the roles so
-    solves = [ev for run in runs for ev in run["events"] if ev[0] == bench.SOLVE]
+    solves = [ev for run in runs for ev in run["events"] if ev[0] == qp_record.SOLVE]
     if not solves:
         raise SystemExit("the scenarios made no QP solve")
     exacts = [exact(upper(H), f, G, lo, hi) for (_, _, _, (H, f, G, lo, hi), _) in solves]
@@ -370,7 +371,7 @@ def main(argv: list[str] | None = None) -> int:
         if base is None:
             base = res
 
-    per = ", ".join(f"{r['name']} {sum(e[0] == bench.SOLVE for e in r['events'])}" for r in runs)
+    per = ", ".join(f"{r['name']} {sum(e[0] == qp_record.SOLVE for e in r['events'])}" for r in runs)
     print(f"LMT (alpha, beta) QP, Python OSQP {osqp.__version__}: {len(solves)} first solves ({per})")
     print(f"project OSQPSettings: {dataclasses.asdict(base_settings)}; initial rho {RHO0} (RHO0, not a setting)")
     d = results["defaults"]
