@@ -1,6 +1,6 @@
 """Every fixed-base arm of example-robot-data, on both plants (issue 32).
 
-The arms are tests/test_urdf_bounds.py's `ERD_ARMS` (Kinova, xArm7, Z1,
+The arms are tests/test_urdf_real_arms.py's `ERD_ARMS` (Kinova, xArm7, Z1,
 SO-101, FingerEdu, Talos's left arm, Tiago's torso and arm with its head and
 wheels locked); the Panda and the UR5 are tests/test_robots.py's and
 tests/test_plant_mujoco_urdf.py's. The double pendulum is refused for the
@@ -60,7 +60,8 @@ pin = pytest.importorskip("pinocchio")
 mujoco = pytest.importorskip("mujoco")
 
 from test_robots import _close, _interleave, _pin_model, _pin_q, _samples  # noqa: E402
-from test_urdf_bounds import ERD, ERD_ARMS  # noqa: E402
+from test_urdf_bounds import ERD  # noqa: E402
+from test_urdf_real_arms import ERD_ARMS  # noqa: E402
 
 from robotmpc.experiments.robot_option import bench_scenarios, robot_table  # noqa: E402
 from robotmpc.experiments.runs import run_scenario  # noqa: E402
