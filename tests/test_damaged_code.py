@@ -7,6 +7,8 @@ pytest. Each refusal is checked for its exception (a GeneratedCodeError),
 its one-line message (the damaged file named, what to do said), that
 nothing of the directory was mapped into the process, and that no file
 changed; each rebuild under ``build="auto"`` for a correct model afterwards.
+A killed build's leftovers and the guard's in-process units:
+tests/test_damaged_code_guard.py (this module's arm and fixtures).
 """
 
 from __future__ import annotations
@@ -18,15 +20,13 @@ import os
 import shutil
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 from conftest import background_job, in_background
 
-from robotmpc import ArmParams, GeneratedCodeError
+from robotmpc import ArmParams
 from robotmpc.native import manifest, model_codegen
-from robotmpc.native.shared_object import NativeFunction, SharedObjectError, check_shared_object
 
 PARAMS = {"m2": 3.7, "l2": 0.47}  # not the paper's, nor another test's: a build of this module's own
 PREFIX = model_codegen.arm_prefix(ArmParams(**PARAMS))
@@ -101,20 +101,32 @@ def build_own_arm(directory):
 in_background("built", __name__, "build_own_arm")
 
 
-@pytest.fixture(scope="module")
-def built(request):
+def own_build(request) -> tuple[Path, list]:
     """This module's arm built once (a real compile, in the background from
-    the session's start: tests/conftest.py) and its model's answer."""
+    the session's start: tests/conftest.py) and its model's answer: the
+    `built` fixture here and in tests/test_damaged_code_guard.py."""
     d = background_job(request, "built")
     report, _ = _load(d)
     assert "error" not in report, report
     return d, report["value"]
 
 
+def copy_of(built, tmp_path: Path) -> Path:
+    """A fresh copy of the build for one test to damage: the `copy` fixture
+    here and in tests/test_damaged_code_guard.py."""
+    return shutil.copytree(built[0], tmp_path / "g")
+
+
+@pytest.fixture(scope="module")
+def built(request):
+    """`own_build`."""
+    return own_build(request)
+
+
 @pytest.fixture
 def copy(built, tmp_path):
-    """A fresh copy of the build for one test to damage."""
-    return shutil.copytree(built[0], tmp_path / "g")
+    """`copy_of`."""
+    return copy_of(built, tmp_path)
 
 
 def _manifest(d: Path) -> dict:
@@ -337,34 +349,6 @@ def test_an_unreadable_file_is_refused_under_every_policy(copy, which):
         path.chmod(0o644)
 
 
-def _leftovers(d: Path) -> list[Path]:
-    """What a build killed mid-way leaves: the compile's temporary directory
-    (objects, a half-linked library) and the manifest's temporary file."""
-    tmp = d / "tmpk1ll3d"
-    tmp.mkdir()
-    (tmp / "0_step.o").write_bytes(b"\x7fELF" + b"\0" * 60)
-    (tmp / LIB).write_bytes((d / LIB).read_bytes()[:1000])
-    (d / ".manifest.k1ll3d").write_text('{"schema": "robotmpc.gen')
-    old = time.time() - 2 * 3600
-    for p in [*tmp.iterdir(), tmp, d / ".manifest.k1ll3d"]:
-        os.utime(p, (old, old))
-    return [tmp, d / ".manifest.k1ll3d"]
-
-
-def test_leftovers_of_a_killed_build_are_never_loaded_and_a_build_removes_them(built, copy):
-    leftovers = _leftovers(copy)
-    before = _snapshot(copy)
-    report, _ = _load(copy)  # under never: loads the manifest's object, touches nothing
-    assert report["value"] == built[1] and report["mapped"] == [str(copy / LIB)]
-    assert _snapshot(copy) == before
-    _truncate(copy)
-    _rewrite_sha(copy)
-    report, err = _load(copy, "auto")
-    assert report.get("value") == built[1], report
-    assert "removed 2 leftovers of killed builds" in err
-    assert not any(p.exists() for p in leftovers)
-
-
 def _rebuilt(copy, built, damaged: Path) -> str:
     report, err = _load(copy, "auto")
     assert report.get("value") == built[1], report  # the model is this arm's again
@@ -399,42 +383,3 @@ def test_a_damaged_manifest_is_set_aside_and_rebuilt_under_auto(built, copy):
     assert "set the damaged manifest" in err
     assert (copy / "manifest.json.damaged").read_bytes() == damaged  # kept for a person to look at
     assert set(_manifest(copy)["libraries"]) == {PREFIX}
-
-
-# In-process units of the guard.
-
-
-def test_a_symbol_the_library_lacks_is_a_generated_code_error_naming_it(built):
-    lib, entry = manifest.load_library(PREFIX, "arm", ArmParams(**PARAMS).to_dict(), built[0])
-    with pytest.raises(manifest.MissingSymbolError, match=rf"^{built[0] / LIB} has no symbol {PREFIX}_nothing: "):
-        getattr(lib, f"{PREFIX}_nothing")
-    assert not hasattr(lib, f"{PREFIX}_nothing")  # still an AttributeError to hasattr
-    plain = ctypes.CDLL(str(built[0] / LIB))
-    spec = dict(entry["functions"]["step"], flat_symbol=f"{PREFIX}_gone")
-    with pytest.raises(GeneratedCodeError, match=rf"{built[0] / LIB} lacks the entry point of step"):
-        NativeFunction(plain, spec, "step")
-
-
-def test_the_elf_check_names_what_is_wrong(built):
-    data = (built[0] / LIB).read_bytes()
-    flat = f"{PREFIX}_step_flat"
-    check_shared_object(data, [flat])  # the control
-    cases = {
-        b"": "is empty",
-        data[:10]: "is not an ELF shared object",
-        b"#!/bin/sh\n" + data[10:]: "is not an ELF shared object",
-        data[:4] + b"\x01" + data[5:]: "is a 32-bit object, this process is 64-bit",
-        data[:100]: "is truncated: the program header table ends at byte",
-        data[: len(data) - 1]: "is truncated: the section header table ends at byte",
-    }
-    for bad, message in cases.items():
-        with pytest.raises(SharedObjectError, match=message):
-            check_shared_object(bad, [flat])
-    with pytest.raises(SharedObjectError, match=f"does not export {PREFIX}_nothing"):
-        check_shared_object(data, [flat, f"{PREFIX}_nothing"])
-
-
-def test_the_manifest_is_written_readable_by_the_other_users_of_a_build(tmp_path):
-    manifest.write_manifest(tmp_path, {"schema": manifest.MANIFEST_SCHEMA, "libraries": {}})
-    mode = (tmp_path / "manifest.json").stat().st_mode & 0o777
-    assert mode == 0o666 & ~manifest._umask()  # mkstemp's 0600 hid it from every other user
