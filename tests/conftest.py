@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 import robotmpc
-from robotmpc import Arm, ArmParams
+from robotmpc import Arm, ArmParams, robots
 from robotmpc.control import CycleLinearAlgebra
 from robotmpc.model.symbolic import build_functions
 
@@ -50,6 +50,13 @@ def params() -> ArmParams:
 @pytest.fixture(scope="session")
 def arm(params) -> Arm:
     return Arm(params)
+
+
+@pytest.fixture(scope="module")
+def panda():
+    """The bundled Panda (`robots.load`), once per module (tests/test_robot_control.py,
+    tests/test_robot_scenarios.py)."""
+    return robots.load("panda")
 
 
 @pytest.fixture(scope="session")
