@@ -64,6 +64,7 @@ _EXTRA_MODULES: dict[str, tuple[str, ...]] = {
         "model/rigid_body.py",
         "model/robot_functions.py",
         "native/cycle_codegen.py",
+        "native/cycle_layout_header.py",
         "native/cycle_header.py",
         "native/csrc/cycle_internal.h",
         "native/csrc/context.c",
