@@ -52,9 +52,9 @@ from robotmpc.control.base import _clock
 from robotmpc.control.result import ControlStatus
 from robotmpc.experiments.runs import make_controller
 from robotmpc.native.arm import Arm
-from robotmpc.problem.config import OSQPSettings
 from robotmpc.problem.layout import DEADLINE_RESERVE_NS
 from robotmpc.problem.qp import DATA_REJECTED, RHO0, SimplexQP, Status
+from robotmpc.problem.settings import OSQPSettings
 from robotmpc.runtime.files import write_text
 
 ROOT = Path(__file__).resolve().parents[1]

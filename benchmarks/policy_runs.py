@@ -20,7 +20,7 @@ from robotmpc import Arm
 from robotmpc.bench.tables import rerun_command, table_record, write_table
 from robotmpc.experiments.runs import run_scenario
 from robotmpc.experiments.scenarios import paper_scenarios
-from robotmpc.problem.config import InfeasibilityPolicy
+from robotmpc.problem.settings import InfeasibilityPolicy
 
 RUNS = ("lm-late", "lmt-late", "lm-early", "lmt-early")
 

@@ -60,8 +60,8 @@ from robotmpc.control.qp_embedded import QPLibrary
 from robotmpc.experiments.runs import make_controller
 from robotmpc.experiments.scenarios import PAPER_SCENARIO_DIR, load_scenario
 from robotmpc.native.arm import Arm
-from robotmpc.problem.config import InfeasibilityPolicy
 from robotmpc.problem.qp import DATA_REJECTED, Status
+from robotmpc.problem.settings import InfeasibilityPolicy
 from robotmpc.runtime.files import write_text
 from robotmpc.sim.plants import make_plant
 from robotmpc.sim.simulation import simulate

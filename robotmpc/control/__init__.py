@@ -14,7 +14,8 @@ May import: `robotmpc.native`, `robotmpc.problem`, `robotmpc.model`,
 `robotmpc.runtime`.
 """
 
-from ..problem.config import ControllerConfig, InfeasibilityPolicy, OSQPSettings, RolloutScope
+from ..problem.config import ControllerConfig
+from ..problem.settings import InfeasibilityPolicy, OSQPSettings, RolloutScope
 from .base import Controller
 from .interpolation import CONTROLLERS, LM, LMT, LQ
 from .last_cycle import CycleLibrary

@@ -20,9 +20,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..problem.config import InfeasibilityPolicy
 from ..problem.layout import ROLLOUT_SETUP, TIE_REL, TIE_VIOL, rollout_candidate_ns
 from ..problem.qp import MIN_ITER, QPSolution, Status
+from ..problem.settings import InfeasibilityPolicy
 from . import rollout
 from .base import _clock
 from .result import ControlStatus

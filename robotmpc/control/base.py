@@ -20,9 +20,10 @@ from ..model.contract import MODEL_BOUND, TORQUE_BOUND, InputError, deviation_bo
 from ..model.params import ArmParams
 from ..native.arm import Arm
 from ..native.manifest import NotBuiltError
-from ..problem.config import ControllerConfig, InfeasibilityPolicy
+from ..problem.config import ControllerConfig
 from ..problem.layout import QP_ROW_SLOTS, rollout_grid
 from ..problem.qp import SimplexQP
+from ..problem.settings import InfeasibilityPolicy
 from .cycle_c import CONTROLLER_IDS, ERR_RICCATI, ERR_STEIN, CCycle, CycleError
 from .inputs import caller_level, model_pair, warm_up_model
 from .last_cycle import LastCycle

@@ -25,7 +25,7 @@ from ..model.contract import InputError
 from ..model.params import ArmParams
 from ..native.cycle_header import ARRAYS, result_fields, settings_fields
 from ..native.locate import load_or_build
-from ..problem.config import RolloutScope
+from ..problem.settings import RolloutScope
 from .cycle_result import (  # noqa: F401 (the C's codes, re-exported: robotmpc.control.base reads them here)
     ERR_RICCATI,
     ERR_STEIN,

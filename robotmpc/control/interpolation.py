@@ -31,8 +31,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..problem.config import RolloutScope
 from ..problem.layout import DEADLINE_RESERVE_NS
+from ..problem.settings import RolloutScope
 from .answer import Answer, toward_feasible
 from .base import Controller, _clock
 from .result import ControlResult, ControlStatus, PhaseTimes

@@ -34,7 +34,8 @@ import osqp
 
 from ..model.params import ArmParams
 from ..model.robot import Robot
-from ..problem.config import ControllerConfig, InfeasibilityPolicy
+from ..problem.config import ControllerConfig
+from ..problem.settings import InfeasibilityPolicy
 from .cycle_header import public_header
 from .cycle_layout_header import CONTROLLERS, CONVERGED, layout_header
 
@@ -74,7 +75,7 @@ def layout(config: ControllerConfig | None, controller: str = "lmt") -> dict:
 def layout_config(lay: dict, nu: int = 2) -> ControllerConfig:
     """A config with this layout for an arm of ``nu`` joints (defaults, or unit
     weights, elsewhere): what the QPs are generated from."""
-    from ..problem.config import OSQPSettings
+    from ..problem.settings import OSQPSettings
     from .qp_codegen import _unit_weights
 
     bounds = {"x_min": [-1.0] * (2 * nu), "x_max": [1.0] * (2 * nu)} if lay["state_bounds"] else {}

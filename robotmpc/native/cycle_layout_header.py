@@ -13,7 +13,7 @@ from __future__ import annotations
 import osqp
 
 from ..model.contract import R_CONDITION_MAX, WEIGHT_MIN
-from ..problem.config import DEADLINE_MIN_US, ControllerConfig, InfeasibilityPolicy, RolloutScope
+from ..problem.config import DEADLINE_MIN_US, ControllerConfig
 from ..problem.layout import (
     DEADLINE_RESERVE_NS,
     QP_ROW_SLOTS,
@@ -24,6 +24,7 @@ from ..problem.layout import (
     rollout_grid,
 )
 from ..problem.qp import MIN_ITER, iteration_ns
+from ..problem.settings import InfeasibilityPolicy, RolloutScope
 
 # Largest accepted convergence indicator of the doubling solvers (as
 # `robotmpc.control.linalg.CycleLinearAlgebra.CONVERGED`).

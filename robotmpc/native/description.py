@@ -53,6 +53,7 @@ _QP_SOURCES = (
     "native/csrc/qp_polish.c",
     "problem/qp.py",
     "problem/config.py",
+    "problem/settings.py",
     "problem/layout.py",
 )
 _EXTRA_MODULES: dict[str, tuple[str, ...]] = {

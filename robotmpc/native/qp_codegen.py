@@ -79,9 +79,10 @@ import casadi as ca
 import numpy as np
 import osqp
 
-from ..problem.config import ControllerConfig, InfeasibilityPolicy, OSQPSettings
+from ..problem.config import ControllerConfig
 from ..problem.layout import QP_ROW_SLOTS
 from ..problem.qp import RHO0, SimplexQP
+from ..problem.settings import InfeasibilityPolicy, OSQPSettings
 from .manifest import (
     default_directory,
     description_hash,

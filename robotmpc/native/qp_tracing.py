@@ -24,7 +24,7 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
-from ..problem.config import OSQPSettings
+from ..problem.settings import OSQPSettings
 from .qp_wrapper_c import _TARGETS
 
 # OSQP's codegen options (part of the description).

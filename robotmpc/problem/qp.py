@@ -28,7 +28,7 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
-from .config import OSQPSettings
+from .settings import OSQPSettings
 
 Status = osqp.SolverStatus
 _INF = np.inf
