@@ -6,9 +6,10 @@ python-control StateSpace), what the last cycle kept (`last_cycle`: its
 gains and predicted plan), the interpolating controllers
 (`interpolation`), the full-MPC peer (`mpc`), the naive LMT and do-mpc
 peers of the benchmark, offset-free tracking (`offset_free`), the results
-(`result`), the linear algebra's compiled functions (`linalg`), the C
-backend (`cycle_c`, and `cycle_result`, its reading of the C's answer) and
-the embedded QPs (`qp_embedded`). Re-exports the names a user calls.
+(`result`), the linear algebra's compiled functions (`linalg`), the
+choice of backend and the fall-back to Python (`backend`), the C backend
+(`cycle_c`, and `cycle_result`, its reading of the C's answer) and the
+embedded QPs (`qp_embedded`). Re-exports the names a user calls.
 
 May import: `robotmpc.native`, `robotmpc.problem`, `robotmpc.model`,
 `robotmpc.runtime`.

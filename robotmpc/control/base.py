@@ -5,34 +5,29 @@
 to its subclass's ``_finish`` (`robotmpc.control.interpolation`: LQ, LM,
 LMT; `robotmpc.control.mpc`: the full-MPC peer). It also owns the state
 a controller keeps between cycles (the tail, the QP warm starts) and its
-`reset` and `warm_up`.
+`reset` and `warm_up`. Which backend runs the cycles (the generated C or
+this pipeline) and the fall-back to Python: `robotmpc.control.backend`.
 """
 
 from __future__ import annotations
 
 import time
-import warnings
 from pathlib import Path
 
 import numpy as np
 
 from ..model.contract import MODEL_BOUND, TORQUE_BOUND, InputError, deviation_bound, real_array, state_bound
-from ..model.params import ArmParams
 from ..native.arm import Arm
-from ..native.manifest import NotBuiltError
 from ..problem.config import ControllerConfig
 from ..problem.layout import QP_ROW_SLOTS, rollout_grid
 from ..problem.qp import SimplexQP
 from ..problem.settings import InfeasibilityPolicy
-from .cycle_c import CONTROLLER_IDS, ERR_RICCATI, ERR_STEIN, CCycle, CycleError
-from .inputs import caller_level, model_pair, warm_up_model
+from .backend import compute_c, open_backend
+from .inputs import model_pair, warm_up_model
 from .last_cycle import LastCycle
-from .linalg import CycleLinearAlgebra, not_converged
+from .linalg import CycleLinearAlgebra
 from .result import ControlResult, ControlStatus
 
-NOT_CONVERGED = {ERR_RICCATI: "Riccati", ERR_STEIN: "cost matrix's Stein"}  # rmpc_error -> solver
-
-BACKENDS = ("c", "python")  # where a cycle runs: the generated C, or this pipeline
 _clock = time.perf_counter_ns
 
 
@@ -111,39 +106,7 @@ class Controller(LastCycle):
         self.arm = arm
         dt = getattr(arm, "dt", None)  # the period a state-space model's dt must match (inputs.model_pair)
         self._period = float(dt) if isinstance(dt, (int, float)) and not isinstance(dt, bool) and dt > 0 else None
-        own_model = arm is not None and not isinstance(arm, Arm)
-        if backend is None:
-            own_linalg = linalg is not None and not isinstance(linalg, CycleLinearAlgebra)
-            backend = "python" if own_model or own_linalg else "c"
-        if backend not in BACKENDS:
-            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
-        self.backend = backend
-        self._cycle = None
-        if backend == "c":
-            if self.name not in CONTROLLER_IDS:
-                raise ValueError(f"backend 'c': {self.name} has no C cycle")
-            if own_model:
-                raise ValueError(
-                    f"backend 'c' linearises the arm in C from its parameters: give a robotmpc.Arm, not "
-                    f"a {type(arm).__name__} (or backend='python', which calls its linearize)"
-                )
-            params = arm.params if arm is not None else ArmParams()
-            # The arm's build directory holds its cycles too (the linear algebra stays where directory says).
-            cycle_dir = directory if directory is not None or arm is None else getattr(arm, "directory", None)
-            try:
-                self._cycle = CCycle(params, self.name, self.config, cycle_dir, getattr(arm, "build", "auto"))
-            except NotBuiltError:
-                # Same answers (tests/test_cycle_c_equivalence.py), only slower: say so.
-                warnings.warn(
-                    f"{self.name}: no C cycle is built for this arm and controller layout (horizon "
-                    f"{self.config.horizon}, policy {self.config.policy.value}, state bounds "
-                    f"{'on' if self.config.has_state_bounds else 'off'}); running the Python pipeline, "
-                    f"which gives the same answers. Build it with robotmpc.native.cycle_codegen.build_cycle("
-                    f"arm.params, config, directory)",
-                    RuntimeWarning,
-                    stacklevel=caller_level(),
-                )
-                self.backend = "python"
+        self.backend, self._cycle = open_backend(self.name, self.config, arm, linalg, directory, backend)
         self.linalg = (
             linalg
             if linalg is not None
@@ -313,26 +276,6 @@ class Controller(LastCycle):
             np.subtract(c.x_max, X, out=hi[nu * N :].reshape(N, nx))
 
     # ----------------------------------------------------------------- runtime
-    def _compute_c(self, dx, u_nominal, x, u_prev, model, x_nominal) -> ControlResult:
-        """The cycle in C. Its internal errors (no valid command): an unconverged
-        solve as the Python pipeline's InputError naming the model, others as
-        FloatingPointError."""
-        try:
-            if model is None:
-                if self.arm is None:
-                    raise InputError(
-                        "model", "=(A, B) is needed, or construct the controller with an arm and give x and u_prev"
-                    )
-                if x is None or u_prev is None:
-                    raise InputError("x", "and u_prev are needed to linearise (or give model=(A, B))")
-                return self._cycle.cycle(dx, x, u_prev, u_nominal, x_nominal)
-            A, B = model_pair(model, self.nx, self.nu, self._period)
-            return self._cycle.cycle_model(dx, A, B, u_nominal, x_nominal)
-        except CycleError as exc:
-            if exc.error in NOT_CONVERGED:  # the model's: as the Python pipeline says it
-                raise not_converged(NOT_CONVERGED[exc.error]) from None
-            raise FloatingPointError(str(exc)) from None
-
     def compute(self, dx, u_nominal=None, *, x=None, u_prev=None, model=None, x_nominal=None) -> ControlResult:
         """One control cycle.
 
@@ -387,7 +330,9 @@ class Controller(LastCycle):
         """
         self.check_settings_applied()
         if self._cycle is not None:  # the C checks every array given, whole (csrc/entry.c: check_window)
-            return self._compute_c(dx, u_nominal, x, u_prev, model, x_nominal)
+            return compute_c(
+                self._cycle, self.arm, self.nx, self.nu, self._period, dx, u_nominal, x, u_prev, model, x_nominal
+            )
         c = self.config
         if u_nominal is not None and self.name == "lq":
             # LQ reads only the first row, but a window it is handed is checked

@@ -26,7 +26,7 @@ from ..model.params import ArmParams
 from ..native.cycle_header import ARRAYS, result_fields, settings_fields
 from ..native.locate import load_or_build
 from ..problem.settings import RolloutScope
-from .cycle_result import (  # noqa: F401 (the C's codes, re-exported: robotmpc.control.base reads them here)
+from .cycle_result import (  # noqa: F401 (the C's codes, re-exported: robotmpc.control.backend reads them here)
     ERR_RICCATI,
     ERR_STEIN,
     ERRORS,

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..control import ControllerConfig
-from ..control.base import BACKENDS  # scenario files run on the generated C by default
+from ..control.backend import BACKENDS  # scenario files run on the generated C by default
 from ..model.contract import InputError
 from ..model.params import ArmParams
 from ..model.robot import Robot
