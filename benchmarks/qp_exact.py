@@ -57,8 +57,9 @@ import platformdirs
 
 from robotmpc.bench.tables import rerun_command, table_record
 from robotmpc.control.qp_embedded import QPLibrary
+from robotmpc.experiments.bundled_scenarios import PAPER_SCENARIO_DIR
 from robotmpc.experiments.runs import make_controller
-from robotmpc.experiments.scenarios import PAPER_SCENARIO_DIR, load_scenario
+from robotmpc.experiments.scenarios import load_scenario
 from robotmpc.native.arm import Arm
 from robotmpc.problem.qp import DATA_REJECTED, Status
 from robotmpc.problem.settings import InfeasibilityPolicy

@@ -28,8 +28,9 @@ import numpy as np
 from robotmpc import Arm
 from robotmpc.bench.tables import rerun_command, table_record, write_table
 from robotmpc.control import ControlStatus
+from robotmpc.experiments.bundled_scenarios import PAPER_SCENARIO_DIR
 from robotmpc.experiments.runs import run_scenario
-from robotmpc.experiments.scenarios import PAPER_SCENARIO_DIR, load_scenario, paper_scenarios
+from robotmpc.experiments.scenarios import load_scenario, paper_scenarios
 from robotmpc.problem.layout import rollout_candidate_ns, rollout_grid
 from robotmpc.sim.disturbance import Disturbance
 

@@ -24,8 +24,9 @@ import numpy as np
 from robotmpc import Arm, robots
 from robotmpc.bench.tables import rerun_command, table_record, write_table
 from robotmpc.control import LQ
+from robotmpc.experiments.bundled_scenarios import PAPER_SCENARIO_DIR
 from robotmpc.experiments.runs import run_scenario
-from robotmpc.experiments.scenarios import PAPER_SCENARIO_DIR, load_scenario
+from robotmpc.experiments.scenarios import load_scenario
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -6,8 +6,8 @@ has built it already.
 """
 
 from robotmpc import LMT, Arm, ControllerConfig, load_scenario, simulate
+from robotmpc.experiments.bundled_scenarios import PAPER_SCENARIO_DIR
 from robotmpc.experiments.runs import run_scenario
-from robotmpc.experiments.scenarios import PAPER_SCENARIO_DIR
 from robotmpc.sim.disturbance import Disturbance
 from robotmpc.sim.trajectory import QuinticTrajectory
 

@@ -65,7 +65,7 @@ def simulate(args) -> int:
 def bundled_or_path(arg: Path) -> Path:
     """A scenario file's path; a bare name (``lmt-late``) that is no file
     here names a bundled one."""
-    from .experiments.scenarios import bundled_path
+    from .experiments.bundled_scenarios import bundled_path
 
     return bundled_path(arg)
 
@@ -268,7 +268,8 @@ def build_robot(robot, directory, cc: str, policies, report=None, announce=None)
 
 
 def scenarios(args) -> int:
-    from .experiments.scenarios import PAPER_SCENARIO_DIR, load_scenario
+    from .experiments.bundled_scenarios import PAPER_SCENARIO_DIR
+    from .experiments.scenarios import load_scenario
     from .runtime.console import print_table
 
     rows = []

@@ -10,8 +10,9 @@ import pytest
 
 from robotmpc.cli import main
 from robotmpc.control import CycleLinearAlgebra
+from robotmpc.experiments.bundled_scenarios import PAPER_SCENARIO_DIR
 from robotmpc.experiments.reproduce import REPRODUCE_SCHEMA
-from robotmpc.experiments.scenarios import PAPER_SCENARIO_DIR, paper_scenarios
+from robotmpc.experiments.scenarios import paper_scenarios
 from robotmpc.experiments.sweep import sweep
 
 CLAIM_IDS = [
@@ -74,7 +75,8 @@ def test_simulate_takes_the_backend_and_both_give_the_same_run(tmp_path, capsys)
 
 
 def test_a_scenario_file_names_its_backend(tmp_path):
-    from robotmpc.experiments.scenarios import ScenarioError, load_scenario
+    from robotmpc.experiments.scenario_schema import ScenarioError
+    from robotmpc.experiments.scenarios import load_scenario
 
     text = (PAPER_SCENARIO_DIR / "lmt-late.toml").read_text()
     assert load_scenario(PAPER_SCENARIO_DIR / "lmt-late.toml").backend == "c"  # the default
@@ -142,7 +144,7 @@ def test_sweep_brackets_the_limit(arm):
     ],
 )
 def test_every_user_facing_error_is_one_line_and_exit_code_2(tmp_path, capsys, problem, message):
-    from robotmpc.experiments.scenarios import PAPER_SCENARIO_DIR
+    from robotmpc.experiments.bundled_scenarios import PAPER_SCENARIO_DIR
 
     src = PAPER_SCENARIO_DIR / "lmt-late.toml"
     f, out = src, tmp_path / "r.json"
@@ -261,7 +263,8 @@ def test_codegen_names_a_missing_compiler(tmp_path, capsys):
 
 def test_load_scenario_takes_a_bundled_name_as_the_command_line_does(tmp_path, monkeypatch):
     from robotmpc import load_scenario
-    from robotmpc.experiments.scenarios import PAPER_SCENARIO_DIR, ScenarioError
+    from robotmpc.experiments.bundled_scenarios import PAPER_SCENARIO_DIR
+    from robotmpc.experiments.scenario_schema import ScenarioError
 
     by_name, by_path = load_scenario("lmt-late"), load_scenario(PAPER_SCENARIO_DIR / "lmt-late.toml")
     assert by_name.name == by_path.name == "lmt-late" and by_name.source == by_path.source

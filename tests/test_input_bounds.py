@@ -14,8 +14,10 @@ from __future__ import annotations
 import pytest
 
 from robotmpc.experiments import scenarios as scenarios_mod
+from robotmpc.experiments.bundled_scenarios import PAPER_SCENARIO_DIR
 from robotmpc.experiments.margin_map import MAX_ONSETS, map_tasks, onset_grid
-from robotmpc.experiments.scenarios import MAX_SUBSTEPS, MIN_DT, PAPER_SCENARIO_DIR, ScenarioError, load_scenario
+from robotmpc.experiments.scenario_schema import ScenarioError
+from robotmpc.experiments.scenarios import MAX_SUBSTEPS, MIN_DT, load_scenario
 from robotmpc.experiments.study_file import MAX_SAMPLES, MAX_TRIES, StudyError, load_study
 from robotmpc.experiments.tasks import MAX_BISECTION_STEPS
 from robotmpc.model.contract import InputError

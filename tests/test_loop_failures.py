@@ -136,7 +136,7 @@ def test_the_supervisor_config_is_checked_and_recorded(arm):
 
 
 def test_the_cli_reports_a_diverged_run_and_writes_its_record(tmp_path):
-    from robotmpc.experiments.scenarios import PAPER_SCENARIO_DIR
+    from robotmpc.experiments.bundled_scenarios import PAPER_SCENARIO_DIR
 
     text = (PAPER_SCENARIO_DIR / "lmt-late.toml").read_text()
     assert "amplitude = [0.0, 0.32, 0.0, 0.32]" in text
@@ -155,8 +155,10 @@ def test_the_cli_reports_a_diverged_run_and_writes_its_record(tmp_path):
 
 def test_a_scenario_file_sets_the_supervisor_and_the_deadline(arm, tmp_path):
     """[supervisor] and [controller] deadline_us reach the loop and the run record."""
+    from robotmpc.experiments.bundled_scenarios import PAPER_SCENARIO_DIR
     from robotmpc.experiments.runs import run_record, run_scenario
-    from robotmpc.experiments.scenarios import PAPER_SCENARIO_DIR, ScenarioError, load_scenario
+    from robotmpc.experiments.scenario_schema import ScenarioError
+    from robotmpc.experiments.scenarios import load_scenario
 
     text = (PAPER_SCENARIO_DIR / "lmt-late.toml").read_text()
     text = text.replace('[disturbance]\nchannel = "state"', '[disturbance]\nchannel = "measurement"')

@@ -267,7 +267,7 @@ CHECK_SPAN = 0.5  # [s]
 
 
 def _base_file(tmp_path: Path, settle_time: float, duration: float) -> Path:
-    from robotmpc.experiments.scenarios import bundled_path
+    from robotmpc.experiments.bundled_scenarios import bundled_path
 
     text = bundled_path("lmt-late").read_text()
     assert "settle_time = 1.0 " in text and "duration = 6.0 " in text

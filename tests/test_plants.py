@@ -9,7 +9,9 @@ import numpy as np
 import pytest
 
 from robotmpc import ArmParams
-from robotmpc.experiments.scenarios import PAPER_SCENARIO_DIR, ScenarioError, load_scenario
+from robotmpc.experiments.bundled_scenarios import PAPER_SCENARIO_DIR
+from robotmpc.experiments.scenario_schema import ScenarioError
+from robotmpc.experiments.scenarios import load_scenario
 from robotmpc.model.symbolic import build_functions
 from robotmpc.sim.plants import ModelPlant, Plant, PlantSpec, lumped_payload, plant_params
 

@@ -17,8 +17,10 @@ import scipy.linalg as sla
 from robotmpc import robots
 from robotmpc.control import LM, LMT, LQ, ControllerConfig, CycleLinearAlgebra, OffsetFree
 from robotmpc.control.mpc import MPC
+from robotmpc.experiments.bundled_scenarios import PAPER_SCENARIO_DIR
 from robotmpc.experiments.runs import run_scenario
-from robotmpc.experiments.scenarios import PAPER_SCENARIO_DIR, ScenarioError, load_scenario, scenario_from_dict
+from robotmpc.experiments.scenario_schema import ScenarioError
+from robotmpc.experiments.scenarios import load_scenario, scenario_from_dict
 from robotmpc.model.contract import InputError
 from robotmpc.sim.disturbance import Disturbance
 from robotmpc.sim.simulation import ClosedLoop, simulate
@@ -373,7 +375,7 @@ def test_an_input_error_crosses_a_process_boundary_whole():
     itself (unpicklable, it broke the process pool: "its worker died 4 times")."""
     import pickle
 
-    from robotmpc.experiments.scenarios import ScenarioInputError
+    from robotmpc.experiments.scenario_schema import ScenarioInputError
     from robotmpc.runtime.executors import ExecutorError, LocalExecutor
 
     for err in (InputError("u_max", "must be positive", 0.0), ScenarioInputError("f: [arm] dt", "arm.dt", 1e-4)):

@@ -130,7 +130,7 @@ def test_the_rollout_choice_differs_from_saturate_where_the_clipped_command_matt
 
 
 def test_a_scenario_file_takes_the_policy(tmp_path):
-    from robotmpc.experiments.scenarios import PAPER_SCENARIO_DIR
+    from robotmpc.experiments.bundled_scenarios import PAPER_SCENARIO_DIR
 
     text = (PAPER_SCENARIO_DIR / "lmt-late.toml").read_text()
     assert 'policy = "saturate"' in text

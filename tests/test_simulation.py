@@ -8,8 +8,10 @@ import numpy as np
 import pytest
 
 from robotmpc.control import LM, LMT, LQ, CycleLinearAlgebra
+from robotmpc.experiments.bundled_scenarios import PAPER_SCENARIO_DIR
 from robotmpc.experiments.runs import RUN_SCHEMA, run_record, run_scenario
-from robotmpc.experiments.scenarios import PAPER_SCENARIO_DIR, ScenarioError, load_scenario, paper_scenarios
+from robotmpc.experiments.scenario_schema import ScenarioError
+from robotmpc.experiments.scenarios import load_scenario, paper_scenarios
 from robotmpc.sim.disturbance import Disturbance
 from robotmpc.sim.simulation import measured_cost, simulate
 from robotmpc.sim.trajectory import QuinticTrajectory, nominal

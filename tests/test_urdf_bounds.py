@@ -24,7 +24,8 @@ import numpy as np
 import pytest
 
 from robotmpc import robots
-from robotmpc.experiments.scenarios import ScenarioError, scenario_from_dict
+from robotmpc.experiments.scenario_schema import ScenarioError
+from robotmpc.experiments.scenarios import scenario_from_dict
 from robotmpc.model import urdf_checks
 from robotmpc.model.robot import LockedJoint
 from robotmpc.model.urdf import URDFError, read_urdf

@@ -13,8 +13,9 @@ import scipy.linalg as sla
 from robotmpc import robots
 from robotmpc.control import LMT, LQ, ControllerConfig, ControlStatus
 from robotmpc.control.linalg import CycleLinearAlgebra
+from robotmpc.experiments.bundled_scenarios import PAPER_SCENARIO_DIR
 from robotmpc.experiments.runs import make_controller
-from robotmpc.experiments.scenarios import PAPER_SCENARIO_DIR, load_scenario, paper_scenarios
+from robotmpc.experiments.scenarios import load_scenario, paper_scenarios
 from robotmpc.model.contract import InputError
 from robotmpc.sim.plants import make_plant
 from robotmpc.sim.simulation import simulate

@@ -81,8 +81,9 @@ def robot_scenarios(robot: str, joints=None, locked: dict | None = None) -> list
     -------
     list of Scenario
     """
+    from ..experiments.bundled_scenarios import PAPER_SCENARIO_DIR
     from ..experiments.robot_option import bench_scenarios, robot_table
-    from ..experiments.scenarios import PAPER_SCENARIO_DIR, load_scenario
+    from ..experiments.scenarios import load_scenario
 
     table = robot_table(robot, joints, locked)
     if "urdf" in table:

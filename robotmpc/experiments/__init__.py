@@ -1,6 +1,7 @@
 """What is run and reported: scenarios, the paper's reproduction, sweeps, maps, studies.
 
-Holds the scenario files and their loader (`scenarios`), run records
+Holds the scenario files and their loader (`scenarios`; their keys and
+errors, `scenario_schema`; the bundled files by name, `bundled_scenarios`), run records
 (`runs`), the reproduction and its claims (`reproduce`, `beyond`), the
 amplitude sweep (`sweep`), the robustness study (`robustness`), margin maps
 (`margin_map`, and their tables, `map_tables`), the Monte-Carlo study

@@ -29,7 +29,8 @@ from ..runtime import files
 from ..runtime.console import progress
 from ..runtime.taskstore import TaskStore
 from .runs import write_json
-from .scenarios import ScenarioError, scenario_data, scenario_from_dict
+from .scenario_schema import ScenarioError
+from .scenarios import scenario_data, scenario_from_dict
 from .tasks import CHANNEL_UNITS, CHANNELS, MAX_BISECTION_STEPS, channel_shape, check_result, run_task
 
 MAP_SCHEMA = "robotmpc.map/1"

@@ -25,9 +25,10 @@ from ..control import CycleLinearAlgebra
 from ..native.arm import Arm
 from ..runtime import files
 from ..runtime.console import progress as progress_bar
+from .bundled_scenarios import PAPER_SCENARIO_DIR
 from .figures import plot_run
 from .runs import run_record, run_scenario, write_json
-from .scenarios import PAPER_SCENARIO_DIR, load_scenario
+from .scenarios import load_scenario
 from .sweep import sweep, sweep_markdown
 
 TABLE_SCHEMA = "robotmpc.robot-table/1"

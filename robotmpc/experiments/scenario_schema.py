@@ -4,11 +4,44 @@
 keys, missing required keys, wrong types, non-finite numbers), naming the
 file, the section and the key; `robotmpc.experiments.scenarios` then builds
 the `Scenario` from the sections (and the study files reuse the keys).
+`ScenarioError` is what a scenario file that cannot be used raises (a value
+past its bound: `ScenarioInputError`, also a `BoundError`).
 """
 
 from __future__ import annotations
 
 import math
+
+from ..model.contract import InputError
+
+
+class ScenarioError(ValueError):
+    """A scenario file that cannot be used, with the reason."""
+
+
+class BoundError(InputError):
+    """An `robotmpc.model.contract.InputError` (``argument``, ``bound``) whose
+    message is given whole: it names the file, section and key as well.
+
+    Parameters
+    ----------
+    message : str
+        The whole message.
+    argument : str
+        The argument's name (``"arm.dt"``, ``"plant.delay_periods"``).
+    bound : float
+        The bound it broke.
+    """
+
+    def __init__(self, message: str, argument: str, bound: float):
+        ValueError.__init__(self, message)
+        self.argument, self.bound = argument, bound
+        self._init = (message, argument, bound)  # what pickling rebuilds it from (InputError.__reduce__)
+
+
+class ScenarioInputError(ScenarioError, BoundError):
+    """A scenario value outside its bound: a `ScenarioError` and a `BoundError`."""
+
 
 SCHEMA = {
     "scenario": {"name": str, "figure": str, "description": str, "controller": str, "duration": float},

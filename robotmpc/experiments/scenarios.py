@@ -9,7 +9,9 @@ measurement supervisor (``[supervisor]``: ``jump_bound``, ``max_consecutive``,
 see `robotmpc.sim.supervisor`). The files of the paper's figures ship in
 ``robotmpc/experiments/scenario_files/``. Loading validates every section and key: an unknown
 key, a wrong type or a value outside its unit range fails with a message
-naming the file, the section and the key.
+naming the file, the section and the key. Finding a bundled scenario by
+name (its path, the names, the closest ones to a mistyped name) is
+`robotmpc.experiments.bundled_scenarios`.
 """
 
 from __future__ import annotations
@@ -29,10 +31,10 @@ from ..sim.outcome import StabilityCriterion
 from ..sim.plants import PlantSpec
 from ..sim.supervisor import SupervisorConfig
 from ..sim.trajectory import QuinticTrajectory
+from .bundled_scenarios import PAPER_SCENARIO_DIR, bundled_path, unknown_scenario
 from .scenario_schema import SCHEMA as _SCHEMA  # noqa: F401 (the study files read the keys from here)
-from .scenario_schema import check_types
+from .scenario_schema import ScenarioError, ScenarioInputError, check_types
 
-PAPER_SCENARIO_DIR = Path(__file__).resolve().parent / "scenario_files"
 CONTROLLER_NAMES = ("lq", "lm", "lmt", "mpc")
 MAX_DURATION = 120.0  # s
 # The arm's discretisation, bounded where a scenario (and so a map or a study)
@@ -51,34 +53,6 @@ MAX_DURATION = 120.0  # s
 #   paper's dt, and a 0.1 s period at 64 has the paper's substep length.
 MIN_DT = 1e-4  # s
 MAX_SUBSTEPS = 64
-
-
-class ScenarioError(ValueError):
-    """A scenario file that cannot be used, with the reason."""
-
-
-class BoundError(InputError):
-    """An `robotmpc.model.contract.InputError` (``argument``, ``bound``) whose
-    message is given whole: it names the file, section and key as well.
-
-    Parameters
-    ----------
-    message : str
-        The whole message.
-    argument : str
-        The argument's name (``"arm.dt"``, ``"plant.delay_periods"``).
-    bound : float
-        The bound it broke.
-    """
-
-    def __init__(self, message: str, argument: str, bound: float):
-        ValueError.__init__(self, message)
-        self.argument, self.bound = argument, bound
-        self._init = (message, argument, bound)  # what pickling rebuilds it from (InputError.__reduce__)
-
-
-class ScenarioInputError(ScenarioError, BoundError):
-    """A scenario value outside its bound: a `ScenarioError` and a `BoundError`."""
 
 
 def _check_arm_bounds(table: dict, where: str, section: str = "arm") -> None:
@@ -212,33 +186,6 @@ def load_scenario(path: str | Path) -> Scenario:
     """
     path = bundled_path(path)
     return scenario_from_dict(read_toml(path, "scenario file", ScenarioError), str(path))
-
-
-def bundled_path(name_or_path: str | Path) -> Path:
-    """A scenario file's path: ``name_or_path`` itself, or, for a bare name
-    (no suffix, no directory) that is no file here, the bundled scenario of
-    that name.
-
-    Parameters
-    ----------
-    name_or_path : path or str
-
-    Returns
-    -------
-    Path
-
-    Raises
-    ------
-    ScenarioError
-        A bare name that is neither a file nor a bundled scenario.
-    """
-    path = Path(name_or_path)
-    if not path.exists() and not path.suffix and len(path.parts) == 1:
-        bundled = PAPER_SCENARIO_DIR / f"{path}.toml"
-        if not bundled.is_file():
-            raise ScenarioError(unknown_scenario(str(path)))
-        return bundled
-    return path
 
 
 def read_toml(path: Path, what: str, error: type[ValueError]) -> dict:
@@ -437,22 +384,6 @@ def paper_scenarios() -> list[Scenario]:
     """The shipped scenario files of the paper's figures, in a fixed order."""
     order = ["lq-late", "lm-late", "lmt-late", "lq-early", "lm-early", "lmt-early"]
     return [load_scenario(PAPER_SCENARIO_DIR / f"{name}.toml") for name in order]
-
-
-def bundled_names() -> list[str]:
-    """The bundled scenarios' names (``robotmpc scenarios`` lists them)."""
-    return sorted(p.stem for p in PAPER_SCENARIO_DIR.glob("*.toml"))
-
-
-def unknown_scenario(name: str) -> str:
-    """The message for a name that is neither a file nor a bundled scenario,
-    with the closest bundled names."""
-    import difflib
-
-    known = bundled_names()
-    close = difflib.get_close_matches(name.replace("_", "-"), known, n=3, cutoff=0.6)
-    hint = f"; did you mean {' or '.join(repr(c) for c in close)}?" if close else f" (bundled: {known})"
-    return f"no scenario file or bundled scenario {name!r}{hint}"
 
 
 def scenario_data(name_or_path: str | Path) -> dict:

@@ -41,8 +41,9 @@ from pathlib import Path
 import numpy as np
 
 from ..model.contract import InputError
+from .scenario_schema import BoundError, ScenarioError
 from .scenarios import _SCHEMA as SCENARIO_KEYS
-from .scenarios import BoundError, ScenarioError, read_toml, scenario_data, scenario_from_dict
+from .scenarios import read_toml, scenario_data, scenario_from_dict
 from .tasks import CHANNELS, MAX_BISECTION_STEPS
 
 STUDY_DIR = Path(__file__).resolve().parent / "study_files"
@@ -90,7 +91,7 @@ class StudyError(ValueError):
 
 
 class StudyInputError(StudyError, BoundError):
-    """A study value past its bound: a `StudyError` and a `robotmpc.experiments.scenarios.BoundError`."""
+    """A study value past its bound: a `StudyError` and a `robotmpc.experiments.scenario_schema.BoundError`."""
 
 
 @dataclass(frozen=True)
