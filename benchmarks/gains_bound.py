@@ -10,7 +10,7 @@ the cycle's own clock, ``result.times.gains``) at p50 / p99 / max, the whole
 cycle's max, the cycles' statuses, the gains phase's p50 on the cycles that
 end at the LQ check and on the others (the difference is K_ML's solve), and the deadline the phase is measured
 against (``ControllerConfig.deadline_us``). Every solve in it is bounded in
-steps (`robotmpc.model.linalg_symbolic.DOUBLING_STEPS`, ``NEWTON_STEPS``):
+steps (`robotmpc.model.linalg_algorithms.DOUBLING_STEPS`, ``NEWTON_STEPS``):
 a solve that does not converge within them refuses the cycle instead of
 running on. ``--json`` writes the table as a ``robotmpc.table/1`` record
 (`robotmpc report` renders it).

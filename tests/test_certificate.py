@@ -1,4 +1,4 @@
-"""The warm gain's stability certificate (robotmpc.model.linalg_symbolic.certificate,
+"""The warm gain's stability certificate (robotmpc.model.linalg_algorithms.certificate,
 as compiled into the linear-algebra library and the C cycle), against numpy.
 
 The certificate says X > 0 and X - F'XF > 0 (F = A - BK) by the signs of their
@@ -21,7 +21,7 @@ import scipy.linalg as sla
 from robotmpc.control import LQ, ControllerConfig
 from robotmpc.control.linalg import CycleLinearAlgebra
 from robotmpc.model.contract import ANGLE_BOUND, RATE_BOUND
-from robotmpc.model.linalg_symbolic import LYAPUNOV_MARGIN
+from robotmpc.model.linalg_algorithms import LYAPUNOV_MARGIN
 
 # (states, inputs) of the paper arm (direct Stein, SX), the UR5 and the Panda (MX).
 SIZES = [(4, 2), (12, 6), (14, 7)]

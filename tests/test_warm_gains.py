@@ -127,7 +127,7 @@ def _uncertified_loop(A, B, Q, R, P, tol, steps=8):
 def _non_stabilising_start(Q, R):
     """A seeded P_prev from which the Newton steps, unchecked, settle on a
     DARE solution whose gain does not stabilise (A_OK, B_OK): scipy says so."""
-    from robotmpc.model.linalg_symbolic import GAIN_TOL
+    from robotmpc.model.linalg_algorithms import GAIN_TOL
 
     rng = np.random.default_rng(0)
     for _ in range(5000):

@@ -18,7 +18,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from ..model.contract import InputError
-from ..model.linalg_symbolic import DOUBLING_STEPS, GAIN_TOL, LYAPUNOV_MARGIN, NEWTON_STEPS, STEIN_EXIT
+from ..model.linalg_algorithms import DOUBLING_STEPS, GAIN_TOL, LYAPUNOV_MARGIN, NEWTON_STEPS, STEIN_EXIT
 from ..native.locate import load_or_build
 from ..native.model_codegen import build_linalg, linalg_parameters, linalg_prefix
 from ..native.shared_object import NativeFunction
@@ -143,7 +143,7 @@ class CycleLinearAlgebra:
         X (directly, or by doubling) and takes the next gain ``gain(X)``; once
         that moves less than ``GAIN_TOL`` relative (max-abs), it is returned
         with X after Lyapunov's inequality with X certifies that it
-        stabilises (A, B) (`robotmpc.model.linalg_symbolic.certificate`).
+        stabilises (A, B) (`robotmpc.model.linalg_algorithms.certificate`).
         None when the certificate fails, a value is not finite, or
         ``NEWTON_STEPS`` run out.
 

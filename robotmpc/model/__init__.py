@@ -6,7 +6,8 @@ serial arm as data read from its URDF (`robot.Robot`, `urdf.read_urdf`, the
 tree and its chain in `urdf_tree`) and
 its rigid-body model (`rigid_body`: RNEA, the mass matrix, forward dynamics
 and their Jacobians; `robot_functions`: the compiled function set), the
-controllers' linear algebra as CasADi functions (`linalg_symbolic`) and the
+controllers' linear algebra as CasADi functions (`linalg_symbolic`; the
+algorithms themselves, `linalg_algorithms`) and the
 input contract (`contract`: the bounds and `InputError`).
 
 May import: nothing of robotmpc but `robotmpc.runtime` (it needs none).

@@ -29,7 +29,7 @@ from pathlib import Path
 # 2-core AMD EPYC this repository is developed on (gcc 12.2 -O2, CasADi
 # 3.8.2, other jobs sharing the cores; 17 December 2026). Between two sizes
 # a power law; the linear algebra of 4 states is the slow one (it solves its
-# Stein equations directly, `robotmpc.model.linalg_symbolic.direct_stein`).
+# Stein equations directly, `robotmpc.model.linalg_algorithms.direct_stein`).
 # The estimates prefer this machine's own recorded builds
 # (`estimate_build_seconds`).
 BUILD_SECONDS_TABLE: dict[str, dict[int, float]] = {

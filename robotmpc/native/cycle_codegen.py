@@ -161,7 +161,7 @@ def build_cycle(
 ) -> dict:
     """Describe, generate and build the control-cycle library of ``params``
     and the layout of ``config`` (default: the paper's)."""
-    from ..model import linalg_symbolic
+    from ..model import linalg_algorithms, linalg_symbolic
     from .manifest import default_directory, description_hash
     from .model_codegen import generate_library
     from .qp_codegen import generate_qp, remove_empty_osqp_dirs
@@ -190,12 +190,12 @@ def build_cycle(
         "nx": int(functions["linearize"].sparsity_in(0).numel()),
         "nu": int(functions["linearize"].sparsity_in(1).numel()),
         "block": linalg_symbolic.PREDICTION_BLOCK,
-        "doubling_steps": linalg_symbolic.DOUBLING_STEPS,
-        "newton_steps": linalg_symbolic.NEWTON_STEPS,
-        "gain_tol": linalg_symbolic.GAIN_TOL,
-        "direct_stein": linalg_symbolic.direct_stein(nx),
-        "lyapunov_margin": linalg_symbolic.LYAPUNOV_MARGIN,
-        "stein_exit": linalg_symbolic.STEIN_EXIT,
+        "doubling_steps": linalg_algorithms.DOUBLING_STEPS,
+        "newton_steps": linalg_algorithms.NEWTON_STEPS,
+        "gain_tol": linalg_algorithms.GAIN_TOL,
+        "direct_stein": linalg_algorithms.direct_stein(nx),
+        "lyapunov_margin": linalg_algorithms.LYAPUNOV_MARGIN,
+        "stein_exit": linalg_algorithms.STEIN_EXIT,
     }
     lay_config = layout_config(lay, nu)
     roles = qp_roles(lay_config)

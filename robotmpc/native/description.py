@@ -58,9 +58,10 @@ _QP_SOURCES = (
 )
 _EXTRA_MODULES: dict[str, tuple[str, ...]] = {
     "robot": ("model/robot.py", "model/rigid_body.py", "model/robot_functions.py"),
-    "linalg": ("model/linalg_symbolic.py",),
+    "linalg": ("model/linalg_symbolic.py", "model/linalg_algorithms.py"),
     "cycle": (
         "model/linalg_symbolic.py",
+        "model/linalg_algorithms.py",
         "model/robot.py",
         "model/rigid_body.py",
         "model/robot_functions.py",

@@ -292,9 +292,10 @@ EXPOSED_ARM_FUNCTIONS = ("forward_dynamics", "step", "plant_step", "linearize", 
 def linalg_parameters(nx: int = 4, nu: int = 2) -> dict:
     """What the controller pipeline's generated code is specialised on: the
     doubling steps, the prediction block and the sizes."""
+    from ..model import linalg_algorithms as la
     from ..model import linalg_symbolic as ls
 
-    return {"doubling_steps": ls.DOUBLING_STEPS, "prediction_block": ls.PREDICTION_BLOCK, "nx": nx, "nu": nu}
+    return {"doubling_steps": la.DOUBLING_STEPS, "prediction_block": ls.PREDICTION_BLOCK, "nx": nx, "nu": nu}
 
 
 def linalg_prefix(nx: int = 4, nu: int = 2) -> str:
