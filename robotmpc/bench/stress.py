@@ -27,7 +27,10 @@ from a cycle of LM or LMT whose status says optimal counts in
 ``infeasible_claimed_feasible``. The controller's own call times are kept
 per policy (``cycle_us``).
 
-The JSON (``--json``) has schema ``robotmpc.stress/1``.
+The JSON (``--json``) has schema ``robotmpc.stress/1``. The faulty sensor
+and the watcher that injects the controller's faults and checks its twin
+are `robotmpc.bench.faults`; this module draws the cases, flies and counts
+them, and reports.
 """
 
 from __future__ import annotations
@@ -43,7 +46,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..control import CONTROLLERS, PHASES, ControllerConfig, ControlStatus, CycleLinearAlgebra, OSQPSettings
+from ..control import CONTROLLERS, ControllerConfig, CycleLinearAlgebra, OSQPSettings
 from ..experiments.runs import run_record, write_json
 from ..experiments.scenarios import paper_scenarios
 from ..model import contract
@@ -52,8 +55,8 @@ from ..native.arm import Arm
 from ..runtime import files
 from ..runtime.console import HelpFormatter, Parser
 from ..sim.disturbance import Disturbance
-from ..sim.plants import ModelPlant, PlantSpec
 from ..sim.simulation import MEASUREMENT_FAULT, simulate
+from .faults import _FaultyPlant, _Watched
 
 SCHEMA = "robotmpc.stress/1"
 # The counts that must stay 0: `main` exits with 1 when any is not (and reports print them in this order).
@@ -66,95 +69,6 @@ FAILURE_COUNTS = (
 )
 FAULTS = ("nan_measurement", "spike_measurement", "solver_failure", "absurd_deviation", "reset")
 RUN_SECONDS = 1.5
-_clock = time.perf_counter_ns
-
-
-class _FaultyPlant(ModelPlant):
-    """The arm's own plant whose sensor misreads at given periods."""
-
-    def __init__(self, arm, faults: dict):
-        super().__init__(PlantSpec(), arm.params, arm=arm)
-        self.faults, self.k = faults, 0
-
-    def reset(self, u_initial=None):
-        super().reset(u_initial=u_initial)
-        self.k = 0
-
-    def measure(self, x):
-        kind = self.faults.get(self.k)
-        self.k += 1
-        if kind is None:
-            return x
-        y = np.array(x, dtype=float)
-        y[1] = np.nan if kind == "nan_measurement" else y[1] + 30.0
-        return y
-
-
-class _Watched:
-    """The controller under test, its twin, and the injections (see the module docstring)."""
-
-    def __init__(self, main, twin, absurd_at: set, reset_at: set, counts: dict, times: list, by_backend: list):
-        self.main, self.twin, self.config, self.name = main, twin, main.config, main.name
-        self.absurd_at, self.reset_at, self.counts, self.times = absurd_at, reset_at, counts, times
-        self.by_backend = by_backend
-        self.k = 0
-        self.poisoned = False  # the twin disagreed at least once this run
-        self.backend = getattr(main, "backend", None)
-
-    def reset(self):
-        self.main.reset()
-        self.twin.reset()
-        self.k = 0
-
-    def compute(self, dx, u_nominal=None, **kw):
-        c, k = self.counts, self.k
-        self.k += 1
-        if k in self.reset_at:
-            c["faults"]["reset"]["injected"] += 1
-            self.main.reset()
-            self.twin.reset()
-            c["faults"]["reset"]["handled"] += 1
-        if k in self.absurd_at:
-            c["faults"]["absurd_deviation"]["injected"] += 1
-            bad = (np.array([0.0, 1e200, 0.0, 0.0]), np.array([np.nan, 0.0, 0.0, 0.0]), ["0.1", 0, 0, 0])[k % 3]
-            try:
-                self.main.compute(bad, u_nominal, **kw)
-            except InputError:
-                c["faults"]["absurd_deviation"]["handled"] += 1
-        t0 = _clock()
-        res = self.main.compute(dx, u_nominal, **kw)
-        ns = _clock() - t0
-        self.times.append(ns)
-        self.by_backend.append(ns)
-        worst = c["worst"].get(self.config.policy.value)
-        if worst is None or ns > worst["us"] * 1e3:
-            c["worst"][self.config.policy.value] = {
-                "us": ns / 1e3,
-                "controller": self.name,
-                "backend": self.backend,
-                "horizon": self.config.horizon,
-                "state_bounds": self.config.has_state_bounds,
-                "status": res.status.value,
-                "solver_status": res.solver_status,
-                "qp_iterations": res.qp_iterations,
-                "phases_us": {p: getattr(res.times, p) / 1e3 for p in PHASES},
-            }
-        ref = self.twin.compute(dx, u_nominal, **kw)
-        c["cycles"] += 1
-        if not np.isfinite(res.du).all():
-            c["non_finite_commands"] += 1
-        if not np.array_equal(res.du, ref.du):
-            c["poisoned_cycles"] += 1
-            self.poisoned = True
-        if res.status is ControlStatus.DEADLINE_FALLBACK:
-            c["deadline_fallbacks"] += 1
-            by = c["deadline_fallbacks_by_policy"]
-            by[self.config.policy.value] = by.get(self.config.policy.value, 0) + 1
-        if self.name != "lq" and res.status in (ControlStatus.OPTIMAL_UNCONSTRAINED, ControlStatus.OPTIMAL_CONSTRAINED):
-            u = np.asarray(u_nominal, dtype=float)[0] + res.du
-            if np.any(np.abs(u) > self.config.u_max + self.config.osqp.constraint_tol):
-                c["infeasible_claimed_feasible"] += 1
-        return res
 
 
 def _log_uniform(rng, lo, hi):
