@@ -29,6 +29,9 @@ others, on their order or on the executor. Loading validates everything: an
 unknown key, an empty distribution or a bad count fails with a message
 naming the file and the key (a count past its bound, `MAX_SAMPLES`,
 `MAX_TRIES`, also as an `robotmpc.model.contract.InputError`).
+
+Kept whole (issue 34): loading draws samples (`_check_extremes`) and sampling
+raises the loader's `StudyError`, so a loader and a sampler would import each other.
 """
 
 from __future__ import annotations
