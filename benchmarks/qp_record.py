@@ -16,11 +16,12 @@ from pathlib import Path
 import numpy as np
 
 from robotmpc.control.qp_embedded import QPLibrary
+from robotmpc.experiments.bundled_scenarios import PAPER_SCENARIO_DIR
 from robotmpc.experiments.runs import make_controller
-from robotmpc.experiments.scenarios import PAPER_SCENARIO_DIR, load_scenario
+from robotmpc.experiments.scenarios import load_scenario
 from robotmpc.native.arm import Arm
-from robotmpc.problem.config import InfeasibilityPolicy
 from robotmpc.problem.qp import DATA_REJECTED
+from robotmpc.problem.settings import InfeasibilityPolicy
 from robotmpc.sim.plants import make_plant
 from robotmpc.sim.simulation import simulate
 

@@ -19,8 +19,9 @@ import scipy.linalg as sla
 
 from robotmpc import robots
 from robotmpc.control import LM, LQ, ControllerConfig, CycleLinearAlgebra, OffsetFree
+from robotmpc.experiments.bundled_scenarios import PAPER_SCENARIO_DIR
 from robotmpc.experiments.runs import run_scenario
-from robotmpc.experiments.scenarios import PAPER_SCENARIO_DIR, load_scenario
+from robotmpc.experiments.scenarios import load_scenario
 from robotmpc.model.contract import InputError
 from robotmpc.sim.disturbance import Disturbance
 from robotmpc.sim.simulation import simulate

@@ -25,7 +25,8 @@ from pathlib import Path
 
 import pytest
 
-from robotmpc.experiments.scenarios import ScenarioError, scenario_from_dict
+from robotmpc.experiments.scenario_schema import ScenarioError
+from robotmpc.experiments.scenarios import scenario_from_dict
 from robotmpc.model import urdf_checks
 from robotmpc.model.urdf import URDFError, read_urdf
 from robotmpc.model.urdf_checks import MAX_FILE_BYTES

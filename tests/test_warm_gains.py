@@ -13,8 +13,9 @@ import scipy.linalg as sla
 from robotmpc import robots
 from robotmpc.control import LMT, LQ, ControllerConfig, ControlStatus
 from robotmpc.control.linalg import CycleLinearAlgebra
+from robotmpc.experiments.bundled_scenarios import PAPER_SCENARIO_DIR
 from robotmpc.experiments.runs import make_controller
-from robotmpc.experiments.scenarios import PAPER_SCENARIO_DIR, load_scenario, paper_scenarios
+from robotmpc.experiments.scenarios import load_scenario, paper_scenarios
 from robotmpc.model.contract import InputError
 from robotmpc.sim.plants import make_plant
 from robotmpc.sim.simulation import simulate
@@ -126,7 +127,7 @@ def _uncertified_loop(A, B, Q, R, P, tol, steps=8):
 def _non_stabilising_start(Q, R):
     """A seeded P_prev from which the Newton steps, unchecked, settle on a
     DARE solution whose gain does not stabilise (A_OK, B_OK): scipy says so."""
-    from robotmpc.model.linalg_symbolic import GAIN_TOL
+    from robotmpc.model.linalg_algorithms import GAIN_TOL
 
     rng = np.random.default_rng(0)
     for _ in range(5000):

@@ -29,6 +29,9 @@ others, on their order or on the executor. Loading validates everything: an
 unknown key, an empty distribution or a bad count fails with a message
 naming the file and the key (a count past its bound, `MAX_SAMPLES`,
 `MAX_TRIES`, also as an `robotmpc.model.contract.InputError`).
+
+Kept whole (issue 34): loading draws samples (`_check_extremes`) and sampling
+raises the loader's `StudyError`, so a loader and a sampler would import each other.
 """
 
 from __future__ import annotations
@@ -41,8 +44,9 @@ from pathlib import Path
 import numpy as np
 
 from ..model.contract import InputError
+from .scenario_schema import BoundError, ScenarioError
 from .scenarios import _SCHEMA as SCENARIO_KEYS
-from .scenarios import BoundError, ScenarioError, read_toml, scenario_data, scenario_from_dict
+from .scenarios import read_toml, scenario_data, scenario_from_dict
 from .tasks import CHANNELS, MAX_BISECTION_STEPS
 
 STUDY_DIR = Path(__file__).resolve().parent / "study_files"
@@ -90,7 +94,7 @@ class StudyError(ValueError):
 
 
 class StudyInputError(StudyError, BoundError):
-    """A study value past its bound: a `StudyError` and a `robotmpc.experiments.scenarios.BoundError`."""
+    """A study value past its bound: a `StudyError` and a `robotmpc.experiments.scenario_schema.BoundError`."""
 
 
 @dataclass(frozen=True)

@@ -53,17 +53,20 @@ _QP_SOURCES = (
     "native/csrc/qp_polish.c",
     "problem/qp.py",
     "problem/config.py",
+    "problem/settings.py",
     "problem/layout.py",
 )
 _EXTRA_MODULES: dict[str, tuple[str, ...]] = {
     "robot": ("model/robot.py", "model/rigid_body.py", "model/robot_functions.py"),
-    "linalg": ("model/linalg_symbolic.py",),
+    "linalg": ("model/linalg_symbolic.py", "model/linalg_algorithms.py"),
     "cycle": (
         "model/linalg_symbolic.py",
+        "model/linalg_algorithms.py",
         "model/robot.py",
         "model/rigid_body.py",
         "model/robot_functions.py",
         "native/cycle_codegen.py",
+        "native/cycle_layout_header.py",
         "native/cycle_header.py",
         "native/csrc/cycle_internal.h",
         "native/csrc/context.c",
