@@ -26,7 +26,7 @@ import pytest
 from robotmpc.control import LM, LMT, ControllerConfig, InfeasibilityPolicy
 from robotmpc.control.qp_embedded import QPLibrary
 from robotmpc.native.manifest import default_directory, read_manifest
-from robotmpc.native.qp_codegen import qp_instances, qp_prefix
+from robotmpc.native.qp_describe import qp_instances, qp_prefix
 from robotmpc.problem.qp import RHO0
 
 try:

@@ -16,7 +16,8 @@ from robotmpc import GeneratedCodeError
 from robotmpc.control import ControllerConfig
 from robotmpc.control.qp_embedded import QPLibrary
 from robotmpc.native.manifest import read_manifest
-from robotmpc.native.qp_codegen import build_qp, qp_prefix
+from robotmpc.native.qp_codegen import build_qp
+from robotmpc.native.qp_describe import qp_prefix
 
 SMALL = ControllerConfig(horizon=3)
 

@@ -27,7 +27,8 @@ import numpy as np
 import osqp
 
 from ..native.manifest import GeneratedCodeError, load_library
-from ..native.qp_codegen import DSTAT, ISTAT, KIND, qp_instances, qp_parameters, qp_prefix
+from ..native.qp_describe import KIND, qp_instances, qp_parameters, qp_prefix
+from ..native.qp_wrapper_c import DSTAT, ISTAT
 from ..problem.config import ControllerConfig
 from ..problem.qp import QPSolution, iteration_ns
 

@@ -59,7 +59,7 @@ CSRC = {
 def layout(config: ControllerConfig | None, controller: str = "lmt") -> dict:
     """The part of ``config`` compiled into a cycle library (JSON-ready).
     LQ's cycle does not depend on it: LQ gets the default layout."""
-    from .qp_codegen import osqp_settings_dict
+    from .qp_describe import osqp_settings_dict
 
     c = config if config is not None and controller != "lq" else ControllerConfig()
     return {
@@ -76,7 +76,7 @@ def layout_config(lay: dict, nu: int = 2) -> ControllerConfig:
     """A config with this layout for an arm of ``nu`` joints (defaults, or unit
     weights, elsewhere): what the QPs are generated from."""
     from ..problem.settings import OSQPSettings
-    from .qp_codegen import _unit_weights
+    from .qp_describe import _unit_weights
 
     bounds = {"x_min": [-1.0] * (2 * nu), "x_max": [1.0] * (2 * nu)} if lay["state_bounds"] else {}
     extra = {"soft_penalty": lay["soft_penalty"]} if lay["soft_penalty"] is not None else {}
@@ -105,7 +105,7 @@ def cycle_parameters(
     """What a cycle library is specialised on: the arm, the layout and the
     OSQP that generated its QPs (the text of csrc/ and of the generating
     modules is in the description hash, `robotmpc.native.manifest`)."""
-    from .qp_codegen import QP_FORMAT, osqp_codegen_digest
+    from .qp_describe import QP_FORMAT, osqp_codegen_digest
 
     return {
         "arm": params.to_dict(),
@@ -129,7 +129,7 @@ def qp_roles(config: ControllerConfig) -> list:
     the cycle's table: ``lm_compact``, ``lm_full`` (, ``lm_soft_full``,
     ``lm_soft_compact``), then the same for ``lmt``, then (without state
     bounds) the full-MPC peer's ``mpc``."""
-    from .qp_codegen import MPCInstance, qp_instances
+    from .qp_describe import MPCInstance, qp_instances
 
     out = []
     for name, n in (("lm", 1), ("lmt", 2)):

@@ -48,6 +48,7 @@ def description_hash(kind: str, parameters: dict) -> str:
 # Extra description modules per kind of generated library (paths below robotmpc/).
 _QP_SOURCES = (
     "native/qp_codegen.py",
+    "native/qp_describe.py",
     "native/qp_tracing.py",
     "native/qp_wrapper_c.py",
     "native/csrc/qp_polish.c",
