@@ -17,8 +17,10 @@ The core never imports MuJoCo; the engine is loaded only when asked for.
 """
 
 from ...model.params import ArmParams
+from ...model.payload import lumped_payload, lumped_tip_payload
 from ...model.robot import Robot
-from .base import ENGINES, Plant, PlantSpec, lumped_payload, lumped_tip_payload, plant_params, plant_robot
+from .base import ENGINES, Plant, PlantSpec
+from .body import plant_params, plant_robot
 from .model import ModelPlant
 
 

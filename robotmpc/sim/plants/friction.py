@@ -71,8 +71,9 @@ import math
 import numpy as np
 
 from ...model.params import ArmParams
+from ...model.payload import lumped_tip_payload
 from ...model.robot import Robot
-from .base import lumped_tip_payload, plant_params, plant_robot
+from .body import plant_params, plant_robot
 from .spec import PlantSpec
 
 # RK4's stability interval on the negative real axis is h rho < 2.785; the

@@ -23,10 +23,12 @@ from __future__ import annotations
 import numpy as np
 
 from ...model.params import ArmParams
+from ...model.payload import lumped_payload, lumped_tip_payload
 from ...model.robot import Robot
 from ...native.arm import Arm
 from ...native.manifest import GeneratedCodeError
-from .base import Plant, PlantSpec, lumped_payload, lumped_tip_payload, plant_params, plant_robot
+from .base import Plant, PlantSpec
+from .body import plant_params, plant_robot
 from .friction import FrictionRK4, friction_time_constant, plant_body, plant_friction, stable_substeps
 
 

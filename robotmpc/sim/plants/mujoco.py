@@ -113,7 +113,8 @@ import logging
 
 import numpy as np
 
-from .base import Plant, PlantSpec, plant_params
+from .base import Plant, PlantSpec
+from .body import plant_params
 from .friction import FRICTION_IMPEDANCE, FRICTION_TIME, plant_body, plant_friction, stable_substeps
 
 try:

@@ -111,7 +111,8 @@ from pathlib import Path
 import numpy as np
 
 from ...model.robot import PRISMATIC, REVOLUTE, Robot
-from .base import PlantSpec, plant_robot
+from .base import PlantSpec
+from .body import plant_robot
 from .friction import plant_body, plant_friction, stable_substeps
 from .mujoco import (
     FRICTION_SOLIMP,
