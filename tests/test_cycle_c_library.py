@@ -161,16 +161,24 @@ def test_contexts_sharing_a_library_are_independent(arm, la):
         assert res.summary.J == ref.summary.J
 
 
-def test_reset_equals_a_fresh_controller_bit_for_bit(arm):
+@pytest.mark.parametrize("backend", ["c", "python"])
+def test_reset_equals_a_fresh_controller_bit_for_bit(arm, la, backend):
+    """After a whole run, reset gives a fresh controller's run bit for bit. On the Python
+    backend that needs OSQP's instances set up anew: a cold start keeps their factorisation
+    and step size's history (1.8e-4 N m off a fresh run)."""
     sc = next(s for s in paper_scenarios() if s.name == "lmt-late")
-    used = LMT(sc.controller_config, arm=arm, backend="c")
-    simulate(arm, used, sc.trajectory, sc.disturbance, sc.duration, sc.stability)
+
+    def run(ctrl):
+        return simulate(arm, ctrl, sc.trajectory, sc.disturbance, sc.duration, sc.stability)
+
+    used = LMT(sc.controller_config, arm=arm, linalg=la, backend=backend)
+    first = run(used)
+    assert first.trace.status.count("optimal-constrained") >= 3  # the QP ran before the reset
     used.reset()
-    assert used._cycle.tail is None
-    again = simulate(arm, used, sc.trajectory, sc.disturbance, sc.duration, sc.stability)
-    fresh = simulate(
-        arm, LMT(sc.controller_config, arm=arm, backend="c"), sc.trajectory, sc.disturbance, sc.duration, sc.stability
-    )
+    if backend == "c":
+        assert used._cycle.tail is None
+    again = run(used)
+    fresh = run(LMT(sc.controller_config, arm=arm, linalg=la, backend=backend))
     np.testing.assert_array_equal(again.trace.u_command, fresh.trace.u_command)
     assert again.trace.status == fresh.trace.status and again.summary.J == fresh.summary.J
 
