@@ -41,6 +41,7 @@ import pytest
 from conftest import random_arm_point
 from test_controllers_qp import random_dx, random_instance, random_U
 from test_cycle_c_branches import OPT_C, _same, one_iteration  # noqa: F401  (a fixture, asked by name)
+from test_cycle_c_checks import _bypassed as bypassed
 
 from robotmpc.control import LMT, ControllerConfig, ControlStatus
 from robotmpc.control.cycle_c import CCycle
@@ -88,9 +89,7 @@ def test_two_contexts_of_one_lmt_layout_alternating_each_equal_itself_alone(arm,
 # ------------------------------------------------ 14. a singular R in C
 def _bypassed(R) -> ControllerConfig:
     """The default config with R set past its own checks (a C user has no Python config)."""
-    cfg = ControllerConfig()
-    object.__setattr__(cfg, "R", np.asarray(R, dtype=float))
-    return cfg
+    return bypassed(ControllerConfig(), "R", R)
 
 
 def _exactly_singular(R) -> bool:
