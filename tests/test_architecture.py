@@ -178,11 +178,27 @@ def test_no_package_directory_has_a_name_tools_take_for_build_output(request):
     ``build/``, and would have been left out by pytest's default norecursedirs (its doctests
     and any test placed there would never run). Each tool is asked itself."""
     assert PACKAGE_DIRS, "no package directories found"
-    named = [str(d.relative_to(PACKAGE.parent)) for d in PACKAGE_DIRS if d.name.lower() in OUTPUT_NAMES]
-    assert named == [], f"package directories named like build output: {named}"
     norecurse = request.config.getini("norecursedirs")
-    skipped = [str(d.relative_to(PACKAGE.parent)) for d in PACKAGE_DIRS if any(fnmatch(d.name, p) for p in norecurse)]
+    named, skipped = _output_like(PACKAGE_DIRS, norecurse)
+    assert named == [], f"package directories named like build output: {named}"
     assert skipped == [], f"pytest's norecursedirs {norecurse} would skip {skipped}"
+
+
+def _output_like(dirs, norecurse) -> tuple[list[str], list[str]]:
+    """(directories named like build output, directories pytest's ``norecurse`` patterns skip)."""
+    named = [str(d) for d in dirs if d.name.lower() in OUTPUT_NAMES]
+    skipped = [str(d) for d in dirs if any(fnmatch(d.name, p) for p in norecurse)]
+    return named, skipped
+
+
+@pytest.mark.parametrize("name", ["build", "dist", "Build", "generated", "_build"])
+def test_the_name_check_refuses_a_directory_named_like_build_output(request, tmp_path, name):
+    """The check above on a tree holding such a directory (pytest's own patterns)."""
+    dirs = [tmp_path / "control", tmp_path / name]
+    named, skipped = _output_like(dirs, request.config.getini("norecursedirs"))
+    assert named == [str(tmp_path / name)]
+    if name in ("build", "dist"):  # pytest's default norecursedirs holds these two
+        assert skipped == [str(tmp_path / name)]
 
 
 def test_git_and_ruff_see_every_file_of_the_package():
