@@ -161,24 +161,30 @@ def test_contexts_sharing_a_library_are_independent(arm, la):
         assert res.summary.J == ref.summary.J
 
 
-@pytest.mark.parametrize("backend", ["c", "python"])
-def test_reset_equals_a_fresh_controller_bit_for_bit(arm, la, backend):
+@pytest.mark.parametrize(
+    "backend, polish", [("c", True), ("python", True), ("python", False)], ids=["c", "python", "python-unpolished"]
+)
+def test_reset_equals_a_fresh_controller_bit_for_bit(arm, la, backend, polish):
     """After a whole run, reset gives a fresh controller's run bit for bit. On the Python
-    backend that needs OSQP's instances set up anew: a cold start keeps their factorisation
-    and step size's history (1.8e-4 N m off a fresh run)."""
+    backend that needs OSQP's instances set up anew. Polished answers are the active set's
+    exact point whatever iterate OSQP started from, so a reset that kept the last run's
+    iterate would pass on them: the unpolished run is the one where OSQP's history shows
+    (the bundled C layouts polish, so that run is the Python backend's)."""
     sc = next(s for s in paper_scenarios() if s.name == "lmt-late")
+    cfg = sc.controller_config
+    cfg = dataclasses.replace(cfg, osqp=dataclasses.replace(cfg.osqp, polish=polish))
 
     def run(ctrl):
         return simulate(arm, ctrl, sc.trajectory, sc.disturbance, sc.duration, sc.stability)
 
-    used = LMT(sc.controller_config, arm=arm, linalg=la, backend=backend)
+    used = LMT(cfg, arm=arm, linalg=la, backend=backend)
     first = run(used)
     assert first.trace.status.count("optimal-constrained") >= 3  # the QP ran before the reset
     used.reset()
     if backend == "c":
         assert used._cycle.tail is None
     again = run(used)
-    fresh = run(LMT(sc.controller_config, arm=arm, linalg=la, backend=backend))
+    fresh = run(LMT(cfg, arm=arm, linalg=la, backend=backend))
     np.testing.assert_array_equal(again.trace.u_command, fresh.trace.u_command)
     assert again.trace.status == fresh.trace.status and again.summary.J == fresh.summary.J
 
