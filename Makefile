@@ -65,9 +65,11 @@ pin: install codegen
 	$(PY) tests/pinned/regenerate.py
 
 # Curated mutation testing (tests/mutants/): each mutant on the tests aimed at it, then the whole
-# suite if it survives them; takes about an hour on two cores, not part of `make test`.
+# suite if it survives them; takes two hours or more on two shared cores, not part of `make test`.
+# results/mutation.json is rewritten after each mutant: run it again on the same commit and it
+# resumes (--resume keeps the verdicts of this commit's clean tree).
 mutate: install codegen
-	$(PY) tests/mutants/run.py --aimed --out results/mutation.json
+	$(PY) tests/mutants/run.py --aimed --resume --out results/mutation.json
 
 clean:
 	rm -rf generated/*.c generated/*.h generated/*.so generated/qp_*_osqp generated/manifest.json results build *.egg-info

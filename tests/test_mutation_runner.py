@@ -7,6 +7,7 @@ and what it records. The aimed tests are found in a tree written here.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -170,3 +171,59 @@ def test_without_aimed_mode_and_with_a_given_timeout_the_whole_suite_runs_once(s
     assert each == 42.0
     assert suites.calls == [("baseline", 42.0, []), ("m", 42.0, [])]
     assert not records["m"]["killed"] and records["m"]["stage"] == "suite"
+
+
+# ------------------------------------------------------------------ --resume
+
+
+def _previous(records, commit="c0ffee", dirty=False, mode="aimed"):
+    return {"schema": run.SCHEMA, "mode": mode, "git_commit": commit, "git_dirty": dirty, "mutants": records}
+
+
+def test_resume_keeps_only_verdicts_of_this_very_code():
+    """A verdict stands only for the same commit, clean trees, the same mode and an unchanged patch."""
+    a, b = Mutant("a", "f.py", "x", "y", "why"), Mutant("b", "f.py", "p", "q", "why")
+    rec = {m.name: {"name": m.name, "patch_sha256": run.patch_sha256(m), "killed": True} for m in (a, b)}
+    both = [rec["a"], rec["b"]]
+    assert set(run.resumable(_previous(both), [a, b], "c0ffee", False, "aimed")) == {"a", "b"}
+    assert run.resumable(_previous(both, commit="other"), [a, b], "c0ffee", False, "aimed") == {}
+    assert run.resumable(_previous(both, dirty=True), [a, b], "c0ffee", False, "aimed") == {}
+    assert run.resumable(_previous(both), [a, b], "c0ffee", True, "aimed") == {}
+    assert run.resumable(_previous(both), [a, b], None, False, "aimed") == {}
+    assert run.resumable(_previous(both, mode="suite"), [a, b], "c0ffee", False, "aimed") == {}
+    assert run.resumable({**_previous(both), "schema": "x"}, [a, b], "c0ffee", False, "aimed") == {}
+    edited = Mutant("a", "f.py", "x", "z", "why")  # the same name, another patch: run again
+    assert set(run.resumable(_previous(both), [edited, b], "c0ffee", False, "aimed")) == {"b"}
+    assert set(run.resumable(_previous(both), [b], "c0ffee", False, "aimed")) == {"b"}  # a left the list
+
+
+def test_an_interrupted_run_keeps_its_verdicts_and_a_resumed_run_runs_only_the_rest(tmp_path, monkeypatch):
+    """The --out file is rewritten after each verdict; --resume then asks only for the mutants
+    still pending, and the final record has them all, complete."""
+    names = [m.name for m in check_mutants(run.MUTANTS_FILE, run.REPO_ROOT)[0][:3]]
+    out = tmp_path / "mutation.json"
+    monkeypatch.setattr(run, "_git", lambda *a: "c0ffee\n" if a[0] == "rev-parse" else "")
+    asked = []
+
+    def interrupted(snapshot, mutants, jobs, timeout, pytest_args, aimed=False, on_record=None):
+        asked.append([m.name for m in mutants])
+        on_record(PASSED, 60.0, {mutants[0].name: run._record(mutants[0], FAILED, "aimed")})
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(run, "_run_all", interrupted)
+    argv = ["--aimed", "--out", str(out), *[w for n in names for w in ("--only", n)]]
+    assert run.main(argv) == 130
+    partial = json.loads(out.read_text())
+    assert partial["complete"] is False and partial["pending"] == names[1:]
+    assert [r["name"] for r in partial["mutants"]] == names[:1]
+
+    def finish(snapshot, mutants, jobs, timeout, pytest_args, aimed=False, on_record=None):
+        asked.append([m.name for m in mutants])
+        return PASSED, 60.0, {m.name: run._record(m, FAILED, "aimed") for m in mutants}
+
+    monkeypatch.setattr(run, "_run_all", finish)
+    assert run.main([*argv, "--resume"]) == 0
+    assert asked == [names, names[1:]]
+    final = json.loads(out.read_text())
+    assert final["complete"] is True and final["pending"] == [] and final["resumed"] == 1
+    assert [r["name"] for r in final["mutants"]] == names and final["killed"] == 3

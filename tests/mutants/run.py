@@ -11,7 +11,7 @@ Usage
 ::
 
     python tests/mutants/run.py [--out PATH] [--jobs N] [--only NAME ...] [--aimed]
-                                [--timeout SECONDS] [--pytest-args ARGS] [--list]
+                                [--timeout SECONDS] [--pytest-args ARGS] [--list] [--resume]
 
 ``make mutate`` runs it with the project's virtual environment, in
 ``--aimed`` mode. It takes about an hour on two shared cores and is not part
@@ -42,6 +42,12 @@ Options
     times out counts as killed and is recorded with ``"timeout": true``.
 --pytest-args ARGS
     Extra arguments for pytest, one shell-quoted string (e.g. ``"-x"``).
+--resume
+    Keep the verdicts the ``--out`` file already holds for this commit (a
+    clean tree, the same mode, each mutant's patch unchanged: `resumable`)
+    and run only the other mutants. The file is rewritten after every
+    mutant, so a run cut short (a session's end, an interrupt) loses only
+    the mutants in flight; the baseline runs again.
 
 Exit status
 -----------
@@ -65,8 +71,10 @@ JSON (indent 1) with schema ``robotmpc.mutation/1``: ``schema``, ``killed``,
 ``total``, ``survivors`` (names), ``baseline_seconds``, ``timeout_seconds``
 (one mutant run's limit), ``mode`` (``"suite"`` or ``"aimed"``),
 ``git_commit`` (or null), ``git_dirty`` (whether the working tree, untracked
-files included, differed from that commit, or null) and ``mutants``, a list
-(in file order) of objects with ``name``, ``file``, ``why``, ``killed``,
+files included, differed from that commit, or null), ``complete`` (false
+while mutants are pending: ``pending`` names them), ``resumed`` (how many
+verdicts an earlier run of this commit gave) and ``mutants``, a list
+(in file order) of objects with ``name``, ``file``, ``why``, ``patch_sha256``, ``killed``,
 ``failing_tests`` (sorted pytest node ids), ``returncode`` (null after a
 timeout), ``seconds`` (of every run of it), ``timeout`` and ``stage``
 (``"aimed"``: killed by its aimed tests; ``"suite"``: decided by the whole
@@ -92,7 +100,9 @@ copy and "kill" every mutant by itself.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
+import os
 import shlex
 import shutil
 import subprocess
@@ -120,11 +130,47 @@ def _git(*args: str) -> str | None:
     return proc.stdout if proc.returncode == 0 else None
 
 
+def patch_sha256(mutant: Mutant) -> str:
+    """SHA-256 of what a mutant changes (its file, text, replacement and count)."""
+    text = json.dumps([mutant.file, mutant.find, mutant.replace, mutant.count])
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def resumable(previous: dict, mutants: list[Mutant], commit: str | None, dirty: bool | None, mode: str) -> dict:
+    """The records of ``previous`` (an earlier ``--out``) that still stand, by name.
+
+    Only a record of this very code counts: the earlier run's commit equals
+    ``commit``, neither tree was dirty, the mode is the same and the
+    mutant's patch (`patch_sha256`) is unchanged. Anything else is run again.
+    """
+    if previous.get("schema") != SCHEMA or previous.get("mode") != mode:
+        return {}
+    if commit is None or previous.get("git_commit") != commit or dirty is not False:
+        return {}
+    if previous.get("git_dirty") is not False:
+        return {}
+    patches = {m.name: patch_sha256(m) for m in mutants}
+    return {
+        r["name"]: r
+        for r in previous.get("mutants", [])
+        if isinstance(r, dict) and r.get("name") in patches and r.get("patch_sha256") == patches[r["name"]]
+    }
+
+
+def _write(path: Path, result: dict) -> None:
+    """Write the record atomically (a file beside it, then renamed over it)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.partial")
+    tmp.write_text(json.dumps(result, indent=1) + "\n", encoding="utf-8")
+    os.replace(tmp, path)
+
+
 def _record(mutant: Mutant, run: SuiteRun, stage: str = "suite", seconds: float | None = None) -> dict:
     return {
         "name": mutant.name,
         "file": mutant.file,
         "why": mutant.why,
+        "patch_sha256": patch_sha256(mutant),
         "killed": not run.passed,
         "failing_tests": list(run.failing_tests),
         "returncode": run.returncode,
@@ -192,6 +238,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--aimed", action="store_true", help="run each mutant's aimed tests first, the suite if it survives")
     p.add_argument("--pytest-args", default="", help="extra pytest arguments, one shell-quoted string")
+    p.add_argument("--resume", action="store_true", help="keep the --out file's verdicts for this commit, run the rest")
     return p
 
 
@@ -202,13 +249,15 @@ def _run_all(
     timeout: float | None,
     pytest_args: list[str],
     aimed: bool = False,
+    on_record=None,
 ) -> int | tuple[SuiteRun, float, dict[str, dict]]:
     """Snapshot the working tree, run the baseline, then the mutants.
 
     Returns an exit status if the run must stop (the list no longer matches
     the snapshot, the baseline fails), else the baseline, one mutant run's
     timeout (``timeout``, or `mutant_timeout` of the baseline's time) and
-    the records by mutant name.
+    the records by mutant name. ``on_record(baseline, each, records)`` runs
+    after every mutant's verdict (the progressive ``--out``).
     """
     shutil.copytree(REPO_ROOT, snapshot, ignore=COPY_IGNORE, symlinks=True)
     # The snapshot is what runs: it must still match the list.
@@ -244,6 +293,8 @@ def _run_all(
                 mutant = futures[future]
                 records[mutant.name] = future.result()
                 print(_describe(records[mutant.name]), flush=True)
+                if on_record is not None:
+                    on_record(baseline, each, records)
         except (RunnerError, OSError, KeyboardInterrupt) as exc:
             # Stop the other suites before the pool waits for its workers.
             pool.shutdown(wait=False, cancel_futures=True)
@@ -280,10 +331,47 @@ def main(argv: list[str] | None = None) -> int:
         mutants = [m for m in mutants if m.name in args.only]
 
     commit = _git("rev-parse", "HEAD")
+    commit = commit.strip() if commit else None
     status = _git("status", "--porcelain")
+    dirty = None if status is None else bool(status.strip())
+    mode = "aimed" if args.aimed else "suite"
+    kept: dict[str, dict] = {}
+    if args.resume and args.out.is_file():
+        try:
+            kept = resumable(json.loads(args.out.read_text(encoding="utf-8")), mutants, commit, dirty, mode)
+        except (OSError, ValueError) as exc:
+            print(f"--resume: {args.out} is not a record ({exc}): running every mutant", file=sys.stderr)
+        print(f"resuming: {len(kept)} verdict(s) of commit {commit} kept from {args.out}", flush=True)
+    pending = [m for m in mutants if m.name not in kept]
+
+    def result_of(baseline: SuiteRun, each: float, records: dict[str, dict]) -> dict:
+        done = {**kept, **records}
+        ordered = [done[m.name] for m in mutants if m.name in done]
+        survivors = [r["name"] for r in ordered if not r["killed"]]
+        return {
+            "schema": SCHEMA,
+            "killed": len(ordered) - len(survivors),
+            "total": len(ordered),
+            "survivors": survivors,
+            "baseline_seconds": round(baseline.seconds, 2),
+            "timeout_seconds": round(each, 1),
+            "mode": mode,
+            "git_commit": commit,
+            "git_dirty": dirty,
+            "complete": len(ordered) == len(mutants),
+            "pending": [m.name for m in mutants if m.name not in done],
+            "resumed": len(kept),
+            "mutants": ordered,
+        }
+
+    def progress(baseline, each, records):
+        _write(args.out, result_of(baseline, each, records))
+
     snapshot_dir = Path(tempfile.mkdtemp(prefix="robotmpc-mutation-snapshot-"))
     try:
-        outcome = _run_all(snapshot_dir / "repo", mutants, args.jobs, args.timeout, pytest_args, args.aimed)
+        outcome = _run_all(
+            snapshot_dir / "repo", pending, args.jobs, args.timeout, pytest_args, args.aimed, on_record=progress
+        )
     except (RunnerError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_RUNNER_ERROR
@@ -296,23 +384,9 @@ def main(argv: list[str] | None = None) -> int:
     if isinstance(outcome, int):
         return outcome
     baseline, each, records = outcome
-
-    ordered = [records[m.name] for m in mutants]
-    survivors = [r["name"] for r in ordered if not r["killed"]]
-    result = {
-        "schema": SCHEMA,
-        "killed": len(ordered) - len(survivors),
-        "total": len(ordered),
-        "survivors": survivors,
-        "baseline_seconds": round(baseline.seconds, 2),
-        "timeout_seconds": round(each, 1),
-        "mode": "aimed" if args.aimed else "suite",
-        "git_commit": commit.strip() if commit else None,
-        "git_dirty": None if status is None else bool(status.strip()),
-        "mutants": ordered,
-    }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=1) + "\n", encoding="utf-8")
+    result = result_of(baseline, each, records)
+    survivors = result["survivors"]
+    _write(args.out, result)
     print(
         f"mutation score: {result['killed']}/{result['total']} killed"
         + (f"; survivors: {', '.join(survivors)}" if survivors else "")
