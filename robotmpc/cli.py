@@ -175,11 +175,11 @@ def parser() -> argparse.ArgumentParser:
         f"{','.join(CYCLE_POLICIES)} (default saturate)",
     )
     for flag, kind, default, unit in (
-        ("--dt", float, 0.01, "the controller's sampling period [s]"),
-        ("--substeps", int, 8, "RK4 substeps per period of the controller's model"),
-        ("--plant-substeps", int, 16, "RK4 substeps per period of the simulated plant"),
+        ("--dt", float, "0.01", "the controller's sampling period [s]"),
+        ("--substeps", int, "a bundled robot's own, 8 for a URDF", "RK4 substeps per period of the controller's model"),
+        ("--plant-substeps", int, "16", "RK4 substeps per period of the simulated plant"),
     ):
-        p.add_argument(flag, type=kind, help=f"with --robot: {unit} (default {default:g})")
+        p.add_argument(flag, type=kind, help=f"with --robot: {unit} (default {default})")
     p.set_defaults(func=commands.codegen)
     p = _command(
         sub,

@@ -177,7 +177,8 @@ def test_never_names_a_cycle_its_controller_and_policy_and_a_bundled_robot_by_na
         robots.load("panda", directory=tmp_path / "none", build="never")
     with pytest.raises(NotBuiltError) as e:
         robots.load("panda", directory=tmp_path / "none", build="never", dt=0.005)
-    assert str(e.value).endswith(f"robotmpc codegen --robot panda --dt 0.005 --dir {tmp_path / 'none'}")
+    # the Panda's own substeps are spelled out: that hint is written below the bundled robots' layer
+    assert str(e.value).endswith(f"robotmpc codegen --robot panda --dt 0.005 --substeps 2 --dir {tmp_path / 'none'}")
     with pytest.raises(NotBuiltError, match='no robotmpc codegen command builds it: load it once with build="auto"'):
         Arm(ArmParams(m2=4.0), directory=tmp_path / "none", build="never")
     with pytest.raises(NotBuiltError, match=r"build it with: robotmpc codegen --dir \S+none$"):

@@ -79,6 +79,8 @@ def build_functions(robot: Robot, prefix: str) -> dict[str, ca.Function]:
             "plant_step", [x, u], [rk4_step(f, x, u, robot.dt, robot.plant_substeps)], ["x", "u"], ["x_next"]
         ),
         "linearize": fn("linearize", [x, u], [a.T, b.T], ["x", "u"], ["A", "B"]),
+        # The stage function, for the C of the linearisation (robotmpc.native.kernels.TangentKernel).
+        "fj": fj,
         "inverse_dynamics": fn(
             "inverse_dynamics", [q, dq, ddq], [rnea(robot, q, dq, ddq)], ["q", "dq", "ddq"], ["tau"], SX_OPTIONS
         ),

@@ -162,6 +162,7 @@ def build_cycle(
     """Describe, generate and build the control-cycle library of ``params``
     and the layout of ``config`` (default: the paper's)."""
     from ..model import linalg_algorithms, linalg_symbolic
+    from .kernels import kernels_for, tangent_kernel
     from .manifest import default_directory, description_hash
     from .model_codegen import generate_library
     from .qp_codegen import generate_qp, remove_empty_osqp_dirs
@@ -181,6 +182,7 @@ def build_cycle(
     arm_fns = build_functions(params, prefix)
     la_fns = linalg_symbolic.build_functions(prefix, nx=nx, nu=nu)
     functions = {
+        **({"fj": arm_fns["fj"]} if isinstance(params, Robot) else {}),
         "linearize": arm_fns["linearize"],
         **linalg_symbolic.build_riccati_steps(prefix, nx, nu),
         **linalg_symbolic.cost_steps(prefix, nx, nu),
@@ -224,6 +226,10 @@ def build_cycle(
         compiled_sources=[(s, gen.flags) for s in gen.sources] + gen.headers,
         link_flags=("-pthread",),
         on_manifest=remove_empty_osqp_dirs,
+        kernels=(
+            kernels_for(functions, nx, nu),
+            tangent_kernel(params, arm_fns["fj"]) if isinstance(params, Robot) else None,
+        ),
     )
 
 

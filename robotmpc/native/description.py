@@ -58,8 +58,14 @@ _QP_SOURCES = (
     "problem/layout.py",
 )
 _EXTRA_MODULES: dict[str, tuple[str, ...]] = {
-    "robot": ("model/robot.py", "model/rigid_body.py", "model/robot_functions.py"),
-    "linalg": ("model/linalg_symbolic.py", "model/linalg_algorithms.py"),
+    "robot": (
+        "model/robot.py",
+        "model/rigid_body.py",
+        "model/robot_functions.py",
+        "native/kernels.py",
+        "native/csrc/tangent.c",
+    ),
+    "linalg": ("model/linalg_symbolic.py", "model/linalg_algorithms.py", "native/kernels.py", "native/csrc/kernels.c"),
     "cycle": (
         "model/linalg_symbolic.py",
         "model/linalg_algorithms.py",
@@ -77,6 +83,9 @@ _EXTRA_MODULES: dict[str, tuple[str, ...]] = {
         "native/csrc/entry.c",
         "native/csrc/answer.c",
         "native/csrc/mpc.c",
+        "native/kernels.py",
+        "native/csrc/kernels.c",
+        "native/csrc/tangent.c",
         "problem/mpc_qp.py",
         *_QP_SOURCES,
     ),

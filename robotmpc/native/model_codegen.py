@@ -22,6 +22,7 @@ import os
 import shutil
 import subprocess
 import tempfile
+import warnings
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -196,6 +197,7 @@ def generate_library(
     compiled_sources: list | None = None,
     link_flags: tuple = (),
     on_manifest=None,
+    kernels=(),
 ) -> dict:
     """Emit C for ``functions``, compile it, and record it in the manifest.
 
@@ -207,7 +209,9 @@ def generate_library(
     object with their own flags: the embedded OSQP of a cycle library.
     ``on_manifest(directory, manifest)`` runs before the entry is written
     (to prune what `robotmpc.native.manifest.prune_stale` does not know about).
-    Every file is hashed in the manifest.
+    ``kernels`` (`robotmpc.native.kernels.Kernels`, `TangentKernel`) name
+    functions whose flat entry points come from their C kernels instead of
+    CasADi's code (their shapes still from ``functions``). Every file is hashed in the manifest.
 
     Returns the manifest entry of this library.
     """
@@ -216,7 +220,10 @@ def generate_library(
     dhash = description_hash(kind, parameters)
     # One C file per function, so the compiler can work on them in parallel.
     sources, headers = [], []
-    for name, f in functions.items():
+    kernels = [k for k in kernels if k is not None]
+    replaced = {name for k in kernels for name in k.names}
+    generated = {name: f for name, f in functions.items() if name not in replaced}
+    for name, f in generated.items():
         cname = f"{prefix}_{name}.c"
         gen = ca.CodeGenerator(cname, {"with_header": True})
         gen.add(f)
@@ -226,13 +233,22 @@ def generate_library(
         headers.append(f"{prefix}_{name}.h")
     specs = {name: FunctionSpec.from_casadi(name, f).to_dict() for name, f in functions.items()}
     api = directory / f"{prefix}_api.c"
-    api.write_text(_flat_wrapper_c(prefix, headers, functions, dhash, spec_hash(specs)))
+    api.write_text(_flat_wrapper_c(prefix, headers, generated, dhash, spec_hash(specs)))
     sources.append(api)
+    kernel_units = []
+    for kernel in kernels:
+        from .kernels import KERNEL_CFLAGS
+
+        path = directory / f"{prefix}_{kernel.tag}.c"
+        path.write_text(kernel.source(prefix))
+        sources.append(path)
+        kernel_units.append((path, CFLAGS + KERNEL_CFLAGS))
     for name, text in (extra_sources or {}).items():
         (directory / name).write_text(text)
         (sources if name.endswith(".c") else headers).append(directory / name if name.endswith(".c") else name)
     library = directory / f"lib{prefix}.so"
-    units = list(sources)
+    kernel_paths = {path for path, _ in kernel_units}
+    units = [p for p in sources if p not in kernel_paths] + kernel_units
     for item in compiled_sources or ():
         if isinstance(item, tuple):
             units.append(item)
@@ -277,11 +293,56 @@ def build_arm(params: ArmParams | Robot | None = None, directory: Path | None = 
     prefix = arm_prefix(params)
     if isinstance(params, Robot):
         from ..model.robot_functions import build_functions
+        from .kernels import tangent_kernel
     else:
         from ..model.symbolic import build_functions
     functions = build_functions(params, prefix)
     exposed = {k: functions[k] for k in EXPOSED_ARM_FUNCTIONS}
-    return generate_library(prefix, arm_kind(params), params.to_dict(), exposed, directory, cc)
+    if not isinstance(params, Robot):
+        return generate_library(prefix, arm_kind(params), params.to_dict(), exposed, directory, cc)
+    # A robot's linearisation: tangent.c around the generated stage function.
+    exposed["fj"] = functions["fj"]
+    return generate_library(
+        prefix,
+        arm_kind(params),
+        params.to_dict(),
+        exposed,
+        directory,
+        cc,
+        extra={"discretisation": discretisation_record(params)},
+        kernels=(tangent_kernel(params, functions["fj"]),),
+    )
+
+
+def discretisation_record(robot: Robot) -> dict:
+    """How far the robot's RK4 substeps leave (A, B) from the reference, for
+    its manifest entry (`robotmpc.model.discretisation`); warns when that is
+    above the tolerance, naming the fewest substeps that are not."""
+    from ..model import discretisation as d
+
+    error_a, error_b = d.discretisation_error(robot)
+    record = {
+        "substeps": robot.substeps,
+        "reference_substeps": d.REFERENCE_SUBSTEPS,
+        "points": d.POINTS,
+        "seed": d.SEED,
+        "error_A": error_a,
+        "error_B": error_b,
+        "tolerance": d.DISCRETISATION_TOL,
+    }
+    if max(error_a, error_b) > d.DISCRETISATION_TOL:
+        try:
+            advice = f"substeps={d.fewest_substeps(robot)} is within it"
+        except ValueError as exc:
+            advice = str(exc)
+        warnings.warn(
+            f"robot {robot.name!r}: RK4 with {robot.substeps} substeps over dt = {robot.dt:g} s leaves (A - I, B) "
+            f"{error_a:.2g}, {error_b:.2g} off {d.REFERENCE_SUBSTEPS} substeps, above the tolerance "
+            f"{d.DISCRETISATION_TOL:g}: {advice}",
+            RuntimeWarning,
+            stacklevel=3,
+        )
+    return record
 
 
 # The functions compiled into an arm library (energy and the energy-based
@@ -307,10 +368,12 @@ def build_linalg(directory: Path | None = None, cc: str = "gcc", nx: int = 4, nu
     (Riccati gains, cost matrix, horizon prediction) for ``nx`` states and
     ``nu`` inputs (the paper arm's by default)."""
     from ..model.linalg_symbolic import build_functions
+    from .kernels import kernels_for
 
     prefix = linalg_prefix(nx, nu)
     functions = build_functions(prefix, nx=nx, nu=nu)
-    return generate_library(prefix, "linalg", linalg_parameters(nx, nu), functions, directory, cc)
+    kernels = (kernels_for(functions, nx, nu),)
+    return generate_library(prefix, "linalg", linalg_parameters(nx, nu), functions, directory, cc, kernels=kernels)
 
 
 # What `make codegen` builds, by label (with robotmpc.native.cycle_codegen.BUILDERS

@@ -44,23 +44,30 @@ class Bundled:
         The chain, base to tip (None: every movable joint).
     locked : dict of str to float
         Positions of the joints left out of the chain [rad or m].
+    substeps : int
+        RK4 substeps of the controller's model over the default period: the
+        fewest within `robotmpc.model.discretisation.DISCRETISATION_TOL`
+        (`fewest_substeps`; tests/test_discretisation.py checks each against
+        pinocchio and scipy).
     """
 
     file: str
     summary: str
     joints: tuple[str, ...] | None = None
     locked: dict = field(default_factory=dict)
+    substeps: int = 8
 
 
 BUNDLED = {
-    "paper": Bundled("paper.urdf", "the paper's two-link arm (PUMA 560 links 2 and 3)"),
+    "paper": Bundled("paper.urdf", "the paper's two-link arm (PUMA 560 links 2 and 3)", substeps=8),
     "panda": Bundled(
         "panda.urdf",
         "Franka Emika Panda (example-robot-data), fingers locked at 0",
         joints=tuple(f"panda_joint{i}" for i in range(1, 8)),
         locked={"panda_finger_joint1": 0.0, "panda_finger_joint2": 0.0},
+        substeps=2,
     ),
-    "ur5": Bundled("ur5.urdf", "Universal Robots UR5 (example-robot-data)"),
+    "ur5": Bundled("ur5.urdf", "Universal Robots UR5 (example-robot-data)", substeps=2),
 }
 
 
@@ -99,13 +106,15 @@ def describe(name: str, **discretisation) -> Robot:
         One of `names`.
     **discretisation
         ``dt``, ``substeps``, ``plant_substeps`` or ``gravity``, as
-        `robotmpc.model.urdf.read_urdf` takes them.
+        `robotmpc.model.urdf.read_urdf` takes them; ``substeps`` defaults to
+        the robot's own (`Bundled.substeps`, chosen at the default period).
 
     Returns
     -------
     Robot
     """
     entry = _entry(name)
+    discretisation.setdefault("substeps", entry.substeps)
     return read_urdf(DATA / entry.file, entry.joints, locked=dict(entry.locked), **discretisation)
 
 
