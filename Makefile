@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: install codegen lint docs test bench bench-c stress reproduce report map study pin mutate clean
+.PHONY: install codegen crocoddyl lint docs test bench bench-c stress reproduce report map study pin mutate clean
 
 install: $(STAMP)
 
@@ -29,8 +29,23 @@ lint: install
 docs: install
 	$(PY) -m sphinx -E -a -W --keep-going -q -b html docs build/docs
 
-test: install lint docs codegen
+# Crocoddyl, the nonlinear-MPC peer of `robotmpc bench --robot` (robotmpc.control.crocoddyl_peer),
+# in an environment of its own: its pip dependencies pin example-robot-data 5.0.0, the test
+# extras 6.0.0, and its dynamics are right only with the pinocchio it was built against.
+CROC       := .venv-crocoddyl
+CROC_STAMP := $(CROC)/.installed
+
+crocoddyl: $(CROC_STAMP)
+
+$(CROC_STAMP): pyproject.toml
+	$(PYTHON) -m venv $(CROC)
+	$(CROC)/bin/python -m pip install --quiet --upgrade pip
+	$(CROC)/bin/python -m pip install --quiet -e '.[crocoddyl]' pytest
+	touch $(CROC_STAMP)
+
+test: install lint docs codegen crocoddyl
 	$(PY) -m pytest
+	$(CROC)/bin/python -m pytest -q -p no:cacheprovider tests/test_crocoddyl_peer.py
 
 bench: install codegen
 	$(PY) benchmarks/latency.py

@@ -1,6 +1,6 @@
 """The C kernels against the CasADi code they replace, paired call by call.
 
-Usage: python benchmarks/kernels.py [--sizes 14x7,12x6] [--robots panda,ur5] [--calls 3000]
+Usage: python benchmarks/kernels.py [--sizes 14x7,12x6] [--robots panda,ur5] [--calls 3000] [--json FILE]
 
 For each size, builds the CasADi flat entry points of the eleven pieces of the
 gains (`robotmpc.native.kernels.KERNEL_FUNCTIONS`) into a temporary directory,
@@ -10,7 +10,9 @@ times each piece on the same seeded inputs, one call of each in turn
 of each, their ratio, and the largest difference of their outputs relative to
 the larger of 1 and the output's size. For each robot, the same for its
 ``linearize`` (csrc/tangent.c in the robot's model against CasADi's MX code
-of the same RK4 tangent) at points of its box. Prints Markdown tables.
+of the same RK4 tangent) at points of its box. Prints Markdown tables;
+``--json`` writes them as one ``robotmpc.table/1`` record (`robotmpc report`
+renders it).
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from robotmpc.bench.tables import rerun_command, table_record, write_table
 from robotmpc.control.linalg import CycleLinearAlgebra
 from robotmpc.model import linalg_symbolic as ls
 from robotmpc.native.kernels import KERNEL_FUNCTIONS
@@ -129,7 +132,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sizes", default="14x7,12x6", help="comma-separated NXxNU")
     ap.add_argument("--robots", default="panda,ur5", help="comma-separated bundled robots (their linearize)")
     ap.add_argument("--calls", type=int, default=3000, help="timed calls of each piece")
+    ap.add_argument("--json", type=Path, help="write the table as a robotmpc.table/1 record")
     args = ap.parse_args(argv)
+    table = []
     for size in args.sizes.split(","):
         nx, nu = (int(v) for v in size.split("x"))
         with tempfile.TemporaryDirectory(prefix="robotmpc-kernels-") as scratch:
@@ -138,6 +143,16 @@ def main(argv: list[str] | None = None) -> int:
         print("| piece | kernel p50 [us] | CasADi p50 [us] | ratio | largest difference |\n|---|---|---|---|---|")
         for r in rows:
             print(f"| {r['name']} | {r['kernel_us']:.2f} | {r['casadi_us']:.2f} | {r['ratio']:.2f} | {r['diff']:.1e} |")
+            table.append(
+                [
+                    size,
+                    r["name"],
+                    f"{r['kernel_us']:.2f}",
+                    f"{r['casadi_us']:.2f}",
+                    f"{r['ratio']:.2f}",
+                    f"{r['diff']:.1e}",
+                ]
+            )
     if args.robots:
         print("\n## linearize\n")
         print("| robot | substeps | kernel p50 [us] | CasADi p50 [us] | ratio | largest difference |")
@@ -150,6 +165,21 @@ def main(argv: list[str] | None = None) -> int:
                 f"| {name} | {r['substeps']} | {r['kernel_us']:.2f} | {r['casadi_us']:.2f} | {ratio:.2f} | "
                 f"{r['diff']:.1e} |"
             )
+            what = f"{name} ({r['substeps']} substeps)"
+            table.append(
+                [
+                    what,
+                    "linearize",
+                    f"{r['kernel_us']:.2f}",
+                    f"{r['casadi_us']:.2f}",
+                    f"{ratio:.2f}",
+                    f"{r['diff']:.1e}",
+                ]
+            )
+    if args.json:
+        columns = ["size", "piece", "kernel p50 [us]", "CasADi p50 [us]", "ratio", "largest difference"]
+        notes = ["paired call by call through ctypes (about 1 us of each time is the call)"]
+        write_table(args.json, table_record(rerun_command("benchmarks/kernels.py", argv), columns, table, notes))
     return 0
 
 

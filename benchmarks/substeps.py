@@ -13,14 +13,15 @@ Per bundled robot:
 - J of every bundled scenario of the robot at 8 substeps and at its own
   (Python pipeline, the same plant), and the relative change.
 
-Prints a Markdown table per part, and writes the numbers as JSON with --json.
+Prints a Markdown table per part; ``--json`` writes the summary as a
+``robotmpc.table/1`` record (`robotmpc report` renders it) with every number
+in its ``data``.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import platform
 import sys
 import time
@@ -29,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from robotmpc import robots
+from robotmpc.bench.tables import rerun_command, table_record, write_table
 from robotmpc.experiments.bundled_scenarios import bundled_names, bundled_path
 from robotmpc.experiments.runs import run_scenario
 from robotmpc.experiments.scenarios import load_scenario
@@ -111,8 +113,45 @@ def main(argv: list[str] | None = None) -> int:
             "scenarios": [{**r, "J": {str(s): v for s, v in r["J"].items()}} for r in rows],
         }
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(record, indent=1) + "\n")
+        columns = [
+            "robot",
+            "substeps",
+            "A - I",
+            "B",
+            "one fewer: A - I",
+            "linearize at 8 [us]",
+            "at its own [us]",
+            "ratio",
+            "J change: median, largest",
+        ]
+        rows = []
+        for name, r in record["robots"].items():
+            own = str(r["substeps"])
+            below = [s for s in d.CANDIDATES if s < r["substeps"]]
+            fewer = f"{r['errors'][str(below[-1])][0]:.1e}" if below else "-"
+            changes = [abs(s["change"]) for s in r["scenarios"]]
+            jc = f"{np.median(changes):.1e}, {max(changes):.1e}" if changes else "-"
+            t = r["timing"]["p50_us"]
+            rows.append(
+                [
+                    name,
+                    own,
+                    f"{r['errors'][own][0]:.1e}",
+                    f"{r['errors'][own][1]:.1e}",
+                    fewer,
+                    f"{t[str(BASELINE)]:.1f}",
+                    f"{t[own]:.1f}",
+                    f"{r['timing']['ratio']:.2f}",
+                    jc,
+                ]
+            )
+        notes = [
+            f"errors against {d.REFERENCE_SUBSTEPS} substeps at {d.POINTS} seeded points of the robot's box; "
+            f"tolerance {d.DISCRETISATION_TOL:g}; J of every bundled scenario of the robot (Python pipeline)"
+        ]
+        write_table(
+            args.json, table_record(rerun_command("benchmarks/substeps.py", argv), columns, rows, notes, record)
+        )
     return 0
 
 

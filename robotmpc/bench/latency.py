@@ -19,10 +19,12 @@ generated cycle), ``mpc`` (full constrained linear MPC, the optimality
 reference, generated the same way: its sparse QP on OSQP's embedded C),
 ``lq-python``, ``lm-python``, ``lmt-python``, ``mpc-python`` (the same on
 the Python backend: the reference pipeline, OSQP's Python interface), ``naive`` (LMT the plain way: scipy Riccati/Lyapunov, CasADi
-Function calls) and ``do-mpc`` (the nonlinear MPC a user might pick instead,
+Function calls), ``do-mpc`` (the nonlinear MPC a user might pick instead,
 `robotmpc.control.do_mpc_peer`, when ``robotmpc[peers]`` is installed; at
 ~10 ms a cycle it runs only the first ``--do-mpc-cycles`` cycles of the first
-pass). ``c_floor`` is the same six runs replayed in pure C
+pass) and, on a URDF robot (``--robot``) when Crocoddyl is installed,
+``crocoddyl-50`` and ``crocoddyl-20`` (its box-FDDP, one iteration a cycle,
+`robotmpc.bench.peers`). ``c_floor`` is the same six runs replayed in pure C
 (`robotmpc.bench.floor`), no Python.
 """
 
@@ -47,20 +49,22 @@ from ..robots import BUNDLED
 from ..runtime import files
 from ..sim.simulation import ClosedLoop
 from .machine import machine  # noqa: F401  (the bench record's machine; re-exported)
+from .peers import CROCODDYL, choose, crocoddyl_controller, crocoddyl_installed, j_ratios
 from .tables import table
 
 BENCH_SCHEMA = "robotmpc.bench/1"
-ALL = ("lq", "lm", "lmt", "mpc", "lq-python", "lm-python", "lmt-python", "mpc-python", "naive", "do-mpc")
-DEFAULT = tuple(c for c in ALL if c != "do-mpc")  # do-mpc joins when installed (see `available`)
+ALL = ("lq", "lm", "lmt", "mpc", "lq-python", "lm-python", "lmt-python", "mpc-python", "naive", "do-mpc", *CROCODDYL)
+DEFAULT = tuple(c for c in ALL if c != "do-mpc" and c not in CROCODDYL)  # the peers join when installed (`available`)
 PEERS_MISSING = "its package is not installed (pip install 'robotmpc[peers]')"
 
 
 def available(names=ALL) -> tuple:
-    """``names`` without do-mpc when the peer's package is missing."""
+    """``names`` without do-mpc, or the Crocoddyl rows, when the peer's package is missing."""
     import importlib.util
 
     have = importlib.util.find_spec("do_mpc") is not None
-    return tuple(n for n in names if n != "do-mpc" or have)
+    names = tuple(n for n in names if n != "do-mpc" or have)
+    return names if crocoddyl_installed() else tuple(n for n in names if n not in CROCODDYL)
 
 
 def robot_scenarios(robot: str, joints=None, locked: dict | None = None) -> list:
@@ -105,6 +109,8 @@ def _controller(name, scenario, arm, linalg, casadi_model):
         from ..control.do_mpc_peer import DoMPC
 
         ctrl = DoMPC(scenario.controller_config, arm=arm)
+    elif name in CROCODDYL:
+        ctrl = crocoddyl_controller(name, scenario, arm)
     elif name.endswith("-python"):
         ctrl = make_controller(name[: -len("-python")], scenario, arm, linalg, backend="python")
     else:
@@ -138,7 +144,7 @@ def run(
     Parameters
     ----------
     controllers : tuple of str, optional
-        Names from `ALL` (default: all but do-mpc).
+        Names from `ALL` (default: all but the peers; the Crocoddyl rows need ``robot``).
     cycles : int, optional
         Timed cycles per controller; passes repeat until each has as many.
     progress : bool, optional
@@ -149,7 +155,8 @@ def run(
     robot : str, optional
         A bundled robot (``panda``, ``ur5``) or a URDF file's path: its two
         LMT runs (`robot_scenarios`) flown by every controller instead of the
-        paper's six (do-mpc's NMPC on the robot's own rigid-body model).
+        paper's six (do-mpc's NMPC on the robot's own rigid-body model,
+        Crocoddyl's on pinocchio's model of its URDF).
     joints, locked : optional
         With a URDF: the chain and the other joints' positions, as for
         `robotmpc.Arm.from_urdf`.
@@ -298,7 +305,7 @@ def run(
             for q in ("p50", "p99"):
                 ratios[f"{c}_c_speedup_over_python_{q}"] = C[f"{c}-python"]["total_us"][q] / C[c]["total_us"][q]
     if "lmt" in C:
-        for peer in ("mpc", "mpc-python", "naive", "do-mpc"):
+        for peer in ("mpc", "mpc-python", "naive", "do-mpc", *CROCODDYL):
             if peer in C:
                 key = peer.replace("-", "_")
                 ratios[f"lmt_speedup_over_{key}_p50"] = C[peer]["total_us"]["p50"] / C["lmt"]["total_us"]["p50"]
@@ -312,6 +319,7 @@ def run(
                 ratios["J_lmt_over_J_mpc_by_scenario"] = {
                     s: C["lmt"]["J_by_scenario"][s] / M["J_by_scenario"][s] for s in both
                 }
+        ratios.update(j_ratios(C))
     result["ratios"] = ratios
     if robot and robot not in BUNDLED:  # a URDF of one's own: which file and chain
         arm_robot = scenarios[0].arm
@@ -342,13 +350,14 @@ def main(argv=None) -> int:
         description="per-cycle latency of LQ, LM, LMT and peers",
         epilog="examples:\n  robotmpc bench --cycles 10000 --controllers lq,lmt,lmt-python --json bench.json\n"
         "  robotmpc bench --robot panda --cycles 2000\n"
+        "  robotmpc bench --robot panda --cycles 1000 --controllers lmt,crocoddyl-50,crocoddyl-20 --floor-passes 0\n"
         "  robotmpc bench --robot my_arm.urdf --joints shoulder,elbow,wrist --locked grip=0 --cycles 2000",
         formatter_class=HelpFormatter,
     )
     ap.add_argument("--cycles", type=int, default=10000, help="timed cycles per controller (default 10000)")
     ap.add_argument(
         "--controllers",
-        help=f"comma-separated subset of {','.join(ALL)} (default: all installed)",
+        help=f"comma-separated subset of {','.join(ALL)} (default: all installed; crocoddyl-* with --robot only)",
     )
     ap.add_argument("--do-mpc-cycles", type=int, default=600, help="cycles of the do-mpc peer (default 600)")
     ap.add_argument("--floor-passes", type=int, default=10, help="passes of the pure-C replay (0: skip it; needs gcc)")
@@ -374,6 +383,7 @@ def main(argv=None) -> int:
     bad = [c for c in ctrls if c not in ALL]
     if bad or not ctrls:
         ap.error(f"unknown controllers {bad}; choose from {ALL}")
+    ctrls, skipped = choose(ctrls, args.robot, args.controllers is not None, ap.error)  # Crocoddyl: a URDF robot
     if args.cycles < 1:
         ap.error("--cycles must be positive")
     if "do-mpc" in ctrls and "do-mpc" not in available():
@@ -381,6 +391,9 @@ def main(argv=None) -> int:
     try:
         if args.json_out:
             files.check_target(args.json_out)  # before the run, not after it
+        if skipped:  # said once the robot is known to be usable (an unusable one is a one-line error)
+            robot_scenarios(args.robot, args.joints, args.locked)
+            print(skipped, file=sys.stderr)
         result = run(
             ctrls,
             args.cycles,

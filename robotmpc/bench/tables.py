@@ -21,14 +21,14 @@ def table(result: dict) -> str:
     ]
     lines += [f"  ({n})" for n in result["notes"]]
     head = (
-        f"{'controller':<10} {'cycles':>7} {'min':>8} {'p50':>8} {'p99':>8} {'p99.9':>8} {'max':>9} "
+        f"{'controller':<12} {'cycles':>7} {'min':>8} {'p50':>8} {'p99':>8} {'p99.9':>8} {'max':>9} "
         f"{'>10ms':>6} {'>1ms':>6} {'J':>10}   [us]"
     )
     lines += ["", head, "-" * len(head)]
     for c, d in result["controllers"].items():
         t = d["total_us"]
         lines.append(
-            f"{c:<10} {result['cycles'][c]:>7} {t['min']:>8.1f} {t['p50']:>8.1f} {t['p99']:>8.1f} "
+            f"{c:<12} {result['cycles'][c]:>7} {t['min']:>8.1f} {t['p50']:>8.1f} {t['p99']:>8.1f} "
             f"{t['p999']:>8.1f} {t['max']:>9.1f} {d['misses_10ms']:>6} {d['misses_1ms']:>6} "
             + ("         -" if d["J"] is None else f"{d['J']:>10.0f}")
         )
@@ -39,10 +39,10 @@ def table(result: dict) -> str:
     for why, names in reasons.items():
         every = len(names) == len(result["controllers"])
         lines.append(f"J: not measured{'' if every else ' for ' + ', '.join(names)} ({why})")
-    lines += ["", "phases p50 / p99 [us]:", f"{'controller':<10} " + " ".join(f"{p:>17}" for p in PHASES)]
+    lines += ["", "phases p50 / p99 [us]:", f"{'controller':<12} " + " ".join(f"{p:>17}" for p in PHASES)]
     for c, d in result["controllers"].items():
         lines.append(
-            f"{c:<10} " + " ".join(f"{d['phases_us'][p]['p50']:>8.1f}/{d['phases_us'][p]['p99']:<8.1f}" for p in PHASES)
+            f"{c:<12} " + " ".join(f"{d['phases_us'][p]['p50']:>8.1f}/{d['phases_us'][p]['p99']:<8.1f}" for p in PHASES)
         )
     if result["ratios"]:
         lines.append("")
@@ -60,7 +60,7 @@ def table(result: dict) -> str:
         ]
         for c, d in fl["controllers"].items():
             lines.append(
-                f"{c + ' (C)':<10} {d['calls']:>7} {d['min_us']:>8.1f} {d['p50_us']:>8.1f} {d['p99_us']:>8.1f} "
+                f"{c + ' (C)':<12} {d['calls']:>7} {d['min_us']:>8.1f} {d['p50_us']:>8.1f} {d['p99_us']:>8.1f} "
                 f"{d['p99.9_us']:>8.1f} {d['max_us']:>9.1f}"
             )
     lines.append("budget: the paper's T = 10 ms; a 1 kHz loop leaves 1 ms")
