@@ -158,3 +158,19 @@ def test_the_certificate_finds_a_zero_at_the_last_pivot(library):
     assert abs(pivots[0]) <= 1e-12 * np.max(np.abs(X))
     ref = _casadi(described["certificate"], values)[0].ravel()
     np.testing.assert_allclose(pivots, ref, atol=1e-12 * np.max(np.abs(X)))
+
+
+def test_the_linear_solves_pivot(library):
+    """SDA's W = I + G H need not be symmetric or have a usable leading entry: with H = I and
+    G = P - I for a cyclic permutation P, W = P has zeros on its diagonal. Elimination without
+    row exchanges divides by them; the kernel must give CasADi's (QR) answer."""
+    nx, nu, described, natives = library
+    P = np.roll(np.eye(nx), 1, axis=1)
+    rng = np.random.default_rng(4)
+    A = np.eye(nx) + 0.05 * rng.standard_normal((nx, nx))
+    values = [A, P - np.eye(nx), np.eye(nx)]
+    ours = _native(natives["sda_step"], values)
+    ref = _casadi(described["sda_step"], values)
+    for o, r in zip(ours, ref):
+        r = r.T.reshape(o.shape) if r.ndim == 2 and min(r.shape) > 1 else r.reshape(o.shape)
+        np.testing.assert_allclose(o, r, rtol=0, atol=REL * max(1.0, float(np.max(np.abs(r)))))
