@@ -6,7 +6,7 @@ Usage: python benchmarks/latency.py [--cycles N] [--controllers lq,lm,lmt,mpc,na
 
 import sys
 
-from robotmpc.bench.latency import main
+from robotmpc.bench.bench_command import main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -302,7 +302,7 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv[:1] == ["bench"]:
         # The benchmark owns its options (shared with benchmarks/latency.py).
-        from .bench.latency import main as bench_main
+        from .bench.bench_command import main as bench_main
 
         return bench_main(argv[1:])
     if argv[:1] == ["stress"]:

@@ -370,7 +370,7 @@ def test_the_bench_runs_the_crocoddyl_rows_on_the_panda(tmp_path, capsys):
     """A brief bench (20 cycles, 10 per run): both rows timed, their ratios there."""
     import json
 
-    from robotmpc.bench.latency import main
+    from robotmpc.bench.bench_command import main
 
     out = tmp_path / "bench.json"
     argv = ["--robot", "panda", "--cycles", "20", "--controllers", "lmt,crocoddyl-20,crocoddyl-50"]
@@ -387,6 +387,7 @@ def test_the_bench_runs_the_crocoddyl_rows_on_the_panda(tmp_path, capsys):
 def test_the_bench_leaves_crocoddyl_out_with_one_line(monkeypatch, capsys):
     """Crocoddyl missing: a default bench of a robot says so in one line; asked
     for by name it is an error; without --robot it is never run."""
+    import robotmpc.bench.bench_command as command
     import robotmpc.bench.latency as bench
     import robotmpc.bench.peers as peers
 
@@ -401,21 +402,21 @@ def test_the_bench_leaves_crocoddyl_out_with_one_line(monkeypatch, capsys):
 
     monkeypatch.setattr(bench, "run", run)
     with pytest.raises(Started):
-        bench.main(["--robot", "panda", "--cycles", "6"])
+        command.main(["--robot", "panda", "--cycles", "6"])
     assert {"crocoddyl-50", "crocoddyl-20"} <= set(ran["controllers"])
     with pytest.raises(Started):
-        bench.main(["--cycles", "6"])
+        command.main(["--cycles", "6"])
     assert not any(c.startswith("crocoddyl") for c in ran["controllers"])
     with pytest.raises(SystemExit):
-        bench.main(["--controllers", "lmt,crocoddyl-20"])
+        command.main(["--controllers", "lmt,crocoddyl-20"])
     capsys.readouterr()
     monkeypatch.setattr(peers, "crocoddyl_installed", lambda: False)
     monkeypatch.setattr(bench, "crocoddyl_installed", lambda: False)
     with pytest.raises(Started):
-        bench.main(["--robot", "panda", "--cycles", "6"])
+        command.main(["--robot", "panda", "--cycles", "6"])
     assert not any(c.startswith("crocoddyl") for c in ran["controllers"]) and "lmt" in ran["controllers"]
     lines = [line for line in capsys.readouterr().err.splitlines() if "crocoddyl" in line]
     assert lines == [f"robotmpc bench: crocoddyl skipped: {peers.CROCODDYL_MISSING}"]
     with pytest.raises(SystemExit) as e:
-        bench.main(["--robot", "panda", "--controllers", "lmt,crocoddyl-50"])
+        command.main(["--robot", "panda", "--controllers", "lmt,crocoddyl-50"])
     assert e.value.code == 2 and "pip install crocoddyl==3.2.1" in capsys.readouterr().err

@@ -11,8 +11,8 @@ import json
 import numpy as np
 import pytest
 
+from robotmpc.bench.bench_command import main as bench_main
 from robotmpc.bench.latency import BENCH_SCHEMA
-from robotmpc.bench.latency import main as bench_main
 from robotmpc.control import LMT, ControllerConfig, CycleLinearAlgebra
 from robotmpc.control.mpc import MPC
 from robotmpc.control.naive import CasadiModel, NaiveLinearAlgebra

@@ -31,7 +31,6 @@ pass) and, on a URDF robot (``--robot``) when Crocoddyl is installed,
 from __future__ import annotations
 
 import gc
-import json
 import math
 import sys
 import time
@@ -46,11 +45,9 @@ from ..experiments.runs import make_controller
 from ..experiments.scenarios import paper_scenarios
 from ..native.arm import Arm
 from ..robots import BUNDLED
-from ..runtime import files
 from ..sim.simulation import ClosedLoop
 from .machine import machine  # noqa: F401  (the bench record's machine; re-exported)
-from .peers import CROCODDYL, choose, crocoddyl_controller, crocoddyl_installed, j_ratios
-from .tables import table
+from .peers import CROCODDYL, crocoddyl_controller, crocoddyl_installed, j_ratios
 
 BENCH_SCHEMA = "robotmpc.bench/1"
 ALL = ("lq", "lm", "lmt", "mpc", "lq-python", "lm-python", "lmt-python", "mpc-python", "naive", "do-mpc", *CROCODDYL)
@@ -180,7 +177,9 @@ def run(
     slow_limit = max(1, math.ceil(do_mpc_cycles / len(scenarios)))
 
     def one_pass(record: bool, limit: int | None = None, first: bool = False):
-        out = {c: {"total": [], "gains_path": [], "steps": [], **{p: [] for p in PHASES}} for c in controllers}
+        out = {
+            c: {"total": [], "cpu": [], "gains_path": [], "steps": [], **{p: [] for p in PHASES}} for c in controllers
+        }
         J = {c: {} for c in controllers}
         stable = {c: {} for c in controllers}
         whole = {c: {} for c in controllers}
@@ -212,6 +211,7 @@ def run(
             for c, lp in loops.items():
                 n = lp.k
                 out[c]["total"].append(lp.cycle_ns[:n])
+                out[c]["cpu"].append(lp.cycle_cpu_ns[:n])
                 out[c]["gains_path"].append(lp.gains_path[:n])
                 out[c]["steps"].append(lp.newton_steps[:n])
                 for p in PHASES:
@@ -224,7 +224,9 @@ def run(
         return out, J, stable, whole
 
     one_pass(False, limit=20, first=True)  # warm-up: caches, OSQP workspaces, branch predictors
-    samples = {c: {"total": [], "gains_path": [], "steps": [], **{p: [] for p in PHASES}} for c in controllers}
+    samples = {
+        c: {"total": [], "cpu": [], "gains_path": [], "steps": [], **{p: [] for p in PHASES}} for c in controllers
+    }
     J = stable = whole = None
     gc.collect()
     gc_was = gc.isenabled()
@@ -259,7 +261,8 @@ def run(
             "shared machine: absolute times are noisy; compare the ratios, measured side by side "
             "in one run with the controllers interleaved",
             "garbage collector paused while timing; each controller warmed up (Controller.warm_up) before its run",
-            "total = wall time of the controller call; phases from the controller's own timestamps",
+            "total = wall time of the controller call, cpu = its thread's CPU time (less what other load "
+            "preempted); phases from the controller's own timestamps",
         ],
     }
     for c in controllers:
@@ -284,6 +287,7 @@ def run(
             "gains_paths": {g: paths.count(g) for g in GAINS_PATHS if paths.count(g)},
             "newton_steps": {int(v): int(np.sum(warm_steps == v)) for v in np.unique(warm_steps)},
             "total_us": _stats(tot),
+            "cpu_us": _stats(np.concatenate(samples[c]["cpu"]) / 1e3),
             "phases_us": {
                 p: {"p50": float(np.percentile(v, 50)), "p99": float(np.percentile(v, 99))} for p, v in phases.items()
             },
@@ -333,81 +337,3 @@ def run(
 
         result["c_floor"] = floor(passes=floor_passes, scenarios=scenarios if robot else None)
     return result
-
-
-def main(argv=None) -> int:
-    """``robotmpc bench``; the exit code (2: a user-facing error, one line on stderr).
-
-    Parameters
-    ----------
-    argv : list of str, optional
-    """
-    from ..experiments.robot_option import parse_joints, parse_locked
-    from ..runtime.console import HelpFormatter, Parser  # one-line usage errors
-
-    ap = Parser(
-        prog="robotmpc bench",
-        description="per-cycle latency of LQ, LM, LMT and peers",
-        epilog="examples:\n  robotmpc bench --cycles 10000 --controllers lq,lmt,lmt-python --json bench.json\n"
-        "  robotmpc bench --robot panda --cycles 2000\n"
-        "  robotmpc bench --robot panda --cycles 1000 --controllers lmt,crocoddyl-50,crocoddyl-20 --floor-passes 0\n"
-        "  robotmpc bench --robot my_arm.urdf --joints shoulder,elbow,wrist --locked grip=0 --cycles 2000",
-        formatter_class=HelpFormatter,
-    )
-    ap.add_argument("--cycles", type=int, default=10000, help="timed cycles per controller (default 10000)")
-    ap.add_argument(
-        "--controllers",
-        help=f"comma-separated subset of {','.join(ALL)} (default: all installed; crocoddyl-* with --robot only)",
-    )
-    ap.add_argument("--do-mpc-cycles", type=int, default=600, help="cycles of the do-mpc peer (default 600)")
-    ap.add_argument("--floor-passes", type=int, default=10, help="passes of the pure-C replay (0: skip it; needs gcc)")
-    ap.add_argument("--json", dest="json_out", help="write the robotmpc.bench/1 record here")
-    ap.add_argument(
-        "--robot",
-        help="a bundled robot (panda, ur5) or a URDF file: its two LMT runs (late kick, torque push) "
-        "instead of the paper's six",
-    )
-    ap.add_argument(
-        "--joints", type=parse_joints, help="with a URDF: the chain, base to tip (default: every movable joint)"
-    )
-    ap.add_argument("--locked", type=parse_locked, help="with a URDF: JOINT=POSITION,... for the other movable joints")
-    args = ap.parse_args(argv)
-    if (args.joints is not None or args.locked) and args.robot is None:
-        ap.error("--joints and --locked go with --robot PATH.urdf")
-    if args.controllers is None:
-        ctrls = available()
-        if "do-mpc" not in ctrls:
-            print(f"robotmpc bench: do-mpc skipped: {PEERS_MISSING}", file=sys.stderr)
-    else:
-        ctrls = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
-    bad = [c for c in ctrls if c not in ALL]
-    if bad or not ctrls:
-        ap.error(f"unknown controllers {bad}; choose from {ALL}")
-    ctrls, skipped = choose(ctrls, args.robot, args.controllers is not None, ap.error)  # Crocoddyl: a URDF robot
-    if args.cycles < 1:
-        ap.error("--cycles must be positive")
-    if "do-mpc" in ctrls and "do-mpc" not in available():
-        ap.error(f"do-mpc: {PEERS_MISSING}")
-    try:
-        if args.json_out:
-            files.check_target(args.json_out)  # before the run, not after it
-        if skipped:  # said once the robot is known to be usable (an unusable one is a one-line error)
-            robot_scenarios(args.robot, args.joints, args.locked)
-            print(skipped, file=sys.stderr)
-        result = run(
-            ctrls,
-            args.cycles,
-            do_mpc_cycles=args.do_mpc_cycles,
-            floor_passes=args.floor_passes,
-            robot=args.robot,
-            joints=args.joints,
-            locked=args.locked,
-        )
-        print(table(result))
-        if args.json_out:
-            files.write_text(args.json_out, json.dumps(result, indent=1) + "\n")
-            print(f"wrote {args.json_out}", file=sys.stderr)
-    except (OSError, ValueError, RuntimeError) as exc:  # an output, a missing build or compiler
-        print(f"robotmpc bench: error: {' '.join(str(exc).split())}", file=sys.stderr)
-        return 2
-    return 0

@@ -39,6 +39,11 @@ def table(result: dict) -> str:
     for why, names in reasons.items():
         every = len(names) == len(result["controllers"])
         lines.append(f"J: not measured{'' if every else ' for ' + ', '.join(names)} ({why})")
+    if all("cpu_us" in d for d in result["controllers"].values()):
+        lines += ["", "CPU time of the call, p50 / p99 / max [us]:"]
+        for c, d in result["controllers"].items():
+            t = d["cpu_us"]
+            lines.append(f"{c:<12} {t['p50']:>8.1f} / {t['p99']:.1f} / {t['max']:.1f}")
     lines += ["", "phases p50 / p99 [us]:", f"{'controller':<12} " + " ".join(f"{p:>17}" for p in PHASES)]
     for c, d in result["controllers"].items():
         lines.append(
@@ -81,7 +86,8 @@ def markdown(records: list[dict]) -> str:
 
     The latency table (per controller the median over the runs of p50,
     p99, p99.9 and max, the misses of 1 ms per run, J) and the pure-C
-    floor; the phases' p50 / p99 (medians over the runs); the LQ gain's
+    floor; the calls' CPU time (where the records have it); the phases'
+    p50 / p99 (medians over the runs); the LQ gain's
     paths and Newton steps (summed over the runs); the ratios the records
     carry (median, with each run's value). The records are read as
     written, nothing is measured.
@@ -129,6 +135,13 @@ def markdown(records: list[dict]) -> str:
             f"| {c}, pure C | {s[0]['calls']} | {_fmt(t['p50'])} | {_fmt(t['p99'])} | {_fmt(t['p99.9'])} | "
             f"{_fmt(t['max'])} | | {'bit-identical' if same else 'NOT bit-identical'} |"
         )
+    with_cpu = [c for c in names if all("cpu_us" in r["controllers"][c] for r in records if c in r["controllers"])]
+    if with_cpu:  # the call's CPU time (records from before it was measured have none)
+        out += ["", "| controller | CPU time p50 | p99 | max [us] |", "|---|---|---|---|"]
+        for c in with_cpu:
+            rows = [r["controllers"][c] for r in records if c in r["controllers"]]
+            t = {k: _median([row["cpu_us"][k] for row in rows]) for k in ("p50", "p99", "max")}
+            out.append(f"| {c} | {_fmt(t['p50'])} | {_fmt(t['p99'])} | {_fmt(t['max'])} |")
     out += ["", "| controller | " + " | ".join(PHASES) + " |", "|---|" + "---|" * len(PHASES)]
     for c in names:
         rows = [r["controllers"][c] for r in records if c in r["controllers"]]

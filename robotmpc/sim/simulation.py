@@ -44,6 +44,7 @@ from .supervisor import MeasurementSupervisor, SupervisorConfig
 from .trajectory import Nominal, QuinticTrajectory, nominal
 
 _clock = time.perf_counter_ns
+_cpu_clock = time.thread_time_ns  # CPU time of this thread: what another tenant's load does not add
 SATURATION_TOL = 1e-9  # N m
 MEASUREMENT_FAULT = "measurement-fault"  # Trace.status of a period whose measurement the supervisor rejected
 # What the plant or the controller may raise when it cannot go on (the run then stops, "diverged").
@@ -148,6 +149,7 @@ class ClosedLoop:
         self.newton_steps = np.zeros(K, dtype=np.int32)
         self.offset: np.ndarray | None = None  # allocated at the first offset-free result
         self.cycle_ns = np.zeros(K, dtype=np.int64)
+        self.cycle_cpu_ns = np.zeros(K, dtype=np.int64)  # the calling thread's CPU time of each call
         self.phase_ns = {p: np.zeros(K, dtype=np.int64) for p in PHASES}
         self.x = self.nom.x[0].copy()
         self.u_prev = self.nom.u[0].copy()
@@ -178,7 +180,7 @@ class ClosedLoop:
         if ch == "measurement" and in_window:
             x_meas = x_meas + self._d
         fault = self.supervisor.check(x_meas)
-        t0 = _clock()
+        t0, c0 = _clock(), _cpu_clock()
         if fault is None:
             try:
                 res = self.controller.compute(
@@ -191,6 +193,7 @@ class ClosedLoop:
             except _LOOP_ERRORS as exc:
                 return self._stop(k, f"the controller could not go on at t = {k * self.arm.dt:.2f} s: {exc}")
             self.cycle_ns[k] = _clock() - t0
+            self.cycle_cpu_ns[k] = _cpu_clock() - c0
             if not np.isfinite(res.du).all():  # a controller of the user's own may break the promise
                 return self._stop(k, f"the controller returned a non-finite command at t = {k * self.arm.dt:.2f} s")
             self.supervisor.accept(x_meas)
