@@ -156,3 +156,15 @@ def test_the_sample_points_fill_the_robots_box():
         assert np.all(span > 0.9)
     assert np.all(np.abs(u) <= robot.effort_limits) and np.all(np.abs(u).max(axis=0) > 0.9 * robot.effort_limits)
     np.testing.assert_array_equal(d.sample_points(robot, count=400)[0], x)
+
+
+def test_a_build_no_substep_count_fits_warns_to_shorten_the_period(tmp_path):
+    """At a 2 s period the paper arm's RK4 blows up at 8 substeps: its error is NaN, which must
+    warn (NaN > tol is false) and be recorded as no number (the manifest is strict JSON)."""
+    robot = dataclasses.replace(robots.describe("paper"), dt=2.0)
+    match = r"above the tolerance 0\.0001: even 32 substeps leave .*: shorten the period"
+    with pytest.warns(RuntimeWarning, match=match):
+        arm = Arm(robot, directory=tmp_path)
+    record = arm.manifest_entry["discretisation"]
+    assert record["error_A"] is None and record["error_B"] is None
+    assert "NaN" not in (tmp_path / "manifest.json").read_text()

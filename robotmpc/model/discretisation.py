@@ -5,9 +5,10 @@ The controller's model is ``x_next = step(x, u)``, classical RK4 over the
 period with the input held (`robotmpc.model.integrators`), and the cycle
 linearises it every period: its cost grows with the substeps (each one is
 four evaluations of the dynamics and their Jacobians, and the sensitivities'
-products). On the Panda at 10 ms, 2 substeps instead of 8 leave (A, B) within
-1e-4 of a 64-substep reference and the closed-loop J within 3e-5; on the
-UR5, 1 substep is within 4e-5 (docs/performance.md).
+products). On the Panda and the UR5 at 10 ms, 2 substeps instead of 8 leave
+(A, B) within 1e-4 of a 64-substep reference, and the closed-loop J of most
+of their bundled runs within 3e-5 (`python benchmarks/substeps.py`; the
+performance page has the runs where it moves more).
 
 `discretisation_error` measures one substep count on seeded points of the
 robot's own box (positions within the joint limits, velocities within the
@@ -151,6 +152,18 @@ def discretisation_error(robot: Robot, substeps: int | None = None, points=None)
     return relative_errors(*jacobians(robot, robot.substeps if substeps is None else substeps, x, u), *ref)
 
 
+def fewest_within(robot: Robot, tol: float = DISCRETISATION_TOL) -> tuple[int | None, float]:
+    """The fewest of `CANDIDATES` within ``tol`` (None if none is) and its
+    error (or the last candidate's), as `fewest_substeps` without raising."""
+    x, u = sample_points(robot)
+    ref = jacobians(robot, REFERENCE_SUBSTEPS, x, u)
+    for s in CANDIDATES:
+        error = max(relative_errors(*jacobians(robot, s, x, u), *ref))
+        if error <= tol:
+            return s, error
+    return None, error
+
+
 def fewest_substeps(robot: Robot, tol: float = DISCRETISATION_TOL) -> int:
     """The fewest of `CANDIDATES` whose (A, B) are within ``tol`` of the reference.
 
@@ -171,12 +184,9 @@ def fewest_substeps(robot: Robot, tol: float = DISCRETISATION_TOL) -> int:
         If no candidate is within ``tol`` (a period far too long for the
         robot's dynamics).
     """
-    x, u = sample_points(robot)
-    ref = jacobians(robot, REFERENCE_SUBSTEPS, x, u)
-    for s in CANDIDATES:
-        error = max(relative_errors(*jacobians(robot, s, x, u), *ref))
-        if error <= tol:
-            return s
+    s, error = fewest_within(robot, tol)
+    if s is not None:
+        return s
     raise ValueError(
         f"robot {robot.name!r}: even {CANDIDATES[-1]} RK4 substeps over dt = {robot.dt:g} s leave (A, B) "
         f"{error:.2g} off {REFERENCE_SUBSTEPS} substeps (tolerance {tol:g}): shorten the period"

@@ -18,6 +18,7 @@ and every function's symbol with its input and output shapes.
 
 from __future__ import annotations
 
+import math
 import os
 import shutil
 import subprocess
@@ -321,20 +322,23 @@ def discretisation_record(robot: Robot) -> dict:
     from ..model import discretisation as d
 
     error_a, error_b = d.discretisation_error(robot)
+    finite = math.isfinite(error_a) and math.isfinite(error_b)  # RK4 blown up: no number to record
     record = {
         "substeps": robot.substeps,
         "reference_substeps": d.REFERENCE_SUBSTEPS,
         "points": d.POINTS,
         "seed": d.SEED,
-        "error_A": error_a,
-        "error_B": error_b,
+        "error_A": error_a if finite else None,
+        "error_B": error_b if finite else None,
         "tolerance": d.DISCRETISATION_TOL,
     }
-    if max(error_a, error_b) > d.DISCRETISATION_TOL:
-        try:
-            advice = f"substeps={d.fewest_substeps(robot)} is within it"
-        except ValueError as exc:
-            advice = str(exc)
+    if not (max(error_a, error_b) <= d.DISCRETISATION_TOL):  # NaN too
+        fewest, worst = d.fewest_within(robot)
+        advice = (
+            f"substeps={fewest} is within it"
+            if fewest is not None
+            else f"even {d.CANDIDATES[-1]} substeps leave {worst:.2g}: shorten the period"
+        )
         warnings.warn(
             f"robot {robot.name!r}: RK4 with {robot.substeps} substeps over dt = {robot.dt:g} s leaves (A - I, B) "
             f"{error_a:.2g}, {error_b:.2g} off {d.REFERENCE_SUBSTEPS} substeps, above the tolerance "
