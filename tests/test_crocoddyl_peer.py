@@ -20,6 +20,7 @@ import sys
 
 import numpy as np
 import pytest
+from peer_cases import Started, peer_cycle, recording_run
 
 pytest.importorskip("crocoddyl")
 pin = pytest.importorskip("pinocchio")
@@ -79,20 +80,6 @@ def _differential(model):
 
 def _interleave(q, v):
     return np.column_stack([q, v]).ravel()
-
-
-def _cycle(ctrl, nom, k, dx, shift=0):
-    """One cycle at step k of the plan with the loop's windows (x_nominal read
-    ``shift`` periods late to model a misaligned window)."""
-    N = ctrl.config.horizon
-    dx = np.asarray(dx, dtype=float)
-    return ctrl.compute(
-        dx,
-        nom.u[k : k + N],
-        x=nom.x[k] + dx,
-        u_prev=nom.u[max(k - 1, 0)],
-        x_nominal=nom.x[k + 1 - shift : k + 1 + N - shift],
-    )
 
 
 # ------------------------------------------------------------------ the dynamics check
@@ -157,7 +144,7 @@ def test_crocoddyl_s_rollout_of_its_plan_is_euler_on_robotmpc_s_dynamics(peer, p
     k, T = 200, panda.dt
     dx = np.array([0.02, 0.3, -0.01, 0.2, 0.01, -0.3, 0.0, 0.1, -0.02, 0.4, 0.01, 0.2, 0.0, -0.1])
     peer.reset()
-    r = _cycle(peer, nom, k, dx)
+    r = peer_cycle(peer, nom, k, dx)
     assert r.status is ControlStatus.OPTIMAL_CONSTRAINED
     us = [np.array(u) for u in peer.solver.us]
     xs = peer.problem.rollout(us)
@@ -178,7 +165,7 @@ def test_at_rest_on_the_plan_the_command_is_the_nominal_torque(peer, nom):
     U_N is gravity (Newton-Euler): zero cost at u = U_N, so du = 0."""
     assert np.all(nom.x[10 : 10 + N_SHORT + 1, 1::2] == 0.0)
     peer.reset()
-    r = _cycle(peer, nom, 10, np.zeros(14))
+    r = peer_cycle(peer, nom, 10, np.zeros(14))
     assert r.status is ControlStatus.OPTIMAL_CONSTRAINED
     np.testing.assert_allclose(r.du, 0.0, atol=1e-8)
     assert r.cost == pytest.approx(0.0, abs=1e-10)
@@ -192,9 +179,9 @@ def test_on_the_moving_plan_the_window_is_read_in_step(peer, nom, k):
     read one period late asks for more than 0.25 N m and 5x as much (seen
     0.28-0.44): a window misread by a row fails here."""
     peer.reset()
-    aligned = np.abs(_cycle(peer, nom, k, np.zeros(14)).du).max()
+    aligned = np.abs(peer_cycle(peer, nom, k, np.zeros(14)).du).max()
     peer.reset()
-    late = np.abs(_cycle(peer, nom, k, np.zeros(14), shift=1).du).max()
+    late = np.abs(peer_cycle(peer, nom, k, np.zeros(14), shift=1).du).max()
     assert aligned <= 0.05
     assert late > 0.25 and late > 5 * aligned
 
@@ -204,7 +191,7 @@ def test_a_large_kick_puts_the_torques_inside_the_limits_and_some_on_them(peer, 
     5 and 6), and no torque passes its limit."""
     k, dx = 330, np.tile([0.0, 4.0], 7)
     peer.reset()
-    r = _cycle(peer, nom, k, dx)
+    r = peer_cycle(peer, nom, k, dx)
     u = nom.u[k] + r.du
     cfg = peer.config
     assert np.all(np.abs(u) <= cfg.u_max + 1e-9)
@@ -218,7 +205,7 @@ def test_crocoddyl_s_cost_of_its_plan_is_the_stated_objective(peer, nom):
     of the module docstring written out here, and the peer's ``cost``."""
     k, dx, N = 330, np.tile([0.05, 1.5], 7), N_SHORT
     peer.reset()
-    r = _cycle(peer, nom, k, dx)
+    r = peer_cycle(peer, nom, k, dx)
     xs, us = np.array(peer.solver.xs), np.array(peer.solver.us)
     ref = np.vstack([nom.x[k], nom.x[k + 1 : k + 1 + N]])
     ex = np.array([_interleave(x[:7], x[7:]) for x in xs]) - ref
@@ -274,12 +261,12 @@ def test_reset_then_the_same_run_gives_the_same_trace_as_a_fresh_controller(scen
     capfd.readouterr()
     fresh = CrocoddylMPC(scenario.controller_config, arm=panda, horizon=N_SHORT)
     dxs = [np.sin(0.3 * i + np.arange(14)) * np.tile([0.01, 0.2], 7) for i in range(12)]
-    want = [_cycle(fresh, nom, 300 + i, d).du for i, d in enumerate(dxs)]
-    _cycle(used, nom, 100, np.tile([0.05, 1.0], 7))
-    stale = _cycle(used, nom, 300, dxs[0]).du
+    want = [peer_cycle(fresh, nom, 300 + i, d).du for i, d in enumerate(dxs)]
+    peer_cycle(used, nom, 100, np.tile([0.05, 1.0], 7))
+    stale = peer_cycle(used, nom, 300, dxs[0]).du
     assert np.abs(stale - want[0]).max() > 1e-6
     used.reset()
-    got = [_cycle(used, nom, 300 + i, d).du for i, d in enumerate(dxs)]
+    got = [peer_cycle(used, nom, 300 + i, d).du for i, d in enumerate(dxs)]
     np.testing.assert_array_equal(np.array(got), np.array(want))
     again = run_prepared(PreparedRun(scenario, panda, prepare_run(scenario, panda, controller="lq").plant, used))
     np.testing.assert_array_equal(again.trace.u_command, croc.trace.u_command)
@@ -294,8 +281,8 @@ def test_bad_inputs_are_refused_and_change_nothing(scenario, panda, nom):
     fresh = CrocoddylMPC(cfg, arm=panda, horizon=N_SHORT)
     ctrl = CrocoddylMPC(cfg, arm=panda, horizon=N_SHORT)
     dx0, dx1 = np.tile([0.01, 0.3], 7), np.tile([0.02, -0.1], 7)
-    want = [_cycle(fresh, nom, 200, dx0).du, _cycle(fresh, nom, 201, dx1).du]
-    assert _cycle(ctrl, nom, 200, dx0).du.tolist() == want[0].tolist()
+    want = [peer_cycle(fresh, nom, 200, dx0).du, peer_cycle(fresh, nom, 201, dx1).du]
+    assert peer_cycle(ctrl, nom, 200, dx0).du.tolist() == want[0].tolist()
     N, k = cfg.horizon, 201
     U, X, x = nom.u[k : k + N], nom.x[k + 1 : k + 1 + N], nom.x[k] + dx1
     bad_dx = dx1.copy()
@@ -317,7 +304,7 @@ def test_bad_inputs_are_refused_and_change_nothing(scenario, panda, nom):
         dx = kw.pop("dx")
         with pytest.raises(ValueError, match=match):
             ctrl.compute(dx, **kw)
-    np.testing.assert_array_equal(_cycle(ctrl, nom, 201, dx1).du, want[1])
+    np.testing.assert_array_equal(peer_cycle(ctrl, nom, 201, dx1).du, want[1])
 
 
 def test_bad_configurations_are_refused(scenario, panda):
@@ -350,7 +337,9 @@ def test_a_non_finite_plan_returns_the_nominal_torque_clipped_and_forgets_the_wa
     np.testing.assert_allclose(r.du, [-13.0, 13.0, 0.0, 0.0, -8.0, 8.0, 0.0])
     assert np.isnan(r.cost)
     cold = CrocoddylMPC(scenario.controller_config, arm=panda, horizon=N_SHORT)
-    np.testing.assert_array_equal(_cycle(ctrl, nom, 210, np.zeros(14)).du, _cycle(cold, nom, 210, np.zeros(14)).du)
+    np.testing.assert_array_equal(
+        peer_cycle(ctrl, nom, 210, np.zeros(14)).du, peer_cycle(cold, nom, 210, np.zeros(14)).du
+    )
 
 
 # ------------------------------------------------------------------ packaging and the bench
@@ -391,15 +380,8 @@ def test_the_bench_leaves_crocoddyl_out_with_one_line(monkeypatch, capsys):
     import robotmpc.bench.latency as bench
     import robotmpc.bench.peers as peers
 
-    class Started(Exception):
-        pass
-
     ran = {}
-
-    def run(ctrls, *a, **k):
-        ran["controllers"] = ctrls
-        raise Started
-
+    run = recording_run(ran)
     monkeypatch.setattr(bench, "run", run)
     with pytest.raises(Started):
         command.main(["--robot", "panda", "--cycles", "6"])

@@ -18,6 +18,7 @@ import warnings
 
 import numpy as np
 import pytest
+from peer_cases import peer_cycle
 
 with warnings.catch_warnings():  # do-mpc warns on import about its optional extras (PyTorch, ONNX, opcua)
     warnings.simplefilter("ignore")
@@ -46,20 +47,6 @@ def nom(arm, scenario):
     return nominal(arm, scenario.trajectory, 700)
 
 
-def _cycle(ctrl, nom, k, dx, shift=0):
-    """One cycle at step k of the plan, with the loop's windows (x_nominal
-    shifted back by ``shift`` periods to model a misaligned window)."""
-    N = ctrl.config.horizon
-    dx = np.asarray(dx, dtype=float)
-    return ctrl.compute(
-        dx,
-        nom.u[k : k + N],
-        x=nom.x[k] + dx,
-        u_prev=nom.u[max(k - 1, 0)],
-        x_nominal=nom.x[k + 1 - shift : k + 1 + N - shift],
-    )
-
-
 def test_at_rest_on_the_plan_the_command_is_the_nominal_torque(peer, nom):
     """Before the motion (t < 0.5 s) the plan is a static equilibrium: x_N
     constant and U_N the gravity torque (Newton-Euler). Zero cost is reached
@@ -67,7 +54,7 @@ def test_at_rest_on_the_plan_the_command_is_the_nominal_torque(peer, nom):
     ~2e-11)."""
     assert np.all(nom.x[10 : 10 + HORIZON + 1, [1, 3]] == 0.0)  # at rest over the whole window
     peer.reset()
-    r = _cycle(peer, nom, 10, np.zeros(4))
+    r = peer_cycle(peer, nom, 10, np.zeros(4))
     assert r.status is ControlStatus.OPTIMAL_CONSTRAINED
     assert r.solver_status == "Solve_Succeeded"
     np.testing.assert_allclose(r.du, 0.0, atol=1e-6)
@@ -90,7 +77,7 @@ def test_a_small_deviation_at_rest_gets_the_finite_horizon_lq_command(arm, peer,
         P = Q + A.T @ P @ (A - B @ K)
     dx = 1e-3 * np.array([1.0, 5.0, -1.0, 5.0])
     peer.reset()
-    r = _cycle(peer, nom, k, dx)
+    r = peer_cycle(peer, nom, k, dx)
     assert r.status is ControlStatus.OPTIMAL_CONSTRAINED
     np.testing.assert_allclose(r.du, -K @ dx, rtol=0, atol=2e-4)
     assert np.abs(K @ dx).max() > 0.1  # the bound is tight against the command
@@ -103,11 +90,11 @@ def test_on_the_moving_plan_the_window_is_read_in_step(peer, nom, k):
     while the same plan read one period late asks for > 0.3 N m: a window
     misread by one step (x_nominal rows taken as x_N,k..) would fail here."""
     peer.reset()
-    aligned = _cycle(peer, nom, k, np.zeros(4))
+    aligned = peer_cycle(peer, nom, k, np.zeros(4))
     assert aligned.status is ControlStatus.OPTIMAL_CONSTRAINED
     assert np.abs(aligned.du).max() <= 0.1
     peer.reset()
-    late = _cycle(peer, nom, k, np.zeros(4), shift=1)
+    late = peer_cycle(peer, nom, k, np.zeros(4), shift=1)
     assert np.abs(late.du).max() > 0.3
 
 
@@ -121,7 +108,7 @@ def test_a_large_deviation_puts_the_torque_exactly_on_the_limit(arm, peer, nom):
     u_lq = nom.u[k] + lq.du
     assert abs(u_lq[1]) > 1.5 * cfg.u_max[1]
     peer.reset()
-    r = _cycle(peer, nom, k, dx)
+    r = peer_cycle(peer, nom, k, dx)
     assert r.status is ControlStatus.OPTIMAL_CONSTRAINED
     u = nom.u[k] + r.du
     assert np.all(np.abs(u) <= cfg.u_max + 1e-6)
@@ -195,10 +182,10 @@ def test_reset_makes_a_cycle_repeat_and_nothing_is_printed(peer, nom, capfd):
     capfd.readouterr()
     peer.warm_up()
     dx = [0.05, 0.3, -0.05, 0.3]
-    first = _cycle(peer, nom, 250, dx)
-    _cycle(peer, nom, 251, [0.2, 1.0, 0.2, 1.0])  # leaves another warm start behind
+    first = peer_cycle(peer, nom, 250, dx)
+    peer_cycle(peer, nom, 251, [0.2, 1.0, 0.2, 1.0])  # leaves another warm start behind
     peer.reset()
-    again = _cycle(peer, nom, 250, dx)
+    again = peer_cycle(peer, nom, 250, dx)
     np.testing.assert_allclose(again.du, first.du, rtol=0, atol=1e-12)
     out, err = capfd.readouterr()
     assert out == "" and err == ""

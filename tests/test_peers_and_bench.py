@@ -10,6 +10,7 @@ import json
 
 import numpy as np
 import pytest
+from peer_cases import Started, recording_run
 
 from robotmpc.bench.bench_command import main as bench_main
 from robotmpc.bench.latency import BENCH_SCHEMA
@@ -174,15 +175,8 @@ def test_a_missing_do_mpc_is_said(monkeypatch, capsys):
 
     import robotmpc.bench.latency as bench
 
-    class Started(Exception):
-        pass
-
     ran = {}
-
-    def run(ctrls, *a, **k):
-        ran["controllers"] = ctrls
-        raise Started
-
+    run = recording_run(ran)
     monkeypatch.setattr(bench, "available", lambda names=bench.ALL: tuple(n for n in names if n != "do-mpc"))
     monkeypatch.setattr(bench, "run", run)
     with pytest.raises(Started):

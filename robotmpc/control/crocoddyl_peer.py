@@ -50,6 +50,7 @@ from ..model.robot import Robot
 from ..problem.config import ControllerConfig
 from .base import _vector
 from .crocoddyl_model import CHECK_SAMPLES, _import_crocoddyl, check_dynamics, pinocchio_model
+from .inputs import peer_window
 from .result import ControlResult, ControlStatus, PhaseTimes
 
 _clock = time.perf_counter_ns
@@ -209,19 +210,6 @@ class CrocoddylMPC:
         return seen
 
     # ---------------------------------------------------------------- runtime
-    def _window(self, name: str, value, width: int) -> np.ndarray:
-        if value is None:
-            raise ValueError(f"{name} ({self.config.horizon}, {width}) is needed: the NMPC tracks the nominal window")
-        if np.iscomplexobj(value):
-            raise ValueError(f"{name} must be real, got a complex array")
-        arr = np.asarray(value, dtype=float)
-        if arr.ndim != 2 or arr.shape[1] != width or arr.shape[0] < self.horizon:
-            raise ValueError(f"{name} must have shape (>= {self.horizon}, {width}), got {arr.shape}")
-        arr = arr[: self.horizon]
-        if not np.isfinite(arr).all():
-            raise ValueError(f"{name} contains NaN or inf")
-        return arr
-
     def compute(self, dx, u_nominal=None, *, x=None, u_prev=None, model=None, x_nominal=None) -> ControlResult:
         """One control cycle: one box-FDDP iteration from the measured state.
 
@@ -275,8 +263,8 @@ class CrocoddylMPC:
         x = _vector("x", x, (NX,))
         if u_prev is not None:
             _vector("u_prev", u_prev, (NU,))
-        U = self._window("u_nominal", u_nominal, NU)
-        X = self._window("x_nominal", x_nominal, NX)
+        U = peer_window("u_nominal", u_nominal, NU, self.horizon, self.config.horizon)
+        X = peer_window("x_nominal", x_nominal, NX, self.horizon, self.config.horizon)
         c, N, to_croc = self.config, self.horizon, self._to_croc
         t1 = _clock()
         ref = np.empty((N + 1, NX))

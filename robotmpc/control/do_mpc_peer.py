@@ -38,6 +38,7 @@ from ..model.params import ArmParams
 from ..model.robot import Robot
 from ..problem.config import ControllerConfig
 from .base import _vector
+from .inputs import peer_window
 from .result import ControlResult, ControlStatus, PhaseTimes
 
 _clock = time.perf_counter_ns
@@ -204,19 +205,6 @@ class DoMPC:
         return seen
 
     # ---------------------------------------------------------------- runtime
-    def _window(self, name: str, value, width: int) -> np.ndarray:
-        if value is None:
-            raise ValueError(f"{name} ({self.config.horizon}, {width}) is needed: the NMPC tracks the nominal window")
-        if np.iscomplexobj(value):
-            raise ValueError(f"{name} must be real, got a complex array")
-        arr = np.asarray(value, dtype=float)
-        if arr.ndim != 2 or arr.shape[1] != width or arr.shape[0] < self.horizon:
-            raise ValueError(f"{name} must have shape (>= {self.horizon}, {width}), got {arr.shape}")
-        arr = arr[: self.horizon]
-        if not np.isfinite(arr).all():
-            raise ValueError(f"{name} contains NaN or inf")
-        return arr
-
     def compute(self, dx, u_nominal=None, *, x=None, u_prev=None, model=None, x_nominal=None) -> ControlResult:
         """One control cycle: solve the NMPC from the measured state.
 
@@ -268,8 +256,8 @@ class DoMPC:
         x = _vector("x", x, (NX,))
         if u_prev is not None:
             _vector("u_prev", u_prev, (NU,))
-        U = self._window("u_nominal", u_nominal, NU)
-        X = self._window("x_nominal", x_nominal, NX)
+        U = peer_window("u_nominal", u_nominal, NU, self.horizon, self.config.horizon)
+        X = peer_window("x_nominal", x_nominal, NX, self.horizon, self.config.horizon)
         c, mpc, ca, N = self.config, self._mpc, self._ca, self.horizon
         t1 = _clock()
         ref = self._ref

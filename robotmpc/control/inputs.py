@@ -1,4 +1,5 @@
-"""What `Controller.compute` accepts as its model, and the warm-up's stand-in model.
+"""What `Controller.compute` accepts as its model, the warm-up's stand-in model,
+and the nominal windows the nonlinear peers (do-mpc, Crocoddyl) take.
 
 A cycle's model is the pair ``(A, B)`` of the discrete map
 ``x+ = A x + B u``, or anything with ``.A`` and ``.B`` attributes: a
@@ -129,3 +130,39 @@ def warm_up_model(nu: int) -> tuple[np.ndarray, np.ndarray]:
         if i + 1 < nu:
             B[2 * i + 1, i + 1] = -0.02
     return A, B
+
+
+def peer_window(name: str, value, width: int, horizon: int, config_horizon: int) -> np.ndarray:
+    """A nonlinear peer's nominal window: its first ``horizon`` rows, checked.
+
+    Parameters
+    ----------
+    name : str
+        ``"u_nominal"`` or ``"x_nominal"`` (for the messages).
+    value : array_like, shape (>= horizon, width)
+        What the loop passes (``config_horizon`` rows).
+    width : int
+        Its columns: the inputs or the (interleaved) state.
+    horizon, config_horizon : int
+        The peer's horizon and its config's.
+
+    Returns
+    -------
+    ndarray, shape (horizon, width)
+
+    Raises
+    ------
+    ValueError
+        If it is missing, complex, of another shape, or holds NaN or inf.
+    """
+    if value is None:
+        raise ValueError(f"{name} ({config_horizon}, {width}) is needed: the NMPC tracks the nominal window")
+    if np.iscomplexobj(value):
+        raise ValueError(f"{name} must be real, got a complex array")
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim != 2 or arr.shape[1] != width or arr.shape[0] < horizon:
+        raise ValueError(f"{name} must have shape (>= {horizon}, {width}), got {arr.shape}")
+    arr = arr[:horizon]
+    if not np.isfinite(arr).all():
+        raise ValueError(f"{name} contains NaN or inf")
+    return arr
