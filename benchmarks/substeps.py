@@ -41,9 +41,8 @@ BASELINE = 8  # every robot's substeps before they were chosen per robot
 
 
 def errors(robot) -> dict:
-    x, u = d.sample_points(robot)
-    ref = d.jacobians(robot, d.REFERENCE_SUBSTEPS, x, u)
-    return {s: d.relative_errors(*d.jacobians(robot, s, x, u), *ref) for s in d.CANDIDATES}
+    errors = d.reference_errors(robot)
+    return {s: errors(s) for s in d.CANDIDATES}
 
 
 def timing(robot, calls: int) -> dict:

@@ -23,7 +23,6 @@ count in the manifest and warns when it is above the tolerance
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 
 import casadi as ca
 import numpy as np
@@ -82,14 +81,13 @@ def sample_points(robot: Robot, count: int = POINTS, seed: int = SEED) -> tuple[
     return x, u
 
 
-def _jacobians(robot: Robot, substeps: int) -> ca.Function:
-    _, fj = dynamics_functions(robot, "discretisation")
-    x, u = ca.MX.sym("x", robot.nx), ca.MX.sym("u", robot.nu)
-    _, A, B = rk4_tangent(fj, x, u, robot.dt, substeps, robot.nx, robot.nu)
-    return ca.Function("jacobians", [x, u], [A, B])
+def stage_function(robot: Robot) -> ca.Function:
+    """The robot's stage function ``fj(x, u) -> (xdot, df/dx, df/du)``, as the
+    generated model's (`robotmpc.model.robot_functions.dynamics_functions`)."""
+    return dynamics_functions(robot, "discretisation")[1]
 
 
-def jacobians(robot: Robot, substeps: int, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def jacobians(robot: Robot, substeps: int, x: np.ndarray, u: np.ndarray, fj=None) -> tuple[np.ndarray, np.ndarray]:
     """(A, B) of RK4 with ``substeps`` substeps at each point.
 
     Parameters
@@ -98,13 +96,18 @@ def jacobians(robot: Robot, substeps: int, x: np.ndarray, u: np.ndarray) -> tupl
     substeps : int
     x : ndarray, shape (count, nx)
     u : ndarray, shape (count, nu)
+    fj : casadi.Function, optional
+        `stage_function` of ``robot``, when the caller already has it.
 
     Returns
     -------
     A : ndarray, shape (count, nx, nx)
     B : ndarray, shape (count, nx, nu)
     """
-    fn = _jacobians(robot, substeps).map(len(x))
+    fj = stage_function(robot) if fj is None else fj
+    xs, us = ca.MX.sym("x", robot.nx), ca.MX.sym("u", robot.nu)
+    _, A_sym, B_sym = rk4_tangent(fj, xs, us, robot.dt, substeps, robot.nx, robot.nu)
+    fn = ca.Function("jacobians", [xs, us], [A_sym, B_sym]).map(len(x))
     A, B = fn(np.asarray(x, float).T, np.asarray(u, float).T)
     nx, nu = robot.nx, robot.nu
     A = np.asarray(A).reshape(nx, len(x), nx).transpose(1, 0, 2)
@@ -132,6 +135,28 @@ def relative_errors(A, B, A_ref, B_ref) -> tuple[float, float]:
     return float(a.max()), float(b.max())
 
 
+def reference_errors(robot: Robot, points=None):
+    """``errors(substeps) -> (error_A, error_B)`` against one reference, made once.
+
+    Parameters
+    ----------
+    robot : Robot
+    points : (x, u), optional
+        As `sample_points` returns (its default points if None).
+
+    Returns
+    -------
+    callable
+        ``errors(substeps)``: `relative_errors` of RK4 with ``substeps``
+        against `REFERENCE_SUBSTEPS`, at the same points (the stage function
+        and the reference are computed once, for every count asked).
+    """
+    x, u = sample_points(robot) if points is None else points
+    fj = stage_function(robot)
+    ref = jacobians(robot, REFERENCE_SUBSTEPS, x, u, fj)
+    return lambda substeps: relative_errors(*jacobians(robot, substeps, x, u, fj), *ref)
+
+
 def discretisation_error(robot: Robot, substeps: int | None = None, points=None) -> tuple[float, float]:
     """How far RK4 with ``substeps`` (default ``robot.substeps``) is from the reference.
 
@@ -147,18 +172,16 @@ def discretisation_error(robot: Robot, substeps: int | None = None, points=None)
     error_A, error_B : float
         As `relative_errors`, against `REFERENCE_SUBSTEPS` substeps.
     """
-    x, u = sample_points(robot) if points is None else points
-    ref = jacobians(robot, REFERENCE_SUBSTEPS, x, u)
-    return relative_errors(*jacobians(robot, robot.substeps if substeps is None else substeps, x, u), *ref)
+    return reference_errors(robot, points)(robot.substeps if substeps is None else substeps)
 
 
-def fewest_within(robot: Robot, tol: float = DISCRETISATION_TOL) -> tuple[int | None, float]:
+def fewest_within(robot: Robot, tol: float = DISCRETISATION_TOL, errors=None) -> tuple[int | None, float]:
     """The fewest of `CANDIDATES` within ``tol`` (None if none is) and its
-    error (or the last candidate's), as `fewest_substeps` without raising."""
-    x, u = sample_points(robot)
-    ref = jacobians(robot, REFERENCE_SUBSTEPS, x, u)
+    error (or the last candidate's), as `fewest_substeps` without raising;
+    ``errors`` a `reference_errors` of ``robot`` already made."""
+    errors = reference_errors(robot) if errors is None else errors
     for s in CANDIDATES:
-        error = max(relative_errors(*jacobians(robot, s, x, u), *ref))
+        error = max(errors(s))
         if error <= tol:
             return s, error
     return None, error
@@ -191,8 +214,3 @@ def fewest_substeps(robot: Robot, tol: float = DISCRETISATION_TOL) -> int:
         f"robot {robot.name!r}: even {CANDIDATES[-1]} RK4 substeps over dt = {robot.dt:g} s leave (A, B) "
         f"{error:.2g} off {REFERENCE_SUBSTEPS} substeps (tolerance {tol:g}): shorten the period"
     )
-
-
-def with_fewest_substeps(robot: Robot, tol: float = DISCRETISATION_TOL) -> Robot:
-    """``robot`` with `fewest_substeps` as its substeps."""
-    return replace(robot, substeps=fewest_substeps(robot, tol))

@@ -236,20 +236,19 @@ def generate_library(
     api = directory / f"{prefix}_api.c"
     api.write_text(_flat_wrapper_c(prefix, headers, generated, dhash, spec_hash(specs)))
     sources.append(api)
-    kernel_units = []
-    for kernel in kernels:
-        from .kernels import KERNEL_CFLAGS
-
-        path = directory / f"{prefix}_{kernel.tag}.c"
-        path.write_text(kernel.source(prefix))
-        sources.append(path)
-        kernel_units.append((path, CFLAGS + KERNEL_CFLAGS))
     for name, text in (extra_sources or {}).items():
         (directory / name).write_text(text)
         (sources if name.endswith(".c") else headers).append(directory / name if name.endswith(".c") else name)
     library = directory / f"lib{prefix}.so"
-    kernel_paths = {path for path, _ in kernel_units}
-    units = [p for p in sources if p not in kernel_paths] + kernel_units
+    units = list(sources)
+    if kernels:
+        from .kernels import KERNEL_CFLAGS
+
+        for kernel in kernels:  # compiled with their own flags, hashed like the rest
+            path = directory / f"{prefix}_{kernel.tag}.c"
+            path.write_text(kernel.source(prefix))
+            sources.append(path)
+            units.append((path, CFLAGS + KERNEL_CFLAGS))
     for item in compiled_sources or ():
         if isinstance(item, tuple):
             units.append(item)
@@ -321,7 +320,8 @@ def discretisation_record(robot: Robot) -> dict:
     above the tolerance, naming the fewest substeps that are not."""
     from ..model import discretisation as d
 
-    error_a, error_b = d.discretisation_error(robot)
+    errors = d.reference_errors(robot)  # the reference once, for the check and the advice
+    error_a, error_b = errors(robot.substeps)
     finite = math.isfinite(error_a) and math.isfinite(error_b)  # RK4 blown up: no number to record
     record = {
         "substeps": robot.substeps,
@@ -333,7 +333,7 @@ def discretisation_record(robot: Robot) -> dict:
         "tolerance": d.DISCRETISATION_TOL,
     }
     if not (max(error_a, error_b) <= d.DISCRETISATION_TOL):  # NaN too
-        fewest, worst = d.fewest_within(robot)
+        fewest, worst = d.fewest_within(robot, errors=errors)
         advice = (
             f"substeps={fewest} is within it"
             if fewest is not None
