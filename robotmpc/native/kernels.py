@@ -43,8 +43,7 @@ KERNEL_FUNCTIONS = (
 )
 # Optimisation of the kernels (the rest of a library keeps model_codegen.CFLAGS):
 # constant trip counts unroll and vectorise at -O3, with the baseline
-# instruction set (the library runs on any CPU of its architecture; the
-# machine's own, -march=native, measured no faster here). No fused
+# instruction set (the library runs on any CPU of its architecture). No fused
 # multiply-adds: the answers are the same bits on every CPU.
 KERNEL_CFLAGS = ("-O3", "-ffp-contract=off")
 
