@@ -48,9 +48,8 @@ import numpy as np
 
 from ..model.robot import Robot
 from ..problem.config import ControllerConfig
-from .base import _vector
 from .crocoddyl_model import CHECK_SAMPLES, _import_crocoddyl, check_dynamics, pinocchio_model
-from .inputs import peer_window
+from .inputs import peer_inputs
 from .result import ControlResult, ControlStatus, PhaseTimes
 
 _clock = time.perf_counter_ns
@@ -251,20 +250,10 @@ class CrocoddylMPC:
             wrong shapes, or NaN/inf in any input; nothing is changed then.
         """
         t0 = _clock()
-        if model is not None:
-            raise ValueError(
-                "Crocoddyl peer: model= is not accepted; the NMPC predicts with the nonlinear arm "
-                "(give x, the measured state, instead)"
-            )
         NX, NU = self.nx, self.nu  # noqa: N806
-        dx = _vector("dx", dx, (NX,))
-        if x is None:
-            raise ValueError("x (the measured state) is needed: the NMPC predicts from the absolute state")
-        x = _vector("x", x, (NX,))
-        if u_prev is not None:
-            _vector("u_prev", u_prev, (NU,))
-        U = peer_window("u_nominal", u_nominal, NU, self.horizon, self.config.horizon)
-        X = peer_window("x_nominal", x_nominal, NX, self.horizon, self.config.horizon)
+        dx, x, U, X = peer_inputs(
+            "Crocoddyl peer", NX, NU, self.horizon, self.config.horizon, dx, u_nominal, x, u_prev, model, x_nominal
+        )
         c, N, to_croc = self.config, self.horizon, self._to_croc
         t1 = _clock()
         ref = np.empty((N + 1, NX))

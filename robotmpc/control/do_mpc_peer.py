@@ -37,8 +37,7 @@ import numpy as np
 from ..model.params import ArmParams
 from ..model.robot import Robot
 from ..problem.config import ControllerConfig
-from .base import _vector
-from .inputs import peer_window
+from .inputs import peer_inputs
 from .result import ControlResult, ControlStatus, PhaseTimes
 
 _clock = time.perf_counter_ns
@@ -244,20 +243,10 @@ class DoMPC:
             wrong shapes, or NaN/inf in any input.
         """
         t0 = _clock()
-        if model is not None:
-            raise ValueError(
-                "do-mpc peer: model= is not accepted; the NMPC predicts with the nonlinear arm "
-                "(give x, the measured state, instead)"
-            )
         NX, NU = self.nx, self.nu  # noqa: N806
-        dx = _vector("dx", dx, (NX,))
-        if x is None:
-            raise ValueError("x (the measured state) is needed: the NMPC predicts from the absolute state")
-        x = _vector("x", x, (NX,))
-        if u_prev is not None:
-            _vector("u_prev", u_prev, (NU,))
-        U = peer_window("u_nominal", u_nominal, NU, self.horizon, self.config.horizon)
-        X = peer_window("x_nominal", x_nominal, NX, self.horizon, self.config.horizon)
+        dx, x, U, X = peer_inputs(
+            "do-mpc peer", NX, NU, self.horizon, self.config.horizon, dx, u_nominal, x, u_prev, model, x_nominal
+        )
         c, mpc, ca, N = self.config, self._mpc, self._ca, self.horizon
         t1 = _clock()
         ref = self._ref

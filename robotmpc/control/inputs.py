@@ -19,7 +19,7 @@ import numbers
 
 import numpy as np
 
-from ..model.contract import InputError
+from ..model.contract import InputError, real_array
 
 # Relative difference between a model's dt and the controller's period still taken as the same period.
 PERIOD_RTOL = 1e-9
@@ -166,3 +166,47 @@ def peer_window(name: str, value, width: int, horizon: int, config_horizon: int)
     if not np.isfinite(arr).all():
         raise ValueError(f"{name} contains NaN or inf")
     return arr
+
+
+def peer_inputs(
+    who: str, nx: int, nu: int, horizon: int, config_horizon: int, dx, u_nominal, x, u_prev, model, x_nominal
+):
+    """A nonlinear peer's cycle inputs, checked before anything changes.
+
+    Parameters
+    ----------
+    who : str
+        The peer, for the messages (``"do-mpc peer"``).
+    nx, nu : int
+        State and input sizes.
+    horizon, config_horizon : int
+        As `peer_window`.
+    dx, u_nominal, x, u_prev, model, x_nominal
+        As `robotmpc.control.do_mpc_peer.DoMPC.compute` takes them.
+
+    Returns
+    -------
+    dx, x : ndarray, shape (nx,)
+    U : ndarray, shape (horizon, nu)
+    X : ndarray, shape (horizon, nx)
+
+    Raises
+    ------
+    ValueError
+        On ``model=`` (the NMPC predicts with the nonlinear arm), a missing
+        ``x`` or window, wrong shapes, or NaN/inf in any input.
+    """
+    if model is not None:
+        raise ValueError(
+            f"{who}: model= is not accepted; the NMPC predicts with the nonlinear arm "
+            "(give x, the measured state, instead)"
+        )
+    dx = real_array("dx", dx, (nx,))
+    if x is None:
+        raise ValueError("x (the measured state) is needed: the NMPC predicts from the absolute state")
+    x = real_array("x", x, (nx,))
+    if u_prev is not None:
+        real_array("u_prev", u_prev, (nu,))
+    U = peer_window("u_nominal", u_nominal, nu, horizon, config_horizon)
+    X = peer_window("x_nominal", x_nominal, nx, horizon, config_horizon)
+    return dx, x, U, X
