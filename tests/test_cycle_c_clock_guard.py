@@ -1,25 +1,28 @@
-"""The C cycle's clock guard, a branch no other test pins (issue 33, item 3).
+"""The deadline's clock pays for every phase (issue 35, item 3; the C's clock
+guard: issue 33, item 3).
 
-Each test drives the generated C cycle (robotmpc/native/csrc/) into one
-branch and checks it against an oracle that is not the code under test. All
-inputs are seeded; the numbers below were measured with these seeds.
+With ``deadline_clock`` the cycle starts no phase that would end past the
+deadline at the cost it took when it last ran, halves that cost so the phase
+is tried again, and hands back the fallback for where it stands
+(`robotmpc.control.deadline`). The C cycle reads CLOCK_MONOTONIC itself: a
+child process runs with an LD_PRELOAD shim (compiled here) whose
+``clock_gettime`` advances a fixed step S per reading while the test asks it
+to; the Python pipeline runs under a clock of the same step (monkeypatched).
 
-3. ``test_the_c_clock_guard_skips_every_solve_once_the_cycle_is_late``:
-   ``deadline_clock`` on the C backend, whose cycle reads CLOCK_MONOTONIC
-   itself: a child process runs with an LD_PRELOAD shim (compiled here)
-   whose ``clock_gettime`` advances a fixed step per reading while the test
-   asks it to. Four families (LMT and LM saturate, LMT soft, LMT rollout of
-   every constrained cycle), 25 seeded two-cycle instances each. At 2 ms per
-   reading the C starts no main QP solve, no soft solve and ranks no rollout
-   candidate (deadline-fallback with no iteration: 22, 21, 32 and 32 of the
-   50 cycles), exactly as the Python pipeline under the same late clock
-   (monkeypatched): same status, solver status, iterations, command. With
-   deadline_clock off that clock changes nothing, and a clock of 50 us per
-   reading (at most 9 readings before the C's last check: 0.45 ms, under
-   the 1 ms deadline) changes nothing either: both bit for bit as the plain
-   clock with the flag off.
+``test_each_phase_is_paid_from_the_clock``: five families (LMT and LM
+saturate, LMT soft, LMT rollout of every constrained cycle, LQ), 20 seeded
+two-cycle instances each, one controller per family and step, reset between
+instances (the measured costs outlive a reset). The steps 1100, 600, 400,
+300, 220 and 180 us per reading make each check the first late one. The
+oracle is the rule worked out on the readings (phase j starts at j S, its
+cost is S once it ran) and scipy's DARE: the phase named, the command (the
+last good gain, the LQ command, du = 0 before any good cycle), the LQ plan's
+violation. C and Python agree on status, phase, gains path, solver status
+and command. With the flag off the clock changes nothing, and a clock of 50
+us per reading (the last check at 0.35 ms) changes nothing either: both bit
+for bit as the plain clock with the flag off.
 
-Items 1, 2, 13 and 14: tests/test_cycle_c_branches.py, tests/test_cycle_c_contexts.py.
+Items 1, 2, 13 and 14 of issue 33: tests/test_cycle_c_branches.py, tests/test_cycle_c_contexts.py.
 """
 
 from __future__ import annotations
@@ -33,11 +36,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import scipy.linalg
 from test_controllers_qp import random_instance
 from test_cycle_c_branches import OPT_U, ROOT, TESTS, D
 
 from robotmpc import ArmParams
-from robotmpc.control import ControllerConfig, ControlStatus
+from robotmpc.control import ControllerConfig
 
 # ------------------------------------------------- 3. the C's clock guard
 SHIM = r"""
@@ -61,18 +65,22 @@ int clock_gettime(clockid_t id, struct timespec* ts) {
     return 0;
 }
 """
-LATE_NS, ON_TIME_NS = 2_000_000, 50_000  # per clock reading; the deadline is 1 ms
+STEPS_US = (1100, 600, 400, 300, 220, 180)  # per clock reading; the deadline is 1 ms
+ON_TIME_NS = 50_000
+DEADLINE_NS = 1_000_000
 CLOCK_FAMILIES = {
     "lmt-saturate": ("lmt", {}),
     "lm-saturate": ("lm", {}),
     "lmt-soft": ("lmt", {"policy": "soft"}),
     "lmt-rollout-constrained": ("lmt", {"policy": "rollout", "rollout_scope": "constrained"}),
+    "lq": ("lq", {}),
 }
+N_INSTANCES = 20
 
 
 def _clock_child(shim: str, out: str) -> None:
     """Run in a child process preloaded with `SHIM`: every family's seeded
-    two-cycle instances through five runs (see the test), written to ``out``."""
+    two-cycle instances under each clock (see the module), written to ``out``."""
     import robotmpc.control.answer as answer
     import robotmpc.control.base as base
     import robotmpc.control.interpolation as interp
@@ -81,21 +89,22 @@ def _clock_child(shim: str, out: str) -> None:
 
     step = ctypes.c_int64.in_dll(ctypes.CDLL(shim), "rmpc_test_clock_step")
     arm, la = Arm(ArmParams()), CycleLinearAlgebra()
-    fake = [0]
-
-    def late_clock():  # the Python pipeline's clock, LATE_NS per reading
-        fake[0] += LATE_NS
-        return fake[0]
 
     def run(kind, cfg, backend, inst, per_reading):
         ctrl = CONTROLLERS[kind](cfg, arm=arm, linalg=la, backend=backend)
         assert ctrl.backend == backend
+        fake = [0]
+
+        def fake_clock():  # the Python pipeline's clock, per_reading ns per reading
+            fake[0] += per_reading
+            return fake[0]
+
         clocks = [(m, m._clock) for m in (answer, base, interp)]
         rows = []
         try:
             if backend == "python" and per_reading:
                 for m, _ in clocks:
-                    m._clock = late_clock
+                    m._clock = fake_clock
             for (A1, B1), (A2, B2), dx1, dx2, U1, U2 in inst:
                 ctrl.reset()
                 for dx, U, model in ((dx1, U1, (A1, B1)), (dx2, U2, (A2, B2))):
@@ -103,7 +112,18 @@ def _clock_child(shim: str, out: str) -> None:
                     r = ctrl.compute(dx, U, model=model)
                     step.value = 0
                     rows.append(
-                        [r.status.value, r.solver_status, r.qp_iterations, r.du.tolist(), r.alpha, r.beta, r.cost]
+                        [
+                            r.status.value,
+                            r.solver_status,
+                            r.qp_iterations,
+                            r.du.tolist(),
+                            r.alpha,
+                            r.beta,
+                            r.cost,
+                            r.deadline_phase,
+                            r.gains_path,
+                            r.max_violation,
+                        ]
                     )
         finally:
             step.value = 0
@@ -115,21 +135,56 @@ def _clock_child(shim: str, out: str) -> None:
     for name, (kind, extra) in CLOCK_FAMILIES.items():
         on, off = ControllerConfig(deadline_clock=True, **extra), ControllerConfig(**extra)
         rng = np.random.default_rng(331)
-        inst = [random_instance(rng, arm, on) for _ in range(25)]
-        results[name] = {
-            "late_c": run(kind, on, "c", inst, LATE_NS),
-            "late_python": run(kind, on, "python", inst, LATE_NS),
-            "late_c_clock_off": run(kind, off, "c", inst, LATE_NS),
+        inst = [random_instance(rng, arm, on) for _ in range(N_INSTANCES)]
+        runs = {
+            "late_clock_off": run(kind, off, "c", inst, STEPS_US[0] * 1000),
             "on_time_c": run(kind, on, "c", inst, ON_TIME_NS),
+            "on_time_python": run(kind, on, "python", inst, ON_TIME_NS),
             "plain_c": run(kind, off, "c", inst, 0),
+            "plain_python": run(kind, off, "python", inst, 0),
         }
+        for s in STEPS_US:
+            runs[f"c_{s}"] = run(kind, on, "c", inst, s * 1000)
+            runs[f"python_{s}"] = run(kind, on, "python", inst, s * 1000)
+        results[name] = runs
     Path(out).write_text(json.dumps(results))
 
 
-def test_the_c_clock_guard_skips_every_solve_once_the_cycle_is_late(arm, tmp_path):
-    """deadline_clock on the C backend (see the module docstring): late, the
-    C skips what the Python pipeline skips under its late clock; off or on
-    time, the clock changes nothing."""
+def _lq_gain(A, B, Q, R):
+    P = scipy.linalg.solve_discrete_are(A, B, Q, R)
+    return np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
+
+
+def _lq_plan_violation(A, B, K, dx, U, u_max):
+    """The LQ plan's largest violation of |U_i + du_i| <= u_max, i < N (numpy)."""
+    Phi, w, v = A - B @ K, dx.copy(), 0.0
+    for Ui in U:
+        du = -K @ w
+        v = max(v, float(np.max(np.abs(Ui + du) - u_max)))
+        w = Phi @ w
+    return max(v, 0.0)
+
+
+def _expected(kind, S, costs, lq_breaks):
+    """The rule on the readings: phase j (1: K_LQ, 2: the LQ plan's check, 3:
+    K_ML, 4: the cost matrix, 5: the rows) starts at j S; its cost is S once
+    it ran, halved when it is not started. The phase not paid for (and which
+    check), or "" when the cycle reaches its QP (or ends before it)."""
+    names = ("gains", "constraints", "gains", "cost_matrix", "constraints")
+    for j in range(1, 6):
+        if j * S + costs[j - 1] > DEADLINE_NS:
+            costs[j - 1] //= 2
+            return names[j - 1], j
+        costs[j - 1] = S
+        if kind == "lq" or (j == 2 and not lq_breaks):
+            return "", j
+    return "", 6
+
+
+def test_each_phase_is_paid_from_the_clock(arm, tmp_path):
+    """deadline_clock on both backends (see the module docstring): each
+    check, the first late one at its step, hands back its fallback, as the
+    rule and scipy say; off or on time, the clock changes nothing."""
     from robotmpc.control import CONTROLLERS
 
     for kind, extra in CLOCK_FAMILIES.values():  # libraries built (if stale) here, not under the shim
@@ -148,27 +203,63 @@ def test_the_c_clock_guard_skips_every_solve_once_the_cycle_is_late(arm, tmp_pat
         env=env,
         capture_output=True,
         text=True,
-        timeout=600,
+        timeout=900,
     )
     assert proc.returncode == 0, proc.stderr[-5000:]
     results = json.loads(out.read_text())
+    cfg = ControllerConfig()
+    rng = np.random.default_rng(331)
+    inst = [random_instance(rng, arm, cfg) for _ in range(N_INSTANCES)]
+    seen = set()
     for name, runs in results.items():
-        late, py = runs["late_c"], runs["late_python"]
-        assert len(late) == len(py) == 50
-        skipped = 0
-        for a, b in zip(py, late):
-            assert b[:3] == a[:3], (name, a[:3], b[:3])  # status, solver status, iterations
-            np.testing.assert_allclose(b[3], a[3], rtol=0, atol=1e-9)
-            assert b[4:6] == pytest.approx(a[4:6], abs=1e-12)
-            if b[0] == D.value:
-                skipped += 1
-                assert b[2] == 0, (name, b)
-                assert "OSQP_TIME_LIMIT_REACHED" in b[1] or "rollout: no budget" in b[1], (name, b[1])
-            else:  # no solve was started: the LQ plan, or a row no simplex point meets (saturate)
-                assert b[0] in (OPT_U.value, ControlStatus.INFEASIBLE_RECOVERED.value) and b[2] == 0, (name, b)
-        assert skipped >= 10, (name, skipped)
+        kind = CLOCK_FAMILIES[name][0]
+        for S_us in STEPS_US:
+            S = S_us * 1000
+            c_rows, py_rows = runs[f"c_{S_us}"], runs[f"python_{S_us}"]
+            assert len(c_rows) == len(py_rows) == 2 * N_INSTANCES
+            costs = [0] * 5
+            for i, ((A1, B1), (A2, B2), dx1, dx2, U1, U2) in enumerate(inst):
+                K_good = None  # the last good cycle's gain since the reset
+                for k, (A, B, dx, U) in enumerate(((A1, B1, dx1, U1), (A2, B2, dx2, U2))):
+                    c, py = c_rows[2 * i + k], py_rows[2 * i + k]
+                    where = (name, S_us, i, k)
+                    # the two backends agree: status, solver status, iterations, phase, gains path; the command
+                    assert c[:3] == py[:3] and c[7:9] == py[7:9], (where, c, py)
+                    np.testing.assert_allclose(c[3], py[3], rtol=0, atol=1e-9, err_msg=str(where))
+                    K = _lq_gain(A, B, cfg.Q, cfg.R)
+                    breaks = _lq_plan_violation(A, B, K, dx, U, cfg.u_max)
+                    phase, j = _expected(kind, S, costs, breaks > 0)
+                    du = np.array(c[3])
+                    if phase:
+                        seen.add((phase, j))
+                        assert c[0] == D.value and c[7] == phase, (where, phase, j, c)
+                        assert c[2] == 0 and "no time for" in c[1], (where, c)
+                    if j == 1 and phase:  # no time for K_LQ: the last good gain, or nothing
+                        assert c[8] == ("kept" if K_good is not None else "none"), (where, c)
+                        want = np.zeros(2) if K_good is None else -K_good @ dx
+                        np.testing.assert_allclose(du, want, rtol=1e-6, atol=1e-9, err_msg=str(where))
+                        assert np.isnan(c[6]) and np.isnan(c[9]), (where, c)
+                        continue  # nothing kept: K_good stays
+                    K_good = K
+                    if phase:  # K_LQ is this cycle's: the LQ command
+                        np.testing.assert_allclose(du, -K @ dx, rtol=1e-6, atol=1e-9, err_msg=str(where))
+                        if j == 2:
+                            assert np.isnan(c[9]), (where, c)  # the rows not checked
+                        else:
+                            assert c[9] == pytest.approx(breaks, rel=1e-6, abs=1e-9), (where, c[9], breaks)
+                    elif j == 6:  # the QP's turn: its reading is 7 S, late for every step here
+                        if c[0] == D.value:
+                            seen.add(("qp", 7))
+                            assert c[7] == "qp" and c[2] == 0, (where, c)
+                        else:  # no solve was started: a row no simplex point meets (saturate)
+                            assert c[0] == "infeasible-recovered" and c[2] == 0, (where, c)
+                    else:  # ended before the QP: LQ, or the LQ plan meets every row
+                        assert c[0] == OPT_U.value and c[7] == "", (where, c)
+    # every check was the first late one somewhere, the QP's too
+    assert seen >= {("gains", 1), ("constraints", 2), ("gains", 3), ("cost_matrix", 4), ("constraints", 5), ("qp", 7)}
+    for name, runs in results.items():
         # the flag off, or a clock that is not late: nothing changes
-        assert runs["late_c_clock_off"] == runs["plain_c"], name
+        assert runs["late_clock_off"] == runs["plain_c"], name
         assert runs["on_time_c"] == runs["plain_c"], name
-        assert sum(r[0] == D.value for r in runs["plain_c"]) < skipped, name
-        assert any(r[2] > 0 for r in runs["plain_c"]) or name.endswith("constrained"), name
+        assert runs["on_time_python"] == runs["plain_python"], name
+        assert all(r[7] in ("", "qp") for r in runs["plain_c"]), name

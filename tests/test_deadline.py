@@ -129,7 +129,10 @@ def test_the_deadline_changes_only_the_cycles_it_cuts(arm, la):
 
 def test_the_clock_guard_skips_a_solve_once_the_cycle_is_late(arm, la, monkeypatch):
     """deadline_clock: a cycle whose clock is past the deadline starts no
-    solve (Python pipeline, its clock made to jump 2 ms per reading)."""
+    solve (Python pipeline, its clock made to jump 150 us per reading: the
+    rows, at the 5th reading, still fit with their cost of one step; the QP's
+    reading is the 7th). Every other phase: tests/test_cycle_c_clock_guard.py."""
+    import robotmpc.control.answer as answer
     import robotmpc.control.base as base
     import robotmpc.control.interpolation as interp
 
@@ -139,14 +142,16 @@ def test_the_clock_guard_skips_a_solve_once_the_cycle_is_late(arm, la, monkeypat
     t = [0]
 
     def late_clock():
-        t[0] += 2_000_000
+        t[0] += 150_000
         return t[0]
 
-    monkeypatch.setattr(interp, "_clock", late_clock)
-    monkeypatch.setattr(base, "_clock", late_clock)
+    for module in (interp, base, answer):
+        monkeypatch.setattr(module, "_clock", late_clock)
     res = [r for r, _, _ in _second_cycles(ctrl, cfg, inst)]
     skipped = [r for r in res if r.solver_status.startswith("OSQP_TIME_LIMIT_REACHED")]
-    assert skipped and all(r.status is D and r.qp_iterations == 0 for r in skipped)
+    assert len(skipped) >= 10 and all(r.status is D and r.qp_iterations == 0 for r in skipped)
+    assert all(r.deadline_phase == "qp" for r in skipped)
+    assert all(r.deadline_phase in ("", "qp") for r in res)  # no other phase was late
     assert ControllerConfig().deadline_clock is False  # off by default: results reproduce
 
 

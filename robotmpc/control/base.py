@@ -23,6 +23,7 @@ from ..problem.layout import QP_ROW_SLOTS, rollout_grid
 from ..problem.qp import SimplexQP
 from ..problem.settings import InfeasibilityPolicy
 from .backend import compute_c, open_backend
+from .deadline import EST_GAIN, kept_gain_result, late
 from .inputs import model_pair, warm_up_model
 from .last_cycle import LastCycle
 from .linalg import CycleLinearAlgebra
@@ -79,6 +80,7 @@ class Controller(LastCycle):
 
     name = "base"
     n_params = 0  # interpolation parameters
+    clock_pays_gains = True  # deadline_clock pays for K_LQ (robotmpc.control.deadline); the MPC peer: its QP only
 
     def __init__(
         self,
@@ -156,6 +158,8 @@ class Controller(LastCycle):
         # Whether an OffsetFree wraps this controller: ``config.offset_free`` is the
         # wrapper's to apply (its disturbance observer), and a bare controller refuses it.
         self._observed = False
+        # Each phase's cost when it last ran [ns] (robotmpc.control.deadline); reset keeps them.
+        self._phase_ns = [0, 0, 0, 0, 0]
         self.reset()
 
     def check_settings_applied(self) -> None:
@@ -360,6 +364,8 @@ class Controller(LastCycle):
         A, B = self._model(x, u_prev, model)
         t1 = _clock()
         la, c = self.linalg, self.config
+        if self.clock_pays_gains and late(c, t0, t1, self._phase_ns, EST_GAIN):
+            return self._kept_gain(dx, A, B, model, t1 - t0)
         # Warm from the last cycle's P when that gives a certified gain, else
         # cold (as the C cycle, csrc/cycle.c: finish). A linear algebra of the
         # user's own without riccati_warm solves every cycle cold.
@@ -372,6 +378,7 @@ class Controller(LastCycle):
             K_lq, P_lq = la.riccati(A, B, c.Q, c.R, **self._no_fallback)
             path, steps = "cold", 0
         t2 = _clock()
+        self._phase_ns[EST_GAIN] = t2 - t1
         res = self._finish(dx, A, B, K_lq, P_lq, u_nominal, x_nominal, (t0, t1, t2))
         # Kept once the cycle succeeds: a refused or failed one leaves the warm start as it was (as in C),
         # and the plan gains() and prediction() read (the caller's arrays copied, as they were).
@@ -382,6 +389,22 @@ class Controller(LastCycle):
         self._kept = (A, B, K_lq, K_ml, w.copy() if w is dx else w, z, qp)
         res.__dict__.update(gains_path=path, newton_steps=steps)  # made this call, not yet handed out
         return res
+
+    def _kept_gain(self, dx, A, B, model, model_ns: int) -> ControlResult:
+        """No time for this cycle's gain (`robotmpc.control.deadline`): the
+        last good cycle's K_LQ on ``dx``, its plan (and LMT's tail) continued
+        on this model; the warm start unchanged."""
+        K = None if self._kept is None else self._kept[2]
+        res = kept_gain_result(K, dx, self.nu, model_ns)
+        if K is not None:
+            self._after(A, B, K, dx)
+            if model is not None:
+                A, B = A.copy(), B.copy()
+            self._kept = (A, B, K, None, dx.copy(), None, None)
+        return res
+
+    def _after(self, A, B, K_lq, w0) -> None:
+        """Hook run with the chosen split (LMT stores its tail)."""
 
     def _finish(self, dx, A, B, K_lq, P_lq, u_nominal, x_nominal, ts) -> ControlResult:
         """The cycle after the LQ gain; sets ``self._split = (K_ML or None,

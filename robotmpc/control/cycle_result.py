@@ -15,7 +15,7 @@ import osqp
 from ..model import contract
 from ..model.contract import InputError
 from ..problem.layout import rollout_grid
-from .result import GAINS_PATHS, ControlResult, ControlStatus, fast_result, fast_times
+from .result import DEADLINE_PHASES, GAINS_PATHS, ControlResult, ControlStatus, deadline_note, fast_result, fast_times
 
 # rmpc_code, rmpc_arg, rmpc_error, rmpc_status (the C header's enums)
 OK, BAD_INPUT, RECOVERED, INTERNAL_ERROR = 0, 1, 2, 3
@@ -94,6 +94,7 @@ class ResultReader:
             r.status,
             r.rollout_ranked,
             r.rollout_kept_candidate,
+            r.deadline_phase,
         )
         solver = self._solver_names.get(key)
         if solver is None:
@@ -115,6 +116,7 @@ class ResultReader:
             u,
             GAINS_PATHS[r.gains_path],
             r.newton_steps,
+            DEADLINE_PHASES[r.deadline_phase],
         )
 
     def _refused(self, r) -> None:
@@ -140,12 +142,14 @@ class ResultReader:
         raise InputError(name, "was refused by the C cycle")
 
     def _solver_name(
-        self, solver_status: int, soft_status: int, kept: int, status: int, ranked: int, rollout_kept: int
+        self, solver_status: int, soft_status: int, kept: int, status: int, ranked: int, rollout_kept: int, phase: int
     ) -> str:
         """The result's ``solver_status`` text, worded as the Python pipeline's
         (cached per combination by `_answer`)."""
         if solver_status == SOLVER_NOT_RUN:
-            if status == 0 or self.controller == "lq":
+            if phase and DEADLINE_PHASES[phase] != "qp":
+                solver = deadline_note(DEADLINE_PHASES[phase])
+            elif status == 0 or self.controller == "lq":
                 solver = "not-run"
             elif self._ranked:
                 solver = "not-run (ranked by rollout)"

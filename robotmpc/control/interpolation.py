@@ -35,6 +35,7 @@ from ..problem.layout import DEADLINE_RESERVE_NS
 from ..problem.settings import RolloutScope
 from .answer import Answer, toward_feasible
 from .base import Controller, _clock
+from .deadline import EST_CHECK, EST_COST, EST_ML, EST_ROWS, late, lq_fallback_result, lq_violation
 from .result import ControlResult, ControlStatus, PhaseTimes
 
 
@@ -77,9 +78,6 @@ class _Interpolating(Answer, Controller):
         """Fill V = [s0, S] with [w; z] = s0 + S th."""
         raise NotImplementedError
 
-    def _after(self, A, B, K_lq, w0) -> None:
-        """Hook run with the chosen split (LMT stores its tail)."""
-
     def _finish(self, dx, A, B, K_lq, P_lq, u_nominal, x_nominal, ts):
         t0, t1, t2 = ts
         self._t_cycle = t0
@@ -87,6 +85,15 @@ class _Interpolating(Answer, Controller):
         N, nx, nu = cfg.horizon, self.nx, self.nu
         self._bounds(u_nominal, x_nominal)
         lo_raw, hi_raw = self._lo, self._hi
+        est = self._phase_ns
+
+        def fallback(phase, violation, times):  # no time for `phase` (robotmpc.control.deadline)
+            self._after(A, B, K_lq, dx)
+            self._split = (None, dx, None, None)
+            return lq_fallback_result(dx, K_lq, P_lq, phase, violation, PhaseTimes(*times))
+
+        if late(cfg, t0, t2, est, EST_CHECK):
+            return fallback("constraints", float("nan"), (t1 - t0, t2 - t1, 0, 0, 0))
         # The LQ plan (alpha = beta = 0) first: it is the unconstrained
         # optimum, so if it meets every horizon constraint it is the answer
         # and neither the ML gain nor P is needed this cycle.
@@ -101,6 +108,7 @@ class _Interpolating(Answer, Controller):
             feasible = bool((dx_lq[nx:] >= lo_raw[rows_u:]).all() and (dx_lq[nx:] <= hi_raw[rows_u:]).all())
         if feasible:
             t3 = _clock()
+            est[EST_CHECK] = t3 - t2
             self._after(A, B, K_lq, dx)
             self._split = (None, dx, None, None)
             return ControlResult(
@@ -115,14 +123,28 @@ class _Interpolating(Answer, Controller):
                 PhaseTimes(t1 - t0, t2 - t1, 0, t3 - t2, 0),
             )
         t_check = _clock()
+        est[EST_CHECK] = t_check - t2
+
+        def lq_broke():
+            return lq_violation(du_lq, dx_lq, lo_raw, hi_raw, rows_u, nx, sb)
+
+        if late(cfg, t0, t_check, est, EST_ML):
+            return fallback("gains", lq_broke(), (t1 - t0, t2 - t1, 0, t_check - t2, 0))
         # The deadline's budget for this cycle's QP solves (see _solve).
         self._budget_ns = int(cfg.deadline_us * 1e3) - DEADLINE_RESERVE_NS
         self._deadline_hit = False
 
         K_ml = la.riccati(A, B, cfg.Q, self._R_ml, **self._no_fallback)[0]
         t_ml = _clock()
+        est[EST_ML] = t_ml - t_check
+        gains_ns = (t2 - t1) + (t_ml - t_check)
+        if late(cfg, t0, t_ml, est, EST_COST):
+            return fallback("cost_matrix", lq_broke(), (t1 - t0, gains_ns, 0, t_check - t2, 0))
         P = la.cost_matrix(A, B, K_lq, K_ml, P_lq, cfg.Q, cfg.R, **self._no_fallback)
         t3 = _clock()
+        est[EST_COST] = t3 - t_ml
+        if late(cfg, t0, t3, est, EST_ROWS):
+            return fallback("constraints", lq_broke(), (t1 - t0, gains_ns, t3 - t_ml, t_check - t2, 0))
 
         self._columns(dx)
         V = self._V
@@ -136,6 +158,7 @@ class _Interpolating(Answer, Controller):
         lo = lo_raw - off
         hi = hi_raw - off
         t4 = _clock()
+        est[EST_ROWS] = t4 - t3
 
         s0 = V[:, 0]
         S = V[:, 1 : 1 + n]
@@ -185,8 +208,9 @@ class _Interpolating(Answer, Controller):
             self._active_qp = self._qp_small if compact else self._qp
             sol = self._solve(self._active_qp, H, f, G_q, lo_q, hi_q)
             theta, status = self._accept(sol, violation, cost, toward)
+        phase = ""
         if self._deadline_hit and status is not ControlStatus.OPTIMAL_CONSTRAINED:
-            status = ControlStatus.DEADLINE_FALLBACK
+            status, phase = ControlStatus.DEADLINE_FALLBACK, "qp"
         du = DU[0:nu, 0] + DU[0:nu, 1 : 1 + n] @ theta
         w0 = V[:nx, 0] + V[:nx, 1 : 1 + n] @ theta
         self._after(A, B, K_lq, w0)
@@ -211,6 +235,7 @@ class _Interpolating(Answer, Controller):
                 constraints=(t_check - t2) + (t4 - t3),
                 qp=t5 - t4,
             ),
+            deadline_phase=phase,
         )
 
     def _letters(self, theta) -> tuple[float, float]:

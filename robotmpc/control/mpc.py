@@ -64,6 +64,7 @@ class MPC(Controller):
     """
 
     name = "mpc"
+    clock_pays_gains = False  # its deadline is its QP's (robotmpc.control.deadline)
     n_params = 0
 
     def __init__(

@@ -8,7 +8,15 @@ from dataclasses import dataclass
 import numpy as np
 
 PHASES = ("model", "gains", "cost_matrix", "constraints", "qp")
-GAINS_PATHS = ("none", "warm", "cold")  # ControlResult.gains_path (rmpc_gains_path)
+GAINS_PATHS = ("none", "warm", "cold", "kept")  # ControlResult.gains_path (rmpc_gains_path)
+# ControlResult.deadline_phase, by the C result's deadline_phase (RMPC_PHASE_*; 0: none, the model is never skipped)
+DEADLINE_PHASES = ("",) + PHASES[1:]
+
+
+def deadline_note(phase: str) -> str:
+    """``solver_status`` of a cycle whose clock did not pay for ``phase``
+    (one of `DEADLINE_PHASES` but "" and "qp"): no QP was run."""
+    return f"not-run (deadline: no time for the {phase.replace('_', ' ')})"
 
 
 class ControlStatus(str, enum.Enum):
@@ -34,11 +42,20 @@ class ControlStatus(str, enum.Enum):
     least was applied without a QP (`robotmpc.control.rollout`); it may
     break rows in prediction (``max_violation`` says by how much)."""
     DEADLINE_FALLBACK = "deadline-fallback"
-    """The cycle's deadline (`ControllerConfig.deadline_us`) cut or skipped a
-    QP solve before it gave a usable answer: the command is the best checked
-    one at hand, as for SOLVER_FAILED_RECOVERED (the cheapest certified
-    feasible candidate, else the infeasibility policy's choice from what
-    could still run)."""
+    """The cycle's deadline (`ControllerConfig.deadline_us`) did not pay for a
+    phase; ``ControlResult.deadline_phase`` names which.
+
+    ``"qp"``: it cut or skipped a QP solve (or the rollout policy's ranking)
+    before it gave a usable answer; the command is the best checked one at
+    hand, as for SOLVER_FAILED_RECOVERED (the cheapest certified feasible
+    candidate, else the infeasibility policy's choice from what could still
+    run). With ``deadline_clock``, the clock pays for every phase
+    (`ControllerConfig`): ``"gains"`` before K_LQ, the last good cycle's
+    K_LQ on this ``dx`` (``gains_path`` ``"kept"``; ``du = 0``, the nominal
+    torque, before any good cycle); ``"gains"`` before K_ML,
+    ``"cost_matrix"`` or ``"constraints"``, the LQ command ``-K_LQ dx``,
+    which the actuator clips (``max_violation``: its plan's largest
+    violation of the horizon rows, NaN before they were checked)."""
 
 
 @dataclass(frozen=True)
@@ -107,10 +124,15 @@ class ControlResult:
         ``"warm"``, Newton steps from the previous cycle's P, each gain
         certified to stabilise the model; ``"cold"``, the doubling solve
         from scratch (the first cycle, after a reset, or a warm start
-        refused); ``"none"``, a controller that solves no Riccati equation
-        (the do-mpc peer).
+        refused); ``"kept"``, no time for this cycle's (``deadline_clock``):
+        the last good cycle's gain; ``"none"``, no gain: a controller that
+        solves no Riccati equation (the do-mpc peer), or no time for one
+        before any good cycle.
     newton_steps : int
         The Newton steps of a warm gain (1 to ``NEWTON_STEPS``), else 0.
+    deadline_phase : str
+        With status DEADLINE_FALLBACK, the phase (one of `PHASES` but
+        ``"model"``) the deadline did not pay for; else ``""``.
     """
 
     du: np.ndarray
@@ -126,6 +148,7 @@ class ControlResult:
     u: np.ndarray | None = None
     gains_path: str = "none"
     newton_steps: int = 0
+    deadline_phase: str = ""
 
 
 @dataclass(frozen=True)
@@ -196,6 +219,7 @@ def fast_result(
     u=None,
     gains_path="none",
     newton_steps=0,
+    deadline_phase="",
 ) -> ControlResult:
     """A `ControlResult` equal to ``ControlResult(du, ..., times)``, made
     without the frozen dataclass's per-field ``object.__setattr__``: the C
@@ -217,6 +241,7 @@ def fast_result(
         u=u,
         gains_path=gains_path,
         newton_steps=newton_steps,
+        deadline_phase=deadline_phase,
     )
     return r
 

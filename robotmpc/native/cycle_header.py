@@ -114,7 +114,9 @@ typedef enum {
     RMPC_STATUS_INFEASIBLE_RECOVERED = 2,   /* no (alpha, beta) meets the rows: the policy's choice */
     RMPC_STATUS_SOLVER_FAILED_RECOVERED = 3,/* the QP's answer failed its checks: the best certified candidate */
     RMPC_STATUS_DEADLINE_FALLBACK = 4,      /* settings.deadline_us cut or skipped a QP solve (or the rollout
-                                               policy's ranking): the best checked command at hand */
+                                               policy's ranking), or (deadline_clock) the clock left no time
+                                               for a phase: the best checked command at hand; result.
+                                               deadline_phase names the phase not paid for */
     RMPC_STATUS_ROLLOUT_RANKED = 5          /* the rollout policy, constrained scope: the LQ plan breaks a row and
                                                the candidate whose clipped rollout costs least was applied, no QP */
 } rmpc_status;
@@ -123,7 +125,8 @@ typedef enum {
 typedef enum {
     RMPC_GAINS_NONE = 0, /* no gain: the call was refused, or the model failed */
     RMPC_GAINS_WARM = 1, /* Newton steps from the previous cycle's P, each gain checked to stabilise the model */
-    RMPC_GAINS_COLD = 2  /* the doubling solve from scratch: the first cycle, after a reset, or a warm start refused */
+    RMPC_GAINS_COLD = 2, /* the doubling solve from scratch: the first cycle, after a reset, or a warm start refused */
+    RMPC_GAINS_KEPT = 3  /* deadline_clock: no time for this cycle's gain; the last good cycle's K_LQ on this dx */
 } rmpc_gains_path;
 
 /* Phases of a cycle, indexing result.ns (as robotmpc.control.PHASES). */
@@ -149,8 +152,9 @@ def settings_fields(nx: int, nu: int) -> list:
             "deadline_clock",
             "int32_t",
             1,
-            "1: also start no QP solve once the cycle's clock is past deadline_us "
-            "(machine-dependent); 0: the iteration caps alone (deterministic)",
+            "1: the cycle's clock also pays for every phase: none starts that its last measured cost would "
+            "take past deadline_us, and no QP solve once the clock is past it (machine-dependent); "
+            "0: the QP's iteration caps alone (deterministic)",
         ),
         ("Q", "double", nx * nx, "state weight, symmetric positive semidefinite (row-major)"),
         ("R", "double", nu * nu, "input weight, symmetric positive definite (row-major)"),
@@ -209,7 +213,13 @@ def result_fields(nx: int, nu: int) -> list:
             "the rollout policy: candidates ranked (those the deadline paid for), or -1 if it did not run",
         ),
         ("rollout_kept_candidate", "int32_t", 1, "1 if the ranking gave no finite cost: the pure candidate was kept"),
-        ("reserved", "int32_t", 1, ""),
+        (
+            "deadline_phase",
+            "int32_t",
+            1,
+            "RMPC_PHASE_* of the phase the deadline did not pay for (status RMPC_STATUS_DEADLINE_FALLBACK), "
+            "else RMPC_PHASE_MODEL (0: the model phase is never skipped)",
+        ),
         ("ns", "int64_t", 5, "CLOCK_MONOTONIC nanoseconds per phase (RMPC_PHASE_*)"),
     ]
 

@@ -173,10 +173,15 @@ class ControllerConfig:
         machine cut at the same iteration. The MPC peer's solves are not
         capped.
     deadline_clock : bool
-        Also start no QP solve once the cycle's own clock has passed
-        ``deadline_us`` (a guard against machine stalls for a real-time
-        deployment; the results then depend on the machine's timing). Off by
-        default, so simulations and their recorded results reproduce.
+        The cycle's own clock also pays for every phase (for a real-time
+        deployment; the results then depend on the machine's timing): LQ,
+        LM and LMT start no phase (the LQ gain, the LQ plan's check, the ML
+        gain, the cost matrix, the rows) that would end past ``deadline_us``
+        at the cost it took when it last ran, and no QP solve once the clock
+        has passed it; the cycle hands back the fallback for where it stands
+        (`robotmpc.control.deadline`), status ``deadline-fallback`` with
+        ``deadline_phase`` naming the phase. Off by default, so simulations
+        and their recorded results reproduce.
     observer_gain : float
         Gain of the offset estimate's update, in (0, 1]: its error decays as
         (1 - gain)^k, a time constant of about T / gain (default 0.07: 0.14 s

@@ -146,6 +146,7 @@ class ClosedLoop:
         self.beta = np.zeros(K)
         self.status: list[str] = []
         self.gains_path: list[str] = []  # per cycle, ControlResult.gains_path ("none" on a measurement fault)
+        self.deadline_phase: list[str] = []  # per cycle, ControlResult.deadline_phase ("" on a measurement fault)
         self.newton_steps = np.zeros(K, dtype=np.int32)
         self.offset: np.ndarray | None = None  # allocated at the first offset-free result
         self.cycle_ns = np.zeros(K, dtype=np.int64)
@@ -207,6 +208,7 @@ class ClosedLoop:
                 )
             res, du, status = None, 0.0, MEASUREMENT_FAULT  # hold the nominal torque
             self.gains_path.append("none")
+            self.deadline_phase.append("")
         u_c = nom.u[k] + du
         u = np.clip(u_c, -self._u_max, self._u_max)
         # Counted when the actuator really had to clip (not for a last-ulp
@@ -220,6 +222,7 @@ class ClosedLoop:
         self.status.append(status)
         if res is not None:
             self.gains_path.append(getattr(res, "gains_path", "none"))
+            self.deadline_phase.append(getattr(res, "deadline_phase", ""))
             self.newton_steps[k] = getattr(res, "newton_steps", 0)
             self.alpha[k], self.beta[k] = res.alpha, res.beta
             if getattr(res, "torque_offset", None) is not None:

@@ -126,6 +126,19 @@ static int lq_command(const RMPC_CONTEXT* c, const double* dx, rmpc_result* r) {
 static int cycle_body(RMPC_CONTEXT* c, const double* dx, const double* U, const double* X, rmpc_result* r, int64_t t0,
                       int64_t t1);
 
+/* -------------------------------------- the deadline's clock (deadline_clock)
+   Python: Controller._late. Each phase is paid from the deadline before it
+   starts: with deadline_clock, a phase that would end past deadline_us at the
+   cost it took when it last ran (est_ns) is not started, and the cycle hands
+   back the fallback for where it stands, with the phase named. A phase not
+   started has its cost halved, so that it is tried again within a few cycles
+   and measured anew: one slow cycle does not lock a phase out. */
+static int late(RMPC_CONTEXT* c, int64_t now, int est) {
+    if (!(c->s.deadline_clock && (double)(now - c->t_cycle + c->est_ns[est]) > c->s.deadline_us * 1e3)) return 0;
+    c->est_ns[est] /= 2;
+    return 1;
+}
+
 /* The split of a plan that needs no ML gain: w = dx, z = 0. */
 static void lq_split(RMPC_CONTEXT* c, const double* dx) {
     memcpy(c->w0, dx, sizeof c->w0);
@@ -133,16 +146,72 @@ static void lq_split(RMPC_CONTEXT* c, const double* dx) {
     c->used_ml = 0;
 }
 
+/* No time for this cycle's gain (deadline_clock): the last good cycle's K_LQ
+   on this dx, its plan (and LMT's tail) continued on this cycle's model; before
+   any good cycle, du = 0 (the nominal torque). No cost: the gain's P is not
+   this model's. The warm start stays (finish). */
+static int kept_gain(RMPC_CONTEXT* c, const double* dx, rmpc_result* r, int64_t t0, int64_t t1) {
+    r->status = RMPC_STATUS_DEADLINE_FALLBACK;
+    r->deadline_phase = RMPC_PHASE_GAINS;
+    r->cost = NAN;
+    r->ns[RMPC_PHASE_MODEL] = t1 - t0;
+    if (!c->has_plan) return RMPC_RECOVERED; /* du zeroed at the start (entry.c: begin) */
+    memcpy(c->K, c->plan_K, sizeof c->K);
+    rmpc_matvec(c->K, dx, NU, NX, r->du);
+    for (int i = 0; i < NU; ++i) r->du[i] = -r->du[i];
+    if (!all_finite(r->du, NU)) {
+        memset(r->du, 0, sizeof r->du);
+        r->error = RMPC_ERR_COMMAND_NOT_FINITE;
+        return RMPC_INTERNAL_ERROR;
+    }
+    r->gains_path = RMPC_GAINS_KEPT;
+    lq_split(c, dx);
+    if (c->n == 2) continue_plan(c, dx);
+    return RMPC_RECOVERED;
+}
+
+/* The LQ plan's largest violation of the horizon rows (its check found one). */
+static double lq_violation(const RMPC_CONTEXT* c) {
+    double v = 0.0;
+    for (int k = 0; k < NU * N; ++k) {
+        const double below = c->lo_raw[k] - c->du_lq[k], above = c->du_lq[k] - c->hi_raw[k];
+        if (below > v) v = below;
+        if (above > v) v = above;
+    }
+#if RMPC_SB
+    for (int k = 0; k < NX * N; ++k) {
+        const double below = c->lo_raw[NU * N + k] - c->dx_lq[NX + k], above = c->dx_lq[NX + k] - c->hi_raw[NU * N + k];
+        if (below > v) v = below;
+        if (above > v) v = above;
+    }
+#endif
+    return v;
+}
+
+/* No time for the next phase once K_LQ is this cycle's (deadline_clock): the
+   LQ command, as the actuator clips it, with the LQ plan's violation (NaN
+   before its check), LMT's tail continued as for a feasible LQ plan. */
+static int lq_fallback(RMPC_CONTEXT* c, const double* dx, rmpc_result* r, int phase, double violation) {
+    if (lq_command(c, dx, r)) return RMPC_INTERNAL_ERROR;
+    if (c->n == 2) continue_plan(c, dx);
+    r->status = RMPC_STATUS_DEADLINE_FALLBACK;
+    r->deadline_phase = phase;
+    r->max_violation = violation;
+    return RMPC_RECOVERED;
+}
+
 /* The cycle, and on success its P_LQ kept as the next gain's warm start: a
-   cycle that fails leaves the warm start as it was (as the Python pipeline). */
+   cycle that fails, or had no time for its own gain, leaves the warm start as
+   it was (as the Python pipeline). */
 int RMPC_FN(finish)(RMPC_CONTEXT* c, const double* dx, const double* U, const double* X, rmpc_result* r, int64_t t0,
                     int64_t t1) {
     const int code = cycle_body(c, dx, U, X, r, t0, t1);
-    if (code == RMPC_OK || code == RMPC_RECOVERED) {
-        memcpy(c->P_warm, c->P, sizeof c->P_warm);
-        c->has_warm = 1;
-        RMPC_FN(keep_plan)(c, r);
-    }
+    if (code != RMPC_OK && code != RMPC_RECOVERED) return code;
+    if (r->gains_path == RMPC_GAINS_KEPT) RMPC_FN(keep_plan)(c, r); /* the last good gain, on this model */
+    if (r->gains_path == RMPC_GAINS_KEPT || r->gains_path == RMPC_GAINS_NONE) return code; /* no gain of its own */
+    memcpy(c->P_warm, c->P, sizeof c->P_warm);
+    c->has_warm = 1;
+    RMPC_FN(keep_plan)(c, r);
     return code;
 }
 
@@ -152,6 +221,7 @@ static int cycle_body(RMPC_CONTEXT* c, const double* dx, const double* U, const 
     c->t_cycle = t0;
     c->budget_ns = (int64_t)(c->s.deadline_us * 1e3) - RMPC_DEADLINE_RESERVE_NS;
     c->deadline_hit = 0;
+    if (c->s.controller != RMPC_MPC && late(c, t1, RMPC_EST_GAIN)) return kept_gain(c, dx, r, t0, t1);
     /* gains: K_LQ, P_LQ, warm from the last cycle's P when that gives a
        certified gain, else cold */
     const int steps = c->has_warm ? RMPC_FN(riccati_warm)(c->A, c->B, c->s.Q, c->s.R, c->P_warm, c->K, c->P) : 0;
@@ -168,6 +238,7 @@ static int cycle_body(RMPC_CONTEXT* c, const double* dx, const double* U, const 
         r->gains_path = RMPC_GAINS_COLD;
     }
     int64_t t2 = rmpc_now_ns();
+    c->est_ns[RMPC_EST_GAIN] = t2 - t1;
     lq_split(c, dx); /* LQ, the MPC peer and a feasible LQ plan; the QP's split replaces it below */
     if (c->s.controller == RMPC_MPC) return RMPC_FN(finish_mpc)(c, dx, U, r, t0, t1, t2);
     if (c->s.controller == RMPC_LQ) {
@@ -192,6 +263,9 @@ static int cycle_body(RMPC_CONTEXT* c, const double* dx, const double* U, const 
 #else
     (void)X;
 #endif
+    r->ns[RMPC_PHASE_MODEL] = t1 - t0;
+    r->ns[RMPC_PHASE_GAINS] = t2 - t1;
+    if (late(c, t2, RMPC_EST_CHECK)) return lq_fallback(c, dx, r, RMPC_PHASE_CONSTRAINTS, NAN);
     /* The LQ plan first: the unconstrained optimum, the answer when it meets every row. */
     if (mode_plan(c, c->K, dx, c->du_lq, c->dx_lq)) {
         r->error = RMPC_ERR_PREDICTION_NOT_FINITE;
@@ -206,6 +280,7 @@ static int cycle_body(RMPC_CONTEXT* c, const double* dx, const double* U, const 
 #endif
     if (feasible) {
         int64_t t3 = rmpc_now_ns();
+        c->est_ns[RMPC_EST_CHECK] = t3 - t2;
         if (lq_command(c, dx, r)) return RMPC_INTERNAL_ERROR;
         if (n == 2) continue_plan(c, dx);
         r->status = RMPC_STATUS_OPTIMAL_UNCONSTRAINED;
@@ -216,6 +291,9 @@ static int cycle_body(RMPC_CONTEXT* c, const double* dx, const double* U, const 
         return RMPC_OK;
     }
     int64_t t_check = rmpc_now_ns();
+    c->est_ns[RMPC_EST_CHECK] = t_check - t2;
+    r->ns[RMPC_PHASE_CONSTRAINTS] = t_check - t2;
+    if (late(c, t_check, RMPC_EST_ML)) return lq_fallback(c, dx, r, RMPC_PHASE_GAINS, lq_violation(c));
     /* gains: K_ML */
     if (RMPC_FN(riccati)(c->A, c->B, c->s.Q, c->R_ml, c->K_ml, c->P_ml, c->res_ml) || !(c->res_ml[0] <= c->s.riccati_tol)
         || !(c->res_ml[1] <= RMPC_CONVERGED)) {
@@ -223,6 +301,9 @@ static int cycle_body(RMPC_CONTEXT* c, const double* dx, const double* U, const 
         return RMPC_INTERNAL_ERROR;
     }
     int64_t t_ml = rmpc_now_ns();
+    c->est_ns[RMPC_EST_ML] = t_ml - t_check;
+    r->ns[RMPC_PHASE_GAINS] = (t2 - t1) + (t_ml - t_check);
+    if (late(c, t_ml, RMPC_EST_COST)) return lq_fallback(c, dx, r, RMPC_PHASE_COST_MATRIX, lq_violation(c));
     /* cost_matrix: P (2 NX x 2 NX) */
     if (RMPC_FN(cost_matrix)(c) || !(c->res_c[0] <= c->s.riccati_tol && c->res_c[2] <= c->s.riccati_tol)
         || !(c->res_c[1] <= RMPC_CONVERGED && c->res_c[3] <= RMPC_CONVERGED)) {
@@ -230,6 +311,9 @@ static int cycle_body(RMPC_CONTEXT* c, const double* dx, const double* U, const 
         return RMPC_INTERNAL_ERROR;
     }
     int64_t t3 = rmpc_now_ns();
+    c->est_ns[RMPC_EST_COST] = t3 - t_ml;
+    r->ns[RMPC_PHASE_COST_MATRIX] = t3 - t_ml;
+    if (late(c, t3, RMPC_EST_ROWS)) return lq_fallback(c, dx, r, RMPC_PHASE_CONSTRAINTS, lq_violation(c));
     /* constraints: the rows, linear in theta */
     columns(c, dx);
     if (column_plans(c, dx)) {
@@ -252,6 +336,7 @@ static int cycle_body(RMPC_CONTEXT* c, const double* dx, const double* U, const 
     }
 #endif
     int64_t t4 = rmpc_now_ns();
+    c->est_ns[RMPC_EST_ROWS] = t4 - t3;
     /* qp: J(theta) = J0 + f' theta + 0.5 theta' H theta */
     {
         double PS[NV2 * 2], trace = 0.0;
@@ -340,7 +425,10 @@ static int cycle_body(RMPC_CONTEXT* c, const double* dx, const double* U, const 
         status = RMPC_FN(accept)(c, q, compact, finite, solver, th, r);
     }
     RMPC_FN(qp_unlock)();
-    if (c->deadline_hit && status != RMPC_STATUS_OPTIMAL_CONSTRAINED) status = RMPC_STATUS_DEADLINE_FALLBACK;
+    if (c->deadline_hit && status != RMPC_STATUS_OPTIMAL_CONSTRAINED) {
+        status = RMPC_STATUS_DEADLINE_FALLBACK;
+        r->deadline_phase = RMPC_PHASE_QP;
+    }
     /* the command, checked, and the plan it continues */
     double w0[NX];
     for (int j = 0; j < NU; ++j) {

@@ -32,6 +32,9 @@
 #define NBLOCKS ((NPRED + RMPC_BLOCK - 1) / RMPC_BLOCK)
 #define PRED (NBLOCKS * RMPC_BLOCK)
 #define RIDGE 1e-10
+/* The phases the clock pays for (deadline_clock), indexing est_ns: K_LQ, the
+   LQ plan's check, K_ML, the cost matrix, the rows. */
+enum { RMPC_EST_GAIN = 0, RMPC_EST_CHECK, RMPC_EST_ML, RMPC_EST_COST, RMPC_EST_ROWS };
 #define REFINE_EPS 1e-10
 
 RMPC_CONTEXT {
@@ -62,6 +65,10 @@ RMPC_CONTEXT {
        budgeted iteration-nanoseconds, its start, and whether it cut a solve */
     int64_t budget_ns, t_cycle;
     int deadline_hit;
+    /* deadline_clock (cycle.c: late): each phase's cost measured when it last
+       ran, RMPC_EST_*; what the clock must still leave for it. A reset keeps
+       them: they measure the machine, not the run. */
+    int64_t est_ns[5];
     int qx_fresh; /* qx is the last solve call's finite point (Python: sol.theta is not None) */
     int n; /* interpolation parameters: 0 (LQ, MPC), 1 (LM), 2 (LMT) */
     double rollout_J[RMPC_GRID_MAX]; /* the rollout policy's cost per candidate */
