@@ -23,7 +23,7 @@ from ..problem.layout import QP_ROW_SLOTS, rollout_grid
 from ..problem.qp import SimplexQP
 from ..problem.settings import InfeasibilityPolicy
 from .backend import compute_c, open_backend
-from .deadline import EST_GAIN, kept_gain_result, late
+from .deadline import EST_GAIN, late
 from .inputs import model_pair, warm_up_model
 from .last_cycle import LastCycle
 from .linalg import CycleLinearAlgebra
@@ -388,19 +388,6 @@ class Controller(LastCycle):
         K_ml, w, z, qp = self._split
         self._kept = (A, B, K_lq, K_ml, w.copy() if w is dx else w, z, qp)
         res.__dict__.update(gains_path=path, newton_steps=steps)  # made this call, not yet handed out
-        return res
-
-    def _kept_gain(self, dx, A, B, model, model_ns: int) -> ControlResult:
-        """No time for this cycle's gain (`robotmpc.control.deadline`): the
-        last good cycle's K_LQ on ``dx``, its plan (and LMT's tail) continued
-        on this model; the warm start unchanged."""
-        K = None if self._kept is None else self._kept[2]
-        res = kept_gain_result(K, dx, self.nu, model_ns)
-        if K is not None:
-            self._after(A, B, K, dx)
-            if model is not None:
-                A, B = A.copy(), B.copy()
-            self._kept = (A, B, K, None, dx.copy(), None, None)
         return res
 
     def _after(self, A, B, K_lq, w0) -> None:

@@ -17,6 +17,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .deadline import kept_gain_result
 from .result import Gains, Prediction
 
 NO_CYCLE = "has no successful cycle since it was made or reset: call compute first"
@@ -61,7 +62,22 @@ class CycleLibrary(NamedTuple):
 
 class LastCycle:
     """The accessors of what the last successful cycle kept (see the module
-    docstring); mixed into `robotmpc.control.base.Controller`."""
+    docstring), and that cycle's gain used again when the deadline leaves no
+    time for one; mixed into `robotmpc.control.base.Controller`."""
+
+    def _kept_gain(self, dx, A, B, model, model_ns: int):
+        """No time for this cycle's gain (`robotmpc.control.deadline`): the
+        last good cycle's K_LQ on ``dx``, its plan (and LMT's tail) continued
+        on this model (``A``, ``B``; copied when the caller's ``model``); the
+        warm start unchanged."""
+        K = None if self._kept is None else self._kept[2]
+        res = kept_gain_result(K, dx, self.nu, model_ns)
+        if K is not None:
+            self._after(A, B, K, dx)
+            if model is not None:
+                A, B = A.copy(), B.copy()
+            self._kept = (A, B, K, None, dx.copy(), None, None)
+        return res
 
     def gains(self) -> Gains:
         """The feedback gains of the last successful cycle.
