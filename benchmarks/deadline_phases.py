@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import sys
 from collections import Counter
 from pathlib import Path
@@ -35,12 +34,10 @@ import numpy as np
 
 from robotmpc import Arm
 from robotmpc.bench.latency import robot_scenarios
+from robotmpc.bench.tables import rerun_command, table_markdown, table_record, write_table
 from robotmpc.control import CycleLinearAlgebra
 from robotmpc.experiments.runs import make_controller
-from robotmpc.report import machine_record
 from robotmpc.sim.simulation import ClosedLoop
-
-SCHEMA = "robotmpc.deadline-phases/1"
 
 
 def _fly(name, scenario, arm, linalg, deadline_us, clock):
@@ -60,6 +57,7 @@ def _fly(name, scenario, arm, linalg, deadline_us, clock):
         "phase": lp.deadline_phase[:n],
         "status": lp.status[:n],
         "J": lp.result().summary.J,
+        "stopped": None if lp.k == lp.K else f"{scenario.name} at step {lp.k} of {lp.K}: {lp.stop_reason}",
     }
 
 
@@ -74,6 +72,7 @@ def _summary(runs: list, deadline_us: float) -> dict:
         "cpu_us": {"p50": float(np.median(cpu)), "p99": float(np.percentile(cpu, 99)), "max": float(cpu.max())},
         "wall_us": {"p50": float(np.median(wall)), "p99": float(np.percentile(wall, 99)), "max": float(wall.max())},
         "fallbacks_by_phase": dict(sorted(phases.items())),
+        "stopped": [r["stopped"] for r in runs if r["stopped"]],
     }
 
 
@@ -103,30 +102,56 @@ def main(argv=None) -> int:
                         if p == 0:
                             J[(c, d, clock, sc.name)] = r["J"]
         print(f"pass {p + 1}/{args.passes} done", file=sys.stderr)
-    record = {
-        "schema": SCHEMA,
-        "machine": machine_record(),
-        "command": "python benchmarks/deadline_phases.py " + " ".join(argv if argv is not None else sys.argv[1:]),
-        "robot": args.robot,
-        "scenarios": [s.name for s in scenarios],
-        "rows": [],
-    }
-    print(
-        f"{'controller':<10} {'deadline':>8} {'clock':>5} {'cycles':>6} {'cpu>D':>6} {'wall>D':>6} "
-        f"{'cpu p99':>8} {'cpu max':>8} {'wall max':>9}  fallbacks by phase; J per run"
-    )
+    columns = [
+        "controller",
+        "deadline [us]",
+        "clock",
+        "cycles",
+        "CPU > deadline",
+        "wall > deadline",
+        "CPU p99 [us]",
+        "CPU max [us]",
+        "wall max [us]",
+        "fallbacks by phase",
+        "J per run",
+    ]
+    rows, data = [], []
     for (c, d, clock), rs in runs.items():
         s = _summary(rs, d)
-        js = {sc.name: J[(c, d, clock, sc.name)] for sc in scenarios}
-        record["rows"].append({"controller": c, "deadline_us": d, "deadline_clock": clock, **s, "J": js})
-        print(
-            f"{c:<10} {d:>8.0f} {('on' if clock else 'off'):>5} {s['cycles']:>6} {s['cpu_over_deadline']:>6} "
-            f"{s['wall_over_deadline']:>6} {s['cpu_us']['p99']:>8.1f} {s['cpu_us']['max']:>8.1f} "
-            f"{s['wall_us']['max']:>9.1f}  {s['fallbacks_by_phase'] or '-'}; "
-            + ", ".join(f"{v:.4g}" for v in js.values())
+        js = [J[(c, d, clock, sc.name)] for sc in scenarios]
+        data.append({"controller": c, "deadline_us": d, "deadline_clock": clock, **s, "J": js})
+        phases = ", ".join(f"{k} {v}" for k, v in s["fallbacks_by_phase"].items()) or "-"
+        rows.append(
+            [
+                c,
+                f"{d:.0f}",
+                "on" if clock else "off",
+                str(s["cycles"]),
+                str(s["cpu_over_deadline"]),
+                str(s["wall_over_deadline"]),
+                f"{s['cpu_us']['p99']:.0f}",
+                f"{s['cpu_us']['max']:.0f}",
+                f"{s['wall_us']['max']:.0f}",
+                phases,
+                ", ".join(f"{v:.4g}" for v in js),
+            ]
         )
+    stops = [
+        f"{c} at {d:.0f} us, clock {'on' if k else 'off'}: {why}"
+        for (c, d, k), rs in runs.items()
+        for why in _summary(rs, d)["stopped"]
+    ]
+    notes = [
+        f"{args.robot}: the runs {', '.join(sc.name for sc in scenarios)} ({args.passes} passes; J of the first), "
+        "C backend, warmed up; clock off: the deterministic budget pays for the QP only; on: the clock pays for "
+        "every phase (robotmpc.control.deadline). CPU: the thread's clock; wall: CLOCK_MONOTONIC, what the "
+        "guard reads, and what the machine's other load lengthens.",
+        *(f"Stopped early: {s}" for s in stops),
+    ]
+    record = table_record(rerun_command("benchmarks/deadline_phases.py", argv), columns, rows, notes, {"rows": data})
+    print(table_markdown(record))
     if args.json_out:
-        args.json_out.write_text(json.dumps(record, indent=1) + "\n")
+        write_table(args.json_out, record)
     return 0
 
 
