@@ -168,3 +168,23 @@ def test_a_build_no_substep_count_fits_warns_to_shorten_the_period(tmp_path):
     record = arm.manifest_entry["discretisation"]
     assert record["error_A"] is None and record["error_B"] is None
     assert "NaN" not in (tmp_path / "manifest.json").read_text()
+
+
+@pytest.mark.parametrize("name", ("panda", "ur5"))
+def test_a_urdf_read_with_auto_substeps_takes_the_fewest_the_exact_flow_allows(exact, name):
+    """``substeps="auto"`` on example-robot-data's own file: the fewest candidate whose (A, B) the
+    exact flow (pinocchio's ABA derivatives in DOP853) puts within the tolerance; and the bench's
+    runs made for a URDF (`bench_scenarios`) fly that model."""
+    from robotmpc.experiments.robot_option import bench_scenarios
+    from robotmpc.model.urdf import read_urdf
+
+    robot, x, u, A_exact, B_exact = exact[name]
+    fits = [
+        s for s in d.CANDIDATES if max(_errors(*d.jacobians(robot, s, x, u), A_exact, B_exact)) <= d.DISCRETISATION_TOL
+    ]
+    joints, locked = list(robot.joint_names), dict(robots.BUNDLED[name].locked)
+    auto = read_urdf(ORIGINAL[name], joints, locked=locked, substeps="auto")
+    assert auto.substeps == fits[0]
+    assert read_urdf(ORIGINAL[name], joints, locked=locked).substeps == 8  # an int stays what it was
+    table = {"urdf": str(ORIGINAL[name]), "joints": joints, **({"locked": locked} if locked else {})}
+    assert {s.arm.substeps for s in bench_scenarios(table)} == {fits[0]}

@@ -184,7 +184,8 @@ def bench_scenarios(table: dict) -> list[Scenario]:
 
     from ..model.rigid_body import mass_matrix
 
-    robot = describe_robot(table)
+    # A URDF's model takes the fewest substeps within the discretisation tolerance (read_urdf's "auto").
+    robot = describe_robot(table, substeps="auto") if "urdf" in table else describe_robot(table)
     lower, upper = robot.position_limits
     start = np.clip(0.0, lower, upper)
     reach = np.minimum(REACH, 0.25 * (upper - lower))
@@ -193,7 +194,7 @@ def bench_scenarios(table: dict) -> list[Scenario]:
     inertia = np.diag(np.array(ca.evalf(mass_matrix(robot, ca.DM(end)))))
     push = np.minimum(PUSH * robot.effort_limits, PUSH_ACCELERATION * inertia)
     common = {
-        "robot": table,
+        "robot": {**table, "substeps": robot.substeps} if "urdf" in table else table,
         "trajectory": {
             "kind": "quintic",
             "q_start": start.tolist(),

@@ -13,6 +13,7 @@ wrong; nothing is returned from a file that fails.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import io
 import logging
@@ -39,7 +40,7 @@ def read_urdf(
     locked: dict[str, float] | None = None,
     gravity=(0.0, 0.0, -9.81),
     dt: float = 0.01,
-    substeps: int = 8,
+    substeps: int | str = 8,
     plant_substeps: int = 16,
 ) -> Robot:
     """Read a fixed-base serial arm from a URDF.
@@ -71,8 +72,14 @@ def read_urdf(
         finite, at most `robotmpc.model.urdf_checks.MAX_GRAVITY` in size.
     dt : float
         Sampling period of the controller's model [s].
-    substeps, plant_substeps : int
-        RK4 substeps over `dt` of the controller's model and of the plant map.
+    substeps : int or "auto"
+        RK4 substeps over `dt` of the controller's model; ``"auto"``: the
+        fewest whose (A, B) stay within
+        `robotmpc.model.discretisation.DISCRETISATION_TOL` of a 64-substep
+        reference over the robot's box (`fewest_within`, a second or two),
+        or the largest candidate if none is (the build then warns).
+    plant_substeps : int
+        RK4 substeps over `dt` of the plant map.
 
     Returns
     -------
@@ -117,7 +124,7 @@ def read_urdf(
             ", ".join(defaulted),
             ", ".join(f"{name} = {locked_at[name]:g}" for name in defaulted),
         )
-    return Robot(
+    robot = Robot(
         name=str(model.robot.name or path.stem),
         joints=tuple(robot_joints),
         gravity=gravity,
@@ -127,9 +134,15 @@ def read_urdf(
         base=tree.root,
         tip=tree.joints[chain[-1]].child,
         dt=dt,
-        substeps=substeps,
+        substeps=8 if substeps == "auto" else substeps,
         plant_substeps=plant_substeps,
     )
+    if substeps != "auto":
+        return robot
+    from .discretisation import CANDIDATES, fewest_within
+
+    fewest, _ = fewest_within(robot)
+    return dataclasses.replace(robot, substeps=CANDIDATES[-1] if fewest is None else fewest)
 
 
 def _parse(data: bytes, where: str):

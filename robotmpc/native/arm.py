@@ -106,7 +106,7 @@ class Arm:
         directory: str | Path | None = None,
         gravity=(0.0, 0.0, -9.81),
         dt: float = 0.01,
-        substeps: int = 8,
+        substeps: int | str = 8,
         plant_substeps: int = 16,
     ) -> Arm:
         """The compiled model of a serial arm described by a URDF.
@@ -132,8 +132,12 @@ class Arm:
             In the base frame [m/s^2].
         dt : float
             Sampling period of the controller's model [s].
-        substeps, plant_substeps : int
-            RK4 substeps over `dt` of the controller's model and of the plant.
+        substeps : int or "auto"
+            RK4 substeps over `dt` of the controller's model; ``"auto"``: the
+            fewest within the discretisation tolerance
+            (`robotmpc.model.urdf.read_urdf`).
+        plant_substeps : int
+            RK4 substeps over `dt` of the plant.
 
         Returns
         -------
