@@ -16,9 +16,9 @@ instances (the measured costs outlive a reset). The steps 1100, 600, 400,
 300, 220 and 180 us per reading make each check the first late one. The
 oracle is the rule worked out on the readings (phase j starts at j S, its
 cost is S once it ran) and scipy's DARE: the phase named, the command (the
-last good gain, the LQ command, du = 0 before any good cycle), the LQ plan's
-violation. C and Python agree on status, phase, gains path, solver status
-and command. With the flag off the clock changes nothing, and a clock of 50
+last good gain, the LQ command, du = 0 before any good cycle), LMT's tail
+continued from it, the LQ plan's violation. C and Python agree on status,
+phase, gains path, solver status, command and tail. With the flag off the clock changes nothing, and a clock of 50
 us per reading (the last check at 0.35 ms) changes nothing either: both bit
 for bit as the plain clock with the flag off.
 
@@ -111,6 +111,7 @@ def _clock_child(shim: str, out: str) -> None:
                     step.value = per_reading if backend == "c" else 0
                     r = ctrl.compute(dx, U, model=model)
                     step.value = 0
+                    tail = ctrl._cycle.tail if backend == "c" else ctrl._tail
                     rows.append(
                         [
                             r.status.value,
@@ -123,6 +124,7 @@ def _clock_child(shim: str, out: str) -> None:
                             r.deadline_phase,
                             r.gains_path,
                             r.max_violation,
+                            None if tail is None else np.asarray(tail).tolist(),
                         ]
                     )
         finally:
@@ -226,6 +228,9 @@ def test_each_phase_is_paid_from_the_clock(arm, tmp_path):
                     # the two backends agree: status, solver status, iterations, phase, gains path; the command
                     assert c[:3] == py[:3] and c[7:9] == py[7:9], (where, c, py)
                     np.testing.assert_allclose(c[3], py[3], rtol=0, atol=1e-9, err_msg=str(where))
+                    assert (c[10] is None) == (py[10] is None), (where, c[10], py[10])  # LMT's tail, continued alike
+                    if c[10] is not None:
+                        np.testing.assert_allclose(c[10], py[10], rtol=1e-9, atol=1e-12, err_msg=str(where))
                     K = _lq_gain(A, B, cfg.Q, cfg.R)
                     breaks = _lq_plan_violation(A, B, K, dx, U, cfg.u_max)
                     phase, j = _expected(kind, S, costs, breaks > 0)
@@ -239,10 +244,17 @@ def test_each_phase_is_paid_from_the_clock(arm, tmp_path):
                         want = np.zeros(2) if K_good is None else -K_good @ dx
                         np.testing.assert_allclose(du, want, rtol=1e-6, atol=1e-9, err_msg=str(where))
                         assert np.isnan(c[6]) and np.isnan(c[9]), (where, c)
+                        if kind == "lmt" and K_good is not None:  # its tail: the kept gain's plan on this model
+                            want = (A - B @ K_good) @ dx
+                            np.testing.assert_allclose(c[10], want, rtol=1e-6, atol=1e-9, err_msg=str(where))
                         continue  # nothing kept: K_good stays
                     K_good = K
-                    if phase:  # K_LQ is this cycle's: the LQ command
+                    if phase:  # K_LQ is this cycle's: the LQ command, and LMT's tail its plan
                         np.testing.assert_allclose(du, -K @ dx, rtol=1e-6, atol=1e-9, err_msg=str(where))
+                        if kind == "lmt":
+                            np.testing.assert_allclose(
+                                c[10], (A - B @ K) @ dx, rtol=1e-6, atol=1e-9, err_msg=str(where)
+                            )
                         if j == 2:
                             assert np.isnan(c[9]), (where, c)  # the rows not checked
                         else:
