@@ -3,11 +3,13 @@
 Usage::
 
     python benchmarks/deadline_phases.py [--robot panda] [--deadline-us 1000,300] [--passes 3]
-                                         [--controllers lq,lm,lmt] [--json PATH]
+                                         [--controllers lq,lm,lmt] [--policies saturate] [--json PATH]
 
 A robot's two bench runs (`robotmpc.bench.latency.robot_scenarios`: LMT's
-late kick and torque push; a bundled robot or a URDF path) are flown in
-closed loop on the C backend by each controller at each deadline, once with
+late kick and torque push; a bundled robot or a URDF path; ``--robot paper``:
+the paper's six scenarios) are flown in closed loop on the C backend by each
+controller under each infeasibility policy (LQ: saturate only, it has none)
+at each deadline, once with
 ``deadline_clock`` off (the deterministic budget: the QP's iterations only)
 and once on (the clock pays for every phase, `robotmpc.control.deadline`),
 interleaved by run so that the machine's load hits both alike. Per
@@ -37,11 +39,15 @@ from robotmpc.bench.latency import robot_scenarios
 from robotmpc.bench.tables import rerun_command, table_markdown, table_record, write_table
 from robotmpc.control import CycleLinearAlgebra
 from robotmpc.experiments.runs import make_controller
+from robotmpc.experiments.scenarios import paper_scenarios
+from robotmpc.problem.settings import InfeasibilityPolicy
 from robotmpc.sim.simulation import ClosedLoop
 
 
-def _fly(name, scenario, arm, linalg, deadline_us, clock):
-    cfg = dataclasses.replace(scenario.controller_config, deadline_us=deadline_us, deadline_clock=clock)
+def _fly(name, scenario, arm, linalg, deadline_us, clock, policy):
+    cfg = dataclasses.replace(
+        scenario.controller_config, deadline_us=deadline_us, deadline_clock=clock, policy=InfeasibilityPolicy(policy)
+    )
     sc = dataclasses.replace(scenario, controller_config=cfg)
     ctrl = make_controller(name, sc, arm, linalg, backend="c")
     if ctrl.backend != "c":
@@ -81,29 +87,33 @@ def main(argv=None) -> int:
     ap.add_argument("--robot", default="panda", help="a bundled robot (panda, ur5) or a URDF path (default panda)")
     ap.add_argument("--deadline-us", default="1000,300", help="comma-separated deadlines [us] (>= 150)")
     ap.add_argument("--controllers", default="lq,lm,lmt")
+    ap.add_argument("--policies", default="saturate", help="comma-separated infeasibility policies (default saturate)")
     ap.add_argument("--passes", type=int, default=3, help="passes over the runs (default 3)")
     ap.add_argument("--json", type=Path, dest="json_out", help="write the record here")
     args = ap.parse_args(argv)
     deadlines = [float(v) for v in args.deadline_us.split(",")]
     names = args.controllers.split(",")
-    scenarios = robot_scenarios(args.robot)
+    policies = args.policies.split(",")
+    scenarios = paper_scenarios() if args.robot == "paper" else robot_scenarios(args.robot)
     arm = Arm(scenarios[0].arm)
     linalg = CycleLinearAlgebra(nx=arm.nx, nu=arm.nu)
-    runs = {(c, d, k): [] for c in names for d in deadlines for k in (False, True)}
+    kinds = [(c, p) for c in names for p in (policies if c != "lq" else policies[:1])]
+    runs = {(c, p, d, k): [] for c, p in kinds for d in deadlines for k in (False, True)}
     J, turn = {}, 0
     for p in range(args.passes):
         for sc in scenarios:
-            for c in names:
+            for c, pol in kinds:
                 for d in deadlines:
                     turn += 1  # which of the two flies first alternates
                     for clock in (False, True) if turn % 2 else (True, False):
-                        r = _fly(c, sc, arm, linalg, d, clock)
-                        runs[(c, d, clock)].append(r)
+                        r = _fly(c, sc, arm, linalg, d, clock, pol)
+                        runs[(c, pol, d, clock)].append(r)
                         if p == 0:
-                            J[(c, d, clock, sc.name)] = r["J"]
+                            J[(c, pol, d, clock, sc.name)] = r["J"]
         print(f"pass {p + 1}/{args.passes} done", file=sys.stderr)
     columns = [
         "controller",
+        "policy",
         "deadline [us]",
         "clock",
         "cycles",
@@ -116,14 +126,15 @@ def main(argv=None) -> int:
         "J per run",
     ]
     rows, data = [], []
-    for (c, d, clock), rs in runs.items():
+    for (c, pol, d, clock), rs in runs.items():
         s = _summary(rs, d)
-        js = [J[(c, d, clock, sc.name)] for sc in scenarios]
-        data.append({"controller": c, "deadline_us": d, "deadline_clock": clock, **s, "J": js})
+        js = [J[(c, pol, d, clock, sc.name)] for sc in scenarios]
+        data.append({"controller": c, "policy": pol, "deadline_us": d, "deadline_clock": clock, **s, "J": js})
         phases = ", ".join(f"{k} {v}" for k, v in s["fallbacks_by_phase"].items()) or "-"
         rows.append(
             [
                 c,
+                pol if c != "lq" else "-",
                 f"{d:.0f}",
                 "on" if clock else "off",
                 str(s["cycles"]),
@@ -137,8 +148,8 @@ def main(argv=None) -> int:
             ]
         )
     stops = [
-        f"{c} at {d:.0f} us, clock {'on' if k else 'off'}: {why}"
-        for (c, d, k), rs in runs.items()
+        f"{c} ({pol}) at {d:.0f} us, clock {'on' if k else 'off'}: {why}"
+        for (c, pol, d, k), rs in runs.items()
         for why in _summary(rs, d)["stopped"]
     ]
     notes = [

@@ -9,18 +9,21 @@ child process runs with an LD_PRELOAD shim (compiled here) whose
 ``clock_gettime`` advances a fixed step S per reading while the test asks it
 to; the Python pipeline runs under a clock of the same step (monkeypatched).
 
-``test_each_phase_is_paid_from_the_clock``: five families (LMT and LM
-saturate, LMT soft, LMT rollout of every constrained cycle, LQ), 20 seeded
-two-cycle instances each, one controller per family and step, reset between
-instances (the measured costs outlive a reset). The steps 1100, 600, 400,
-300, 220 and 180 us per reading make each check the first late one. The
-oracle is the rule worked out on the readings (phase j starts at j S, its
-cost is S once it ran) and scipy's DARE: the phase named, the command (the
-last good gain, the LQ command, du = 0 before any good cycle), LMT's tail
-continued from it, the LQ plan's violation. C and Python agree on status,
-phase, gains path, solver status, command and tail. With the flag off the clock changes nothing, and a clock of 50
-us per reading (the last check at 0.35 ms) changes nothing either: both bit
-for bit as the plain clock with the flag off.
+``test_each_phase_is_paid_from_the_clock``: six families (LMT and LM
+saturate, LMT soft, LMT rollout of every constrained cycle, LQ, and the MPC
+peer, which the clock never pays), 20 seeded two-cycle instances each, one
+controller per family and step, reset every four cycles (the measured costs
+outlive a reset). The steps 1100, 600, 400, 300, 220 and 180 us per reading
+make each check the first late one. The oracle is the rule worked out on
+the readings (phase j starts at j S, its cost is S once it ran, halved when
+held back) and scipy's DARE: the phase named, the phases' times, the command
+(the last good gain, the LQ command, du = 0 before any good cycle), what
+`gains` and `prediction` then read, LMT's tail continued from it, the LQ
+plan's violation. C and Python agree on every field and on the tail. With
+the flag off the clock changes nothing; at 50 us per reading every phase is
+paid, and only a QP solve whose iterations the rest of the deadline does not
+pay for is cut (and the solver's warm start for the rest of that run),
+alike in both backends.
 
 Items 1, 2, 13 and 14 of issue 33: tests/test_cycle_c_branches.py, tests/test_cycle_c_contexts.py.
 """
@@ -74,6 +77,7 @@ CLOCK_FAMILIES = {
     "lmt-soft": ("lmt", {"policy": "soft"}),
     "lmt-rollout-constrained": ("lmt", {"policy": "rollout", "rollout_scope": "constrained"}),
     "lq": ("lq", {}),
+    "mpc": ("mpc", {}),  # not paid from the clock: never a fallback
 }
 N_INSTANCES = 20
 
@@ -86,12 +90,15 @@ def _clock_child(shim: str, out: str) -> None:
     import robotmpc.control.interpolation as interp
     from robotmpc import Arm
     from robotmpc.control import CONTROLLERS, CycleLinearAlgebra
+    from robotmpc.control.mpc import MPC
+
+    kinds = {**CONTROLLERS, "mpc": MPC}
 
     step = ctypes.c_int64.in_dll(ctypes.CDLL(shim), "rmpc_test_clock_step")
     arm, la = Arm(ArmParams()), CycleLinearAlgebra()
 
     def run(kind, cfg, backend, inst, per_reading):
-        ctrl = CONTROLLERS[kind](cfg, arm=arm, linalg=la, backend=backend)
+        ctrl = kinds[kind](cfg, arm=arm, linalg=la, backend=backend)
         assert ctrl.backend == backend
         fake = [0]
 
@@ -105,13 +112,19 @@ def _clock_child(shim: str, out: str) -> None:
             if backend == "python" and per_reading:
                 for m, _ in clocks:
                     m._clock = fake_clock
-            for (A1, B1), (A2, B2), dx1, dx2, U1, U2 in inst:
-                ctrl.reset()
+            for i, ((A1, B1), (A2, B2), dx1, dx2, U1, U2) in enumerate(inst):
+                if i % 2 == 0:  # four cycles, then a reset
+                    ctrl.reset()
                 for dx, U, model in ((dx1, U1, (A1, B1)), (dx2, U2, (A2, B2))):
                     step.value = per_reading if backend == "c" else 0
                     r = ctrl.compute(dx, U, model=model)
                     step.value = 0
                     tail = ctrl._cycle.tail if backend == "c" else ctrl._tail
+                    try:  # what the last good cycle kept (after a kept gain: that gain, this model)
+                        kept = [ctrl.gains().K_lq.tolist(), ctrl.prediction().du[:3].tolist()]
+                    except RuntimeError:  # no good cycle since the reset
+                        kept = None
+                    t = r.times
                     rows.append(
                         [
                             r.status.value,
@@ -125,6 +138,8 @@ def _clock_child(shim: str, out: str) -> None:
                             r.gains_path,
                             r.max_violation,
                             None if tail is None else np.asarray(tail).tolist(),
+                            kept,
+                            [t.model, t.gains, t.cost_matrix, t.constraints, t.qp],
                         ]
                     )
         finally:
@@ -188,9 +203,10 @@ def test_each_phase_is_paid_from_the_clock(arm, tmp_path):
     check, the first late one at its step, hands back its fallback, as the
     rule and scipy say; off or on time, the clock changes nothing."""
     from robotmpc.control import CONTROLLERS
+    from robotmpc.control.mpc import MPC
 
     for kind, extra in CLOCK_FAMILIES.values():  # libraries built (if stale) here, not under the shim
-        assert CONTROLLERS[kind](ControllerConfig(**extra), arm=arm, backend="c").backend == "c"
+        assert {**CONTROLLERS, "mpc": MPC}[kind](ControllerConfig(**extra), arm=arm, backend="c").backend == "c"
     src, shim = tmp_path / "clock_shim.c", tmp_path / "clock_shim.so"
     src.write_text(SHIM)
     subprocess.run(
@@ -221,13 +237,23 @@ def test_each_phase_is_paid_from_the_clock(arm, tmp_path):
             assert len(c_rows) == len(py_rows) == 2 * N_INSTANCES
             costs = [0] * 5
             for i, ((A1, B1), (A2, B2), dx1, dx2, U1, U2) in enumerate(inst):
-                K_good = None  # the last good cycle's gain since the reset
+                if i % 2 == 0:
+                    K_good = None  # the last good cycle's gain since the reset
                 for k, (A, B, dx, U) in enumerate(((A1, B1, dx1, U1), (A2, B2, dx2, U2))):
                     c, py = c_rows[2 * i + k], py_rows[2 * i + k]
                     where = (name, S_us, i, k)
-                    # the two backends agree: status, solver status, iterations, phase, gains path; the command
-                    assert c[:3] == py[:3] and c[7:9] == py[7:9], (where, c, py)
+                    if kind == "mpc":  # not paid from the clock
+                        assert c[0] == py[0] != D.value and c[7] == py[7] == "", (where, c, py)
+                        continue
+                    # the two backends agree: status, solver status, iterations, phase, gains path; the
+                    # command, its cost and violation, alpha and beta, the phases' times (the same readings)
+                    assert c[:3] == py[:3] and c[7:9] == py[7:9] and c[12] == py[12], (where, c, py)
                     np.testing.assert_allclose(c[3], py[3], rtol=0, atol=1e-9, err_msg=str(where))
+                    np.testing.assert_allclose(c[4:7] + [c[9]], py[4:7] + [py[9]], rtol=1e-9, atol=1e-9)
+                    assert (c[11] is None) == (py[11] is None), (where, c[11], py[11])  # gains(), prediction()
+                    if c[11] is not None:
+                        np.testing.assert_allclose(c[11][0], py[11][0], rtol=1e-9, atol=1e-12, err_msg=str(where))
+                        np.testing.assert_allclose(c[11][1], py[11][1], rtol=1e-9, atol=1e-9, err_msg=str(where))
                     assert (c[10] is None) == (py[10] is None), (where, c[10], py[10])  # LMT's tail, continued alike
                     if c[10] is not None:
                         np.testing.assert_allclose(c[10], py[10], rtol=1e-9, atol=1e-12, err_msg=str(where))
@@ -239,14 +265,22 @@ def test_each_phase_is_paid_from_the_clock(arm, tmp_path):
                         seen.add((phase, j))
                         assert c[0] == D.value and c[7] == phase, (where, phase, j, c)
                         assert c[2] == 0 and "no time for" in c[1], (where, c)
+                        # each phase that ran took one step of the clock (K_LQ and K_ML are both "gains")
+                        ran = {1: [S, 0, 0, 0, 0], 2: [S, S, 0, 0, 0], 3: [S, S, 0, S, 0], 4: [S, 2 * S, 0, S, 0]}
+                        assert c[12] == ran.get(j, [S, 2 * S, S, S, 0]), (where, c[12])
                     if j == 1 and phase:  # no time for K_LQ: the last good gain, or nothing
                         assert c[8] == ("kept" if K_good is not None else "none"), (where, c)
                         want = np.zeros(2) if K_good is None else -K_good @ dx
                         np.testing.assert_allclose(du, want, rtol=1e-6, atol=1e-9, err_msg=str(where))
                         assert np.isnan(c[6]) and np.isnan(c[9]), (where, c)
-                        if kind == "lmt" and K_good is not None:  # its tail: the kept gain's plan on this model
-                            want = (A - B @ K_good) @ dx
-                            np.testing.assert_allclose(c[10], want, rtol=1e-6, atol=1e-9, err_msg=str(where))
+                        if K_good is not None:  # what gains() reads: the kept gain; LMT's tail its plan
+                            np.testing.assert_allclose(c[11][0], K_good, rtol=1e-6, atol=1e-9, err_msg=str(where))
+                            np.testing.assert_allclose(c[11][1][0], -K_good @ dx, rtol=1e-6, atol=1e-9)
+                            if kind == "lmt":
+                                want = (A - B @ K_good) @ dx
+                                np.testing.assert_allclose(c[10], want, rtol=1e-6, atol=1e-9, err_msg=str(where))
+                        else:
+                            assert c[11] is None, (where, c[11])  # nothing kept since the reset
                         continue  # nothing kept: K_good stays
                     K_good = K
                     if phase:  # K_LQ is this cycle's: the LQ command, and LMT's tail its plan
@@ -270,8 +304,20 @@ def test_each_phase_is_paid_from_the_clock(arm, tmp_path):
     # every check was the first late one somewhere, the QP's too
     assert seen >= {("gains", 1), ("constraints", 2), ("gains", 3), ("cost_matrix", 4), ("constraints", 5), ("qp", 7)}
     for name, runs in results.items():
-        # the flag off, or a clock that is not late: nothing changes
-        assert runs["late_clock_off"] == runs["plain_c"], name
-        assert runs["on_time_c"] == runs["plain_c"], name
-        assert runs["on_time_python"] == runs["plain_python"], name
+        # the flag off, or a clock that is not late: nothing changes (but the phases' times)
+        def untimed(rows):
+            return [r[:12] for r in rows]
+
+        assert untimed(runs["late_clock_off"]) == untimed(runs["plain_c"]), name
         assert all(r[7] in ("", "qp") for r in runs["plain_c"]), name
+        # on time, every phase is paid; the QP's iterations are capped at what is left of the deadline
+        # when it starts (1 ms less 5 readings of 50 us), so a long solve may be cut, alike in both
+        # (and the solver's warm start then differs for the rest of that run of four cycles)
+        cut = set()
+        rows = zip(runs["on_time_c"], runs["on_time_python"], runs["plain_c"], runs["plain_python"])
+        for i, (c, py, plain_c, plain_py) in enumerate(rows):
+            assert c[7] in ("", "qp") and c[:3] == py[:3] and c[7] == py[7], (name, c, py)
+            if (c[:12] != plain_c[:12] or py[:12] != plain_py[:12]) and i // 4 not in cut:
+                assert c[7] == "qp" and c[2] <= plain_c[2], (name, c, plain_c)  # a solve cut, no later
+                cut.add(i // 4)
+        assert len(cut) <= 3, (name, cut)  # a rare solve needs that many iterations

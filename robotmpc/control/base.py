@@ -80,7 +80,7 @@ class Controller(LastCycle):
 
     name = "base"
     n_params = 0  # interpolation parameters
-    clock_pays_gains = True  # deadline_clock pays for K_LQ (robotmpc.control.deadline); the MPC peer: its QP only
+    clock_pays_gains = True  # deadline_clock pays for K_LQ (robotmpc.control.deadline); not the MPC peer
 
     def __init__(
         self,
@@ -189,7 +189,9 @@ class Controller(LastCycle):
         """Forget the previous plan (tail) and every QP solver's state before
         a new run (each OSQP instance is set up anew; in C, restored to its
         initial state), so that a reset controller is a fresh one, bit for
-        bit, and a run does not depend on what came before it."""
+        bit, and a run does not depend on what came before it. With
+        ``deadline_clock``, the phases' measured costs outlive it (they
+        measure the machine: `robotmpc.control.deadline`)."""
         self._tail = None
         self._P_warm = None  # the last cycle's P_LQ, the next gain's warm start
         self._kept = None  # the last good cycle's (A, B, K_LQ, K_ML, w, z, QP plan): gains(), prediction()

@@ -15,7 +15,9 @@ LQ plan's check               it); ``max_violation`` NaN: not checked
 ``gains`` (K_ML),             the LQ command, with its plan's largest
 ``cost_matrix``,              violation of the horizon rows
 ``constraints`` (the rows)
-``qp``                        the QP's own deadline (`robotmpc.control.answer`)
+``qp``                        the QP's own deadline (`robotmpc.control.answer`),
+                              its iterations capped at what the deadline leaves
+                              when it starts
 ============================  ==================================================
 
 A phase not started has its measured cost halved, so that it is tried again
@@ -23,7 +25,9 @@ within a few cycles. The clock is read only where the phases are timed anyway,
 so the checks add no reading. The measured costs (``Controller._phase_ns``, in C the
 context's ``est_ns``) outlive `Controller.reset`: they measure the machine,
 not the run. The C cycle does the same (``csrc/cycle.c``: ``late``,
-``kept_gain``, ``lq_fallback``); the MPC peer pays only for its QP.
+``kept_gain``, ``lq_fallback``). The MPC peer is not paid from the clock
+(nor are its QP solves capped). A new controller has measured nothing, so its
+first cycle starts every phase; `Controller.warm_up` measures them.
 """
 
 from __future__ import annotations

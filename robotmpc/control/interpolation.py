@@ -159,6 +159,8 @@ class _Interpolating(Answer, Controller):
         hi = hi_raw - off
         t4 = _clock()
         est[EST_ROWS] = t4 - t3
+        if cfg.deadline_clock:  # the QP's budget is at most what the deadline leaves of it now
+            self._budget_ns = min(self._budget_ns, int(cfg.deadline_us * 1e3) - (t4 - t0))
 
         s0 = V[:, 0]
         S = V[:, 1 : 1 + n]

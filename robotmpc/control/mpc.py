@@ -64,7 +64,7 @@ class MPC(Controller):
     """
 
     name = "mpc"
-    clock_pays_gains = False  # its deadline is its QP's (robotmpc.control.deadline)
+    clock_pays_gains = False  # not paid from the clock, its QP not capped (robotmpc.control.deadline)
     n_params = 0
 
     def __init__(

@@ -52,7 +52,8 @@ class ControlStatus(str, enum.Enum):
     run). With ``deadline_clock``, the clock pays for every phase
     (`ControllerConfig`): ``"gains"`` before K_LQ, the last good cycle's
     K_LQ on this ``dx`` (``gains_path`` ``"kept"``; ``du = 0``, the nominal
-    torque, before any good cycle); ``"gains"`` before K_ML,
+    torque, before any good cycle, less the offset of an `OffsetFree`
+    wrapper); ``"gains"`` before K_ML,
     ``"cost_matrix"`` or ``"constraints"``, the LQ command ``-K_LQ dx``,
     which the actuator clips (``max_violation``: its plan's largest
     violation of the horizon rows, NaN before they were checked)."""

@@ -152,8 +152,9 @@ def settings_fields(nx: int, nu: int) -> list:
             "deadline_clock",
             "int32_t",
             1,
-            "1: the cycle's clock also pays for every phase: none starts that its last measured cost would "
-            "take past deadline_us, and no QP solve once the clock is past it (machine-dependent); "
+            "1: the cycle's clock also pays for every phase of LQ, LM and LMT: none starts that its last "
+            "measured cost would take past deadline_us, the QP's caps are at most what is left, and no QP "
+            "solve starts once the clock is past it (machine-dependent); "
             "0: the QP's iteration caps alone (deterministic)",
         ),
         ("Q", "double", nx * nx, "state weight, symmetric positive semidefinite (row-major)"),

@@ -177,8 +177,9 @@ class ControllerConfig:
         deployment; the results then depend on the machine's timing): LQ,
         LM and LMT start no phase (the LQ gain, the LQ plan's check, the ML
         gain, the cost matrix, the rows) that would end past ``deadline_us``
-        at the cost it took when it last ran, and no QP solve once the clock
-        has passed it; the cycle hands back the fallback for where it stands
+        at the cost it took when it last ran, cap the QP's iterations at what
+        the deadline leaves when it starts, and start no QP solve once the
+        clock has passed it; the cycle hands back the fallback for where it stands
         (`robotmpc.control.deadline`), status ``deadline-fallback`` with
         ``deadline_phase`` naming the phase. Off by default, so simulations
         and their recorded results reproduce.

@@ -127,7 +127,7 @@ static int cycle_body(RMPC_CONTEXT* c, const double* dx, const double* U, const 
                       int64_t t1);
 
 /* -------------------------------------- the deadline's clock (deadline_clock)
-   Python: Controller._late. Each phase is paid from the deadline before it
+   Python: robotmpc.control.deadline.late. Each phase is paid from the deadline before it
    starts: with deadline_clock, a phase that would end past deadline_us at the
    cost it took when it last ran (est_ns) is not started, and the cycle hands
    back the fallback for where it stands, with the phase named. A phase not
@@ -190,13 +190,16 @@ static double lq_violation(const RMPC_CONTEXT* c) {
 
 /* No time for the next phase once K_LQ is this cycle's (deadline_clock): the
    LQ command, as the actuator clips it, with the LQ plan's violation (NaN
-   before its check), LMT's tail continued as for a feasible LQ plan. */
-static int lq_fallback(RMPC_CONTEXT* c, const double* dx, rmpc_result* r, int phase, double violation) {
+   before its check), LMT's tail continued as for a feasible LQ plan; the
+   phases' times so far (model, gains, cost matrix, constraints). */
+static int lq_fallback(RMPC_CONTEXT* c, const double* dx, rmpc_result* r, int phase, double violation,
+                       const int64_t* ns) {
     if (lq_command(c, dx, r)) return RMPC_INTERNAL_ERROR;
     if (c->n == 2) continue_plan(c, dx);
     r->status = RMPC_STATUS_DEADLINE_FALLBACK;
     r->deadline_phase = phase;
     r->max_violation = violation;
+    for (int i = 0; i < RMPC_PHASE_QP; ++i) r->ns[i] = ns[i];
     return RMPC_RECOVERED;
 }
 
@@ -263,9 +266,10 @@ static int cycle_body(RMPC_CONTEXT* c, const double* dx, const double* U, const 
 #else
     (void)X;
 #endif
-    r->ns[RMPC_PHASE_MODEL] = t1 - t0;
-    r->ns[RMPC_PHASE_GAINS] = t2 - t1;
-    if (late(c, t2, RMPC_EST_CHECK)) return lq_fallback(c, dx, r, RMPC_PHASE_CONSTRAINTS, NAN);
+    if (late(c, t2, RMPC_EST_CHECK)) {
+        const int64_t ns[4] = {t1 - t0, t2 - t1, 0, 0};
+        return lq_fallback(c, dx, r, RMPC_PHASE_CONSTRAINTS, NAN, ns);
+    }
     /* The LQ plan first: the unconstrained optimum, the answer when it meets every row. */
     if (mode_plan(c, c->K, dx, c->du_lq, c->dx_lq)) {
         r->error = RMPC_ERR_PREDICTION_NOT_FINITE;
@@ -292,8 +296,10 @@ static int cycle_body(RMPC_CONTEXT* c, const double* dx, const double* U, const 
     }
     int64_t t_check = rmpc_now_ns();
     c->est_ns[RMPC_EST_CHECK] = t_check - t2;
-    r->ns[RMPC_PHASE_CONSTRAINTS] = t_check - t2;
-    if (late(c, t_check, RMPC_EST_ML)) return lq_fallback(c, dx, r, RMPC_PHASE_GAINS, lq_violation(c));
+    if (late(c, t_check, RMPC_EST_ML)) {
+        const int64_t ns[4] = {t1 - t0, t2 - t1, 0, t_check - t2};
+        return lq_fallback(c, dx, r, RMPC_PHASE_GAINS, lq_violation(c), ns);
+    }
     /* gains: K_ML */
     if (RMPC_FN(riccati)(c->A, c->B, c->s.Q, c->R_ml, c->K_ml, c->P_ml, c->res_ml) || !(c->res_ml[0] <= c->s.riccati_tol)
         || !(c->res_ml[1] <= RMPC_CONVERGED)) {
@@ -302,8 +308,10 @@ static int cycle_body(RMPC_CONTEXT* c, const double* dx, const double* U, const 
     }
     int64_t t_ml = rmpc_now_ns();
     c->est_ns[RMPC_EST_ML] = t_ml - t_check;
-    r->ns[RMPC_PHASE_GAINS] = (t2 - t1) + (t_ml - t_check);
-    if (late(c, t_ml, RMPC_EST_COST)) return lq_fallback(c, dx, r, RMPC_PHASE_COST_MATRIX, lq_violation(c));
+    if (late(c, t_ml, RMPC_EST_COST)) {
+        const int64_t ns[4] = {t1 - t0, (t2 - t1) + (t_ml - t_check), 0, t_check - t2};
+        return lq_fallback(c, dx, r, RMPC_PHASE_COST_MATRIX, lq_violation(c), ns);
+    }
     /* cost_matrix: P (2 NX x 2 NX) */
     if (RMPC_FN(cost_matrix)(c) || !(c->res_c[0] <= c->s.riccati_tol && c->res_c[2] <= c->s.riccati_tol)
         || !(c->res_c[1] <= RMPC_CONVERGED && c->res_c[3] <= RMPC_CONVERGED)) {
@@ -312,8 +320,10 @@ static int cycle_body(RMPC_CONTEXT* c, const double* dx, const double* U, const 
     }
     int64_t t3 = rmpc_now_ns();
     c->est_ns[RMPC_EST_COST] = t3 - t_ml;
-    r->ns[RMPC_PHASE_COST_MATRIX] = t3 - t_ml;
-    if (late(c, t3, RMPC_EST_ROWS)) return lq_fallback(c, dx, r, RMPC_PHASE_CONSTRAINTS, lq_violation(c));
+    if (late(c, t3, RMPC_EST_ROWS)) {
+        const int64_t ns[4] = {t1 - t0, (t2 - t1) + (t_ml - t_check), t3 - t_ml, t_check - t2};
+        return lq_fallback(c, dx, r, RMPC_PHASE_CONSTRAINTS, lq_violation(c), ns);
+    }
     /* constraints: the rows, linear in theta */
     columns(c, dx);
     if (column_plans(c, dx)) {
@@ -337,6 +347,11 @@ static int cycle_body(RMPC_CONTEXT* c, const double* dx, const double* U, const 
 #endif
     int64_t t4 = rmpc_now_ns();
     c->est_ns[RMPC_EST_ROWS] = t4 - t3;
+    /* With the clock, the QP's budget is at most what the deadline leaves of it now. */
+    if (c->s.deadline_clock) {
+        const int64_t left = (int64_t)(c->s.deadline_us * 1e3) - (t4 - t0);
+        if (left < c->budget_ns) c->budget_ns = left;
+    }
     /* qp: J(theta) = J0 + f' theta + 0.5 theta' H theta */
     {
         double PS[NV2 * 2], trace = 0.0;
