@@ -65,7 +65,7 @@ from test_urdf_real_arms import ERD_ARMS  # noqa: E402
 
 from robotmpc.experiments.robot_option import bench_scenarios, robot_table  # noqa: E402
 from robotmpc.experiments.runs import run_scenario  # noqa: E402
-from robotmpc.model.urdf import URDFError  # noqa: E402
+from robotmpc.model.urdf import URDFError, read_urdf  # noqa: E402
 from robotmpc.native.arm import Arm  # noqa: E402
 from robotmpc.sim.plants import PlantSpec, make_plant  # noqa: E402
 
@@ -180,10 +180,13 @@ def test_the_bench_run_flies_on_both_plants_with_the_same_result(erd):
     robot = erd.robot
     table = robot_table(str(erd.path), erd.joints)
     late = bench_scenarios(table)[0]
-    assert late.name.endswith("-lmt-late") and late.arm == robot
+    # the same arm, its model at the substeps the bench chooses (read_urdf's "auto", within the tolerance)
+    assert late.name.endswith("-lmt-late") and dataclasses.replace(late.arm, substeps=robot.substeps) == robot
+    assert late.arm.substeps == read_urdf(erd.path, erd.joints, substeps="auto").substeps
+    arm = erd.arm if late.arm == robot else Arm(late.arm)
     runs = {}
     for engine in ("model", "mujoco"):
-        result = run_scenario(dataclasses.replace(late, plant=PlantSpec(engine=engine)), erd.arm)
+        result = run_scenario(dataclasses.replace(late, plant=PlantSpec(engine=engine)), arm)
         s = result.summary
         assert result.plant["engine"] == engine
         assert result.backend == "c"
